@@ -1,0 +1,1 @@
+//! Zenoh bus for hri actors.

@@ -1,0 +1,97 @@
+//! Decoding by key, for tools that see every message (`hri echo`, recording): maps a key to
+//! its message type and turns the bytes into JSON.
+
+use crate::codec::{decode, CodecError};
+use crate::keys::split;
+use crate::messages::*;
+use crate::Message;
+
+macro_rules! kinds {
+    ($( $kind:ident => $ty:ty ),* $(,)?) => {
+        /// Every message type that travels on a published key.
+        #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+        pub enum MessageKind { $( $kind ),* }
+
+        impl MessageKind {
+            /// Every kind, for tests and tools.
+            pub const ALL: &'static [MessageKind] = &[$( MessageKind::$kind ),*];
+
+            /// The type name, as written in recordings.
+            pub fn name(self) -> &'static str {
+                match self { $( MessageKind::$kind => <$ty as Message>::NAME ),* }
+            }
+
+            /// Decodes, validates and converts to JSON.
+            pub fn decode_json(self, bytes: &[u8]) -> Result<serde_json::Value, CodecError> {
+                match self {
+                    $( MessageKind::$kind => {
+                        let env = decode::<$ty>(bytes)?;
+                        serde_json::to_value(&env).map_err(|e| CodecError::Encode { ty: <$ty as Message>::NAME, reason: e.to_string() })
+                    } ),*
+                }
+            }
+        }
+    };
+}
+
+kinds! {
+    CameraFrame => CameraFrame,
+    Detections => Detections,
+    AudioChunk => AudioChunk,
+    Utterance => Utterance,
+    IntentMsg => IntentMsg,
+    Say => Say,
+    Spoken => Spoken,
+    Skeleton => Skeleton,
+    PointingRequest => PointingRequest,
+    PointingTarget => PointingTarget,
+    ArmRequest => ArmRequest,
+    ArmReply => ArmReply,
+    ArmState => ArmState,
+    ArmEvent => ArmEvent,
+    TeachRequest => TeachRequest,
+    TeachReply => TeachReply,
+    LearnerStatus => LearnerStatus,
+    ModelUpdate => ModelUpdate,
+    InteractionState => InteractionState,
+    ActorStatus => ActorStatus,
+}
+
+/// The message type published on `key` (one built by [`crate::keys`]), if any.
+pub fn kind_of_key(key: &str) -> Option<MessageKind> {
+    let (_, actor, topic) = split(key)?;
+    Some(match (actor, topic) {
+        ("kinect" | "eye_in_hand", "frame") => MessageKind::CameraFrame,
+        ("detector", "detections") => MessageKind::Detections,
+        ("mic", "audio") => MessageKind::AudioChunk,
+        ("speech", "inject" | "utterance") => MessageKind::Utterance,
+        ("speech", "intent") => MessageKind::IntentMsg,
+        ("tts", "say") => MessageKind::Say,
+        ("tts", "spoken") => MessageKind::Spoken,
+        ("skeleton", "body") => MessageKind::Skeleton,
+        ("gesture", "point") => MessageKind::PointingRequest,
+        ("gesture", "target") => MessageKind::PointingTarget,
+        ("wam", "command") => MessageKind::ArmRequest,
+        ("wam", "state") => MessageKind::ArmState,
+        ("wam", "event") => MessageKind::ArmEvent,
+        ("learner", "teach") => MessageKind::TeachRequest,
+        ("learner", "progress") => MessageKind::LearnerStatus,
+        ("learner", "model") => MessageKind::ModelUpdate,
+        ("interaction", "state") => MessageKind::InteractionState,
+        (_, "status") => MessageKind::ActorStatus,
+        _ => return None,
+    })
+}
+
+/// Replaces arrays longer than `max` (pixel buffers, weights) by a short description, so a
+/// frame prints as one readable line.
+pub fn abbreviate(value: &mut serde_json::Value, max: usize) {
+    match value {
+        serde_json::Value::Array(items) if items.len() > max => {
+            *value = serde_json::Value::String(format!("<{} values>", items.len()));
+        }
+        serde_json::Value::Array(items) => items.iter_mut().for_each(|v| abbreviate(v, max)),
+        serde_json::Value::Object(map) => map.values_mut().for_each(|v| abbreviate(v, max)),
+        _ => {}
+    }
+}

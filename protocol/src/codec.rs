@@ -1,0 +1,179 @@
+//! bincode 2 (`standard()`) encoding of envelopes, with a byte limit per size class that the
+//! decoder enforces before allocating, so a forged length field cannot exhaust memory.
+
+use bincode::config::{self, Configuration, Limit};
+
+use crate::envelope::{Envelope, PROTOCOL_VERSION};
+use crate::validate::ValidationError;
+use crate::Message;
+
+/// Bounds the encoded size of a message, chosen per topic by its message type.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SizeClass {
+    /// Commands, events, states, detections: 64 KiB.
+    Control,
+    /// Camera frames: 8 MiB (a 640x480 RGB-D frame is 1.5 MiB).
+    Frame,
+    /// Teach requests with crops and model updates with head weights: 32 MiB.
+    Bulk,
+}
+
+/// 64 KiB.
+pub const CONTROL_LIMIT: usize = 64 * 1024;
+/// 8 MiB.
+pub const FRAME_LIMIT: usize = 8 * 1024 * 1024;
+/// 32 MiB.
+pub const BULK_LIMIT: usize = 32 * 1024 * 1024;
+
+impl SizeClass {
+    /// Largest encoded envelope accepted, in bytes.
+    pub const fn limit(self) -> usize {
+        match self {
+            SizeClass::Control => CONTROL_LIMIT,
+            SizeClass::Frame => FRAME_LIMIT,
+            SizeClass::Bulk => BULK_LIMIT,
+        }
+    }
+}
+
+/// Why bytes could not become a message, or a message bytes.
+#[derive(Debug, thiserror::Error)]
+pub enum CodecError {
+    #[error("{len} bytes exceed the {limit}-byte limit of {ty}")]
+    TooLarge { ty: &'static str, len: usize, limit: usize },
+    #[error("protocol version {got} is not supported (this build speaks {PROTOCOL_VERSION})")]
+    UnknownVersion { got: u16 },
+    #[error("malformed {ty}: {reason}")]
+    Malformed { ty: &'static str, reason: String },
+    #[error("{trailing} trailing bytes after a {ty}")]
+    TrailingBytes { ty: &'static str, trailing: usize },
+    #[error("{ty} failed validation: {source}")]
+    Invalid { ty: &'static str, source: ValidationError },
+    #[error("cannot encode {ty}: {reason}")]
+    Encode { ty: &'static str, reason: String },
+}
+
+impl CodecError {
+    /// Short name of the error kind, used as a counter label.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            CodecError::TooLarge { .. } => "oversize",
+            CodecError::UnknownVersion { .. } => "version",
+            CodecError::Malformed { .. } | CodecError::TrailingBytes { .. } => "malformed",
+            CodecError::Invalid { .. } => "invalid",
+            CodecError::Encode { .. } => "encode",
+        }
+    }
+}
+
+type Limited<const N: usize> = Configuration<config::LittleEndian, config::Varint, Limit<N>>;
+
+const fn limited<const N: usize>() -> Limited<N> {
+    config::standard().with_limit::<N>()
+}
+
+/// Encodes an envelope; fails when the result would exceed the size class limit.
+pub fn encode<M: Message>(env: &Envelope<M>) -> Result<Vec<u8>, CodecError> {
+    let bytes = bincode::serde::encode_to_vec(env, config::standard())
+        .map_err(|e| CodecError::Encode { ty: M::NAME, reason: e.to_string() })?;
+    let limit = M::SIZE.limit();
+    if bytes.len() > limit {
+        return Err(CodecError::TooLarge { ty: M::NAME, len: bytes.len(), limit });
+    }
+    Ok(bytes)
+}
+
+/// Decodes and validates an envelope: checks the length against the limit, the version
+/// before the body, that nothing trails, then [`crate::Validate`].
+pub fn decode<M: Message>(bytes: &[u8]) -> Result<Envelope<M>, CodecError> {
+    let env = decode_unvalidated::<M>(bytes)?;
+    use crate::Validate;
+    env.validate().map_err(|source| CodecError::Invalid { ty: M::NAME, source })?;
+    Ok(env)
+}
+
+/// Like [`decode`] without the semantic checks; for tools that show bad messages.
+pub fn decode_unvalidated<M: Message>(bytes: &[u8]) -> Result<Envelope<M>, CodecError> {
+    let limit = M::SIZE.limit();
+    if bytes.len() > limit {
+        return Err(CodecError::TooLarge { ty: M::NAME, len: bytes.len(), limit });
+    }
+    let version = peek_version(bytes).map_err(|reason| CodecError::Malformed { ty: M::NAME, reason })?;
+    if version != PROTOCOL_VERSION {
+        return Err(CodecError::UnknownVersion { got: version });
+    }
+    let result = match M::SIZE {
+        SizeClass::Control => bincode::serde::decode_from_slice(bytes, limited::<CONTROL_LIMIT>()),
+        SizeClass::Frame => bincode::serde::decode_from_slice(bytes, limited::<FRAME_LIMIT>()),
+        SizeClass::Bulk => bincode::serde::decode_from_slice(bytes, limited::<BULK_LIMIT>()),
+    };
+    let (env, read): (Envelope<M>, usize) =
+        result.map_err(|e| CodecError::Malformed { ty: M::NAME, reason: e.to_string() })?;
+    if read != bytes.len() {
+        return Err(CodecError::TrailingBytes { ty: M::NAME, trailing: bytes.len() - read });
+    }
+    Ok(env)
+}
+
+/// Reads the protocol version, the first field of every envelope.
+pub fn peek_version(bytes: &[u8]) -> Result<u16, String> {
+    bincode::decode_from_slice::<u16, _>(bytes, limited::<8>())
+        .map(|(v, _)| v)
+        .map_err(|e| format!("no version header: {e}"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::messages::{Say, Utterance, UtteranceSource};
+
+    fn say() -> Envelope<Say> {
+        Envelope::new("interaction", 3, 42, Say { id: 7, text: "hello".into(), interrupt: false })
+    }
+
+    #[test]
+    fn round_trip() {
+        let env = say();
+        let bytes = encode(&env).expect("encode");
+        assert_eq!(decode::<Say>(&bytes).expect("decode"), env);
+    }
+
+    #[test]
+    fn trailing_bytes_rejected() {
+        let mut bytes = encode(&say()).expect("encode");
+        bytes.push(0);
+        assert!(matches!(decode::<Say>(&bytes), Err(CodecError::TrailingBytes { trailing: 1, .. })));
+    }
+
+    #[test]
+    fn unknown_version_rejected() {
+        let mut env = say();
+        env.version = 9;
+        let bytes = bincode::serde::encode_to_vec(&env, config::standard()).expect("encode");
+        assert!(matches!(decode::<Say>(&bytes), Err(CodecError::UnknownVersion { got: 9 })));
+    }
+
+    #[test]
+    fn oversize_rejected_both_ways() {
+        let env = Envelope::new("x", 0, 0, Say { id: 0, text: "a".repeat(CONTROL_LIMIT), interrupt: false });
+        assert!(matches!(encode(&env), Err(CodecError::TooLarge { .. })));
+        let big = vec![0u8; CONTROL_LIMIT + 1];
+        assert!(matches!(decode::<Say>(&big), Err(CodecError::TooLarge { .. })));
+    }
+
+    #[test]
+    fn forged_length_does_not_allocate() {
+        // version 1, sender of claimed length u64::MAX: must fail on the limit, not allocate.
+        let mut bytes = vec![1u8, 0xFF];
+        bytes.extend_from_slice(&u64::MAX.to_le_bytes());
+        let err = decode::<Utterance>(&bytes).expect_err("forged length");
+        assert_eq!(err.kind(), "malformed");
+    }
+
+    #[test]
+    fn invalid_content_rejected() {
+        let env = Envelope::new("speech", 0, 0, Utterance { id: 1, text: "x".into(), source: UtteranceSource::Speech { confidence: f32::NAN } });
+        let bytes = encode(&env).expect("encode");
+        assert!(matches!(decode::<Utterance>(&bytes), Err(CodecError::Invalid { .. })));
+    }
+}

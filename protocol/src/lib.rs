@@ -1,0 +1,28 @@
+//! Every message type of the hri bus, the key expressions they travel on, the bincode codec
+//! with per-topic byte limits, and validation of what comes off the wire.
+//!
+//! Actors talk only through these types; nothing else is shared between actor crates.
+
+pub mod any;
+pub mod codec;
+pub mod envelope;
+pub mod keys;
+pub mod messages;
+pub mod validate;
+
+pub use codec::{decode, encode, CodecError, SizeClass};
+pub use envelope::{Envelope, PROTOCOL_VERSION};
+pub use keys::{ActorName, KeyError, RobotId, Topic};
+pub use messages::*;
+pub use validate::{Validate, ValidationError};
+
+/// A type that travels on the bus: serialisable, validated on receipt, with a size class
+/// that bounds its encoded length.
+pub trait Message:
+    serde::Serialize + serde::de::DeserializeOwned + Validate + Clone + Send + Sync + std::fmt::Debug + 'static
+{
+    /// Type name written into recordings and `hri echo` output.
+    const NAME: &'static str;
+    /// Bounds the encoded size of the whole envelope.
+    const SIZE: SizeClass;
+}

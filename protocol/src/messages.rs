@@ -1,0 +1,852 @@
+//! The message bodies of the main scenario. World frame: z up, table top at z = 0, metres.
+//! Camera frame: +z along the optical axis, +x right, +y down (pixels grow the same way).
+
+use nalgebra::{Isometry3, Point3};
+use serde::{Deserialize, Serialize};
+
+use crate::codec::SizeClass;
+use crate::validate::{
+    check_each, check_finite, check_label, check_name, check_point, check_pose, check_range, check_text,
+    Validate, ValidationError,
+};
+use crate::Message;
+
+macro_rules! message {
+    ($ty:ty, $name:literal, $size:expr) => {
+        impl Message for $ty {
+            const NAME: &'static str = $name;
+            const SIZE: SizeClass = $size;
+        }
+    };
+}
+
+/// Which camera produced a frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum CameraId {
+    /// The fixed RGB-D sensor facing the table and the person (Kinect v1 in the paper).
+    Kinect,
+    /// The camera on the arm's last link, used for the helix collection.
+    EyeInHand,
+}
+
+impl CameraId {
+    /// Key segment for this camera.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            CameraId::Kinect => "kinect",
+            CameraId::EyeInHand => "eye_in_hand",
+        }
+    }
+}
+
+/// Pinhole intrinsics in pixels.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Intrinsics {
+    pub width: u32,
+    pub height: u32,
+    pub fx: f64,
+    pub fy: f64,
+    pub cx: f64,
+    pub cy: f64,
+}
+
+/// Largest image side accepted on the bus.
+pub const MAX_IMAGE_SIDE: u32 = 2048;
+
+impl Intrinsics {
+    /// Kinect v1 colour camera: 640x480, f = 525 px.
+    pub const KINECT_V1: Intrinsics = Intrinsics { width: 640, height: 480, fx: 525.0, fy: 525.0, cx: 319.5, cy: 239.5 };
+
+    /// Pixel count.
+    pub fn pixels(&self) -> usize {
+        self.width as usize * self.height as usize
+    }
+}
+
+impl Validate for Intrinsics {
+    fn validate(&self) -> Result<(), ValidationError> {
+        for (f, v) in [("width", self.width), ("height", self.height)] {
+            if v == 0 || v > MAX_IMAGE_SIDE {
+                return Err(ValidationError::new(f, format!("{v} is not in 1..={MAX_IMAGE_SIDE}")));
+            }
+        }
+        check_range("fx", self.fx, 1.0, 1e5)?;
+        check_range("fy", self.fy, 1.0, 1e5)?;
+        check_range("cx", self.cx, -1e4, 1e4)?;
+        check_range("cy", self.cy, -1e4, 1e4)
+    }
+}
+
+/// One RGB-D frame with the camera's intrinsics and pose in the world.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CameraFrame {
+    pub camera: CameraId,
+    /// Per-camera frame counter.
+    pub frame_id: u64,
+    /// Capture time, ns since the Unix epoch.
+    pub stamp_ns: u64,
+    pub intrinsics: Intrinsics,
+    /// Camera pose in the world frame (camera-to-world).
+    pub pose: Isometry3<f64>,
+    /// Row-major RGB, 3 bytes a pixel.
+    #[serde(with = "serde_bytes_compat")]
+    pub rgb: Vec<u8>,
+    /// Row-major depth in millimetres, 0 where there is no reading; empty when the camera has
+    /// no depth.
+    #[serde(with = "serde_u16_le")]
+    pub depth_mm: Vec<u16>,
+}
+message!(CameraFrame, "CameraFrame", SizeClass::Frame);
+
+impl Validate for CameraFrame {
+    fn validate(&self) -> Result<(), ValidationError> {
+        self.intrinsics.validate().map_err(|e| e.within("intrinsics"))?;
+        check_pose("pose", &self.pose)?;
+        let n = self.intrinsics.pixels();
+        if self.rgb.len() != n * 3 {
+            return Err(ValidationError::new("rgb", format!("{} bytes for {n} pixels", self.rgb.len())));
+        }
+        if !self.depth_mm.is_empty() && self.depth_mm.len() != n {
+            return Err(ValidationError::new("depth_mm", format!("{} values for {n} pixels", self.depth_mm.len())));
+        }
+        Ok(())
+    }
+}
+
+/// An axis-aligned image box in pixels: top-left corner, width, height (COCO's `bbox`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct BBox {
+    pub x: f32,
+    pub y: f32,
+    pub w: f32,
+    pub h: f32,
+}
+
+impl Validate for BBox {
+    fn validate(&self) -> Result<(), ValidationError> {
+        for (f, v) in [("x", self.x), ("y", self.y), ("w", self.w), ("h", self.h)] {
+            check_range(f, f64::from(v), -1e4, 1e4)?;
+        }
+        if self.w < 0.0 || self.h < 0.0 {
+            return Err(ValidationError::new("w", "negative box size"));
+        }
+        Ok(())
+    }
+}
+
+/// One detected object.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Detection {
+    pub bbox: BBox,
+    /// Index into the model's class list (see [`ModelUpdate::classes`]).
+    pub label_id: u32,
+    pub label: String,
+    /// Probability of `label`.
+    pub score: f32,
+    /// Probability that the box holds an object at all.
+    pub objectness: f32,
+    /// 3D centroid in the world frame from the depth inside the box, when depth was valid.
+    pub centroid: Option<Point3<f64>>,
+}
+
+impl Validate for Detection {
+    fn validate(&self) -> Result<(), ValidationError> {
+        self.bbox.validate().map_err(|e| e.within("bbox"))?;
+        check_label("label", &self.label)?;
+        check_range("score", f64::from(self.score), 0.0, 1.0)?;
+        check_range("objectness", f64::from(self.objectness), 0.0, 1.0)?;
+        if let Some(c) = &self.centroid {
+            check_point("centroid", c)?;
+        }
+        Ok(())
+    }
+}
+
+/// Everything the detector found in one frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Detections {
+    pub camera: CameraId,
+    pub frame_id: u64,
+    /// Capture time of the frame, ns since the Unix epoch.
+    pub stamp_ns: u64,
+    /// Version of the model (head) that produced them.
+    pub model_version: u64,
+    pub detections: Vec<Detection>,
+}
+message!(Detections, "Detections", SizeClass::Control);
+
+/// Most detections accepted in one message.
+pub const MAX_DETECTIONS: usize = 256;
+
+impl Validate for Detections {
+    fn validate(&self) -> Result<(), ValidationError> {
+        if self.detections.len() > MAX_DETECTIONS {
+            return Err(ValidationError::new("detections", format!("{} exceeds {MAX_DETECTIONS}", self.detections.len())));
+        }
+        check_each("detections", &self.detections)
+    }
+}
+
+/// Where an utterance came from.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum UtteranceSource {
+    /// Recognised from audio, with the recogniser's confidence in [0, 1].
+    Speech { confidence: f32 },
+    /// Typed on a console.
+    Typed,
+    /// Sent by the simulated person.
+    Simulated,
+}
+
+/// Words a person said (or typed), before parsing.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Utterance {
+    pub id: u64,
+    pub text: String,
+    pub source: UtteranceSource,
+}
+message!(Utterance, "Utterance", SizeClass::Control);
+
+impl Validate for Utterance {
+    fn validate(&self) -> Result<(), ValidationError> {
+        check_text("text", &self.text)?;
+        if let UtteranceSource::Speech { confidence } = self.source {
+            check_range("source.confidence", f64::from(confidence), 0.0, 1.0)?;
+        }
+        Ok(())
+    }
+}
+
+/// What the person wants, as parsed from an utterance.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum Intent {
+    /// "bring me the X".
+    Bring { label: String },
+    /// "what do you see".
+    WhatDoYouSee,
+    /// "this is a X" (while pointing).
+    ThisIs { label: String },
+    /// "wrong", "that's not right".
+    Wrong,
+    Yes,
+    No,
+    Stop,
+    Help,
+    /// Anything else, kept so the robot can say it did not understand.
+    NotUnderstood { text: String },
+}
+
+impl Validate for Intent {
+    fn validate(&self) -> Result<(), ValidationError> {
+        match self {
+            Intent::Bring { label } | Intent::ThisIs { label } => check_label("label", label),
+            Intent::NotUnderstood { text } => check_text("text", text),
+            _ => Ok(()),
+        }
+    }
+}
+
+/// An utterance with its parsed intent.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct IntentMsg {
+    pub utterance_id: u64,
+    pub text: String,
+    pub intent: Intent,
+}
+message!(IntentMsg, "IntentMsg", SizeClass::Control);
+
+impl Validate for IntentMsg {
+    fn validate(&self) -> Result<(), ValidationError> {
+        check_text("text", &self.text)?;
+        self.intent.validate().map_err(|e| e.within("intent"))
+    }
+}
+
+/// A chunk of 16-bit mono PCM from a microphone, possibly on another machine.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AudioChunk {
+    /// Identifies one microphone stream.
+    pub stream_id: u32,
+    pub seq: u64,
+    pub sample_rate: u32,
+    pub samples: Vec<i16>,
+    /// Set on the last chunk of an utterance when the source does its own endpointing.
+    pub end_of_utterance: bool,
+}
+message!(AudioChunk, "AudioChunk", SizeClass::Control);
+
+impl Validate for AudioChunk {
+    fn validate(&self) -> Result<(), ValidationError> {
+        if !(8_000..=48_000).contains(&self.sample_rate) {
+            return Err(ValidationError::new("sample_rate", format!("{} Hz is not in 8000..=48000", self.sample_rate)));
+        }
+        Ok(())
+    }
+}
+
+/// Ask the Tts actor to speak.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Say {
+    pub id: u64,
+    pub text: String,
+    /// Cut off whatever is being said now instead of queueing.
+    pub interrupt: bool,
+}
+message!(Say, "Say", SizeClass::Control);
+
+impl Validate for Say {
+    fn validate(&self) -> Result<(), ValidationError> {
+        check_text("text", &self.text)?;
+        if self.text.trim().is_empty() {
+            return Err(ValidationError::new("text", "nothing to say"));
+        }
+        Ok(())
+    }
+}
+
+/// How a `Say` ended.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum SpokenOutcome {
+    Done,
+    Interrupted,
+    Failed { reason: String },
+}
+
+/// Published by the Tts actor when a `Say` has finished playing (or failed).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Spoken {
+    pub id: u64,
+    pub text: String,
+    pub outcome: SpokenOutcome,
+    /// Length of the audio, seconds.
+    pub duration_s: f32,
+}
+message!(Spoken, "Spoken", SizeClass::Control);
+
+impl Validate for Spoken {
+    fn validate(&self) -> Result<(), ValidationError> {
+        check_text("text", &self.text)?;
+        check_range("duration_s", f64::from(self.duration_s), 0.0, 3600.0)?;
+        if let SpokenOutcome::Failed { reason } = &self.outcome {
+            check_text("outcome.reason", reason)?;
+        }
+        Ok(())
+    }
+}
+
+/// A tracked person from a skeleton tracker: the joints needed for the pointing ray.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Skeleton {
+    pub person_id: u32,
+    /// Capture time, ns since the Unix epoch.
+    pub stamp_ns: u64,
+    /// Head centre in the world frame.
+    pub head: Point3<f64>,
+    /// Pointing hand (tip of the hand) in the world frame.
+    pub hand: Point3<f64>,
+    /// Tracker confidence in [0, 1].
+    pub confidence: f32,
+}
+message!(Skeleton, "Skeleton", SizeClass::Control);
+
+impl Validate for Skeleton {
+    fn validate(&self) -> Result<(), ValidationError> {
+        check_point("head", &self.head)?;
+        check_point("hand", &self.hand)?;
+        check_range("confidence", f64::from(self.confidence), 0.0, 1.0)?;
+        if (self.hand - self.head).norm() < 1e-3 {
+            return Err(ValidationError::new("hand", "hand and head coincide: no pointing ray"));
+        }
+        Ok(())
+    }
+}
+
+/// Ask the GestureTracker which detection the person points at now.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PointingRequest {
+    pub id: u64,
+}
+message!(PointingRequest, "PointingRequest", SizeClass::Control);
+
+impl Validate for PointingRequest {
+    fn validate(&self) -> Result<(), ValidationError> {
+        Ok(())
+    }
+}
+
+/// A detection picked by the pointing ray.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PointedObject {
+    pub detection: Detection,
+    /// Angle between the pointing ray and the ray to the centroid, degrees.
+    pub angle_deg: f64,
+}
+
+impl Validate for PointedObject {
+    fn validate(&self) -> Result<(), ValidationError> {
+        self.detection.validate().map_err(|e| e.within("detection"))?;
+        check_range("angle_deg", self.angle_deg, 0.0, 180.0)
+    }
+}
+
+/// What the person points at.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum PointingOutcome {
+    Target(PointedObject),
+    /// Two candidates within the margin of each other: the robot should ask.
+    Ambiguous { first: PointedObject, second: PointedObject },
+    /// The ray passes near no detection.
+    NothingThere,
+    /// No (recent) skeleton.
+    NoPerson,
+}
+
+/// The GestureTracker's answer, to a request or on a steady pointing pose.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PointingTarget {
+    /// The request answered, or `None` when the person held a steady pointing pose.
+    pub request_id: Option<u64>,
+    pub outcome: PointingOutcome,
+}
+message!(PointingTarget, "PointingTarget", SizeClass::Control);
+
+impl Validate for PointingTarget {
+    fn validate(&self) -> Result<(), ValidationError> {
+        match &self.outcome {
+            PointingOutcome::Target(t) => t.validate().map_err(|e| e.within("outcome")),
+            PointingOutcome::Ambiguous { first, second } => {
+                first.validate().map_err(|e| e.within("outcome.first"))?;
+                second.validate().map_err(|e| e.within("outcome.second"))
+            }
+            PointingOutcome::NothingThere | PointingOutcome::NoPerson => Ok(()),
+        }
+    }
+}
+
+/// A motion for the arm.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum ArmCommand {
+    Home,
+    /// Aim the tool axis at `target` from `standoff` metres away.
+    PointAt { target: Point3<f64>, standoff: f64 },
+    /// Move the eye-in-hand camera along a helix around `center`, optical axis on the centre,
+    /// stopping at `views` evenly spaced views.
+    CollectHelix { center: Point3<f64>, radius: f64, pitch: f64, turns: f64, views: u32 },
+    /// Approach, grasp and lift the object at `target`.
+    Pick { target: Point3<f64> },
+    /// Bring the held object to `to` (the person's hand).
+    HandOver { to: Point3<f64> },
+    /// Stop now; always wins over any other motion.
+    Stop,
+}
+
+impl Validate for ArmCommand {
+    fn validate(&self) -> Result<(), ValidationError> {
+        match self {
+            ArmCommand::Home | ArmCommand::Stop => Ok(()),
+            ArmCommand::PointAt { target, standoff } => {
+                check_point("target", target)?;
+                check_range("standoff", *standoff, 0.0, 2.0)
+            }
+            ArmCommand::CollectHelix { center, radius, pitch, turns, views } => {
+                check_point("center", center)?;
+                check_range("radius", *radius, 0.01, 2.0)?;
+                check_range("pitch", *pitch, -1.0, 1.0)?;
+                check_range("turns", *turns, 0.0, 10.0)?;
+                if *views == 0 || *views > 1000 {
+                    return Err(ValidationError::new("views", format!("{views} is not in 1..=1000")));
+                }
+                Ok(())
+            }
+            ArmCommand::Pick { target } => check_point("target", target),
+            ArmCommand::HandOver { to } => check_point("to", to),
+        }
+    }
+}
+
+/// A query to the arm: the command and the id the caller uses to match events.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ArmRequest {
+    pub request_id: u64,
+    pub command: ArmCommand,
+}
+message!(ArmRequest, "ArmRequest", SizeClass::Control);
+
+impl Validate for ArmRequest {
+    fn validate(&self) -> Result<(), ValidationError> {
+        self.command.validate().map_err(|e| e.within("command"))
+    }
+}
+
+/// The arm's answer to an [`ArmRequest`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum ArmReply {
+    /// The motion will run (or runs now) under `motion_id`; events carry that id.
+    Accepted { motion_id: u64 },
+    /// Nothing moved.
+    Rejected { reason: String },
+}
+message!(ArmReply, "ArmReply", SizeClass::Control);
+
+impl Validate for ArmReply {
+    fn validate(&self) -> Result<(), ValidationError> {
+        match self {
+            ArmReply::Accepted { .. } => Ok(()),
+            ArmReply::Rejected { reason } => check_text("reason", reason),
+        }
+    }
+}
+
+/// What the arm is doing.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum ArmStatus {
+    Idle,
+    Moving,
+    Holding,
+    Fault { reason: String },
+}
+
+/// Joint-space and Cartesian state, published by the control loop at 100 Hz or more.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ArmState {
+    /// Sample time, ns since the Unix epoch.
+    pub stamp_ns: u64,
+    /// Joint positions, rad.
+    pub joints: [f64; 7],
+    /// Joint velocities, rad/s.
+    pub velocities: [f64; 7],
+    /// Tool pose in the world frame.
+    pub tool_pose: Isometry3<f64>,
+    /// Eye-in-hand camera pose in the world frame.
+    pub camera_pose: Isometry3<f64>,
+    /// Motion being executed, if any.
+    pub motion_id: Option<u64>,
+    pub status: ArmStatus,
+    /// Control-loop ticks that overran their period since start.
+    pub overruns: u64,
+}
+message!(ArmState, "ArmState", SizeClass::Control);
+
+impl Validate for ArmState {
+    fn validate(&self) -> Result<(), ValidationError> {
+        for (i, v) in self.joints.iter().chain(self.velocities.iter()).enumerate() {
+            check_finite(&format!("joints_or_velocities[{i}]"), *v)?;
+        }
+        check_pose("tool_pose", &self.tool_pose)?;
+        check_pose("camera_pose", &self.camera_pose)?;
+        if let ArmStatus::Fault { reason } = &self.status {
+            check_text("status.reason", reason)?;
+        }
+        Ok(())
+    }
+}
+
+/// What happened to a motion.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum ArmEventKind {
+    Started,
+    /// The camera is at view `index` of `of` of a helix collection; take the frame now.
+    ViewReached { index: u32, of: u32, camera_pose: Isometry3<f64> },
+    /// The gripper closed on the object.
+    Grasped,
+    Finished,
+    /// Replaced by a newer motion or a `Stop`.
+    Preempted,
+    Failed { reason: String },
+}
+
+/// An event of one motion.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ArmEvent {
+    pub motion_id: u64,
+    pub kind: ArmEventKind,
+}
+message!(ArmEvent, "ArmEvent", SizeClass::Control);
+
+impl Validate for ArmEvent {
+    fn validate(&self) -> Result<(), ValidationError> {
+        match &self.kind {
+            ArmEventKind::ViewReached { index, of, camera_pose } => {
+                if index >= of {
+                    return Err(ValidationError::new("kind.index", format!("view {index} of {of}")));
+                }
+                check_pose("kind.camera_pose", camera_pose)
+            }
+            ArmEventKind::Failed { reason } => check_text("kind.reason", reason),
+            _ => Ok(()),
+        }
+    }
+}
+
+/// An RGB image patch cut out of a frame around the object being taught.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ImageCrop {
+    pub width: u32,
+    pub height: u32,
+    /// Row-major RGB, 3 bytes a pixel.
+    #[serde(with = "serde_bytes_compat")]
+    pub rgb: Vec<u8>,
+    /// Frame the crop was cut from and its box there, for traceability.
+    pub frame_id: u64,
+    pub bbox: BBox,
+}
+
+/// Largest crop side accepted.
+pub const MAX_CROP_SIDE: u32 = 512;
+/// Most crops in one teach request.
+pub const MAX_CROPS: usize = 256;
+
+impl Validate for ImageCrop {
+    fn validate(&self) -> Result<(), ValidationError> {
+        for (f, v) in [("width", self.width), ("height", self.height)] {
+            if v == 0 || v > MAX_CROP_SIDE {
+                return Err(ValidationError::new(f, format!("{v} is not in 1..={MAX_CROP_SIDE}")));
+            }
+        }
+        let n = self.width as usize * self.height as usize * 3;
+        if self.rgb.len() != n {
+            return Err(ValidationError::new("rgb", format!("{} bytes, expected {n}", self.rgb.len())));
+        }
+        self.bbox.validate().map_err(|e| e.within("bbox"))
+    }
+}
+
+/// Teach the learner a class from crops of one object.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TeachRequest {
+    pub request_id: u64,
+    pub label: String,
+    /// Set for a correction: the label the model wrongly gave this object.
+    pub correction_of: Option<String>,
+    pub crops: Vec<ImageCrop>,
+}
+message!(TeachRequest, "TeachRequest", SizeClass::Bulk);
+
+impl Validate for TeachRequest {
+    fn validate(&self) -> Result<(), ValidationError> {
+        check_label("label", &self.label)?;
+        if let Some(c) = &self.correction_of {
+            check_label("correction_of", c)?;
+        }
+        if self.crops.is_empty() || self.crops.len() > MAX_CROPS {
+            return Err(ValidationError::new("crops", format!("{} crops is not in 1..={MAX_CROPS}", self.crops.len())));
+        }
+        check_each("crops", &self.crops)
+    }
+}
+
+/// The learner's answer to a [`TeachRequest`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum TeachReply {
+    /// Queued at `position` (0: running now).
+    Accepted { request_id: u64, position: u32 },
+    Rejected { request_id: u64, reason: String },
+}
+message!(TeachReply, "TeachReply", SizeClass::Control);
+
+impl Validate for TeachReply {
+    fn validate(&self) -> Result<(), ValidationError> {
+        match self {
+            TeachReply::Accepted { .. } => Ok(()),
+            TeachReply::Rejected { reason, .. } => check_text("reason", reason),
+        }
+    }
+}
+
+/// Where a teach request is.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum LearnPhase {
+    Queued { position: u32 },
+    /// Computing fc7 features of the crops.
+    Extracting,
+    /// SGD on the class column; `progress` in [0, 1].
+    Training { progress: f32, loss: f32 },
+    Done { model_version: u64 },
+    Failed { reason: String },
+}
+
+/// Progress of the learner, published on its status key.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LearnerStatus {
+    pub request_id: u64,
+    pub label: String,
+    pub phase: LearnPhase,
+}
+message!(LearnerStatus, "LearnerStatus", SizeClass::Control);
+
+impl Validate for LearnerStatus {
+    fn validate(&self) -> Result<(), ValidationError> {
+        check_label("label", &self.label)?;
+        match &self.phase {
+            LearnPhase::Training { progress, loss } => {
+                check_range("phase.progress", f64::from(*progress), 0.0, 1.0)?;
+                check_finite("phase.loss", f64::from(*loss))
+            }
+            LearnPhase::Failed { reason } => check_text("phase.reason", reason),
+            _ => Ok(()),
+        }
+    }
+}
+
+/// One class the model knows.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ClassInfo {
+    /// Row of the class in [`HeadWeights`]; row 0 is background.
+    pub id: u32,
+    pub name: String,
+}
+
+/// The classification layer: `rows` classes (background first) by `cols` features.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct HeadWeights {
+    pub rows: u32,
+    pub cols: u32,
+    /// Row-major, `rows * cols`.
+    pub weight: Vec<f32>,
+    /// One per row.
+    pub bias: Vec<f32>,
+}
+
+impl Validate for HeadWeights {
+    fn validate(&self) -> Result<(), ValidationError> {
+        let n = self.rows as usize * self.cols as usize;
+        if self.weight.len() != n {
+            return Err(ValidationError::new("weight", format!("{} values for {}x{}", self.weight.len(), self.rows, self.cols)));
+        }
+        if self.bias.len() != self.rows as usize {
+            return Err(ValidationError::new("bias", format!("{} values for {} rows", self.bias.len(), self.rows)));
+        }
+        if let Some(i) = self.weight.iter().chain(self.bias.iter()).position(|v| !v.is_finite()) {
+            return Err(ValidationError::new("weight", format!("value {i} is not finite")));
+        }
+        Ok(())
+    }
+}
+
+/// A new classification head from the learner; the detector swaps it in atomically.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ModelUpdate {
+    /// Increases with every update; detections carry it.
+    pub version: u64,
+    /// Every class, background (id 0) included, in row order.
+    pub classes: Vec<ClassInfo>,
+    pub head: HeadWeights,
+}
+message!(ModelUpdate, "ModelUpdate", SizeClass::Bulk);
+
+impl Validate for ModelUpdate {
+    fn validate(&self) -> Result<(), ValidationError> {
+        self.head.validate().map_err(|e| e.within("head"))?;
+        if self.classes.len() != self.head.rows as usize {
+            return Err(ValidationError::new("classes", format!("{} classes for {} head rows", self.classes.len(), self.head.rows)));
+        }
+        for (i, c) in self.classes.iter().enumerate() {
+            if c.id as usize != i {
+                return Err(ValidationError::new(format!("classes[{i}].id"), format!("id {} out of order", c.id)));
+            }
+            check_label(&format!("classes[{i}].name"), &c.name)?;
+        }
+        Ok(())
+    }
+}
+
+/// The interaction controller's state, published on every transition.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct InteractionState {
+    /// Name of the FSM state, e.g. `Idle`, `Collecting`.
+    pub state: String,
+    /// Human-readable detail (the label being learned, what it waits for).
+    pub detail: String,
+    /// Entered at, ns since the Unix epoch.
+    pub since_ns: u64,
+}
+message!(InteractionState, "InteractionState", SizeClass::Control);
+
+impl Validate for InteractionState {
+    fn validate(&self) -> Result<(), ValidationError> {
+        check_name("state", &self.state)?;
+        check_text("detail", &self.detail)
+    }
+}
+
+/// Counters of one key as seen by one subscriber.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct KeyCounters {
+    pub key: String,
+    pub delivered: u64,
+    pub decode_errors: u64,
+    pub invalid: u64,
+    pub oversize: u64,
+}
+
+/// An actor's bus health, published periodically on its status key.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ActorStatus {
+    pub actor: String,
+    pub counters: Vec<KeyCounters>,
+    /// Restarts of this actor by its supervisor.
+    pub restarts: u32,
+}
+message!(ActorStatus, "ActorStatus", SizeClass::Control);
+
+impl Validate for ActorStatus {
+    fn validate(&self) -> Result<(), ValidationError> {
+        check_name("actor", &self.actor)?;
+        for (i, c) in self.counters.iter().enumerate() {
+            check_text(&format!("counters[{i}].key"), &c.key)?;
+        }
+        Ok(())
+    }
+}
+
+/// `u16` buffers as little-endian serde bytes: one copy instead of a varint per sample.
+mod serde_u16_le {
+    use serde::{Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(v: &[u16], s: S) -> Result<S::Ok, S::Error> {
+        let bytes: Vec<u8> = v.iter().flat_map(|x| x.to_le_bytes()).collect();
+        s.serialize_bytes(&bytes)
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<u16>, D::Error> {
+        let bytes = super::serde_bytes_compat::deserialize(d)?;
+        if bytes.len() % 2 != 0 {
+            return Err(serde::de::Error::invalid_length(bytes.len(), &"an even number of bytes"));
+        }
+        Ok(bytes.chunks_exact(2).map(|c| u16::from_le_bytes([c[0], c[1]])).collect())
+    }
+}
+
+/// Byte buffers as serde bytes, so bincode writes them as one length-prefixed slice and
+/// reads them without a per-element loop.
+mod serde_bytes_compat {
+    use serde::{Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(v: &[u8], s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_bytes(v)
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<u8>, D::Error> {
+        struct V;
+        impl<'de> serde::de::Visitor<'de> for V {
+            type Value = Vec<u8>;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("bytes")
+            }
+            fn visit_bytes<E: serde::de::Error>(self, v: &[u8]) -> Result<Vec<u8>, E> {
+                Ok(v.to_vec())
+            }
+            fn visit_byte_buf<E: serde::de::Error>(self, v: Vec<u8>) -> Result<Vec<u8>, E> {
+                Ok(v)
+            }
+            fn visit_seq<A: serde::de::SeqAccess<'de>>(self, mut seq: A) -> Result<Vec<u8>, A::Error> {
+                let mut out = Vec::with_capacity(seq.size_hint().unwrap_or(0).min(1 << 16));
+                while let Some(b) = seq.next_element()? {
+                    out.push(b);
+                }
+                Ok(out)
+            }
+        }
+        d.deserialize_byte_buf(V)
+    }
+}
