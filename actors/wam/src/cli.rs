@@ -1,0 +1,175 @@
+//! `hri arm ...`: forward/inverse kinematics and helix previews for integrators.
+
+use clap::Subcommand;
+use nalgebra::{Point3, UnitQuaternion};
+use std::fmt::Write as _;
+
+use crate::error::{ensure_finite, WamError};
+use crate::kinematics::{EndFrame, IkGoal, IkOptions, Joints, Orientation, WamModel, DOF};
+use crate::motion::{HelixSpec, Motion, Planner};
+
+/// Seed configuration of `hri arm ik`: elbow bent, wrist mid-range, away from every limit.
+pub const IK_SEED: [f64; DOF] = [0.0, 0.4, 0.0, 1.6, -1.6, 0.5, 0.0];
+
+/// Arm tools.
+#[derive(Debug, Clone, PartialEq, Subcommand)]
+pub enum ArmCommand {
+    /// Print the tool-plate pose in the arm's base frame (position in m, then rotation).
+    Fk {
+        /// The seven joint angles J1..J7 in radians.
+        #[arg(num_args = 7, value_name = "Q", allow_negative_numbers = true, required = true)]
+        q: Vec<f64>,
+    },
+    /// Print a joint solution placing the tool plate at X Y Z (base frame, m), or why none exists.
+    Ik {
+        #[arg(allow_negative_numbers = true)]
+        x: f64,
+        #[arg(allow_negative_numbers = true)]
+        y: f64,
+        #[arg(allow_negative_numbers = true)]
+        z: f64,
+        /// Roll about x (rad); ROLL PITCH YAW together fix the orientation (R = Rz Ry Rx).
+        #[arg(allow_negative_numbers = true, requires = "pitch")]
+        roll: Option<f64>,
+        /// Pitch about y (rad).
+        #[arg(allow_negative_numbers = true, requires = "yaw")]
+        pitch: Option<f64>,
+        /// Yaw about z (rad).
+        #[arg(allow_negative_numbers = true)]
+        yaw: Option<f64>,
+        /// Seed of the solver's random restarts.
+        #[arg(long, default_value_t = 7)]
+        seed: u64,
+    },
+    /// Print the views a helix collection around an object would use (world frame, m).
+    Helix {
+        /// Object centre x (world, m).
+        #[arg(long, default_value_t = 0.55, allow_negative_numbers = true)]
+        cx: f64,
+        /// Object centre y (world, m).
+        #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+        cy: f64,
+        /// Object centre z (world, m; table top is 0).
+        #[arg(long, default_value_t = 0.05, allow_negative_numbers = true)]
+        cz: f64,
+        /// Helix radius (m).
+        #[arg(long, default_value_t = 0.15)]
+        radius: f64,
+        /// Rise per turn (m).
+        #[arg(long, default_value_t = 0.05, allow_negative_numbers = true)]
+        pitch: f64,
+        /// Number of turns.
+        #[arg(long, default_value_t = 0.75)]
+        turns: f64,
+        /// Number of views.
+        #[arg(long, default_value_t = 8)]
+        views: usize,
+        /// Start height of the camera above the centre (m); defaults to the radius.
+        #[arg(long)]
+        height: Option<f64>,
+    },
+}
+
+/// Runs an arm tool, printing its result to stdout.
+pub fn run(cmd: ArmCommand) -> Result<(), WamError> {
+    print!("{}", render(&cmd)?);
+    Ok(())
+}
+
+/// The text `run` prints.
+pub fn render(cmd: &ArmCommand) -> Result<String, WamError> {
+    let model = WamModel::wam7();
+    let mut out = String::new();
+    match cmd {
+        ArmCommand::Fk { q } => {
+            let q = model.joints_from_slice(q)?;
+            let pose = model.fk(&q, EndFrame::Flange);
+            write_pose(&mut out, "tool", &pose.translation.vector.into(), &pose.rotation);
+        }
+        ArmCommand::Ik { x, y, z, roll, pitch, yaw, seed } => {
+            ensure_finite("IK target", &[*x, *y, *z])?;
+            let orientation = match (roll, pitch, yaw) {
+                (Some(r), Some(p), Some(w)) => {
+                    ensure_finite("IK orientation", &[*r, *p, *w])?;
+                    Orientation::Full(UnitQuaternion::from_euler_angles(*r, *p, *w))
+                }
+                (None, None, None) => Orientation::Free,
+                _ => {
+                    return Err(WamError::InvalidArgument {
+                        name: "orientation".into(),
+                        reason: "give all of ROLL PITCH YAW or none".into(),
+                    })
+                }
+            };
+            let goal = IkGoal {
+                end: EndFrame::Flange,
+                position: Point3::new(*x, *y, *z),
+                orientation,
+            };
+            let opts = IkOptions {
+                seed: *seed,
+                ..IkOptions::default()
+            };
+            let q = model.ik(&goal, &Joints::from(IK_SEED), &opts)?;
+            let _ = writeln!(out, "q (rad): {}", fmt_vec(q.as_slice(), 5));
+            let pose = model.fk(&q, EndFrame::Flange);
+            write_pose(&mut out, "reached tool", &pose.translation.vector.into(), &pose.rotation);
+        }
+        ArmCommand::Helix { cx, cy, cz, radius, pitch, turns, views, height } => {
+            let mut spec = HelixSpec::new(Point3::new(*cx, *cy, *cz), *radius, *pitch, *turns, *views);
+            if let Some(h) = height {
+                spec.height = *h;
+            }
+            let planner = Planner::default();
+            let plan = planner.plan(&Motion::CollectHelix(spec), &WamModel::home())?;
+            let _ = writeln!(
+                out,
+                "helix around ({cx:.3}, {cy:.3}, {cz:.3}) m: {} views, {:.2} s from home",
+                plan.views.len(),
+                plan.trajectory.duration()
+            );
+            for v in &plan.views {
+                let p = v.camera.translation.vector;
+                let _ = writeln!(
+                    out,
+                    "view {:3}  t {:7.3} s  camera ({:.4}, {:.4}, {:.4}) m  q {}",
+                    v.index,
+                    v.t,
+                    p.x,
+                    p.y,
+                    p.z,
+                    fmt_vec(v.joints.as_slice(), 4)
+                );
+            }
+        }
+    }
+    Ok(out)
+}
+
+fn fmt_vec(v: &[f64], prec: usize) -> String {
+    v.iter()
+        .map(|x| format!("{x:.prec$}"))
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+fn write_pose(out: &mut String, what: &str, p: &Point3<f64>, r: &UnitQuaternion<f64>) {
+    let (roll, pitch, yaw) = r.euler_angles();
+    let m = r.to_rotation_matrix();
+    let _ = writeln!(out, "{what} position (m): {:.5} {:.5} {:.5}", p.x, p.y, p.z);
+    let _ = writeln!(out, "{what} rotation rpy (rad, R = Rz Ry Rx): {roll:.5} {pitch:.5} {yaw:.5}");
+    let _ = writeln!(
+        out,
+        "{what} quaternion (w x y z): {:.5} {:.5} {:.5} {:.5}",
+        r.w, r.i, r.j, r.k
+    );
+    for row in 0..3 {
+        let _ = writeln!(
+            out,
+            "  [{:8.5} {:8.5} {:8.5}]",
+            m[(row, 0)],
+            m[(row, 1)],
+            m[(row, 2)]
+        );
+    }
+}

@@ -1,0 +1,23 @@
+//! WamController: Barrett WAM 7-DOF kinematics (DH parameters), time-parameterised motions
+//! (point at, helix collection, pick, hand over) and a fixed-rate control loop over a backend.
+//!
+//! Pure parts only: [`kinematics`], [`trajectory`], [`motion`] plan; [`control`] runs the
+//! 500 Hz loop on its own OS thread over a [`backend::Backend`]; [`cli`] is `hri arm ...`.
+
+pub mod backend;
+pub mod cli;
+pub mod control;
+pub mod error;
+pub mod kinematics;
+pub mod motion;
+pub mod trajectory;
+
+pub use backend::{Backend, BackendError, SimArm, SimArmConfig};
+pub use control::{
+    spawn, ArmEvent, ArmState, ArmStatus, ControlConfig, ControlCore, ControllerHandle,
+    ControllerOutputs, LoopStats,
+};
+pub use error::WamError;
+pub use kinematics::{EndFrame, IkGoal, IkOptions, Joints, Orientation, WamModel, DOF};
+pub use motion::{HelixSpec, Marker, MarkerKind, Motion, Plan, Planner, PlannerConfig, ViewPose};
+pub use trajectory::{time_parameterize, Limits, Trajectory, Waypoint};

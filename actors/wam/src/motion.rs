@@ -1,0 +1,520 @@
+//! Motion planning: Home, PointAt, CollectHelix, Pick and HandOver turned into timed joint
+//! trajectories with markers (views, hand close/open), after validating every target.
+//!
+//! Targets are in the world frame (table top z = 0). Nothing moves when planning fails, so a
+//! rejected request leaves the arm in its pose. `Stop` is not planned: it is
+//! [`crate::control::ControllerHandle::stop`], which always wins over any motion.
+
+use nalgebra::{Isometry3, Point3, Unit, Vector3};
+use std::f64::consts::TAU;
+
+use crate::error::{ensure_finite, WamError};
+use crate::kinematics::{EndFrame, IkGoal, IkOptions, Joints, Orientation, WamModel};
+use crate::trajectory::{time_parameterize, Limits, Trajectory, Waypoint};
+
+/// A helical data-collection path around an object (paper section III): the camera climbs a
+/// helix about the vertical axis through `center`, its optical axis kept on `center`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HelixSpec {
+    /// Object centroid (world, m).
+    pub center: Point3<f64>,
+    /// Horizontal distance of the camera from the helix axis (m), 0.05..=0.40.
+    pub radius: f64,
+    /// Rise of the camera per turn (m), -0.3..=0.3.
+    pub pitch: f64,
+    /// Number of turns, (0, 1.5].
+    pub turns: f64,
+    /// Number of views evenly spaced along the helix (first and last included), 1..=120.
+    pub views: usize,
+    /// Camera height above `center` at the start (m), 0..=0.5.
+    pub height: f64,
+}
+
+impl HelixSpec {
+    /// A helix whose start height equals its radius (camera 45 degrees above the object).
+    pub fn new(center: Point3<f64>, radius: f64, pitch: f64, turns: f64, views: usize) -> Self {
+        Self {
+            center,
+            radius,
+            pitch,
+            turns,
+            views,
+            height: radius,
+        }
+    }
+}
+
+/// A motion request.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Motion {
+    /// Back to libbarrett's home configuration.
+    Home,
+    /// Aim the tool axis at `target` from `standoff` metres along the shoulder-target line.
+    PointAt { target: Point3<f64>, standoff: f64 },
+    /// Collect views along a helix.
+    CollectHelix(HelixSpec),
+    /// Approach `target` from above, close the hand on it, lift.
+    Pick { target: Point3<f64> },
+    /// Bring the held object towards the person's hand at `to` and open the hand.
+    HandOver { to: Point3<f64> },
+}
+
+impl Motion {
+    /// Short name for logs and events.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Motion::Home => "home",
+            Motion::PointAt { .. } => "point_at",
+            Motion::CollectHelix(_) => "collect_helix",
+            Motion::Pick { .. } => "pick",
+            Motion::HandOver { .. } => "hand_over",
+        }
+    }
+}
+
+/// What happens at a marked instant of a plan.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MarkerKind {
+    /// Helix view `index` is reached: the detector takes the eye-in-hand frame.
+    View(usize),
+    /// Close the hand.
+    CloseHand,
+    /// Open the hand.
+    OpenHand,
+}
+
+/// A marker at time `t` (s from the start of the plan).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Marker {
+    pub t: f64,
+    pub kind: MarkerKind,
+}
+
+/// One helix view: when it is reached, with which joints, and the camera pose (world).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ViewPose {
+    pub index: usize,
+    pub t: f64,
+    pub joints: Joints,
+    pub camera: Isometry3<f64>,
+}
+
+/// A validated, timed motion ready for the controller.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Plan {
+    pub name: &'static str,
+    pub trajectory: Trajectory,
+    /// Sorted by time.
+    pub markers: Vec<Marker>,
+    /// Helix views (empty for other motions).
+    pub views: Vec<ViewPose>,
+}
+
+/// Tunable geometry of the motions.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlannerConfig {
+    /// Height of the pre-grasp and lift poses above the pick target (m).
+    pub approach_height: f64,
+    /// Farthest hand-over point from the shoulder (m).
+    pub handover_reach: f64,
+    /// Distance kept from the person's hand at hand-over (m).
+    pub handover_standoff: f64,
+    /// Seconds the hand is given to close or open.
+    pub hand_time: f64,
+    /// Largest helix angle between two waypoints (rad).
+    pub helix_step: f64,
+    /// Largest Cartesian distance between two waypoints of a straight line (m).
+    pub line_step: f64,
+    /// Lowest allowed camera/grasp height above the table (m).
+    pub table_clearance: f64,
+    /// Farthest target from the shoulder (m).
+    pub max_reach: f64,
+    /// Nearest target to the shoulder (m).
+    pub min_reach: f64,
+    /// Largest joint change between consecutive helix/line waypoints (rad) before the path
+    /// is declared discontinuous (an IK branch flip).
+    pub max_waypoint_jump: f64,
+    pub ik: IkOptions,
+    pub limits: Limits,
+}
+
+impl Default for PlannerConfig {
+    fn default() -> Self {
+        Self {
+            approach_height: 0.12,
+            handover_reach: 0.70,
+            handover_standoff: 0.10,
+            hand_time: 0.8,
+            helix_step: 7.5_f64.to_radians(),
+            line_step: 0.02,
+            table_clearance: 0.02,
+            max_reach: 1.05,
+            min_reach: 0.20,
+            max_waypoint_jump: 0.6,
+            ik: IkOptions::default(),
+            limits: Limits::default(),
+        }
+    }
+}
+
+/// Plans motions for one arm model.
+#[derive(Debug, Clone, Default)]
+pub struct Planner {
+    pub model: WamModel,
+    pub config: PlannerConfig,
+}
+
+impl Planner {
+    /// A planner for `model` with `config`.
+    pub fn new(model: WamModel, config: PlannerConfig) -> Self {
+        Self { model, config }
+    }
+
+    /// Validates `motion` and plans it from `current`; an error says why it was rejected.
+    pub fn plan(&self, motion: &Motion, current: &Joints) -> Result<Plan, WamError> {
+        self.model.check_joints(current)?;
+        match motion {
+            Motion::Home => self.home(current),
+            Motion::PointAt { target, standoff } => self.point_at(target, *standoff, current),
+            Motion::CollectHelix(spec) => self.helix(spec, current),
+            Motion::Pick { target } => self.pick(target, current),
+            Motion::HandOver { to } => self.hand_over(to, current),
+        }
+    }
+
+    /// Rejects NaN/inf, targets behind the robot, below the table or out of reach.
+    pub fn validate_target(&self, what: &str, p: &Point3<f64>) -> Result<(), WamError> {
+        ensure_finite(what, p.coords.as_slice())?;
+        let b = self.model.world_to_base(p);
+        let (x, y, z) = (p.x, p.y, p.z);
+        if b.x < 0.0 {
+            return Err(WamError::BehindRobot { x, y, z });
+        }
+        if z < 0.0 {
+            return Err(WamError::OutOfWorkspace {
+                x,
+                y,
+                z,
+                reason: "below the table top".into(),
+            });
+        }
+        let r = b.coords.norm();
+        if r > self.config.max_reach {
+            return Err(WamError::OutOfWorkspace {
+                x,
+                y,
+                z,
+                reason: format!(
+                    "{r:.3} m from the shoulder, beyond the {:.2} m reach",
+                    self.config.max_reach
+                ),
+            });
+        }
+        if r < self.config.min_reach {
+            return Err(WamError::OutOfWorkspace {
+                x,
+                y,
+                z,
+                reason: format!("{r:.3} m from the shoulder, inside the arm's own volume"),
+            });
+        }
+        Ok(())
+    }
+
+    fn finish(
+        &self,
+        name: &'static str,
+        waypoints: &[Waypoint],
+        mut markers: Vec<(usize, MarkerKind)>,
+    ) -> Result<(Plan, Vec<f64>), WamError> {
+        let trajectory = time_parameterize(&self.model, waypoints, &self.config.limits)?;
+        let arrivals = trajectory.arrivals().to_vec();
+        markers.sort_by_key(|(i, _)| *i);
+        let markers = markers
+            .into_iter()
+            .map(|(i, kind)| Marker {
+                t: arrivals[i],
+                kind,
+            })
+            .collect();
+        Ok((
+            Plan {
+                name,
+                trajectory,
+                markers,
+                views: Vec::new(),
+            },
+            arrivals,
+        ))
+    }
+
+    fn home(&self, current: &Joints) -> Result<Plan, WamError> {
+        let wps = [Waypoint::stop(*current), Waypoint::stop(WamModel::home())];
+        Ok(self.finish("home", &wps, Vec::new())?.0)
+    }
+
+    fn solve(&self, end: EndFrame, world_pos: &Point3<f64>, axis_world: Option<Vector3<f64>>, seed: &Joints, restarts: bool) -> Result<Joints, WamError> {
+        let orientation = match axis_world {
+            Some(a) => {
+                let ab = self.model.world_dir_to_base(&a);
+                let Some(u) = Unit::try_new(ab, 1e-12) else {
+                    return Err(WamError::InvalidArgument {
+                        name: "direction".into(),
+                        reason: "zero-length aiming direction".into(),
+                    });
+                };
+                Orientation::Axis(u)
+            }
+            None => Orientation::Free,
+        };
+        let goal = IkGoal {
+            end,
+            position: self.model.world_to_base(world_pos),
+            orientation,
+        };
+        let mut opts = self.config.ik;
+        if !restarts {
+            opts.restarts = 0;
+        }
+        self.model.ik(&goal, seed, &opts)
+    }
+
+    fn point_at(&self, target: &Point3<f64>, standoff: f64, current: &Joints) -> Result<Plan, WamError> {
+        self.validate_target("point_at target", target)?;
+        ensure_finite("standoff", &[standoff])?;
+        if !(0.05..=0.6).contains(&standoff) {
+            return Err(WamError::InvalidArgument {
+                name: "standoff".into(),
+                reason: format!("{standoff} m not in [0.05, 0.6]"),
+            });
+        }
+        let shoulder = self.shoulder_world();
+        let dir = (target - shoulder).normalize();
+        let tool = target - dir * standoff;
+        let q = self.solve(EndFrame::Flange, &tool, Some(dir), current, true)?;
+        let wps = [Waypoint::stop(*current), Waypoint::stop(q)];
+        Ok(self.finish("point_at", &wps, Vec::new())?.0)
+    }
+
+    fn shoulder_world(&self) -> Point3<f64> {
+        Point3::from(self.model.world_from_base.pos)
+    }
+
+    /// Camera positions along the helix and the view index of each waypoint.
+    pub fn helix_waypoints(&self, spec: &HelixSpec) -> Result<Vec<(Point3<f64>, Option<usize>)>, WamError> {
+        ensure_finite(
+            "helix parameters",
+            &[spec.radius, spec.pitch, spec.turns, spec.height],
+        )?;
+        self.validate_target("helix center", &spec.center)?;
+        let range = |name: &str, v: f64, lo: f64, hi: f64| {
+            if v < lo || v > hi {
+                Err(WamError::InvalidArgument {
+                    name: name.into(),
+                    reason: format!("{v} not in [{lo}, {hi}]"),
+                })
+            } else {
+                Ok(())
+            }
+        };
+        range("radius", spec.radius, 0.05, 0.40)?;
+        range("pitch", spec.pitch, -0.3, 0.3)?;
+        range("height", spec.height, 0.0, 0.5)?;
+        if !(spec.turns > 0.0 && spec.turns <= 1.5) {
+            return Err(WamError::InvalidArgument {
+                name: "turns".into(),
+                reason: format!("{} not in (0, 1.5]", spec.turns),
+            });
+        }
+        if spec.views == 0 || spec.views > 120 {
+            return Err(WamError::InvalidArgument {
+                name: "views".into(),
+                reason: format!("{} not in [1, 120]", spec.views),
+            });
+        }
+        let shoulder = self.shoulder_world();
+        let phi0 = (shoulder.y - spec.center.y).atan2(shoulder.x - spec.center.x);
+        let total = TAU * spec.turns;
+        let intervals = spec.views.saturating_sub(1).max(1);
+        let per = ((total / intervals as f64) / self.config.helix_step).ceil().max(1.0) as usize;
+        let n_seg = intervals * per;
+        let mut out = Vec::with_capacity(n_seg + 1);
+        for i in 0..=n_seg {
+            let frac = i as f64 / n_seg as f64;
+            let phi = phi0 + total * frac;
+            let c = Point3::new(
+                spec.center.x + spec.radius * phi.cos(),
+                spec.center.y + spec.radius * phi.sin(),
+                spec.center.z + spec.height + spec.pitch * spec.turns * frac,
+            );
+            let view = if spec.views == 1 {
+                (i == 0).then_some(0)
+            } else {
+                (i % per == 0).then_some(i / per)
+            };
+            out.push((c, view));
+        }
+        Ok(out)
+    }
+
+    fn helix(&self, spec: &HelixSpec, current: &Joints) -> Result<Plan, WamError> {
+        let pts = self.helix_waypoints(spec)?;
+        let mut wps = vec![Waypoint::stop(*current)];
+        let mut marks = Vec::new();
+        let mut seed = *current;
+        for (k, (c, view)) in pts.iter().enumerate() {
+            let fail = |reason: String| WamError::HelixInfeasible {
+                waypoint: k,
+                view: *view,
+                reason,
+            };
+            if c.z < self.config.table_clearance {
+                return Err(fail(format!("camera at z = {:.3} m hits the table", c.z)));
+            }
+            let axis = spec.center - c;
+            let q = self
+                .solve(EndFrame::Camera, c, Some(axis), &seed, k == 0)
+                .map_err(|e| fail(e.to_string()))?;
+            if k > 0 {
+                let jump = (q - seed).amax();
+                if jump > self.config.max_waypoint_jump {
+                    return Err(fail(format!("joint jump of {jump:.2} rad (IK branch flip)")));
+                }
+            }
+            seed = q;
+            let wp = if k == 0 || k + 1 == pts.len() {
+                Waypoint::stop(q)
+            } else {
+                Waypoint::via(q)
+            };
+            wps.push(wp);
+            if let Some(v) = view {
+                marks.push((k + 1, MarkerKind::View(*v)));
+            }
+        }
+        let (mut plan, arrivals) = self
+            .finish("collect_helix", &wps, marks)
+            .map_err(|e| WamError::HelixInfeasible {
+                waypoint: 0,
+                view: None,
+                reason: e.to_string(),
+            })?;
+        plan.views = pts
+            .iter()
+            .enumerate()
+            .filter_map(|(k, (_, v))| {
+                v.map(|index| {
+                    let joints = wps[k + 1].q;
+                    ViewPose {
+                        index,
+                        t: arrivals[k + 1],
+                        joints,
+                        camera: self.model.fk_world(&joints, EndFrame::Camera),
+                    }
+                })
+            })
+            .collect();
+        Ok(plan)
+    }
+
+    /// Waypoints of a straight line of `end` from `from` to `to` (world), axis fixed.
+    fn line(&self, end: EndFrame, from: &Point3<f64>, to: &Point3<f64>, axis: Vector3<f64>, seed: &Joints) -> Result<Vec<Joints>, WamError> {
+        let steps = ((to - from).norm() / self.config.line_step).ceil().max(1.0) as usize;
+        let mut out = Vec::with_capacity(steps);
+        let mut s = *seed;
+        for i in 1..=steps {
+            let p = from + (to - from) * (i as f64 / steps as f64);
+            let q = self.solve(end, &p, Some(axis), &s, false)?;
+            if (q - s).amax() > self.config.max_waypoint_jump {
+                return Err(WamError::Unreachable {
+                    reason: "straight-line path flips IK branch".into(),
+                    position_error_m: 0.0,
+                    orientation_error_deg: 0.0,
+                });
+            }
+            out.push(q);
+            s = q;
+        }
+        Ok(out)
+    }
+
+    fn pick(&self, target: &Point3<f64>, current: &Joints) -> Result<Plan, WamError> {
+        self.validate_target("pick target", target)?;
+        if target.z < self.config.table_clearance {
+            return Err(WamError::OutOfWorkspace {
+                x: target.x,
+                y: target.y,
+                z: target.z,
+                reason: "grasp centre would touch the table".into(),
+            });
+        }
+        let down = Vector3::new(0.0, 0.0, -1.0);
+        let above = target + Vector3::new(0.0, 0.0, self.config.approach_height);
+        let q_above = self.solve(EndFrame::Grasp, &above, Some(down), current, true)?;
+        let descent = self.line(EndFrame::Grasp, &above, target, down, &q_above)?;
+        let q_grasp = descent.last().copied().unwrap_or(q_above);
+        let lift = self.line(EndFrame::Grasp, target, &above, down, &q_grasp)?;
+        let mut wps = vec![Waypoint::stop(*current), Waypoint::stop(q_above)];
+        let n_desc = descent.len();
+        for (i, q) in descent.into_iter().enumerate() {
+            wps.push(if i + 1 == n_desc {
+                Waypoint::dwell(q, self.config.hand_time)
+            } else {
+                Waypoint::via(q)
+            });
+        }
+        let grasp_idx = wps.len() - 1;
+        let n_lift = lift.len();
+        for (i, q) in lift.into_iter().enumerate() {
+            wps.push(if i + 1 == n_lift {
+                Waypoint::stop(q)
+            } else {
+                Waypoint::via(q)
+            });
+        }
+        Ok(self
+            .finish("pick", &wps, vec![(grasp_idx, MarkerKind::CloseHand)])?
+            .0)
+    }
+
+    /// The hand-over point for a person's hand at `to`: on the shoulder-hand line, a standoff
+    /// short of the hand and no farther than `handover_reach` from the shoulder.
+    pub fn handover_point(&self, to: &Point3<f64>) -> Result<(Point3<f64>, Vector3<f64>), WamError> {
+        ensure_finite("hand-over point", to.coords.as_slice())?;
+        let b = self.model.world_to_base(to);
+        if b.x < 0.0 {
+            return Err(WamError::BehindRobot { x: to.x, y: to.y, z: to.z });
+        }
+        if to.z < 0.0 {
+            return Err(WamError::OutOfWorkspace {
+                x: to.x,
+                y: to.y,
+                z: to.z,
+                reason: "below the table top".into(),
+            });
+        }
+        let shoulder = self.shoulder_world();
+        let v = to - shoulder;
+        let dist = v.norm();
+        let reach = (dist - self.config.handover_standoff).min(self.config.handover_reach);
+        if reach < self.config.min_reach {
+            return Err(WamError::OutOfWorkspace {
+                x: to.x,
+                y: to.y,
+                z: to.z,
+                reason: "person's hand is too close to the shoulder".into(),
+            });
+        }
+        let dir = v / dist;
+        Ok((shoulder + dir * reach, dir))
+    }
+
+    fn hand_over(&self, to: &Point3<f64>, current: &Joints) -> Result<Plan, WamError> {
+        let (p, dir) = self.handover_point(to)?;
+        let q = self.solve(EndFrame::Grasp, &p, Some(dir), current, true)?;
+        let wps = [Waypoint::stop(*current), Waypoint::dwell(q, self.config.hand_time)];
+        Ok(self
+            .finish("hand_over", &wps, vec![(1, MarkerKind::OpenHand)])?
+            .0)
+    }
+}
