@@ -119,6 +119,9 @@ pub struct PlannerConfig {
     pub handover_reach: f64,
     /// Distance kept from the person's hand at hand-over (m).
     pub handover_standoff: f64,
+    /// Downward tilt (rad) of the tool axis from the horizontal direction to the person: the
+    /// hand offers the object palm forward and slightly down, a posture inside J6's limits.
+    pub handover_tilt: f64,
     /// Seconds the hand is given to close or open.
     pub hand_time: f64,
     /// Largest helix angle between two waypoints (rad).
@@ -142,8 +145,9 @@ impl Default for PlannerConfig {
     fn default() -> Self {
         Self {
             approach_height: 0.12,
-            handover_reach: 0.70,
+            handover_reach: 0.65,
             handover_standoff: 0.10,
+            handover_tilt: 0.4,
             hand_time: 0.8,
             helix_step: 7.5_f64.to_radians(),
             line_step: 0.02,
@@ -288,12 +292,29 @@ impl Planner {
                 reason: format!("{standoff} m not in [0.05, 0.6]"),
             });
         }
+        // Aim along the shoulder-target line like an outstretched arm; where that puts the
+        // wrist outside J6's range (targets close to the robot), aim from higher up instead.
         let shoulder = self.shoulder_world();
-        let dir = (target - shoulder).normalize();
-        let tool = target - dir * standoff;
-        let q = self.solve(EndFrame::Flange, &tool, Some(dir), current, true)?;
-        let wps = [Waypoint::stop(*current), Waypoint::stop(q)];
-        Ok(self.finish("point_at", &wps, Vec::new())?.0)
+        let mut last_err = None;
+        for lift in [0.0, 0.2, 0.4, 0.6, 0.8] {
+            let origin = shoulder + Vector3::new(0.0, 0.0, lift);
+            let Some(dir) = (target - origin).try_normalize(1e-9) else {
+                continue;
+            };
+            let tool = target - dir * standoff;
+            match self.solve(EndFrame::Flange, &tool, Some(dir), current, true) {
+                Ok(q) => {
+                    let wps = [Waypoint::stop(*current), Waypoint::stop(q)];
+                    return Ok(self.finish("point_at", &wps, Vec::new())?.0);
+                }
+                Err(e) => last_err = Some(e),
+            }
+        }
+        Err(last_err.unwrap_or(WamError::Unreachable {
+            reason: "no pointing direction".into(),
+            position_error_m: f64::NAN,
+            orientation_error_deg: f64::NAN,
+        }))
     }
 
     fn shoulder_world(&self) -> Point3<f64> {
@@ -477,8 +498,9 @@ impl Planner {
             .0)
     }
 
-    /// The hand-over point for a person's hand at `to`: on the shoulder-hand line, a standoff
-    /// short of the hand and no farther than `handover_reach` from the shoulder.
+    /// The hand-over point for a person's hand at `to` and the tool axis there: on the
+    /// shoulder-hand line, a standoff short of the hand and no farther than `handover_reach`
+    /// from the shoulder (the arm meets the person part-way; the point is returned, not hidden).
     pub fn handover_point(&self, to: &Point3<f64>) -> Result<(Point3<f64>, Vector3<f64>), WamError> {
         ensure_finite("hand-over point", to.coords.as_slice())?;
         let b = self.model.world_to_base(to);
@@ -506,7 +528,11 @@ impl Planner {
             });
         }
         let dir = v / dist;
-        Ok((shoulder + dir * reach, dir))
+        let h = Vector3::new(dir.x, dir.y, 0.0);
+        let h = h.try_normalize(1e-9).unwrap_or_else(Vector3::x);
+        let t = self.config.handover_tilt;
+        let axis = h * t.cos() - Vector3::z() * t.sin();
+        Ok((shoulder + dir * reach, axis))
     }
 
     fn hand_over(&self, to: &Point3<f64>, current: &Joints) -> Result<Plan, WamError> {
