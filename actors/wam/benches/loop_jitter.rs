@@ -26,7 +26,9 @@ fn main() {
         let mut x: u64 = 1;
         while b2.load(Ordering::Relaxed) {
             for _ in 0..10_000 {
-                x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                x = x
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
             }
             std::hint::black_box(x);
         }
@@ -35,7 +37,13 @@ fn main() {
     let model = WamModel::wam7();
     let planner = Planner::default();
     let home = WamModel::home();
-    let helix = Motion::CollectHelix(HelixSpec::new(Point3::new(0.55, 0.0, 0.05), 0.15, 0.05, 0.75, 8));
+    let helix = Motion::CollectHelix(HelixSpec::new(
+        Point3::new(0.55, 0.0, 0.05),
+        0.15,
+        0.05,
+        0.75,
+        8,
+    ));
     let Ok(go) = planner.plan(&helix, &home) else {
         eprintln!("helix plan failed");
         std::process::exit(1);
@@ -44,7 +52,13 @@ fn main() {
         eprintln!("home plan failed");
         std::process::exit(1);
     };
-    let sim = SimArm::new(home, SimArmConfig { noise_std: 1e-4, ..SimArmConfig::default() });
+    let sim = SimArm::new(
+        home,
+        SimArmConfig {
+            noise_std: 1e-4,
+            ..SimArmConfig::default()
+        },
+    );
     let Ok((handle, outputs)) = spawn(sim, model, ControlConfig::default()) else {
         eprintln!("controller failed to start");
         std::process::exit(1);
@@ -58,7 +72,11 @@ fn main() {
     while t0.elapsed().as_secs_f64() < secs {
         if idle {
             id += 1;
-            let plan = if next_is_helix { go.clone() } else { back.clone() };
+            let plan = if next_is_helix {
+                go.clone()
+            } else {
+                back.clone()
+            };
             next_is_helix = !next_is_helix;
             if handle.execute(id, plan).is_ok() {
                 idle = false;

@@ -17,7 +17,12 @@ pub enum ArmCommand {
     /// Print the tool-plate pose in the arm's base frame (position in m, then rotation).
     Fk {
         /// The seven joint angles J1..J7 in radians.
-        #[arg(num_args = 7, value_name = "Q", allow_negative_numbers = true, required = true)]
+        #[arg(
+            num_args = 7,
+            value_name = "Q",
+            allow_negative_numbers = true,
+            required = true
+        )]
         q: Vec<f64>,
     },
     /// Print a joint solution placing the tool plate at X Y Z (base frame, m), or why none exists.
@@ -84,9 +89,22 @@ pub fn render(cmd: &ArmCommand) -> Result<String, WamError> {
         ArmCommand::Fk { q } => {
             let q = model.joints_from_slice(q)?;
             let pose = model.fk(&q, EndFrame::Flange);
-            write_pose(&mut out, "tool", &pose.translation.vector.into(), &pose.rotation);
+            write_pose(
+                &mut out,
+                "tool",
+                &pose.translation.vector.into(),
+                &pose.rotation,
+            );
         }
-        ArmCommand::Ik { x, y, z, roll, pitch, yaw, seed } => {
+        ArmCommand::Ik {
+            x,
+            y,
+            z,
+            roll,
+            pitch,
+            yaw,
+            seed,
+        } => {
             ensure_finite("IK target", &[*x, *y, *z])?;
             let orientation = match (roll, pitch, yaw) {
                 (Some(r), Some(p), Some(w)) => {
@@ -113,10 +131,25 @@ pub fn render(cmd: &ArmCommand) -> Result<String, WamError> {
             let q = model.ik(&goal, &Joints::from(IK_SEED), &opts)?;
             let _ = writeln!(out, "q (rad): {}", fmt_vec(q.as_slice(), 5));
             let pose = model.fk(&q, EndFrame::Flange);
-            write_pose(&mut out, "reached tool", &pose.translation.vector.into(), &pose.rotation);
+            write_pose(
+                &mut out,
+                "reached tool",
+                &pose.translation.vector.into(),
+                &pose.rotation,
+            );
         }
-        ArmCommand::Helix { cx, cy, cz, radius, pitch, turns, views, height } => {
-            let mut spec = HelixSpec::new(Point3::new(*cx, *cy, *cz), *radius, *pitch, *turns, *views);
+        ArmCommand::Helix {
+            cx,
+            cy,
+            cz,
+            radius,
+            pitch,
+            turns,
+            views,
+            height,
+        } => {
+            let mut spec =
+                HelixSpec::new(Point3::new(*cx, *cy, *cz), *radius, *pitch, *turns, *views);
             if let Some(h) = height {
                 spec.height = *h;
             }
@@ -132,12 +165,10 @@ pub fn render(cmd: &ArmCommand) -> Result<String, WamError> {
                 let p = v.camera.translation.vector;
                 let _ = writeln!(
                     out,
-                    "view {:3}  t {:7.3} s  camera ({:.4}, {:.4}, {:.4}) m  q {}",
+                    "view {:3}  t {:7.3} s  camera ({}) m  q {}",
                     v.index,
                     v.t,
-                    p.x,
-                    p.y,
-                    p.z,
+                    fmt_vec(&[p.x, p.y, p.z], 4),
                     fmt_vec(v.joints.as_slice(), 4)
                 );
             }
@@ -146,9 +177,16 @@ pub fn render(cmd: &ArmCommand) -> Result<String, WamError> {
     Ok(out)
 }
 
+/// `x` to `prec` decimals, printing values that round to zero as unsigned zero.
+fn fixed(x: f64, prec: usize) -> String {
+    let half_ulp = 0.5 * 10f64.powi(-(prec as i32));
+    let x = if x.abs() < half_ulp { 0.0 } else { x };
+    format!("{x:.prec$}")
+}
+
 fn fmt_vec(v: &[f64], prec: usize) -> String {
     v.iter()
-        .map(|x| format!("{x:.prec$}"))
+        .map(|&x| fixed(x, prec))
         .collect::<Vec<_>>()
         .join(" ")
 }
@@ -156,20 +194,24 @@ fn fmt_vec(v: &[f64], prec: usize) -> String {
 fn write_pose(out: &mut String, what: &str, p: &Point3<f64>, r: &UnitQuaternion<f64>) {
     let (roll, pitch, yaw) = r.euler_angles();
     let m = r.to_rotation_matrix();
-    let _ = writeln!(out, "{what} position (m): {:.5} {:.5} {:.5}", p.x, p.y, p.z);
-    let _ = writeln!(out, "{what} rotation rpy (rad, R = Rz Ry Rx): {roll:.5} {pitch:.5} {yaw:.5}");
+    let _ = writeln!(out, "{what} position (m): {}", fmt_vec(&[p.x, p.y, p.z], 5));
     let _ = writeln!(
         out,
-        "{what} quaternion (w x y z): {:.5} {:.5} {:.5} {:.5}",
-        r.w, r.i, r.j, r.k
+        "{what} rotation rpy (rad, R = Rz Ry Rx): {}",
+        fmt_vec(&[roll, pitch, yaw], 5)
+    );
+    let _ = writeln!(
+        out,
+        "{what} quaternion (w x y z): {}",
+        fmt_vec(&[r.w, r.i, r.j, r.k], 5)
     );
     for row in 0..3 {
         let _ = writeln!(
             out,
-            "  [{:8.5} {:8.5} {:8.5}]",
-            m[(row, 0)],
-            m[(row, 1)],
-            m[(row, 2)]
+            "  [{:>8} {:>8} {:>8}]",
+            fixed(m[(row, 0)], 5),
+            fixed(m[(row, 1)], 5),
+            fixed(m[(row, 2)], 5)
         );
     }
 }

@@ -97,12 +97,30 @@ pub struct ArmState {
 /// Something that happened in the loop.
 #[derive(Debug, Clone, PartialEq)]
 pub enum ArmEvent {
-    MotionStarted { id: u64, name: &'static str },
-    ViewReached { id: u64, index: usize, time: f64, joints: Joints, camera: Isometry3<f64> },
-    MotionFinished { id: u64 },
-    MotionStopped { id: u64 },
-    MotionFailed { id: u64, reason: String },
-    Fault { reason: String },
+    MotionStarted {
+        id: u64,
+        name: &'static str,
+    },
+    ViewReached {
+        id: u64,
+        index: usize,
+        time: f64,
+        joints: Joints,
+        camera: Isometry3<f64>,
+    },
+    MotionFinished {
+        id: u64,
+    },
+    MotionStopped {
+        id: u64,
+    },
+    MotionFailed {
+        id: u64,
+        reason: String,
+    },
+    Fault {
+        reason: String,
+    },
 }
 
 /// A command to the control thread.
@@ -251,7 +269,11 @@ impl ControlCore {
     /// Advances to controller time `now` (s): reads the arm, interpolates, checks limits and
     /// tracking, commands the backend, and reports events.
     pub fn tick(&mut self, now: f64, backend: &mut dyn Backend, events: &mut dyn FnMut(ArmEvent)) {
-        let dt = (now - self.last_time).max(1e-6);
+        let dt = if now > self.last_time {
+            now - self.last_time
+        } else {
+            self.config.period.as_secs_f64()
+        };
         self.last_time = now;
         match backend.read_joints() {
             Ok(q) if q.iter().all(|v| v.is_finite()) => {
@@ -355,7 +377,10 @@ impl ControlCore {
                 });
                 continue;
             }
-            events(ArmEvent::MotionStarted { id, name: plan.name });
+            events(ArmEvent::MotionStarted {
+                id,
+                name: plan.name,
+            });
             self.active = Some(Active {
                 id,
                 plan,
@@ -373,10 +398,18 @@ impl ControlCore {
                 return Err(format!("non-finite command on joint {}", i + 1));
             }
             if q[i] < self.model.lower[i] - 1e-9 || q[i] > self.model.upper[i] + 1e-9 {
-                return Err(format!("joint {} command {:.4} outside its limits", i + 1, q[i]));
+                return Err(format!(
+                    "joint {} command {:.4} outside its limits",
+                    i + 1,
+                    q[i]
+                ));
             }
             if qd[i].abs() > self.config.limits.velocity[i] * 1.02 {
-                return Err(format!("joint {} speed {:.3} rad/s over its limit", i + 1, qd[i]));
+                return Err(format!(
+                    "joint {} speed {:.3} rad/s over its limit",
+                    i + 1,
+                    qd[i]
+                ));
             }
         }
         Ok(())
@@ -394,7 +427,11 @@ impl ControlCore {
             .back()
             .map(|(_, p)| p.trajectory.end())
             .or_else(|| self.active.as_ref().map(|a| a.plan.trajectory.end()))
-            .unwrap_or(if self.ramp.is_some() { self.cmd_q } else { self.hold });
+            .unwrap_or(if self.ramp.is_some() {
+                self.cmd_q
+            } else {
+                self.hold
+            });
         ArmState {
             seq: self.seq,
             time: self.last_time,
@@ -599,7 +636,9 @@ pub fn spawn<B: Backend + 'static>(
     let thread = std::thread::Builder::new()
         .name("wam-control".into())
         .spawn(move || run_loop(&mut backend, model, config, q0, rx, state_tx, event_tx, &sh))
-        .map_err(|e| WamError::Backend(crate::backend::BackendError::Fault(format!("spawn: {e}"))))?;
+        .map_err(|e| {
+            WamError::Backend(crate::backend::BackendError::Fault(format!("spawn: {e}")))
+        })?;
     Ok((
         ControllerHandle {
             tx,
@@ -627,7 +666,9 @@ fn run_loop(
     let mut core = ControlCore::new(model, config, q0);
     let mut stats = LoopStats::new(config.period);
     let period_s = config.period.as_secs_f64();
-    let period_ns = u64::try_from(config.period.as_nanos()).unwrap_or(u64::MAX).max(1);
+    let period_ns = u64::try_from(config.period.as_nanos())
+        .unwrap_or(u64::MAX)
+        .max(1);
     let every = u64::from(config.state_every.max(1));
     let mut emit = |e: ArmEvent| {
         let _ = event_tx.send(e);
@@ -676,7 +717,9 @@ fn run_loop(
         deadline = start + Duration::from_nanos(period_ns.saturating_mul(k));
         if done > deadline {
             stats.overruns += 1;
-            let behind = u64::try_from((done - start).as_nanos() / u128::from(period_ns)).unwrap_or(u64::MAX) + 1;
+            let behind = u64::try_from((done - start).as_nanos() / u128::from(period_ns))
+                .unwrap_or(u64::MAX)
+                + 1;
             if behind > k {
                 stats.skipped += behind - k;
                 k = behind;

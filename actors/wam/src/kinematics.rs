@@ -40,20 +40,49 @@ pub struct DhRow {
 /// `(0, 0, 0.0609)`. We use libbarrett's 0.0609 m because the driver on the real arm reports
 /// tool poses with it, so our poses agree with the robot's own; the manual's 0.060 rounds it.
 pub const WAM7_DH: [DhRow; DOF] = [
-    DhRow { a: 0.0, alpha: -FRAC_PI_2, d: 0.0 },     // J1 base yaw
-    DhRow { a: 0.0, alpha: FRAC_PI_2, d: 0.0 },      // J2 base pitch
-    DhRow { a: 0.045, alpha: -FRAC_PI_2, d: 0.55 },  // J3 twist (upper arm 0.55 m)
-    DhRow { a: -0.045, alpha: FRAC_PI_2, d: 0.0 },   // J4 elbow
-    DhRow { a: 0.0, alpha: -FRAC_PI_2, d: 0.30 },    // J5 wrist yaw (forearm 0.30 m)
-    DhRow { a: 0.0, alpha: FRAC_PI_2, d: 0.0 },      // J6 wrist pitch
-    DhRow { a: 0.0, alpha: 0.0, d: 0.0609 },         // J7 wrist twist + tool plate
+    DhRow {
+        a: 0.0,
+        alpha: -FRAC_PI_2,
+        d: 0.0,
+    }, // J1 base yaw
+    DhRow {
+        a: 0.0,
+        alpha: FRAC_PI_2,
+        d: 0.0,
+    }, // J2 base pitch
+    DhRow {
+        a: 0.045,
+        alpha: -FRAC_PI_2,
+        d: 0.55,
+    }, // J3 twist (upper arm 0.55 m)
+    DhRow {
+        a: -0.045,
+        alpha: FRAC_PI_2,
+        d: 0.0,
+    }, // J4 elbow
+    DhRow {
+        a: 0.0,
+        alpha: -FRAC_PI_2,
+        d: 0.30,
+    }, // J5 wrist yaw (forearm 0.30 m)
+    DhRow {
+        a: 0.0,
+        alpha: FRAC_PI_2,
+        d: 0.0,
+    }, // J6 wrist pitch
+    DhRow {
+        a: 0.0,
+        alpha: 0.0,
+        d: 0.0609,
+    }, // J7 wrist twist + tool plate
 ];
 
 /// Lower joint limits (rad), Barrett WAM manual.
 pub const JOINT_LOWER: [f64; DOF] = [-2.6, -2.0, -2.8, -0.9, -4.76, -1.6, -3.0];
 /// Upper joint limits (rad), Barrett WAM manual; J4 up to pi so the standard home is inside.
 pub const JOINT_UPPER: [f64; DOF] = [2.6, 2.0, 2.8, PI, 1.24, 1.6, 3.0];
-/// libbarrett's standard home (arm folded against its stops).
+/// libbarrett's standard home (arm folded against its stops); J4 is libbarrett's 3.14, not pi.
+#[allow(clippy::approx_constant)]
 pub const HOME: [f64; DOF] = [0.0, -1.9, 0.0, 3.14, 0.0, 0.0, 0.0];
 /// Joint speed limits (rad/s) we plan within: conservative for a person next to the arm.
 pub const MAX_JOINT_VELOCITY: [f64; DOF] = [1.0, 1.0, 1.5, 1.5, 2.0, 2.0, 2.0];
@@ -252,7 +281,11 @@ impl WamModel {
             upper: Joints::from(JOINT_UPPER),
             world_from_base: Frame::translation(0.0, 0.0, SHOULDER_HEIGHT),
             flange_from_grasp: Frame::translation(0.0, 0.0, GRASP_OFFSET),
-            flange_from_camera: Frame::translation(CAMERA_MOUNT[0], CAMERA_MOUNT[1], CAMERA_MOUNT[2]),
+            flange_from_camera: Frame::translation(
+                CAMERA_MOUNT[0],
+                CAMERA_MOUNT[1],
+                CAMERA_MOUNT[2],
+            ),
         }
     }
 
@@ -389,7 +422,10 @@ impl WamModel {
             self.check_joints(&self.wrap_into_limits(q))?;
         }
         Err(WamError::Unreachable {
-            reason: format!("no IK solution from the seed and {} restarts", opts.restarts),
+            reason: format!(
+                "no IK solution from the seed and {} restarts",
+                opts.restarts
+            ),
             position_error_m: best_err.0,
             orientation_error_deg: best_err.1.to_degrees(),
         })
@@ -453,7 +489,11 @@ impl WamModel {
                 let half = 0.5 * (self.upper[i] - self.lower[i]);
                 let u = ((q[i] - mid) / half).clamp(-1.5, 1.5);
                 // The last third refines the task alone, so a solution near a limit converges.
-                let gain = if it < refine_from { opts.null_space_gain } else { 0.0 };
+                let gain = if it < refine_from {
+                    opts.null_space_gain
+                } else {
+                    0.0
+                };
                 -gain * u * u * u
             });
             // Active set: a joint resting on a limit whose step points outwards is frozen
@@ -525,7 +565,11 @@ fn pose_error(goal: &IkGoal, end: &Frame) -> (Vector6<f64>, f64, f64) {
             if s > 1e-12 {
                 c * (ang / s)
             } else if cosang < 0.0 {
-                let perp = if z.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
+                let perp = if z.x.abs() < 0.9 {
+                    Vector3::x()
+                } else {
+                    Vector3::y()
+                };
                 z.cross(&perp).normalize() * PI
             } else {
                 Vector3::zeros()

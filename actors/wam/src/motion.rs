@@ -110,6 +110,13 @@ pub struct Plan {
     pub views: Vec<ViewPose>,
 }
 
+/// A camera position on a helix and the view taken there, if any.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HelixPoint {
+    pub camera: Point3<f64>,
+    pub view: Option<usize>,
+}
+
 /// Tunable geometry of the motions.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PlannerConfig {
@@ -257,7 +264,14 @@ impl Planner {
         Ok(self.finish("home", &wps, Vec::new())?.0)
     }
 
-    fn solve(&self, end: EndFrame, world_pos: &Point3<f64>, axis_world: Option<Vector3<f64>>, seed: &Joints, restarts: bool) -> Result<Joints, WamError> {
+    fn solve(
+        &self,
+        end: EndFrame,
+        world_pos: &Point3<f64>,
+        axis_world: Option<Vector3<f64>>,
+        seed: &Joints,
+        restarts: bool,
+    ) -> Result<Joints, WamError> {
         let orientation = match axis_world {
             Some(a) => {
                 let ab = self.model.world_dir_to_base(&a);
@@ -283,7 +297,12 @@ impl Planner {
         self.model.ik(&goal, seed, &opts)
     }
 
-    fn point_at(&self, target: &Point3<f64>, standoff: f64, current: &Joints) -> Result<Plan, WamError> {
+    fn point_at(
+        &self,
+        target: &Point3<f64>,
+        standoff: f64,
+        current: &Joints,
+    ) -> Result<Plan, WamError> {
         self.validate_target("point_at target", target)?;
         ensure_finite("standoff", &[standoff])?;
         if !(0.05..=0.6).contains(&standoff) {
@@ -322,7 +341,7 @@ impl Planner {
     }
 
     /// Camera positions along the helix and the view index of each waypoint.
-    pub fn helix_waypoints(&self, spec: &HelixSpec) -> Result<Vec<(Point3<f64>, Option<usize>)>, WamError> {
+    pub fn helix_waypoints(&self, spec: &HelixSpec) -> Result<Vec<HelixPoint>, WamError> {
         ensure_finite(
             "helix parameters",
             &[spec.radius, spec.pitch, spec.turns, spec.height],
@@ -357,7 +376,9 @@ impl Planner {
         let phi0 = (shoulder.y - spec.center.y).atan2(shoulder.x - spec.center.x);
         let total = TAU * spec.turns;
         let intervals = spec.views.saturating_sub(1).max(1);
-        let per = ((total / intervals as f64) / self.config.helix_step).ceil().max(1.0) as usize;
+        let per = ((total / intervals as f64) / self.config.helix_step)
+            .ceil()
+            .max(1.0) as usize;
         let n_seg = intervals * per;
         let mut out = Vec::with_capacity(n_seg + 1);
         for i in 0..=n_seg {
@@ -373,7 +394,7 @@ impl Planner {
             } else {
                 (i % per == 0).then_some(i / per)
             };
-            out.push((c, view));
+            out.push(HelixPoint { camera: c, view });
         }
         Ok(out)
     }
@@ -383,7 +404,7 @@ impl Planner {
         let mut wps = vec![Waypoint::stop(*current)];
         let mut marks = Vec::new();
         let mut seed = *current;
-        for (k, (c, view)) in pts.iter().enumerate() {
+        for (k, HelixPoint { camera: c, view }) in pts.iter().enumerate() {
             let fail = |reason: String| WamError::HelixInfeasible {
                 waypoint: k,
                 view: *view,
@@ -399,7 +420,9 @@ impl Planner {
             if k > 0 {
                 let jump = (q - seed).amax();
                 if jump > self.config.max_waypoint_jump {
-                    return Err(fail(format!("joint jump of {jump:.2} rad (IK branch flip)")));
+                    return Err(fail(format!(
+                        "joint jump of {jump:.2} rad (IK branch flip)"
+                    )));
                 }
             }
             seed = q;
@@ -413,18 +436,18 @@ impl Planner {
                 marks.push((k + 1, MarkerKind::View(*v)));
             }
         }
-        let (mut plan, arrivals) = self
-            .finish("collect_helix", &wps, marks)
-            .map_err(|e| WamError::HelixInfeasible {
-                waypoint: 0,
-                view: None,
-                reason: e.to_string(),
-            })?;
+        let (mut plan, arrivals) =
+            self.finish("collect_helix", &wps, marks)
+                .map_err(|e| WamError::HelixInfeasible {
+                    waypoint: 0,
+                    view: None,
+                    reason: e.to_string(),
+                })?;
         plan.views = pts
             .iter()
             .enumerate()
-            .filter_map(|(k, (_, v))| {
-                v.map(|index| {
+            .filter_map(|(k, hp)| {
+                hp.view.map(|index| {
                     let joints = wps[k + 1].q;
                     ViewPose {
                         index,
@@ -439,7 +462,14 @@ impl Planner {
     }
 
     /// Waypoints of a straight line of `end` from `from` to `to` (world), axis fixed.
-    fn line(&self, end: EndFrame, from: &Point3<f64>, to: &Point3<f64>, axis: Vector3<f64>, seed: &Joints) -> Result<Vec<Joints>, WamError> {
+    fn line(
+        &self,
+        end: EndFrame,
+        from: &Point3<f64>,
+        to: &Point3<f64>,
+        axis: Vector3<f64>,
+        seed: &Joints,
+    ) -> Result<Vec<Joints>, WamError> {
         let steps = ((to - from).norm() / self.config.line_step).ceil().max(1.0) as usize;
         let mut out = Vec::with_capacity(steps);
         let mut s = *seed;
@@ -501,11 +531,18 @@ impl Planner {
     /// The hand-over point for a person's hand at `to` and the tool axis there: on the
     /// shoulder-hand line, a standoff short of the hand and no farther than `handover_reach`
     /// from the shoulder (the arm meets the person part-way; the point is returned, not hidden).
-    pub fn handover_point(&self, to: &Point3<f64>) -> Result<(Point3<f64>, Vector3<f64>), WamError> {
+    pub fn handover_point(
+        &self,
+        to: &Point3<f64>,
+    ) -> Result<(Point3<f64>, Vector3<f64>), WamError> {
         ensure_finite("hand-over point", to.coords.as_slice())?;
         let b = self.model.world_to_base(to);
         if b.x < 0.0 {
-            return Err(WamError::BehindRobot { x: to.x, y: to.y, z: to.z });
+            return Err(WamError::BehindRobot {
+                x: to.x,
+                y: to.y,
+                z: to.z,
+            });
         }
         if to.z < 0.0 {
             return Err(WamError::OutOfWorkspace {
@@ -538,7 +575,10 @@ impl Planner {
     fn hand_over(&self, to: &Point3<f64>, current: &Joints) -> Result<Plan, WamError> {
         let (p, dir) = self.handover_point(to)?;
         let q = self.solve(EndFrame::Grasp, &p, Some(dir), current, true)?;
-        let wps = [Waypoint::stop(*current), Waypoint::dwell(q, self.config.hand_time)];
+        let wps = [
+            Waypoint::stop(*current),
+            Waypoint::dwell(q, self.config.hand_time),
+        ];
         Ok(self
             .finish("hand_over", &wps, vec![(1, MarkerKind::OpenHand)])?
             .0)

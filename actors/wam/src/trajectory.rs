@@ -41,17 +41,29 @@ pub struct Waypoint {
 impl Waypoint {
     /// A waypoint passed without stopping.
     pub fn via(q: Joints) -> Self {
-        Self { q, rest: false, hold: 0.0 }
+        Self {
+            q,
+            rest: false,
+            hold: 0.0,
+        }
     }
 
     /// A waypoint where the arm comes to rest.
     pub fn stop(q: Joints) -> Self {
-        Self { q, rest: true, hold: 0.0 }
+        Self {
+            q,
+            rest: true,
+            hold: 0.0,
+        }
     }
 
     /// A waypoint where the arm rests for `hold` seconds.
     pub fn dwell(q: Joints, hold: f64) -> Self {
-        Self { q, rest: true, hold }
+        Self {
+            q,
+            rest: true,
+            hold,
+        }
     }
 }
 
@@ -191,7 +203,11 @@ pub fn time_parameterize(
     }
     if waypoints.len() == 1 {
         let mut tr = Trajectory::hold(first.q);
-        tr.knots.push(Knot { t: first.hold, q: first.q, v: Joints::zeros() });
+        tr.knots.push(Knot {
+            t: first.hold,
+            q: first.q,
+            v: Joints::zeros(),
+        });
         return Ok(tr);
     }
     let n = waypoints.len();
@@ -202,8 +218,10 @@ pub fn time_parameterize(
     for (r, w) in rest.iter_mut().zip(waypoints) {
         *r |= w.hold > 0.0;
     }
-    let points: Vec<[nalgebra::Vector3<f64>; 4]> =
-        waypoints.iter().map(|w| cartesian_points(model, &w.q)).collect();
+    let points: Vec<[nalgebra::Vector3<f64>; 4]> = waypoints
+        .iter()
+        .map(|w| cartesian_points(model, &w.q))
+        .collect();
     let mut durs: Vec<f64> = (0..n - 1)
         .map(|k| {
             let dq = waypoints[k + 1].q - waypoints[k].q;

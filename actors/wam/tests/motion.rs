@@ -32,12 +32,21 @@ fn plans() -> &'static Vec<Plan> {
         let mut q = WamModel::home();
         for m in [
             Motion::CollectHelix(helix_spec()),
-            Motion::Pick { target: Point3::new(0.5, -0.1, 0.04) },
-            Motion::HandOver { to: Point3::new(1.3, 0.3, 0.5) },
-            Motion::PointAt { target: Point3::new(0.6, 0.25, 0.03), standoff: 0.25 },
+            Motion::Pick {
+                target: Point3::new(0.5, -0.1, 0.04),
+            },
+            Motion::HandOver {
+                to: Point3::new(1.3, 0.3, 0.5),
+            },
+            Motion::PointAt {
+                target: Point3::new(0.6, 0.25, 0.03),
+                standoff: 0.25,
+            },
             Motion::Home,
         ] {
-            let plan = p.plan(&m, &q).unwrap_or_else(|e| panic!("{}: {e}", m.name()));
+            let plan = p
+                .plan(&m, &q)
+                .unwrap_or_else(|e| panic!("{}: {e}", m.name()));
             q = plan.trajectory.end();
             out.push(plan);
         }
@@ -62,7 +71,10 @@ fn helix_views_keep_the_object_centred() {
         assert!((s.q - v.joints).amax() < 1e-9);
         let cam = model.fk_world(&s.q, EndFrame::Camera);
         let (u, w) = project(&cam, &spec.center).expect("object in front of the camera");
-        assert!((u - C).abs() <= 0.05 * W && (w - C).abs() <= 0.05 * W, "view {k}: ({u:.1}, {w:.1})");
+        assert!(
+            (u - C).abs() <= 0.05 * W && (w - C).abs() <= 0.05 * W,
+            "view {k}: ({u:.1}, {w:.1})"
+        );
         // Camera on the helix: radius and height as asked.
         let p = cam.translation.vector;
         let r = ((p.x - spec.center.x).powi(2) + (p.y - spec.center.y).powi(2)).sqrt();
@@ -83,7 +95,10 @@ fn helix_views_keep_the_object_centred() {
     while t < plan.trajectory.duration() {
         let cam = model.fk_world(&plan.trajectory.sample(t).q, EndFrame::Camera);
         let (u, w) = project(&cam, &spec.center).expect("object in front of the camera");
-        assert!((0.0..W).contains(&u) && (0.0..W).contains(&w), "t {t}: ({u:.1}, {w:.1})");
+        assert!(
+            (0.0..W).contains(&u) && (0.0..W).contains(&w),
+            "t {t}: ({u:.1}, {w:.1})"
+        );
         t += 0.01;
     }
 }
@@ -100,9 +115,23 @@ fn no_trajectory_sample_exceeds_a_limit() {
         while t <= tr.duration() + dt {
             let s = tr.sample(t);
             for i in 0..DOF {
-                assert!(s.q[i] >= model.lower[i] && s.q[i] <= model.upper[i], "{} q{i} at {t}", plan.name);
-                assert!(s.qd[i].abs() <= MAX_JOINT_VELOCITY[i], "{} qd{i} = {} at {t}", plan.name, s.qd[i]);
-                assert!(s.qdd[i].abs() <= MAX_JOINT_ACCELERATION[i], "{} qdd{i} = {} at {t}", plan.name, s.qdd[i]);
+                assert!(
+                    s.q[i] >= model.lower[i] && s.q[i] <= model.upper[i],
+                    "{} q{i} at {t}",
+                    plan.name
+                );
+                assert!(
+                    s.qd[i].abs() <= MAX_JOINT_VELOCITY[i],
+                    "{} qd{i} = {} at {t}",
+                    plan.name,
+                    s.qd[i]
+                );
+                assert!(
+                    s.qdd[i].abs() <= MAX_JOINT_ACCELERATION[i],
+                    "{} qdd{i} = {} at {t}",
+                    plan.name,
+                    s.qdd[i]
+                );
             }
             let lf = model.link_frames(&s.q);
             let fl = lf.flange();
@@ -115,7 +144,11 @@ fn no_trajectory_sample_exceeds_a_limit() {
             if let Some(p) = prev {
                 for k in 0..4 {
                     let v = (pts[k] - p[k]).norm() / dt;
-                    assert!(v <= MAX_TOOL_SPEED, "{} point {k} speed {v} at {t}", plan.name);
+                    assert!(
+                        v <= MAX_TOOL_SPEED,
+                        "{} point {k} speed {v} at {t}",
+                        plan.name
+                    );
                 }
             }
             prev = Some(pts);
@@ -132,7 +165,11 @@ fn pick_and_hand_over_reach_their_targets() {
     let model = WamModel::wam7();
     let ps = plans();
     let pick = &ps[1];
-    let close = pick.markers.iter().find(|m| m.kind == MarkerKind::CloseHand).expect("close marker");
+    let close = pick
+        .markers
+        .iter()
+        .find(|m| m.kind == MarkerKind::CloseHand)
+        .expect("close marker");
     let g = model.fk_world(&pick.trajectory.sample(close.t).q, EndFrame::Grasp);
     assert!((g.translation.vector - nalgebra::Vector3::new(0.5, -0.1, 0.04)).norm() < 1e-3);
     // Tool axis points down at the grasp.
@@ -157,27 +194,67 @@ fn reject(m: Motion) -> WamError {
 #[test]
 fn bad_targets_are_rejected_with_reasons() {
     let p = |x, y, z| Point3::new(x, y, z);
-    let point = |t| Motion::PointAt { target: t, standoff: 0.25 };
-    assert!(matches!(reject(point(p(f64::NAN, 0.0, 0.1))), WamError::NonFinite { .. }));
-    assert!(matches!(reject(point(p(0.5, f64::INFINITY, 0.1))), WamError::NonFinite { .. }));
-    assert!(matches!(reject(point(p(-0.5, 0.0, 0.1))), WamError::BehindRobot { .. }));
-    assert!(matches!(reject(point(p(3.0, 0.0, 0.1))), WamError::OutOfWorkspace { .. }));
-    assert!(matches!(reject(point(p(0.5, 0.0, -0.2))), WamError::OutOfWorkspace { .. }));
+    let point = |t| Motion::PointAt {
+        target: t,
+        standoff: 0.25,
+    };
     assert!(matches!(
-        reject(Motion::PointAt { target: p(0.5, 0.0, 0.1), standoff: f64::NAN }),
+        reject(point(p(f64::NAN, 0.0, 0.1))),
         WamError::NonFinite { .. }
     ));
-    assert!(matches!(reject(Motion::Pick { target: p(-0.4, 0.2, 0.05) }), WamError::BehindRobot { .. }));
-    assert!(matches!(reject(Motion::HandOver { to: p(0.5, f64::NAN, 0.3) }), WamError::NonFinite { .. }));
+    assert!(matches!(
+        reject(point(p(0.5, f64::INFINITY, 0.1))),
+        WamError::NonFinite { .. }
+    ));
+    assert!(matches!(
+        reject(point(p(-0.5, 0.0, 0.1))),
+        WamError::BehindRobot { .. }
+    ));
+    assert!(matches!(
+        reject(point(p(3.0, 0.0, 0.1))),
+        WamError::OutOfWorkspace { .. }
+    ));
+    assert!(matches!(
+        reject(point(p(0.5, 0.0, -0.2))),
+        WamError::OutOfWorkspace { .. }
+    ));
+    assert!(matches!(
+        reject(Motion::PointAt {
+            target: p(0.5, 0.0, 0.1),
+            standoff: f64::NAN
+        }),
+        WamError::NonFinite { .. }
+    ));
+    assert!(matches!(
+        reject(Motion::Pick {
+            target: p(-0.4, 0.2, 0.05)
+        }),
+        WamError::BehindRobot { .. }
+    ));
+    assert!(matches!(
+        reject(Motion::HandOver {
+            to: p(0.5, f64::NAN, 0.3)
+        }),
+        WamError::NonFinite { .. }
+    ));
     let mut h = helix_spec();
     h.center = p(0.4, 0.0, f64::NEG_INFINITY);
-    assert!(matches!(reject(Motion::CollectHelix(h)), WamError::NonFinite { .. }));
+    assert!(matches!(
+        reject(Motion::CollectHelix(h)),
+        WamError::NonFinite { .. }
+    ));
     let mut h = helix_spec();
     h.radius = 0.9;
-    assert!(matches!(reject(Motion::CollectHelix(h)), WamError::InvalidArgument { .. }));
+    assert!(matches!(
+        reject(Motion::CollectHelix(h)),
+        WamError::InvalidArgument { .. }
+    ));
     let mut h = helix_spec();
     h.views = 0;
-    assert!(matches!(reject(Motion::CollectHelix(h)), WamError::InvalidArgument { .. }));
+    assert!(matches!(
+        reject(Motion::CollectHelix(h)),
+        WamError::InvalidArgument { .. }
+    ));
     // Centre within reach, but the far side of a wide helix leaves the arm's joint space.
     let h = HelixSpec::new(p(0.95, 0.0, 0.05), 0.35, 0.1, 1.0, 12);
     let e = reject(Motion::CollectHelix(h));
