@@ -1,0 +1,191 @@
+//! Checkpoints: weights as `.safetensors` plus a JSON sidecar (same stem, `.json`) with the
+//! config, class list, dataset hash, metrics and a fingerprint of the weights file.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+use tch::{Device, Tensor};
+
+use crate::config::ModelConfig;
+use crate::error::ModelError;
+use crate::model::DetectorNet;
+
+/// Format tag written into every sidecar.
+pub const FORMAT: &str = "hri-models/detector/1";
+
+/// One object class: its COCO category id and name.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ClassEntry {
+    pub id: u32,
+    pub name: String,
+}
+
+/// The JSON sidecar of a checkpoint.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Sidecar {
+    pub format: String,
+    pub config: ModelConfig,
+    /// Classes in head-row order (row i + 1 is `classes[i]`).
+    pub classes: Vec<ClassEntry>,
+    /// Fingerprint of the training data (empty when not trained on a dataset).
+    pub dataset_hash: String,
+    /// Training steps run.
+    pub steps: usize,
+    /// Validation metrics (free-form, written by training and evaluation).
+    pub metrics: serde_json::Value,
+    /// FNV-1a 64 of the weights file, hex.
+    pub weights_fnv1a64: String,
+}
+
+/// 64-bit FNV-1a: a cheap fingerprint of files and datasets (not a cryptographic hash).
+#[derive(Debug, Clone, Copy)]
+pub struct Fnv64(u64);
+
+impl Default for Fnv64 {
+    fn default() -> Self {
+        Fnv64(0xcbf2_9ce4_8422_2325)
+    }
+}
+
+impl Fnv64 {
+    pub fn update(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.0 ^= b as u64;
+            self.0 = self.0.wrapping_mul(0x0000_0100_0000_01b3);
+        }
+    }
+    pub fn hex(&self) -> String {
+        format!("{:016x}", self.0)
+    }
+}
+
+/// The sidecar path of a weights file: same stem, `.json`.
+pub fn sidecar_path(weights: &Path) -> PathBuf {
+    weights.with_extension("json")
+}
+
+/// Writes `net`'s weights to `path` (must end in `.safetensors`) and the sidecar beside it.
+pub fn save(net: &DetectorNet, classes: &[ClassEntry], dataset_hash: &str, steps: usize, metrics: serde_json::Value, path: &Path) -> Result<Sidecar, ModelError> {
+    if path.extension().and_then(|e| e.to_str()) != Some("safetensors") {
+        return Err(ModelError::checkpoint(path, "weights file must end in .safetensors"));
+    }
+    if classes.len() != net.recognition().num_classes() {
+        return Err(ModelError::checkpoint(path, format!("{} class names for {} head rows", classes.len(), net.recognition().num_classes())));
+    }
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| ModelError::io(dir, e))?;
+    }
+    let named: Vec<(String, Tensor)> = net
+        .named_tensors()
+        .into_iter()
+        .map(|(n, t)| Ok((n, t.f_detach()?.f_to_device(Device::Cpu)?.f_contiguous()?)))
+        .collect::<Result<_, ModelError>>()?;
+    Tensor::write_safetensors(&named, path).map_err(|e| ModelError::checkpoint(path, e.to_string()))?;
+    let bytes = std::fs::read(path).map_err(|e| ModelError::io(path, e))?;
+    let mut h = Fnv64::default();
+    h.update(&bytes);
+    let sidecar = Sidecar {
+        format: FORMAT.into(),
+        config: net.cfg.clone(),
+        classes: classes.to_vec(),
+        dataset_hash: dataset_hash.into(),
+        steps,
+        metrics,
+        weights_fnv1a64: h.hex(),
+    };
+    let sp = sidecar_path(path);
+    let text = serde_json::to_string_pretty(&sidecar).map_err(|e| ModelError::json(&sp, e))?;
+    std::fs::write(&sp, text).map_err(|e| ModelError::io(&sp, e))?;
+    Ok(sidecar)
+}
+
+/// Reads and checks a sidecar.
+pub fn read_sidecar(weights: &Path) -> Result<Sidecar, ModelError> {
+    let sp = sidecar_path(weights);
+    let text = std::fs::read_to_string(&sp).map_err(|e| ModelError::io(&sp, e))?;
+    let s: Sidecar = serde_json::from_str(&text).map_err(|e| ModelError::json(&sp, e))?;
+    if s.format != FORMAT {
+        return Err(ModelError::checkpoint(&sp, format!("format {:?}, expected {FORMAT:?}", s.format)));
+    }
+    s.config.validate().map_err(|e| ModelError::checkpoint(&sp, e.to_string()))?;
+    if s.classes.is_empty() {
+        return Err(ModelError::checkpoint(&sp, "no classes"));
+    }
+    Ok(s)
+}
+
+/// Loads a checkpoint: checks the fingerprint, every tensor's presence and shape.
+pub fn load(path: &Path, device: Device) -> Result<(DetectorNet, Sidecar), ModelError> {
+    let sidecar = read_sidecar(path)?;
+    let bytes = std::fs::read(path).map_err(|e| ModelError::io(path, e))?;
+    let mut h = Fnv64::default();
+    h.update(&bytes);
+    if h.hex() != sidecar.weights_fnv1a64 {
+        return Err(ModelError::checkpoint(
+            path,
+            format!("weights fingerprint {} does not match the sidecar's {} (corrupt or replaced file)", h.hex(), sidecar.weights_fnv1a64),
+        ));
+    }
+    let tensors = Tensor::read_safetensors(path).map_err(|e| ModelError::checkpoint(path, format!("not a valid safetensors file: {e}")))?;
+    let mut net = DetectorNet::new(&sidecar.config, sidecar.classes.len(), device)?;
+    copy_into(&mut net, tensors.into_iter().collect(), path, &HashMap::new())?;
+    Ok((net, sidecar))
+}
+
+/// Copies `tensors` (names after `rename`) into the matching variables of `net`; every
+/// variable must be present with the right shape. Returns nothing on success.
+pub(crate) fn copy_into(net: &mut DetectorNet, tensors: HashMap<String, Tensor>, path: &Path, rename: &HashMap<String, String>) -> Result<(), ModelError> {
+    let mut vars = net.vs.variables();
+    let (hw, hb) = net.recognition().head_tensors();
+    vars.insert("recognition.cls.weight".into(), hw.shallow_clone());
+    vars.insert("recognition.cls.bias".into(), hb.shallow_clone());
+    let mut tensors: HashMap<String, Tensor> =
+        tensors.into_iter().map(|(k, v)| (rename.get(&k).cloned().unwrap_or(k), v)).collect();
+    let _guard = tch::no_grad_guard();
+    let mut names: Vec<&String> = vars.keys().collect();
+    names.sort();
+    for name in names {
+        let var = &vars[name];
+        let src = tensors.remove(name).ok_or_else(|| ModelError::checkpoint(path, format!("missing tensor {name}")))?;
+        if src.size() != var.size() {
+            return Err(ModelError::checkpoint(path, format!("tensor {name} has shape {:?}, network expects {:?}", src.size(), var.size())));
+        }
+        let mut dst = var.shallow_clone();
+        dst.f_copy_(&src.f_to_kind(var.kind())?.f_to_device(var.device())?)?;
+    }
+    Ok(())
+}
+
+/// Loads torchvision VGG-16 weights (a `vgg16().state_dict()` saved as safetensors) into a
+/// VGG-16 network: `features.*` into the trunk and, when present and `with_fc`, `classifier.0`
+/// / `classifier.3` into fc6 / fc7. Returns how many tensors were copied.
+pub fn load_torchvision_vgg16(net: &mut DetectorNet, path: &Path, with_fc: bool) -> Result<usize, ModelError> {
+    if net.cfg.trunk != crate::config::TrunkKind::Vgg16 {
+        return Err(ModelError::InvalidConfig("torchvision VGG-16 weights need the vgg16 config".into()));
+    }
+    let tensors: HashMap<String, Tensor> = Tensor::read_safetensors(path)
+        .map_err(|e| ModelError::checkpoint(path, format!("not a valid safetensors file: {e}")))?
+        .into_iter()
+        .collect();
+    let mut pairs: Vec<(String, String)> =
+        crate::trunk::Vgg16Trunk::torchvision_names().into_iter().map(|n| (n.clone(), format!("trunk.{n}"))).collect();
+    if with_fc {
+        for (tv, ours) in [("classifier.0", "recognition.fc6"), ("classifier.3", "recognition.fc7")] {
+            for p in ["weight", "bias"] {
+                pairs.push((format!("{tv}.{p}"), format!("{ours}.{p}")));
+            }
+        }
+    }
+    let vars = net.vs.variables();
+    let _guard = tch::no_grad_guard();
+    for (src_name, dst_name) in &pairs {
+        let src = tensors.get(src_name).ok_or_else(|| ModelError::checkpoint(path, format!("missing tensor {src_name}")))?;
+        let dst = vars.get(dst_name).ok_or_else(|| ModelError::checkpoint(path, format!("network has no {dst_name}")))?;
+        if src.size() != dst.size() {
+            return Err(ModelError::checkpoint(path, format!("{src_name} has shape {:?}, {dst_name} expects {:?}", src.size(), dst.size())));
+        }
+        dst.shallow_clone().f_copy_(&src.f_to_kind(dst.kind())?.f_to_device(dst.device())?)?;
+    }
+    Ok(pairs.len())
+}

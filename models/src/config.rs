@@ -1,0 +1,220 @@
+//! Model, sampling, loss and detection options; serialised into every checkpoint's sidecar.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::ModelError;
+
+/// Which convolutional trunk extracts the feature map (both have stride 16).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum TrunkKind {
+    /// Small CNN trained from scratch on the simulator's base classes; the CPU default.
+    Compact,
+    /// torchvision's VGG-16 `features[:30]` (conv5_3 + ReLU), frozen when pretrained.
+    Vgg16,
+}
+
+/// Weights w^c, w^bb, w^o of eq. (1).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct LossWeights {
+    pub class: f64,
+    pub bbox: f64,
+    pub objectness: f64,
+}
+
+impl Default for LossWeights {
+    fn default() -> Self {
+        LossWeights { class: 1.0, bbox: 1.0, objectness: 1.0 }
+    }
+}
+
+/// Training-time IoU-based sampling of anchors (localization layer) and proposals
+/// (recognition net).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SamplingConfig {
+    /// Anchors sampled per image for the first objectness / box loss.
+    pub anchors_per_image: usize,
+    /// Largest fraction of positives among the sampled anchors.
+    pub anchor_positive_fraction: f32,
+    /// IoU with a ground-truth box at or above which an anchor is positive.
+    pub anchor_positive_iou: f32,
+    /// IoU below which an anchor is negative (in between: ignored).
+    pub anchor_negative_iou: f32,
+    /// Proposals kept after NMS at training time, before sampling.
+    pub train_proposals: usize,
+    /// Regions sampled per image for the recognition net.
+    pub regions_per_image: usize,
+    /// Largest fraction of foreground among the sampled regions.
+    pub region_positive_fraction: f32,
+    /// IoU at or above which a region is foreground (its ground truth's class).
+    pub region_positive_iou: f32,
+}
+
+impl Default for SamplingConfig {
+    fn default() -> Self {
+        SamplingConfig {
+            anchors_per_image: 256,
+            anchor_positive_fraction: 0.5,
+            anchor_positive_iou: 0.7,
+            anchor_negative_iou: 0.3,
+            train_proposals: 300,
+            regions_per_image: 64,
+            region_positive_fraction: 0.25,
+            region_positive_iou: 0.5,
+        }
+    }
+}
+
+/// Post-processing of the recognition net's outputs into detections.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct DetectOptions {
+    /// Smallest class probability reported.
+    pub score_threshold: f32,
+    /// IoU above which the lower-scored of two detections is dropped (class-agnostic).
+    pub nms_iou: f32,
+    /// Most detections returned per frame.
+    pub max_detections: usize,
+}
+
+impl Default for DetectOptions {
+    fn default() -> Self {
+        DetectOptions { score_threshold: 0.5, nms_iou: 0.4, max_detections: 50 }
+    }
+}
+
+/// The whole architecture and its options.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ModelConfig {
+    pub trunk: TrunkKind,
+    /// Base channel count of the compact trunk (its output has 8x this many channels).
+    pub compact_width: i64,
+    /// Side of the square network input; every image is resized to it.
+    pub image_size: i64,
+    /// Anchor sizes (sqrt of the area, pixels of the network input).
+    pub anchor_sizes: Vec<f32>,
+    /// Anchor aspect ratios (height / width).
+    pub anchor_aspects: Vec<f32>,
+    /// Channels of the localization layer's 3x3 conv.
+    pub rpn_channels: i64,
+    /// Best-scoring anchors decoded before proposal NMS.
+    pub pre_nms: usize,
+    /// IoU threshold of proposal NMS.
+    pub proposal_nms_iou: f32,
+    /// Proposals kept at test time (the paper: 200).
+    pub test_proposals: usize,
+    /// Smallest proposal side in pixels.
+    pub min_proposal_size: f32,
+    /// Side of the fixed grid each box is bilinearly sampled to.
+    pub grid: i64,
+    /// Channels of the 1x1 conv applied before sampling (None: sample the trunk's channels).
+    pub reduce_channels: Option<i64>,
+    /// Widths of fc6 and fc7; fc7's width is the feature dimension the learner sees.
+    pub fc_dims: [i64; 2],
+    /// Dropout probability after fc6 and fc7 during training.
+    pub dropout: f64,
+    pub loss: LossWeights,
+    pub sampling: SamplingConfig,
+    pub detect: DetectOptions,
+}
+
+/// Stride of both trunks' feature maps in input pixels.
+pub const FEATURE_STRIDE: i64 = 16;
+
+impl ModelConfig {
+    /// The CPU default: compact trunk, narrow recognition net, 400x400 input.
+    pub fn compact() -> Self {
+        ModelConfig {
+            trunk: TrunkKind::Compact,
+            compact_width: 16,
+            image_size: 400,
+            anchor_sizes: vec![32.0, 64.0, 128.0, 256.0],
+            anchor_aspects: vec![0.5, 1.0, 2.0],
+            rpn_channels: 128,
+            pre_nms: 1000,
+            proposal_nms_iou: 0.7,
+            test_proposals: 200,
+            min_proposal_size: 4.0,
+            grid: 7,
+            reduce_channels: Some(32),
+            fc_dims: [256, 256],
+            dropout: 0.0,
+            loss: LossWeights::default(),
+            sampling: SamplingConfig::default(),
+            detect: DetectOptions::default(),
+        }
+    }
+
+    /// The paper's network: VGG-16 conv trunk, fc6/fc7 of 4096, 7x7 bilinear grid.
+    pub fn vgg16() -> Self {
+        ModelConfig {
+            trunk: TrunkKind::Vgg16,
+            rpn_channels: 512,
+            reduce_channels: None,
+            fc_dims: [4096, 4096],
+            dropout: 0.5,
+            ..ModelConfig::compact()
+        }
+    }
+
+    pub fn for_trunk(kind: TrunkKind) -> Self {
+        match kind {
+            TrunkKind::Compact => ModelConfig::compact(),
+            TrunkKind::Vgg16 => ModelConfig::vgg16(),
+        }
+    }
+
+    /// Number of anchors per feature-map cell.
+    pub fn anchors_per_cell(&self) -> i64 {
+        (self.anchor_sizes.len() * self.anchor_aspects.len()) as i64
+    }
+
+    /// Channels of the trunk's output.
+    pub fn trunk_channels(&self) -> i64 {
+        match self.trunk {
+            TrunkKind::Compact => 8 * self.compact_width,
+            TrunkKind::Vgg16 => 512,
+        }
+    }
+
+    /// Dimension of the fc7 features (the rows of the class head).
+    pub fn feature_dim(&self) -> i64 {
+        self.fc_dims[1]
+    }
+
+    pub fn validate(&self) -> Result<(), ModelError> {
+        let bad = |m: String| Err(ModelError::InvalidConfig(m));
+        if self.image_size < FEATURE_STRIDE || self.image_size > 4096 {
+            return bad(format!("image_size {} not in [16, 4096]", self.image_size));
+        }
+        if self.anchor_sizes.is_empty() || self.anchor_aspects.is_empty() {
+            return bad("anchor sizes and aspects must be non-empty".into());
+        }
+        if self.anchor_sizes.iter().chain(&self.anchor_aspects).any(|v| !v.is_finite() || *v <= 0.0) {
+            return bad("anchor sizes and aspects must be positive".into());
+        }
+        if self.compact_width < 1 || self.rpn_channels < 1 || self.grid < 1 || self.fc_dims.iter().any(|d| *d < 1) {
+            return bad("widths, grid and fc dims must be positive".into());
+        }
+        if matches!(self.reduce_channels, Some(c) if c < 1) {
+            return bad("reduce_channels must be positive".into());
+        }
+        if self.test_proposals == 0 || self.pre_nms == 0 {
+            return bad("test_proposals and pre_nms must be positive".into());
+        }
+        if !(0.0..1.0).contains(&self.dropout) {
+            return bad(format!("dropout {} not in [0, 1)", self.dropout));
+        }
+        let s = &self.sampling;
+        if s.anchors_per_image == 0 || s.regions_per_image == 0 || s.train_proposals == 0 {
+            return bad("sampling sizes must be positive".into());
+        }
+        if s.anchor_negative_iou > s.anchor_positive_iou {
+            return bad("anchor_negative_iou above anchor_positive_iou".into());
+        }
+        let l = &self.loss;
+        if [l.class, l.bbox, l.objectness].iter().any(|w| !w.is_finite() || *w < 0.0) {
+            return bad("loss weights must be finite and non-negative".into());
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,191 @@
+//! COCO-format detection datasets: `DIR/annotations.json` (COCO `images`, `annotations`,
+//! `categories`) with image files relative to DIR.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+
+use crate::boxes::BBox;
+use crate::checkpoint::{ClassEntry, Fnv64};
+use crate::error::ModelError;
+use crate::image::RgbImage;
+
+/// Annotation file names tried in order.
+pub const ANNOTATION_FILES: [&str; 2] = ["annotations.json", "instances.json"];
+
+#[derive(Debug, Deserialize)]
+struct CocoImage {
+    id: u64,
+    file_name: String,
+    width: u32,
+    height: u32,
+}
+
+#[derive(Debug, Deserialize)]
+struct CocoAnnotation {
+    image_id: u64,
+    category_id: u32,
+    bbox: [f32; 4],
+    #[serde(default)]
+    iscrowd: u8,
+}
+
+#[derive(Debug, Deserialize)]
+struct CocoCategory {
+    id: u32,
+    name: String,
+}
+
+#[derive(Debug, Deserialize)]
+struct CocoFile {
+    images: Vec<CocoImage>,
+    annotations: Vec<CocoAnnotation>,
+    categories: Vec<CocoCategory>,
+}
+
+/// One image with its ground truth.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Sample {
+    pub image_id: u64,
+    pub file: PathBuf,
+    pub width: u32,
+    pub height: u32,
+    /// Boxes in the image's pixels.
+    pub boxes: Vec<BBox>,
+    /// 0-based index into [`Dataset::classes`] per box.
+    pub classes: Vec<usize>,
+}
+
+/// A COCO dataset: classes sorted by category id, samples in file order.
+#[derive(Debug, Clone)]
+pub struct Dataset {
+    pub root: PathBuf,
+    pub classes: Vec<ClassEntry>,
+    pub samples: Vec<Sample>,
+    /// FNV-1a 64 of the annotation file.
+    pub annotations_hash: String,
+}
+
+impl Dataset {
+    /// Reads and validates `dir`'s annotation file (boxes finite and inside the image,
+    /// categories and image ids known). Crowd annotations are skipped.
+    pub fn open(dir: &Path) -> Result<Self, ModelError> {
+        let file = ANNOTATION_FILES
+            .iter()
+            .map(|f| dir.join(f))
+            .find(|p| p.is_file())
+            .ok_or_else(|| ModelError::dataset(dir, format!("none of {ANNOTATION_FILES:?} found")))?;
+        let bytes = std::fs::read(&file).map_err(|e| ModelError::io(&file, e))?;
+        let coco: CocoFile = serde_json::from_slice(&bytes).map_err(|e| ModelError::json(&file, e))?;
+        let mut h = Fnv64::default();
+        h.update(&bytes);
+        let mut cats: Vec<&CocoCategory> = coco.categories.iter().collect();
+        cats.sort_by_key(|c| c.id);
+        let classes: Vec<ClassEntry> = cats.iter().map(|c| ClassEntry { id: c.id, name: c.name.clone() }).collect();
+        if classes.is_empty() {
+            return Err(ModelError::dataset(&file, "no categories"));
+        }
+        let cat_index: HashMap<u32, usize> = classes.iter().enumerate().map(|(i, c)| (c.id, i)).collect();
+        if cat_index.len() != classes.len() {
+            return Err(ModelError::dataset(&file, "duplicate category ids"));
+        }
+        let mut samples: Vec<Sample> = Vec::with_capacity(coco.images.len());
+        let mut img_index: HashMap<u64, usize> = HashMap::new();
+        for im in &coco.images {
+            if im.width == 0 || im.height == 0 {
+                return Err(ModelError::dataset(&file, format!("image {} has zero size", im.id)));
+            }
+            if im.file_name.contains("..") || Path::new(&im.file_name).is_absolute() {
+                return Err(ModelError::dataset(&file, format!("image {} file name {:?} leaves the dataset", im.id, im.file_name)));
+            }
+            if img_index.insert(im.id, samples.len()).is_some() {
+                return Err(ModelError::dataset(&file, format!("duplicate image id {}", im.id)));
+            }
+            samples.push(Sample { image_id: im.id, file: dir.join(&im.file_name), width: im.width, height: im.height, boxes: vec![], classes: vec![] });
+        }
+        for a in &coco.annotations {
+            if a.iscrowd != 0 {
+                continue;
+            }
+            let si = *img_index.get(&a.image_id).ok_or_else(|| ModelError::dataset(&file, format!("annotation for unknown image {}", a.image_id)))?;
+            let ci = *cat_index.get(&a.category_id).ok_or_else(|| ModelError::dataset(&file, format!("unknown category {}", a.category_id)))?;
+            let [x, y, w, hh] = a.bbox;
+            let b = BBox::from_xywh(x, y, w, hh);
+            b.validate().map_err(|e| ModelError::dataset(&file, format!("image {}: {e}", a.image_id)))?;
+            let s = &mut samples[si];
+            let b = b.clip(s.width as f32, s.height as f32);
+            if b.width() < 1.0 || b.height() < 1.0 {
+                continue;
+            }
+            s.boxes.push(b);
+            s.classes.push(ci);
+        }
+        Ok(Dataset { root: dir.to_path_buf(), classes, samples, annotations_hash: h.hex() })
+    }
+
+    pub fn len(&self) -> usize {
+        self.samples.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.samples.is_empty()
+    }
+
+    /// Decodes one sample's image and checks its size against the annotation.
+    pub fn load_image(&self, sample: &Sample) -> Result<RgbImage, ModelError> {
+        let img = RgbImage::read_png(&sample.file)?;
+        if img.width != sample.width || img.height != sample.height {
+            return Err(ModelError::dataset(
+                &sample.file,
+                format!("image is {}x{}, annotation says {}x{}", img.width, img.height, sample.width, sample.height),
+            ));
+        }
+        Ok(img)
+    }
+
+    /// Maps this dataset's class indices onto `target` (by name); errors on a class `target`
+    /// lacks.
+    pub fn class_map(&self, target: &[ClassEntry]) -> Result<Vec<usize>, ModelError> {
+        self.classes
+            .iter()
+            .map(|c| {
+                target.iter().position(|t| t.name == c.name).ok_or_else(|| ModelError::dataset(&self.root, format!("class {:?} unknown to the model", c.name)))
+            })
+            .collect()
+    }
+}
+
+/// Writes a COCO dataset (annotations.json only; images are the caller's), for tests and tools.
+pub fn write_annotations(dir: &Path, classes: &[ClassEntry], samples: &[(u64, &str, u32, u32, Vec<(BBox, usize)>)]) -> Result<PathBuf, ModelError> {
+    let mut images = Vec::new();
+    let mut anns = Vec::new();
+    let mut next = 1u64;
+    for (id, name, w, h, objs) in samples {
+        images.push(serde_json::json!({"id": id, "file_name": name, "width": w, "height": h}));
+        for (b, c) in objs {
+            let cat = classes.get(*c).ok_or_else(|| ModelError::dataset(dir, format!("class index {c} out of range")))?;
+            anns.push(serde_json::json!({"id": next, "image_id": id, "category_id": cat.id, "bbox": b.to_xywh(), "area": b.area(), "iscrowd": 0}));
+            next += 1;
+        }
+    }
+    let cats: Vec<_> = classes.iter().map(|c| serde_json::json!({"id": c.id, "name": c.name, "supercategory": "object"})).collect();
+    let doc = serde_json::json!({"images": images, "annotations": anns, "categories": cats});
+    let path = dir.join(ANNOTATION_FILES[0]);
+    let text = serde_json::to_string(&doc).map_err(|e| ModelError::json(&path, e))?;
+    std::fs::write(&path, text).map_err(|e| ModelError::io(&path, e))?;
+    Ok(path)
+}
+
+/// Encodes `img` as an 8-bit RGB PNG.
+pub fn write_png(path: &Path, img: &RgbImage) -> Result<(), ModelError> {
+    let file = std::fs::File::create(path).map_err(|e| ModelError::io(path, e))?;
+    let mut enc = png::Encoder::new(std::io::BufWriter::new(file), img.width, img.height);
+    enc.set_color(png::ColorType::Rgb);
+    enc.set_depth(png::BitDepth::Eight);
+    let bad = |e: png::EncodingError| ModelError::InvalidImage(format!("{}: {e}", path.display()));
+    let mut w = enc.write_header().map_err(bad)?;
+    w.write_image_data(&img.data).map_err(bad)?;
+    w.finish().map_err(bad)?;
+    Ok(())
+}

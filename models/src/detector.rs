@@ -1,0 +1,168 @@
+//! The inference API: load a checkpoint, detect objects in an image, extract fc7 features of
+//! boxes for the Learner, and swap the class head at run time.
+
+use std::path::Path;
+use std::sync::Once;
+
+use serde::{Deserialize, Serialize};
+use tch::{Device, Tensor};
+
+use crate::boxes::{self, BBox};
+use crate::checkpoint::{self, ClassEntry, Sidecar};
+use crate::config::DetectOptions;
+use crate::error::ModelError;
+use crate::image::{prepare, RgbImage};
+use crate::model::{DetectorNet, RawDetections};
+use crate::recognition::HeadWeights;
+
+/// One detected object, box in the image's own pixels.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Detection {
+    pub bbox: BBox,
+    /// Index into [`Detector::classes`].
+    pub class: usize,
+    /// Probability of that class (softmax over background and all classes).
+    pub score: f32,
+    /// Second-stage objectness (sigmoid).
+    pub objectness: f32,
+}
+
+static THREADS: Once = Once::new();
+
+/// Sets libtorch's intra-op thread count, once per process (later calls are ignored).
+pub fn init_threads(n: usize) {
+    THREADS.call_once(|| tch::set_num_threads(n.max(1) as i32));
+}
+
+/// CUDA when available, else CPU.
+pub fn auto_device() -> Device {
+    Device::cuda_if_available()
+}
+
+/// A trained network with its class list and detection options.
+#[derive(Debug)]
+pub struct Detector {
+    net: DetectorNet,
+    classes: Vec<ClassEntry>,
+    options: DetectOptions,
+    sidecar: Option<Sidecar>,
+}
+
+impl Detector {
+    /// Wraps a network; `classes` must match its head rows.
+    pub fn from_net(net: DetectorNet, classes: Vec<ClassEntry>) -> Result<Self, ModelError> {
+        if classes.len() != net.recognition().num_classes() {
+            return Err(ModelError::InvalidHead(format!("{} classes for {} head rows", classes.len(), net.recognition().num_classes() + 1)));
+        }
+        let options = net.cfg.detect;
+        Ok(Detector { net, classes, options, sidecar: None })
+    }
+
+    /// Loads a `.safetensors` checkpoint and its sidecar.
+    pub fn load(path: &Path, device: Device) -> Result<Self, ModelError> {
+        let (net, sidecar) = checkpoint::load(path, device)?;
+        let options = net.cfg.detect;
+        Ok(Detector { net, classes: sidecar.classes.clone(), options, sidecar: Some(sidecar) })
+    }
+
+    pub fn net(&self) -> &DetectorNet {
+        &self.net
+    }
+
+    pub fn sidecar(&self) -> Option<&Sidecar> {
+        self.sidecar.as_ref()
+    }
+
+    pub fn classes(&self) -> &[ClassEntry] {
+        &self.classes
+    }
+
+    pub fn num_classes(&self) -> usize {
+        self.classes.len()
+    }
+
+    /// Dimension of the fc7 features (columns of the head).
+    pub fn feature_dim(&self) -> usize {
+        self.net.recognition().feature_dim()
+    }
+
+    pub fn options(&self) -> DetectOptions {
+        self.options
+    }
+
+    pub fn set_options(&mut self, options: DetectOptions) {
+        self.options = options;
+    }
+
+    /// The class head (background row first).
+    pub fn head(&self) -> Result<HeadWeights, ModelError> {
+        self.net.recognition().head()
+    }
+
+    /// Replaces the class head and class list together (rows = classes + 1).
+    pub fn set_head(&mut self, head: &HeadWeights, classes: Vec<ClassEntry>) -> Result<(), ModelError> {
+        if head.num_classes() != classes.len() {
+            return Err(ModelError::InvalidHead(format!("{} rows for {} classes", head.rows, classes.len())));
+        }
+        self.net.recognition_mut().set_head(head)?;
+        self.classes = classes;
+        Ok(())
+    }
+
+    /// Raw per-proposal outputs in network pixels, and the (sx, sy) scale back to the image.
+    pub fn raw(&self, image: &RgbImage) -> Result<(RawDetections, f32, f32), ModelError> {
+        let (x, sx, sy) = prepare(image, self.net.cfg.image_size, self.net.device())?;
+        Ok((self.net.infer(&x)?, sx, sy))
+    }
+
+    /// Objects in `image`: best class per proposal, score threshold, class-agnostic NMS.
+    pub fn detect(&self, image: &RgbImage) -> Result<Vec<Detection>, ModelError> {
+        let (raw, sx, sy) = self.raw(image)?;
+        Ok(postprocess(&raw, &self.options, sx, sy))
+    }
+
+    /// fc7 features (N, D) of `boxes` given in the image's pixels.
+    pub fn features(&self, image: &RgbImage, boxes: &[BBox]) -> Result<Tensor, ModelError> {
+        Ok(self.region_outputs(image, boxes)?.0)
+    }
+
+    /// Class probabilities (N, classes + 1; column 0 background) of `boxes` in image pixels.
+    pub fn classify(&self, image: &RgbImage, boxes: &[BBox]) -> Result<Tensor, ModelError> {
+        Ok(self.region_outputs(image, boxes)?.1)
+    }
+
+    fn region_outputs(&self, image: &RgbImage, boxes: &[BBox]) -> Result<(Tensor, Tensor), ModelError> {
+        for b in boxes {
+            b.validate()?;
+        }
+        let (x, sx, sy) = prepare(image, self.net.cfg.image_size, self.net.device())?;
+        let scaled: Vec<BBox> = boxes.iter().map(|b| b.scale(1.0 / sx, 1.0 / sy)).collect();
+        self.net.region_features(&x, &scaled)
+    }
+
+    /// Saves weights and sidecar (keeping the dataset hash and metrics given).
+    pub fn save(&self, path: &Path, dataset_hash: &str, steps: usize, metrics: serde_json::Value) -> Result<Sidecar, ModelError> {
+        checkpoint::save(&self.net, &self.classes, dataset_hash, steps, metrics, path)
+    }
+}
+
+/// Turns raw per-proposal outputs into detections in image pixels.
+pub fn postprocess(raw: &RawDetections, opt: &DetectOptions, sx: f32, sy: f32) -> Vec<Detection> {
+    let rows = raw.rows;
+    let mut cands: Vec<Detection> = Vec::new();
+    for (i, b) in raw.boxes.iter().enumerate() {
+        let Some(p) = raw.probs.get(i * rows..(i + 1) * rows) else { continue };
+        let Some((c, &score)) = p.iter().enumerate().skip(1).max_by(|a, b| a.1.total_cmp(b.1)) else { continue };
+        if score >= opt.score_threshold && b.width() > 0.0 && b.height() > 0.0 {
+            cands.push(Detection {
+                bbox: b.scale(sx, sy),
+                class: c - 1,
+                score,
+                objectness: raw.objectness.get(i).copied().unwrap_or(0.0),
+            });
+        }
+    }
+    let bxs: Vec<BBox> = cands.iter().map(|d| d.bbox).collect();
+    let scores: Vec<f32> = cands.iter().map(|d| d.score).collect();
+    boxes::nms(&bxs, &scores, opt.nms_iou, opt.max_detections).into_iter().map(|i| cands[i].clone()).collect()
+}
