@@ -95,7 +95,7 @@ pub fn view(cfg: &DatasetConfig, i: usize) -> Result<(World, Camera), SimError> 
         Views::Scene => {
             let s = mix_seed(cfg.seed, i as u64);
             let world = World::random(s, &WorldConfig { classes: cfg.classes, ..Default::default() })?;
-            let mut rng = ChaCha8Rng::seed_from_u64(s ^ 0xCA3E_1A);
+            let mut rng = ChaCha8Rng::seed_from_u64(s ^ 0x00CA_3E1A);
             Ok((world, random_view(k, &mut rng)))
         }
         Views::Helix => {

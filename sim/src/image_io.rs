@@ -63,7 +63,12 @@ pub fn preview(frame: &Frame) -> (u32, u32, Vec<u8>) {
             let o = (y * ow + x) * 3;
             out[o..o + 3].copy_from_slice(&frame.image.rgb[i * 3..i * 3 + 3]);
             let d = frame.image.depth[i];
-            let g = if d > 0.0 { (255.0 * (1.0 - (d - lo) / span)).round() as u8 } else { 0 };
+            let at = |xx: usize, yy: usize| frame.image.depth[yy * w + xx];
+            let gx = at((x + 1).min(w - 1), y) - at(x.saturating_sub(1), y);
+            let gy = at(x, (y + 1).min(h - 1)) - at(x, y.saturating_sub(1));
+            // hill shading from the depth gradient makes shapes visible at any range
+            let relief = (0.5 - 40.0 * (gx + gy) / d.max(0.1)).clamp(0.0, 1.0);
+            let g = if d > 0.0 { (255.0 * (0.55 * (1.0 - (d - lo) / span) + 0.45 * relief)).round() as u8 } else { 0 };
             let o2 = (y * ow + w + x) * 3;
             out[o2..o2 + 3].copy_from_slice(&[g, g, (g as u16 * 3 / 4 + 40).min(255) as u8]);
         }

@@ -91,14 +91,14 @@ fn apply(l: &Pattern, c: Rgb, p: &V3, n: &V3) -> Rgb {
     match *l {
         Pattern::Stripes { axis, period, duty, color } => {
             let x = p[(axis % 3) as usize] / period;
-            if x - x.floor() < duty {
+            if ffloor(x).1 < duty {
                 color
             } else {
                 c
             }
         }
         Pattern::Checker { period, color } => {
-            let s = (p.x / period).floor() as i64 + (p.y / period).floor() as i64 + (p.z / period).floor() as i64;
+            let s = ffloor(p.x / period).0 as i64 + ffloor(p.y / period).0 as i64 + ffloor(p.z / period).0 as i64;
             if s.rem_euclid(2) == 0 {
                 color
             } else {
@@ -106,12 +106,14 @@ fn apply(l: &Pattern, c: Rgb, p: &V3, n: &V3) -> Rgb {
             }
         }
         Pattern::Noise { scale, amp } => {
-            let v = value_noise(&(p * scale), 17) * 0.65 + value_noise(&(p * (scale * 3.1)), 29) * 0.35;
+            let (x, y) = fold(p, scale);
+            let v = value_noise2(x, y, 17) * 0.65 + value_noise2(x * 3.1 + 0.5, y * 3.1 + 0.5, 29) * 0.35;
             let k = 1.0 + amp * (2.0 * v - 1.0);
             [c[0] * k, c[1] * k, c[2] * k]
         }
         Pattern::Wood { scale, color } => {
-            let r = (p.x * p.x + (p.y * 0.3) * (p.y * 0.3)).sqrt() * scale + 2.0 * value_noise(&(p * 6.0), 5);
+            let (x, y) = fold(p, 6.0);
+            let r = (p.x * p.x + (p.y * 0.3) * (p.y * 0.3)).sqrt() * scale + 2.0 * value_noise2(x, y, 5);
             let t = 0.5 + 0.5 * (r * std::f32::consts::TAU).sin();
             mix(c, color, t * t)
         }
@@ -214,8 +216,9 @@ fn apply(l: &Pattern, c: Rgb, p: &V3, n: &V3) -> Rgb {
         }
         Pattern::Spots { scale, density, color } => {
             let q = p * scale;
-            let cell = V3::new(q.x.floor(), q.y.floor(), q.z.floor());
-            let h = hash3(cell.x as i32, cell.y as i32, cell.z as i32, 77);
+            let (cx, cy, cz) = (ffloor(q.x).0, ffloor(q.y).0, ffloor(q.z).0);
+            let cell = V3::new(cx as f32, cy as f32, cz as f32);
+            let h = hash3(cx, cy, cz, 77);
             if (h & 0xffff) as f32 / 65535.0 > density {
                 return c;
             }
@@ -247,6 +250,46 @@ pub fn hash3(x: i32, y: i32, z: i32, seed: u32) -> u32 {
     h = h.wrapping_mul(0x297A_2D39);
     h ^= h >> 15;
     h
+}
+
+/// Floor as an integer and the fractional part, without a libm call.
+#[inline]
+pub fn ffloor(x: f32) -> (i32, f32) {
+    let x = x.clamp(-1.0e9, 1.0e9);
+    let mut i = x as i32;
+    if (i as f32) > x {
+        i -= 1;
+    }
+    (i, x - i as f32)
+}
+
+/// Cheap lattice value in [0, 1] for texture noise.
+#[inline]
+fn lattice(x: i32, y: i32, seed: u32) -> f32 {
+    let mut h = (x as u32).wrapping_mul(0x8DA6_B343) ^ (y as u32).wrapping_mul(0xD816_3841) ^ seed.wrapping_mul(0xCB1A_B31F);
+    h ^= h >> 13;
+    h = h.wrapping_mul(0x5BD1_E995);
+    h ^= h >> 15;
+    (h & 0xffff) as f32 * (1.0 / 65535.0)
+}
+
+/// Projects a 3D point to 2D noise coordinates (planes in any orientation keep variation).
+#[inline]
+fn fold(p: &V3, scale: f32) -> (f32, f32) {
+    ((p.x + 0.37 * p.z) * scale, (p.y + 0.61 * p.z) * scale)
+}
+
+/// Smooth 2D value noise in [0, 1] (the renderer's texture noise: 4 hashes a sample).
+#[inline]
+pub fn value_noise2(x: f32, y: f32, seed: u32) -> f32 {
+    let (ix, fx) = ffloor(x);
+    let (iy, fy) = ffloor(y);
+    let sx = fx * fx * (3.0 - 2.0 * fx);
+    let sy = fy * fy * (3.0 - 2.0 * fy);
+    let g = |dx: i32, dy: i32| lattice(ix.wrapping_add(dx), iy.wrapping_add(dy), seed);
+    let a = g(0, 0) + (g(1, 0) - g(0, 0)) * sx;
+    let b = g(0, 1) + (g(1, 1) - g(0, 1)) * sx;
+    a + (b - a) * sy
 }
 
 /// Smooth value noise in [0, 1].

@@ -100,6 +100,8 @@ struct RObj<'a> {
     rect: [i32; 4],
     /// Index into the world's objects, None for scenery.
     gt: Option<usize>,
+    /// Casts shadows (objects and fixtures; the table and its legs do not).
+    caster: bool,
 }
 
 #[derive(Clone, Copy)]
@@ -153,6 +155,7 @@ impl Renderer {
         let mut rgb = vec![0u8; w * h * 3];
         let mut depth = vec![0f32; w * h];
         let mut mask = vec![0u16; w * h];
+        let dxs: Vec<f32> = (0..w).map(|u| ((u as f64 + 0.5 - k.cx) / k.fx) as f32).collect();
         let init: Stats = vec![[0, 0, u32::MAX, 0, u32::MAX, 0]; n_gt];
 
         let stats = rgb
@@ -165,8 +168,7 @@ impl Renderer {
                 let vi = v as i32;
                 let cand: Vec<usize> = (0..objs.len()).filter(|&i| objs[i].rect[1] <= vi && vi < objs[i].rect[3]).collect();
                 let dy = ((v as f64 + 0.5 - k.cy) / k.fy) as f32;
-                for u in 0..w {
-                    let dx = ((u as f64 + 0.5 - k.cx) / k.fx) as f32;
+                for (u, &dx) in dxs.iter().enumerate() {
                     let dc = V3::new(dx, dy, 1.0);
                     let inv_len = 1.0 / dc.norm();
                     let d = rot * (dc * inv_len);
@@ -236,14 +238,15 @@ impl Renderer {
                         }
                     }
                     let shade = amb + lit;
+                    let hsh = if cfg.rgb_noise > 0.0 { hash3(u as i32, v as i32, 0, noise_seed) } else { 0 };
                     for ch in 0..3 {
                         let mut c = albedo[ch] * lc[ch] * shade + spec_term;
                         c = c.clamp(0.0, 1.0) * 255.0;
                         if cfg.rgb_noise > 0.0 {
-                            let hsh = hash3(u as i32, v as i32, ch as i32, noise_seed);
-                            c += cfg.rgb_noise * ((hsh & 0xffff) as f32 / 32767.5 - 1.0);
+                            let bits = (hsh >> (10 * ch)) & 0x3ff;
+                            c += cfg.rgb_noise * (bits as f32 / 511.5 - 1.0);
                         }
-                        rgb_row[u * 3 + ch] = c.round().clamp(0.0, 255.0) as u8;
+                        rgb_row[u * 3 + ch] = (c + 0.5).clamp(0.0, 255.0) as u8;
                     }
                     depth_row[u] = best.t * inv_len;
                 }
@@ -280,7 +283,7 @@ impl Renderer {
 
 /// Any object between `p` and the light.
 fn occluded(objs: &[RObj], p: &V3, l: &V3) -> bool {
-    for o in objs {
+    for o in objs.iter().filter(|o| o.caster) {
         let oc = p - o.center;
         let b = oc.dot(l);
         let c = oc.norm_squared() - o.radius2;
@@ -357,24 +360,24 @@ fn prepare<'a>(world: &'a World, camera: &Camera) -> Vec<RObj<'a>> {
     let (cx, cy) = ((t.x.0 + t.x.1) / 2.0, (t.y.0 + t.y.1) / 2.0);
     let (hx, hy) = ((t.x.1 - t.x.0) / 2.0, (t.y.1 - t.y.0) / 2.0);
     let top = Shape::Cuboid { half: [hx as f32, hy as f32, 0.02] };
-    out.push(make(vec![(top, Isometry3::translation(cx, cy, -0.02), table_mat)], None, camera));
+    out.push(make(vec![(top, Isometry3::translation(cx, cy, -0.02), table_mat)], None, false, camera));
     let leg_h = (-world.room.min.z - 0.04) / 2.0;
     for (sx, sy) in [(-1.0, -1.0), (-1.0, 1.0), (1.0, -1.0), (1.0, 1.0)] {
         let leg = Shape::Cuboid { half: [0.025, 0.025, leg_h as f32] };
         let pose = Isometry3::translation(cx + sx * (hx - 0.06), cy + sy * (hy - 0.06), -0.04 - leg_h);
-        out.push(make(vec![(leg, pose, leg_mat)], None, camera));
+        out.push(make(vec![(leg, pose, leg_mat)], None, false, camera));
     }
     for f in &world.fixtures {
-        out.push(make(vec![(f.placed.shape.clone(), f.placed.pose.cast::<f64>(), &f.material)], None, camera));
+        out.push(make(vec![(f.placed.shape.clone(), f.placed.pose.cast::<f64>(), &f.material)], None, true, camera));
     }
     for (g, o) in world.objects.iter().enumerate() {
         let prims = o.model.parts.iter().map(|p| (p.placed.shape.clone(), o.pose * p.placed.pose.cast::<f64>(), &p.material)).collect();
-        out.push(make(prims, Some(g), camera));
+        out.push(make(prims, Some(g), true, camera));
     }
     out
 }
 
-fn make<'a>(parts: Vec<(Shape, Isometry3<f64>, &'a Material)>, gt: Option<usize>, camera: &Camera) -> RObj<'a> {
+fn make<'a>(parts: Vec<(Shape, Isometry3<f64>, &'a Material)>, gt: Option<usize>, caster: bool, camera: &Camera) -> RObj<'a> {
     let mut lo = Vector3::repeat(f64::INFINITY);
     let mut hi = Vector3::repeat(f64::NEG_INFINITY);
     let mut prims = Vec::with_capacity(parts.len());
@@ -409,5 +412,5 @@ fn make<'a>(parts: Vec<(Shape, Isometry3<f64>, &'a Material)>, gt: Option<usize>
     } else {
         [rect[0].max(0), rect[1].max(0), rect[2].min(full[2]), rect[3].min(full[3])]
     };
-    RObj { prims, center: center.cast::<f32>(), radius2: (r * r) as f32, rect, gt }
+    RObj { prims, center: center.cast::<f32>(), radius2: (r * r) as f32, rect, gt, caster }
 }

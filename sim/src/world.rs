@@ -157,7 +157,7 @@ fn iso(x: f64, y: f64, z: f64, yaw: f64) -> Isometry3<f64> {
 impl World {
     /// A world with table, room and light drawn from `seed` and no objects.
     pub fn empty(seed: u64, robot_base: bool) -> Self {
-        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5EED_0F_7AB1E);
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x05EE_D0F7_AB1E);
         let table_mat = match rng.gen_range(0..3) {
             0 => {
                 let c = hsv(rng.gen_range(0.05..0.1), rng.gen_range(0.4..0.7), rng.gen_range(0.45..0.75));
