@@ -112,12 +112,13 @@ fn main() {
     }
 
     let report = format!(
-        "loop_jitter: {elapsed:.1} s at {:.0} us nominal, other core busy, SimArm, helix/home motions ({finished} finished)\n\
+        "loop_jitter: {elapsed:.1} s at {:.0} us nominal, {}, other core busy, SimArm, helix/home motions ({finished} finished)\n\
          ticks {}  overruns {}  skipped {}  dropped states {}\n\
          period p50 {:.1} us  p99 {:.1} us  max {:.1} us  min {:.1} us\n\
          jitter |period - nominal| p50 {:.1} us  p99 {:.1} us\n\
          max wake lateness {:.1} us  max tick work {:.1} us  states {:.1} Hz\n",
         stats.nominal_period_us,
+        stats.scheduling,
         stats.ticks,
         stats.overruns,
         stats.skipped,

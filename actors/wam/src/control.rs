@@ -42,6 +42,9 @@ pub struct ControlConfig {
     pub state_capacity: usize,
     /// Limits checked every tick (velocity tolerance 2 % above them).
     pub limits: Limits,
+    /// SCHED_FIFO priority for the control thread (Linux; needs CAP_SYS_NICE or rtprio);
+    /// `None`, or a refusal by the OS, leaves it on the normal scheduler (see [`LoopStats::scheduling`]).
+    pub realtime_priority: Option<i32>,
 }
 
 impl Default for ControlConfig {
@@ -55,8 +58,31 @@ impl Default for ControlConfig {
             command_capacity: 16,
             state_capacity: 256,
             limits: Limits::default(),
+            realtime_priority: Some(50),
         }
     }
+}
+
+/// Puts the calling thread on SCHED_FIFO at `prio` and sets a 1 us timer slack.
+#[cfg(target_os = "linux")]
+fn make_realtime(prio: i32) -> Result<(), String> {
+    let param = libc::sched_param {
+        sched_priority: prio,
+    };
+    // SAFETY: pid 0 is the calling thread; `param` outlives the call.
+    let rc = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) };
+    // SAFETY: PR_SET_TIMERSLACK takes one integer argument and touches no memory.
+    unsafe { libc::prctl(libc::PR_SET_TIMERSLACK, 1 as libc::c_ulong) };
+    if rc == 0 {
+        Ok(())
+    } else {
+        Err(std::io::Error::last_os_error().to_string())
+    }
+}
+
+#[cfg(not(target_os = "linux"))]
+fn make_realtime(_prio: i32) -> Result<(), String> {
+    Err("real-time scheduling is implemented for Linux only".into())
 }
 
 /// What the arm is doing.
@@ -464,6 +490,8 @@ pub struct LoopStats {
     pub min_period_us: f64,
     pub max_lateness_us: f64,
     pub max_work_us: f64,
+    /// The scheduler the loop ran under, e.g. `SCHED_FIFO 50` or why it stayed `SCHED_OTHER`.
+    pub scheduling: String,
     hist: Vec<u32>,
 }
 
@@ -481,6 +509,7 @@ impl LoopStats {
             min_period_us: f64::INFINITY,
             max_lateness_us: 0.0,
             max_work_us: 0.0,
+            scheduling: "SCHED_OTHER".into(),
             hist: vec![0; HIST_BINS],
         }
     }
@@ -665,6 +694,12 @@ fn run_loop(
 ) -> LoopStats {
     let mut core = ControlCore::new(model, config, q0);
     let mut stats = LoopStats::new(config.period);
+    if let Some(prio) = config.realtime_priority {
+        stats.scheduling = match make_realtime(prio) {
+            Ok(()) => format!("SCHED_FIFO {prio}"),
+            Err(e) => format!("SCHED_OTHER (SCHED_FIFO {prio} refused: {e})"),
+        };
+    }
     let period_s = config.period.as_secs_f64();
     let period_ns = u64::try_from(config.period.as_nanos())
         .unwrap_or(u64::MAX)
