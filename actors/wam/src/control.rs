@@ -28,7 +28,8 @@ use crate::trajectory::Limits;
 pub struct ControlConfig {
     /// Tick period (libbarrett's default 2 ms, 500 Hz).
     pub period: Duration,
-    /// Publish an [`ArmState`] every this many ticks (5 gives 100 Hz).
+    /// Publish an [`ArmState`] every this many ticks (4 gives 125 Hz, keeping >= 100 Hz
+    /// when ticks are skipped after an overrun).
     pub state_every: u32,
     /// How long before each deadline the loop stops sleeping and spins.
     pub spin: Duration,
@@ -51,7 +52,7 @@ impl Default for ControlConfig {
     fn default() -> Self {
         Self {
             period: Duration::from_millis(2),
-            state_every: 5,
+            state_every: 4,
             spin: Duration::from_micros(100),
             max_tracking_error: 0.15,
             start_tolerance: 0.02,
@@ -712,6 +713,7 @@ fn run_loop(
     let mut k: u64 = 0;
     let mut deadline = start;
     let mut prev_wake: Option<Instant> = None;
+    let mut next_state: u64 = 0;
     loop {
         sleep_until(deadline, config.spin);
         let wake = Instant::now();
@@ -736,7 +738,8 @@ fn run_loop(
             }
         }
         core.tick(now, backend, &mut emit);
-        if k % every == 0 {
+        if k >= next_state {
+            next_state = k + every;
             let st = core.state();
             if state_tx.try_send(st).is_err() {
                 stats.dropped_states += 1;

@@ -419,7 +419,9 @@ impl WamModel {
         };
         let (q, _, _, converged) = self.dls(goal, &offset, *seed, &free, false);
         if converged {
-            self.check_joints(&self.wrap_into_limits(q))?;
+            let q = self.wrap_into_limits(q);
+            self.check_joints(&q)?;
+            return Ok(q);
         }
         Err(WamError::Unreachable {
             reason: format!(

@@ -321,7 +321,8 @@ impl Planner {
                 continue;
             };
             let tool = target - dir * standoff;
-            match self.solve(EndFrame::Flange, &tool, Some(dir), current, true) {
+            let seed = self.forward_seed(target);
+            match self.solve(EndFrame::Flange, &tool, Some(dir), &seed, true) {
                 Ok(q) => {
                     let wps = [Waypoint::stop(*current), Waypoint::stop(q)];
                     return Ok(self.finish("point_at", &wps, Vec::new())?.0);
@@ -334,6 +335,14 @@ impl Planner {
             position_error_m: f64::NAN,
             orientation_error_deg: f64::NAN,
         }))
+    }
+
+    /// IK seed for a target: elbow up, forearm forward, J1 turned towards the target, so
+    /// solutions are the natural forward posture rather than reaching over the shoulder.
+    pub fn forward_seed(&self, target: &Point3<f64>) -> Joints {
+        let b = self.model.world_to_base(target);
+        let az = b.y.atan2(b.x);
+        Joints::from([az, 0.5, 0.0, 1.6, 0.0, 0.6, 0.0])
     }
 
     fn shoulder_world(&self) -> Point3<f64> {
@@ -403,7 +412,7 @@ impl Planner {
         let pts = self.helix_waypoints(spec)?;
         let mut wps = vec![Waypoint::stop(*current)];
         let mut marks = Vec::new();
-        let mut seed = *current;
+        let mut seed = self.forward_seed(&spec.center);
         for (k, HelixPoint { camera: c, view }) in pts.iter().enumerate() {
             let fail = |reason: String| WamError::HelixInfeasible {
                 waypoint: k,
@@ -501,7 +510,13 @@ impl Planner {
         }
         let down = Vector3::new(0.0, 0.0, -1.0);
         let above = target + Vector3::new(0.0, 0.0, self.config.approach_height);
-        let q_above = self.solve(EndFrame::Grasp, &above, Some(down), current, true)?;
+        let q_above = self.solve(
+            EndFrame::Grasp,
+            &above,
+            Some(down),
+            &self.forward_seed(target),
+            true,
+        )?;
         let descent = self.line(EndFrame::Grasp, &above, target, down, &q_above)?;
         let q_grasp = descent.last().copied().unwrap_or(q_above);
         let lift = self.line(EndFrame::Grasp, target, &above, down, &q_grasp)?;
@@ -574,7 +589,7 @@ impl Planner {
 
     fn hand_over(&self, to: &Point3<f64>, current: &Joints) -> Result<Plan, WamError> {
         let (p, dir) = self.handover_point(to)?;
-        let q = self.solve(EndFrame::Grasp, &p, Some(dir), current, true)?;
+        let q = self.solve(EndFrame::Grasp, &p, Some(dir), &self.forward_seed(&p), true)?;
         let wps = [
             Waypoint::stop(*current),
             Waypoint::dwell(q, self.config.hand_time),
