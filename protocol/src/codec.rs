@@ -74,6 +74,26 @@ const fn limited<const N: usize>() -> Limited<N> {
 
 /// Encodes an envelope; fails when the result would exceed the size class limit.
 pub fn encode<M: Message>(env: &Envelope<M>) -> Result<Vec<u8>, CodecError> {
+    encode_ref(&EnvelopeRef { version: env.version, sender: &env.sender, seq: env.seq, stamp_ns: env.stamp_ns, body: &env.body })
+}
+
+/// Encodes an envelope of the current version around a borrowed body, so a publisher need
+/// not clone a frame to send it. The bytes are those of [`encode`].
+pub fn encode_parts<M: Message>(sender: &str, seq: u64, stamp_ns: u64, body: &M) -> Result<Vec<u8>, CodecError> {
+    encode_ref(&EnvelopeRef { version: PROTOCOL_VERSION, sender, seq, stamp_ns, body })
+}
+
+/// [`Envelope`] with borrowed fields; serialises field for field the same.
+#[derive(serde::Serialize)]
+struct EnvelopeRef<'a, M> {
+    version: u16,
+    sender: &'a str,
+    seq: u64,
+    stamp_ns: u64,
+    body: &'a M,
+}
+
+fn encode_ref<M: Message>(env: &EnvelopeRef<'_, M>) -> Result<Vec<u8>, CodecError> {
     let bytes = bincode::serde::encode_to_vec(env, config::standard())
         .map_err(|e| CodecError::Encode { ty: M::NAME, reason: e.to_string() })?;
     let limit = M::SIZE.limit();
@@ -136,6 +156,14 @@ mod tests {
         let env = say();
         let bytes = encode(&env).expect("encode");
         assert_eq!(decode::<Say>(&bytes).expect("decode"), env);
+    }
+
+    #[test]
+    fn borrowed_encoding_matches_owned() {
+        let env = say();
+        let a = encode(&env).expect("owned");
+        let b = encode_parts(&env.sender, env.seq, env.stamp_ns, &env.body).expect("borrowed");
+        assert_eq!(a, b);
     }
 
     #[test]

@@ -10,9 +10,9 @@ pub mod keys;
 pub mod messages;
 pub mod validate;
 
-pub use codec::{decode, encode, CodecError, SizeClass};
+pub use codec::{decode, encode, encode_parts, CodecError, SizeClass};
 pub use envelope::{Envelope, PROTOCOL_VERSION};
-pub use keys::{ActorName, KeyError, RobotId, Topic};
+pub use keys::{ActorName, KeyError, RobotId, Service, Topic};
 pub use messages::*;
 pub use validate::{Validate, ValidationError};
 

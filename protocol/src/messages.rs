@@ -20,6 +20,9 @@ macro_rules! message {
     };
 }
 
+/// A rigid transform (rotation and translation) in metres.
+pub type Pose = Isometry3<f64>;
+
 /// Which camera produced a frame.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub enum CameraId {

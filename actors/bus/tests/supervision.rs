@@ -1,0 +1,123 @@
+//! A failing actor is restarted and handles the next message with its state rebuilt in
+//! `pre_start`; too many failures make the supervisor give up with a clear error.
+
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use hri_bus::supervisor::{ChildSpec, RestartPolicy, SupervisorError, SupervisorHandle};
+use ractor::{Actor, ActorProcessingErr, ActorRef, RpcReplyPort};
+
+/// What must survive a restart, standing in for a file on disk.
+type Store = Arc<Mutex<Vec<String>>>;
+
+enum Msg {
+    Learn(String),
+    Boom,
+    Known(RpcReplyPort<Vec<String>>),
+}
+
+struct Learner;
+
+impl Actor for Learner {
+    type Msg = Msg;
+    type State = (Vec<String>, Store);
+    type Arguments = Store;
+
+    async fn pre_start(&self, _: ActorRef<Msg>, store: Store) -> Result<Self::State, ActorProcessingErr> {
+        let known = store.lock().map_err(|_| "poisoned")?.clone();
+        Ok((known, store))
+    }
+
+    async fn handle(&self, _: ActorRef<Msg>, msg: Msg, (known, store): &mut Self::State) -> Result<(), ActorProcessingErr> {
+        match msg {
+            Msg::Learn(label) => {
+                known.push(label);
+                *store.lock().map_err(|_| "poisoned")? = known.clone();
+            }
+            Msg::Boom => return Err("corrupt request".into()),
+            Msg::Known(reply) => reply.send(known.clone())?,
+        }
+        Ok(())
+    }
+}
+
+fn fast_policy(max_restarts: u32) -> RestartPolicy {
+    RestartPolicy {
+        max_restarts,
+        within: Duration::from_secs(10),
+        backoff_initial: Duration::from_millis(10),
+        backoff_max: Duration::from_millis(50),
+    }
+}
+
+async fn current(sup: &SupervisorHandle) -> ActorRef<Msg> {
+    for _ in 0..200 {
+        if let Some(a) = sup.child::<Msg>("learner").await {
+            return a;
+        }
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+    panic!("learner never came back");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn failed_actor_is_restarted_with_its_state() {
+    let store: Store = Arc::default();
+    let s = store.clone();
+    let spec = ChildSpec::new("learner", move || (Learner, s.clone()));
+    let sup = SupervisorHandle::start(vec![spec], fast_policy(3), None).await.expect("start");
+
+    let first = current(&sup).await;
+    first.cast(Msg::Learn("multimeter".into())).expect("cast");
+    first.cast(Msg::Boom).expect("cast");
+    let mut second = current(&sup).await;
+    for _ in 0..200 {
+        if second.get_id() != first.get_id() {
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(5)).await;
+        second = current(&sup).await;
+    }
+    assert_ne!(second.get_id(), first.get_id(), "a new actor replaced the failed one");
+    second.cast(Msg::Learn("pliers".into())).expect("cast");
+    let known = ractor::call!(second, Msg::Known).expect("call");
+    assert_eq!(known, vec!["multimeter".to_owned(), "pliers".to_owned()]);
+    sup.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn restart_intensity_limit_stops_the_supervisor() {
+    let store: Store = Arc::default();
+    let s = store.clone();
+    let spec = ChildSpec::new("learner", move || (Learner, s.clone()));
+    let sup = SupervisorHandle::start(vec![spec], fast_policy(2), None).await.expect("start");
+    let mut last_id = None;
+    let mut failures = 0;
+    while failures < 3 {
+        let a = current(&sup).await;
+        if Some(a.get_id()) != last_id {
+            last_id = Some(a.get_id());
+            a.cast(Msg::Boom).expect("cast");
+            failures += 1;
+        }
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+    let result = tokio::time::timeout(Duration::from_secs(5), sup.wait()).await.expect("supervisor stops");
+    match result {
+        Err(SupervisorError::IntensityExceeded { child, restarts, .. }) => {
+            assert_eq!(child, "learner");
+            assert_eq!(restarts, 2);
+        }
+        other => panic!("expected IntensityExceeded, got {other:?}"),
+    }
+}
+
+#[test]
+fn backoff_doubles_up_to_the_cap() {
+    let p = RestartPolicy { backoff_initial: Duration::from_millis(100), backoff_max: Duration::from_secs(1), ..RestartPolicy::default() };
+    assert_eq!(p.backoff(1), Duration::from_millis(100));
+    assert_eq!(p.backoff(2), Duration::from_millis(200));
+    assert_eq!(p.backoff(4), Duration::from_millis(800));
+    assert_eq!(p.backoff(5), Duration::from_secs(1));
+    assert_eq!(p.backoff(60), Duration::from_secs(1));
+}

@@ -1,0 +1,59 @@
+#!/usr/bin/env bash
+# Installs everything hri needs on a Debian machine and builds it. Idempotent: each step
+# checks before it acts, so a second run only rebuilds what changed.
+#   - Debian packages: PocketSphinx (+ en-us model, dev headers), Festival, espeak-ng, sox, iproute2
+#   - .venv with torch==2.11.0 (the libtorch that tch 0.24 needs). Without a GPU: --no-deps plus
+#     torch's pure-Python needs and the two CUDA runtime libraries that libtorch_cpu.so links.
+#   - the Rust build (dev profile; dependencies optimised), rpath'd to .venv (see .cargo/config.toml)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+ROOT=$(pwd)
+export DEBIAN_FRONTEND=noninteractive
+
+log() { printf '\033[1m[setup]\033[0m %s\n' "$*" >&2; }
+
+APT_PACKAGES=(pocketsphinx pocketsphinx-en-us libpocketsphinx-dev festival espeak-ng sox iproute2
+  pkg-config build-essential ca-certificates)
+missing=()
+for p in "${APT_PACKAGES[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if ! command -v python3 >/dev/null; then missing+=(python3 python3-venv); fi
+if [ ${#missing[@]} -gt 0 ]; then
+  SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO=sudo
+  log "apt: installing ${missing[*]}"
+  $SUDO apt-get update -qq
+  $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+fi
+
+if ! command -v cargo >/dev/null; then
+  log "cargo not found: install a Rust toolchain (rustup, Rust >= 1.85) and run this again"
+  exit 1
+fi
+
+TORCH_VERSION=2.11.0
+if [ ! -x .venv/bin/python ]; then
+  log "creating .venv"
+  python3 -m venv .venv || { log "python3 -m venv failed: apt-get install python3-venv"; exit 1; }
+fi
+PIP=(.venv/bin/python -m pip -q --disable-pip-version-check)
+if ! .venv/bin/python -m pip show torch 2>/dev/null | grep -q "^Version: ${TORCH_VERSION}"; then
+  if command -v nvidia-smi >/dev/null && nvidia-smi >/dev/null 2>&1; then
+    log "pip: torch==${TORCH_VERSION} with its CUDA libraries (GPU found)"
+    "${PIP[@]}" install "torch==${TORCH_VERSION}"
+  else
+    log "pip: torch==${TORCH_VERSION} --no-deps (no GPU)"
+    "${PIP[@]}" install --no-deps "torch==${TORCH_VERSION}"
+    # libtorch_cpu.so is linked against libcudart and libcupti even in CPU use.
+    "${PIP[@]}" install filelock "typing-extensions>=4.10" "sympy>=1.13.3" "networkx>=2.5.1" jinja2 "fsspec>=0.8.5" \
+      "cuda-toolkit[cudart,cupti]==13.0.2"
+  fi
+fi
+SITE=$(.venv/bin/python -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')
+ln -sfn "$SITE/torch" .venv/libtorch
+if [ -d "$SITE/nvidia/cu13/lib" ]; then ln -sfn "$SITE/nvidia/cu13/lib" .venv/cuda-lib; fi
+[ -f .venv/libtorch/lib/libtorch_cpu.so ] || { log "libtorch missing under $SITE/torch"; exit 1; }
+
+log "cargo build (first build takes several minutes)"
+cargo build --workspace --all-targets --quiet
+log "ready: $ROOT/target/debug/hri"
