@@ -4,6 +4,8 @@
 //! Targets are in the world frame (table top z = 0). Nothing moves when planning fails, so a
 //! rejected request leaves the arm in its pose. `Stop` is not planned: it is
 //! [`crate::control::ControllerHandle::stop`], which always wins over any motion.
+//! No collision checking beyond the table-height and workspace tests: the joint-space move to
+//! a motion's first pose is not checked against objects on the table.
 
 use nalgebra::{Isometry3, Point3, Unit, Vector3};
 use std::f64::consts::TAU;
