@@ -42,6 +42,13 @@ fn median_ms(f: &mut dyn FnMut(), n: usize) -> f64 {
     t[n / 2]
 }
 
+/// Process CPU time (user + system) in ms, from /proc (Linux); None elsewhere.
+fn cpu_ms() -> Option<f64> {
+    let s = std::fs::read_to_string("/proc/self/stat").ok()?;
+    let f: Vec<&str> = s.rsplit(')').next()?.split_whitespace().collect();
+    Some((f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?) * 1000.0 / 100.0)
+}
+
 fn main() {
     benches();
     Criterion::default().configure_from_args().final_summary();
@@ -49,14 +56,21 @@ fn main() {
     let world = scene();
     let r = Renderer::default();
     let cam = Camera::fixed(Intrinsics::detector());
+    let c0 = cpu_ms();
     let render_400 = median_ms(&mut || drop(r.render(&world, &cam)), 60);
+    let cpu_400 = c0.zip(cpu_ms()).map(|(a, b)| (b - a) / 60.0);
     let kin = Camera::kinect();
     let render_kinect = median_ms(&mut || drop(r.render(&world, &kin)), 30);
 
     let mut report = String::from("# hri-sim benchmark results\n\n");
     let _ = writeln!(report, "Machine: {} logical cores (rayon threads {}).\n", std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1), rayon::current_num_threads());
+    let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
+    let _ = writeln!(report, "Load average during the run (other agents share the cores): {}\n", load.trim());
     let _ = writeln!(report, "| figure | value |\n|---|---|");
     let _ = writeln!(report, "| render 400x400 RGB-D, 12 objects, median | {render_400:.2} ms |");
+    if let Some(c) = cpu_400 {
+        let _ = writeln!(report, "| render 400x400, CPU time per frame (all threads) | {c:.1} ms |");
+    }
     let _ = writeln!(report, "| render 640x480 Kinect RGB-D, 12 objects, median | {render_kinect:.2} ms |");
     for views in [Views::Scene, Views::Helix] {
         let dir = match tempfile::tempdir() {
