@@ -127,7 +127,7 @@ impl ModelConfig {
             trunk: TrunkKind::Compact,
             compact_width: 16,
             image_size: 400,
-            anchor_sizes: vec![32.0, 64.0, 128.0, 256.0],
+            anchor_sizes: vec![16.0, 32.0, 64.0, 128.0, 256.0],
             anchor_aspects: vec![0.5, 1.0, 2.0],
             rpn_channels: 128,
             pre_nms: 1000,

@@ -1,5 +1,5 @@
 //! COCO-format detection datasets: `DIR/annotations.json` (COCO `images`, `annotations`,
-//! `categories`) with image files relative to DIR.
+//! `categories`) with image files relative to DIR or to DIR/images (hri-sim's layout).
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -102,7 +102,10 @@ impl Dataset {
             if img_index.insert(im.id, samples.len()).is_some() {
                 return Err(ModelError::dataset(&file, format!("duplicate image id {}", im.id)));
             }
-            samples.push(Sample { image_id: im.id, file: dir.join(&im.file_name), width: im.width, height: im.height, boxes: vec![], classes: vec![] });
+            let direct = dir.join(&im.file_name);
+            let in_images = dir.join("images").join(&im.file_name);
+            let file = if !direct.is_file() && in_images.is_file() { in_images } else { direct };
+            samples.push(Sample { image_id: im.id, file, width: im.width, height: im.height, boxes: vec![], classes: vec![] });
         }
         for a in &coco.annotations {
             if a.iscrowd != 0 {
@@ -122,6 +125,17 @@ impl Dataset {
             s.classes.push(ci);
         }
         Ok(Dataset { root: dir.to_path_buf(), classes, samples, annotations_hash: h.hex() })
+    }
+
+    /// The classes that have at least one annotation, in category order.
+    pub fn annotated_classes(&self) -> Vec<ClassEntry> {
+        let mut seen = vec![false; self.classes.len()];
+        for s in &self.samples {
+            for &c in &s.classes {
+                seen[c] = true;
+            }
+        }
+        self.classes.iter().zip(seen).filter(|(_, s)| *s).map(|(c, _)| c.clone()).collect()
     }
 
     pub fn len(&self) -> usize {
@@ -144,13 +158,16 @@ impl Dataset {
         Ok(img)
     }
 
-    /// Maps this dataset's class indices onto `target` (by name); errors on a class `target`
-    /// lacks.
+    /// Maps this dataset's class indices onto `target` (by name). A class that `target`
+    /// lacks is an error when annotated and maps to `usize::MAX` otherwise.
     pub fn class_map(&self, target: &[ClassEntry]) -> Result<Vec<usize>, ModelError> {
+        let annotated = self.annotated_classes();
         self.classes
             .iter()
-            .map(|c| {
-                target.iter().position(|t| t.name == c.name).ok_or_else(|| ModelError::dataset(&self.root, format!("class {:?} unknown to the model", c.name)))
+            .map(|c| match target.iter().position(|t| t.name == c.name) {
+                Some(i) => Ok(i),
+                None if annotated.contains(c) => Err(ModelError::dataset(&self.root, format!("class {:?} unknown to the model", c.name))),
+                None => Ok(usize::MAX),
             })
             .collect()
     }

@@ -75,6 +75,11 @@ impl DetectorNet {
         Ok(())
     }
 
+    /// The trunk's feature map (1, C, S/16, S/16) of a normalised input.
+    pub fn trunk_features(&self, input: &Tensor) -> Result<Tensor, ModelError> {
+        self.trunk.forward(input)
+    }
+
     /// Trunk features and the map boxes are sampled from.
     fn maps(&self, input: &Tensor) -> Result<(Tensor, Tensor), ModelError> {
         let feats = self.trunk.forward(input)?;

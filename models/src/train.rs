@@ -286,7 +286,10 @@ pub fn run_job(job: &TrainJob) -> Result<TrainReport, ModelError> {
             let (net, sc) = checkpoint::load(p, device)?;
             (net, sc.classes)
         }
-        None => (DetectorNet::new(&job.config, ds.classes.len(), device)?, ds.classes.clone()),
+        None => {
+            let classes = ds.annotated_classes();
+            (DetectorNet::new(&job.config, classes.len(), device)?, classes)
+        }
     };
     let class_map = ds.class_map(&classes)?;
     if let Some(w) = &job.vgg_weights {

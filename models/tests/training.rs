@@ -1,0 +1,183 @@
+//! Training lowers the loss; checkpoints round-trip; corrupt checkpoints give clear errors;
+//! the detector API works end to end on a tiny network.
+
+mod common;
+
+use hri_models::boxes::BBox;
+use hri_models::checkpoint::{self, sidecar_path};
+use hri_models::dataset::{write_annotations, write_png, Dataset};
+use hri_models::train::{self, TrainOptions};
+use hri_models::{Detector, DetectorNet, ModelError, RgbImage};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use tch::Device;
+
+fn quick(steps: usize) -> TrainOptions {
+    TrainOptions { steps, lr: 1e-3, seed: 5, val_every: 0, flip: true, progress: false, window: 10 }
+}
+
+#[test]
+fn a_short_training_run_lowers_the_loss() -> Result<(), ModelError> {
+    tch::manual_seed(11);
+    let mut net = DetectorNet::new(&common::tiny_config(), 2, Device::Cpu)?;
+    let data = common::prepared_squares(12, 1);
+    let val = common::prepared_squares(3, 2);
+    let mut validations = 0;
+    let r = train::train(&mut net, &common::two_classes(), &data, &val, &quick(80), |_, step, rep| {
+        validations += 1;
+        assert_eq!(step, 80);
+        assert_eq!(rep.images, 3);
+        Ok(())
+    })?;
+    assert_eq!(validations, 1);
+    assert!(r.last.total < 0.8 * r.first.total, "loss {:.4} -> {:.4}", r.first.total, r.last.total);
+    assert!(r.last.objectness1 < r.first.objectness1);
+    assert!(r.validation.is_some());
+    Ok(())
+}
+
+fn trained_detector(dir: &std::path::Path) -> Result<(Detector, std::path::PathBuf), ModelError> {
+    tch::manual_seed(12);
+    let mut net = DetectorNet::new(&common::tiny_config(), 2, Device::Cpu)?;
+    train::train(&mut net, &common::two_classes(), &common::prepared_squares(6, 3), &[], &quick(10), |_, _, _| Ok(()))?;
+    let path = dir.join("tiny.safetensors");
+    checkpoint::save(&net, &common::two_classes(), "abc", 10, serde_json::json!({"note": "test"}), &path)?;
+    Ok((Detector::from_net(net, common::two_classes())?, path))
+}
+
+#[test]
+fn checkpoint_round_trip_gives_identical_outputs() -> Result<(), ModelError> {
+    let dir = tempfile::tempdir().map_err(|e| ModelError::Io { path: "tmp".into(), source: e })?;
+    let (det, path) = trained_detector(dir.path())?;
+    let loaded = Detector::load(&path, Device::Cpu)?;
+    let sc = loaded.sidecar().expect("sidecar");
+    assert_eq!((sc.dataset_hash.as_str(), sc.steps), ("abc", 10));
+    assert_eq!(loaded.classes(), det.classes());
+    assert_eq!(loaded.head()?, det.head()?);
+    let (img, _, _) = common::square_image(&mut ChaCha8Rng::seed_from_u64(9));
+    let boxes = [BBox::new(2.0, 3.0, 30.0, 40.0), BBox::new(10.0, 10.0, 20.0, 20.0)];
+    let a = det.features(&img, &boxes)?;
+    let b = loaded.features(&img, &boxes)?;
+    assert_eq!(a.size(), vec![2, det.feature_dim() as i64]);
+    assert_eq!(f64::try_from((a - b).abs().max()).unwrap_or(f64::NAN), 0.0);
+    let (ra, _, _) = det.raw(&img)?;
+    let (rb, _, _) = loaded.raw(&img)?;
+    assert_eq!(ra.boxes, rb.boxes);
+    assert_eq!(ra.probs, rb.probs);
+    Ok(())
+}
+
+#[test]
+fn corrupt_checkpoints_give_clear_errors() -> Result<(), ModelError> {
+    let dir = tempfile::tempdir().map_err(|e| ModelError::Io { path: "tmp".into(), source: e })?;
+    let (_, path) = trained_detector(dir.path())?;
+    let bytes = std::fs::read(&path).map_err(|e| ModelError::Io { path: path.clone(), source: e })?;
+    let write = |b: &[u8]| std::fs::write(&path, b).map_err(|e| ModelError::Io { path: path.clone(), source: e });
+
+    // One flipped byte in the tensor data: the fingerprint catches it.
+    let mut flipped = bytes.clone();
+    let last = flipped.len() - 1;
+    flipped[last] ^= 0xff;
+    write(&flipped)?;
+    let e = Detector::load(&path, Device::Cpu).expect_err("flipped byte");
+    assert!(matches!(e, ModelError::Checkpoint { .. }) && e.to_string().contains("fingerprint"), "{e}");
+
+    // Truncated file whose sidecar fingerprint was updated: safetensors itself rejects it.
+    let truncated = &bytes[..bytes.len() / 2];
+    write(truncated)?;
+    let mut sc = checkpoint::read_sidecar(&path)?;
+    let mut h = checkpoint::Fnv64::default();
+    h.update(truncated);
+    sc.weights_fnv1a64 = h.hex();
+    let sp = sidecar_path(&path);
+    std::fs::write(&sp, serde_json::to_string(&sc).unwrap_or_default()).map_err(|e| ModelError::Io { path: sp.clone(), source: e })?;
+    let e = Detector::load(&path, Device::Cpu).expect_err("truncated");
+    assert!(e.to_string().contains("not a valid safetensors file"), "{e}");
+
+    // Sidecar that is not JSON, and a missing sidecar.
+    std::fs::write(&sp, b"{ not json").map_err(|e| ModelError::Io { path: sp.clone(), source: e })?;
+    assert!(matches!(Detector::load(&path, Device::Cpu), Err(ModelError::Json { .. })));
+    std::fs::remove_file(&sp).map_err(|e| ModelError::Io { path: sp.clone(), source: e })?;
+    assert!(matches!(Detector::load(&path, Device::Cpu), Err(ModelError::Io { .. })));
+    Ok(())
+}
+
+#[test]
+fn detector_api_rejects_bad_input_and_swaps_heads() -> Result<(), ModelError> {
+    let dir = tempfile::tempdir().map_err(|e| ModelError::Io { path: "tmp".into(), source: e })?;
+    let (mut det, _) = trained_detector(dir.path())?;
+    let bad = RgbImage { width: 4, height: 4, data: vec![0; 5] };
+    assert!(matches!(det.detect(&bad), Err(ModelError::InvalidImage(_))));
+    let img = RgbImage::filled(80, 50, [100, 100, 100]);
+    assert!(matches!(det.features(&img, &[BBox::new(5.0, 5.0, f32::NAN, 9.0)]), Err(ModelError::InvalidBox(_))));
+    // Any image size works: it is resized to the network input and boxes scaled back.
+    let mut opts = det.options();
+    opts.score_threshold = 0.0;
+    det.set_options(opts);
+    for d in det.detect(&img)? {
+        assert!(d.bbox.x2 <= 80.0 + 1e-3 && d.bbox.y2 <= 50.0 + 1e-3 && d.class < 2);
+    }
+    let mut head = det.head()?;
+    head.append_class(&vec![0.0; det.feature_dim()], -5.0)?;
+    let mut classes = det.classes().to_vec();
+    assert!(det.set_head(&head, classes.clone()).is_err(), "rows and classes must agree");
+    classes.push(hri_models::ClassEntry { id: 99, name: "multimeter".into() });
+    det.set_head(&head, classes)?;
+    assert_eq!(det.num_classes(), 3);
+    let p = det.classify(&img, &[BBox::new(0.0, 0.0, 40.0, 40.0)])?;
+    assert_eq!(p.size(), vec![1, 4]);
+    Ok(())
+}
+
+#[test]
+fn coco_dataset_trains_and_evaluates_through_the_cli() -> Result<(), ModelError> {
+    let dir = tempfile::tempdir().map_err(|e| ModelError::Io { path: "tmp".into(), source: e })?;
+    let root = dir.path();
+    std::fs::create_dir_all(root.join("images")).map_err(|e| ModelError::Io { path: root.into(), source: e })?;
+    let mut rng = ChaCha8Rng::seed_from_u64(4);
+    let mut entries = Vec::new();
+    let names: Vec<String> = (1..=6).map(|i| format!("{i:06}.png")).collect();
+    for (i, name) in names.iter().enumerate() {
+        let (img, boxes, classes) = common::square_image(&mut rng);
+        write_png(&root.join("images").join(name), &img)?;
+        entries.push((i as u64 + 1, name.as_str(), 64, 64, boxes.into_iter().zip(classes).collect::<Vec<_>>()));
+    }
+    let mut classes = common::two_classes();
+    classes.push(hri_models::ClassEntry { id: 7, name: "never_annotated".into() });
+    write_annotations(root, &classes, &entries)?;
+    let ds = Dataset::open(root)?;
+    assert_eq!((ds.len(), ds.classes.len(), ds.annotated_classes().len()), (6, 3, 2));
+
+    let out = root.join("w.safetensors");
+    let job = train::TrainJob {
+        dataset: root.to_path_buf(),
+        config: common::tiny_config(),
+        out: out.clone(),
+        options: quick(6),
+        val_images: 2,
+        vgg_weights: None,
+        resume: None,
+    };
+    let r = train::run_job(&job)?;
+    assert!(r.validation.is_some());
+    let sc = checkpoint::read_sidecar(&out)?;
+    assert_eq!(sc.classes.len(), 2);
+    assert_eq!(sc.dataset_hash.len(), 16);
+    let rep = hri_models::cli::run_eval(hri_models::cli::EvalDetectArgs {
+        weights: out,
+        dataset: root.to_path_buf(),
+        out: root.join("eval"),
+        threads: 1,
+        limit: 0,
+        score_threshold: Some(0.1),
+    })?;
+    assert_eq!(rep.images, 6);
+    assert!(root.join("eval/detections_coco.json").is_file() && root.join("eval/eval_report.json").is_file());
+    let text = std::fs::read_to_string(root.join("eval/detections_coco.json")).map_err(|e| ModelError::Io { path: root.into(), source: e })?;
+    let v: Vec<hri_models::metrics::CocoResult> = serde_json::from_str(&text).map_err(|e| ModelError::Json { path: root.into(), source: e })?;
+    assert!(v.iter().all(|d| d.category_id == 1 || d.category_id == 2));
+    // A malformed annotation file is a typed error.
+    std::fs::write(root.join("annotations.json"), b"{\"images\": 3}").map_err(|e| ModelError::Io { path: root.into(), source: e })?;
+    assert!(matches!(Dataset::open(root), Err(ModelError::Json { .. })));
+    Ok(())
+}
