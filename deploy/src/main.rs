@@ -13,7 +13,7 @@ use tracing_subscriber::EnvFilter;
 
 /// A robot that learns new objects from a person pointing and speaking.
 #[derive(Debug, Parser)]
-#[command(name = "hri", version, about)]
+#[command(name = "hri", version)]
 struct Cli {
     /// Robot id: the `<robot>` segment of every key, so several robots can share a network.
     #[arg(long, global = true, default_value = "wam1", env = "HRI_ROBOT")]
@@ -28,6 +28,19 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Cmd {
+    #[command(flatten)]
+    Bus(BusCmd),
+    /// The simulator: datasets in COCO format and single rendered frames.
+    #[command(subcommand)]
+    Sim(hri_sim::cli::SimCommand),
+    /// WAM kinematics for integrators: forward and inverse kinematics, helix views.
+    #[command(subcommand)]
+    Arm(hri_wam::cli::ArmCommand),
+}
+
+/// Commands that open a Zenoh session.
+#[derive(Debug, Subcommand)]
+enum BusCmd {
     /// List live actors (liveliness tokens) and their per-key message counters.
     Topics {
         /// How long to listen for status messages, ms (actors publish them every second).
@@ -64,16 +77,21 @@ fn main() -> Result<()> {
         .with_env_filter(EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info,zenoh=warn")))
         .with_writer(std::io::stderr)
         .init();
+    let cmd = match cli.cmd {
+        Cmd::Sim(cmd) => return hri_sim::cli::run(cmd).context("hri sim"),
+        Cmd::Arm(cmd) => return hri_wam::cli::run(cmd).context("hri arm"),
+        Cmd::Bus(cmd) => cmd,
+    };
     let robot = RobotId::new(&cli.robot).context("--robot")?;
     let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build().context("tokio runtime")?;
     rt.block_on(async move {
-        match cli.cmd {
-            Cmd::Topics { wait_ms } => tools::topics(tools::tool_config(cli.zenoh.as_deref())?, robot, wait_ms).await,
-            Cmd::Echo { key_expr, count, full } => {
+        match cmd {
+            BusCmd::Topics { wait_ms } => tools::topics(tools::tool_config(cli.zenoh.as_deref())?, robot, wait_ms).await,
+            BusCmd::Echo { key_expr, count, full } => {
                 tools::echo(tools::tool_config(cli.zenoh.as_deref())?, &key_expr, count, full).await
             }
-            Cmd::Run { role, config } => roles::run(role, config.as_deref(), cli.zenoh.as_deref(), robot).await,
-            Cmd::Demo => roles::demo(robot).await,
+            BusCmd::Run { role, config } => roles::run(role, config.as_deref(), cli.zenoh.as_deref(), robot).await,
+            BusCmd::Demo => roles::demo(robot).await,
         }
     })
 }

@@ -8,7 +8,7 @@ use std::time::Duration;
 use anyhow::{Context, Result};
 use hri_bus::{config, Bus};
 use hri_protocol::any::{abbreviate, kind_of_key};
-use hri_protocol::{codec, ActorStatus, Message, RobotId};
+use hri_protocol::{codec, ActorStatus, RobotId};
 use tokio::sync::mpsc;
 
 /// `deploy/zenoh/tool.json5`, the default for tools.
@@ -122,7 +122,7 @@ pub fn echo_line(key: &str, bytes: &[u8], full: bool) -> serde_json::Value {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use hri_protocol::{encode, Envelope, Say};
+    use hri_protocol::{encode, Envelope, Message, Say};
 
     #[test]
     fn echo_decodes_known_keys_and_reports_garbage() {
