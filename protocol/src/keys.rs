@@ -188,6 +188,16 @@ pub fn arm_event(robot: &RobotId) -> Topic<ArmEvent> {
     Topic::new(robot, "wam", "event")
 }
 
+/// Start a collection of teaching crops: `hri/<robot>/detector/collect`.
+pub fn collect(robot: &RobotId) -> Topic<CollectRequest> {
+    Topic::new(robot, "detector", "collect")
+}
+
+/// Collection progress: `hri/<robot>/detector/collection`.
+pub fn collection_status(robot: &RobotId) -> Topic<CollectionStatus> {
+    Topic::new(robot, "detector", "collection")
+}
+
 /// Teach requests: `hri/<robot>/learner/teach`.
 pub fn teach(robot: &RobotId) -> Service<TeachRequest, TeachReply> {
     Service::new(robot, "learner", "teach")

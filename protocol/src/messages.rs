@@ -503,9 +503,14 @@ impl Validate for ArmReply {
 /// What the arm is doing.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum ArmStatus {
+    /// At rest, hand open.
     Idle,
+    /// Executing a motion.
     Moving,
+    /// At rest with the hand closed (holding a picked object).
     Holding,
+    /// Decelerating to rest after a `Stop` or a preemption.
+    Stopping,
     Fault { reason: String },
 }
 
@@ -552,6 +557,8 @@ pub enum ArmEventKind {
     ViewReached { index: u32, of: u32, camera_pose: Isometry3<f64> },
     /// The gripper closed on the object.
     Grasped,
+    /// The gripper opened (the object was handed over).
+    Released,
     Finished,
     /// Replaced by a newer motion or a `Stop`.
     Preempted,
@@ -688,6 +695,68 @@ impl Validate for LearnerStatus {
             LearnPhase::Failed { reason } => check_text("phase.reason", reason),
             _ => Ok(()),
         }
+    }
+}
+
+/// Ask the detector to collect teaching crops of the object at `target` while the arm runs
+/// helix motion `motion_id`; the detector tracks it in the eye-in-hand frames taken at each
+/// `ViewReached` of that motion and sends the crops to the learner when the motion finishes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CollectRequest {
+    pub collection_id: u64,
+    /// The arm motion (a `CollectHelix`) whose views to use.
+    pub motion_id: u64,
+    pub label: String,
+    /// Set for a correction: the label the model wrongly gave this object.
+    pub correction_of: Option<String>,
+    /// The object's 3D centroid in the world frame, for (re-)acquisition.
+    pub target: Point3<f64>,
+}
+message!(CollectRequest, "CollectRequest", SizeClass::Control);
+
+impl Validate for CollectRequest {
+    fn validate(&self) -> Result<(), ValidationError> {
+        check_label("label", &self.label)?;
+        if let Some(c) = &self.correction_of {
+            check_label("correction_of", c)?;
+        }
+        check_point("target", &self.target)
+    }
+}
+
+/// Where a collection is.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum CollectPhase {
+    Collecting,
+    /// Crops sent to the learner as teach request `request_id`.
+    Sent { request_id: u64 },
+    Failed { reason: String },
+}
+
+/// Progress of a collection, published by the detector on every view.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CollectionStatus {
+    pub collection_id: u64,
+    pub label: String,
+    /// Views seen so far, of the helix's total.
+    pub views: u32,
+    pub of: u32,
+    /// Crops kept (views where the tracker held the object).
+    pub crops: u32,
+    pub phase: CollectPhase,
+}
+message!(CollectionStatus, "CollectionStatus", SizeClass::Control);
+
+impl Validate for CollectionStatus {
+    fn validate(&self) -> Result<(), ValidationError> {
+        check_label("label", &self.label)?;
+        if self.views > self.of || self.crops > self.views {
+            return Err(ValidationError::new("views", format!("{} crops, {} views of {}", self.crops, self.views, self.of)));
+        }
+        if let CollectPhase::Failed { reason } = &self.phase {
+            check_text("phase.reason", reason)?;
+        }
+        Ok(())
     }
 }
 

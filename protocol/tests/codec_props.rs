@@ -184,19 +184,20 @@ proptest! {
     }
 
     #[test]
-    fn arm_state(j in proptest::array::uniform7(-3.0f64..3.0), tool in pose(), cam in pose(), m in proptest::option::of(any::<u64>()), r in text(), which in 0u8..4) {
-        let status = match which { 0 => ArmStatus::Idle, 1 => ArmStatus::Moving, 2 => ArmStatus::Holding, _ => ArmStatus::Fault { reason: r } };
+    fn arm_state(j in proptest::array::uniform7(-3.0f64..3.0), tool in pose(), cam in pose(), m in proptest::option::of(any::<u64>()), r in text(), which in 0u8..5) {
+        let status = match which { 0 => ArmStatus::Idle, 1 => ArmStatus::Moving, 2 => ArmStatus::Holding, 3 => ArmStatus::Stopping, _ => ArmStatus::Fault { reason: r } };
         round_trip(ArmState { stamp_ns: 9, joints: j, velocities: j, tool_pose: tool, camera_pose: cam, motion_id: m, status, overruns: 3 })?;
     }
 
     #[test]
-    fn arm_event(m in any::<u64>(), of in 1u32..50, cam in pose(), r in text(), which in 0u8..6) {
+    fn arm_event(m in any::<u64>(), of in 1u32..50, cam in pose(), r in text(), which in 0u8..7) {
         let kind = match which {
             0 => ArmEventKind::Started,
             1 => ArmEventKind::ViewReached { index: of - 1, of, camera_pose: cam },
             2 => ArmEventKind::Grasped,
             3 => ArmEventKind::Finished,
             4 => ArmEventKind::Preempted,
+            5 => ArmEventKind::Released,
             _ => ArmEventKind::Failed { reason: r },
         };
         round_trip(ArmEvent { motion_id: m, kind })?;
@@ -218,6 +219,13 @@ proptest! {
             _ => LearnPhase::Failed { reason: r },
         };
         round_trip(LearnerStatus { request_id: id, label: l, phase })?;
+    }
+
+    #[test]
+    fn collection(id in any::<u64>(), l in label(), c in proptest::option::of(label()), p in point(), of in 1u32..40, r in text(), which in 0u8..3) {
+        round_trip(CollectRequest { collection_id: id, motion_id: id ^ 1, label: l.clone(), correction_of: c, target: p })?;
+        let phase = match which { 0 => CollectPhase::Collecting, 1 => CollectPhase::Sent { request_id: id }, _ => CollectPhase::Failed { reason: r } };
+        round_trip(CollectionStatus { collection_id: id, label: l, views: of, of, crops: of / 2, phase })?;
     }
 
     #[test]
@@ -288,6 +296,8 @@ fn every_published_key_maps_to_its_type() {
         (keys::arm_command(&r).key().to_owned(), MessageKind::ArmRequest),
         (keys::arm_state(&r).key().to_owned(), MessageKind::ArmState),
         (keys::arm_event(&r).key().to_owned(), MessageKind::ArmEvent),
+        (keys::collect(&r).key().to_owned(), MessageKind::CollectRequest),
+        (keys::collection_status(&r).key().to_owned(), MessageKind::CollectionStatus),
         (keys::teach(&r).key().to_owned(), MessageKind::TeachRequest),
         (keys::learner_status(&r).key().to_owned(), MessageKind::LearnerStatus),
         (keys::model_update(&r).key().to_owned(), MessageKind::ModelUpdate),
