@@ -4,4 +4,5 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
+cargo build -p hri --bin hri
 exec ./target/debug/hri demo "$@"

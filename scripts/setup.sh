@@ -4,7 +4,8 @@
 #   - Debian packages: PocketSphinx (+ en-us model, dev headers), Festival, espeak-ng, sox, iproute2
 #   - .venv with torch==2.11.0 (the libtorch that tch 0.24 needs). Without a GPU: --no-deps plus
 #     torch's pure-Python needs and the two CUDA runtime libraries that libtorch_cpu.so links.
-#   - the Rust build (dev profile; dependencies optimised), rpath'd to .venv (see .cargo/config.toml)
+# The Rust build itself is done by scripts/demo.sh and scripts/test.sh (dev profile, optimised;
+# binaries find libtorch through the rpath set in .cargo/config.toml).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ROOT=$(pwd)
@@ -53,7 +54,4 @@ SITE=$(.venv/bin/python -c 'import sysconfig; print(sysconfig.get_paths()["purel
 ln -sfn "$SITE/torch" .venv/libtorch
 if [ -d "$SITE/nvidia/cu13/lib" ]; then ln -sfn "$SITE/nvidia/cu13/lib" .venv/cuda-lib; fi
 [ -f .venv/libtorch/lib/libtorch_cpu.so ] || { log "libtorch missing under $SITE/torch"; exit 1; }
-
-log "cargo build (first build takes several minutes)"
-cargo build --workspace --all-targets --quiet
-log "ready: $ROOT/target/debug/hri"
+log "environment ready in $ROOT (first cargo build takes 15-25 minutes on 2 cores)"
