@@ -4,14 +4,15 @@
 //! Preemption rule: motions **queue**. A motion sent while another runs starts when the
 //! running one finishes, and only if its first configuration matches where the arm then is
 //! (within `start_tolerance`), otherwise it fails with `MotionFailed` and the arm holds; so
-//! plan each motion from [`ArmState::plan_from`]. `Stop` always wins: it is a flag the loop
-//! reads every tick (never stuck behind a full queue); it decelerates the arm at the
-//! acceleration limits, reports `MotionStopped` for the running motion and `MotionFailed`
-//! ("cancelled by stop") for every queued one.
+//! plan each motion from [`ArmState::plan_from`]. `Stop` always wins: it is a counter the loop
+//! reads every tick (never stuck behind a full queue), before taking the commands already
+//! sent, so a motion sent before a stop never survives it; it decelerates the arm at the
+//! acceleration limits, reports `MotionStopped` for the running motion and `MotionCancelled`
+//! for every queued one.
 
 use nalgebra::Isometry3;
 use std::collections::VecDeque;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc::{self, Receiver, Sender, SyncSender, TryRecvError, TrySendError};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
@@ -119,6 +120,14 @@ pub struct ArmState {
     /// motion, or the held pose.
     pub plan_from: Joints,
     pub queued: usize,
+    /// Id of the newest motion the loop has taken from its command channel.
+    pub last_command: Option<u64>,
+    /// Stop requests handled so far (compare with [`ControllerHandle::stop`]'s number).
+    pub stops: u64,
+    /// A stop (or fault) deceleration ramp is running; `plan_from` is not a rest pose yet.
+    pub settling: bool,
+    /// Ticks that overran their period since the loop started.
+    pub overruns: u64,
 }
 
 /// Something that happened in the loop.
@@ -139,6 +148,18 @@ pub enum ArmEvent {
         id: u64,
     },
     MotionStopped {
+        id: u64,
+    },
+    /// A queued motion dropped by a stop before it started.
+    MotionCancelled {
+        id: u64,
+    },
+    /// The hand closed on the object (pick).
+    HandClosed {
+        id: u64,
+    },
+    /// The hand opened (hand-over).
+    HandOpened {
         id: u64,
     },
     MotionFailed {
@@ -211,6 +232,7 @@ pub struct ControlCore {
     status: ArmStatus,
     hand_closed: bool,
     seq: u64,
+    last_command: Option<u64>,
 }
 
 impl ControlCore {
@@ -231,6 +253,7 @@ impl ControlCore {
             status: ArmStatus::Idle,
             hand_closed: false,
             seq: 0,
+            last_command: None,
         }
     }
 
@@ -241,6 +264,7 @@ impl ControlCore {
 
     /// Queues a plan (see the module's preemption rule).
     pub fn enqueue(&mut self, id: u64, plan: Plan, events: &mut dyn FnMut(ArmEvent)) {
+        self.last_command = Some(id);
         if self.queue.len() >= self.config.command_capacity {
             events(ArmEvent::MotionFailed {
                 id,
@@ -257,10 +281,7 @@ impl ControlCore {
             events(ArmEvent::MotionStopped { id: a.id });
         }
         for (id, _) in self.queue.drain(..) {
-            events(ArmEvent::MotionFailed {
-                id,
-                reason: "cancelled by stop".into(),
-            });
+            events(ArmEvent::MotionCancelled { id });
         }
         self.begin_ramp(now);
         self.status = ArmStatus::Stopping;
@@ -355,6 +376,11 @@ impl ControlCore {
                             return;
                         }
                         self.hand_closed = close;
+                        events(if close {
+                            ArmEvent::HandClosed { id: a.id }
+                        } else {
+                            ArmEvent::HandOpened { id: a.id }
+                        });
                     }
                 }
                 a.next_marker += 1;
@@ -472,6 +498,10 @@ impl ControlCore {
             hand_closed: self.hand_closed,
             plan_from,
             queued: self.queue.len(),
+            last_command: self.last_command,
+            stops: 0,
+            settling: self.ramp.is_some(),
+            overruns: 0,
         }
     }
 }
@@ -580,7 +610,7 @@ pub struct ControllerOutputs {
 }
 
 struct Shared {
-    stop: AtomicBool,
+    stop_requests: AtomicU64,
     shutdown: AtomicBool,
     latest: Mutex<Option<ArmState>>,
 }
@@ -602,9 +632,10 @@ impl ControllerHandle {
         }
     }
 
-    /// Stops the arm at the next tick; always wins over queued commands.
-    pub fn stop(&self) {
-        self.shared.stop.store(true, Ordering::Release);
+    /// Stops the arm at the next tick; always wins over every motion sent before it. Returns
+    /// the stop's number: the stop has been handled once [`ArmState::stops`] reaches it.
+    pub fn stop(&self) -> u64 {
+        self.shared.stop_requests.fetch_add(1, Ordering::AcqRel) + 1
     }
 
     /// The latest published snapshot.
@@ -658,7 +689,7 @@ pub fn spawn<B: Backend + 'static>(
     let (state_tx, state_rx) = mpsc::sync_channel::<ArmState>(config.state_capacity);
     let (event_tx, event_rx) = mpsc::channel::<ArmEvent>();
     let shared = Arc::new(Shared {
-        stop: AtomicBool::new(false),
+        stop_requests: AtomicU64::new(0),
         shutdown: AtomicBool::new(false),
         latest: Mutex::new(None),
     });
@@ -714,6 +745,7 @@ fn run_loop(
     let mut deadline = start;
     let mut prev_wake: Option<Instant> = None;
     let mut next_state: u64 = 0;
+    let mut stops_handled: u64 = 0;
     loop {
         sleep_until(deadline, config.spin);
         let wake = Instant::now();
@@ -728,19 +760,25 @@ fn run_loop(
             break;
         }
         let now = k as f64 * period_s;
-        if shared.stop.swap(false, Ordering::AcqRel) {
-            core.stop(now, &mut emit);
-        }
-        for _ in 0..4 {
+        // The stop counter is read before the commands: whatever was sent before a stop is
+        // then in the queue when the stop clears it.
+        let stop_requests = shared.stop_requests.load(Ordering::Acquire);
+        for _ in 0..config.command_capacity.max(1) {
             match rx.try_recv() {
                 Ok(ControlCommand::Execute { id, plan }) => core.enqueue(id, plan, &mut emit),
                 Err(TryRecvError::Empty) | Err(TryRecvError::Disconnected) => break,
             }
         }
+        if stop_requests > stops_handled {
+            stops_handled = stop_requests;
+            core.stop(now, &mut emit);
+        }
         core.tick(now, backend, &mut emit);
         if k >= next_state {
             next_state = k + every;
-            let st = core.state();
+            let mut st = core.state();
+            st.stops = stops_handled;
+            st.overruns = stats.overruns;
             if state_tx.try_send(st).is_err() {
                 stats.dropped_states += 1;
             }

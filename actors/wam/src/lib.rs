@@ -1,9 +1,11 @@
 //! WamController: Barrett WAM 7-DOF kinematics (DH parameters), time-parameterised motions
 //! (point at, helix collection, pick, hand over) and a fixed-rate control loop over a backend.
 //!
-//! Pure parts only: [`kinematics`], [`trajectory`], [`motion`] plan; [`control`] runs the
-//! 500 Hz loop on its own OS thread over a [`backend::Backend`]; [`cli`] is `hri arm ...`.
+//! [`kinematics`], [`trajectory`], [`motion`] plan; [`control`] runs the 500 Hz loop on its
+//! own OS thread over a [`backend::Backend`]; [`actor`] puts it on the bus (the thin ractor
+//! shell, [`actor::child_spec`]); [`cli`] is `hri arm ...`.
 
+pub mod actor;
 pub mod backend;
 pub mod cli;
 pub mod control;
@@ -12,6 +14,7 @@ pub mod kinematics;
 pub mod motion;
 pub mod trajectory;
 
+pub use actor::{child_spec, QueueRule, WamActorConfig, WamController, ACTOR_NAME};
 pub use backend::{Backend, BackendError, SimArm, SimArmConfig};
 pub use control::{
     spawn, ArmEvent, ArmState, ArmStatus, ControlConfig, ControlCore, ControllerHandle,

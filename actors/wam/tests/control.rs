@@ -124,7 +124,7 @@ fn motions_queue_and_stop_always_wins() {
         .iter()
         .any(|(_, e)| *e == ArmEvent::MotionStopped { id: 1 }));
     assert!(ev.iter().any(
-        |(_, e)| matches!(e, ArmEvent::MotionFailed { id: 2, reason } if reason.contains("stop"))
+        |(_, e)| matches!(e, ArmEvent::MotionCancelled { id: 2 })
     ));
     assert!(!ev
         .iter()
