@@ -94,12 +94,16 @@ struct EnvelopeRef<'a, M> {
 }
 
 fn encode_ref<M: Message>(env: &EnvelopeRef<'_, M>) -> Result<Vec<u8>, CodecError> {
-    let bytes = bincode::serde::encode_to_vec(env, config::standard())
-        .map_err(|e| CodecError::Encode { ty: M::NAME, reason: e.to_string() })?;
+    let err = |e: bincode::error::EncodeError| CodecError::Encode { ty: M::NAME, reason: e.to_string() };
+    // Size first (no copying), so a frame is written into one allocation of the right size.
+    let mut size = bincode::enc::write::SizeWriter::default();
+    bincode::serde::encode_into_writer(env, &mut size, config::standard()).map_err(err)?;
     let limit = M::SIZE.limit();
-    if bytes.len() > limit {
-        return Err(CodecError::TooLarge { ty: M::NAME, len: bytes.len(), limit });
+    if size.bytes_written > limit {
+        return Err(CodecError::TooLarge { ty: M::NAME, len: size.bytes_written, limit });
     }
+    let mut bytes = Vec::with_capacity(size.bytes_written);
+    bincode::serde::encode_into_std_write(env, &mut bytes, config::standard()).map_err(err)?;
     Ok(bytes)
 }
 
@@ -135,6 +139,84 @@ pub fn decode_unvalidated<M: Message>(bytes: &[u8]) -> Result<Envelope<M>, Codec
     Ok(env)
 }
 
+/// Like [`decode`] for a payload held in several slices (a reassembled Zenoh message), without
+/// first copying it into one buffer.
+pub fn decode_parts<M: Message>(parts: &[&[u8]]) -> Result<Envelope<M>, CodecError> {
+    if let [one] = parts {
+        return decode(one);
+    }
+    let len: usize = parts.iter().map(|p| p.len()).sum();
+    let limit = M::SIZE.limit();
+    if len > limit {
+        return Err(CodecError::TooLarge { ty: M::NAME, len, limit });
+    }
+    let mut head = [0u8; 3];
+    let n = PartsReader::new(parts).read_up_to(&mut head);
+    let version = peek_version(&head[..n]).map_err(|reason| CodecError::Malformed { ty: M::NAME, reason })?;
+    if version != PROTOCOL_VERSION {
+        return Err(CodecError::UnknownVersion { got: version });
+    }
+    let mut reader = PartsReader::new(parts);
+    let malformed = |e: bincode::error::DecodeError| CodecError::Malformed { ty: M::NAME, reason: e.to_string() };
+    let env: Envelope<M> = match M::SIZE {
+        SizeClass::Control => bincode::serde::decode_from_std_read(&mut reader, limited::<CONTROL_LIMIT>()),
+        SizeClass::Frame => bincode::serde::decode_from_std_read(&mut reader, limited::<FRAME_LIMIT>()),
+        SizeClass::Bulk => bincode::serde::decode_from_std_read(&mut reader, limited::<BULK_LIMIT>()),
+    }
+    .map_err(malformed)?;
+    let trailing = reader.remaining();
+    if trailing != 0 {
+        return Err(CodecError::TrailingBytes { ty: M::NAME, trailing });
+    }
+    use crate::Validate;
+    env.validate().map_err(|source| CodecError::Invalid { ty: M::NAME, source })?;
+    Ok(env)
+}
+
+/// `std::io::Read` over a list of slices.
+struct PartsReader<'a> {
+    parts: &'a [&'a [u8]],
+    pos: usize,
+}
+
+impl<'a> PartsReader<'a> {
+    fn new(parts: &'a [&'a [u8]]) -> Self {
+        Self { parts, pos: 0 }
+    }
+
+    fn read_up_to(&mut self, buf: &mut [u8]) -> usize {
+        let mut n = 0;
+        while n < buf.len() {
+            match std::io::Read::read(self, &mut buf[n..]) {
+                Ok(0) | Err(_) => break,
+                Ok(k) => n += k,
+            }
+        }
+        n
+    }
+
+    fn remaining(&self) -> usize {
+        self.parts.iter().map(|p| p.len()).sum::<usize>() - self.pos
+    }
+}
+
+impl std::io::Read for PartsReader<'_> {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        let mut skip = self.pos;
+        for part in self.parts {
+            if skip >= part.len() {
+                skip -= part.len();
+                continue;
+            }
+            let n = (part.len() - skip).min(buf.len());
+            buf[..n].copy_from_slice(&part[skip..skip + n]);
+            self.pos += n;
+            return Ok(n);
+        }
+        Ok(0)
+    }
+}
+
 /// Reads the protocol version, the first field of every envelope.
 pub fn peek_version(bytes: &[u8]) -> Result<u16, String> {
     bincode::decode_from_slice::<u16, _>(bytes, limited::<8>())
@@ -164,6 +246,19 @@ mod tests {
         let a = encode(&env).expect("owned");
         let b = encode_parts(&env.sender, env.seq, env.stamp_ns, &env.body).expect("borrowed");
         assert_eq!(a, b);
+    }
+
+    #[test]
+    fn split_payloads_decode_like_whole_ones() {
+        let env = say();
+        let bytes = encode(&env).expect("encode");
+        for cut in 0..bytes.len() {
+            let (a, b) = bytes.split_at(cut);
+            assert_eq!(decode_parts::<Say>(&[a, b]).expect("parts"), env, "cut at {cut}");
+        }
+        let (a, b) = bytes.split_at(2);
+        assert!(matches!(decode_parts::<Say>(&[a, b, &[0]]), Err(CodecError::TrailingBytes { trailing: 1, .. })));
+        assert!(decode_parts::<Say>(&[a, &b[..b.len() - 1]]).is_err());
     }
 
     #[test]

@@ -803,12 +803,21 @@ pub struct ModelUpdate {
     /// Every class, background (id 0) included, in row order.
     pub classes: Vec<ClassInfo>,
     pub head: HeadWeights,
+    /// Fingerprint of the trunk checkpoint the head was trained on (FNV-1a 64 hex of the
+    /// weights file, as in its sidecar); a detector with another trunk rejects the update.
+    pub trunk: String,
 }
 message!(ModelUpdate, "ModelUpdate", SizeClass::Bulk);
+
+/// Longest trunk fingerprint accepted in a [`ModelUpdate`].
+pub const MAX_TRUNK_LEN: usize = 64;
 
 impl Validate for ModelUpdate {
     fn validate(&self) -> Result<(), ValidationError> {
         self.head.validate().map_err(|e| e.within("head"))?;
+        if self.trunk.len() > MAX_TRUNK_LEN || !self.trunk.chars().all(|c| c.is_ascii_alphanumeric()) {
+            return Err(ValidationError::new("trunk", format!("{:?} is not 0..={MAX_TRUNK_LEN} ASCII letters and digits", self.trunk)));
+        }
         if self.classes.len() != self.head.rows as usize {
             return Err(ValidationError::new("classes", format!("{} classes for {} head rows", self.classes.len(), self.head.rows)));
         }
@@ -876,8 +885,12 @@ mod serde_u16_le {
     use serde::{Deserializer, Serializer};
 
     pub fn serialize<S: Serializer>(v: &[u16], s: S) -> Result<S::Ok, S::Error> {
-        let bytes: Vec<u8> = v.iter().flat_map(|x| x.to_le_bytes()).collect();
-        s.serialize_bytes(&bytes)
+        if cfg!(target_endian = "little") {
+            s.serialize_bytes(bytemuck::cast_slice(v))
+        } else {
+            let bytes: Vec<u8> = v.iter().flat_map(|x| x.to_le_bytes()).collect();
+            s.serialize_bytes(&bytes)
+        }
     }
 
     pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<u16>, D::Error> {

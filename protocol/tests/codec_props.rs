@@ -108,7 +108,7 @@ fn model_update() -> impl Strategy<Value = ModelUpdate> {
             weight: (0..rows * cols).map(|i| i as f32 * 0.01).collect(),
             bias: vec![0.5; rows as usize],
         };
-        ModelUpdate { version, classes, head }
+        ModelUpdate { version, classes, head, trunk: format!("{version:016x}") }
     })
 }
 
@@ -243,6 +243,22 @@ proptest! {
     fn random_bytes_never_panic(bytes in proptest::collection::vec(any::<u8>(), 0..512)) {
         for kind in MessageKind::ALL {
             let _ = kind.decode_json(&bytes);
+        }
+    }
+
+    /// Split payloads decode exactly as whole ones, valid or not.
+    #[test]
+    fn split_decoding_agrees(f in frame(), cut in any::<prop::sample::Index>(), junk in proptest::collection::vec(any::<u8>(), 0..64), flip in any::<prop::sample::Index>()) {
+        let mut bytes = encode(&envelope(f)).map_err(|e| TestCaseError::fail(e.to_string()))?;
+        let i = flip.index(bytes.len());
+        bytes[i] ^= 0x5A;
+        bytes.extend_from_slice(&junk);
+        let n = cut.index(bytes.len());
+        let whole = decode::<CameraFrame>(&bytes);
+        let parts = hri_protocol::codec::decode_parts::<CameraFrame>(&[&bytes[..n], &bytes[n..]]);
+        prop_assert_eq!(whole.is_ok(), parts.is_ok());
+        if let (Ok(a), Ok(b)) = (whole, parts) {
+            prop_assert_eq!(a, b);
         }
     }
 

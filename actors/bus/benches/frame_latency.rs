@@ -85,19 +85,21 @@ fn rig() -> Rig {
     Rig { rt, hri_pub, raw_pub, hri_rx, raw_rx, frame, raw_payload, _keep }
 }
 
+/// A frame not back within this long was dropped (both paths drop frames under congestion).
+const DROPPED: Duration = Duration::from_millis(500);
+
 impl Rig {
-    fn hri_once(&self) -> Duration {
+    /// Latency of one frame, or `None` when it was dropped.
+    fn hri_once(&self) -> Option<Duration> {
         let t = Instant::now();
         self.rt.block_on(self.hri_pub.publish(&self.frame)).expect("publish");
-        self.hri_rx.recv_timeout(Duration::from_secs(5)).expect("hri frame back");
-        t.elapsed()
+        self.hri_rx.recv_timeout(DROPPED).ok().map(|_| t.elapsed())
     }
 
-    fn raw_once(&self) -> Duration {
+    fn raw_once(&self) -> Option<Duration> {
         let t = Instant::now();
         self.rt.block_on(async { self.raw_pub.put(self.raw_payload.clone()).await }).expect("put");
-        self.raw_rx.recv_timeout(Duration::from_secs(5)).expect("raw frame back");
-        t.elapsed()
+        self.raw_rx.recv_timeout(DROPPED).ok().map(|_| t.elapsed())
     }
 }
 
@@ -109,16 +111,23 @@ fn percentile(sorted: &[Duration], p: f64) -> f64 {
 fn report(rig: &Rig) {
     let rounds: usize = std::env::var("HRI_BENCH_ROUNDS").ok().and_then(|v| v.parse().ok()).unwrap_or(40);
     let (mut hri, mut raw) = (Vec::new(), Vec::new());
+    let (mut hri_dropped, mut raw_dropped) = (0u32, 0u32);
     for _ in 0..20 {
         rig.hri_once();
         rig.raw_once();
     }
     for _ in 0..rounds {
         for _ in 0..25 {
-            hri.push(rig.hri_once());
+            match rig.hri_once() {
+                Some(d) => hri.push(d),
+                None => hri_dropped += 1,
+            }
         }
         for _ in 0..25 {
-            raw.push(rig.raw_once());
+            match rig.raw_once() {
+                Some(d) => raw.push(d),
+                None => raw_dropped += 1,
+            }
         }
     }
     hri.sort();
@@ -126,7 +135,9 @@ fn report(rig: &Rig) {
     let (h50, h99, r50, r99) = (percentile(&hri, 0.5), percentile(&hri, 0.99), percentile(&raw, 0.5), percentile(&raw, 0.99));
     let json = serde_json::json!({
         "message": "400x400 RGB-D CameraFrame, loopback TCP between two Zenoh sessions in one process",
-        "samples_each": hri.len(),
+        "samples": { "hri_bus": hri.len(), "raw_zenoh": raw.len() },
+        "dropped": { "hri_bus": hri_dropped, "raw_zenoh": raw_dropped },
+        "load_average": std::fs::read_to_string("/proc/loadavg").unwrap_or_default().trim(),
         "hri_bus_us": { "p50": h50, "p99": h99 },
         "raw_zenoh_us": { "p50": r50, "p99": r99 },
         "ratio_p50": h50 / r50,
@@ -144,8 +155,8 @@ fn bench(c: &mut Criterion) {
     let rig = rig();
     report(&rig);
     let mut g = c.benchmark_group("frame_400x400_rgbd");
-    g.bench_function("hri_bus", |b| b.iter_custom(|n| (0..n).map(|_| rig.hri_once()).sum()));
-    g.bench_function("raw_zenoh", |b| b.iter_custom(|n| (0..n).map(|_| rig.raw_once()).sum()));
+    g.bench_function("hri_bus", |b| b.iter_custom(|n| (0..n).map(|_| rig.hri_once().unwrap_or(DROPPED)).sum()));
+    g.bench_function("raw_zenoh", |b| b.iter_custom(|n| (0..n).map(|_| rig.raw_once().unwrap_or(DROPPED)).sum()));
     g.finish();
 }
 

@@ -190,8 +190,8 @@ impl Node {
             .session()
             .declare_subscriber(topic.key().to_owned())
             .callback(move |sample: Sample| {
-                let bytes = sample.payload().to_bytes();
-                match codec::decode::<M>(&bytes) {
+                let parts: Vec<&[u8]> = sample.payload().slices().collect();
+                match codec::decode_parts::<M>(&parts) {
                     Ok(env) => {
                         if f(env) {
                             stats.delivered();
@@ -273,8 +273,8 @@ impl Node {
             .session()
             .declare_queryable(svc.key().to_owned())
             .callback(move |query: zenoh::query::Query| {
-                let bytes = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
-                let answer = match codec::decode::<Q>(&bytes) {
+                let parts: Vec<&[u8]> = query.payload().map(|p| p.slices().collect()).unwrap_or_default();
+                let answer = match codec::decode_parts::<Q>(&parts) {
                     Ok(env) => {
                         stats.delivered();
                         Ok(f(env))
@@ -324,7 +324,10 @@ impl Node {
         let waited_ms = u64::try_from(timeout.as_millis()).unwrap_or(u64::MAX);
         match replies.recv_async().await {
             Ok(reply) => match reply.result() {
-                Ok(sample) => Ok(codec::decode::<R>(&sample.payload().to_bytes())?),
+                Ok(sample) => {
+                    let parts: Vec<&[u8]> = sample.payload().slices().collect();
+                    Ok(codec::decode_parts::<R>(&parts)?)
+                }
                 Err(err) => Err(BusError::Remote {
                     key,
                     reason: String::from_utf8_lossy(&err.payload().to_bytes()).into_owned(),

@@ -164,6 +164,7 @@ async fn every_message_kind_crosses_the_bus() {
         version: 2,
         classes: vec![ClassInfo { id: 0, name: "background".into() }, ClassInfo { id: 1, name: "multimeter".into() }],
         head: HeadWeights { rows: 2, cols: 3, weight: vec![0.1; 6], bias: vec![0.0, 0.5] },
+        trunk: "cbf29ce484222325".into(),
     });
     send!(keys::interaction_state(&r), InteractionState { state: "Collecting".into(), detail: "multimeter".into(), since_ns: 9 });
     send!(keys::actor_status(&r, &actor), ActorStatus { actor: "learner".into(), counters: vec![KeyCounters::default()], restarts: 1 });
