@@ -28,7 +28,12 @@ def main() -> int:
     ap.add_argument("--size", type=int, default=64, help="side of the reference input")
     a = ap.parse_args()
 
-    if a.random_seed is not None:
+    if a.random_seed is not None and a.features_only:
+        # torchvision's own builder of vgg16().features, without the 120M-parameter classifier.
+        torch.manual_seed(a.random_seed)
+        model = torch.nn.Module()
+        model.features = torchvision.models.vgg.make_layers(torchvision.models.vgg.cfgs["D"], batch_norm=False)
+    elif a.random_seed is not None:
         torch.manual_seed(a.random_seed)
         model = torchvision.models.vgg16(weights=None)
     elif a.state_dict:

@@ -14,6 +14,16 @@ pub enum TrunkKind {
     Vgg16,
 }
 
+/// Initialisation of the hidden layers of the localization layer and recognition net.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum HiddenInit {
+    /// N(0, 0.01), the paper's choice (suits the 4096-wide VGG fc layers).
+    Paper,
+    /// He (Kaiming) normal: keeps activations from shrinking in the narrow compact layers.
+    He,
+}
+
 /// Weights w^c, w^bb, w^o of eq. (1).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct LossWeights {
@@ -112,6 +122,8 @@ pub struct ModelConfig {
     pub fc_dims: [i64; 2],
     /// Dropout probability after fc6 and fc7 during training.
     pub dropout: f64,
+    /// Hidden-layer initialisation (output layers are always N(0, 0.01)).
+    pub hidden_init: HiddenInit,
     pub loss: LossWeights,
     pub sampling: SamplingConfig,
     pub detect: DetectOptions,
@@ -138,6 +150,7 @@ impl ModelConfig {
             reduce_channels: Some(32),
             fc_dims: [256, 256],
             dropout: 0.0,
+            hidden_init: HiddenInit::He,
             loss: LossWeights::default(),
             sampling: SamplingConfig::default(),
             detect: DetectOptions::default(),
@@ -152,6 +165,7 @@ impl ModelConfig {
             reduce_channels: None,
             fc_dims: [4096, 4096],
             dropout: 0.5,
+            hidden_init: HiddenInit::Paper,
             ..ModelConfig::compact()
         }
     }
@@ -166,6 +180,14 @@ impl ModelConfig {
     /// Number of anchors per feature-map cell.
     pub fn anchors_per_cell(&self) -> i64 {
         (self.anchor_sizes.len() * self.anchor_aspects.len()) as i64
+    }
+
+    /// The tch initialiser of hidden layers.
+    pub fn hidden_init(&self) -> tch::nn::Init {
+        match self.hidden_init {
+            HiddenInit::Paper => crate::layers::PAPER_INIT,
+            HiddenInit::He => crate::layers::HE_INIT,
+        }
     }
 
     /// Channels of the trunk's output.

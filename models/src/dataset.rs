@@ -173,8 +173,11 @@ impl Dataset {
     }
 }
 
+/// One image for [`write_annotations`]: id, file name, width, height, (box, class index).
+pub type ImageEntry<'a> = (u64, &'a str, u32, u32, Vec<(BBox, usize)>);
+
 /// Writes a COCO dataset (annotations.json only; images are the caller's), for tests and tools.
-pub fn write_annotations(dir: &Path, classes: &[ClassEntry], samples: &[(u64, &str, u32, u32, Vec<(BBox, usize)>)]) -> Result<PathBuf, ModelError> {
+pub fn write_annotations(dir: &Path, classes: &[ClassEntry], samples: &[ImageEntry]) -> Result<PathBuf, ModelError> {
     let mut images = Vec::new();
     let mut anns = Vec::new();
     let mut next = 1u64;

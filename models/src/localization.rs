@@ -39,7 +39,7 @@ impl LocalizationLayer {
     pub fn new(p: &Path, cfg: &ModelConfig) -> Result<Self, ModelError> {
         let k = cfg.anchors_per_cell();
         Ok(LocalizationLayer {
-            conv: Conv::new(&(p / "conv"), cfg.trunk_channels(), cfg.rpn_channels, 3, 1, 1, PAPER_INIT)?,
+            conv: Conv::new(&(p / "conv"), cfg.trunk_channels(), cfg.rpn_channels, 3, 1, 1, cfg.hidden_init())?,
             objectness: Conv::new(&(p / "objectness"), cfg.rpn_channels, k, 1, 1, 0, PAPER_INIT)?,
             deltas: Conv::new(&(p / "deltas"), cfg.rpn_channels, 4 * k, 1, 1, 0, PAPER_INIT)?,
             k,

@@ -1,6 +1,7 @@
-//! Eq. (1) of the paper: w^c * class log-loss + w^bb * (two box regressions)
-//! + w^o * (two objectness log-losses). Each term is averaged over its sampled boxes (the
-//! paper sums over k; the mean keeps the weights independent of the sample sizes).
+//! Eq. (1) of the paper: w^c times the class log-loss, plus w^bb times the two box
+//! regressions, plus w^o times the two objectness log-losses. Each term is averaged over its
+//! sampled boxes (the paper sums over k; the mean keeps the weights independent of the sample
+//! sizes). The box distance is smooth L1, as in Fast R-CNN.
 
 use serde::{Deserialize, Serialize};
 use tch::{Kind, Reduction, Tensor};

@@ -94,7 +94,7 @@ impl RecognitionNet {
     pub fn new(p: &Path, cfg: &ModelConfig, num_classes: usize) -> Result<Self, ModelError> {
         let c = cfg.trunk_channels();
         let reduce = match cfg.reduce_channels {
-            Some(r) => Some(Conv::new(&(p / "reduce"), c, r, 1, 1, 0, PAPER_INIT)?),
+            Some(r) => Some(Conv::new(&(p / "reduce"), c, r, 1, 1, 0, cfg.hidden_init())?),
             None => None,
         };
         let c_sampled = cfg.reduce_channels.unwrap_or(c);
@@ -103,8 +103,8 @@ impl RecognitionNet {
         let cls = p / "cls";
         Ok(RecognitionNet {
             reduce,
-            fc6: Fc::new(&(p / "fc6"), d_in, d6, PAPER_INIT)?,
-            fc7: Fc::new(&(p / "fc7"), d6, d7, PAPER_INIT)?,
+            fc6: Fc::new(&(p / "fc6"), d_in, d6, cfg.hidden_init())?,
+            fc7: Fc::new(&(p / "fc7"), d6, d7, cfg.hidden_init())?,
             objectness: Fc::new(&(p / "objectness"), d7, 1, PAPER_INIT)?,
             deltas: Fc::new(&(p / "deltas"), d7, 4, PAPER_INIT)?,
             head_weight: cls.f_var("weight", &[num_classes as i64 + 1, d7], PAPER_INIT)?,

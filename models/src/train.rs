@@ -178,14 +178,21 @@ pub fn train(
         let at_val = opts.val_every > 0 && (step + 1) % opts.val_every == 0;
         if (at_val || step + 1 == opts.steps) && !val.is_empty() {
             let r = evaluate_prepared(net, classes, val, None)?;
-            bar.println(format!(
-                "step {}: val AP50 {:.3} top-1 {:.3} total acc {:.3} ({} images)",
+            let line = format!(
+                "step {}: loss {:.3} (cls {:.3} bb1 {:.3} bb2 {:.3} o1 {:.3} o2 {:.3}) | val AP50 {:.3} top-1 {:.3} total acc {:.3} ({} images)",
                 step + 1,
+                e.total,
+                e.class,
+                e.bbox1,
+                e.bbox2,
+                e.objectness1,
+                e.objectness2,
                 r.map50,
                 r.top1,
                 r.total_accuracy,
                 val.len()
-            ));
+            );
+            bar.suspend(|| println!("{line}"));
             on_validate(net, step + 1, &r)?;
             validation = Some(r);
         }

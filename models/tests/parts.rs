@@ -22,7 +22,7 @@ fn anchors_are_centred_on_cells_with_the_right_shapes() {
     assert_eq!(b.center(), (2.5 * 16.0, 1.5 * 16.0));
     assert!((b.width() - 64.0).abs() < 1e-4 && (b.height() - 64.0).abs() < 1e-4);
     // Aspect 2 (height / width) keeps the area of size 32.
-    let t = a[1 * 6 + 2];
+    let t = a[6 + 2];
     assert!((t.height() / t.width() - 2.0).abs() < 1e-4);
     assert!((t.area() - 32.0 * 32.0).abs() < 1e-2);
     assert_eq!(t.center(), (1.5 * 16.0, 0.5 * 16.0));
@@ -168,7 +168,7 @@ fn head_can_grow_by_one_class_and_be_swapped() -> Result<(), ModelError> {
     let mut head = net.recognition().head()?;
     assert_eq!((head.rows, head.cols, head.num_classes()), (3, 32, 2));
     assert!(head.append_class(&[0.0; 5], 0.0).is_err());
-    head.append_class(&vec![0.5; 32], 2.0)?;
+    head.append_class(&[0.5; 32], 2.0)?;
     net.recognition_mut().set_head(&head)?;
     assert_eq!(net.recognition().num_classes(), 3);
     let f = Tensor::ones([1, 32], (tch::Kind::Float, Device::Cpu));
