@@ -1,6 +1,8 @@
 //! One 400x400 RGB-D frame (480 KB RGB + 320 KB depth) from one session to another over a
 //! loopback TCP link: through hri-bus (validate, envelope, bincode, decode, validate) versus
-//! raw Zenoh put/subscribe of the same number of bytes, interleaved in one run.
+//! raw Zenoh put/subscribe of the same number of bytes, interleaved in one run. The raw path
+//! copies the bytes into a fresh payload per put and into one buffer on receipt
+//! (`to_bytes()`), as an application sending its own image buffer would.
 //! Criterion reports the mean; p50/p99 and the ratio go to
 //! `target/bench-results/bus_frame_latency.json`.
 
@@ -18,7 +20,7 @@ struct Rig {
     hri_rx: mpsc::Receiver<()>,
     raw_rx: mpsc::Receiver<()>,
     frame: CameraFrame,
-    raw_payload: zenoh::bytes::ZBytes,
+    raw_payload: Vec<u8>,
     _keep: (Bus, Bus, Vec<hri_bus::Subscription>, zenoh::pubsub::Subscriber<()>),
 }
 
@@ -72,7 +74,7 @@ fn rig() -> Rig {
         let f = frame();
         let bytes = codec::encode(&Envelope::new("bench-pub", 0, 0, f.clone())).expect("encode");
         println!("frame message: {} bytes", bytes.len());
-        let raw_payload = zenoh::bytes::ZBytes::from(bytes);
+        let raw_payload = bytes;
         for _ in 0..100 {
             if raw_pub.matching_status().await.expect("status").matching() {
                 break;
