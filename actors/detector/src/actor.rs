@@ -1,0 +1,357 @@
+//! The Detector actor: Kinect frames in, `Detections` out (inference on its own thread, latest
+//! frame only), head hot swap on `ModelUpdate`, and helix collections that end in a
+//! `TeachRequest` to the learner.
+
+use std::collections::VecDeque;
+use std::sync::Arc;
+use std::time::Duration;
+
+use hri_bus::supervisor::ChildSpec;
+use hri_bus::{Bus, Node, Publisher, StatusTask, Subscription};
+use hri_protocol::validate::MAX_TEXT_LEN;
+use hri_protocol::{
+    keys, ArmEvent, CameraFrame, CameraId, CollectPhase, CollectRequest, CollectionStatus, Detections, ModelUpdate, TeachReply,
+    TeachRequest,
+};
+use ractor::{Actor, ActorProcessingErr, ActorRef, RpcReplyPort};
+use tracing::{debug, info, info_span, warn, Instrument};
+
+use crate::collect::{CollectParams, Collection, Output};
+use crate::config::DetectorConfig;
+use crate::engine::{Engine, UpdateOutcome};
+use crate::worker::{Stats, StatsSnapshot, Worker, WorkerEvent};
+
+/// Name of the actor on the bus and in the supervisor.
+pub const ACTOR_NAME: &str = "detector";
+
+/// Arm events of motions without a collection yet, kept so that a `CollectRequest` arriving
+/// after its helix has started still sees the first views.
+const EARLY_EVENTS: usize = 64;
+/// Eye-in-hand frames kept while no collection runs, for the same reason.
+const EARLY_FRAMES: usize = 4;
+
+/// Messages of the detector actor.
+pub enum DetectorMsg {
+    Kinect(CameraFrame),
+    EyeInHand(CameraFrame),
+    Update(ModelUpdate),
+    Collect(CollectRequest),
+    Arm(ArmEvent),
+    Worker(WorkerEvent),
+    /// No arm event since generation `generation` of collection `collection_id`.
+    CollectionTimeout { collection_id: u64, generation: u64 },
+    /// The wait for the last views' frames after `Finished` ran out.
+    FramesOverdue { collection_id: u64 },
+    /// Counters and the head version in use (tests, tools).
+    Stats(RpcReplyPort<StatsSnapshot>),
+}
+
+/// What the actor is (re)built from.
+#[derive(Clone)]
+pub struct DetectorArgs {
+    pub bus: Bus,
+    pub cfg: DetectorConfig,
+}
+
+pub struct DetectorActor;
+
+pub struct DetectorState {
+    cfg: DetectorConfig,
+    node: Node,
+    worker: Worker,
+    stats: Arc<Stats>,
+    version: u64,
+    detections: Publisher<Detections>,
+    collection_status: Arc<Publisher<CollectionStatus>>,
+    collection: Option<Collection>,
+    generation: u64,
+    early_events: VecDeque<ArmEvent>,
+    early_frames: VecDeque<CameraFrame>,
+    _subs: Vec<Subscription>,
+    _alive: zenoh::liveliness::LivelinessToken,
+    _status: StatusTask,
+}
+
+/// The supervisor's recipe for this actor.
+pub fn child_spec(bus: Bus, cfg: DetectorConfig) -> ChildSpec {
+    ChildSpec::new(ACTOR_NAME, move || (DetectorActor, DetectorArgs { bus: bus.clone(), cfg: cfg.clone() }))
+}
+
+fn clip_reason(mut s: String) -> String {
+    if s.chars().count() > MAX_TEXT_LEN {
+        s = s.chars().take(MAX_TEXT_LEN - 3).collect::<String>() + "...";
+    }
+    s.chars().map(|c| if c.is_control() { ' ' } else { c }).collect()
+}
+
+impl Actor for DetectorActor {
+    type Msg = DetectorMsg;
+    type State = DetectorState;
+    type Arguments = DetectorArgs;
+
+    async fn pre_start(&self, myself: ActorRef<Self::Msg>, args: DetectorArgs) -> Result<Self::State, ActorProcessingErr> {
+        let DetectorArgs { bus, cfg } = args;
+        cfg.validate()?;
+        let load_cfg = cfg.clone();
+        let engine = tokio::task::spawn_blocking(move || Engine::load(&load_cfg)).await??;
+        info!(
+            checkpoint = %cfg.checkpoint.display(),
+            classes = engine.detector().num_classes(),
+            feature_dim = engine.detector().feature_dim(),
+            "detector model loaded"
+        );
+        let sink = myself.clone();
+        let worker = Worker::spawn(engine, cfg.threads, move |ev| {
+            let _ = sink.cast(DetectorMsg::Worker(ev));
+        })?;
+        let node = bus.node(ACTOR_NAME)?;
+        let robot = node.robot().clone();
+        let detections = node.publisher(&keys::detections(&robot)).await?;
+        let collection_status = Arc::new(node.publisher(&keys::collection_status(&robot)).await?);
+        let subs = vec![
+            node.subscribe(&keys::camera_frame(&robot, CameraId::Kinect), myself.clone(), |e| DetectorMsg::Kinect(e.body)).await?,
+            node.subscribe(&keys::camera_frame(&robot, CameraId::EyeInHand), myself.clone(), |e| DetectorMsg::EyeInHand(e.body))
+                .await?,
+            node.subscribe(&keys::model_update(&robot), myself.clone(), |e| DetectorMsg::Update(e.body)).await?,
+            node.subscribe(&keys::collect(&robot), myself.clone(), |e| DetectorMsg::Collect(e.body)).await?,
+            node.subscribe(&keys::arm_event(&robot), myself.clone(), |e| DetectorMsg::Arm(e.body)).await?,
+        ];
+        let alive = node.alive().await?;
+        let status = node.spawn_status(Duration::from_millis(cfg.status_period_ms)).await?;
+        Ok(DetectorState {
+            cfg,
+            node,
+            worker,
+            stats: Arc::new(Stats::default()),
+            version: 0,
+            detections,
+            collection_status,
+            collection: None,
+            generation: 0,
+            early_events: VecDeque::new(),
+            early_frames: VecDeque::new(),
+            _subs: subs,
+            _alive: alive,
+            _status: status,
+        })
+    }
+
+    async fn handle(&self, myself: ActorRef<Self::Msg>, msg: Self::Msg, st: &mut Self::State) -> Result<(), ActorProcessingErr> {
+        match msg {
+            DetectorMsg::Kinect(frame) => {
+                Stats::bump(&st.stats.frames_received);
+                if st.worker.submit_frame(frame) {
+                    Stats::bump(&st.stats.frames_dropped);
+                }
+            }
+            DetectorMsg::Update(u) => st.worker.submit_update(u),
+            DetectorMsg::Worker(ev) => on_worker(st, ev).await?,
+            DetectorMsg::Collect(req) => {
+                let span = info_span!("collection", id = req.collection_id, motion = req.motion_id, label = %req.label);
+                on_collect(&myself, st, req).instrument(span).await
+            }
+            DetectorMsg::Arm(ev) => {
+                let span = info_span!("arm_event", motion = ev.motion_id);
+                on_arm(&myself, st, ev).instrument(span).await
+            }
+            DetectorMsg::EyeInHand(frame) => match st.collection.as_mut() {
+                Some(c) => {
+                    let span = info_span!("collection", id = c.request().collection_id, frame_id = frame.frame_id);
+                    let out = span.in_scope(|| c.on_frame(frame));
+                    apply(&myself, st, out).instrument(span).await;
+                }
+                None => {
+                    if st.early_frames.len() == EARLY_FRAMES {
+                        st.early_frames.pop_front();
+                    }
+                    st.early_frames.push_back(frame);
+                }
+            },
+            DetectorMsg::CollectionTimeout { collection_id, generation } => {
+                if let Some(c) = st.collection.as_mut().filter(|c| c.request().collection_id == collection_id) {
+                    if generation == st.generation {
+                        let out = c.timed_out();
+                        apply(&myself, st, out).await;
+                    }
+                }
+            }
+            DetectorMsg::FramesOverdue { collection_id } => {
+                if let Some(c) = st.collection.as_mut().filter(|c| c.request().collection_id == collection_id) {
+                    let out = c.frames_overdue();
+                    apply(&myself, st, out).await;
+                }
+            }
+            DetectorMsg::Stats(reply) => {
+                let _ = reply.send(st.stats.snapshot(st.version));
+            }
+        }
+        Ok(())
+    }
+
+    async fn post_stop(&self, _: ActorRef<Self::Msg>, st: &mut Self::State) -> Result<(), ActorProcessingErr> {
+        st.worker.stop();
+        info!(stats = ?st.stats.snapshot(st.version), "detector stopped");
+        Ok(())
+    }
+}
+
+async fn on_worker(st: &mut DetectorState, ev: WorkerEvent) -> Result<(), ActorProcessingErr> {
+    match ev {
+        WorkerEvent::Detections { detections, waited, inference } => {
+            Stats::bump(&st.stats.frames_processed);
+            debug!(
+                frame_id = detections.frame_id,
+                n = detections.detections.len(),
+                waited_ms = waited.as_secs_f64() * 1e3,
+                inference_ms = inference.as_secs_f64() * 1e3,
+                "detections"
+            );
+            if let Err(e) = st.detections.publish(&detections).await {
+                warn!(error = %e, frame_id = detections.frame_id, "detections not published");
+            }
+        }
+        WorkerEvent::Update(UpdateOutcome::Applied { from, to, classes }) => {
+            Stats::bump(&st.stats.updates_applied);
+            st.version = to;
+            info!(from, to, classes, "classification head swapped");
+        }
+        WorkerEvent::Update(UpdateOutcome::Stale { current, got }) => {
+            Stats::bump(&st.stats.updates_stale);
+            info!(current, got, "model update ignored: not newer than the head in use");
+        }
+        WorkerEvent::Update(UpdateOutcome::Rejected { version, reason }) => {
+            Stats::bump(&st.stats.updates_rejected);
+            warn!(version, reason = %reason, "model update rejected; the current head keeps serving");
+        }
+        WorkerEvent::FrameError { frame_id, error } => {
+            Stats::bump(&st.stats.frame_errors);
+            warn!(frame_id, error = %error, "frame not processed");
+        }
+        WorkerEvent::Died(why) => return Err(format!("inference thread died: {why}").into()),
+    }
+    Ok(())
+}
+
+async fn on_collect(myself: &ActorRef<DetectorMsg>, st: &mut DetectorState, req: CollectRequest) {
+    if let Some(old) = st.collection.as_mut() {
+        if old.request().collection_id == req.collection_id {
+            debug!("duplicate collect request ignored");
+            return;
+        }
+        let out = old.superseded(req.collection_id);
+        apply(myself, st, out).await;
+    }
+    info!(collection = req.collection_id, motion = req.motion_id, label = %req.label, "collection started");
+    let motion = req.motion_id;
+    let id = req.collection_id;
+    let mut c = Collection::new(req, CollectParams::from(&st.cfg));
+    let mut out = Vec::new();
+    for f in st.early_frames.drain(..) {
+        out.extend(c.on_frame(f));
+    }
+    for e in st.early_events.iter().filter(|e| e.motion_id == motion) {
+        out.extend(c.on_arm_event(&e.kind));
+    }
+    st.early_events.retain(|e| e.motion_id != motion);
+    st.collection = Some(c);
+    arm_timeout(myself, st, id);
+    if let Some(c) = st.collection.as_ref() {
+        let status = c.status(CollectPhase::Collecting);
+        publish_status(&st.collection_status, &status).await;
+    }
+    apply(myself, st, out).await;
+}
+
+async fn on_arm(myself: &ActorRef<DetectorMsg>, st: &mut DetectorState, ev: ArmEvent) {
+    match st.collection.as_mut() {
+        Some(c) if c.request().motion_id == ev.motion_id => {
+            let id = c.request().collection_id;
+            let out = c.on_arm_event(&ev.kind);
+            arm_timeout(myself, st, id);
+            apply(myself, st, out).await;
+        }
+        _ => {
+            if st.early_events.len() == EARLY_EVENTS {
+                st.early_events.pop_front();
+            }
+            st.early_events.push_back(ev);
+        }
+    }
+}
+
+fn arm_timeout(myself: &ActorRef<DetectorMsg>, st: &mut DetectorState, collection_id: u64) {
+    st.generation += 1;
+    let generation = st.generation;
+    myself.send_after(st.cfg.collection_timeout(), move || DetectorMsg::CollectionTimeout { collection_id, generation });
+}
+
+async fn publish_status(publisher: &Publisher<CollectionStatus>, status: &CollectionStatus) {
+    if let Err(e) = publisher.publish(status).await {
+        warn!(error = %e, collection = status.collection_id, "collection status not published");
+    }
+}
+
+/// Carries out what the collection asked for; forgets it once it is over.
+async fn apply(myself: &ActorRef<DetectorMsg>, st: &mut DetectorState, out: Vec<Output>) {
+    for o in out {
+        let Some(c) = st.collection.as_ref() else { return };
+        match o {
+            Output::Status(s) => publish_status(&st.collection_status, &s).await,
+            Output::AwaitFrames => {
+                let collection_id = c.request().collection_id;
+                myself.send_after(st.cfg.view_frame_wait(), move || DetectorMsg::FramesOverdue { collection_id });
+            }
+            Output::Failed(reason) => {
+                let reason = clip_reason(reason);
+                warn!(collection = c.request().collection_id, tally = ?c.tally(), reason = %reason, "collection failed");
+                Stats::bump(&st.stats.collections_failed);
+                let status = c.status(CollectPhase::Failed { reason });
+                publish_status(&st.collection_status, &status).await;
+            }
+            Output::Teach(req) => {
+                let status = c.status(CollectPhase::Collecting);
+                info!(collection = c.request().collection_id, crops = req.crops.len(), tally = ?c.tally(), "sending teach request");
+                send_teach(st, req, status);
+            }
+        }
+    }
+    if st.collection.as_ref().is_some_and(Collection::is_done) {
+        st.collection = None;
+    }
+}
+
+/// Queries the learner without holding up frames, then publishes `Sent` or `Failed`.
+fn send_teach(st: &DetectorState, req: TeachRequest, status: CollectionStatus) {
+    let node = st.node.clone();
+    let publisher = st.collection_status.clone();
+    let stats = st.stats.clone();
+    let timeout = st.cfg.teach_timeout();
+    let n = req.crops.len() as u64;
+    let span = info_span!("teach", request_id = req.request_id, label = %req.label, crops = n);
+    let task = async move {
+        let svc = keys::teach(node.robot());
+        let phase = match node.query(&svc, &req, timeout).await {
+            Ok(env) => match env.body {
+                TeachReply::Accepted { request_id, position } => {
+                    info!(request_id, position, "learner accepted the teach request");
+                    CollectPhase::Sent { request_id }
+                }
+                TeachReply::Rejected { reason, .. } => CollectPhase::Failed { reason: clip_reason(format!("the learner rejected it: {reason}")) },
+            },
+            Err(e) => CollectPhase::Failed { reason: clip_reason(format!("the learner did not take it: {e}")) },
+        };
+        match &phase {
+            CollectPhase::Sent { .. } => {
+                Stats::bump(&stats.collections_sent);
+                stats.crops_kept.fetch_add(n, std::sync::atomic::Ordering::Relaxed);
+            }
+            CollectPhase::Failed { reason } => {
+                Stats::bump(&stats.collections_failed);
+                warn!(collection = status.collection_id, reason = %reason, "teach request failed");
+            }
+            CollectPhase::Collecting => {}
+        }
+        publish_status(&publisher, &CollectionStatus { phase, ..status }).await;
+    };
+    tokio::spawn(task.instrument(span));
+}

@@ -1,0 +1,491 @@
+//! One helix collection, without the bus: pairs each `ViewReached` of the arm's motion with the
+//! eye-in-hand frame taken at that pose, tracks the object through the views with the
+//! hri-vision collection tracker, keeps a fixed-size crop per tracked view, and turns the crops
+//! into a `TeachRequest` when the motion finishes.
+
+use std::collections::VecDeque;
+
+use hri_protocol::{
+    ArmEventKind, CameraFrame, CollectPhase, CollectRequest, CollectionStatus, ImageCrop, TeachRequest, MAX_CROPS,
+};
+use hri_vision::centroid::project_world;
+use hri_vision::{CollectionTracker, Rect, TrackState, TrackerConfig};
+use nalgebra::Isometry3;
+
+use crate::config::{DetectorConfig, TrackerInit};
+
+/// Eye-in-hand frames kept while no view waits for them (a frame may arrive before its
+/// `ViewReached`: the two travel on different keys).
+const RECENT_FRAMES: usize = 4;
+
+/// The parameters of a collection, from the actor's config.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CollectParams {
+    pub tracker: TrackerConfig,
+    pub init: TrackerInit,
+    pub crop_size: u32,
+    pub crop_context: f64,
+    pub min_crops: usize,
+    pub pose_tolerance_m: f64,
+    pub angle_tolerance_rad: f64,
+}
+
+impl From<&DetectorConfig> for CollectParams {
+    fn from(c: &DetectorConfig) -> Self {
+        Self {
+            tracker: c.tracker.clone(),
+            init: c.tracker_init,
+            crop_size: c.crop_size,
+            crop_context: c.crop_context,
+            min_crops: c.min_crops,
+            pose_tolerance_m: c.view_pose_tolerance_m,
+            angle_tolerance_rad: c.view_angle_tolerance_deg.to_radians(),
+        }
+    }
+}
+
+/// What the actor must do after an input.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Output {
+    /// Publish this progress.
+    Status(CollectionStatus),
+    /// The arm finished but some views have no frame yet: wake me with
+    /// [`Collection::frames_overdue`] if they do not come.
+    AwaitFrames,
+    /// Send this to the learner; the collection is over.
+    Teach(TeachRequest),
+    /// The collection failed; publish it and forget it.
+    Failed(String),
+}
+
+/// How the views of a collection went.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct TrackTally {
+    pub tracked: u32,
+    pub reacquired: u32,
+    pub lost: u32,
+    /// Views whose frame never came.
+    pub missed: u32,
+}
+
+/// A collection in progress.
+#[derive(Debug)]
+pub struct Collection {
+    req: CollectRequest,
+    params: CollectParams,
+    of: u32,
+    views: u32,
+    pending: VecDeque<(u32, Isometry3<f64>)>,
+    seen_index: Vec<u32>,
+    recent: VecDeque<CameraFrame>,
+    tracker: Option<CollectionTracker>,
+    crops: Vec<ImageCrop>,
+    finished: bool,
+    done: bool,
+    tally: TrackTally,
+}
+
+/// Whether two camera poses are the same view within the tolerances.
+pub fn same_view(a: &Isometry3<f64>, b: &Isometry3<f64>, tol_m: f64, tol_rad: f64) -> bool {
+    (a.translation.vector - b.translation.vector).norm() <= tol_m && a.rotation.angle_to(&b.rotation) <= tol_rad
+}
+
+impl Collection {
+    pub fn new(req: CollectRequest, params: CollectParams) -> Self {
+        Self {
+            req,
+            params,
+            of: 0,
+            views: 0,
+            pending: VecDeque::new(),
+            seen_index: Vec::new(),
+            recent: VecDeque::new(),
+            tracker: None,
+            crops: Vec::new(),
+            finished: false,
+            done: false,
+            tally: TrackTally::default(),
+        }
+    }
+
+    pub fn request(&self) -> &CollectRequest {
+        &self.req
+    }
+
+    pub fn crops(&self) -> &[ImageCrop] {
+        &self.crops
+    }
+
+    pub fn tally(&self) -> TrackTally {
+        self.tally
+    }
+
+    /// Over: taught or failed; later inputs are ignored.
+    pub fn is_done(&self) -> bool {
+        self.done
+    }
+
+    /// Progress in `phase`.
+    pub fn status(&self, phase: CollectPhase) -> CollectionStatus {
+        let of = self.of.max(self.views);
+        CollectionStatus {
+            collection_id: self.req.collection_id,
+            label: self.req.label.clone(),
+            views: self.views,
+            of,
+            crops: (self.crops.len() as u32).min(self.views),
+            phase,
+        }
+    }
+
+    /// An event of the arm's motion `req.motion_id` (the caller filters by motion id).
+    pub fn on_arm_event(&mut self, kind: &ArmEventKind) -> Vec<Output> {
+        if self.done {
+            return Vec::new();
+        }
+        match kind {
+            ArmEventKind::ViewReached { index, of, camera_pose } => {
+                self.of = self.of.max(*of);
+                if self.seen_index.contains(index) {
+                    return Vec::new();
+                }
+                self.seen_index.push(*index);
+                self.pending.push_back((*index, *camera_pose));
+                let hit = self.recent.iter().rposition(|f| self.matches(&f.pose, camera_pose));
+                match hit.and_then(|i| self.recent.remove(i)) {
+                    Some(frame) => self.on_frame(frame),
+                    None => Vec::new(),
+                }
+            }
+            ArmEventKind::Finished => {
+                self.finished = true;
+                if self.pending.is_empty() {
+                    vec![self.finish()]
+                } else {
+                    vec![Output::AwaitFrames]
+                }
+            }
+            ArmEventKind::Preempted => self.fail("the arm's helix motion was preempted".into()),
+            ArmEventKind::Failed { reason } => self.fail(format!("the arm failed: {reason}")),
+            ArmEventKind::Started | ArmEventKind::Grasped | ArmEventKind::Released => Vec::new(),
+        }
+    }
+
+    /// An eye-in-hand frame: used for the first pending view whose pose it matches (views
+    /// queued before that one never got their frame), kept for a later view otherwise.
+    pub fn on_frame(&mut self, frame: CameraFrame) -> Vec<Output> {
+        if self.done {
+            return Vec::new();
+        }
+        let Some(j) = self.pending.iter().position(|(_, p)| self.matches(&frame.pose, p)) else {
+            if self.recent.len() == RECENT_FRAMES {
+                self.recent.pop_front();
+            }
+            self.recent.push_back(frame);
+            return Vec::new();
+        };
+        for _ in 0..j {
+            self.pending.pop_front();
+            self.views += 1;
+            self.tally.missed += 1;
+        }
+        self.pending.pop_front();
+        self.views += 1;
+        self.track(&frame);
+        let mut out = vec![Output::Status(self.status(CollectPhase::Collecting))];
+        if self.finished && self.pending.is_empty() {
+            out.push(self.finish());
+        }
+        out
+    }
+
+    /// The wait after `Finished` ran out: the views still without a frame are missed.
+    pub fn frames_overdue(&mut self) -> Vec<Output> {
+        if self.done {
+            return Vec::new();
+        }
+        let n = self.pending.len() as u32;
+        self.pending.clear();
+        self.views += n;
+        self.tally.missed += n;
+        vec![Output::Status(self.status(CollectPhase::Collecting)), self.finish()]
+    }
+
+    /// No arm event came for too long.
+    pub fn timed_out(&mut self) -> Vec<Output> {
+        if self.done {
+            return Vec::new();
+        }
+        self.fail("no event from the arm's helix motion in time".into())
+    }
+
+    /// A newer collection replaces this one.
+    pub fn superseded(&mut self, by: u64) -> Vec<Output> {
+        if self.done {
+            return Vec::new();
+        }
+        self.fail(format!("superseded by collection {by}"))
+    }
+
+    fn fail(&mut self, reason: String) -> Vec<Output> {
+        self.done = true;
+        vec![Output::Failed(reason)]
+    }
+
+    fn matches(&self, a: &Isometry3<f64>, b: &Isometry3<f64>) -> bool {
+        same_view(a, b, self.params.pose_tolerance_m, self.params.angle_tolerance_rad)
+    }
+
+    fn finish(&mut self) -> Output {
+        self.done = true;
+        if self.crops.len() < self.params.min_crops {
+            return Output::Failed(format!(
+                "only {} crops from {} views, {} needed",
+                self.crops.len(),
+                self.views,
+                self.params.min_crops
+            ));
+        }
+        let crops = evenly(std::mem::take(&mut self.crops), MAX_CROPS);
+        Output::Teach(TeachRequest {
+            request_id: self.req.collection_id,
+            label: self.req.label.clone(),
+            correction_of: self.req.correction_of.clone(),
+            crops,
+        })
+    }
+
+    /// Tracks the object into this view's frame and keeps its crop when it is held.
+    fn track(&mut self, frame: &CameraFrame) {
+        let step = match self.tracker.as_mut() {
+            Some(t) => t.step(frame),
+            None => match CollectionTracker::new(self.params.tracker.clone()) {
+                Ok(mut t) => {
+                    let r = self.init(&mut t, frame);
+                    if r.is_ok() {
+                        self.tracker = Some(t);
+                    }
+                    r
+                }
+                Err(e) => Err(e),
+            },
+        };
+        let rect = match step {
+            Ok(s) => {
+                match s.state {
+                    TrackState::Tracked => self.tally.tracked += 1,
+                    TrackState::Reacquired => self.tally.reacquired += 1,
+                    TrackState::Lost(_) => self.tally.lost += 1,
+                }
+                s.rect
+            }
+            Err(e) => {
+                tracing::debug!(error = %e, frame_id = frame.frame_id, "tracker could not use the frame");
+                self.tally.lost += 1;
+                None
+            }
+        };
+        if let Some(c) = rect.and_then(|r| fixed_crop(frame, &r, self.params.crop_context, self.params.crop_size)) {
+            self.crops.push(c);
+        }
+    }
+
+    fn init(&self, t: &mut CollectionTracker, frame: &CameraFrame) -> Result<hri_vision::TrackStep, hri_vision::TrackError> {
+        let target = Some(self.req.target);
+        if self.params.init == TrackerInit::ProjectedTarget {
+            let k = frame.intrinsics;
+            if let Some((u, v, z)) = project_world(&k, &frame.pose, &self.req.target) {
+                let side = 2.0 * self.params.tracker.default_radius * k.fx.min(k.fy) / z.max(1e-3);
+                let inside = u >= 0.0 && v >= 0.0 && u < f64::from(k.width) && v < f64::from(k.height);
+                if inside {
+                    return t.init_box(frame, Rect::from_center(u, v, side, side), target);
+                }
+            }
+        }
+        t.init_whole_image(frame, target)
+    }
+}
+
+/// `items` thinned to at most `max`, evenly over the sequence.
+fn evenly<T>(items: Vec<T>, max: usize) -> Vec<T> {
+    let n = items.len();
+    if n <= max {
+        return items;
+    }
+    let keep: Vec<usize> = (0..max).map(|i| i * n / max).collect();
+    items.into_iter().enumerate().filter(|(i, _)| keep.binary_search(i).is_ok()).map(|(_, x)| x).collect()
+}
+
+/// A `size` x `size` crop of `rect` in `frame`: the box squared about its centre and grown by
+/// `context` of its side, cut out with hri-vision, then resized bilinearly.
+pub fn fixed_crop(frame: &CameraFrame, rect: &Rect, context: f64, size: u32) -> Option<ImageCrop> {
+    if !rect.is_finite() || rect.area() <= 0.0 {
+        return None;
+    }
+    let (cx, cy) = rect.center();
+    let side = rect.width().max(rect.height()) * (1.0 + context);
+    let cut = hri_vision::crop(frame, &Rect::from_center(cx, cy, side, side))?;
+    let rgb = resize_rgb(&cut.rgb, cut.width as usize, cut.height as usize, size as usize, size as usize)?;
+    Some(ImageCrop { width: size, height: size, rgb, ..cut })
+}
+
+/// Bilinear resize of a row-major RGB buffer (pixel centres at `i + 0.5`, edges clamped).
+pub fn resize_rgb(src: &[u8], sw: usize, sh: usize, dw: usize, dh: usize) -> Option<Vec<u8>> {
+    if sw == 0 || sh == 0 || dw == 0 || dh == 0 || src.len() != sw * sh * 3 {
+        return None;
+    }
+    let axis = |d: usize, s: usize, n: usize| -> (usize, usize, f32) {
+        let x = ((d as f32 + 0.5) * s as f32 / n as f32 - 0.5).clamp(0.0, (s - 1) as f32);
+        let i = x.floor() as usize;
+        (i, (i + 1).min(s - 1), x - i as f32)
+    };
+    let mut out = Vec::with_capacity(dw * dh * 3);
+    for y in 0..dh {
+        let (y0, y1, fy) = axis(y, sh, dh);
+        for x in 0..dw {
+            let (x0, x1, fx) = axis(x, sw, dw);
+            for c in 0..3 {
+                let p = |xx: usize, yy: usize| f32::from(src[(yy * sw + xx) * 3 + c]);
+                let top = p(x0, y0) * (1.0 - fx) + p(x1, y0) * fx;
+                let bottom = p(x0, y1) * (1.0 - fx) + p(x1, y1) * fx;
+                out.push((top * (1.0 - fy) + bottom * fy).round().clamp(0.0, 255.0) as u8);
+            }
+        }
+    }
+    Some(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use hri_protocol::{CameraId, Intrinsics};
+    use nalgebra::{Point3, UnitQuaternion, Vector3};
+
+    fn params(min_crops: usize) -> CollectParams {
+        CollectParams::from(&DetectorConfig { min_crops, crop_size: 16, ..DetectorConfig::default() })
+    }
+
+    fn request() -> CollectRequest {
+        CollectRequest {
+            collection_id: 9,
+            motion_id: 4,
+            label: "multimeter".into(),
+            correction_of: None,
+            target: Point3::new(0.6, 0.0, 0.05),
+        }
+    }
+
+    /// View `i`: on a circle around the target, looking at it.
+    fn pose(i: u32) -> Isometry3<f64> {
+        let t = request().target;
+        let th = 0.1 * f64::from(i);
+        hri_sim::look_at(&(t + Vector3::new(0.3 * th.cos(), 0.3 * th.sin(), 0.15)), &t)
+    }
+
+    /// A textured 64x64 frame (a bright square on noise), at the pose of view `i`.
+    fn frame(i: u32) -> CameraFrame {
+        let k = Intrinsics { width: 64, height: 64, fx: 52.0, fy: 52.0, cx: 32.0, cy: 32.0 };
+        let mut rgb = Vec::with_capacity(64 * 64 * 3);
+        for y in 0..64u32 {
+            for x in 0..64u32 {
+                let inside = (20..44).contains(&x) && (20..44).contains(&y);
+                let v = if inside { 200 + ((x * 7 + y * 3) % 50) as u8 } else { ((x * 13 + y * 29) % 60) as u8 };
+                rgb.extend_from_slice(&[v, v / 2, 255 - v]);
+            }
+        }
+        CameraFrame { camera: CameraId::EyeInHand, frame_id: u64::from(i), stamp_ns: 0, intrinsics: k, pose: pose(i), rgb, depth_mm: Vec::new() }
+    }
+
+    fn view(i: u32, of: u32) -> ArmEventKind {
+        ArmEventKind::ViewReached { index: i, of, camera_pose: pose(i) }
+    }
+
+    #[test]
+    fn frames_pair_with_views_in_either_order_and_finish_teaches() {
+        let mut c = Collection::new(request(), params(2));
+        assert!(c.on_arm_event(&ArmEventKind::Started).is_empty());
+        assert!(c.on_arm_event(&view(0, 3)).is_empty());
+        let out = c.on_frame(frame(0));
+        assert!(matches!(&out[..], [Output::Status(s)] if s.views == 1 && s.of == 3 && s.crops == 1));
+        // Frame before its event.
+        assert!(c.on_frame(frame(1)).is_empty());
+        let out = c.on_arm_event(&view(1, 3));
+        assert!(matches!(&out[..], [Output::Status(s)] if s.views == 2));
+        // A frame from no view is kept aside, not used.
+        assert!(c.on_frame(frame(7)).is_empty());
+        assert!(c.on_arm_event(&view(2, 3)).is_empty());
+        assert_eq!(c.on_arm_event(&ArmEventKind::Finished), vec![Output::AwaitFrames]);
+        let out = c.on_frame(frame(2));
+        let [Output::Status(s), Output::Teach(t)] = &out[..] else { panic!("{out:?}") };
+        assert_eq!((s.views, s.of), (3, 3));
+        assert_eq!((t.request_id, t.label.as_str()), (9, "multimeter"));
+        assert!(t.crops.len() >= 2);
+        assert!(t.crops.iter().all(|c| c.width == 16 && c.height == 16 && c.rgb.len() == 16 * 16 * 3));
+        assert!(c.is_done() && c.on_frame(frame(2)).is_empty());
+    }
+
+    #[test]
+    fn a_later_frame_skips_views_whose_frame_was_lost() {
+        let mut c = Collection::new(request(), params(1));
+        c.on_arm_event(&view(0, 3));
+        c.on_arm_event(&view(1, 3));
+        let out = c.on_frame(frame(1));
+        assert!(matches!(&out[..], [Output::Status(s)] if s.views == 2 && s.crops == 1));
+        assert_eq!(c.tally().missed, 1);
+        c.on_arm_event(&view(2, 3));
+        assert_eq!(c.on_arm_event(&ArmEventKind::Finished), vec![Output::AwaitFrames]);
+        let out = c.frames_overdue();
+        assert!(matches!(&out[..], [Output::Status(s), Output::Teach(_)] if s.views == 3));
+    }
+
+    #[test]
+    fn too_few_crops_or_an_arm_failure_fail_the_collection() {
+        let mut c = Collection::new(request(), params(5));
+        c.on_arm_event(&view(0, 2));
+        c.on_frame(frame(0));
+        let out = c.on_arm_event(&ArmEventKind::Finished);
+        assert!(matches!(&out[..], [Output::Failed(r)] if r.contains("only 1 crops")), "{out:?}");
+
+        let mut c = Collection::new(request(), params(1));
+        c.on_arm_event(&view(0, 2));
+        let out = c.on_arm_event(&ArmEventKind::Failed { reason: "joint limit".into() });
+        assert!(matches!(&out[..], [Output::Failed(r)] if r.contains("joint limit")));
+        assert!(c.on_arm_event(&ArmEventKind::Finished).is_empty());
+    }
+
+    #[test]
+    fn same_view_tolerates_only_small_pose_differences() {
+        let a = pose(0);
+        let mut b = a;
+        b.translation.vector.x += 0.005;
+        assert!(same_view(&a, &b, 0.01, 0.01));
+        b.translation.vector.x += 0.01;
+        assert!(!same_view(&a, &b, 0.01, 0.01));
+        let c = Isometry3::from_parts(a.translation, a.rotation * UnitQuaternion::from_euler_angles(0.0, 0.05, 0.0));
+        assert!(!same_view(&a, &c, 0.01, 0.01));
+    }
+
+    #[test]
+    fn bilinear_resize_averages_and_keeps_flat_images_flat() {
+        let src = [0u8, 0, 0, 100, 100, 100, 200, 200, 200, 100, 100, 100];
+        assert_eq!(resize_rgb(&src, 2, 2, 1, 1), Some(vec![100, 100, 100]));
+        let flat = vec![77u8; 5 * 3 * 3];
+        assert_eq!(resize_rgb(&flat, 5, 3, 8, 8), Some(vec![77u8; 8 * 8 * 3]));
+        assert_eq!(resize_rgb(&flat, 5, 4, 8, 8), None);
+    }
+
+    #[test]
+    fn crops_are_square_fixed_size_and_remember_their_box() {
+        let f = frame(0);
+        let c = fixed_crop(&f, &Rect { x0: 20.0, y0: 24.0, x1: 44.0, y1: 40.0 }, 0.0, 32).expect("crop");
+        assert_eq!((c.width, c.height, c.rgb.len()), (32, 32, 32 * 32 * 3));
+        assert_eq!((c.bbox.x, c.bbox.y, c.bbox.w, c.bbox.h), (20.0, 20.0, 24.0, 24.0));
+        assert!(fixed_crop(&f, &Rect { x0: 100.0, y0: 100.0, x1: 120.0, y1: 120.0 }, 0.0, 32).is_none());
+    }
+
+    #[test]
+    fn thinning_keeps_the_first_and_spreads_the_rest() {
+        assert_eq!(evenly((0..10).collect(), 4), vec![0, 2, 5, 7]);
+        assert_eq!(evenly((0..3).collect(), 4), vec![0, 1, 2]);
+    }
+}

@@ -1,0 +1,163 @@
+//! The detector actor's configuration (serde, every field defaulted), as read from the role
+//! files in `deploy/`.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use hri_protocol::MAX_CROP_SIDE;
+use hri_vision::{CentroidConfig, TrackerConfig};
+use serde::{Deserialize, Serialize};
+
+use crate::error::DetectorError;
+
+/// The checkpoint the project ships (trained by `hri train --config compact`).
+pub const DEFAULT_CHECKPOINT: &str = "models/weights/compact.safetensors";
+
+/// How the collection tracker starts on the first eye-in-hand view.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TrackerInit {
+    /// On the whole image, the camera being close to the object (the paper's choice); with
+    /// depth the box shrinks to the object's segment around the projected target.
+    WholeImage,
+    /// On a box around the target projected through the view's camera pose.
+    ProjectedTarget,
+}
+
+/// Everything the detector actor needs; rebuilt into a fresh actor on every restart.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct DetectorConfig {
+    /// `.safetensors` checkpoint with its JSON sidecar beside it.
+    pub checkpoint: PathBuf,
+    /// Run on CUDA when libtorch sees a GPU.
+    pub use_cuda: bool,
+    /// libtorch intra-op threads, set once per process.
+    pub threads: usize,
+    /// Smallest class probability published (overrides the checkpoint's option).
+    pub score_threshold: f32,
+    /// Most detections per frame (overrides the checkpoint's option; at most 256).
+    pub max_detections: usize,
+    /// Robust-depth centroid parameters.
+    pub centroid: CentroidConfig,
+    /// Collection tracker parameters.
+    pub tracker: TrackerConfig,
+    pub tracker_init: TrackerInit,
+    /// Side of the square crops sent to the learner, pixels.
+    pub crop_size: u32,
+    /// Context kept around the tracked box before cropping, as a fraction of its side.
+    pub crop_context: f64,
+    /// Fewest crops for a teach request; fewer and the collection fails.
+    pub min_crops: usize,
+    /// An eye-in-hand frame belongs to a view when its camera is this close (metres) ...
+    pub view_pose_tolerance_m: f64,
+    /// ... and this close in orientation (degrees) to the pose of `ViewReached`.
+    pub view_angle_tolerance_deg: f64,
+    /// After `Finished`, how long to wait for the frames of views still unmatched, ms.
+    pub view_frame_wait_ms: u64,
+    /// A collection with no arm event for this long fails, ms.
+    pub collection_timeout_ms: u64,
+    /// How long the learner may take to answer a teach request, ms.
+    pub teach_timeout_ms: u64,
+    /// Period of the bus-status publication and the counters log, ms.
+    pub status_period_ms: u64,
+}
+
+impl Default for DetectorConfig {
+    fn default() -> Self {
+        Self {
+            checkpoint: PathBuf::from(DEFAULT_CHECKPOINT),
+            use_cuda: true,
+            threads: 2,
+            score_threshold: 0.5,
+            max_detections: 50,
+            centroid: CentroidConfig::default(),
+            tracker: TrackerConfig::default(),
+            tracker_init: TrackerInit::WholeImage,
+            crop_size: 128,
+            crop_context: 0.1,
+            min_crops: 5,
+            view_pose_tolerance_m: 0.01,
+            view_angle_tolerance_deg: 2.0,
+            view_frame_wait_ms: 2000,
+            collection_timeout_ms: 120_000,
+            teach_timeout_ms: 10_000,
+            status_period_ms: 1000,
+        }
+    }
+}
+
+impl DetectorConfig {
+    /// Checks ranges so that a bad role file fails at start with the field named.
+    pub fn validate(&self) -> Result<(), DetectorError> {
+        let bad = |field: &'static str, why: String| Err(DetectorError::Config { field, reason: why });
+        if self.threads == 0 || self.threads > 256 {
+            return bad("threads", format!("{} not in 1..=256", self.threads));
+        }
+        if !(0.0..=1.0).contains(&self.score_threshold) {
+            return bad("score_threshold", format!("{} not in [0, 1]", self.score_threshold));
+        }
+        if self.max_detections == 0 || self.max_detections > hri_protocol::MAX_DETECTIONS {
+            return bad("max_detections", format!("{} not in 1..={}", self.max_detections, hri_protocol::MAX_DETECTIONS));
+        }
+        if self.crop_size < 8 || self.crop_size > MAX_CROP_SIDE {
+            return bad("crop_size", format!("{} not in 8..={MAX_CROP_SIDE}", self.crop_size));
+        }
+        if !(0.0..=2.0).contains(&self.crop_context) {
+            return bad("crop_context", format!("{} not in [0, 2]", self.crop_context));
+        }
+        if self.min_crops == 0 || self.min_crops > hri_protocol::MAX_CROPS {
+            return bad("min_crops", format!("{} not in 1..={}", self.min_crops, hri_protocol::MAX_CROPS));
+        }
+        for (field, v) in [("view_pose_tolerance_m", self.view_pose_tolerance_m), ("view_angle_tolerance_deg", self.view_angle_tolerance_deg)] {
+            if !v.is_finite() || v <= 0.0 {
+                return bad(field, format!("{v} must be positive"));
+            }
+        }
+        if self.status_period_ms == 0 {
+            return bad("status_period_ms", "must be positive".into());
+        }
+        Ok(())
+    }
+
+    pub fn teach_timeout(&self) -> Duration {
+        Duration::from_millis(self.teach_timeout_ms)
+    }
+
+    pub fn view_frame_wait(&self) -> Duration {
+        Duration::from_millis(self.view_frame_wait_ms)
+    }
+
+    pub fn collection_timeout(&self) -> Duration {
+        Duration::from_millis(self.collection_timeout_ms)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_valid_and_partial_files_fill_in() {
+        DetectorConfig::default().validate().expect("defaults");
+        let cfg: DetectorConfig = serde_json::from_str(r#"{"threads": 4, "crop_size": 96}"#).expect("partial config");
+        assert_eq!((cfg.threads, cfg.crop_size, cfg.min_crops), (4, 96, 5));
+        assert_eq!(cfg.checkpoint, PathBuf::from(DEFAULT_CHECKPOINT));
+    }
+
+    #[test]
+    fn out_of_range_fields_are_named() {
+        for (cfg, field) in [
+            (DetectorConfig { threads: 0, ..Default::default() }, "threads"),
+            (DetectorConfig { crop_size: MAX_CROP_SIDE + 1, ..Default::default() }, "crop_size"),
+            (DetectorConfig { score_threshold: 1.5, ..Default::default() }, "score_threshold"),
+            (DetectorConfig { max_detections: 1000, ..Default::default() }, "max_detections"),
+            (DetectorConfig { view_pose_tolerance_m: f64::NAN, ..Default::default() }, "view_pose_tolerance_m"),
+        ] {
+            match cfg.validate() {
+                Err(DetectorError::Config { field: f, .. }) => assert_eq!(f, field),
+                other => panic!("{field}: {other:?}"),
+            }
+        }
+    }
+}

@@ -1,0 +1,221 @@
+//! The model side of the actor, without the bus: runs the network on a camera frame, turns its
+//! boxes into protocol detections with 3D centroids, and swaps the class head on a
+//! `ModelUpdate` after checking version order and shape.
+
+use std::path::Path;
+
+use hri_models::checkpoint::ClassEntry;
+use hri_models::{Detector, DetectorNet, HeadWeights};
+use hri_protocol::validate::check_label;
+use hri_protocol::{BBox, CameraFrame, ClassInfo, Detection, Detections, Intrinsics, ModelUpdate};
+use hri_vision::{centroid_raw, CentroidConfig};
+use nalgebra::Isometry3;
+use tch::Device;
+
+use crate::config::DetectorConfig;
+use crate::error::DetectorError;
+
+/// Name of head row 0 in the class lists this actor reports.
+pub const BACKGROUND: &str = "background";
+
+/// What became of a `ModelUpdate`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum UpdateOutcome {
+    /// The new head serves from the next frame on.
+    Applied { from: u64, to: u64, classes: usize },
+    /// Not newer than the head in use; ignored.
+    Stale { current: u64, got: u64 },
+    /// Does not fit this network; the current head keeps serving.
+    Rejected { version: u64, reason: String },
+}
+
+/// A loaded detector with the version of its head.
+#[derive(Debug)]
+pub struct Engine {
+    detector: Detector,
+    version: u64,
+    centroid: CentroidConfig,
+}
+
+/// Where inference runs.
+pub fn device(use_cuda: bool) -> Device {
+    if use_cuda {
+        Device::cuda_if_available()
+    } else {
+        Device::Cpu
+    }
+}
+
+impl Engine {
+    /// Loads the configured checkpoint and applies the configured detection options.
+    pub fn load(cfg: &DetectorConfig) -> Result<Self, DetectorError> {
+        Self::load_path(&cfg.checkpoint, cfg)
+    }
+
+    fn load_path(path: &Path, cfg: &DetectorConfig) -> Result<Self, DetectorError> {
+        let detector = Detector::load(path, device(cfg.use_cuda)).map_err(|source| DetectorError::Load { path: path.to_owned(), source })?;
+        Self::new(detector, cfg)
+    }
+
+    /// Wraps a detector (head version 0: the checkpoint as trained).
+    pub fn new(mut detector: Detector, cfg: &DetectorConfig) -> Result<Self, DetectorError> {
+        for (index, c) in detector.classes().iter().enumerate() {
+            check_label("class", &c.name)
+                .map_err(|e| DetectorError::BadClassName { index, name: c.name.clone(), reason: e.to_string() })?;
+        }
+        let mut opt = detector.options();
+        opt.score_threshold = cfg.score_threshold;
+        opt.max_detections = cfg.max_detections;
+        detector.set_options(opt);
+        Ok(Self { detector, version: 0, centroid: cfg.centroid.clone() })
+    }
+
+    /// Wraps a bare network (tests and benchmarks).
+    pub fn from_net(net: DetectorNet, classes: Vec<ClassEntry>, cfg: &DetectorConfig) -> Result<Self, DetectorError> {
+        Self::new(Detector::from_net(net, classes)?, cfg)
+    }
+
+    pub fn detector(&self) -> &Detector {
+        &self.detector
+    }
+
+    /// Version of the head in use (0 until the first update).
+    pub fn version(&self) -> u64 {
+        self.version
+    }
+
+    /// Classes in head-row order with background as row 0, as `ModelUpdate` lists them.
+    pub fn classes(&self) -> Vec<ClassInfo> {
+        std::iter::once(BACKGROUND.to_owned())
+            .chain(self.detector.classes().iter().map(|c| c.name.clone()))
+            .enumerate()
+            .map(|(i, name)| ClassInfo { id: i as u32, name })
+            .collect()
+    }
+
+    /// Why `u` cannot replace the head, if it cannot.
+    pub fn check_update(&self, u: &ModelUpdate) -> Result<(), String> {
+        let dim = self.detector.feature_dim();
+        if u.head.cols as usize != dim {
+            return Err(format!("head has {} columns, this trunk's fc7 features have {dim}", u.head.cols));
+        }
+        if u.head.rows < 2 {
+            return Err(format!("head has {} rows: background plus at least one class needed", u.head.rows));
+        }
+        if u.classes.len() != u.head.rows as usize {
+            return Err(format!("{} classes for {} head rows", u.classes.len(), u.head.rows));
+        }
+        Ok(())
+    }
+
+    /// Swaps in the head of `u` if it is newer and fits; the old head stays otherwise.
+    pub fn apply_update(&mut self, u: &ModelUpdate) -> UpdateOutcome {
+        if u.version <= self.version {
+            return UpdateOutcome::Stale { current: self.version, got: u.version };
+        }
+        if let Err(reason) = self.check_update(u) {
+            return UpdateOutcome::Rejected { version: u.version, reason };
+        }
+        let head = HeadWeights {
+            rows: u.head.rows as usize,
+            cols: u.head.cols as usize,
+            weight: u.head.weight.clone(),
+            bias: u.head.bias.clone(),
+        };
+        if let Err(e) = head.validate() {
+            return UpdateOutcome::Rejected { version: u.version, reason: e.to_string() };
+        }
+        let classes = entries_for(self.detector.classes(), &u.classes[1..]);
+        let n = classes.len();
+        match self.detector.set_head(&head, classes) {
+            Ok(()) => {
+                let from = self.version;
+                self.version = u.version;
+                UpdateOutcome::Applied { from, to: u.version, classes: n }
+            }
+            Err(e) => UpdateOutcome::Rejected { version: u.version, reason: e.to_string() },
+        }
+    }
+
+    /// Detections in `frame` with their world centroids, tagged with the head version.
+    pub fn detect(&self, frame: CameraFrame) -> Result<Detections, DetectorError> {
+        let k = frame.intrinsics;
+        let image = hri_models::RgbImage::new(k.width, k.height, frame.rgb).map_err(|e| DetectorError::Frame(e.to_string()))?;
+        let found = self.detector.detect(&image)?;
+        let view = View { intrinsics: &k, pose: &frame.pose, depth_mm: &frame.depth_mm };
+        Ok(Detections {
+            camera: frame.camera,
+            frame_id: frame.frame_id,
+            stamp_ns: frame.stamp_ns,
+            model_version: self.version,
+            detections: describe(&found, self.detector.classes(), &view, &self.centroid),
+        })
+    }
+}
+
+/// The parts of a frame a centroid needs.
+#[derive(Debug, Clone, Copy)]
+pub struct View<'a> {
+    pub intrinsics: &'a Intrinsics,
+    pub pose: &'a Isometry3<f64>,
+    pub depth_mm: &'a [u16],
+}
+
+/// Model detections as protocol detections: boxes clipped to the image, label id = head row
+/// (background is row 0), world centroid from the depth inside each box where it is valid.
+pub fn describe(found: &[hri_models::Detection], classes: &[ClassEntry], view: &View<'_>, cfg: &CentroidConfig) -> Vec<Detection> {
+    let k = view.intrinsics;
+    let (w, h) = (k.width as f32, k.height as f32);
+    let mut out = Vec::with_capacity(found.len());
+    for d in found {
+        let b = d.bbox.clip(w, h);
+        let Some(entry) = classes.get(d.class) else { continue };
+        if b.width() <= 0.0 || b.height() <= 0.0 || !d.score.is_finite() || !d.objectness.is_finite() {
+            continue;
+        }
+        let bbox = BBox { x: b.x1, y: b.y1, w: b.width(), h: b.height() };
+        let centroid = centroid_raw(k, view.pose, view.depth_mm, &bbox, cfg).ok().map(|c| c.world);
+        out.push(Detection {
+            bbox,
+            label_id: d.class as u32 + 1,
+            label: entry.name.clone(),
+            score: d.score.clamp(0.0, 1.0),
+            objectness: d.objectness.clamp(0.0, 1.0),
+            centroid,
+        });
+    }
+    out
+}
+
+/// Model class entries for the update's classes (background excluded): a class the model
+/// already knows keeps its category id, a new one gets the next free id.
+fn entries_for(current: &[ClassEntry], names: &[ClassInfo]) -> Vec<ClassEntry> {
+    let mut next = current.iter().map(|c| c.id).max().unwrap_or(0);
+    names
+        .iter()
+        .map(|c| match current.iter().find(|e| e.name == c.name) {
+            Some(e) => e.clone(),
+            None => {
+                next += 1;
+                ClassEntry { id: next, name: c.name.clone() }
+            }
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn known_classes_keep_their_ids_and_new_ones_get_fresh_ids() {
+        let current = vec![ClassEntry { id: 3, name: "cell phone".into() }, ClassEntry { id: 7, name: "book".into() }];
+        let names: Vec<ClassInfo> = ["book", "multimeter", "cell phone", "pliers"]
+            .iter()
+            .enumerate()
+            .map(|(i, n)| ClassInfo { id: i as u32 + 1, name: (*n).into() })
+            .collect();
+        let got: Vec<(u32, String)> = entries_for(&current, &names).into_iter().map(|e| (e.id, e.name)).collect();
+        assert_eq!(got, vec![(7, "book".into()), (8, "multimeter".into()), (3, "cell phone".into()), (9, "pliers".into())]);
+    }
+}

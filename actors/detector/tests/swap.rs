@@ -1,0 +1,76 @@
+//! Hot swap of the classification head over real Zenoh: a newer `ModelUpdate` changes the
+//! labels and the version detections carry; a misshapen one is rejected and counted; an older
+//! or equal one is ignored and counted.
+
+mod common;
+
+use common::*;
+use hri_protocol::{keys, CameraId, ClassInfo, Detections, HeadWeights, ModelUpdate};
+
+/// A head over the tiny model's 32 fc7 features whose bias makes class row `winner` win.
+fn update(version: u64, names: &[&str], winner: usize, cols: u32) -> ModelUpdate {
+    let rows = names.len() + 1;
+    let mut bias = vec![0.0; rows];
+    bias[winner] = 12.0;
+    ModelUpdate {
+        version,
+        classes: std::iter::once("background")
+            .chain(names.iter().copied())
+            .enumerate()
+            .map(|(i, n)| ClassInfo { id: i as u32, name: n.into() })
+            .collect(),
+        head: HeadWeights { rows: rows as u32, cols, weight: vec![0.0; rows * cols as usize], bias },
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn model_updates_swap_the_head_forward_only_and_misfits_are_rejected() {
+    let (_dir, ckpt) = tiny_checkpoint();
+    let (bus, mock) = actor_side_and_mock("det-swap").await;
+    let actor = spawn(&bus, test_config(ckpt)).await;
+    let r = bus.robot().clone();
+    let kinect = keys::camera_frame(&r, CameraId::Kinect);
+    let mut out = mock.expect(&keys::detections(&r)).await.expect("expect");
+    let mut next_id = 0;
+    let mut detect = || {
+        next_id += 1;
+        identity_frame(next_id)
+    };
+    async fn one(mock: &hri_bus::MockPeer, out: &mut hri_bus::mock::Expect<Detections>, topic: &hri_protocol::Topic<hri_protocol::CameraFrame>, f: hri_protocol::CameraFrame) -> Detections {
+        let id = f.frame_id;
+        mock.publish(topic, &f).await.expect("publish frame");
+        out.next_matching(WAIT, |d| d.frame_id == id).await.expect("detections").body
+    }
+
+    let before = one(&mock, &mut out, &kinect, detect()).await;
+    assert_eq!(before.model_version, 0);
+
+    // Version 3 adds two classes; the bias makes "multimeter" (row 3) win everywhere.
+    mock.publish(&keys::model_update(&r), &update(3, &["cup", "cell phone", "multimeter"], 3, 32)).await.expect("publish");
+    wait_stats(&actor, |s| s.updates_applied == 1).await;
+    let after = one(&mock, &mut out, &kinect, detect()).await;
+    assert_eq!(after.model_version, 3);
+    assert!(!after.detections.is_empty());
+    assert!(after.detections.iter().all(|d| d.label == "multimeter" && d.label_id == 3), "{:?}", after.detections);
+
+    // A head for another trunk width is rejected; the current head keeps serving.
+    mock.publish(&keys::model_update(&r), &update(4, &["cup", "cell phone", "multimeter", "pliers"], 4, 48)).await.expect("publish");
+    let s = wait_stats(&actor, |s| s.updates_rejected == 1).await;
+    assert_eq!(s.model_version, 3);
+    // Older and equal versions are ignored.
+    mock.publish(&keys::model_update(&r), &update(2, &["cup", "pliers"], 2, 32)).await.expect("publish");
+    mock.publish(&keys::model_update(&r), &update(3, &["cup", "pliers"], 2, 32)).await.expect("publish");
+    let s = wait_stats(&actor, |s| s.updates_stale == 2).await;
+    assert_eq!((s.updates_applied, s.updates_rejected, s.model_version), (1, 1, 3));
+    let still = one(&mock, &mut out, &kinect, detect()).await;
+    assert_eq!(still.model_version, 3);
+    assert!(still.detections.iter().all(|d| d.label == "multimeter"));
+
+    // A newer, well-shaped head goes in.
+    mock.publish(&keys::model_update(&r), &update(5, &["cup", "cell phone", "multimeter", "pliers"], 4, 32)).await.expect("publish");
+    wait_stats(&actor, |s| s.updates_applied == 2).await;
+    let last = one(&mock, &mut out, &kinect, detect()).await;
+    assert_eq!(last.model_version, 5);
+    assert!(last.detections.iter().all(|d| d.label == "pliers" && d.label_id == 4));
+    actor.stop(None);
+}
