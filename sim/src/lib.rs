@@ -1,5 +1,7 @@
 //! Workbench simulator: object catalog, world, RGB-D renderer, simulated person, and
-//! COCO-format dataset generation; everything is seeded.
+//! COCO-format dataset generation; everything is seeded. On the bus (for `hri demo`): the
+//! world actor ([`world_actor`]) publishes camera frames and plays the physics of fetching, the
+//! person actor ([`person_actor`]) plays a [`scenario`] script.
 //!
 //! Frames: the world has z up with the table top at z = 0 and the arm's base at the origin;
 //! cameras use the optical convention (+z along the optical axis, +x right, +y down) and a
@@ -14,14 +16,25 @@ pub mod geometry;
 pub mod image_io;
 pub mod material;
 pub mod person;
+pub mod person_actor;
 pub mod render;
+pub mod render_worker;
+pub mod scenario;
+pub mod scene;
+pub mod sim_world;
 pub mod world;
+pub mod world_actor;
 
 pub use camera::{helix_views, look_at, Camera, Intrinsics};
 pub use catalog::{base_classes, novel_classes, ClassInfo, CLASSES, CONFUSABLE_PAIRS};
 pub use person::{Person, Skeleton};
 pub use render::{Frame, GtObject, RenderConfig, Renderer, RgbdImage};
 pub use world::{ClassSet, World, WorldConfig};
+pub use person_actor::{person_child_spec, Entry, Outcome, PersonConfig, PersonHandle, Who, PERSON_ACTOR};
+pub use scenario::{Scenario, ScenarioError, Step, BUILTIN, DEFAULT_SCENARIO};
+pub use scene::{SceneObject, SceneSpec};
+pub use sim_world::{GroundTruth, HandedOver, ObjectTruth, Place, SimWorld};
+pub use world_actor::{world_child_spec, CameraStream, WorldActorConfig, WORLD_ACTOR};
 
 /// Errors of the simulator.
 #[derive(Debug, thiserror::Error)]
