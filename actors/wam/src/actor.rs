@@ -250,6 +250,9 @@ pub struct WamRuntime {
     send_lock: Mutex<()>,
     motions: Mutex<HashMap<u64, MotionInfo>>,
     fault: Mutex<Option<String>>,
+    /// Publishing threads that have attached to the loop's channels, and those running now.
+    attached: AtomicU64,
+    publishing: AtomicU64,
 }
 
 fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
@@ -275,12 +278,20 @@ impl WamRuntime {
             send_lock: Mutex::new(()),
             motions: Mutex::new(HashMap::new()),
             fault: Mutex::new(None),
+            attached: AtomicU64::new(0),
+            publishing: AtomicU64::new(0),
         })
     }
 
     /// The planner (model with the configured base pose).
     pub fn planner(&self) -> &Planner {
         &self.planner
+    }
+
+    /// How many actor incarnations have attached their publishing thread, and how many such
+    /// threads hold the loop's channels now (at most one).
+    pub fn attachments(&self) -> (u64, u64) {
+        (self.attached.load(Ordering::Acquire), self.publishing.load(Ordering::Acquire))
     }
 
     /// The loop's latest snapshot.
@@ -580,13 +591,26 @@ fn publish_loop(
             Err(std::sync::TryLockError::WouldBlock) => std::thread::sleep(Duration::from_millis(2)),
         }
     };
+    rt.attached.fetch_add(1, Ordering::AcqRel);
+    rt.publishing.fetch_add(1, Ordering::AcqRel);
+    drain(&rt, &outputs, &states, &events, &quit);
+    rt.publishing.fetch_sub(1, Ordering::AcqRel);
+}
+
+fn drain(
+    rt: &WamRuntime,
+    outputs: &ControllerOutputs,
+    states: &Publisher<hri_protocol::ArmState>,
+    events: &Publisher<hri_protocol::ArmEvent>,
+    quit: &AtomicBool,
+) {
     // Skip what piled up while no actor was attached: only the newest state matters.
     let mut stale: Option<ArmState> = None;
     while let Ok(s) = outputs.states.try_recv() {
         stale = Some(s);
     }
     if let Some(s) = stale {
-        publish_state(&rt, &states, &s);
+        publish_state(rt, states, &s);
     }
     while !quit.load(Ordering::Acquire) {
         match outputs.states.recv_timeout(Duration::from_millis(20)) {
@@ -594,7 +618,7 @@ fn publish_loop(
                 while let Ok(newer) = outputs.states.try_recv() {
                     s = newer;
                 }
-                publish_state(&rt, &states, &s);
+                publish_state(rt, states, &s);
             }
             Err(RecvTimeoutError::Timeout) => {}
             Err(RecvTimeoutError::Disconnected) => {
@@ -726,7 +750,11 @@ fn command_name(c: &ArmCommand) -> &'static str {
 /// The supervisor's child spec: every restart rebuilds the actor's bus side and re-attaches
 /// to the one control loop this spec owns.
 pub fn child_spec(bus: Bus, cfg: WamActorConfig) -> ChildSpec {
-    let controller = SharedController::new();
+    child_spec_with(bus, cfg, SharedController::new())
+}
+
+/// [`child_spec`] over a given controller slot (tests and tools that inspect the loop).
+pub fn child_spec_with(bus: Bus, cfg: WamActorConfig, controller: SharedController) -> ChildSpec {
     ChildSpec::new(ACTOR_NAME, move || {
         (
             WamController,
