@@ -1,0 +1,270 @@
+//! The Learner actor: serves `keys::teach`, queues accepted requests on disk, runs one at a
+//! time off the actor's thread, reports progress on `keys::learner_status` and publishes
+//! every new model on `keys::model_update` (and again at start and periodically, so a
+//! detector that starts later catches up).
+
+use std::collections::VecDeque;
+use std::path::PathBuf;
+use std::time::Duration;
+
+use hri_bus::supervisor::ChildSpec;
+use hri_bus::{Bus, Publisher, StatusTask, Subscription};
+use hri_protocol::{keys, LearnPhase, LearnerStatus, ModelUpdate, TeachReply, TeachRequest};
+use ractor::{Actor, ActorProcessingErr, ActorRef, RpcReplyPort};
+use tracing::{info, info_span, warn, Instrument};
+
+use crate::config::LearnerConfig;
+use crate::error::LearnerError;
+use crate::learner::{check_request, Learner, ModelState, TeachOutcome};
+use crate::store::{Store, StoredRequest};
+
+/// Name of the actor on the bus and in the supervisor.
+pub const ACTOR: &str = "learner";
+/// How long the bus waits for the actor to answer a teach query.
+pub const REPLY_TIMEOUT: Duration = Duration::from_secs(5);
+/// Period of the model republication.
+pub const REPUBLISH_EVERY: Duration = Duration::from_secs(10);
+
+/// The supervisor's recipe for the learner.
+pub fn child_spec(bus: Bus, cfg: LearnerConfig) -> ChildSpec {
+    ChildSpec::new(ACTOR, move || (LearnerActor, LearnerArgs { bus: bus.clone(), cfg: cfg.clone() }))
+}
+
+#[derive(Debug)]
+pub struct LearnerActor;
+
+#[derive(Debug, Clone)]
+pub struct LearnerArgs {
+    pub bus: Bus,
+    pub cfg: LearnerConfig,
+}
+
+/// Messages of the learner actor.
+pub enum LearnerMsg {
+    Teach(TeachRequest, RpcReplyPort<TeachReply>),
+    Progress(u64, String, LearnPhase),
+    Finished(Box<Learner>, Box<StoredRequest>, Result<Box<TeachOutcome>, String>),
+    /// The training thread died; the actor restarts and reloads from disk.
+    Crashed(String),
+    Republish,
+}
+
+pub struct LearnerState {
+    core: Option<Box<Learner>>,
+    cfg: LearnerConfig,
+    snapshot: ModelState,
+    requests: Store,
+    queue: VecDeque<StoredRequest>,
+    running: Option<u64>,
+    seq: u64,
+    last_update: ModelUpdate,
+    status_pub: Publisher<LearnerStatus>,
+    model_pub: Publisher<ModelUpdate>,
+    _subs: Vec<Subscription>,
+    _alive: zenoh::liveliness::LivelinessToken,
+    _status: StatusTask,
+    _republish: tokio::task::JoinHandle<()>,
+}
+
+impl Drop for LearnerState {
+    fn drop(&mut self) {
+        self._republish.abort();
+    }
+}
+
+async fn status(p: &Publisher<LearnerStatus>, request_id: u64, label: &str, phase: LearnPhase) {
+    if let Err(e) = p.publish(&LearnerStatus { request_id, label: label.to_owned(), phase }).await {
+        warn!(error = %e, "cannot publish learner status");
+    }
+}
+
+async fn publish_model(p: &Publisher<ModelUpdate>, update: &ModelUpdate) {
+    if let Err(e) = p.publish(update).await {
+        warn!(error = %e, "cannot publish model update");
+    }
+}
+
+impl LearnerState {
+    fn start_next(&mut self, myself: &ActorRef<LearnerMsg>) -> Result<(), ActorProcessingErr> {
+        if self.running.is_some() || self.core.is_none() {
+            return Ok(());
+        }
+        let Some(mut job) = self.queue.pop_front() else { return Ok(()) };
+        let Some(mut core) = self.core.take() else { return Ok(()) };
+        if let Err(e) = self.requests.bump_attempts(&mut job) {
+            warn!(error = %e, request_id = job.request.request_id, "cannot record the attempt; running anyway");
+        }
+        self.running = Some(job.request.request_id);
+        let me = myself.clone();
+        tokio::task::spawn_blocking(move || {
+            let id = job.request.request_id;
+            let label = job.request.label.clone();
+            let span = info_span!("teach", request_id = id, label = %label);
+            let _g = span.enter();
+            let p = me.clone();
+            let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                core.teach(&job.request, &mut |phase| {
+                    let _ = p.cast(LearnerMsg::Progress(id, label.clone(), phase));
+                })
+            }));
+            let msg = match result {
+                Ok(r) => LearnerMsg::Finished(core, Box::new(job), r.map(Box::new).map_err(|e| e.to_string())),
+                Err(_) => LearnerMsg::Crashed(format!("training of request {id} panicked")),
+            };
+            let _ = me.cast(msg);
+        });
+        Ok(())
+    }
+}
+
+fn recover(core: &Learner, requests: &Store) -> Result<(Vec<StoredRequest>, Vec<(u64, String, String)>), LearnerError> {
+    let mut queue = Vec::new();
+    let mut failed = Vec::new();
+    for r in requests.load_requests()? {
+        match r {
+            Ok(r) if core.is_completed(r.request.request_id) => requests.remove_request(&r.path)?,
+            Ok(r) if r.attempts >= core.config().max_attempts => {
+                failed.push((r.request.request_id, r.request.label.clone(), format!("interrupted {} times; giving up", r.attempts)));
+                requests.remove_request(&r.path)?;
+            }
+            Ok(r) => queue.push(r),
+            Err((path, e)) => {
+                warn!(file = %path.display(), error = %e, "dropping unreadable stored request");
+                requests.remove_request(&path)?;
+            }
+        }
+    }
+    Ok((queue, failed))
+}
+
+impl Actor for LearnerActor {
+    type Msg = LearnerMsg;
+    type State = LearnerState;
+    type Arguments = LearnerArgs;
+
+    async fn pre_start(&self, myself: ActorRef<LearnerMsg>, args: LearnerArgs) -> Result<LearnerState, ActorProcessingErr> {
+        start(myself, args).instrument(info_span!("learner")).await
+    }
+
+    async fn handle(&self, myself: ActorRef<LearnerMsg>, msg: LearnerMsg, st: &mut LearnerState) -> Result<(), ActorProcessingErr> {
+        handle(myself, msg, st).instrument(info_span!("learner")).await
+    }
+}
+
+async fn start(myself: ActorRef<LearnerMsg>, args: LearnerArgs) -> Result<LearnerState, ActorProcessingErr> {
+        let node = args.bus.node(ACTOR)?;
+        let cfg = args.cfg.clone();
+        let (core, report) = tokio::task::spawn_blocking(move || Learner::open(cfg)).await??;
+        for (path, why) in &report.skipped {
+            warn!(registry = %path.display(), reason = %why, "fell back to an older registry");
+        }
+        let requests = Store::open(&args.cfg.data_dir)?;
+        let (queue, failed) = recover(&core, &requests)?;
+        let robot = node.robot().clone();
+        let status_pub = node.publisher(&keys::learner_status(&robot)).await?;
+        let model_pub = node.publisher(&keys::model_update(&robot)).await?;
+        let teach = node.serve(&keys::teach(&robot), myself.clone(), |env, reply| LearnerMsg::Teach(env.body, reply), REPLY_TIMEOUT).await?;
+        let alive = node.alive().await?;
+        let status_task = node.spawn_status(Duration::from_secs(1)).await?;
+        let me = myself.clone();
+        let republish = tokio::spawn(async move {
+            let mut t = tokio::time::interval(REPUBLISH_EVERY);
+            t.tick().await;
+            loop {
+                t.tick().await;
+                if me.cast(LearnerMsg::Republish).is_err() {
+                    break;
+                }
+            }
+        });
+        let last_update = core.model_update();
+        info!(version = last_update.version, classes = last_update.classes.len() - 1, pending = queue.len(), "learner ready");
+        let state = LearnerState {
+            snapshot: core.model().clone(),
+            core: Some(Box::new(core)),
+            cfg: args.cfg.clone(),
+            seq: requests.max_request_seq(),
+            requests,
+            queue: queue.into(),
+            running: None,
+            last_update,
+            status_pub,
+            model_pub,
+            _subs: vec![teach],
+            _alive: alive,
+            _status: status_task,
+            _republish: republish,
+        };
+        publish_model(&state.model_pub, &state.last_update).await;
+        for (id, label, reason) in failed {
+            status(&state.status_pub, id, &label, LearnPhase::Failed { reason }).await;
+        }
+        myself.cast(LearnerMsg::Republish)?;
+        Ok(state)
+}
+
+async fn handle(myself: ActorRef<LearnerMsg>, msg: LearnerMsg, st: &mut LearnerState) -> Result<(), ActorProcessingErr> {
+        match msg {
+            LearnerMsg::Teach(req, reply) => {
+                let id = req.request_id;
+                let pending = st.queue.len() + usize::from(st.running.is_some());
+                let verdict = if st.queue.iter().any(|j| j.request.request_id == id) || st.running == Some(id) {
+                    Err(format!("request {id} is already queued"))
+                } else if pending >= st.cfg.queue_capacity {
+                    Err(format!("{pending} requests waiting, queue holds {}", st.cfg.queue_capacity))
+                } else {
+                    check_request(&st.cfg, &st.snapshot, &req).map_err(|e| e.to_string())
+                };
+                if let Err(reason) = verdict {
+                    info!(%reason, "teach request rejected");
+                    let _ = reply.send(TeachReply::Rejected { request_id: id, reason });
+                    return Ok(());
+                }
+                st.seq += 1;
+                match st.requests.save_request(st.seq, &req, 0) {
+                    Ok(path) => {
+                        let label = req.label.clone();
+                        st.queue.push_back(StoredRequest { path, attempts: 0, request: req });
+                        let position = pending as u32;
+                        let _ = reply.send(TeachReply::Accepted { request_id: id, position });
+                        status(&st.status_pub, id, &label, LearnPhase::Queued { position }).await;
+                        st.start_next(&myself)?;
+                    }
+                    Err(e) => {
+                        let _ = reply.send(TeachReply::Rejected { request_id: id, reason: format!("cannot store the request: {e}") });
+                    }
+                }
+            }
+            LearnerMsg::Progress(id, label, phase) => status(&st.status_pub, id, &label, phase).await,
+            LearnerMsg::Finished(core, job, result) => {
+                let id = job.request.request_id;
+                st.running = None;
+                match result {
+                    Ok(out) => {
+                        info!(request_id = id, version = out.update.version, row = out.row, loss = out.report.final_loss, "learned");
+                        st.last_update = out.update;
+                        st.snapshot = core.model().clone();
+                        publish_model(&st.model_pub, &st.last_update).await;
+                        status(&st.status_pub, id, &job.request.label, LearnPhase::Done { model_version: st.last_update.version }).await;
+                    }
+                    Err(reason) => {
+                        warn!(request_id = id, %reason, "teach request failed; the current model keeps serving");
+                        status(&st.status_pub, id, &job.request.label, LearnPhase::Failed { reason: reason.chars().take(400).collect() }).await;
+                    }
+                }
+                if let Err(e) = st.requests.remove_request(&job.path) {
+                    warn!(error = %e, "cannot remove a finished request");
+                }
+                st.core = Some(core);
+                st.start_next(&myself)?;
+            }
+            LearnerMsg::Crashed(why) => return Err(why.into()),
+            LearnerMsg::Republish => publish_model(&st.model_pub, &st.last_update).await,
+        }
+        Ok(())
+}
+
+/// Where the learner keeps its files (for tools and tests).
+pub fn data_dir(cfg: &LearnerConfig) -> PathBuf {
+    cfg.data_dir.clone()
+}

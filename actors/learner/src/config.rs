@@ -1,0 +1,126 @@
+//! The learner's configuration (serde, every field defaulted) and its SGD parameters.
+
+use std::path::PathBuf;
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::LearnerError;
+
+/// How negatives are drawn from the negative bank.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum SamplerKind {
+    /// Eq. (2): P_draw(C_i) = P(pred(X_new) = C_i), with a floor.
+    Confusion,
+    /// Every class of the bank equally likely.
+    Uniform,
+}
+
+/// SGD on one class column (row of the head).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct SgdConfig {
+    pub lr: f32,
+    pub momentum: f32,
+    /// L2 penalty on the trained row.
+    pub weight_decay: f32,
+    /// Passes over positives + negatives.
+    pub epochs: usize,
+    pub batch: usize,
+}
+
+impl Default for SgdConfig {
+    fn default() -> Self {
+        SgdConfig { lr: 0.05, momentum: 0.9, weight_decay: 1e-4, epochs: 60, batch: 32 }
+    }
+}
+
+/// Everything the learner needs; `Default` gives a working setup under `data/learner`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct LearnerConfig {
+    /// Registry, heads, feature files and in-flight requests live here.
+    pub data_dir: PathBuf,
+    /// Trunk + base head checkpoint (`.safetensors` with its `.json` sidecar).
+    pub checkpoint: PathBuf,
+    /// COCO dataset of base-class images the base part of the negative bank is built from
+    /// (once, on first start); `None`: only classes taught since are in the bank.
+    pub base_dataset: Option<PathBuf>,
+    /// Base-bank samples kept per base class.
+    pub bank_per_class: usize,
+    pub sgd: SgdConfig,
+    /// Negatives drawn per positive.
+    pub negatives_per_positive: usize,
+    pub sampler: SamplerKind,
+    /// Smallest P_draw of any class in the bank (eq. (2) floor).
+    pub draw_floor: f64,
+    /// Seed of initialisation, sampling and SGD order.
+    pub seed: u64,
+    /// Fewest crops a teach request must carry.
+    pub min_crops: usize,
+    /// Smallest crop side in pixels.
+    pub min_crop_side: u32,
+    /// Fewest bank samples needed to train a column.
+    pub min_negatives: usize,
+    /// Crop pixels to network-input pixels (1.0: crops come from frames of the network's
+    /// input size, so they are pasted into the feature mosaic at their own scale).
+    pub crop_scale: f32,
+    /// Most requests waiting; more are rejected.
+    pub queue_capacity: usize,
+    /// Times an interrupted request is re-run after a restart before it is failed.
+    pub max_attempts: u32,
+    /// libtorch intra-op threads.
+    pub threads: usize,
+    /// Registries kept on disk (older ones and their files are deleted).
+    pub keep_versions: usize,
+}
+
+impl Default for LearnerConfig {
+    fn default() -> Self {
+        LearnerConfig {
+            data_dir: PathBuf::from("data/learner"),
+            checkpoint: PathBuf::from("models/weights/compact.safetensors"),
+            base_dataset: None,
+            bank_per_class: 40,
+            sgd: SgdConfig::default(),
+            negatives_per_positive: 10,
+            sampler: SamplerKind::Confusion,
+            draw_floor: 0.01,
+            seed: 0,
+            min_crops: 5,
+            min_crop_side: 8,
+            min_negatives: 10,
+            crop_scale: 1.0,
+            queue_capacity: 8,
+            max_attempts: 2,
+            threads: 2,
+            keep_versions: 3,
+        }
+    }
+}
+
+impl LearnerConfig {
+    pub fn validate(&self) -> Result<(), LearnerError> {
+        let bad = |m: String| Err(LearnerError::Config(m));
+        let s = &self.sgd;
+        if !(s.lr.is_finite() && s.lr > 0.0) || !(0.0..1.0).contains(&s.momentum) || !(s.weight_decay >= 0.0) {
+            return bad(format!("sgd lr {} / momentum {} / weight_decay {} out of range", s.lr, s.momentum, s.weight_decay));
+        }
+        if s.epochs == 0 || s.batch == 0 {
+            return bad("sgd epochs and batch must be positive".into());
+        }
+        if self.negatives_per_positive == 0 {
+            return bad("negatives_per_positive must be positive".into());
+        }
+        if !(0.0..0.5).contains(&self.draw_floor) {
+            return bad(format!("draw_floor {} not in [0, 0.5)", self.draw_floor));
+        }
+        if self.min_crops == 0 || self.min_crop_side == 0 || self.queue_capacity == 0 || self.keep_versions == 0 {
+            return bad("min_crops, min_crop_side, queue_capacity and keep_versions must be positive".into());
+        }
+        if !(self.crop_scale.is_finite() && self.crop_scale >= 0.05 && self.crop_scale <= 20.0) {
+            return bad(format!("crop_scale {} not in [0.05, 20]", self.crop_scale));
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,236 @@
+//! The incremental head: append a column theta_{n+1} (a row of `HeadWeights`) initialised
+//! N(0, 0.01), and train that one row one-vs-all with SGD on frozen fc7 features. Every other
+//! row is copied bit for bit.
+//!
+//! The one-vs-all loss is the logistic loss of p(new | x) = sigmoid(z_new - logsumexp(z_rest)),
+//! the new class's probability under the softmax the detector applies over all rows, so the
+//! trained row is calibrated against the frozen ones (gradients reach the trained row only).
+
+use hri_models::HeadWeights;
+use rand::seq::SliceRandom;
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+
+use crate::config::SgdConfig;
+use crate::error::LearnerError;
+use crate::fsio::Features;
+
+/// Standard deviation of a new row's initial weights (the paper's N(0, 0.01)).
+pub const INIT_STD: f32 = 0.01;
+
+/// Logits of every row for feature vector `x`.
+pub fn logits(head: &HeadWeights, x: &[f32]) -> Vec<f32> {
+    (0..head.rows)
+        .map(|r| {
+            let w = &head.weight[r * head.cols..(r + 1) * head.cols];
+            w.iter().zip(x).map(|(a, b)| a * b).sum::<f32>() + head.bias[r]
+        })
+        .collect()
+}
+
+/// The object class (row >= 1) with the highest logit: the top-1 recognition of a box.
+pub fn predict(head: &HeadWeights, x: &[f32]) -> usize {
+    let l = logits(head, x);
+    let mut best = 1;
+    for r in 2..head.rows {
+        if l[r] > l[best] {
+            best = r;
+        }
+    }
+    best
+}
+
+/// A copy of `head` with a new row appended, weights N(0, INIT_STD), bias 0.
+pub fn append_row(head: &HeadWeights, rng: &mut ChaCha8Rng) -> Result<HeadWeights, LearnerError> {
+    let mut out = head.clone();
+    let w: Vec<f32> = (0..head.cols).map(|_| normal(rng) * INIT_STD).collect();
+    out.append_class(&w, 0.0)?;
+    Ok(out)
+}
+
+fn normal(rng: &mut ChaCha8Rng) -> f32 {
+    let u1: f64 = rng.gen_range(f64::EPSILON..1.0);
+    let u2: f64 = rng.gen();
+    ((-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()) as f32
+}
+
+fn log_sum_exp_except(l: &[f32], skip: usize) -> f32 {
+    let m = l.iter().enumerate().filter(|(i, _)| *i != skip).map(|(_, v)| *v).fold(f32::NEG_INFINITY, f32::max);
+    let s: f32 = l.iter().enumerate().filter(|(i, _)| *i != skip).map(|(_, v)| (v - m).exp()).sum();
+    m + s.ln()
+}
+
+/// Outcome of training one row.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RowReport {
+    /// Balanced one-vs-all loss before and after training.
+    pub initial_loss: f32,
+    pub final_loss: f32,
+    pub steps: usize,
+}
+
+fn softplus(x: f32) -> f32 {
+    if x > 20.0 {
+        x
+    } else {
+        x.exp().ln_1p()
+    }
+}
+
+/// Trains row `row` of `head` one-vs-all: `pos` are the class's samples, `neg` the negatives.
+/// Returns the new head (only row `row` differs) and a report; `progress(fraction, loss)` is
+/// called after every epoch.
+pub fn train_row(
+    head: &HeadWeights,
+    row: usize,
+    pos: &Features,
+    neg: &Features,
+    sgd: &SgdConfig,
+    rng: &mut ChaCha8Rng,
+    progress: &mut dyn FnMut(f32, f32),
+) -> Result<(HeadWeights, RowReport), LearnerError> {
+    if row == 0 || row >= head.rows {
+        return Err(LearnerError::Config(format!("row {row} is not an object row of a {}-row head", head.rows)));
+    }
+    let d = head.cols;
+    if pos.dim != d || neg.dim != d {
+        return Err(LearnerError::Config(format!("features of {} / {} values for a head of {d} columns", pos.dim, neg.dim)));
+    }
+    let (np, nn) = (pos.rows(), neg.rows());
+    if np == 0 || nn == 0 {
+        return Err(LearnerError::rejected(format!("need positives and negatives, have {np} and {nn}")));
+    }
+    // Samples: (features, label, weight, logsumexp of the frozen rows).
+    let mut xs: Vec<(&[f32], f32, f32, f32)> = Vec::with_capacity(np + nn);
+    for (f, y, n) in [(pos, 1.0, np), (neg, 0.0, nn)] {
+        for i in 0..f.rows() {
+            let x = f.row(i);
+            let lse = log_sum_exp_except(&logits(head, x), row);
+            xs.push((x, y, 0.5 / n as f32, lse));
+        }
+    }
+    let mean_sq: f32 = xs.iter().map(|(x, ..)| x.iter().map(|v| v * v).sum::<f32>()).sum::<f32>() / xs.len() as f32;
+    let lr_w = sgd.lr / mean_sq.max(1e-6);
+    let lr_b = sgd.lr;
+    let mut w: Vec<f32> = head.weight[row * d..(row + 1) * d].to_vec();
+    let mut b = head.bias[row];
+    let (mut vw, mut vb) = (vec![0.0f32; d], 0.0f32);
+    let loss_of = |w: &[f32], b: f32| -> f32 {
+        xs.iter()
+            .map(|(x, y, wt, lse)| {
+                let m = w.iter().zip(x.iter()).map(|(a, c)| a * c).sum::<f32>() + b - lse;
+                wt * if *y > 0.5 { softplus(-m) } else { softplus(m) }
+            })
+            .sum()
+    };
+    let initial_loss = loss_of(&w, b);
+    let mut order: Vec<usize> = (0..xs.len()).collect();
+    let n = xs.len() as f32;
+    let mut steps = 0;
+    let mut loss = initial_loss;
+    let mut gw = vec![0.0f32; d];
+    for epoch in 0..sgd.epochs {
+        order.shuffle(rng);
+        for batch in order.chunks(sgd.batch) {
+            gw.iter_mut().for_each(|g| *g = 0.0);
+            let mut gb = 0.0f32;
+            let scale = n / batch.len() as f32;
+            for &i in batch {
+                let (x, y, wt, lse) = xs[i];
+                let m = w.iter().zip(x).map(|(a, c)| a * c).sum::<f32>() + b - lse;
+                let g = (1.0 / (1.0 + (-m).exp()) - y) * wt * scale;
+                for (gk, xk) in gw.iter_mut().zip(x) {
+                    *gk += g * xk;
+                }
+                gb += g;
+            }
+            for k in 0..d {
+                vw[k] = sgd.momentum * vw[k] + gw[k] + sgd.weight_decay * w[k];
+                w[k] -= lr_w * vw[k];
+            }
+            vb = sgd.momentum * vb + gb;
+            b -= lr_b * vb;
+            steps += 1;
+        }
+        loss = loss_of(&w, b);
+        if !loss.is_finite() {
+            return Err(LearnerError::Diverged(format!("loss {loss} at epoch {epoch}")));
+        }
+        progress((epoch + 1) as f32 / sgd.epochs as f32, loss);
+    }
+    let mut out = head.clone();
+    out.weight[row * d..(row + 1) * d].copy_from_slice(&w);
+    out.bias[row] = b;
+    Ok((out, RowReport { initial_loss, final_loss: loss, steps }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    fn head(rows: usize, cols: usize, rng: &mut ChaCha8Rng) -> HeadWeights {
+        HeadWeights {
+            rows,
+            cols,
+            weight: (0..rows * cols).map(|_| normal(rng)).collect(),
+            bias: (0..rows).map(|_| normal(rng) * 0.1).collect(),
+        }
+    }
+
+    fn cluster(center: &[f32], n: usize, rng: &mut ChaCha8Rng) -> Features {
+        let mut f = Features::new(center.len());
+        for _ in 0..n {
+            let row: Vec<f32> = center.iter().map(|c| c + 0.3 * normal(rng)).collect();
+            f.push(&row);
+        }
+        f
+    }
+
+    #[test]
+    fn appended_row_is_trained_and_every_other_weight_is_bit_identical() -> Result<(), LearnerError> {
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let base = head(4, 8, &mut rng);
+        let grown = append_row(&base, &mut rng)?;
+        assert_eq!(grown.rows, 5);
+        assert_eq!(&grown.weight[..base.weight.len()], &base.weight[..]);
+        let new_center: Vec<f32> = (0..8).map(|i| if i == 2 { 3.0 } else { 0.0 }).collect();
+        let pos = cluster(&new_center, 30, &mut rng);
+        let neg = cluster(&[0.0; 8], 90, &mut rng);
+        let (trained, rep) = train_row(&grown, 4, &pos, &neg, &SgdConfig::default(), &mut rng, &mut |_, _| {})?;
+        assert!(rep.final_loss < rep.initial_loss * 0.5, "{rep:?}");
+        for r in 0..4 {
+            let (a, b) = (trained.row(r), grown.row(r));
+            assert!(a.zip_bits_eq(b), "row {r} changed");
+            assert_eq!(trained.bias[r].to_bits(), grown.bias[r].to_bits());
+        }
+        assert_ne!(trained.row(4), grown.row(4));
+        let hits = (0..pos.rows()).filter(|&i| predict(&trained, pos.row(i)) == 4).count();
+        assert!(hits >= 27, "{hits}/30 positives recognised");
+        Ok(())
+    }
+
+    trait BitsEq {
+        fn zip_bits_eq(&self, other: Option<&[f32]>) -> bool;
+    }
+    impl BitsEq for Option<&[f32]> {
+        fn zip_bits_eq(&self, other: Option<&[f32]>) -> bool {
+            match (self, other) {
+                (Some(a), Some(b)) => a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits()),
+                _ => false,
+            }
+        }
+    }
+
+    #[test]
+    fn bad_rows_and_empty_sets_are_errors() {
+        let mut rng = ChaCha8Rng::seed_from_u64(2);
+        let h = head(3, 4, &mut rng);
+        let f = cluster(&[0.0; 4], 3, &mut rng);
+        let cfg = SgdConfig::default();
+        assert!(train_row(&h, 0, &f, &f, &cfg, &mut rng, &mut |_, _| {}).is_err());
+        assert!(train_row(&h, 3, &f, &f, &cfg, &mut rng, &mut |_, _| {}).is_err());
+        assert!(train_row(&h, 1, &f, &Features::new(4), &cfg, &mut rng, &mut |_, _| {}).is_err());
+        assert!(train_row(&h, 1, &f, &Features::new(5), &cfg, &mut rng, &mut |_, _| {}).is_err());
+    }
+}

@@ -1,0 +1,404 @@
+//! The learner's core, without the actor: checks teach requests, extracts the crops' fc7
+//! features, draws negatives from the bank (eq. (2) or uniform), trains the class's row,
+//! commits the new version to the data directory and produces the `ModelUpdate`.
+
+use std::path::Path;
+
+use hri_models::dataset::Dataset;
+use hri_models::{ClassEntry, Detector, HeadWeights, RgbImage};
+use hri_protocol::{ClassInfo, LearnPhase, ModelUpdate, TeachRequest, Validate};
+use indicatif::ProgressBar;
+use rand::seq::SliceRandom;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use crate::config::{LearnerConfig, SamplerKind};
+use crate::crops::{crop_features, tensor_rows};
+use crate::error::LearnerError;
+use crate::fsio::Features;
+use crate::head::{self, RowReport};
+use crate::sampler;
+use crate::store::{ClassRecord, LoadReport, Registry, Store, COMPLETED_KEPT, REGISTRY_FORMAT};
+
+/// Name of head row 0 in model updates.
+pub const BACKGROUND: &str = "background";
+
+/// The current model: classes, head and negative bank, at `version`.
+#[derive(Debug, Clone)]
+pub struct ModelState {
+    pub version: u64,
+    pub classes: Vec<ClassRecord>,
+    pub head: HeadWeights,
+    /// Per class (index = row - 1): base-dataset samples.
+    pub bank: Vec<Features>,
+    /// Per class: every positive taught.
+    pub positives: Vec<Features>,
+    pub completed: Vec<u64>,
+}
+
+impl ModelState {
+    /// Head row of `label`, if known.
+    pub fn row_of(&self, label: &str) -> Option<usize> {
+        self.classes.iter().position(|c| c.name == label).map(|i| i + 1)
+    }
+
+    /// Every bank sample of row `row`: base samples and taught positives.
+    pub fn pool(&self, row: usize) -> Features {
+        let mut f = self.bank[row - 1].clone();
+        f.extend(&self.positives[row - 1]);
+        f
+    }
+}
+
+/// What a teach request will do.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Plan {
+    /// Append a row for a new label.
+    NewClass,
+    /// Retrain the row of a known label with the new positives added.
+    Refine { row: usize },
+}
+
+/// Result of one teach request.
+#[derive(Debug, Clone)]
+pub struct TeachOutcome {
+    pub update: ModelUpdate,
+    pub row: usize,
+    pub plan: Plan,
+    pub report: RowReport,
+    /// P_draw over `drawn_rows`.
+    pub p_draw: Vec<f64>,
+    pub drawn_rows: Vec<usize>,
+    pub negatives: usize,
+}
+
+/// The learner: detector (trunk, frozen), current model, store.
+#[derive(Debug)]
+pub struct Learner {
+    cfg: LearnerConfig,
+    detector: Detector,
+    trunk: String,
+    store: Option<Store>,
+    model: ModelState,
+    rng: ChaCha8Rng,
+}
+
+impl Learner {
+    /// Loads the checkpoint and the newest good version under `cfg.data_dir` (building the
+    /// base bank and version 1 on first start). A version older than the newest registry
+    /// seen on disk (after a fallback) is re-committed as a newer one, so versions only rise.
+    pub fn open(cfg: LearnerConfig) -> Result<(Self, LoadReport), LearnerError> {
+        cfg.validate()?;
+        hri_models::detector::init_threads(cfg.threads);
+        let detector = Detector::load(&cfg.checkpoint, tch::Device::Cpu)?;
+        let trunk = trunk_of(&detector)?;
+        let store = Store::open(&cfg.data_dir)?;
+        let (loaded, report) = store.load_latest(&trunk)?;
+        let rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ report.max_seen_version.wrapping_mul(0x9E37_79B9_7F4A_7C15));
+        let (model, fresh) = match loaded {
+            Some(l) => {
+                if l.head.cols != detector.feature_dim() {
+                    return Err(LearnerError::corrupt(store.dir(), format!("head of {} columns, trunk gives {} features", l.head.cols, detector.feature_dim())));
+                }
+                let m = ModelState {
+                    version: l.registry.version,
+                    classes: l.registry.classes,
+                    head: l.head,
+                    bank: l.bank,
+                    positives: l.positives,
+                    completed: l.registry.completed,
+                };
+                (m, false)
+            }
+            None => {
+                let bank = match &cfg.base_dataset {
+                    Some(ds) => build_base_bank(&detector, ds, cfg.bank_per_class, cfg.seed, false)?,
+                    None => vec![Features::new(detector.feature_dim()); detector.num_classes()],
+                };
+                (base_state(&detector, bank)?, true)
+            }
+        };
+        let mut learner = Learner { cfg, detector, trunk, store: Some(store), model, rng };
+        if fresh || learner.model.version < report.max_seen_version {
+            let mut m = learner.model.clone();
+            m.version = report.max_seen_version + 1;
+            learner.commit(&mut m, None, fresh)?;
+            learner.model = m;
+        }
+        Ok((learner, report))
+    }
+
+    /// A learner without a data directory (experiments, benchmarks): nothing is persisted.
+    pub fn in_memory(cfg: LearnerConfig, detector: Detector, bank: Vec<Features>) -> Result<Self, LearnerError> {
+        cfg.validate()?;
+        let trunk = trunk_of(&detector).unwrap_or_default();
+        let mut model = base_state(&detector, bank)?;
+        model.version = 1;
+        let rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+        Ok(Learner { cfg, detector, trunk, store: None, model, rng })
+    }
+
+    pub fn config(&self) -> &LearnerConfig {
+        &self.cfg
+    }
+    pub fn detector(&self) -> &Detector {
+        &self.detector
+    }
+    pub fn model(&self) -> &ModelState {
+        &self.model
+    }
+    pub fn trunk(&self) -> &str {
+        &self.trunk
+    }
+    pub fn store_mut(&mut self) -> Option<&mut Store> {
+        self.store.as_mut()
+    }
+
+    /// Sets the sampler (the experiments run both on the same data).
+    pub fn set_sampler(&mut self, kind: SamplerKind) {
+        self.cfg.sampler = kind;
+    }
+
+    /// The current model as the message the detector swaps in.
+    pub fn model_update(&self) -> ModelUpdate {
+        to_update(&self.model, &self.trunk)
+    }
+
+    /// Checks a request against the current classes without running it.
+    pub fn check(&self, req: &TeachRequest) -> Result<Plan, LearnerError> {
+        check_request(&self.cfg, &self.model, req)
+    }
+
+    /// Runs a teach request: features of its crops, then [`Learner::teach_features`].
+    pub fn teach(&mut self, req: &TeachRequest, progress: &mut dyn FnMut(LearnPhase)) -> Result<TeachOutcome, LearnerError> {
+        self.check(req)?;
+        progress(LearnPhase::Extracting);
+        let crops: Vec<RgbImage> =
+            req.crops.iter().map(|c| RgbImage::new(c.width, c.height, c.rgb.clone())).collect::<Result<_, _>>()?;
+        let feats = crop_features(&self.detector, &crops, self.cfg.crop_scale)?;
+        self.teach_features(req.request_id, &req.label, req.correction_of.as_deref(), &feats, progress)
+    }
+
+    /// Teaches `label` from fc7 features of its positives (one row each).
+    pub fn teach_features(
+        &mut self,
+        request_id: u64,
+        label: &str,
+        correction_of: Option<&str>,
+        feats: &Features,
+        progress: &mut dyn FnMut(LearnPhase),
+    ) -> Result<TeachOutcome, LearnerError> {
+        let plan = check_plan(&self.model, label, correction_of)?;
+        let d = self.model.head.cols;
+        if feats.dim != d || feats.rows() == 0 {
+            return Err(LearnerError::rejected(format!("{} features of dimension {}, head has {d}", feats.rows(), feats.dim)));
+        }
+        let correction_row = correction_of.and_then(|c| self.model.row_of(c));
+        let m = &self.model;
+        let predicted: Vec<usize> = (0..feats.rows()).map(|i| head::predict(&m.head, feats.row(i))).collect();
+        let (row, grown, mut positives) = match plan {
+            Plan::NewClass => (m.head.rows, head::append_row(&m.head, &mut self.rng)?, Features::new(d)),
+            Plan::Refine { row } => (row, m.head.clone(), m.pool(row)),
+        };
+        positives.extend(feats);
+        let drawn_rows: Vec<usize> = (1..=m.classes.len()).filter(|&r| r != row && m.pool(r).rows() > 0).collect();
+        let pools: Vec<Features> = drawn_rows.iter().map(|&r| m.pool(r)).collect();
+        let available: usize = pools.iter().map(|p| p.rows()).sum();
+        if available < self.cfg.min_negatives {
+            return Err(LearnerError::rejected(format!(
+                "negative bank holds {available} samples, need {}: configure base_dataset or teach more classes",
+                self.cfg.min_negatives
+            )));
+        }
+        let p_draw = sampler::draw_probabilities(self.cfg.sampler, &predicted, &drawn_rows, self.cfg.draw_floor);
+        let n = self.cfg.negatives_per_positive * feats.rows();
+        let classes = sampler::draw_classes(&p_draw, n, &mut self.rng);
+        let mut counts = vec![0usize; drawn_rows.len()];
+        for k in classes {
+            counts[k] += 1;
+        }
+        let sizes: Vec<usize> = pools.iter().map(|p| p.rows()).collect();
+        let mut negatives = Features::new(d);
+        for (k, i) in sampler::pick_samples(&counts, &sizes, &mut self.rng) {
+            negatives.push(pools[k].row(i));
+        }
+        if let Some(cr) = correction_row.filter(|&r| r != row) {
+            if let Some(k) = drawn_rows.iter().position(|&r| r == cr) {
+                let mut idx: Vec<usize> = (0..pools[k].rows()).collect();
+                idx.shuffle(&mut self.rng);
+                for i in idx.into_iter().take(n) {
+                    negatives.push(pools[k].row(i));
+                }
+            }
+        }
+        let mut last = -1.0f32;
+        let (trained, report) = head::train_row(&grown, row, &positives, &negatives, &self.cfg.sgd, &mut self.rng, &mut |p, loss| {
+            if p - last >= 0.1 || p >= 1.0 {
+                last = p;
+                progress(LearnPhase::Training { progress: p.clamp(0.0, 1.0), loss });
+            }
+        })?;
+        let mut next = self.model.clone();
+        next.head = trained;
+        next.version += 1;
+        match plan {
+            Plan::NewClass => {
+                let id = next.classes.iter().map(|c| c.id).max().unwrap_or(0) + 1;
+                next.classes.push(ClassRecord { id, name: label.to_owned(), base: false, bank: None, positives: None });
+                next.bank.push(Features::new(d));
+                next.positives.push(feats.clone());
+            }
+            Plan::Refine { row } => next.positives[row - 1].extend(feats),
+        }
+        next.completed.push(request_id);
+        if next.completed.len() > COMPLETED_KEPT {
+            next.completed.remove(0);
+        }
+        self.commit(&mut next, Some(row), false)?;
+        self.model = next;
+        Ok(TeachOutcome { update: self.model_update(), row, plan, report, p_draw, drawn_rows, negatives: negatives.rows() })
+    }
+
+    /// Writes `m`: the changed class's positives (or, with `all`, every bank and positives
+    /// file), then the head, then the registry; then prunes old versions.
+    fn commit(&mut self, m: &mut ModelState, changed: Option<usize>, all: bool) -> Result<(), LearnerError> {
+        let Some(store) = self.store.as_mut() else { return Ok(()) };
+        let v = m.version;
+        for (i, c) in m.classes.iter_mut().enumerate() {
+            let row = i + 1;
+            if all || changed == Some(row) {
+                if (all && c.bank.is_none()) && m.bank[i].rows() > 0 {
+                    c.bank = Some(store.write_features(&format!("bank/base-c{row:03}.feat"), &m.bank[i])?);
+                }
+                if m.positives[i].rows() > 0 && (changed == Some(row) || c.positives.is_none()) {
+                    c.positives = Some(store.write_features(&format!("features/c{row:03}-v{v:010}.feat"), &m.positives[i])?);
+                }
+            }
+        }
+        let head = store.write_head(v, &m.head)?;
+        let reg = Registry {
+            format: REGISTRY_FORMAT.into(),
+            version: v,
+            trunk: self.trunk.clone(),
+            feature_dim: m.head.cols,
+            classes: m.classes.clone(),
+            head,
+            completed: m.completed.clone(),
+        };
+        store.write_registry(&reg)?;
+        if let Err(e) = store.prune(self.cfg.keep_versions) {
+            tracing::warn!(error = %e, "pruning old versions failed");
+        }
+        Ok(())
+    }
+
+    /// Whether a request id is already part of the current model.
+    pub fn is_completed(&self, request_id: u64) -> bool {
+        self.model.completed.contains(&request_id)
+    }
+}
+
+fn trunk_of(det: &Detector) -> Result<String, LearnerError> {
+    det.sidecar()
+        .map(|s| s.weights_fnv1a64.clone())
+        .ok_or_else(|| LearnerError::Config("the detector has no checkpoint sidecar (trunk fingerprint unknown)".into()))
+}
+
+fn base_state(det: &Detector, bank: Vec<Features>) -> Result<ModelState, LearnerError> {
+    let head = det.head()?;
+    let n = det.num_classes();
+    if bank.len() != n {
+        return Err(LearnerError::Config(format!("bank for {} classes, model has {n}", bank.len())));
+    }
+    let classes = det
+        .classes()
+        .iter()
+        .map(|c: &ClassEntry| ClassRecord { id: c.id, name: c.name.clone(), base: true, bank: None, positives: None })
+        .collect();
+    Ok(ModelState { version: 0, classes, head, bank, positives: vec![Features::new(det.feature_dim()); n], completed: vec![] })
+}
+
+/// Checks a request's crops and labels against `m` (what [`Learner::check`] does).
+pub fn check_request(cfg: &LearnerConfig, m: &ModelState, req: &TeachRequest) -> Result<Plan, LearnerError> {
+    req.validate().map_err(|e| LearnerError::rejected(e.to_string()))?;
+    if req.crops.len() < cfg.min_crops {
+        return Err(LearnerError::rejected(format!("{} crops, need at least {}", req.crops.len(), cfg.min_crops)));
+    }
+    if let Some((i, c)) = req.crops.iter().enumerate().find(|(_, c)| c.width.min(c.height) < cfg.min_crop_side) {
+        return Err(LearnerError::rejected(format!("crop {i} is {}x{}, smaller than {} px", c.width, c.height, cfg.min_crop_side)));
+    }
+    check_plan(m, &req.label, req.correction_of.as_deref())
+}
+
+/// Whether `label` is new or known, and whether `correction_of` makes sense.
+pub fn check_plan(m: &ModelState, label: &str, correction_of: Option<&str>) -> Result<Plan, LearnerError> {
+    hri_protocol::validate::check_label("label", label).map_err(|e| LearnerError::rejected(e.to_string()))?;
+    if label == BACKGROUND {
+        return Err(LearnerError::rejected("\"background\" is row 0 and cannot be taught"));
+    }
+    if let Some(c) = correction_of {
+        if c == label {
+            return Err(LearnerError::rejected(format!("correction of {c:?} into itself")));
+        }
+        if m.row_of(c).is_none() {
+            return Err(LearnerError::rejected(format!("correction of {c:?}, which the model does not know")));
+        }
+    }
+    Ok(match m.row_of(label) {
+        Some(row) => Plan::Refine { row },
+        None => Plan::NewClass,
+    })
+}
+
+/// The model as a protocol message (row 0 is background).
+pub fn to_update(m: &ModelState, trunk: &str) -> ModelUpdate {
+    let mut classes = vec![ClassInfo { id: 0, name: BACKGROUND.into() }];
+    classes.extend(m.classes.iter().enumerate().map(|(i, c)| ClassInfo { id: i as u32 + 1, name: c.name.clone() }));
+    ModelUpdate {
+        version: m.version,
+        classes,
+        head: hri_protocol::HeadWeights {
+            rows: m.head.rows as u32,
+            cols: m.head.cols as u32,
+            weight: m.head.weight.clone(),
+            bias: m.head.bias.clone(),
+        },
+        trunk: trunk.to_owned(),
+    }
+}
+
+/// fc7 features of up to `per_class` ground-truth boxes of every class of `det`, from the
+/// COCO dataset `dir` (images visited in a seeded order). Index = head row - 1.
+pub fn build_base_bank(det: &Detector, dir: &Path, per_class: usize, seed: u64, progress: bool) -> Result<Vec<Features>, LearnerError> {
+    let ds = Dataset::open(dir)?;
+    let map = ds.class_map(det.classes())?;
+    let n = det.num_classes();
+    let mut bank = vec![Features::new(det.feature_dim()); n];
+    let mut order: Vec<usize> = (0..ds.len()).collect();
+    order.shuffle(&mut ChaCha8Rng::seed_from_u64(seed));
+    let bar = if progress { ProgressBar::new(order.len() as u64) } else { ProgressBar::hidden() };
+    bar.set_message("negative bank");
+    for i in order {
+        bar.inc(1);
+        if bank.iter().all(|b| b.rows() >= per_class) {
+            break;
+        }
+        let s = &ds.samples[i];
+        let keep: Vec<usize> =
+            (0..s.boxes.len()).filter(|&k| map.get(s.classes[k]).is_some_and(|&c| c < n && bank[c].rows() < per_class)).collect();
+        if keep.is_empty() {
+            continue;
+        }
+        let img = ds.load_image(s)?;
+        let boxes: Vec<_> = keep.iter().map(|&k| s.boxes[k]).collect();
+        let f = tensor_rows(&det.features(&img, &boxes)?)?;
+        for (j, &k) in keep.iter().enumerate() {
+            let c = map[s.classes[k]];
+            if bank[c].rows() < per_class {
+                bank[c].push(f.row(j));
+            }
+        }
+    }
+    bar.finish_and_clear();
+    Ok(bank)
+}

@@ -1,0 +1,356 @@
+//! Persistence under the data directory. Layout:
+//! `registry-<version>.json` (the manifest, written last: classes, head file, feature files
+//! with checksums), `heads/`, `features/` (positives of taught classes), `bank/` (base-class
+//! negatives), `requests/` (accepted teach requests not yet done). Every file is replaced
+//! atomically; a registry only names files written before it, so a crash at any point leaves
+//! the last complete registry loadable. A damaged registry or file makes the loader fall back
+//! to the previous good registry and say why.
+
+use std::path::{Path, PathBuf};
+
+use hri_models::HeadWeights;
+use hri_protocol::TeachRequest;
+use serde::{Deserialize, Serialize};
+
+use crate::error::LearnerError;
+use crate::fsio::{self, atomic_write, Features};
+
+/// Format tag of every registry.
+pub const REGISTRY_FORMAT: &str = "hri-learner/registry/1";
+
+/// A file the registry depends on, with its checksum.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct FileRef {
+    /// Path relative to the data directory.
+    pub file: String,
+    /// FNV-1a 64 of the whole file.
+    pub fnv: String,
+    pub rows: usize,
+}
+
+/// One class of the head (row `index + 1`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ClassRecord {
+    /// COCO-style category id.
+    pub id: u32,
+    pub name: String,
+    /// Part of the checkpoint's head (else taught).
+    pub base: bool,
+    /// Base-dataset samples of the class in the negative bank.
+    pub bank: Option<FileRef>,
+    /// Every positive taught for the class.
+    pub positives: Option<FileRef>,
+}
+
+/// The manifest of one model version.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Registry {
+    pub format: String,
+    pub version: u64,
+    /// Fingerprint of the trunk checkpoint every feature and the head belong to.
+    pub trunk: String,
+    pub feature_dim: usize,
+    pub classes: Vec<ClassRecord>,
+    pub head: FileRef,
+    /// Ids of the latest teach requests this registry includes (most recent last).
+    pub completed: Vec<u64>,
+}
+
+/// Most completed request ids kept in a registry.
+pub const COMPLETED_KEPT: usize = 256;
+
+/// A registry with everything it names read and checked.
+#[derive(Debug, Clone)]
+pub struct Loaded {
+    pub registry: Registry,
+    pub head: HeadWeights,
+    /// Per class (index = row - 1): bank samples and taught positives.
+    pub bank: Vec<Features>,
+    pub positives: Vec<Features>,
+}
+
+/// What the loader found.
+#[derive(Debug, Clone, Default)]
+pub struct LoadReport {
+    /// Newer registries that could not be used, and why.
+    pub skipped: Vec<(PathBuf, String)>,
+    /// Highest version named by any registry file, usable or not.
+    pub max_seen_version: u64,
+}
+
+/// An accepted teach request waiting on disk, with how often it was started.
+#[derive(Debug, Clone)]
+pub struct StoredRequest {
+    pub path: PathBuf,
+    pub attempts: u32,
+    pub request: TeachRequest,
+}
+
+const REQ_MAGIC: &[u8; 8] = b"HRIREQ01";
+
+/// The data directory.
+#[derive(Debug)]
+pub struct Store {
+    dir: PathBuf,
+    /// Test hook standing in for a kill: writes still allowed before every later one fails.
+    writes_left: Option<usize>,
+}
+
+impl Store {
+    pub fn open(dir: &Path) -> Result<Self, LearnerError> {
+        for sub in ["", "heads", "features", "bank", "requests"] {
+            let d = dir.join(sub);
+            std::fs::create_dir_all(&d).map_err(|e| LearnerError::io(&d, e))?;
+        }
+        Ok(Store { dir: dir.to_path_buf(), writes_left: None })
+    }
+
+    pub fn dir(&self) -> &Path {
+        &self.dir
+    }
+
+    /// Lets `n` more writes succeed, then fails every write as a killed process would
+    /// (nothing of the failing write reaches its final name). `None` lifts the limit.
+    pub fn stop_after_writes(&mut self, n: Option<usize>) {
+        self.writes_left = n;
+    }
+
+    fn write(&mut self, rel: &str, bytes: &[u8]) -> Result<FileRef, LearnerError> {
+        if let Some(n) = self.writes_left.as_mut() {
+            if *n == 0 {
+                return Err(LearnerError::Config(format!("stopped before writing {rel} (simulated kill)")));
+            }
+            *n -= 1;
+        }
+        atomic_write(&self.dir.join(rel), bytes)?;
+        Ok(FileRef { file: rel.to_owned(), fnv: fsio::fnv_hex(bytes), rows: 0 })
+    }
+
+    /// Writes a feature matrix under `rel` (e.g. `features/c024-v00000002.feat`).
+    pub fn write_features(&mut self, rel: &str, f: &Features) -> Result<FileRef, LearnerError> {
+        let mut r = self.write(rel, &fsio::encode_features(f))?;
+        r.rows = f.rows();
+        Ok(r)
+    }
+
+    pub fn write_head(&mut self, version: u64, head: &HeadWeights) -> Result<FileRef, LearnerError> {
+        let mut r = self.write(&format!("heads/head-v{version:010}.bin"), &fsio::encode_head(head))?;
+        r.rows = head.rows;
+        Ok(r)
+    }
+
+    /// Writes the registry: the commit point of a version.
+    pub fn write_registry(&mut self, reg: &Registry) -> Result<(), LearnerError> {
+        let name = registry_name(reg.version);
+        let text = serde_json::to_vec_pretty(reg).map_err(|e| LearnerError::json(self.dir.join(&name), e))?;
+        self.write(&name, &text).map(|_| ())
+    }
+
+    fn read_checked(&self, r: &FileRef) -> Result<(PathBuf, Vec<u8>), LearnerError> {
+        if r.file.contains("..") || Path::new(&r.file).is_absolute() {
+            return Err(LearnerError::corrupt(&self.dir, format!("file {:?} leaves the data directory", r.file)));
+        }
+        let p = self.dir.join(&r.file);
+        let bytes = std::fs::read(&p).map_err(|e| LearnerError::io(&p, e))?;
+        let got = fsio::fnv_hex(&bytes);
+        if got != r.fnv {
+            return Err(LearnerError::corrupt(&p, format!("checksum {got} differs from the registry's {}", r.fnv)));
+        }
+        Ok((p, bytes))
+    }
+
+    fn read_features(&self, r: &FileRef, dim: usize) -> Result<Features, LearnerError> {
+        let (p, bytes) = self.read_checked(r)?;
+        let f = fsio::decode_features(&p, &bytes)?;
+        if f.dim != dim || f.rows() != r.rows {
+            return Err(LearnerError::corrupt(&p, format!("{}x{} features, registry says {}x{dim}", f.rows(), f.dim, r.rows)));
+        }
+        Ok(f)
+    }
+
+    /// Reads one registry and everything it names.
+    pub fn load_registry(&self, path: &Path) -> Result<Loaded, LearnerError> {
+        let bytes = std::fs::read(path).map_err(|e| LearnerError::io(path, e))?;
+        let registry: Registry = serde_json::from_slice(&bytes).map_err(|e| LearnerError::corrupt(path, format!("not a registry: {e}")))?;
+        if registry.format != REGISTRY_FORMAT {
+            return Err(LearnerError::corrupt(path, format!("format {:?}, expected {REGISTRY_FORMAT:?}", registry.format)));
+        }
+        let (hp, hb) = self.read_checked(&registry.head)?;
+        let head = fsio::decode_head(&hp, &hb)?;
+        if head.rows != registry.classes.len() + 1 || head.cols != registry.feature_dim {
+            return Err(LearnerError::corrupt(path, format!("{}x{} head for {} classes of {} features", head.rows, head.cols, registry.classes.len(), registry.feature_dim)));
+        }
+        let dim = registry.feature_dim;
+        let mut bank = Vec::with_capacity(registry.classes.len());
+        let mut positives = Vec::with_capacity(registry.classes.len());
+        for c in &registry.classes {
+            bank.push(match &c.bank {
+                Some(r) => self.read_features(r, dim)?,
+                None => Features::new(dim),
+            });
+            positives.push(match &c.positives {
+                Some(r) => self.read_features(r, dim)?,
+                None => Features::new(dim),
+            });
+        }
+        Ok(Loaded { registry, head, bank, positives })
+    }
+
+    /// Registry files by version, newest first.
+    pub fn registries(&self) -> Result<Vec<(u64, PathBuf)>, LearnerError> {
+        let mut v = Vec::new();
+        let rd = std::fs::read_dir(&self.dir).map_err(|e| LearnerError::io(&self.dir, e))?;
+        for e in rd.flatten() {
+            let name = e.file_name().to_string_lossy().into_owned();
+            if let Some(num) = name.strip_prefix("registry-v").and_then(|s| s.strip_suffix(".json")) {
+                if let Ok(n) = num.parse::<u64>() {
+                    v.push((n, e.path()));
+                }
+            }
+        }
+        v.sort_by(|a, b| b.0.cmp(&a.0));
+        Ok(v)
+    }
+
+    /// The newest registry that loads completely, with the reasons newer ones were skipped.
+    /// A registry for another trunk is an error, not a fallback.
+    pub fn load_latest(&self, trunk: &str) -> Result<(Option<Loaded>, LoadReport), LearnerError> {
+        let regs = self.registries()?;
+        let mut report = LoadReport { skipped: vec![], max_seen_version: regs.first().map(|r| r.0).unwrap_or(0) };
+        for (_, path) in regs {
+            match self.load_registry(&path) {
+                Ok(l) if l.registry.trunk != trunk => {
+                    return Err(LearnerError::TrunkMismatch { dir: self.dir.clone(), stored: l.registry.trunk, current: trunk.to_owned() })
+                }
+                Ok(l) => return Ok((Some(l), report)),
+                Err(e) => {
+                    tracing::warn!(registry = %path.display(), error = %e, "skipping unusable registry; trying the previous one");
+                    report.skipped.push((path, e.to_string()));
+                }
+            }
+        }
+        Ok((None, report))
+    }
+
+    /// Keeps the `keep` newest registries and deletes files none of them names, and temp files.
+    pub fn prune(&mut self, keep: usize) -> Result<(), LearnerError> {
+        let regs = self.registries()?;
+        let mut referenced = std::collections::HashSet::new();
+        for (i, (_, path)) in regs.iter().enumerate() {
+            if i >= keep {
+                let _ = std::fs::remove_file(path);
+                continue;
+            }
+            let Ok(bytes) = std::fs::read(path) else { continue };
+            let Ok(reg) = serde_json::from_slice::<Registry>(&bytes) else { continue };
+            referenced.insert(reg.head.file.clone());
+            for c in &reg.classes {
+                for r in [&c.bank, &c.positives].into_iter().flatten() {
+                    referenced.insert(r.file.clone());
+                }
+            }
+        }
+        if regs.len() < keep.min(1) {
+            return Ok(());
+        }
+        for sub in ["heads", "features", "bank"] {
+            let d = self.dir.join(sub);
+            let Ok(rd) = std::fs::read_dir(&d) else { continue };
+            for e in rd.flatten() {
+                let rel = format!("{sub}/{}", e.file_name().to_string_lossy());
+                if !referenced.contains(&rel) {
+                    let _ = std::fs::remove_file(e.path());
+                }
+            }
+        }
+        let rd = std::fs::read_dir(&self.dir).map_err(|e| LearnerError::io(&self.dir, e))?;
+        for e in rd.flatten() {
+            if e.file_name().to_string_lossy().contains(".tmp-") {
+                let _ = std::fs::remove_file(e.path());
+            }
+        }
+        Ok(())
+    }
+
+    /// Persists an accepted request (before it is acknowledged) and returns its file.
+    pub fn save_request(&mut self, seq: u64, req: &TeachRequest, attempts: u32) -> Result<PathBuf, LearnerError> {
+        let rel = format!("requests/req-{seq:012}-{}.bin", req.request_id);
+        self.write_request(&rel, req, attempts)?;
+        Ok(self.dir.join(rel))
+    }
+
+    fn write_request(&mut self, rel: &str, req: &TeachRequest, attempts: u32) -> Result<(), LearnerError> {
+        let body = hri_protocol::encode_parts("learner", 0, 0, req)?;
+        let mut b = Vec::with_capacity(body.len() + 12);
+        b.extend_from_slice(REQ_MAGIC);
+        b.extend_from_slice(&attempts.to_le_bytes());
+        b.extend_from_slice(&body);
+        let sum = u64::from_str_radix(&fsio::fnv_hex(&b), 16).unwrap_or(0);
+        b.extend_from_slice(&sum.to_le_bytes());
+        self.write(rel, &b).map(|_| ())
+    }
+
+    /// Records one more start of a stored request.
+    pub fn bump_attempts(&mut self, r: &mut StoredRequest) -> Result<(), LearnerError> {
+        r.attempts += 1;
+        let rel = r.path.strip_prefix(&self.dir).map(|p| p.to_string_lossy().into_owned()).unwrap_or_default();
+        self.write_request(&rel, &r.request, r.attempts)
+    }
+
+    /// Accepted requests not yet done, in acceptance order; unreadable ones are returned as
+    /// errors (and should be failed and removed by the caller).
+    pub fn load_requests(&self) -> Result<Vec<Result<StoredRequest, (PathBuf, LearnerError)>>, LearnerError> {
+        let d = self.dir.join("requests");
+        let mut names: Vec<PathBuf> = std::fs::read_dir(&d)
+            .map_err(|e| LearnerError::io(&d, e))?
+            .flatten()
+            .map(|e| e.path())
+            .filter(|p| p.file_name().map(|n| n.to_string_lossy().starts_with("req-")).unwrap_or(false))
+            .collect();
+        names.sort();
+        Ok(names.into_iter().map(|p| read_request(&p).map_err(|e| (p.clone(), e))).collect())
+    }
+
+    /// Highest acceptance sequence number on disk.
+    pub fn max_request_seq(&self) -> u64 {
+        let d = self.dir.join("requests");
+        std::fs::read_dir(&d)
+            .map(|rd| {
+                rd.flatten()
+                    .filter_map(|e| {
+                        let n = e.file_name().to_string_lossy().into_owned();
+                        n.strip_prefix("req-")?.split('-').next()?.parse::<u64>().ok()
+                    })
+                    .max()
+                    .unwrap_or(0)
+            })
+            .unwrap_or(0)
+    }
+
+    pub fn remove_request(&self, path: &Path) -> Result<(), LearnerError> {
+        match std::fs::remove_file(path) {
+            Ok(()) => fsio::sync_dir(&self.dir.join("requests")),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
+            Err(e) => Err(LearnerError::io(path, e)),
+        }
+    }
+}
+
+fn read_request(path: &Path) -> Result<StoredRequest, LearnerError> {
+    let b = std::fs::read(path).map_err(|e| LearnerError::io(path, e))?;
+    if b.len() < 20 || &b[..8] != REQ_MAGIC {
+        return Err(LearnerError::corrupt(path, "not a stored teach request"));
+    }
+    let (body, tail) = b.split_at(b.len() - 8);
+    let sum = u64::from_str_radix(&fsio::fnv_hex(body), 16).unwrap_or(0);
+    if tail != sum.to_le_bytes() {
+        return Err(LearnerError::corrupt(path, "checksum mismatch (truncated or damaged file)"));
+    }
+    let attempts = u32::from_le_bytes([body[8], body[9], body[10], body[11]]);
+    let env = hri_protocol::decode::<TeachRequest>(&body[12..])?;
+    Ok(StoredRequest { path: path.to_path_buf(), attempts, request: env.body })
+}
+
+pub fn registry_name(version: u64) -> String {
+    format!("registry-v{version:010}.json")
+}
