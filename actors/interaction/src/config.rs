@@ -1,0 +1,388 @@
+//! Settings of the interaction: timeouts of every wait, the collection helix, the point-at
+//! standoff and every sentence the robot says (serde, every field defaulted).
+
+use hri_protocol::validate::check_text;
+use serde::{Deserialize, Serialize};
+
+use crate::InteractionError;
+
+/// How long each wait of the dialogue lasts before the robot gives up (milliseconds).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Timeouts {
+    /// A sentence: from `Say` to its `Spoken`.
+    pub speak_ms: u64,
+    /// An arm query: from the request to its `ArmReply`.
+    pub arm_reply_ms: u64,
+    /// A point-at motion: from `Accepted` to `Finished`.
+    pub point_ms: u64,
+    /// A pick: from `Accepted` to `Finished`.
+    pub pick_ms: u64,
+    /// A hand-over: from `Accepted` to `Finished`.
+    pub hand_over_ms: u64,
+    /// The pointing query to the gesture tracker.
+    pub pointing_ms: u64,
+    /// The person's yes/no after a confirmation question has been spoken.
+    pub confirm_ms: u64,
+    /// The helix collection: from `Accepted` to the crops being sent to the learner.
+    pub collect_ms: u64,
+    /// Learning: from the crops being sent to the learner's `Done`.
+    pub learn_ms: u64,
+    /// From the learner's `Done` to the `ModelUpdate` carrying the label.
+    pub model_update_ms: u64,
+    /// How long a request waits for perception to come back.
+    pub perception_wait_ms: u64,
+}
+
+impl Default for Timeouts {
+    fn default() -> Self {
+        Self {
+            speak_ms: 20_000,
+            arm_reply_ms: 5_000,
+            point_ms: 20_000,
+            pick_ms: 40_000,
+            hand_over_ms: 40_000,
+            pointing_ms: 3_000,
+            confirm_ms: 20_000,
+            collect_ms: 120_000,
+            learn_ms: 120_000,
+            model_update_ms: 15_000,
+            perception_wait_ms: 60_000,
+        }
+    }
+}
+
+/// The helix the eye-in-hand camera follows around the pointed object (section III).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct HelixParams {
+    /// Distance of the camera from the helix axis through the centroid (m).
+    pub radius: f64,
+    /// Rise per turn (m).
+    pub pitch: f64,
+    pub turns: f64,
+    /// Evenly spaced views at which the detector crops the object.
+    pub views: u32,
+}
+
+impl Default for HelixParams {
+    fn default() -> Self {
+        Self { radius: 0.15, pitch: 0.03, turns: 0.75, views: 14 }
+    }
+}
+
+/// Every sentence, as a template. Placeholders: `{label}`, `{a_label}` (with its article),
+/// `{other}`, `{a_other}`, `{first}`, `{second}`, `{reason}`, `{what}`. The first letter of
+/// the result is capitalised.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Sentences {
+    pub dont_know: String,
+    pub cannot_see: String,
+    pub no_location: String,
+    pub bring_start: String,
+    pub here_is: String,
+    pub no_hand: String,
+    pub show_intro: String,
+    pub show_item: String,
+    pub show_no_centroid: String,
+    pub show_unreachable: String,
+    pub see_nothing: String,
+    pub ask_ambiguous: String,
+    pub ask_ambiguous_same: String,
+    pub point_again: String,
+    pub nothing_there: String,
+    pub no_person: String,
+    pub pointing_failed: String,
+    pub already_known: String,
+    pub new_class: String,
+    pub correction: String,
+    pub looking: String,
+    pub learning: String,
+    pub learned: String,
+    pub collect_failed: String,
+    pub learn_failed: String,
+    pub no_model: String,
+    pub busy: String,
+    pub stopped: String,
+    pub sorry_abort: String,
+    pub sorry_correct: String,
+    pub nothing_to_confirm: String,
+    pub help: String,
+    pub not_understood: String,
+    pub perception_wait: String,
+    pub perception_lost: String,
+    pub perception_back: String,
+    pub perception_gone: String,
+    pub arm_rejected: String,
+    pub arm_failed: String,
+    pub arm_no_answer: String,
+    pub timeout: String,
+}
+
+impl Default for Sentences {
+    fn default() -> Self {
+        let s = |t: &str| t.to_owned();
+        Self {
+            dont_know: s("I don't know what {a_label} is."),
+            cannot_see: s("I can't see {a_label}, can you show me?"),
+            no_location: s("I can see the {label}, but I can't tell where it is."),
+            bring_start: s("I will bring you the {label}."),
+            here_is: s("Here is the {label}."),
+            no_hand: s("I can't see your hand, so I will keep the {label}."),
+            show_intro: s("Let me show you what I see."),
+            show_item: s("{a_label}."),
+            show_no_centroid: s("{a_label}, but I can't tell where it is."),
+            show_unreachable: s("{a_label}, but I cannot point at it: {reason}."),
+            see_nothing: s("I don't see anything."),
+            ask_ambiguous: s("Did you mean the {first} or the {second}?"),
+            ask_ambiguous_same: s("Did you mean this {first}?"),
+            point_again: s("I did not get an answer. Please point at it again and tell me what it is."),
+            nothing_there: s("I don't see anything where you are pointing."),
+            no_person: s("I can't see you pointing."),
+            pointing_failed: s("I could not tell where you are pointing: {reason}."),
+            already_known: s("Yes, this is {a_label}. I know it already."),
+            new_class: s("So this is {a_label}."),
+            correction: s("Sorry, I thought it was {a_other}."),
+            looking: s("I am looking at the {label}."),
+            learning: s("Learning."),
+            learned: s("I learned {label}."),
+            collect_failed: s("I could not collect pictures of the {label}: {reason}."),
+            learn_failed: s("I could not learn the {label}: {reason}."),
+            no_model: s("I trained on the {label}, but the new model did not arrive."),
+            busy: s("I am busy {what}. Say stop to cancel."),
+            stopped: s("OK, I stopped."),
+            sorry_abort: s("Sorry. I stopped."),
+            sorry_correct: s("Sorry. Point at the object and tell me what it is."),
+            nothing_to_confirm: s("I did not ask a question."),
+            help: s("You can ask me what I see, point at an object and tell me what it is, \
+                     or ask me to bring you something. Say stop to stop me."),
+            not_understood: s("I didn't understand."),
+            perception_wait: s("Wait, I can't see the table right now."),
+            perception_lost: s("I can't see the table; I am waiting for my perception."),
+            perception_back: s("I can see again."),
+            perception_gone: s("I still can't see the table. Please ask me again later."),
+            arm_rejected: s("My arm cannot do that: {reason}."),
+            arm_failed: s("My arm stopped: {reason}."),
+            arm_no_answer: s("My arm did not answer: {reason}."),
+            timeout: s("Sorry, {what} took too long."),
+        }
+    }
+}
+
+impl Sentences {
+    fn all(&self) -> [(&'static str, &str); 41] {
+        [
+            ("dont_know", &self.dont_know),
+            ("cannot_see", &self.cannot_see),
+            ("no_location", &self.no_location),
+            ("bring_start", &self.bring_start),
+            ("here_is", &self.here_is),
+            ("no_hand", &self.no_hand),
+            ("show_intro", &self.show_intro),
+            ("show_item", &self.show_item),
+            ("show_no_centroid", &self.show_no_centroid),
+            ("show_unreachable", &self.show_unreachable),
+            ("see_nothing", &self.see_nothing),
+            ("ask_ambiguous", &self.ask_ambiguous),
+            ("ask_ambiguous_same", &self.ask_ambiguous_same),
+            ("point_again", &self.point_again),
+            ("nothing_there", &self.nothing_there),
+            ("no_person", &self.no_person),
+            ("pointing_failed", &self.pointing_failed),
+            ("already_known", &self.already_known),
+            ("new_class", &self.new_class),
+            ("correction", &self.correction),
+            ("looking", &self.looking),
+            ("learning", &self.learning),
+            ("learned", &self.learned),
+            ("collect_failed", &self.collect_failed),
+            ("learn_failed", &self.learn_failed),
+            ("no_model", &self.no_model),
+            ("busy", &self.busy),
+            ("stopped", &self.stopped),
+            ("sorry_abort", &self.sorry_abort),
+            ("sorry_correct", &self.sorry_correct),
+            ("nothing_to_confirm", &self.nothing_to_confirm),
+            ("help", &self.help),
+            ("not_understood", &self.not_understood),
+            ("perception_wait", &self.perception_wait),
+            ("perception_lost", &self.perception_lost),
+            ("perception_back", &self.perception_back),
+            ("perception_gone", &self.perception_gone),
+            ("arm_rejected", &self.arm_rejected),
+            ("arm_failed", &self.arm_failed),
+            ("arm_no_answer", &self.arm_no_answer),
+            ("timeout", &self.timeout),
+        ]
+    }
+}
+
+/// Settings of the Interaction actor.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct InteractionConfig {
+    pub timeouts: Timeouts,
+    pub helix: HelixParams,
+    /// Distance the tool stops short of a centroid it points at (m).
+    pub point_standoff: f64,
+    /// Kinect detections older than this mean perception is lost (ms).
+    pub perception_stale_ms: u64,
+    /// Say so when perception is lost and when it comes back.
+    pub announce_perception: bool,
+    /// A skeleton older than this gives no hand to hand over to (ms).
+    pub skeleton_max_age_ms: u64,
+    /// Say "I learned X" only once detections made with the new model arrive (or
+    /// `timeouts.model_update_ms` after the model), so a fetch right after can find it.
+    pub wait_for_new_detections: bool,
+    /// Most objects shown for "what do you see".
+    pub max_shown: usize,
+    /// Period of the clock that checks deadlines and perception (ms).
+    pub tick_ms: u64,
+    /// Period of the bus-health status (ms).
+    pub status_period_ms: u64,
+    pub sentences: Sentences,
+}
+
+impl Default for InteractionConfig {
+    fn default() -> Self {
+        Self {
+            timeouts: Timeouts::default(),
+            helix: HelixParams::default(),
+            point_standoff: 0.25,
+            perception_stale_ms: 10_000,
+            announce_perception: true,
+            skeleton_max_age_ms: 5_000,
+            wait_for_new_detections: true,
+            max_shown: 10,
+            tick_ms: 100,
+            status_period_ms: 1_000,
+            sentences: Sentences::default(),
+        }
+    }
+}
+
+fn bad(field: &str, reason: impl Into<String>) -> InteractionError {
+    InteractionError::Config { field: field.to_owned(), reason: reason.into() }
+}
+
+impl InteractionConfig {
+    /// Checks every field before the actor starts, naming the first bad one.
+    pub fn validate(&self) -> Result<(), InteractionError> {
+        let t = &self.timeouts;
+        for (f, v) in [
+            ("timeouts.speak_ms", t.speak_ms),
+            ("timeouts.arm_reply_ms", t.arm_reply_ms),
+            ("timeouts.point_ms", t.point_ms),
+            ("timeouts.pick_ms", t.pick_ms),
+            ("timeouts.hand_over_ms", t.hand_over_ms),
+            ("timeouts.pointing_ms", t.pointing_ms),
+            ("timeouts.confirm_ms", t.confirm_ms),
+            ("timeouts.collect_ms", t.collect_ms),
+            ("timeouts.learn_ms", t.learn_ms),
+            ("timeouts.model_update_ms", t.model_update_ms),
+            ("timeouts.perception_wait_ms", t.perception_wait_ms),
+            ("perception_stale_ms", self.perception_stale_ms),
+            ("skeleton_max_age_ms", self.skeleton_max_age_ms),
+            ("tick_ms", self.tick_ms),
+            ("status_period_ms", self.status_period_ms),
+        ] {
+            if v == 0 || v > 3_600_000 {
+                return Err(bad(f, format!("{v} ms is not in 1..=3600000")));
+            }
+        }
+        let h = &self.helix;
+        let range = |f: &str, v: f64, lo: f64, hi: f64| {
+            if v.is_finite() && (lo..=hi).contains(&v) {
+                Ok(())
+            } else {
+                Err(bad(f, format!("{v} is not in [{lo}, {hi}]")))
+            }
+        };
+        range("helix.radius", h.radius, 0.01, 2.0)?;
+        range("helix.pitch", h.pitch, -1.0, 1.0)?;
+        range("helix.turns", h.turns, 0.0, 10.0)?;
+        if h.views == 0 || h.views > 1000 {
+            return Err(bad("helix.views", format!("{} is not in 1..=1000", h.views)));
+        }
+        range("point_standoff", self.point_standoff, 0.0, 2.0)?;
+        if self.max_shown == 0 {
+            return Err(bad("max_shown", "must show at least one object"));
+        }
+        for (f, s) in self.sentences.all() {
+            if s.trim().is_empty() || s.chars().count() > 400 {
+                return Err(bad(&format!("sentences.{f}"), "must be 1..=400 characters"));
+            }
+            check_text(f, s).map_err(|e| bad(&format!("sentences.{f}"), e.to_string()))?;
+        }
+        Ok(())
+    }
+}
+
+/// "a cell phone", "an apple".
+pub fn with_article(label: &str) -> String {
+    let article = if label.starts_with(['a', 'e', 'i', 'o', 'u']) { "an" } else { "a" };
+    format!("{article} {label}")
+}
+
+/// Fills a sentence template; placeholders not given are left as they are.
+pub fn render(template: &str, vars: &[(&str, &str)]) -> String {
+    let mut out = template.to_owned();
+    for (name, value) in vars {
+        out = out.replace(&format!("{{{name}}}"), value);
+    }
+    let mut chars = out.chars();
+    match chars.next() {
+        Some(c) => c.to_uppercase().chain(chars).collect(),
+        None => out,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_validate_and_round_trip_through_toml_and_json() {
+        let cfg = InteractionConfig::default();
+        cfg.validate().expect("defaults are valid");
+        let json = serde_json::to_string(&cfg).expect("json");
+        assert_eq!(serde_json::from_str::<InteractionConfig>(&json).expect("back"), cfg);
+        let partial: InteractionConfig =
+            toml::from_str("point_standoff = 0.3\n[helix]\nviews = 16\n[timeouts]\nspeak_ms = 7").expect("toml");
+        assert_eq!(partial.helix.views, 16);
+        assert_eq!(partial.helix.radius, 0.15);
+        assert_eq!(partial.timeouts.speak_ms, 7);
+        assert_eq!(partial.timeouts.learn_ms, Timeouts::default().learn_ms);
+        assert!(toml::from_str::<InteractionConfig>("colour = 3").is_err(), "unknown fields are refused");
+    }
+
+    #[test]
+    fn bad_fields_are_named() {
+        let mut cfg = InteractionConfig::default();
+        cfg.helix.views = 0;
+        assert!(matches!(cfg.validate(), Err(InteractionError::Config { field, .. }) if field == "helix.views"));
+        let mut cfg = InteractionConfig::default();
+        cfg.helix.radius = f64::NAN;
+        assert!(matches!(cfg.validate(), Err(InteractionError::Config { field, .. }) if field == "helix.radius"));
+        let mut cfg = InteractionConfig::default();
+        cfg.timeouts.learn_ms = 0;
+        assert!(matches!(cfg.validate(), Err(InteractionError::Config { field, .. }) if field == "timeouts.learn_ms"));
+        let mut cfg = InteractionConfig::default();
+        cfg.sentences.here_is = "  ".into();
+        assert!(matches!(cfg.validate(), Err(InteractionError::Config { field, .. }) if field == "sentences.here_is"));
+        let mut cfg = InteractionConfig::default();
+        cfg.sentences.help = "bell\u{7}".into();
+        assert!(cfg.validate().is_err());
+    }
+
+    #[test]
+    fn templates_fill_and_capitalise() {
+        assert_eq!(with_article("multimeter"), "a multimeter");
+        assert_eq!(with_article("apple"), "an apple");
+        let s = Sentences::default();
+        assert_eq!(render(&s.dont_know, &[("a_label", &with_article("multimeter"))]), "I don't know what a multimeter is.");
+        assert_eq!(render(&s.show_item, &[("a_label", &with_article("cell phone"))]), "A cell phone.");
+        assert_eq!(render("{what} and {missing}", &[("what", "x")]), "X and {missing}");
+    }
+}

@@ -1,0 +1,743 @@
+//! Transition tables of the dialogue: every interaction of Fig. 1, without the bus.
+
+use hri_interaction::fsm::{Action, Dialogue, Event, FetchStep, ModelInfo, ShowStep, State};
+use hri_interaction::InteractionConfig;
+use hri_protocol::validate::Validate;
+use hri_protocol::*;
+use nalgebra::{Isometry3, Point3};
+
+const PHONE: [f64; 3] = [0.6, 0.1, 0.05];
+const MOUSE: [f64; 3] = [0.5, -0.2, 0.03];
+const METER: [f64; 3] = [0.7, 0.3, 0.04];
+const HAND: [f64; 3] = [0.2, 0.7, 0.9];
+
+fn p(a: [f64; 3]) -> Point3<f64> {
+    Point3::new(a[0], a[1], a[2])
+}
+
+fn det(label: &str, x: f32, at: Option<[f64; 3]>) -> Detection {
+    Detection {
+        bbox: BBox { x, y: 50.0, w: 40.0, h: 30.0 },
+        label_id: 1,
+        label: label.into(),
+        score: 0.9,
+        objectness: 0.95,
+        centroid: at.map(p),
+    }
+}
+
+fn seen(ds: Vec<Detection>) -> Event {
+    seen_v(1, ds)
+}
+
+/// Detections made with model `version`.
+fn seen_v(version: u64, ds: Vec<Detection>) -> Event {
+    Event::Detections(Detections { camera: CameraId::Kinect, frame_id: 1, stamp_ns: 1, model_version: version, detections: ds })
+}
+
+fn model(version: u64, classes: &[&str]) -> Event {
+    Event::Model(ModelInfo { version, classes: classes.iter().map(|s| s.to_string()).collect() })
+}
+
+fn said(id: u64) -> Event {
+    Event::Spoken(Spoken { id, text: "x".into(), outcome: SpokenOutcome::Done, duration_s: 0.5 })
+}
+
+fn accepted(request_id: u64, motion_id: u64) -> Event {
+    Event::ArmReply { request_id, result: Ok(ArmReply::Accepted { motion_id }) }
+}
+
+fn arm_ev(motion_id: u64, kind: ArmEventKind) -> Event {
+    Event::Arm(ArmEvent { motion_id, kind })
+}
+
+fn pointed(request_id: u64, outcome: PointingOutcome) -> Event {
+    Event::Pointing { request_id, result: Ok(PointingTarget { request_id: Some(request_id), outcome }) }
+}
+
+fn target(d: Detection) -> PointingOutcome {
+    PointingOutcome::Target(PointedObject { detection: d, angle_deg: 3.0 })
+}
+
+fn intent(i: Intent) -> Event {
+    Event::Intent(i)
+}
+
+fn bring(l: &str) -> Event {
+    intent(Intent::Bring { label: l.into() })
+}
+
+fn this_is(l: &str) -> Event {
+    intent(Intent::ThisIs { label: l.into() })
+}
+
+/// A dialogue driven by hand, with the clock in ms.
+struct Rig {
+    d: Dialogue,
+    now: u64,
+    cfg: InteractionConfig,
+    log: Vec<Action>,
+}
+
+impl Rig {
+    /// Knows cell phone, mouse and cup; sees the multimeter as a cell phone, and a mouse.
+    fn fig1() -> Self {
+        let mut r = Self::bare();
+        r.send(model(1, &["cell phone", "mouse", "cup"]));
+        r.send(seen(vec![det("mouse", 300.0, Some(MOUSE)), det("cell phone", 100.0, Some(PHONE))]));
+        r.send(Event::Hand(p(HAND)));
+        r.log.clear();
+        r
+    }
+
+    /// Perception never goes stale unless a test asks for it.
+    fn bare() -> Self {
+        Self::with(InteractionConfig { perception_stale_ms: 3_600_000, ..InteractionConfig::default() })
+    }
+
+    fn with(cfg: InteractionConfig) -> Self {
+        let mut d = Dialogue::new(cfg.clone(), 1);
+        let log = d.start();
+        Self { d, now: 0, cfg, log }
+    }
+
+    /// Sends one event 10 ms after the last; every action it returns must be publishable.
+    fn send(&mut self, e: Event) -> Vec<Action> {
+        self.now += 10;
+        let out = self.d.handle(self.now, e);
+        for a in &out {
+            let ok = match a {
+                Action::Say(s) => s.validate(),
+                Action::Arm(r) => r.validate(),
+                Action::Point(q) => q.validate(),
+                Action::Collect(c) => c.validate(),
+                Action::State { name, detail } => {
+                    InteractionState { state: (*name).into(), detail: detail.clone(), since_ns: 0 }.validate()
+                }
+            };
+            assert!(ok.is_ok(), "unpublishable action {a:?}: {ok:?}");
+        }
+        self.log.extend(out.clone());
+        out
+    }
+
+    /// Lets `ms` pass in ticks.
+    fn wait(&mut self, ms: u64) -> Vec<Action> {
+        let mut out = Vec::new();
+        let end = self.now + ms;
+        while self.now < end {
+            self.now = (self.now + self.cfg.tick_ms).min(end);
+            let got = self.d.handle(self.now, Event::Tick);
+            self.log.extend(got.clone());
+            out.extend(got);
+        }
+        out
+    }
+
+    fn name(&self) -> &'static str {
+        self.d.state().name()
+    }
+
+    /// Finishes the current sentence.
+    fn finish_speaking(&mut self) -> Vec<Action> {
+        let State::Speaking { say, .. } = self.d.state() else { panic!("not speaking: {:?}", self.d.state()) };
+        let id = *say;
+        self.send(said(id))
+    }
+}
+
+fn says(a: &[Action]) -> Vec<String> {
+    a.iter().filter_map(|a| if let Action::Say(s) = a { Some(s.text.clone()) } else { None }).collect()
+}
+
+fn say_ids(a: &[Action]) -> Vec<u64> {
+    a.iter().filter_map(|a| if let Action::Say(s) = a { Some(s.id) } else { None }).collect()
+}
+
+fn arms(a: &[Action]) -> Vec<ArmRequest> {
+    a.iter().filter_map(|a| if let Action::Arm(r) = a { Some(r.clone()) } else { None }).collect()
+}
+
+fn points(a: &[Action]) -> Vec<u64> {
+    a.iter().filter_map(|a| if let Action::Point(q) = a { Some(q.id) } else { None }).collect()
+}
+
+fn collects(a: &[Action]) -> Vec<CollectRequest> {
+    a.iter().filter_map(|a| if let Action::Collect(c) = a { Some(c.clone()) } else { None }).collect()
+}
+
+fn states(a: &[Action]) -> Vec<&'static str> {
+    a.iter().filter_map(|a| if let Action::State { name, .. } = a { Some(*name) } else { None }).collect()
+}
+
+fn only_arm(a: &[Action]) -> ArmRequest {
+    let v = arms(a);
+    assert_eq!(v.len(), 1, "one arm request expected in {a:?}");
+    v[0].clone()
+}
+
+/// Drives "what do you see" to the end, returning the point-at targets in order.
+fn show_all(r: &mut Rig, first_motion: u64) -> Vec<(Point3<f64>, String)> {
+    let out = r.send(intent(Intent::WhatDoYouSee));
+    assert_eq!(says(&out), ["Let me show you what I see."]);
+    let mut req = only_arm(&out);
+    let mut shown = Vec::new();
+    let mut motion = first_motion;
+    loop {
+        let ArmCommand::PointAt { target, standoff } = req.command else { panic!("not pointing: {req:?}") };
+        assert_eq!(standoff, 0.25);
+        r.send(accepted(req.request_id, motion));
+        let out = r.send(arm_ev(motion, ArmEventKind::Finished));
+        let text = says(&out);
+        assert_eq!(text.len(), 1);
+        shown.push((target, text[0].clone()));
+        let out = r.send(said(say_ids(&out)[0]));
+        motion += 1;
+        req = only_arm(&out);
+        if req.command == ArmCommand::Home {
+            assert_eq!(r.name(), "Idle");
+            return shown;
+        }
+    }
+}
+
+/// From "this is a <label>" with the pointing answered by `pointed_at` to `Collecting`.
+fn teach_until_collecting(r: &mut Rig, label: &str, pointed_at: Detection, motion: u64) -> (Vec<Action>, CollectRequest) {
+    let out = r.send(this_is(label));
+    assert_eq!(r.name(), "AwaitingPointing");
+    let q = points(&out)[0];
+    let mut all = r.send(pointed(q, target(pointed_at)));
+    let helix = only_arm(&all);
+    all.extend(r.send(accepted(helix.request_id, motion)));
+    assert_eq!(r.name(), "Collecting");
+    let c = collects(&all);
+    assert_eq!(c.len(), 1);
+    (all, c[0].clone())
+}
+
+#[test]
+fn fig1_the_whole_dialogue() {
+    let mut r = Rig::fig1();
+
+    // A: "bring me the multimeter": not a known class.
+    let out = r.send(bring("multimeter"));
+    assert_eq!(says(&out), ["I don't know what a multimeter is."]);
+    assert!(arms(&out).is_empty());
+    assert_eq!(r.name(), "Speaking");
+    r.finish_speaking();
+    assert_eq!(r.name(), "Idle");
+
+    // B: "what do you see": point at each, left to right in the image, saying its label.
+    let shown = show_all(&mut r, 10);
+    assert_eq!(shown, vec![(p(PHONE), "A cell phone.".to_owned()), (p(MOUSE), "A mouse.".to_owned())]);
+
+    // C: "this is a multimeter" pointing at what was seen as a cell phone: a new class.
+    let (out, c) = teach_until_collecting(&mut r, "multimeter", det("cell phone", 100.0, Some(PHONE)), 20);
+    assert_eq!(says(&out), ["So this is a multimeter.", "I am looking at the multimeter."]);
+    let helix = arms(&out)[0].command.clone();
+    assert_eq!(helix, ArmCommand::CollectHelix { center: p(PHONE), radius: 0.15, pitch: 0.03, turns: 0.75, views: 14 });
+    assert_eq!((c.motion_id, c.label.as_str(), c.correction_of.clone(), c.target), (20, "multimeter", None, p(PHONE)));
+
+    // D: the helix runs, the detector crops, the learner trains.
+    let cam = Isometry3::identity();
+    for i in 0..14 {
+        r.send(arm_ev(20, ArmEventKind::ViewReached { index: i, of: 14, camera_pose: cam }));
+        r.send(Event::Collection(CollectionStatus {
+            collection_id: c.collection_id,
+            label: "multimeter".into(),
+            views: i + 1,
+            of: 14,
+            crops: i + 1,
+            phase: CollectPhase::Collecting,
+        }));
+    }
+    let State::Collecting { views, crops, .. } = r.d.state() else { panic!("{:?}", r.d.state()) };
+    assert_eq!((*views, *crops), (14, 14));
+    let out = r.send(arm_ev(20, ArmEventKind::Finished));
+    assert_eq!(only_arm(&out).command, ArmCommand::Home);
+    let sent = CollectionStatus {
+        collection_id: c.collection_id,
+        label: "multimeter".into(),
+        views: 14,
+        of: 14,
+        crops: 14,
+        phase: CollectPhase::Sent { request_id: 77 },
+    };
+    let out = r.send(Event::Collection(sent));
+    assert_eq!(says(&out), ["Learning."]);
+    assert_eq!(r.name(), "Learning");
+    let other = LearnerStatus { request_id: 5, label: "cup".into(), phase: LearnPhase::Done { model_version: 9 } };
+    r.send(Event::Learner(other));
+    assert_eq!(r.name(), "Learning", "another request's status is not ours");
+    let out = r.send(Event::Learner(LearnerStatus {
+        request_id: 77,
+        label: "multimeter".into(),
+        phase: LearnPhase::Training { progress: 0.5, loss: 0.2 },
+    }));
+    assert!(r.d.state().detail().contains("training 50%"), "{out:?}");
+    let done = LearnerStatus { request_id: 77, label: "multimeter".into(), phase: LearnPhase::Done { model_version: 2 } };
+    assert!(says(&r.send(Event::Learner(done))).is_empty(), "waits for the model carrying the label");
+    let out = r.send(model(2, &["cell phone", "mouse", "cup", "multimeter"]));
+    assert!(says(&out).is_empty(), "waits for the detector to use the new model");
+    r.send(seen_v(1, vec![det("cell phone", 100.0, Some(PHONE))]));
+    assert_eq!(r.name(), "Learning", "detections of the old model do not count");
+    let out = r.send(seen_v(2, vec![det("multimeter", 100.0, Some(METER)), det("mouse", 300.0, Some(MOUSE))]));
+    assert_eq!(says(&out), ["I learned multimeter."]);
+    r.finish_speaking();
+    assert_eq!(r.name(), "Idle");
+
+    // E, F: "bring me the multimeter": now detected; pick, hand over to the hand.
+    let out = r.send(bring("multimeter"));
+    assert_eq!(says(&out), ["I will bring you the multimeter."]);
+    let pick = only_arm(&out);
+    assert_eq!(pick.command, ArmCommand::Pick { target: p(METER) });
+    r.send(accepted(pick.request_id, 30));
+    r.send(arm_ev(30, ArmEventKind::Started));
+    r.send(arm_ev(30, ArmEventKind::Grasped));
+    assert!(r.d.state().detail().contains("lifting"));
+    let out = r.send(arm_ev(30, ArmEventKind::Finished));
+    let hand_over = only_arm(&out);
+    assert_eq!(hand_over.command, ArmCommand::HandOver { to: p(HAND) });
+    r.send(accepted(hand_over.request_id, 31));
+    r.send(arm_ev(31, ArmEventKind::Released));
+    let out = r.send(arm_ev(31, ArmEventKind::Finished));
+    assert_eq!(says(&out), ["Here is the multimeter."]);
+    assert_eq!(only_arm(&out).command, ArmCommand::Home);
+    r.finish_speaking();
+    assert_eq!(r.name(), "Idle");
+
+    let c = r.d.counters();
+    assert_eq!((c.learned, c.fetched, c.collections, c.timeouts, c.not_understood), (1, 1, 1, 0, 0));
+    assert_eq!(c.requests, 4);
+    let names = states(&r.log);
+    for want in ["Speaking", "Idle", "Showing", "AwaitingPointing", "StartingCollection", "Collecting", "Learning", "Fetching"] {
+        assert!(names.contains(&want), "{want} never published: {names:?}");
+    }
+}
+
+#[test]
+fn correction_of_an_existing_class_names_the_wrong_label() {
+    let mut r = Rig::bare();
+    r.send(model(4, &["cell phone", "multimeter"]));
+    r.send(seen(vec![det("cell phone", 10.0, Some(PHONE))]));
+    let (out, c) = teach_until_collecting(&mut r, "multimeter", det("cell phone", 10.0, Some(PHONE)), 8);
+    assert_eq!(says(&out), ["Sorry, I thought it was a cell phone.", "I am looking at the multimeter."]);
+    assert_eq!(c.correction_of.as_deref(), Some("cell phone"));
+    // The learner's status overtakes the detector's "sent"; the model overtakes "done".
+    let training = LearnerStatus { request_id: 12, label: "multimeter".into(), phase: LearnPhase::Extracting };
+    let out = r.send(Event::Learner(training));
+    assert_eq!(says(&out), ["Learning."]);
+    assert!(r.d.state().detail().contains("(was cell phone)"));
+    let State::Learning { helix, .. } = r.d.state() else { panic!() };
+    assert_eq!(*helix, Some(8), "the helix has not finished yet");
+    let out = r.send(model(4, &["cell phone", "multimeter"]));
+    assert!(says(&out).is_empty(), "the same model version is not the corrected one");
+    r.send(model(5, &["cell phone", "multimeter"]));
+    let out = r.send(seen_v(5, vec![det("multimeter", 10.0, Some(PHONE))]));
+    assert_eq!(says(&out), ["I learned multimeter."]);
+    assert_eq!(only_arm(&out).command, ArmCommand::Home, "the helix still running is sent home");
+}
+
+#[test]
+fn pointing_at_what_it_already_is_teaches_nothing() {
+    let mut r = Rig::fig1();
+    let q = points(&r.send(this_is("mouse")))[0];
+    let out = r.send(pointed(q, target(det("mouse", 300.0, Some(MOUSE)))));
+    assert_eq!(says(&out), ["Yes, this is a mouse. I know it already."]);
+    assert!(collects(&out).is_empty());
+    assert!(arms(&out).iter().all(|a| a.command == ArmCommand::Home));
+}
+
+#[test]
+fn ambiguous_pointing_is_confirmed_with_yes_or_no() {
+    for (answer, chosen) in [(Intent::Yes, PHONE), (Intent::No, MOUSE)] {
+        let mut r = Rig::fig1();
+        let q = points(&r.send(this_is("multimeter")))[0];
+        let amb = PointingOutcome::Ambiguous {
+            first: PointedObject { detection: det("cell phone", 100.0, Some(PHONE)), angle_deg: 4.0 },
+            second: PointedObject { detection: det("mouse", 300.0, Some(MOUSE)), angle_deg: 5.0 },
+        };
+        let out = r.send(pointed(q, amb));
+        assert_eq!(says(&out), ["Did you mean the cell phone or the mouse?"]);
+        assert_eq!(only_arm(&out).command, ArmCommand::PointAt { target: p(PHONE), standoff: 0.25 }, "points at the first");
+        assert_eq!(r.name(), "Confirming");
+        r.send(said(say_ids(&out)[0]));
+        let out = r.send(intent(answer.clone()));
+        let helix = only_arm(&out);
+        let ArmCommand::CollectHelix { center, .. } = helix.command else { panic!("{helix:?}") };
+        assert_eq!(center, p(chosen), "{answer:?}");
+        assert_eq!(r.name(), "StartingCollection");
+        assert_eq!(r.d.counters().confirmations, 1);
+    }
+}
+
+#[test]
+fn ambiguous_between_two_of_a_kind_asks_about_this_one_and_times_out() {
+    let mut r = Rig::fig1();
+    let q = points(&r.send(this_is("multimeter")))[0];
+    let amb = PointingOutcome::Ambiguous {
+        first: PointedObject { detection: det("cell phone", 100.0, Some(PHONE)), angle_deg: 4.0 },
+        second: PointedObject { detection: det("cell phone", 300.0, Some(MOUSE)), angle_deg: 5.0 },
+    };
+    let out = r.send(pointed(q, amb));
+    assert_eq!(says(&out), ["Did you mean this cell phone?"]);
+    r.send(said(say_ids(&out)[0]));
+    let out = r.wait(r.cfg.timeouts.confirm_ms + 200);
+    assert_eq!(says(&out), ["I did not get an answer. Please point at it again and tell me what it is."]);
+    assert_eq!(only_arm(&out).command, ArmCommand::Home);
+    assert_eq!(r.name(), "Speaking");
+}
+
+#[test]
+fn pointing_at_nothing_or_without_a_person_is_said() {
+    let cases: Vec<(Result<PointingOutcome, String>, &str)> = vec![
+        (Ok(PointingOutcome::NothingThere), "I don't see anything where you are pointing."),
+        (Ok(PointingOutcome::NoPerson), "I can't see you pointing."),
+        (Err("no reply on hri/x/gesture/point within 3000 ms".into()), "I could not tell where you are pointing: no reply on hri/x/gesture/point within 3000 ms."),
+        (Ok(target(det("cell phone", 1.0, None))), "I can see the cell phone, but I can't tell where it is."),
+    ];
+    for (outcome, want) in cases {
+        let mut r = Rig::fig1();
+        let q = points(&r.send(this_is("multimeter")))[0];
+        r.send(pointed(q + 1, PointingOutcome::NoPerson));
+        assert_eq!(r.name(), "AwaitingPointing", "an answer to another query is ignored");
+        let result = outcome.map(|o| PointingTarget { request_id: Some(q), outcome: o });
+        let out = r.send(Event::Pointing { request_id: q, result });
+        assert_eq!(says(&out), [want]);
+        assert!(arms(&out).is_empty());
+        r.finish_speaking();
+        assert_eq!(r.name(), "Idle");
+    }
+}
+
+#[test]
+fn objects_not_on_the_table() {
+    let cases = [
+        ("cup", "I can't see a cup, can you show me?"),
+        ("stapler", "I don't know what a stapler is."),
+    ];
+    for (label, want) in cases {
+        let mut r = Rig::fig1();
+        let out = r.send(bring(label));
+        assert_eq!(says(&out), [want]);
+        assert!(arms(&out).is_empty());
+    }
+    let mut r = Rig::fig1();
+    r.send(seen(vec![det("cup", 5.0, None)]));
+    assert_eq!(says(&r.send(bring("cup"))), ["I can see the cup, but I can't tell where it is."]);
+}
+
+#[test]
+fn nothing_seen_is_said() {
+    let mut r = Rig::fig1();
+    r.send(seen(vec![]));
+    assert_eq!(says(&r.send(intent(Intent::WhatDoYouSee))), ["I don't see anything."]);
+}
+
+/// Drives a fresh Fig. 1 rig into one waiting state.
+fn into(which: &str) -> Rig {
+    let mut r = Rig::fig1();
+    match which {
+        "arm reply (showing)" => {
+            r.send(intent(Intent::WhatDoYouSee));
+        }
+        "point-at motion" => {
+            let q = only_arm(&r.send(intent(Intent::WhatDoYouSee)));
+            r.send(accepted(q.request_id, 3));
+        }
+        "pointing" => {
+            r.send(this_is("multimeter"));
+        }
+        "helix reply" => {
+            let q = points(&r.send(this_is("multimeter")))[0];
+            r.send(pointed(q, target(det("cell phone", 100.0, Some(PHONE)))));
+        }
+        "collection" => {
+            teach_until_collecting(&mut r, "multimeter", det("cell phone", 100.0, Some(PHONE)), 3);
+        }
+        "learning" | "model update" | "new detections" => {
+            let (_, c) = teach_until_collecting(&mut r, "multimeter", det("cell phone", 100.0, Some(PHONE)), 3);
+            let sent = CollectionStatus {
+                collection_id: c.collection_id,
+                label: "multimeter".into(),
+                views: 3,
+                of: 14,
+                crops: 2,
+                phase: CollectPhase::Sent { request_id: 4 },
+            };
+            r.send(Event::Collection(sent));
+            if which != "learning" {
+                let done = LearnerStatus { request_id: 4, label: "multimeter".into(), phase: LearnPhase::Done { model_version: 2 } };
+                r.send(Event::Learner(done));
+            }
+            if which == "new detections" {
+                r.send(model(2, &["cell phone", "mouse", "cup", "multimeter"]));
+            }
+        }
+        "pick" => {
+            let q = only_arm(&r.send(bring("cell phone")));
+            r.send(accepted(q.request_id, 3));
+        }
+        "speech" => {
+            r.send(bring("stapler"));
+        }
+        "perception" => {
+            r = Rig::bare();
+            r.send(model(1, &["cup"]));
+            r.send(bring("cup"));
+        }
+        other => panic!("no such case {other}"),
+    }
+    r
+}
+
+#[test]
+fn every_wait_times_out_with_a_spoken_failure() {
+    let t = InteractionConfig::default().timeouts;
+    let cases = [
+        ("arm reply (showing)", t.arm_reply_ms, Some("Sorry, pointing at the cell phone took too long."), "Speaking"),
+        ("point-at motion", t.point_ms, Some("Sorry, pointing at the cell phone took too long."), "Speaking"),
+        ("pointing", t.pointing_ms, Some("Sorry, finding where you point took too long."), "Speaking"),
+        ("helix reply", t.arm_reply_ms, Some("Sorry, starting to look at the multimeter took too long."), "Speaking"),
+        ("collection", t.collect_ms, Some("Sorry, collecting pictures of the multimeter took too long."), "Speaking"),
+        ("learning", t.learn_ms, Some("Sorry, learning the multimeter took too long."), "Speaking"),
+        ("model update", t.model_update_ms, Some("I trained on the multimeter, but the new model did not arrive."), "Speaking"),
+        ("new detections", t.model_update_ms, Some("I learned multimeter."), "Speaking"),
+        ("pick", t.pick_ms, Some("Sorry, fetching the cell phone took too long."), "Speaking"),
+        ("speech", t.speak_ms, None, "Idle"),
+        ("perception", t.perception_wait_ms, Some("I still can't see the table. Please ask me again later."), "Speaking"),
+    ];
+    for (which, ms, want, state) in cases {
+        let mut r = into(which);
+        let before = r.name();
+        let early = r.wait(ms.saturating_sub(300));
+        assert_eq!(r.name(), before, "{which}: gave up early: {early:?}");
+        let out = r.wait(600);
+        let got = says(&out);
+        let got: Vec<&str> = got.iter().map(|s| s.as_str()).filter(|s| !s.starts_with("I can't see the table")).collect();
+        assert_eq!(got, want.into_iter().collect::<Vec<_>>(), "{which}");
+        assert_eq!(r.name(), state, "{which}");
+        assert!(r.d.counters().timeouts >= 1, "{which}");
+        let arm_moving = matches!(which, "point-at motion" | "collection" | "pick" | "arm reply (showing)");
+        if arm_moving {
+            assert!(arms(&out).iter().any(|a| a.command == ArmCommand::Home), "{which}: arm sent home");
+        }
+        if state == "Speaking" {
+            r.finish_speaking();
+            assert_eq!(r.name(), "Idle", "{which}");
+        }
+    }
+}
+
+#[test]
+fn arm_rejections_and_failures_are_spoken() {
+    // A rejected pick.
+    let mut r = Rig::fig1();
+    let q = only_arm(&r.send(bring("cell phone")));
+    let out = r.send(Event::ArmReply { request_id: q.request_id, result: Ok(ArmReply::Rejected { reason: "out of reach".into() }) });
+    assert_eq!(says(&out), ["My arm cannot do that: out of reach."]);
+    assert_eq!(r.d.counters().arm_rejected, 1);
+
+    // A pick that fails half way goes home.
+    let mut r = Rig::fig1();
+    let q = only_arm(&r.send(bring("cell phone")));
+    r.send(accepted(q.request_id, 40));
+    let out = r.send(arm_ev(40, ArmEventKind::Failed { reason: "grasp slipped".into() }));
+    assert_eq!(says(&out), ["My arm stopped: grasp slipped."]);
+    assert_eq!(only_arm(&out).command, ArmCommand::Home);
+
+    // A point-at that cannot be reached is said, and the next object is shown.
+    let mut r = Rig::fig1();
+    let q = only_arm(&r.send(intent(Intent::WhatDoYouSee)));
+    let out = r.send(Event::ArmReply { request_id: q.request_id, result: Ok(ArmReply::Rejected { reason: "no IK solution".into() }) });
+    assert_eq!(says(&out), ["A cell phone, but I cannot point at it: no IK solution."]);
+    let out = r.send(said(say_ids(&out)[0]));
+    assert_eq!(only_arm(&out).command, ArmCommand::PointAt { target: p(MOUSE), standoff: 0.25 });
+
+    // A query that fails (no arm on the bus).
+    let mut r = Rig::fig1();
+    let q = only_arm(&r.send(bring("cell phone")));
+    let out = r.send(Event::ArmReply { request_id: q.request_id, result: Err("no reply within 5000 ms".into()) });
+    assert_eq!(says(&out), ["My arm did not answer: no reply within 5000 ms."]);
+
+    // A helix preempted by someone else.
+    let mut r = into("collection");
+    let out = r.send(arm_ev(3, ArmEventKind::Preempted));
+    assert_eq!(says(&out), ["My arm stopped: another motion replaced mine."]);
+
+    // The detector failing the collection.
+    let mut r = into("collection");
+    let State::Collecting { collection, .. } = r.d.state() else { panic!() };
+    let failed = CollectionStatus {
+        collection_id: *collection,
+        label: "multimeter".into(),
+        views: 2,
+        of: 14,
+        crops: 0,
+        phase: CollectPhase::Failed { reason: "lost track".into() },
+    };
+    let out = r.send(Event::Collection(failed));
+    assert_eq!(says(&out), ["I could not collect pictures of the multimeter: lost track."]);
+
+    // The learner failing.
+    let mut r = into("learning");
+    let failed = LearnerStatus { request_id: 4, label: "multimeter".into(), phase: LearnPhase::Failed { reason: "no crops".into() } };
+    assert_eq!(says(&r.send(Event::Learner(failed))), ["I could not learn the multimeter: no crops."]);
+}
+
+#[test]
+fn arm_events_before_the_reply_are_replayed() {
+    let mut r = Rig::fig1();
+    let q = only_arm(&r.send(intent(Intent::WhatDoYouSee)));
+    r.send(arm_ev(50, ArmEventKind::Started));
+    r.send(arm_ev(50, ArmEventKind::Finished));
+    let out = r.send(accepted(q.request_id, 50));
+    assert_eq!(says(&out), ["A cell phone."], "the early Finished is applied on Accepted");
+}
+
+#[test]
+fn handover_without_a_hand_keeps_the_object() {
+    let mut r = Rig::fig1();
+    r.wait(r.cfg.skeleton_max_age_ms + 100);
+    r.send(seen(vec![det("cell phone", 100.0, Some(PHONE))]));
+    let q = only_arm(&r.send(bring("cell phone")));
+    r.send(accepted(q.request_id, 3));
+    let out = r.send(arm_ev(3, ArmEventKind::Finished));
+    assert_eq!(says(&out), ["I can't see your hand, so I will keep the cell phone."]);
+    assert!(arms(&out).is_empty());
+}
+
+#[test]
+fn not_understood_is_said_and_counted_without_losing_the_state() {
+    let mut r = Rig::fig1();
+    let nu = || intent(Intent::NotUnderstood { text: "blah".into() });
+    assert_eq!(says(&r.send(nu())), ["I didn't understand."]);
+    assert_eq!(r.name(), "Speaking");
+    let mut r = into("collection");
+    assert_eq!(says(&r.send(nu())), ["I didn't understand."]);
+    assert_eq!(r.name(), "Collecting");
+    r.send(nu());
+    assert_eq!(r.d.counters().not_understood, 2);
+}
+
+#[test]
+fn busy_requests_are_refused_while_collecting_learning_or_fetching() {
+    for which in ["collection", "learning", "pick"] {
+        let mut r = into(which);
+        let before = r.d.state().clone();
+        let out = r.send(bring("mouse"));
+        let s = says(&out);
+        assert_eq!(s.len(), 1, "{which}");
+        assert!(s[0].starts_with("I am busy ") && s[0].ends_with("Say stop to cancel."), "{which}: {s:?}");
+        assert!(arms(&out).is_empty());
+        assert_eq!(r.d.state(), &before, "{which}");
+    }
+}
+
+#[test]
+fn stop_always_stops_the_arm() {
+    for which in ["point-at motion", "collection", "learning", "pick", "speech"] {
+        let mut r = into(which);
+        let out = r.send(intent(Intent::Stop));
+        assert_eq!(only_arm(&out).command, ArmCommand::Stop, "{which}");
+        let Some(Action::Say(s)) = out.iter().find(|a| matches!(a, Action::Say(_))) else { panic!() };
+        assert_eq!((s.text.as_str(), s.interrupt), ("OK, I stopped.", true));
+        r.finish_speaking();
+        assert_eq!(r.name(), "Idle", "{which}");
+    }
+}
+
+#[test]
+fn wrong_apologises_and_goes_back() {
+    let mut r = into("point-at motion");
+    let out = r.send(intent(Intent::Wrong));
+    assert_eq!(says(&out), ["Sorry. Point at the object and tell me what it is."]);
+    assert_eq!(only_arm(&out).command, ArmCommand::Home);
+    let mut r = into("pick");
+    let out = r.send(intent(Intent::No));
+    assert_eq!(says(&out), ["Sorry. I stopped."]);
+    assert_eq!(only_arm(&out).command, ArmCommand::Home);
+    let mut r = Rig::fig1();
+    assert_eq!(says(&r.send(intent(Intent::Yes))), ["I did not ask a question."]);
+}
+
+#[test]
+fn a_new_request_interrupts_showing() {
+    let mut r = into("point-at motion");
+    let out = r.send(this_is("multimeter"));
+    assert_eq!(only_arm(&out).command, ArmCommand::Home);
+    assert_eq!(points(&out).len(), 1);
+    assert_eq!(r.name(), "AwaitingPointing");
+    let out = r.send(arm_ev(3, ArmEventKind::Finished));
+    assert!(says(&out).is_empty(), "the old point-at's events no longer count");
+}
+
+#[test]
+fn help_says_what_it_can_do() {
+    let mut r = Rig::fig1();
+    let s = says(&r.send(intent(Intent::Help)));
+    assert!(s[0].starts_with("You can ask me what I see"), "{s:?}");
+    let mut r = into("collection");
+    r.send(intent(Intent::Help));
+    assert_eq!(r.name(), "Collecting");
+}
+
+#[test]
+fn perception_lost_and_back() {
+    let mut r = Rig::with(InteractionConfig { perception_stale_ms: 1_000, ..InteractionConfig::default() });
+    r.send(model(1, &["cup"]));
+    // Before any detections a request waits for perception.
+    let out = r.send(bring("cup"));
+    assert_eq!(says(&out), ["Wait, I can't see the table right now."]);
+    assert_eq!(r.name(), "WaitingForPerception");
+    let published = r.log.iter().rev().find_map(|a| if let Action::State { detail, .. } = a { Some(detail.clone()) } else { None });
+    assert_eq!(published.as_deref(), Some("waiting for perception to bring the cup; perception lost"));
+    // A newer request replaces the pending one.
+    r.send(bring("mouse"));
+    let out = r.send(seen(vec![det("cup", 1.0, Some(PHONE))]));
+    assert_eq!(says(&out), ["I can see again.", "I don't know what a mouse is."]);
+    r.finish_speaking();
+
+    // Detections stop (the GPU host restarts): said once, then back.
+    let out = r.wait(r.cfg.perception_stale_ms + 300);
+    assert_eq!(says(&out), ["I can't see the table; I am waiting for my perception."]);
+    assert!(!r.d.perception_ok());
+    assert_eq!(says(&r.wait(2_000)), Vec::<String>::new(), "said once");
+    let out = r.send(seen(vec![det("cup", 1.0, Some(PHONE))]));
+    assert_eq!(says(&out), ["I can see again."]);
+    assert_eq!(r.d.counters().perception_lost, 1);
+    // Eye-in-hand detections do not count as perception of the table.
+    let eye = Detections { camera: CameraId::EyeInHand, frame_id: 2, stamp_ns: 2, model_version: 1, detections: vec![] };
+    r.send(Event::Detections(eye));
+    assert_eq!(r.d.known().len(), 1);
+}
+
+#[test]
+fn stale_answers_are_ignored() {
+    let mut r = Rig::fig1();
+    let out = r.send(bring("stapler"));
+    let id = say_ids(&out)[0];
+    r.send(said(id + 100));
+    assert_eq!(r.name(), "Speaking");
+    r.send(accepted(9999, 1));
+    r.send(arm_ev(1, ArmEventKind::Finished));
+    assert_eq!(r.name(), "Speaking");
+    r.send(said(id));
+    assert_eq!(r.name(), "Idle");
+}
+
+#[test]
+fn every_state_is_published_once_per_change() {
+    let r = into("collection");
+    let mut last: Option<(&str, String)> = None;
+    for a in &r.log {
+        if let Action::State { name, detail } = a {
+            assert_ne!(last.as_ref(), Some(&(*name, detail.clone())), "republished an unchanged state");
+            last = Some((*name, detail.clone()));
+        }
+    }
+    assert!(matches!(r.d.state(), State::Collecting { .. }));
+    assert!(matches!(State::Showing { objects: vec![], index: 0, step: ShowStep::Saying { say: 1 }, deadline: 0 }.detail().as_str(), "done showing"));
+    let f = State::Fetching { label: "cup".into(), step: FetchStep::HandOverRequested { request: 1 }, deadline: 0 };
+    assert_eq!(f.detail(), "handing over the cup");
+}
