@@ -1,7 +1,8 @@
 //! Inference time of one 400x400 frame with 200 proposals at 2 CPU threads: the compact
 //! config (target: median under 40 ms) and the VGG-16 config (reported beside it).
 //! Uses the shipped compact checkpoint when present, random weights otherwise (the cost does
-//! not depend on the weights once 200 proposals survive NMS, which is asserted).
+//! not depend on the weights once 200 proposals survive NMS, which is printed).
+//! Run with OMP_WAIT_POLICY=PASSIVE on a shared machine: spinning OpenMP threads are 10x slower.
 
 use std::path::PathBuf;
 

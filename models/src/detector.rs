@@ -30,6 +30,7 @@ pub struct Detection {
 static THREADS: Once = Once::new();
 
 /// Sets libtorch's intra-op thread count, once per process (later calls are ignored).
+/// On shared CPUs also start the process with OMP_WAIT_POLICY=PASSIVE (read by libgomp at load).
 pub fn init_threads(n: usize) {
     THREADS.call_once(|| tch::set_num_threads(n.max(1) as i32));
 }
