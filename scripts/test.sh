@@ -4,4 +4,18 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
+
+# The VGG-16 equality test runs torchvision's features[:30] in Python beside the Rust trunk;
+# `import torch` needs torch's whole CUDA library set even on a CPU (about 1.7 GB from PyPI).
+if ! .venv/bin/python -c 'import torchvision' >/dev/null 2>&1; then
+  echo "[test] pip: torchvision 0.26.0 and the CUDA libraries that torch's Python module links" >&2
+  .venv/bin/python -m pip -q --disable-pip-version-check install --no-deps torchvision==0.26.0 numpy==2.4.6 \
+    pillow==13.0.0 safetensors==0.8.0 \
+    "cuda-toolkit[cublas,cufft,cufile,curand,cusparse,nvjitlink]==13.0.2" nvidia-cublas==13.1.0.3 \
+    nvidia-cufft==12.0.0.61 nvidia-cufile==1.15.1.6 nvidia-curand==10.4.0.35 nvidia-cusparse==12.6.3.3 \
+    nvidia-nvjitlink==13.0.88 nvidia-cudnn-cu13==9.19.0.56 nvidia-cusparselt-cu13==0.8.0 \
+    nvidia-nccl-cu13==2.28.9 nvidia-nvshmem-cu13==3.4.5
+fi
+# libgomp's spinning worker threads collapse under CPU contention (measured 12x slower).
+export OMP_WAIT_POLICY=PASSIVE
 cargo test --workspace --no-fail-fast "$@"
