@@ -80,6 +80,8 @@ pub struct Collection {
     recent: VecDeque<CameraFrame>,
     tracker: Option<CollectionTracker>,
     crops: Vec<ImageCrop>,
+    /// Crops kept so far (they leave `crops` with the teach request).
+    kept: u32,
     finished: bool,
     done: bool,
     tally: TrackTally,
@@ -102,6 +104,7 @@ impl Collection {
             recent: VecDeque::new(),
             tracker: None,
             crops: Vec::new(),
+            kept: 0,
             finished: false,
             done: false,
             tally: TrackTally::default(),
@@ -133,7 +136,7 @@ impl Collection {
             label: self.req.label.clone(),
             views: self.views,
             of,
-            crops: (self.crops.len() as u32).min(self.views),
+            crops: self.kept.min(self.views),
             phase,
         }
     }
@@ -287,6 +290,7 @@ impl Collection {
         };
         if let Some(c) = rect.and_then(|r| fixed_crop(frame, &r, self.params.crop_context, self.params.crop_size)) {
             self.crops.push(c);
+            self.kept += 1;
         }
     }
 

@@ -34,6 +34,8 @@ pub enum UpdateOutcome {
 pub struct Engine {
     detector: Detector,
     version: u64,
+    /// Fingerprint of the checkpoint's weights file (its sidecar's); `None` for a bare network.
+    trunk: Option<String>,
     centroid: CentroidConfig,
 }
 
@@ -67,7 +69,8 @@ impl Engine {
         opt.score_threshold = cfg.score_threshold;
         opt.max_detections = cfg.max_detections;
         detector.set_options(opt);
-        Ok(Self { detector, version: 0, centroid: cfg.centroid.clone() })
+        let trunk = detector.sidecar().map(|s| s.weights_fnv1a64.clone());
+        Ok(Self { detector, version: 0, trunk, centroid: cfg.centroid.clone() })
     }
 
     /// Wraps a bare network (tests and benchmarks).
@@ -84,6 +87,11 @@ impl Engine {
         self.version
     }
 
+    /// Fingerprint of the trunk checkpoint; updates must carry the same.
+    pub fn trunk(&self) -> Option<&str> {
+        self.trunk.as_deref()
+    }
+
     /// Classes in head-row order with background as row 0, as `ModelUpdate` lists them.
     pub fn classes(&self) -> Vec<ClassInfo> {
         std::iter::once(BACKGROUND.to_owned())
@@ -95,6 +103,14 @@ impl Engine {
 
     /// Why `u` cannot replace the head, if it cannot.
     pub fn check_update(&self, u: &ModelUpdate) -> Result<(), String> {
+        if let Some(mine) = &self.trunk {
+            if u.trunk.is_empty() {
+                return Err(format!("the update names no trunk; this detector's trunk is {mine}"));
+            }
+            if &u.trunk != mine {
+                return Err(format!("the head was trained on trunk {}, this detector runs trunk {mine}", u.trunk));
+            }
+        }
         let dim = self.detector.feature_dim();
         if u.head.cols as usize != dim {
             return Err(format!("head has {} columns, this trunk's fc7 features have {dim}", u.head.cols));

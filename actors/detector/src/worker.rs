@@ -260,6 +260,7 @@ mod tests {
             version: v,
             classes: ["background", "cup", "pliers"].iter().enumerate().map(|(i, n)| ClassInfo { id: i as u32, name: (*n).into() }).collect(),
             head: HeadWeights { rows: 3, cols, weight: vec![0.0; 3 * cols as usize], bias: vec![0.0, 0.0, 9.0] },
+            trunk: String::new(),
         };
         worker.submit_update(head(2, 32));
         worker.submit_update(head(3, 31));

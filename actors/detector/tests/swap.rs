@@ -1,6 +1,6 @@
 //! Hot swap of the classification head over real Zenoh: a newer `ModelUpdate` changes the
 //! labels and the version detections carry; a misshapen one is rejected and counted; an older
-//! or equal one is ignored and counted.
+//! or equal one is ignored and counted; so is a head for another trunk fingerprint.
 
 mod common;
 
@@ -8,7 +8,7 @@ use common::*;
 use hri_protocol::{keys, CameraId, ClassInfo, Detections, HeadWeights, ModelUpdate};
 
 /// A head over the tiny model's 32 fc7 features whose bias makes class row `winner` win.
-fn update(version: u64, names: &[&str], winner: usize, cols: u32) -> ModelUpdate {
+fn update(version: u64, names: &[&str], winner: usize, cols: u32, trunk: &str) -> ModelUpdate {
     let rows = names.len() + 1;
     let mut bias = vec![0.0; rows];
     bias[winner] = 12.0;
@@ -20,12 +20,15 @@ fn update(version: u64, names: &[&str], winner: usize, cols: u32) -> ModelUpdate
             .map(|(i, n)| ClassInfo { id: i as u32, name: n.into() })
             .collect(),
         head: HeadWeights { rows: rows as u32, cols, weight: vec![0.0; rows * cols as usize], bias },
+        trunk: trunk.into(),
     }
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn model_updates_swap_the_head_forward_only_and_misfits_are_rejected() {
     let (_dir, ckpt) = tiny_checkpoint();
+    let trunk = hri_models::checkpoint::read_sidecar(&ckpt).expect("sidecar").weights_fnv1a64;
+    let t = trunk.as_str();
     let (bus, mock) = actor_side_and_mock("det-swap").await;
     let actor = spawn(&bus, test_config(ckpt)).await;
     let r = bus.robot().clone();
@@ -46,7 +49,7 @@ async fn model_updates_swap_the_head_forward_only_and_misfits_are_rejected() {
     assert_eq!(before.model_version, 0);
 
     // Version 3 adds two classes; the bias makes "multimeter" (row 3) win everywhere.
-    mock.publish(&keys::model_update(&r), &update(3, &["cup", "cell phone", "multimeter"], 3, 32)).await.expect("publish");
+    mock.publish(&keys::model_update(&r), &update(3, &["cup", "cell phone", "multimeter"], 3, 32, t)).await.expect("publish");
     wait_stats(&actor, |s| s.updates_applied == 1).await;
     let after = one(&mock, &mut out, &kinect, detect()).await;
     assert_eq!(after.model_version, 3);
@@ -54,23 +57,28 @@ async fn model_updates_swap_the_head_forward_only_and_misfits_are_rejected() {
     assert!(after.detections.iter().all(|d| d.label == "multimeter" && d.label_id == 3), "{:?}", after.detections);
 
     // A head for another trunk width is rejected; the current head keeps serving.
-    mock.publish(&keys::model_update(&r), &update(4, &["cup", "cell phone", "multimeter", "pliers"], 4, 48)).await.expect("publish");
+    mock.publish(&keys::model_update(&r), &update(4, &["cup", "cell phone", "multimeter", "pliers"], 4, 48, t)).await.expect("publish");
     let s = wait_stats(&actor, |s| s.updates_rejected == 1).await;
     assert_eq!(s.model_version, 3);
+    // So is a head trained on another trunk, or one that names none.
+    mock.publish(&keys::model_update(&r), &update(6, &["cup", "pliers"], 2, 32, "0123456789abcdef")).await.expect("publish");
+    mock.publish(&keys::model_update(&r), &update(7, &["cup", "pliers"], 2, 32, "")).await.expect("publish");
+    let s = wait_stats(&actor, |s| s.updates_rejected == 3).await;
+    assert_eq!(s.model_version, 3);
     // Older and equal versions are ignored.
-    mock.publish(&keys::model_update(&r), &update(2, &["cup", "pliers"], 2, 32)).await.expect("publish");
-    mock.publish(&keys::model_update(&r), &update(3, &["cup", "pliers"], 2, 32)).await.expect("publish");
+    mock.publish(&keys::model_update(&r), &update(2, &["cup", "pliers"], 2, 32, t)).await.expect("publish");
+    mock.publish(&keys::model_update(&r), &update(3, &["cup", "pliers"], 2, 32, t)).await.expect("publish");
     let s = wait_stats(&actor, |s| s.updates_stale == 2).await;
-    assert_eq!((s.updates_applied, s.updates_rejected, s.model_version), (1, 1, 3));
+    assert_eq!((s.updates_applied, s.updates_rejected, s.model_version), (1, 3, 3));
     let still = one(&mock, &mut out, &kinect, detect()).await;
     assert_eq!(still.model_version, 3);
     assert!(still.detections.iter().all(|d| d.label == "multimeter"));
 
     // A newer, well-shaped head goes in.
-    mock.publish(&keys::model_update(&r), &update(5, &["cup", "cell phone", "multimeter", "pliers"], 4, 32)).await.expect("publish");
+    mock.publish(&keys::model_update(&r), &update(8, &["cup", "cell phone", "multimeter", "pliers"], 4, 32, t)).await.expect("publish");
     wait_stats(&actor, |s| s.updates_applied == 2).await;
     let last = one(&mock, &mut out, &kinect, detect()).await;
-    assert_eq!(last.model_version, 5);
+    assert_eq!(last.model_version, 8);
     assert!(last.detections.iter().all(|d| d.label == "pliers" && d.label_id == 4));
     actor.stop(None);
 }
