@@ -1,0 +1,253 @@
+//! 3D centroid of an image box: robust depth (median over the box's inner region, invalid
+//! depth ignored), back-projection through the intrinsics, transform to the world with the
+//! camera pose, then the midpoint of the object's visible 3D extent.
+//!
+//! The visible surface lies in front of the object's centre; the midpoint of the trimmed
+//! world-frame extent of the surface points near the median depth (above the support plane,
+//! so the table around the object does not count) puts the centre back inside the object:
+//! from above, the top face spans the whole footprint and the front face reaches the table.
+
+use hri_protocol::{BBox, CameraFrame, Intrinsics};
+use nalgebra::{Isometry3, Point3};
+use serde::{Deserialize, Serialize};
+
+use crate::image::Rect;
+
+/// Why no centroid could be computed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum CentroidError {
+    #[error("the frame has no depth image")]
+    NoDepth,
+    #[error("depth image has {got} values for {expected} pixels")]
+    DepthSize { got: usize, expected: usize },
+    #[error("box {0:?} is not finite or has no area")]
+    BadBox(BBox),
+    #[error("box {0:?} lies outside the {1}x{2} image")]
+    OutsideImage(BBox, u32, u32),
+    #[error("only {valid} valid depth readings in the box's inner region, {needed} needed")]
+    TooFewValid { valid: usize, needed: usize },
+}
+
+/// Parameters of [`centroid`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct CentroidConfig {
+    /// Side fraction of the box whose depth gives the median.
+    pub inner: f64,
+    /// Fewest valid readings in the inner region, as a fraction of its pixels.
+    pub min_valid_fraction: f64,
+    /// Fewest valid readings in the inner region, absolute.
+    pub min_valid: usize,
+    /// Readings outside this range (metres) count as invalid.
+    pub depth_range: (f64, f64),
+    /// Points farther than this from the median depth, in units of the box's metric size,
+    /// belong to the background.
+    pub band_scale: f64,
+    /// Smallest depth band, metres.
+    pub band_min: f64,
+    /// World height of the support plane (the table top); points within `support_margin` of
+    /// it or below are not the object. `None` when nothing is known about the scene.
+    pub support_z: Option<f64>,
+    pub support_margin: f64,
+    /// Quantile trimmed at each end of the extent on every axis.
+    pub trim: f64,
+}
+
+impl Default for CentroidConfig {
+    fn default() -> Self {
+        Self {
+            inner: 0.5,
+            min_valid_fraction: 0.1,
+            min_valid: 5,
+            depth_range: (0.1, 8.0),
+            band_scale: 1.0,
+            band_min: 0.03,
+            support_z: Some(0.0),
+            support_margin: 0.004,
+            trim: 0.02,
+        }
+    }
+}
+
+/// A centroid with what it was computed from.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Centroid {
+    /// World frame.
+    pub world: Point3<f64>,
+    /// Median depth of the inner region, metres.
+    pub median_depth: f64,
+    /// Valid readings over pixels in the inner region.
+    pub valid_fraction: f64,
+    /// Surface points the extent was taken over.
+    pub points: usize,
+}
+
+/// Back-projects pixel coordinates `(u, v)` (continuous, pixel centres at `i + 0.5`) with
+/// z-depth `z` to the camera frame.
+pub fn back_project(k: &Intrinsics, u: f64, v: f64, z: f64) -> Point3<f64> {
+    Point3::new((u - k.cx) / k.fx * z, (v - k.cy) / k.fy * z, z)
+}
+
+/// Projects a camera-frame point to continuous pixel coordinates; `None` behind the camera.
+pub fn project(k: &Intrinsics, p: &Point3<f64>) -> Option<(f64, f64)> {
+    (p.z > 1e-6).then(|| (k.fx * p.x / p.z + k.cx, k.fy * p.y / p.z + k.cy))
+}
+
+/// Projects a world point through a camera pose: pixel coordinates and depth.
+pub fn project_world(k: &Intrinsics, pose: &Isometry3<f64>, p: &Point3<f64>) -> Option<(f64, f64, f64)> {
+    let pc = pose.inverse_transform_point(p);
+    project(k, &pc).map(|(u, v)| (u, v, pc.z))
+}
+
+fn quantile(sorted: &[f64], q: f64) -> f64 {
+    let i = ((sorted.len() - 1) as f64 * q).round() as usize;
+    sorted[i.min(sorted.len() - 1)]
+}
+
+/// The 3D centroid of the object in `bbox` of `frame`, in the world frame.
+pub fn centroid(frame: &CameraFrame, bbox: &BBox, cfg: &CentroidConfig) -> Result<Centroid, CentroidError> {
+    centroid_raw(&frame.intrinsics, &frame.pose, &frame.depth_mm, bbox, cfg)
+}
+
+/// [`centroid`] on the parts of a frame.
+pub fn centroid_raw(
+    k: &Intrinsics,
+    pose: &Isometry3<f64>,
+    depth_mm: &[u16],
+    bbox: &BBox,
+    cfg: &CentroidConfig,
+) -> Result<Centroid, CentroidError> {
+    if depth_mm.is_empty() {
+        return Err(CentroidError::NoDepth);
+    }
+    let (w, h) = (k.width as usize, k.height as usize);
+    if depth_mm.len() != w * h {
+        return Err(CentroidError::DepthSize { got: depth_mm.len(), expected: w * h });
+    }
+    let r = Rect::from_bbox(bbox);
+    if !r.is_finite() || r.area() <= 0.0 {
+        return Err(CentroidError::BadBox(*bbox));
+    }
+    let clipped = r.clip(k.width, k.height);
+    let (xs, ys) = clipped.pixel_ranges();
+    if xs.is_empty() || ys.is_empty() {
+        return Err(CentroidError::OutsideImage(*bbox, k.width, k.height));
+    }
+    let depth_of = |x: usize, y: usize| -> Option<f64> {
+        let d = f64::from(depth_mm[y * w + x]) * 1e-3;
+        (d >= cfg.depth_range.0 && d <= cfg.depth_range.1).then_some(d)
+    };
+
+    let (ixs, iys) = r.scaled(cfg.inner.clamp(0.05, 1.0)).clip(k.width, k.height).pixel_ranges();
+    let (ixs, iys) = if ixs.is_empty() || iys.is_empty() { (xs.clone(), ys.clone()) } else { (ixs, iys) };
+    let inner_pixels = ixs.len() * iys.len();
+    let mut inner: Vec<f64> = iys.flat_map(|y| ixs.clone().map(move |x| (x, y))).filter_map(|(x, y)| depth_of(x, y)).collect();
+    let needed = cfg.min_valid.max((cfg.min_valid_fraction * inner_pixels as f64).ceil() as usize).min(inner_pixels.max(1));
+    if inner.len() < needed {
+        return Err(CentroidError::TooFewValid { valid: inner.len(), needed });
+    }
+    inner.sort_by(f64::total_cmp);
+    let median = quantile(&inner, 0.5);
+
+    let metric = clipped.width().max(clipped.height()) * median / k.fx.min(k.fy);
+    let band = (cfg.band_scale * metric).max(cfg.band_min);
+    let mut pts: [Vec<f64>; 3] = [Vec::new(), Vec::new(), Vec::new()];
+    for y in ys {
+        for x in xs.clone() {
+            let Some(d) = depth_of(x, y) else { continue };
+            if (d - median).abs() > band {
+                continue;
+            }
+            let p = pose * back_project(k, x as f64 + 0.5, y as f64 + 0.5, d);
+            if let Some(z0) = cfg.support_z {
+                if p.z <= z0 + cfg.support_margin {
+                    continue;
+                }
+            }
+            for (a, v) in pts.iter_mut().zip([p.x, p.y, p.z]) {
+                a.push(v);
+            }
+        }
+    }
+    let valid_fraction = inner.len() as f64 / inner_pixels.max(1) as f64;
+    if pts[0].len() < cfg.min_valid {
+        // Nothing stands above the support plane: fall back to the inner median ray.
+        let (cu, cv) = r.center();
+        let world = pose * back_project(k, cu, cv, median);
+        return Ok(Centroid { world, median_depth: median, valid_fraction, points: inner.len() });
+    }
+    let n = pts[0].len();
+    let mut c = [0.0; 3];
+    for (axis, a) in pts.iter_mut().enumerate() {
+        a.sort_by(f64::total_cmp);
+        let (lo, hi) = (quantile(a, cfg.trim), quantile(a, 1.0 - cfg.trim));
+        c[axis] = (lo + hi) / 2.0;
+        if axis == 2 {
+            if let Some(z0) = cfg.support_z {
+                // Resting on the support: the bottom is the plane, not the lowest visible point.
+                if lo - z0 < 0.03 {
+                    c[2] = (z0 + hi) / 2.0;
+                }
+            }
+        }
+    }
+    Ok(Centroid { world: Point3::new(c[0], c[1], c[2]), median_depth: median, valid_fraction, points: n })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn k() -> Intrinsics {
+        Intrinsics { width: 40, height: 30, fx: 50.0, fy: 50.0, cx: 20.0, cy: 15.0 }
+    }
+
+    #[test]
+    fn flat_wall_facing_the_camera_back_projects_to_its_depth() {
+        let depth = vec![2000u16; 40 * 30];
+        let cfg = CentroidConfig { support_z: None, ..Default::default() };
+        let c = centroid_raw(&k(), &Isometry3::identity(), &depth, &BBox { x: 10.0, y: 5.0, w: 20.0, h: 20.0 }, &cfg)
+            .expect("centroid");
+        assert!((c.world - Point3::new(0.0, 0.0, 2.0)).norm() < 1e-9, "{:?}", c.world);
+        assert_eq!(c.median_depth, 2.0);
+    }
+
+    #[test]
+    fn holes_boxes_outside_and_missing_depth_are_errors() {
+        let id = Isometry3::identity();
+        let cfg = CentroidConfig::default();
+        let b = BBox { x: 10.0, y: 5.0, w: 20.0, h: 20.0 };
+        assert_eq!(centroid_raw(&k(), &id, &[], &b, &cfg), Err(CentroidError::NoDepth));
+        let holes = vec![0u16; 40 * 30];
+        assert!(matches!(centroid_raw(&k(), &id, &holes, &b, &cfg), Err(CentroidError::TooFewValid { valid: 0, .. })));
+        let depth = vec![1000u16; 40 * 30];
+        let out = BBox { x: 100.0, y: 5.0, w: 20.0, h: 20.0 };
+        assert!(matches!(centroid_raw(&k(), &id, &depth, &out, &cfg), Err(CentroidError::OutsideImage(..))));
+        let nan = BBox { x: f32::NAN, y: 5.0, w: 20.0, h: 20.0 };
+        assert!(matches!(centroid_raw(&k(), &id, &depth, &nan, &cfg), Err(CentroidError::BadBox(_))));
+        assert!(matches!(centroid_raw(&k(), &id, &depth[1..], &b, &cfg), Err(CentroidError::DepthSize { .. })));
+    }
+
+    #[test]
+    fn a_few_holes_do_not_move_the_median() {
+        let mut depth = vec![1500u16; 40 * 30];
+        for (i, d) in depth.iter_mut().enumerate() {
+            if i % 3 == 0 {
+                *d = 0;
+            }
+        }
+        let cfg = CentroidConfig { support_z: None, ..Default::default() };
+        let c = centroid_raw(&k(), &Isometry3::identity(), &depth, &BBox { x: 10.0, y: 5.0, w: 20.0, h: 20.0 }, &cfg)
+            .expect("centroid");
+        assert_eq!(c.median_depth, 1.5);
+        assert!(c.valid_fraction < 0.7);
+    }
+
+    #[test]
+    fn projection_inverts_back_projection() {
+        let p = back_project(&k(), 3.25, 27.5, 1.7);
+        let (u, v) = project(&k(), &p).expect("in front");
+        assert!((u - 3.25).abs() < 1e-12 && (v - 27.5).abs() < 1e-12);
+        assert_eq!(project(&k(), &Point3::new(0.0, 0.0, -1.0)), None);
+    }
+}
