@@ -259,7 +259,10 @@ async fn handle(myself: ActorRef<LearnerMsg>, msg: LearnerMsg, st: &mut LearnerS
                 st.start_next(&myself)?;
             }
             LearnerMsg::Crashed(why) => return Err(why.into()),
-            LearnerMsg::Republish => publish_model(&st.model_pub, &st.last_update).await,
+            LearnerMsg::Republish => {
+                publish_model(&st.model_pub, &st.last_update).await;
+                st.start_next(&myself)?;
+            }
         }
         Ok(())
 }

@@ -1,1 +1,87 @@
-//! CLI (in progress).
+//! `hri eval incremental`: the clap subcommand the `hri` binary mounts.
+
+use std::path::PathBuf;
+
+use clap::{Args, Subcommand};
+
+use crate::config::LearnerConfig;
+use crate::error::LearnerError;
+use crate::experiment::{self, ExperimentConfig, Source};
+
+/// Learner evaluations.
+#[derive(Debug, Subcommand)]
+pub enum EvalCommand {
+    /// Add novel classes one by one and measure top-1 (paper Figs. 6 and 7), eq. (2) vs uniform.
+    Incremental(IncrementalArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct IncrementalArgs {
+    /// Novel classes to add (at most 10).
+    #[arg(long, default_value_t = 10)]
+    pub added: usize,
+    /// Positives from the robot's helix collection or from independent views.
+    #[arg(long, value_enum, default_value_t = Source::Robot)]
+    pub source: Source,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Trunk + base head checkpoint.
+    #[arg(long, default_value = "models/weights/compact.safetensors")]
+    pub checkpoint: PathBuf,
+    /// Output directory (incremental.csv, incremental.png).
+    #[arg(long, default_value = "results/incremental")]
+    pub out: PathBuf,
+    /// Positive views per novel class.
+    #[arg(long, default_value_t = 40)]
+    pub views: usize,
+    /// Test scenes per novel class.
+    #[arg(long, default_value_t = 30)]
+    pub test_views: usize,
+    /// Base scenes for the bank and for the base test set (each).
+    #[arg(long, default_value_t = 120)]
+    pub base_images: usize,
+    /// Rendered image side (the network's input size).
+    #[arg(long, default_value_t = 400)]
+    pub image_size: u32,
+    /// Negatives drawn per positive.
+    #[arg(long, default_value_t = 10)]
+    pub negatives_per_positive: usize,
+    /// L2 penalty of the trained row.
+    #[arg(long, default_value_t = 1e-4)]
+    pub weight_decay: f32,
+    /// SGD epochs per class.
+    #[arg(long, default_value_t = 60)]
+    pub epochs: usize,
+    /// libtorch threads.
+    #[arg(long, default_value_t = 2)]
+    pub threads: usize,
+    /// Hide progress bars.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+pub fn run(cmd: EvalCommand) -> Result<(), LearnerError> {
+    match cmd {
+        EvalCommand::Incremental(a) => {
+            let mut learner = LearnerConfig { negatives_per_positive: a.negatives_per_positive, threads: a.threads, seed: a.seed, ..LearnerConfig::default() };
+            learner.sgd.weight_decay = a.weight_decay;
+            learner.sgd.epochs = a.epochs;
+            let cfg = ExperimentConfig {
+                checkpoint: a.checkpoint,
+                added: a.added,
+                source: a.source,
+                seed: a.seed,
+                out: a.out,
+                views: a.views,
+                test_views: a.test_views,
+                base_images: a.base_images,
+                image_size: a.image_size,
+                learner,
+                progress: !a.quiet,
+            };
+            let s = experiment::run(&cfg)?;
+            print!("{}", experiment::summary_text(&s));
+            Ok(())
+        }
+    }
+}

@@ -44,10 +44,10 @@ pub enum LearnerError {
 }
 
 impl LearnerError {
-    pub(crate) fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
+    pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
         LearnerError::Io { path: path.into(), source }
     }
-    pub(crate) fn json(path: impl Into<PathBuf>, source: serde_json::Error) -> Self {
+    pub fn json(path: impl Into<PathBuf>, source: serde_json::Error) -> Self {
         LearnerError::Json { path: path.into(), source }
     }
     pub(crate) fn corrupt(path: impl Into<PathBuf>, reason: impl Into<String>) -> Self {

@@ -1,0 +1,143 @@
+//! Teaching through the core learner with its data directory: new columns, corrections,
+//! restarts after a stop at every write step, corrupt files falling back to the last good
+//! version.
+
+mod common;
+
+use common::*;
+use hri_learner::{Learner, LearnerError, Plan};
+use hri_protocol::LearnPhase;
+
+fn bits(v: &[f32]) -> Vec<u32> {
+    v.iter().map(|x| x.to_bits()).collect()
+}
+
+#[test]
+fn teaching_appends_a_row_and_leaves_every_other_weight_bit_identical() -> Result<(), LearnerError> {
+    let dir = tempfile::tempdir().map_err(|e| LearnerError::io("tmp", e))?;
+    let (mut l, _) = Learner::open(config(dir.path()))?;
+    let before = l.model().head.clone();
+    assert_eq!(l.model_update().version, 1);
+    let mut phases = Vec::new();
+    let out = l.teach(&teach(10, "multimeter", [220, 220, 20], 8), &mut |p| phases.push(p))?;
+    assert_eq!(out.plan, Plan::NewClass);
+    assert_eq!(out.update.version, 2);
+    assert_eq!(out.update.classes.last().map(|c| c.name.as_str()), Some("multimeter"));
+    let after = &l.model().head;
+    assert_eq!(after.rows, before.rows + 1);
+    assert_eq!(bits(&after.weight[..before.weight.len()]), bits(&before.weight));
+    assert_eq!(bits(&after.bias[..before.rows]), bits(&before.bias));
+    assert!(matches!(phases.first(), Some(LearnPhase::Extracting)));
+    assert!(phases.iter().any(|p| matches!(p, LearnPhase::Training { .. })));
+    assert_eq!(out.update.trunk, l.trunk());
+
+    // A correction refines the existing row only.
+    let mut req = teach(11, "multimeter", [210, 210, 40], 6);
+    req.correction_of = Some("cup".into());
+    let before = l.model().head.clone();
+    let out = l.teach(&req, &mut |_| {})?;
+    assert_eq!(out.plan, Plan::Refine { row: 4 });
+    let after = &l.model().head;
+    assert_eq!(after.rows, before.rows);
+    assert_eq!(bits(&after.weight[..3 * after.cols + after.cols]), bits(&before.weight[..4 * before.cols]));
+    assert_ne!(after.row(4), before.row(4));
+    assert_eq!(l.model().positives[3].rows(), 14);
+    Ok(())
+}
+
+#[test]
+fn bad_requests_are_rejected_and_change_nothing() -> Result<(), LearnerError> {
+    let dir = tempfile::tempdir().map_err(|e| LearnerError::io("tmp", e))?;
+    let (mut l, _) = Learner::open(config(dir.path()))?;
+    let v = l.model().version;
+    let mut cases = vec![teach(1, "multimeter", [1, 2, 3], 2), teach(2, "background", [1, 2, 3], 8), teach(3, "Bad Label", [1, 2, 3], 8)];
+    let mut tiny = teach(4, "pliers", [1, 2, 3], 8);
+    tiny.crops[3] = crop([1, 2, 3], 4, 0);
+    cases.push(tiny);
+    let mut wrong = teach(5, "pliers", [1, 2, 3], 8);
+    wrong.crops[0].rgb.pop();
+    cases.push(wrong);
+    let mut unknown = teach(6, "pliers", [1, 2, 3], 8);
+    unknown.correction_of = Some("unicorn".into());
+    cases.push(unknown);
+    for req in cases {
+        let r = l.teach(&req, &mut |_| {});
+        assert!(matches!(r, Err(LearnerError::Rejected(_))), "request {} gave {r:?}", req.request_id);
+    }
+    assert_eq!(l.model().version, v);
+    Ok(())
+}
+
+/// Writes of one teach: positives, head, registry.
+const TEACH_WRITES: usize = 3;
+
+#[test]
+fn a_stop_after_any_write_step_restarts_with_a_complete_version() -> Result<(), LearnerError> {
+    let seed_dir = tempfile::tempdir().map_err(|e| LearnerError::io("tmp", e))?;
+    {
+        let (mut l, _) = Learner::open(config(seed_dir.path()))?;
+        l.teach(&teach(1, "multimeter", [220, 220, 20], 6), &mut |_| {})?;
+    }
+    for k in 0..=TEACH_WRITES {
+        let dir = tempfile::tempdir().map_err(|e| LearnerError::io("tmp", e))?;
+        copy_dir(seed_dir.path(), dir.path());
+        let (mut l, _) = Learner::open(config(dir.path()))?;
+        let v = l.model().version;
+        if let Some(s) = l.store_mut() {
+            s.stop_after_writes(Some(k));
+        }
+        let r = l.teach(&teach(2, "pliers", [20, 220, 220], 6), &mut |_| {});
+        assert_eq!(r.is_ok(), k >= TEACH_WRITES, "stop after {k} writes");
+        drop(l);
+        let (l, report) = Learner::open(config(dir.path()))?;
+        assert!(report.skipped.is_empty(), "{:?}", report.skipped);
+        let names: Vec<&str> = l.model().classes.iter().map(|c| c.name.as_str()).collect();
+        assert!(names.contains(&"multimeter"), "class learned before survives (stop after {k})");
+        if k >= TEACH_WRITES {
+            assert_eq!(l.model().version, v + 1);
+            assert!(names.contains(&"pliers"));
+        } else {
+            assert_eq!(l.model().version, v, "stop after {k} writes keeps the previous version");
+            assert!(!names.contains(&"pliers"));
+            assert!(!l.is_completed(2), "the interrupted request is not marked done");
+        }
+    }
+    Ok(())
+}
+
+#[test]
+fn corrupt_files_fall_back_to_the_previous_good_version() -> Result<(), LearnerError> {
+    let dir = tempfile::tempdir().map_err(|e| LearnerError::io("tmp", e))?;
+    let (mut l, _) = Learner::open(config(dir.path()))?;
+    l.teach(&teach(1, "multimeter", [220, 220, 20], 6), &mut |_| {})?;
+    l.teach(&teach(2, "pliers", [20, 220, 220], 6), &mut |_| {})?;
+    let v = l.model().version;
+    drop(l);
+    // Truncated registry of the newest version.
+    let newest = dir.path().join(hri_learner::store::registry_name(v));
+    let text = std::fs::read(&newest).map_err(|e| LearnerError::io(&newest, e))?;
+    std::fs::write(&newest, &text[..text.len() / 2]).map_err(|e| LearnerError::io(&newest, e))?;
+    let (l, report) = Learner::open(config(dir.path()))?;
+    assert_eq!(report.skipped.len(), 1);
+    assert!(report.skipped[0].1.contains("not a registry"), "{}", report.skipped[0].1);
+    let names: Vec<&str> = l.model().classes.iter().map(|c| c.name.as_str()).collect();
+    assert!(names.contains(&"multimeter") && !names.contains(&"pliers"));
+    assert!(l.model().version > v, "versions only go forward after a fallback");
+    let v2 = l.model().version;
+    drop(l);
+
+    // A damaged feature file named by the newest registry.
+    let reg: hri_learner::store::Registry = serde_json::from_slice(
+        &std::fs::read(dir.path().join(hri_learner::store::registry_name(v2))).map_err(|e| LearnerError::io("reg", e))?,
+    )
+    .map_err(|e| LearnerError::json("reg", e))?;
+    let f = reg.classes.iter().find_map(|c| c.positives.clone()).ok_or_else(|| LearnerError::Config("no positives".into()))?;
+    let p = dir.path().join(&f.file);
+    let mut b = std::fs::read(&p).map_err(|e| LearnerError::io(&p, e))?;
+    b[30] ^= 0xff;
+    std::fs::write(&p, b).map_err(|e| LearnerError::io(&p, e))?;
+    let (_, report) = Learner::open(config(dir.path()))?;
+    assert!(!report.skipped.is_empty());
+    assert!(report.skipped[0].1.contains("checksum"), "{}", report.skipped[0].1);
+    Ok(())
+}
