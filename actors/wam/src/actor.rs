@@ -766,3 +766,64 @@ pub fn child_spec_with(bus: Bus, cfg: WamActorConfig, controller: SharedControll
         )
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn config_defaults_round_trip_and_unknown_fields_are_refused() {
+        let d = WamActorConfig::default();
+        assert!(d.validate().is_ok());
+        assert_eq!(d.control().state_every, 4);
+        let json = serde_json::to_string(&d).expect("serialise");
+        let back: WamActorConfig = serde_json::from_str(&json).expect("parse");
+        assert_eq!(back, d);
+        let partial: WamActorConfig = serde_json::from_str(r#"{"queue": "queue", "sim": {"time_constant": 0.01}}"#).expect("partial");
+        assert_eq!((partial.queue, partial.sim.time_constant, partial.state_rate_hz), (QueueRule::Queue, 0.01, 125.0));
+        assert!(serde_json::from_str::<WamActorConfig>(r#"{"state_rate": 100}"#).is_err());
+    }
+
+    #[test]
+    fn bad_configs_are_rejected() {
+        let bad = [
+            WamActorConfig { state_rate_hz: 50.0, ..Default::default() },
+            WamActorConfig { state_rate_hz: f64::NAN, ..Default::default() },
+            WamActorConfig { initial_joints: [0.0, 0.0, 0.0, 4.0, 0.0, 0.0, 0.0], ..Default::default() },
+            WamActorConfig { base: BasePose { xyz: [0.0, f64::INFINITY, 0.3], yaw: 0.0 }, ..Default::default() },
+            WamActorConfig { sim: SimParams { time_constant: -1.0, ..Default::default() }, ..Default::default() },
+            WamActorConfig { max_queued: 0, ..Default::default() },
+        ];
+        for c in bad {
+            assert!(c.validate().is_err(), "{c:?}");
+        }
+        assert_eq!(WamActorConfig { state_rate_hz: 100.0, ..Default::default() }.control().state_every, 5);
+    }
+
+    #[test]
+    fn base_pose_moves_the_model() {
+        let c = WamActorConfig { base: BasePose { xyz: [1.0, 0.5, 0.4], yaw: std::f64::consts::FRAC_PI_2 }, ..Default::default() };
+        let m = c.model();
+        let p = m.world_to_base(&Point3::new(1.0, 1.5, 0.4));
+        assert!((p - Point3::new(1.0, 0.0, 0.0)).norm() < 1e-12, "{p}");
+    }
+
+    #[test]
+    fn commands_map_onto_motions() {
+        let p = Point3::new(0.6, 0.1, 0.05);
+        assert_eq!(to_motion(&ArmCommand::Home).ok(), Some(Some(Motion::Home)));
+        assert_eq!(to_motion(&ArmCommand::Stop).ok(), Some(None));
+        assert_eq!(to_motion(&ArmCommand::Pick { target: p }).ok(), Some(Some(Motion::Pick { target: p })));
+        let h = ArmCommand::CollectHelix { center: p, radius: 0.1, pitch: 0.02, turns: 0.5, views: 6 };
+        assert_eq!(to_motion(&h).ok(), Some(Some(Motion::CollectHelix(HelixSpec::new(p, 0.1, 0.02, 0.5, 6)))));
+        let nan = ArmCommand::HandOver { to: Point3::new(0.0, f64::NAN, 0.0) };
+        assert!(matches!(to_motion(&nan), Err(WamError::NonFinite { .. })));
+    }
+
+    #[test]
+    fn reasons_are_safe_for_the_bus() {
+        let r = clean(&format!("bad\u{7}{}", "x".repeat(5000)));
+        assert_eq!(r.chars().count(), MAX_REASON);
+        assert!(!r.chars().any(char::is_control));
+    }
+}

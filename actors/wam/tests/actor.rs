@@ -319,10 +319,10 @@ async fn a_restarted_actor_reattaches_to_the_running_loop_without_a_jump() {
         let s = env.body;
         if let Some(p) = &prev {
             let dt = (s.stamp_ns - p.stamp_ns) as f64 * 1e-9;
-            for i in 0..7 {
-                    // The sim's first-order lag may catch up after a late tick: allow 10 mrad.
+            for (i, vmax) in MAX_JOINT_VELOCITY.iter().enumerate() {
+                // The sim's first-order lag may catch up after a late tick: allow 10 mrad.
                 let step = (s.joints[i] - p.joints[i]).abs();
-                assert!(step <= MAX_JOINT_VELOCITY[i] * dt * 1.1 + 0.01, "joint {i} jumped {step} rad in {dt} s");
+                assert!(step <= vmax * dt * 1.1 + 0.01, "joint {i} jumped {step} rad in {dt} s");
             }
         }
         let done = s.motion_id.is_none() && dist(&s.joints, &HOME) < 1e-3;

@@ -233,3 +233,63 @@ fn the_thread_runs_a_motion_and_publishes_states() {
     assert!(stats.ticks > 100);
     assert!(stats.period_percentile(0.5) > 1000.0 && stats.period_percentile(0.5) < 3000.0);
 }
+
+#[test]
+fn a_motion_sent_before_a_stop_never_survives_it() {
+    let mut near = WamModel::home();
+    near[0] = 0.3;
+    let plan = Planner::default()
+        .plan(&Motion::Home, &near)
+        .expect("home plan");
+    let arm = SimArm::new(near, SimArmConfig::default());
+    let config = ControlConfig {
+        realtime_priority: None,
+        ..ControlConfig::default()
+    };
+    let (handle, out) = spawn(arm, WamModel::wam7(), config).expect("spawn");
+    for id in 1..=20u64 {
+        handle.execute(id, plan.clone()).expect("execute");
+        let n = handle.stop();
+        assert_eq!(n, id, "stops are numbered");
+        let by = Instant::now() + Duration::from_secs(2);
+        while handle.latest_state().is_none_or(|s| s.stops < n || s.settling)
+            && Instant::now() < by
+        {
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        let s = handle.latest_state().expect("state");
+        assert!(s.stops >= n && s.last_command == Some(id));
+        assert_eq!((s.motion_id, s.queued), (None, 0), "motion {id} survived its stop");
+        // Vary the gap so both sides of a tick are hit.
+        std::thread::sleep(Duration::from_micros(137 * id));
+    }
+    let events: Vec<ArmEvent> = out.events.try_iter().collect();
+    for id in 1..=20u64 {
+        let fate: Vec<&ArmEvent> = events
+            .iter()
+            .filter(|e| match e {
+                ArmEvent::MotionStarted { id: i, .. }
+                | ArmEvent::ViewReached { id: i, .. }
+                | ArmEvent::MotionFinished { id: i }
+                | ArmEvent::MotionStopped { id: i }
+                | ArmEvent::MotionCancelled { id: i }
+                | ArmEvent::HandClosed { id: i }
+                | ArmEvent::HandOpened { id: i }
+                | ArmEvent::MotionFailed { id: i, .. } => *i == id,
+                ArmEvent::Fault { .. } => false,
+            })
+            .collect();
+        assert!(
+            fate.iter().all(|e| !matches!(e, ArmEvent::MotionFinished { .. })),
+            "motion {id} survived its stop: {fate:?}"
+        );
+        assert!(
+            fate.iter().any(|e| matches!(
+                e,
+                ArmEvent::MotionStopped { .. } | ArmEvent::MotionCancelled { .. }
+            )),
+            "motion {id}: {fate:?}"
+        );
+    }
+    drop(handle);
+}
