@@ -22,10 +22,8 @@ pub const ACTOR_NAME: &str = "interaction";
 /// Messages of the interaction actor.
 #[derive(Debug)]
 pub enum InteractionMsg {
-    /// Something for the dialogue (from a subscription or a query task).
+    /// Something for the dialogue: a bus message, a query's answer, or the clock's tick.
     Event(Event),
-    /// The clock.
-    Tick,
 }
 
 /// Arguments: everything a (re)started actor needs.
@@ -90,7 +88,7 @@ impl Actor for InteractionActor {
         let state_pub = node.publisher(&keys::interaction_state(&r)).await?;
         let alive = node.alive().await?;
         let status = node.spawn_status(Duration::from_millis(cfg.status_period_ms)).await?;
-        let ticker = myself.send_interval(Duration::from_millis(cfg.tick_ms), || InteractionMsg::Tick);
+        let ticker = myself.send_interval(Duration::from_millis(cfg.tick_ms), || ev(Event::Tick));
         // Ids unique across restarts, so a Spoken or reply meant for the last incarnation
         // never matches this one's waits.
         let mut dialogue = Dialogue::new(cfg.clone(), now_ns() / 1000);
@@ -116,10 +114,7 @@ impl Actor for InteractionActor {
 
     async fn handle(&self, myself: ActorRef<Self::Msg>, msg: Self::Msg, st: &mut Self::State) -> Result<(), ActorProcessingErr> {
         let now = u64::try_from(st.started.elapsed().as_millis()).unwrap_or(u64::MAX);
-        let event = match msg {
-            InteractionMsg::Tick => Event::Tick,
-            InteractionMsg::Event(e) => e,
-        };
+        let InteractionMsg::Event(event) = msg;
         if let Event::Intent(i) = &event {
             info!(intent = ?i, state = st.dialogue.state().name(), "heard");
         }

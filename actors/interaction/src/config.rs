@@ -267,6 +267,20 @@ fn bad(field: &str, reason: impl Into<String>) -> InteractionError {
 }
 
 impl InteractionConfig {
+    /// Parses TOML (missing fields take their defaults) and validates it.
+    pub fn from_toml(text: &str) -> Result<Self, InteractionError> {
+        let cfg: Self = toml::from_str(text).map_err(|e| bad("(toml)", e.to_string()))?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// Reads and validates a TOML file.
+    pub fn load(path: &std::path::Path) -> Result<Self, InteractionError> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| InteractionError::Io { path: path.display().to_string(), reason: e.to_string() })?;
+        Self::from_toml(&text)
+    }
+
     /// Checks every field before the actor starts, naming the first bad one.
     pub fn validate(&self) -> Result<(), InteractionError> {
         let t = &self.timeouts;
@@ -354,7 +368,12 @@ mod tests {
         assert_eq!(partial.helix.radius, 0.15);
         assert_eq!(partial.timeouts.speak_ms, 7);
         assert_eq!(partial.timeouts.learn_ms, Timeouts::default().learn_ms);
-        assert!(toml::from_str::<InteractionConfig>("colour = 3").is_err(), "unknown fields are refused");
+        assert!(InteractionConfig::from_toml("colour = 3").is_err(), "unknown fields are refused");
+        assert!(InteractionConfig::from_toml("[helix]\nviews = 0").is_err(), "values are validated");
+        let text = toml::to_string_pretty(&cfg).expect("toml");
+        assert_eq!(InteractionConfig::from_toml(&text).expect("back"), cfg);
+        let missing = InteractionConfig::load(std::path::Path::new("/nonexistent/interaction.toml"));
+        assert!(matches!(missing, Err(InteractionError::Io { .. })));
     }
 
     #[test]

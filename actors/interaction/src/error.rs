@@ -7,6 +7,8 @@ use hri_bus::BusError;
 pub enum InteractionError {
     #[error("interaction config: {field}: {reason}")]
     Config { field: String, reason: String },
+    #[error("{path}: {reason}")]
+    Io { path: String, reason: String },
     #[error(transparent)]
     Bus(#[from] BusError),
 }

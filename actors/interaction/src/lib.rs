@@ -5,6 +5,7 @@
 //! its actions into bus messages; [`transcript`] formats the dialogue from published messages.
 
 pub mod actor;
+pub mod cli;
 pub mod config;
 mod error;
 pub mod fsm;

@@ -7,7 +7,7 @@ use std::time::Duration;
 
 use hri_bus::supervisor::{RestartPolicy, SupervisorHandle};
 use hri_bus::{config, Bus, MockPeer};
-use hri_interaction::{child_spec, InteractionActor, InteractionArgs, InteractionConfig, Timeouts};
+use hri_interaction::{child_spec, HelixParams, InteractionActor, InteractionArgs, InteractionConfig, Timeouts};
 use hri_protocol::*;
 use nalgebra::{Isometry3, Point3};
 use ractor::Actor;
@@ -43,8 +43,7 @@ fn model(version: u64, names: &[&str]) -> ModelUpdate {
 }
 
 fn test_config() -> InteractionConfig {
-    let mut cfg = InteractionConfig::default();
-    cfg.timeouts = Timeouts {
+    let timeouts = Timeouts {
         speak_ms: 3_000,
         arm_reply_ms: 1_500,
         point_ms: 3_000,
@@ -57,10 +56,8 @@ fn test_config() -> InteractionConfig {
         model_update_ms: 3_000,
         perception_wait_ms: 3_000,
     };
-    cfg.helix.views = VIEWS;
-    cfg.tick_ms = 20;
-    cfg.perception_stale_ms = 1_500;
-    cfg
+    let helix = HelixParams { views: VIEWS, ..HelixParams::default() };
+    InteractionConfig { timeouts, helix, tick_ms: 20, perception_stale_ms: 1_500, ..InteractionConfig::default() }
 }
 
 async fn actor_side_and_mock(robot: &str) -> (Bus, Arc<MockPeer>) {
