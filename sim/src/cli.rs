@@ -48,6 +48,21 @@ pub enum SimCommand {
         #[arg(long, default_value_t = 0)]
         size: u32,
     },
+    /// Check a scenario script, list its steps, and render its table from the Kinect.
+    Scenario {
+        /// Scenario file; the built-in one named by --name when absent.
+        #[arg(long)]
+        file: Option<PathBuf>,
+        /// Built-in scenario: fig1, correct_existing, ambiguous, not_on_table.
+        #[arg(long, default_value = crate::scenario::DEFAULT_SCENARIO)]
+        name: String,
+        /// World seed (the scenario's own when absent).
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Write the table as seen by the Kinect (RGB | depth, GT boxes) to this PNG.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
 }
 
 /// Runs a `hri sim` subcommand.
@@ -82,5 +97,48 @@ pub fn run(cmd: SimCommand) -> Result<(), SimError> {
             }
             Ok(())
         }
+        SimCommand::Scenario { file, name, seed, out } => {
+            let sc = match file {
+                Some(f) => crate::scenario::Scenario::load(&f)?,
+                None => crate::scenario::Scenario::builtin(&name)?,
+            };
+            let built = sc.scene.build(seed)?;
+            println!("scenario {}: {}", sc.name, sc.description);
+            for (n, o) in built.names.iter().zip(&built.world.objects) {
+                let c = o.center();
+                println!("  object {:<14} {:<12} at ({:.2}, {:.2})", n, o.class_name, c.x, c.y);
+            }
+            for r in &sc.rules {
+                println!("  rule: on a line with {:?} say {:?}", r.when.all, r.say);
+            }
+            for (i, st) in sc.steps.iter().enumerate() {
+                println!("  {:>2}. {}", i + 1, st.describe());
+            }
+            if let Some(out) = out {
+                let frame = Renderer::default().render(&built.world, &Camera::kinect());
+                crate::image_io::write_preview(&out, &frame)?;
+                println!("table written to {}", out.display());
+            }
+            Ok(())
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn scenario_command_checks_files_and_renders_the_table() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let png = dir.path().join("table.png");
+        run(SimCommand::Scenario { file: None, name: "not_on_table".into(), seed: None, out: Some(png.clone()) }).expect("built-in runs");
+        assert!(std::fs::metadata(&png).expect("png written").len() > 1000);
+        let bad = dir.path().join("bad.toml");
+        std::fs::write(&bad, "name = \"b\"\n[[step]]\npoint = \"unicorn\"\n").expect("write");
+        let e = run(SimCommand::Scenario { file: Some(bad), name: String::new(), seed: None, out: None }).expect_err("rejected");
+        assert!(e.to_string().contains("unicorn"), "{e}");
+        let e = run(SimCommand::Scenario { file: None, name: "nope".into(), seed: None, out: None }).expect_err("unknown");
+        assert!(e.to_string().contains("built-in"), "{e}");
     }
 }

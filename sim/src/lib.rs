@@ -63,6 +63,9 @@ pub enum SimError {
         #[source]
         source: png::EncodingError,
     },
+    /// A scenario script cannot be used.
+    #[error(transparent)]
+    Scenario(#[from] ScenarioError),
     /// A COCO file is malformed or inconsistent.
     #[error("COCO dataset {path}: {reason}")]
     Coco {
