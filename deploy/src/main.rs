@@ -1,6 +1,8 @@
 //! `hri`: the composition root. Starts the actors of a role under the root supervisor, and
 //! gives integrators tools to look at the bus.
 
+mod annotate;
+mod demo;
 mod roles;
 mod tools;
 
@@ -36,6 +38,33 @@ enum Cmd {
     /// WAM kinematics for integrators: forward and inverse kinematics, helix views.
     #[command(subcommand)]
     Arm(hri_wam::cli::ArmCommand),
+    /// Speech recognition of a WAV file with the grammar of the command set.
+    #[command(subcommand)]
+    Speech(hri_speech::cli::SpeechCommand),
+    /// Speak a sentence (or write it to a WAV file) with Festival / espeak-ng.
+    #[command(subcommand)]
+    Tts(hri_tts::cli::TtsCommand),
+    /// Train the detector on a COCO-format dataset (writes .safetensors + .json sidecar).
+    #[cfg(feature = "torch")]
+    Train(hri_models::cli::TrainArgs),
+    /// Evaluate: the detector (AP50, top-1, total accuracy, ms/frame) or incremental learning.
+    #[cfg(feature = "torch")]
+    #[command(subcommand)]
+    Eval(EvalCmd),
+    /// Run the detector on one image.
+    #[cfg(feature = "torch")]
+    #[command(subcommand)]
+    Detector(hri_detector::cli::DetectorCmd),
+}
+
+/// `hri eval ...`.
+#[cfg(feature = "torch")]
+#[derive(Debug, Subcommand)]
+enum EvalCmd {
+    /// AP at IoU 0.5, top-1 recognition, total accuracy and inference time on a COCO dataset.
+    Detect(hri_models::cli::EvalDetectArgs),
+    #[command(flatten)]
+    Learner(hri_learner::cli::EvalCommand),
 }
 
 /// Commands that open a Zenoh session.
@@ -68,10 +97,11 @@ enum BusCmd {
         config: Option<PathBuf>,
     },
     /// Run the dialogue of Fig. 1 in the simulator, everything in this process.
-    Demo,
+    Demo(demo::DemoArgs),
 }
 
 fn main() -> Result<()> {
+    passive_openmp()?;
     let cli = Cli::parse();
     tracing_subscriber::fmt()
         .with_env_filter(EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info,zenoh=warn")))
@@ -80,6 +110,19 @@ fn main() -> Result<()> {
     let cmd = match cli.cmd {
         Cmd::Sim(cmd) => return hri_sim::cli::run(cmd).context("hri sim"),
         Cmd::Arm(cmd) => return hri_wam::cli::run(cmd).context("hri arm"),
+        Cmd::Speech(cmd) => return hri_speech::cli::run(cmd).context("hri speech"),
+        Cmd::Tts(cmd) => return hri_tts::cli::run(cmd).context("hri tts"),
+        #[cfg(feature = "torch")]
+        Cmd::Train(args) => return hri_models::cli::run(hri_models::cli::Command::Train(args)).context("hri train"),
+        #[cfg(feature = "torch")]
+        Cmd::Eval(EvalCmd::Detect(args)) => {
+            let what = hri_models::cli::EvalCommand::Detect(args);
+            return hri_models::cli::run(hri_models::cli::Command::Eval { what }).context("hri eval detect");
+        }
+        #[cfg(feature = "torch")]
+        Cmd::Eval(EvalCmd::Learner(cmd)) => return hri_learner::cli::run(cmd).context("hri eval"),
+        #[cfg(feature = "torch")]
+        Cmd::Detector(cmd) => return hri_detector::cli::run(cmd).context("hri detector"),
         Cmd::Bus(cmd) => cmd,
     };
     let robot = RobotId::new(&cli.robot).context("--robot")?;
@@ -91,7 +134,21 @@ fn main() -> Result<()> {
                 tools::echo(tools::tool_config(cli.zenoh.as_deref())?, &key_expr, count, full).await
             }
             BusCmd::Run { role, config } => roles::run(role, config.as_deref(), cli.zenoh.as_deref(), robot).await,
-            BusCmd::Demo => roles::demo(robot).await,
+            BusCmd::Demo(args) => demo::demo(robot, args).await,
         }
     })
+}
+
+/// libgomp reads `OMP_WAIT_POLICY` when it is loaded, before `main`; its default spinning
+/// threads make inference 12 times slower on a busy 2-core machine. Re-executes this process
+/// with `PASSIVE` unless the caller chose a policy.
+fn passive_openmp() -> Result<()> {
+    #[cfg(all(unix, feature = "torch"))]
+    if std::env::var_os("OMP_WAIT_POLICY").is_none() {
+        use std::os::unix::process::CommandExt;
+        let exe = std::env::current_exe().context("locating the hri binary")?;
+        let err = std::process::Command::new(exe).args(std::env::args_os().skip(1)).env("OMP_WAIT_POLICY", "PASSIVE").exec();
+        return Err(err).context("re-executing with OMP_WAIT_POLICY=PASSIVE");
+    }
+    Ok(())
 }

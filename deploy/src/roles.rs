@@ -1,12 +1,12 @@
 //! Roles (which actors a process runs), their config files, and `hri demo`.
 
 use std::path::Path;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use anyhow::{bail, Context, Result};
 use hri_bus::supervisor::{ChildSpec, RestartPolicy, SupervisorHandle};
 use hri_bus::{config, Bus};
-use hri_protocol::{keys, CameraFrame, CameraId, Intrinsics, Pose, RobotId, Say};
+use hri_protocol::RobotId;
 use serde::Deserialize;
 use tracing::{error, info};
 
@@ -46,6 +46,24 @@ pub struct RoleConfig {
     /// Restart intensity of the root supervisor.
     #[serde(default)]
     pub restart: RestartConfig,
+    /// Settings of each actor; see each crate's config type for the keys.
+    #[serde(default)]
+    pub actors: ActorConfigs,
+}
+
+/// `[actors.<name>]` tables of a role file; a missing table takes the actor's defaults.
+#[derive(Debug, Default, Clone, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ActorConfigs {
+    pub wam: hri_wam::WamActorConfig,
+    pub gesture: hri_gesture::GestureConfig,
+    pub speech: hri_speech::SpeechConfig,
+    pub tts: hri_tts::TtsConfig,
+    pub interaction: hri_interaction::InteractionConfig,
+    #[cfg(feature = "torch")]
+    pub detector: hri_detector::DetectorConfig,
+    #[cfg(feature = "torch")]
+    pub learner: hri_learner::config::LearnerConfig,
 }
 
 /// `[restart]` of a role file.
@@ -95,9 +113,26 @@ pub fn load_role_config(path: &Path) -> Result<RoleConfig> {
     Ok(cfg)
 }
 
-/// The supervised actors of `role` that this build provides.
-fn children(_role: Role, _bus: &Bus) -> Vec<ChildSpec> {
-    Vec::new()
+/// The supervised actors of `role` that this build provides, in start order.
+pub fn children(role: Role, bus: &Bus, cfg: &ActorConfigs) -> Vec<ChildSpec> {
+    let mut specs = Vec::new();
+    for name in role.actors() {
+        let b = bus.clone();
+        let spec = match *name {
+            "wam" => Some(hri_wam::child_spec(b, cfg.wam.clone())),
+            "gesture" => Some(hri_gesture::child_spec(b, cfg.gesture.clone())),
+            "speech" => Some(hri_speech::child_spec(b, cfg.speech.clone())),
+            "tts" => Some(hri_tts::child_spec(b, cfg.tts.clone())),
+            "interaction" => Some(hri_interaction::child_spec(b, cfg.interaction.clone())),
+            #[cfg(feature = "torch")]
+            "detector" => Some(hri_detector::child_spec(b, cfg.detector.clone())),
+            #[cfg(feature = "torch")]
+            "learner" => Some(hri_learner::actor::child_spec(b, cfg.learner.clone())),
+            _ => None,
+        };
+        specs.extend(spec);
+    }
+    specs
 }
 
 /// `hri run`: opens the session, starts the role's actors under the root supervisor, and
@@ -119,12 +154,12 @@ pub async fn run(role: Role, config_path: Option<&Path>, zenoh_path: Option<&Pat
     let node = bus.node(&format!("supervisor-{}", role_name(role)))?;
     let _alive = node.alive().await?;
     let _status = node.spawn_status(Duration::from_secs(1)).await?;
-    let specs = children(role, &bus);
+    let specs = children(role, &bus, &cfg.actors);
     let provided: Vec<&str> = specs.iter().map(|s| s.name()).collect();
     let missing: Vec<&str> = role.actors().iter().copied().filter(|a| !provided.contains(a)).collect();
     info!(robot = %robot, role = role_name(role), actors = ?provided, "starting");
     if !missing.is_empty() {
-        info!(not_in_this_build = ?missing, "these actors of the role are not built yet; the process runs the rest");
+        bail!("role {} needs {missing:?}, which this build leaves out (built without the `torch` feature?)", role_name(role));
     }
     let sup = SupervisorHandle::start(specs, cfg.restart.policy(), Some(bus.clone())).await?;
     let result = sup
@@ -145,62 +180,12 @@ pub async fn run(role: Role, config_path: Option<&Path>, zenoh_path: Option<&Pat
     }
 }
 
-fn role_name(role: Role) -> &'static str {
+pub fn role_name(role: Role) -> &'static str {
     match role {
         Role::RobotPc => "robot-pc",
         Role::GpuHost => "gpu-host",
         Role::All => "all",
     }
-}
-
-/// `hri demo`: everything in one process. Until the simulator and actors land it checks the
-/// in-process bus with the real message sizes and says what is still missing.
-pub async fn demo(robot: RobotId) -> Result<()> {
-    let bus = Bus::open(config::loopback_peer(None, &[])?, robot.clone()).await?;
-    let node = bus.node("demo")?;
-    println!("hri demo: robot {robot}, in-process Zenoh session");
-
-    let frame_topic = keys::camera_frame(&robot, CameraId::Kinect);
-    let (tx, mut rx) = tokio::sync::mpsc::unbounded_channel();
-    let _sub = node.subscribe_with(&frame_topic, move |env| tx.send(env.body.frame_id).is_ok()).await?;
-    let publisher = node.publisher(&frame_topic).await?;
-    let intr = Intrinsics { width: 400, height: 400, fx: 525.0, fy: 525.0, cx: 199.5, cy: 199.5 };
-    let frame = CameraFrame {
-        camera: CameraId::Kinect,
-        frame_id: 0,
-        stamp_ns: hri_protocol::envelope::now_ns(),
-        intrinsics: intr,
-        pose: Pose::identity(),
-        rgb: vec![128; intr.pixels() * 3],
-        depth_mm: vec![1000; intr.pixels()],
-    };
-    let start = Instant::now();
-    let n = 30u64;
-    for i in 0..n {
-        publisher.publish(&CameraFrame { frame_id: i, ..frame.clone() }).await?;
-    }
-    let mut got = 0;
-    while got < n {
-        match tokio::time::timeout(Duration::from_secs(5), rx.recv()).await {
-            Ok(Some(_)) => got += 1,
-            _ => break,
-        }
-    }
-    println!(
-        "bus check: {got}/{n} 400x400 RGB-D frames published and received through hri-bus in {:.1} ms",
-        start.elapsed().as_secs_f64() * 1e3
-    );
-    let say = node.publisher(&keys::say(&robot)).await?;
-    say.publish(&Say { id: 0, text: "hello".into(), interrupt: false }).await?;
-    println!(
-        "not in this build yet: the simulator, the seven actors and the simulated person that play \
-         the dialogue of Fig. 1 (bring the multimeter, what do you see, this is a multimeter, learn, bring it)"
-    );
-    bus.close().await?;
-    if got < n {
-        bail!("bus check failed: only {got} of {n} frames came back");
-    }
-    Ok(())
 }
 
 #[cfg(test)]

@@ -1,0 +1,223 @@
+//! `hri demo`: the dialogue of Fig. 1 in the simulator, every actor live on one in-process
+//! Zenoh session, the simulated person playing a scenario script against the robot.
+
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Context, Result};
+use hri_bus::supervisor::{RestartPolicy, SupervisorHandle};
+use hri_bus::{config, Bus};
+use hri_protocol::{keys, CameraFrame, CameraId, CollectPhase, Detections, LearnPhase, RobotId};
+use hri_sim::person_actor::{Outcome, PersonConfig};
+use hri_sim::scenario::Scenario;
+use hri_sim::sim_world::SimWorld;
+use hri_sim::world_actor::WorldActorConfig;
+use serde::Serialize;
+
+use crate::roles::{self, ActorConfigs, Role};
+
+/// Options of `hri demo`.
+#[derive(Debug, clap::Args)]
+pub struct DemoArgs {
+    /// Scenario: a TOML file, or the name of one under sim/scenarios/ (fig1, correct_existing,
+    /// ambiguous, not_on_table).
+    #[arg(long, default_value = "fig1")]
+    pub scenario: String,
+    /// Seeds the world's appearance, the person's pointing noise and the learner.
+    #[arg(long, default_value_t = 7)]
+    pub seed: u64,
+    /// Where the report (report.json), the annotated frames and the learner's data go.
+    #[arg(long, default_value = "demo-out")]
+    pub out: PathBuf,
+    /// Give up after this many seconds.
+    #[arg(long, default_value_t = 300)]
+    pub timeout_s: u64,
+}
+
+/// What `report.json` holds.
+#[derive(Debug, Serialize)]
+struct Report {
+    scenario: String,
+    seed: u64,
+    passed: bool,
+    outcome: Outcome,
+    elapsed_s: f64,
+    expected_final_object: Option<String>,
+    handed_over: Vec<hri_sim::sim_world::HandedOver>,
+    transcript: Vec<hri_sim::person_actor::Entry>,
+    frames: Vec<String>,
+}
+
+fn load_scenario(name: &str) -> Result<Scenario> {
+    let p = Path::new(name);
+    if p.exists() {
+        return Scenario::load(p).with_context(|| format!("scenario {}", p.display()));
+    }
+    Scenario::builtin(name).with_context(|| format!("scenario {name:?} (not a file, not a built-in)"))
+}
+
+/// A path relative to the repository when it does not exist relative to the working directory.
+fn repo_path(p: &Path) -> PathBuf {
+    if p.is_relative() && !p.exists() {
+        let alt = Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join(p);
+        if alt.exists() {
+            return alt;
+        }
+    }
+    p.to_path_buf()
+}
+
+/// Latest Kinect frame and detections, for the annotated PNGs.
+#[derive(Default)]
+struct Seen {
+    frame: Option<CameraFrame>,
+    detections: Option<Detections>,
+    last_written_version: Option<u64>,
+}
+
+pub async fn demo(robot: RobotId, args: DemoArgs) -> Result<()> {
+    let started = Instant::now();
+    let scenario = load_scenario(&args.scenario)?;
+    std::fs::create_dir_all(args.out.join("frames")).with_context(|| format!("creating {}", args.out.display()))?;
+    let learner_dir = args.out.join("learner");
+    if learner_dir.exists() {
+        std::fs::remove_dir_all(&learner_dir).with_context(|| format!("clearing {}", learner_dir.display()))?;
+    }
+    let world = SimWorld::from_scene(&scenario.scene, Some(args.seed)).context("building the sim world")?;
+
+    // Listen on 7447 when free, so `hri topics` / `hri echo` can watch from another terminal.
+    let listen = std::net::TcpListener::bind("127.0.0.1:7447").is_ok().then_some(7447);
+    let bus = Bus::open(config::loopback_peer(listen, &[])?, robot.clone()).await?;
+    println!(
+        "hri demo: scenario {:?}, seed {}, robot {robot}{}",
+        scenario.name,
+        args.seed,
+        if listen.is_some() { ", watch with `hri topics` / `hri echo 'hri/wam1/**'`" } else { "" }
+    );
+
+    let mut cfg = ActorConfigs::default();
+    #[cfg(feature = "torch")]
+    {
+        cfg.detector.checkpoint = repo_path(&cfg.detector.checkpoint);
+        cfg.learner.checkpoint = repo_path(&cfg.learner.checkpoint);
+        cfg.learner.data_dir = learner_dir.clone();
+        cfg.learner.seed = args.seed;
+        if !cfg.detector.checkpoint.exists() {
+            bail!("no detector weights at {} (see README: Shipped weights)", cfg.detector.checkpoint.display());
+        }
+    }
+    let mut specs = vec![hri_sim::world_actor::world_child_spec(bus.clone(), WorldActorConfig::default(), world.clone())?];
+    specs.extend(roles::children(Role::All, &bus, &cfg));
+    let person_cfg = PersonConfig { seed: args.seed, ..PersonConfig::default() };
+    let (person_spec, person) = hri_sim::person_actor::person_child_spec(bus.clone(), person_cfg, scenario.clone(), world.clone());
+    specs.push(person_spec);
+
+    let seen = Arc::new(Mutex::new(Seen::default()));
+    let monitor = bus.node("demo-monitor")?;
+    let mut subs = Vec::new();
+    {
+        let seen = seen.clone();
+        subs.push(monitor.subscribe_with(&keys::camera_frame(&robot, CameraId::Kinect), move |env| {
+            seen.lock().map(|mut s| s.frame = Some(env.body)).is_ok()
+        }).await?);
+    }
+    {
+        let (seen, dir) = (seen.clone(), args.out.join("frames"));
+        subs.push(monitor.subscribe_with(&keys::detections(&robot), move |env| {
+            let Ok(mut s) = seen.lock() else { return false };
+            let version = env.body.model_version;
+            s.detections = Some(env.body);
+            if s.last_written_version != Some(version) {
+                if let (Some(f), Some(d)) = (&s.frame, &s.detections) {
+                    let path = dir.join(format!("model-v{version}.png"));
+                    match crate::annotate::write(&path, f, d) {
+                        Ok(()) => s.last_written_version = Some(version),
+                        Err(e) => tracing::warn!(error = %e, "annotated frame not written"),
+                    }
+                }
+            }
+            true
+        }).await?);
+    }
+    let t0 = started;
+    subs.push(monitor.subscribe_with(&keys::collection_status(&robot), move |env| {
+        let c = env.body;
+        let what = match &c.phase {
+            CollectPhase::Collecting => format!("collecting {}: view {}/{}, {} crops", c.label, c.views, c.of, c.crops),
+            CollectPhase::Sent { request_id } => format!("collected {} crops of {} (teach request {request_id})", c.crops, c.label),
+            CollectPhase::Failed { reason } => format!("collection of {} failed: {reason}", c.label),
+        };
+        println!("[{:6.1} s] detector: {what}", t0.elapsed().as_secs_f64());
+        true
+    }).await?);
+    subs.push(monitor.subscribe_with(&keys::learner_status(&robot), move |env| {
+        let s = env.body;
+        let what = match &s.phase {
+            LearnPhase::Queued { position } => format!("{} queued at {position}", s.label),
+            LearnPhase::Extracting => format!("extracting features of {}", s.label),
+            LearnPhase::Training { progress, loss } => {
+                if (progress * 10.0).fract() > 0.1 && *progress < 1.0 { return true; }
+                format!("training {}: {:.0}% loss {loss:.3}", s.label, progress * 100.0)
+            }
+            LearnPhase::Done { model_version } => format!("learned {} (model v{model_version})", s.label),
+            LearnPhase::Failed { reason } => format!("learning {} failed: {reason}", s.label),
+        };
+        println!("[{:6.1} s] learner: {what}", t0.elapsed().as_secs_f64());
+        true
+    }).await?);
+
+    let mut live = person.subscribe();
+    let printer = tokio::spawn(async move {
+        while let Ok(e) = live.recv().await {
+            println!("[{:6.1} s] {:?}: {}", e.t_s, e.who, e.text);
+        }
+    });
+
+    let sup = SupervisorHandle::start(specs, RestartPolicy::default(), Some(bus.clone())).await?;
+    let outcome = person.wait_done(Duration::from_secs(args.timeout_s)).await;
+    let truth = world.truth();
+    let expected = scenario.final_receive().map(str::to_owned);
+    let got = truth.last_handed_over().map(|h| h.class_name.clone());
+    let passed = matches!(outcome, Outcome::Passed { .. }) && (expected.is_none() || expected == got);
+
+    if let Ok(s) = seen.lock() {
+        if let (Some(f), Some(d)) = (&s.frame, &s.detections) {
+            let _ = crate::annotate::write(&args.out.join("frames/final.png"), f, d);
+        }
+    }
+    let mut frames: Vec<String> = std::fs::read_dir(args.out.join("frames"))
+        .map(|it| it.filter_map(|e| e.ok().map(|e| e.path().display().to_string())).collect())
+        .unwrap_or_default();
+    frames.sort();
+    let report = Report {
+        scenario: scenario.name.clone(),
+        seed: args.seed,
+        passed,
+        outcome: outcome.clone(),
+        elapsed_s: started.elapsed().as_secs_f64(),
+        expected_final_object: expected.clone(),
+        handed_over: truth.handed_over.clone(),
+        transcript: person.transcript(),
+        frames,
+    };
+    let report_path = args.out.join("report.json");
+    std::fs::write(&report_path, serde_json::to_string_pretty(&report)?).with_context(|| format!("writing {}", report_path.display()))?;
+    sup.shutdown().await;
+    drop(subs);
+    printer.abort();
+    let _ = bus.close().await;
+    println!(
+        "{} in {:.1} s: {:?}; handed over {:?} (expected {:?}); report {}",
+        if passed { "PASSED" } else { "FAILED" },
+        started.elapsed().as_secs_f64(),
+        outcome,
+        got,
+        expected,
+        report_path.display()
+    );
+    if !passed {
+        bail!("the scenario did not complete");
+    }
+    Ok(())
+}
