@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use hri_bus::mock::Expect;
-use hri_bus::{config, Bus, MockPeer};
+use hri_bus::{config, Bus, MockPeer, Publisher};
 use hri_detector::{fixtures, DetectorActor, DetectorArgs, DetectorConfig, DetectorMsg};
 use hri_protocol::{keys, CameraFrame, CameraId, Detections, Intrinsics, RobotId};
 use hri_sim::{Renderer, World, WorldConfig};
@@ -17,7 +17,8 @@ use ractor::{Actor, ActorRef};
 use tokio::runtime::Runtime;
 
 struct Rig {
-    mock: MockPeer,
+    _mock: MockPeer,
+    frames: Publisher<CameraFrame>,
     out: Expect<Detections>,
     frame: CameraFrame,
     next: u64,
@@ -34,7 +35,9 @@ impl Rig {
         let cfg = DetectorConfig { checkpoint, use_cuda: false, threads: 2, ..DetectorConfig::default() };
         let (actor, _) = Actor::spawn(None, DetectorActor, DetectorArgs { bus: bus.clone(), cfg }).await.expect("actor");
         let out = mock.expect(&keys::detections(&robot)).await.expect("expect");
-        let mut rig = Rig { mock, out, frame, next: 0, actor, _bus: bus };
+        let frames = mock.node().publisher(&keys::camera_frame(&robot, CameraId::Kinect)).await.expect("publisher");
+        assert!(frames.wait_matched(Duration::from_secs(5)).await.expect("matching"), "the detector subscribes");
+        let mut rig = Rig { _mock: mock, frames, out, frame, next: 0, actor, _bus: bus };
         for _ in 0..3 {
             rig.round_trip().await;
         }
@@ -45,9 +48,8 @@ impl Rig {
     async fn round_trip(&mut self) -> Duration {
         self.next += 1;
         let f = CameraFrame { frame_id: self.next, ..self.frame.clone() };
-        let topic = keys::camera_frame(self.mock.robot(), CameraId::Kinect);
         let start = Instant::now();
-        self.mock.publish(&topic, &f).await.expect("publish");
+        self.frames.publish(&f).await.expect("publish");
         let id = self.next;
         self.out.next_matching(Duration::from_secs(10), |d| d.frame_id == id).await.expect("detections");
         start.elapsed()
@@ -117,7 +119,8 @@ fn bench(c: &mut Criterion) {
         });
         let (p50, p90) = quantiles(samples);
         let s: hri_detector::StatsSnapshot = rt.block_on(async { ractor::call!(rig.actor, DetectorMsg::Stats).expect("stats") });
-        rows.push(format!("| {name} | {p50:.1} ms | {p90:.1} ms | {} | {} |", s.frames_processed, s.frames_dropped));
+        let infer = s.inference_us as f64 / s.frames_processed.max(1) as f64 / 1e3;
+        rows.push(format!("| {name} | {p50:.1} ms | {p90:.1} ms | {infer:.1} ms | {} | {} |", s.frames_processed, s.frames_dropped));
         rig.actor.stop(None);
     }
     g.finish();
@@ -130,7 +133,8 @@ fn bench(c: &mut Criterion) {
          libtorch at 2 threads on the CPU. compact: {which}; tiny: 64x64 random model (bus + actor\n\
          overhead floor). 40 round trips each after criterion's run.\n\
          Load average during the run (other agents share the 2 cores): {}\n\n\
-         | model | median | p90 | frames processed | frames dropped |\n|---|---|---|---|---|\n{}\n",
+         | model | median | p90 | mean inference + centroids (worker) | frames processed | frames dropped |\n\
+         |---|---|---|---|---|---|\n{}\n",
         load.trim(),
         rows.join("\n")
     );

@@ -199,6 +199,8 @@ async fn on_worker(st: &mut DetectorState, ev: WorkerEvent) -> Result<(), ActorP
     match ev {
         WorkerEvent::Detections { detections, waited, inference } => {
             Stats::bump(&st.stats.frames_processed);
+            let us = u64::try_from(inference.as_micros()).unwrap_or(u64::MAX);
+            st.stats.inference_us.fetch_add(us, std::sync::atomic::Ordering::Relaxed);
             debug!(
                 frame_id = detections.frame_id,
                 n = detections.detections.len(),

@@ -42,6 +42,8 @@ pub struct Stats {
     pub collections_sent: AtomicU64,
     pub collections_failed: AtomicU64,
     pub crops_kept: AtomicU64,
+    /// Time spent in the network and centroids, microseconds, over all processed frames.
+    pub inference_us: AtomicU64,
 }
 
 /// A copy of [`Stats`] at one moment.
@@ -57,6 +59,7 @@ pub struct StatsSnapshot {
     pub collections_sent: u64,
     pub collections_failed: u64,
     pub crops_kept: u64,
+    pub inference_us: u64,
     /// Head version serving now.
     pub model_version: u64,
 }
@@ -79,6 +82,7 @@ impl Stats {
             collections_sent: g(&self.collections_sent),
             collections_failed: g(&self.collections_failed),
             crops_kept: g(&self.crops_kept),
+            inference_us: g(&self.inference_us),
             model_version,
         }
     }

@@ -125,6 +125,7 @@ async fn the_shipped_model_finds_the_objects_of_a_rendered_scene() {
             found += usize::from(hit);
         }
     }
+    eprintln!("shipped model: {found} of {total} clear objects found with the right label, IoU > 0.5 and centroid within 5 cm");
     assert!(total >= 5, "{total} clear objects");
     assert!(found as f64 >= 0.6 * total as f64, "found {found} of {total} clear objects with the right label and centroid");
     actor.stop(None);
