@@ -13,7 +13,7 @@ impl C32 {
         Self { re, im }
     }
     #[inline]
-    pub fn mul(self, o: C32) -> C32 {
+    pub fn times(self, o: C32) -> C32 {
         C32::new(self.re * o.re - self.im * o.im, self.re * o.im + self.im * o.re)
     }
     #[inline]
@@ -57,8 +57,7 @@ impl Fft2 {
     }
 
     fn fft1(n: usize, tw: &[C32], rev: &[usize], x: &mut [C32], inverse: bool) {
-        for i in 0..n {
-            let j = rev[i];
+        for (i, &j) in rev.iter().enumerate().take(n) {
             if j > i {
                 x.swap(i, j);
             }
@@ -71,7 +70,7 @@ impl Fft2 {
                     let t = tw[k * step];
                     let t = if inverse { t.conj() } else { t };
                     let a = x[start + k];
-                    let b = x[start + k + len / 2].mul(t);
+                    let b = x[start + k + len / 2].times(t);
                     x[start + k] = C32::new(a.re + b.re, a.im + b.im);
                     x[start + k + len / 2] = C32::new(a.re - b.re, a.im - b.im);
                 }

@@ -45,6 +45,7 @@ impl GreyImage {
 
     /// Samples an `n` x `n` patch covering the axis-aligned region centred at `(cx, cy)` of size
     /// `w` x `h`, optionally rotated by `angle` radians, into `out`.
+    #[allow(clippy::too_many_arguments)]
     pub fn patch(&self, cx: f32, cy: f32, w: f32, h: f32, angle: f32, n: usize, out: &mut [f32]) {
         let (s, c) = angle.sin_cos();
         let (sx, sy) = (w / n as f32, h / n as f32);

@@ -89,7 +89,7 @@ impl Mosse {
 
     fn accumulate(&mut self, weight: f32, keep: f32) {
         for ((a, b), (f, g)) in self.a.iter_mut().zip(self.b.iter_mut()).zip(self.buf.iter().zip(&self.g)) {
-            let ga = g.mul(f.conj());
+            let ga = g.times(f.conj());
             a.re = keep * a.re + weight * ga.re;
             a.im = keep * a.im + weight * ga.im;
             *b = keep * *b + weight * f.norm_sqr();
@@ -126,7 +126,7 @@ impl Mosse {
         let lam = self.lambda;
         for ((o, a), b) in self.buf.iter_mut().zip(&self.a).zip(&self.b) {
             let h = C32::new(a.re / (b + lam), a.im / (b + lam));
-            *o = h.mul(*o);
+            *o = h.times(*o);
         }
         self.fft.run(&mut self.buf, true);
         let n = self.n;

@@ -231,13 +231,13 @@ fn tracker_detects_failure_out_of_view_and_under_occlusion_then_reacquires() {
     let r = Renderer::default();
     let mut frames = s.frames.clone();
     // Views 8..11: the camera looks 0.5 m away from the object.
-    for i in 8..11 {
-        let eye = Point3::from(frames[i].pose.translation.vector);
+    for (i, fr) in frames.iter_mut().enumerate().take(11).skip(8) {
+        let eye = Point3::from(fr.pose.translation.vector);
         let pose: Isometry3<f64> = look_at(&eye, &(s.center + Vector3::new(0.0, 0.0, 1.0) + (eye - s.center) * 2.0));
         let cam = Camera { intrinsics: k, pose };
         let f = r.render(&s.world, &cam);
         assert!(f.all_visible.iter().all(|o| o.instance_id != 1), "target still in view {i}");
-        frames[i] = camera_frame(&f, &cam, i as u64);
+        *fr = camera_frame(&f, &cam, i as u64);
     }
     // View 16: something (a hand) right in front of the lens over the whole centre.
     {
