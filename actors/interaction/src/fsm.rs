@@ -198,7 +198,7 @@ impl State {
                 };
                 format!("{what} {}{at} ({} of {})", with_article(&o.label), index + 1, objects.len())
             }
-            State::AwaitingPointing { label, .. } => format!("asking where the {label} is pointed at"),
+            State::AwaitingPointing { label, .. } => format!("asking the gesture tracker which object is the {label}"),
             State::Confirming { first, second, .. } => {
                 format!("asking: the {} or the {}", first.label, second.label)
             }

@@ -251,8 +251,11 @@ async fn fig1_dialogue_over_zenoh() {
 
     person(&mock, 4, "bring me the multimeter", Intent::Bring { label: "multimeter".into() }).await;
     until(&mut log, &mut all, said("Here is the multimeter.")).await;
-    // The Home after the hand-over.
-    until(&mut log, &mut all, |s| *s == Seen::Arm(ArmCommand::Home)).await;
+    // The Home after the hand-over (published with the sentence, so it may come first).
+    let handed = position(&all, &Seen::Arm(ArmCommand::HandOver { to: p(HAND) }));
+    if !all[handed..].contains(&Seen::Arm(ArmCommand::Home)) {
+        until(&mut log, &mut all, |s| *s == Seen::Arm(ArmCommand::Home)).await;
+    }
 
     let says: Vec<&str> = all.iter().filter_map(|s| if let Seen::Said(t) = s { Some(t.as_str()) } else { None }).collect();
     assert_eq!(
