@@ -38,12 +38,10 @@ enum Cmd {
     /// WAM kinematics for integrators: forward and inverse kinematics, helix views.
     #[command(subcommand)]
     Arm(hri_wam::cli::ArmCommand),
-    /// Speech recognition of a WAV file with the grammar of the command set.
-    #[command(subcommand)]
-    Speech(hri_speech::cli::SpeechCommand),
+    /// Recognise a WAV file with the grammar of the command set; one JSON line.
+    Listen(hri_speech::cli::ListenArgs),
     /// Speak a sentence (or write it to a WAV file) with Festival / espeak-ng.
-    #[command(subcommand)]
-    Tts(hri_tts::cli::TtsCommand),
+    Say(hri_tts::cli::SayArgs),
     /// Train the detector on a COCO-format dataset (writes .safetensors + .json sidecar).
     #[cfg(feature = "torch")]
     Train(hri_models::cli::TrainArgs),
@@ -110,8 +108,8 @@ fn main() -> Result<()> {
     let cmd = match cli.cmd {
         Cmd::Sim(cmd) => return hri_sim::cli::run(cmd).context("hri sim"),
         Cmd::Arm(cmd) => return hri_wam::cli::run(cmd).context("hri arm"),
-        Cmd::Speech(cmd) => return hri_speech::cli::run(cmd).context("hri speech"),
-        Cmd::Tts(cmd) => return hri_tts::cli::run(cmd).context("hri tts"),
+        Cmd::Listen(args) => return hri_speech::cli::run(hri_speech::cli::SpeechCommand::Listen(args)).context("hri listen"),
+        Cmd::Say(args) => return hri_tts::cli::run(hri_tts::cli::TtsCommand::Say(args)).context("hri say"),
         #[cfg(feature = "torch")]
         Cmd::Train(args) => return hri_models::cli::run(hri_models::cli::Command::Train(args)).context("hri train"),
         #[cfg(feature = "torch")]

@@ -131,7 +131,9 @@ mod tests {
         assert_eq!(line["type"], Say::NAME);
         assert_eq!(line["envelope"]["body"]["text"], "hello");
         let bad = echo_line("hri/wam1/tts/say", b"junk", false);
-        assert!(bad["error"].as_str().is_some_and(|e| e.contains("malformed")), "{bad}");
+        assert!(bad["error"].as_str().is_some_and(|e| e.contains("version 106")), "{bad}");
+        let truncated = echo_line("hri/wam1/tts/say", &bytes[..bytes.len() - 1], false);
+        assert!(truncated["error"].as_str().is_some_and(|e| e.contains("malformed")), "{truncated}");
         let unknown = echo_line("hri/wam1/x/y", b"abc", false);
         assert_eq!(unknown["bytes"], 3);
     }
