@@ -1,2 +1,21 @@
 //! Speech actor: turns audio (WAV, PCM chunks over the bus, microphone) or typed text into
 //! an `Intent`, decoding with CMU PocketSphinx and a JSGF grammar built from the current labels.
+
+mod actor;
+pub mod audio;
+pub mod cli;
+pub mod decoder;
+mod error;
+mod ffi;
+pub mod grammar;
+pub mod intent;
+pub mod lexicon;
+mod mic;
+pub mod recognizer;
+
+pub use actor::{child_spec, MicConfig, SpeechActor, SpeechArgs, SpeechConfig, SpeechMsg, SpeechStats};
+pub use audio::{read_wav, Pcm};
+pub use decoder::{Decoder, DecoderConfig, Hypothesis};
+pub use error::SpeechError;
+pub use intent::parse;
+pub use recognizer::{Recognition, Recognizer, RecognizerConfig};

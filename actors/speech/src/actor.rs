@@ -1,0 +1,309 @@
+//! The Speech actor: audio chunks on `keys::audio` (cut into utterances by the endpointer
+//! unless the source marks the end), local audio (WAV, microphone) and typed text on
+//! `keys::utterance_inject` become an `Utterance` on `keys::utterance` and an `IntentMsg` on
+//! `keys::intent`. A `ModelUpdate` on `keys::model_update` rebuilds the grammar with its labels.
+
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use hri_bus::supervisor::ChildSpec;
+use hri_bus::{Bus, Node, Publisher, StatusTask, Subscription};
+use hri_protocol::envelope::now_ns;
+use hri_protocol::{keys, AudioChunk, Intent, IntentMsg, ModelUpdate, Utterance, UtteranceSource};
+use ractor::{Actor, ActorProcessingErr, ActorRef, RpcReplyPort};
+use serde::{Deserialize, Serialize};
+use tracing::{info, info_span, warn, Instrument};
+
+use crate::audio::{Endpointer, Pcm, VadConfig};
+use crate::intent::{clean_text, parse};
+use crate::recognizer::{Recognition, Recognizer, RecognizerConfig};
+
+/// Configuration of the Speech actor (the `[speech]` table of a role file).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SpeechConfig {
+    pub recognizer: RecognizerConfig,
+    pub vad: VadConfig,
+    /// Labels in the grammar until the first `ModelUpdate`.
+    pub labels: Vec<String>,
+    /// Decode `AudioChunk`s from the bus (a microphone on another machine).
+    pub bus_audio: bool,
+    /// A local ALSA microphone (needs the `alsa` cargo feature and `arecord`).
+    pub mic: Option<MicConfig>,
+    /// Period of the status publication, ms.
+    pub status_period_ms: u64,
+}
+
+impl Default for SpeechConfig {
+    fn default() -> Self {
+        Self {
+            recognizer: RecognizerConfig::default(),
+            vad: VadConfig::default(),
+            labels: Vec::new(),
+            bus_audio: true,
+            mic: None,
+            status_period_ms: 1000,
+        }
+    }
+}
+
+/// A local ALSA capture device.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MicConfig {
+    /// ALSA device name, e.g. `default` or `plughw:1`.
+    pub device: String,
+    pub sample_rate: u32,
+}
+
+impl Default for MicConfig {
+    fn default() -> Self {
+        Self { device: "default".into(), sample_rate: 16_000 }
+    }
+}
+
+/// Counters of the actor since it started.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct SpeechStats {
+    /// Utterances decoded from audio.
+    pub decoded: u64,
+    /// Typed or simulated utterances.
+    pub injected: u64,
+    /// Intents published as `NotUnderstood` (audio and text).
+    pub not_understood: u64,
+    /// Audio whose grammar match was rejected for low confidence.
+    pub rejected: u64,
+    /// Audio with no path through the grammar.
+    pub no_match: u64,
+    pub decode_errors: u64,
+    /// Grammar rebuilds from `ModelUpdate`s.
+    pub grammar_updates: u64,
+    /// Chunks dropped because their stream changed sample rate or skipped.
+    pub audio_resets: u64,
+}
+
+/// Messages of the Speech actor.
+pub enum SpeechMsg {
+    Inject(Utterance),
+    Chunk(AudioChunk),
+    /// A whole utterance from a local source (WAV file, simulator), decoded as is.
+    Audio(Pcm),
+    /// Samples from the local microphone, endpointed like a bus stream.
+    Mic(Pcm),
+    Model(ModelUpdate),
+    Stats(RpcReplyPort<SpeechStats>),
+    /// The labels now in the grammar.
+    Labels(RpcReplyPort<Vec<String>>),
+}
+
+/// Arguments: everything a (re)start needs.
+pub struct SpeechArgs {
+    pub bus: Bus,
+    pub cfg: SpeechConfig,
+}
+
+struct Stream {
+    rate: u32,
+    next_seq: u64,
+    ep: Endpointer,
+}
+
+pub struct SpeechState {
+    cfg: SpeechConfig,
+    recognizer: Arc<Mutex<Recognizer>>,
+    utterances: Publisher<Utterance>,
+    intents: Publisher<IntentMsg>,
+    streams: HashMap<u32, Stream>,
+    mic_ep: Option<Endpointer>,
+    next_id: u64,
+    model_version: Option<u64>,
+    stats: SpeechStats,
+    _mic: Option<crate::mic::Mic>,
+    _node: Node,
+    _subs: Vec<Subscription>,
+    _alive: zenoh::liveliness::LivelinessToken,
+    _status: StatusTask,
+}
+
+/// The Speech actor.
+pub struct SpeechActor;
+
+/// Supervisor entry for the Speech actor.
+pub fn child_spec(bus: Bus, cfg: SpeechConfig) -> ChildSpec {
+    ChildSpec::new("speech", move || (SpeechActor, SpeechArgs { bus: bus.clone(), cfg: cfg.clone() }))
+}
+
+/// Stream id of the local microphone in logs.
+const MIC_STREAM: u32 = u32::MAX;
+
+impl SpeechState {
+    async fn publish(&mut self, id: u64, text: String, source: UtteranceSource, intent: Intent) {
+        if matches!(intent, Intent::NotUnderstood { .. }) {
+            self.stats.not_understood += 1;
+        }
+        info!(id, text = %text, intent = ?intent, "intent");
+        let utt = Utterance { id, text: text.clone(), source };
+        if let Err(e) = self.utterances.publish(&utt).await {
+            warn!(id, error = %e, "Utterance not published");
+        }
+        if let Err(e) = self.intents.publish(&IntentMsg { utterance_id: id, text, intent }).await {
+            warn!(id, error = %e, "IntentMsg not published");
+        }
+    }
+
+    fn fresh_id(&mut self) -> u64 {
+        self.next_id += 1;
+        self.next_id
+    }
+
+    async fn decode(&mut self, pcm: Pcm, stream: u32) {
+        let id = self.fresh_id();
+        let span = info_span!("decode", id, stream, audio_s = pcm.duration_s());
+        let rec = self.recognizer.clone();
+        let result = tokio::task::spawn_blocking(move || rec.lock().unwrap_or_else(|p| p.into_inner()).recognize(&pcm))
+            .instrument(span)
+            .await;
+        self.stats.decoded += 1;
+        let recognition = match result {
+            Ok(Ok(r)) => r,
+            Ok(Err(e)) => {
+                self.stats.decode_errors += 1;
+                warn!(id, error = %e, "decoding failed");
+                return;
+            }
+            Err(e) => {
+                self.stats.decode_errors += 1;
+                warn!(id, error = %e, "decoding task failed");
+                return;
+            }
+        };
+        let (text, confidence) = match &recognition {
+            Recognition::Heard { text, confidence, .. } => (text.clone(), *confidence),
+            Recognition::Rejected { text, confidence } => {
+                self.stats.rejected += 1;
+                (text.clone(), *confidence)
+            }
+            Recognition::NoMatch => {
+                self.stats.no_match += 1;
+                (String::new(), 0.0)
+            }
+        };
+        let intent = recognition.intent();
+        self.publish(id, text, UtteranceSource::Speech { confidence: confidence.clamp(0.0, 1.0) }, intent).await;
+    }
+
+    async fn chunk(&mut self, c: AudioChunk) {
+        let vad = self.cfg.vad.clone();
+        let stream = self.streams.entry(c.stream_id).or_insert_with(|| Stream { rate: c.sample_rate, next_seq: c.seq, ep: Endpointer::new(vad.clone(), c.sample_rate) });
+        if stream.rate != c.sample_rate || c.seq < stream.next_seq {
+            // A new or restarted source: what was buffered belongs to another stream.
+            *stream = Stream { rate: c.sample_rate, next_seq: c.seq, ep: Endpointer::new(vad, c.sample_rate) };
+            self.stats.audio_resets += 1;
+        }
+        stream.next_seq = c.seq.saturating_add(1);
+        let rate = stream.rate;
+        let mut done = stream.ep.push(&c.samples);
+        if c.end_of_utterance {
+            done.extend(stream.ep.flush());
+        }
+        for samples in done {
+            self.decode(Pcm { sample_rate: rate, samples }, c.stream_id).await;
+        }
+    }
+}
+
+impl Actor for SpeechActor {
+    type Msg = SpeechMsg;
+    type State = SpeechState;
+    type Arguments = SpeechArgs;
+
+    async fn pre_start(&self, myself: ActorRef<SpeechMsg>, args: SpeechArgs) -> Result<SpeechState, ActorProcessingErr> {
+        let cfg = args.cfg;
+        let (rc, labels) = (cfg.recognizer.clone(), cfg.labels.clone());
+        let recognizer = tokio::task::spawn_blocking(move || Recognizer::new(&rc, &labels)).await??;
+        info!(labels = recognizer.labels().len(), "speech starting");
+        let node = args.bus.node("speech")?;
+        let robot = node.robot().clone();
+        let utterances = node.publisher(&keys::utterance(&robot)).await?;
+        let intents = node.publisher(&keys::intent(&robot)).await?;
+        let mut subs = vec![
+            node.subscribe(&keys::utterance_inject(&robot), myself.clone(), |env| SpeechMsg::Inject(env.body)).await?,
+            node.subscribe(&keys::model_update(&robot), myself.clone(), |env| SpeechMsg::Model(env.body)).await?,
+        ];
+        if cfg.bus_audio {
+            subs.push(node.subscribe(&keys::audio(&robot), myself.clone(), |env| SpeechMsg::Chunk(env.body)).await?);
+        }
+        let mic = match &cfg.mic {
+            Some(m) => Some(crate::mic::Mic::start(m, myself.clone())?),
+            None => None,
+        };
+        let mic_ep = cfg.mic.as_ref().map(|m| Endpointer::new(cfg.vad.clone(), m.sample_rate));
+        let alive = node.alive().await?;
+        let status = node.spawn_status(Duration::from_millis(cfg.status_period_ms.max(50))).await?;
+        Ok(SpeechState {
+            cfg,
+            recognizer: Arc::new(Mutex::new(recognizer)),
+            utterances,
+            intents,
+            streams: HashMap::new(),
+            mic_ep,
+            // Ids from the clock, so a restarted actor does not reuse its predecessor's.
+            next_id: now_ns() / 1_000,
+            model_version: None,
+            stats: SpeechStats::default(),
+            _mic: mic,
+            _node: node,
+            _subs: subs,
+            _alive: alive,
+            _status: status,
+        })
+    }
+
+    async fn handle(&self, _myself: ActorRef<SpeechMsg>, msg: SpeechMsg, state: &mut SpeechState) -> Result<(), ActorProcessingErr> {
+        match msg {
+            SpeechMsg::Inject(u) => {
+                state.stats.injected += 1;
+                let text = clean_text(&u.text);
+                let intent = parse(&text);
+                state.publish(u.id, text, u.source, intent).await;
+            }
+            SpeechMsg::Chunk(c) => state.chunk(c).await,
+            SpeechMsg::Audio(pcm) => state.decode(pcm, 0).await,
+            SpeechMsg::Mic(pcm) => {
+                let done = state.mic_ep.as_mut().map(|ep| ep.push(&pcm.samples)).unwrap_or_default();
+                for samples in done {
+                    state.decode(Pcm { sample_rate: pcm.sample_rate, samples }, MIC_STREAM).await;
+                }
+            }
+            SpeechMsg::Model(update) => {
+                if state.model_version.is_some_and(|v| v >= update.version) {
+                    return Ok(());
+                }
+                let labels: Vec<String> = update.classes.iter().filter(|c| c.id != 0).map(|c| c.name.clone()).collect();
+                let rec = state.recognizer.clone();
+                let span = info_span!("grammar_update", version = update.version, labels = labels.len());
+                let report = tokio::task::spawn_blocking(move || rec.lock().unwrap_or_else(|p| p.into_inner()).set_labels(&labels))
+                    .instrument(span)
+                    .await;
+                match report {
+                    Ok(Ok(r)) => {
+                        state.stats.grammar_updates += 1;
+                        state.model_version = Some(update.version);
+                        info!(version = update.version, labels = ?r.labels, added = r.added_words.len(), dropped = ?r.dropped, "grammar rebuilt");
+                    }
+                    Ok(Err(e)) => warn!(version = update.version, error = %e, "grammar not rebuilt; keeping the previous one"),
+                    Err(e) => warn!(version = update.version, error = %e, "grammar task failed"),
+                }
+            }
+            SpeechMsg::Stats(reply) => {
+                let _ = reply.send(state.stats);
+            }
+            SpeechMsg::Labels(reply) => {
+                let labels = state.recognizer.lock().unwrap_or_else(|p| p.into_inner()).labels().to_vec();
+                let _ = reply.send(labels);
+            }
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,235 @@
+//! Audio to words to intent: the decoder with the grammar of the current labels, words the
+//! dictionary lacks added from Festival/espeak-ng, and rejection of low-confidence matches.
+
+use std::collections::BTreeMap;
+
+use hri_protocol::Intent;
+use serde::{Deserialize, Serialize};
+use tracing::{info, warn};
+
+use crate::audio::{resample, Pcm};
+use crate::decoder::{Decoder, DecoderConfig, Hypothesis};
+use crate::grammar::{command_words, garbage_jsgf, garbage_word, jsgf, label_words, usable_labels};
+use crate::intent::parse;
+use crate::lexicon::{espeak_phones, pronounce, G2pConfig, G2pSource, CMU_PHONES};
+use crate::SpeechError;
+
+/// Everything the recogniser needs.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RecognizerConfig {
+    pub decoder: DecoderConfig,
+    pub g2p: G2pConfig,
+    /// Grammar matches with a lower confidence are `NotUnderstood`.
+    pub min_confidence: f32,
+    /// Score the command path against a free loop of one-phone garbage words over the same
+    /// audio (a second, fast FSG pass); the per-frame gap gives the confidence.
+    pub garbage_loop: bool,
+    /// Also add espeak-ng's pronunciation of an added word as an alternate when it differs
+    /// from Festival's, so both voices' renderings match.
+    pub alternate_pronunciations: bool,
+    /// Least share of the voiced frames that recognised words must cover; below it the
+    /// decoder has let silence swallow speech it could not match, and the result is rejected.
+    pub min_coverage: f32,
+}
+
+impl Default for RecognizerConfig {
+    fn default() -> Self {
+        Self {
+            decoder: DecoderConfig::default(),
+            g2p: G2pConfig::default(),
+            min_confidence: 0.3,
+            garbage_loop: true,
+            alternate_pronunciations: true,
+            min_coverage: 0.35,
+        }
+    }
+}
+
+/// What changed when the labels were set.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct LabelReport {
+    /// Labels now in the grammar.
+    pub labels: Vec<String>,
+    /// Words added to the dictionary in this call, with their phones and source.
+    pub added_words: Vec<(String, Vec<String>, G2pSource)>,
+    /// Labels left out, with why.
+    pub dropped: Vec<(String, String)>,
+}
+
+/// The outcome of one utterance.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Recognition {
+    /// The grammar explains the audio: the words, their intent and the confidence.
+    Heard { text: String, intent: Intent, confidence: f32 },
+    /// The best grammar path is too unlikely against free phones (gibberish, other speech).
+    Rejected { text: String, confidence: f32 },
+    /// No complete path through the grammar (silence, noise, cut-off speech).
+    NoMatch,
+}
+
+impl Recognition {
+    /// The intent to publish: rejected and unmatched audio are `NotUnderstood`.
+    pub fn intent(&self) -> Intent {
+        match self {
+            Recognition::Heard { intent, .. } => intent.clone(),
+            Recognition::Rejected { text, .. } => Intent::NotUnderstood { text: text.clone() },
+            Recognition::NoMatch => Intent::NotUnderstood { text: String::new() },
+        }
+    }
+}
+
+/// The recogniser of the speech actor.
+pub struct Recognizer {
+    decoder: Decoder,
+    cfg: RecognizerConfig,
+    labels: Vec<String>,
+    /// Words added at run time, so a rebuild does not ask Festival again.
+    added: BTreeMap<String, Vec<String>>,
+    grammar: String,
+}
+
+impl std::fmt::Debug for Recognizer {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Recognizer").field("labels", &self.labels).finish_non_exhaustive()
+    }
+}
+
+impl Recognizer {
+    /// Loads the model and builds the grammar for `labels`.
+    pub fn new(cfg: &RecognizerConfig, labels: &[String]) -> Result<Self, SpeechError> {
+        let mut decoder = Decoder::new(&cfg.decoder)?;
+        if let Some(w) = command_words().into_iter().find(|w| decoder.lookup(w).is_none()) {
+            return Err(SpeechError::Word { word: w.into(), reason: "command word missing from the dictionary".into() });
+        }
+        let mut garbage = Vec::new();
+        if cfg.garbage_loop {
+            for p in CMU_PHONES {
+                let w = garbage_word(p);
+                decoder.add_word(&w, &[p.to_owned()])?;
+                garbage.push(w);
+            }
+            decoder.set_reference_grammar(&garbage_jsgf(&garbage))?;
+        }
+        let mut r = Self { decoder, cfg: cfg.clone(), labels: Vec::new(), added: BTreeMap::new(), grammar: String::new() };
+        r.set_labels(labels)?;
+        Ok(r)
+    }
+
+    /// The labels in the grammar now.
+    pub fn labels(&self) -> &[String] {
+        &self.labels
+    }
+
+    /// The JSGF text in use.
+    pub fn grammar(&self) -> &str {
+        &self.grammar
+    }
+
+    /// Rebuilds the grammar for `labels`, first giving every word missing from the
+    /// dictionary a pronunciation; a label with a word nobody can pronounce is left out.
+    pub fn set_labels(&mut self, labels: &[String]) -> Result<LabelReport, SpeechError> {
+        let (candidates, mut dropped) = usable_labels(labels.iter().map(String::as_str));
+        let mut missing: Vec<String> = Vec::new();
+        for l in &candidates {
+            for w in label_words(l) {
+                if self.decoder.lookup(w).is_none() && !missing.iter().any(|m| m == w) {
+                    missing.push(w.to_owned());
+                }
+            }
+        }
+        let mut added_words = Vec::new();
+        let mut unpronounceable: BTreeMap<String, String> = BTreeMap::new();
+        if !missing.is_empty() {
+            let refs: Vec<&str> = missing.iter().map(String::as_str).collect();
+            for (w, res) in missing.iter().zip(pronounce(&self.cfg.g2p, &refs)) {
+                match res.and_then(|(phones, src)| self.decoder.add_word(w, &phones).map(|()| (phones, src))) {
+                    Ok((phones, src)) => {
+                        info!(word = %w, phones = %phones.join(" "), source = ?src, "added word");
+                        if self.cfg.alternate_pronunciations && src == G2pSource::Festival {
+                            match espeak_phones(&self.cfg.g2p, w) {
+                                Ok(alt) if alt != phones => match self.decoder.add_word(&format!("{w}(2)"), &alt) {
+                                    Ok(()) => info!(word = %w, phones = %alt.join(" "), "added espeak-ng alternate"),
+                                    Err(e) => warn!(word = %w, error = %e, "alternate not added"),
+                                },
+                                Ok(_) => {}
+                                Err(e) => warn!(word = %w, error = %e, "no espeak-ng alternate"),
+                            }
+                        }
+                        self.added.insert(w.clone(), phones.clone());
+                        added_words.push((w.clone(), phones, src));
+                    }
+                    Err(e) => {
+                        warn!(word = %w, error = %e, "no pronunciation; label left out");
+                        unpronounceable.insert(w.clone(), e.to_string());
+                    }
+                }
+            }
+        }
+        let mut kept = Vec::new();
+        for l in candidates {
+            match label_words(&l).into_iter().find_map(|w| unpronounceable.get(w)) {
+                Some(why) => dropped.push((l, why.clone())),
+                None => kept.push(l),
+            }
+        }
+        let grammar = jsgf(&kept);
+        self.decoder.set_grammar(&grammar)?;
+        self.grammar = grammar;
+        self.labels = kept.clone();
+        Ok(LabelReport { labels: kept, added_words, dropped })
+    }
+
+    /// The raw best path for `pcm` (resampled to the model's rate).
+    pub fn hypothesis(&mut self, pcm: &Pcm) -> Result<Option<Hypothesis>, SpeechError> {
+        let rate = self.cfg.decoder.sample_rate;
+        let pcm = if pcm.sample_rate == rate { std::borrow::Cow::Borrowed(pcm) } else { std::borrow::Cow::Owned(resample(pcm, rate)) };
+        self.decoder.decode(&pcm.samples)
+    }
+
+    /// Recognises one utterance.
+    pub fn recognize(&mut self, pcm: &Pcm) -> Result<Recognition, SpeechError> {
+        let rate = self.cfg.decoder.sample_rate;
+        let Some(h) = self.hypothesis(pcm)? else { return Ok(Recognition::NoMatch) };
+        let voiced = voiced_frames(&resample(pcm, rate).samples, rate);
+        let coverage = word_coverage(&voiced, &h);
+        let confidence = h.confidence.min(if coverage < self.cfg.min_coverage { coverage } else { 1.0 });
+        Ok(if confidence < self.cfg.min_confidence || coverage < self.cfg.min_coverage {
+            Recognition::Rejected { text: h.text, confidence }
+        } else {
+            Recognition::Heard { intent: parse(&h.text), text: h.text, confidence }
+        })
+    }
+}
+
+/// Which 10 ms frames carry speech energy: within 30 dB of the loudest frame and above
+/// -55 dBFS.
+pub fn voiced_frames(samples: &[i16], rate: u32) -> Vec<bool> {
+    let n = (rate / 100).max(1) as usize;
+    let db: Vec<f64> = samples
+        .chunks(n)
+        .map(|f| {
+            let e = f.iter().map(|&s| f64::from(s).powi(2)).sum::<f64>() / f.len().max(1) as f64;
+            10.0 * (e / (32768.0f64 * 32768.0)).max(1e-12).log10()
+        })
+        .collect();
+    let loudest = db.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    db.iter().map(|&d| d > loudest - 30.0 && d > -55.0).collect()
+}
+
+/// Share of the voiced frames inside a recognised word (1 when nothing is voiced).
+pub fn word_coverage(voiced: &[bool], h: &Hypothesis) -> f32 {
+    let total = voiced.iter().filter(|v| **v).count();
+    if total == 0 {
+        return 1.0;
+    }
+    let mut inside = vec![false; voiced.len()];
+    for w in &h.words {
+        let (a, b) = (w.start_frame.max(0) as usize, (w.end_frame.max(0) as usize).min(voiced.len().saturating_sub(1)));
+        for f in inside.iter_mut().take(b + 1).skip(a) {
+            *f = true;
+        }
+    }
+    let covered = voiced.iter().zip(&inside).filter(|(v, i)| **v && **i).count();
+    covered as f32 / total as f32
+}

@@ -1,0 +1,113 @@
+//! The Speech actor alone, with a MockPeer over real Zenoh: typed text in, intent out; a
+//! ModelUpdate that adds a label missing from cmudict, then real audio chunks naming it,
+//! endpointed by the actor; gibberish gives NotUnderstood; garbage is counted, not fatal.
+
+mod common;
+
+use std::time::Duration;
+
+use common::*;
+use hri_bus::{config, Bus, MockPeer};
+use hri_protocol::*;
+use hri_speech::{SpeechActor, SpeechArgs, SpeechConfig, SpeechMsg};
+use ractor::{Actor, ActorRef};
+
+const WAIT: Duration = Duration::from_secs(20);
+
+async fn setup(robot: &str) -> (MockPeer, ActorRef<SpeechMsg>) {
+    let robot = RobotId::new(robot).expect("robot");
+    let port = config::free_tcp_port().expect("port");
+    let bus = Bus::open(config::loopback_peer(Some(port), &[]).expect("config"), robot.clone()).await.expect("bus");
+    let mock = MockPeer::connect_loopback(port, robot).await.expect("mock");
+    let cfg = SpeechConfig { labels: vec!["cup".into(), "cell phone".into()], ..SpeechConfig::default() };
+    let (actor, _) = Actor::spawn(None, SpeechActor, SpeechArgs { bus, cfg }).await.expect("spawn speech");
+    (mock, actor)
+}
+
+fn model_update(version: u64, names: &[&str]) -> ModelUpdate {
+    let classes: Vec<ClassInfo> =
+        std::iter::once("background").chain(names.iter().copied()).enumerate().map(|(i, n)| ClassInfo { id: i as u32, name: n.into() }).collect();
+    let rows = classes.len() as u32;
+    ModelUpdate { version, classes, head: HeadWeights { rows, cols: 2, weight: vec![0.0; rows as usize * 2], bias: vec![0.0; rows as usize] }, trunk: "0123abcd".into() }
+}
+
+/// Audio as a microphone would stream it: silence, the speech, silence, in 100 ms chunks.
+fn chunks(stream_id: u32, pcm: &hri_speech::Pcm) -> Vec<AudioChunk> {
+    let rate = pcm.sample_rate as usize;
+    let mut all = vec![0i16; rate / 2];
+    all.extend_from_slice(&pcm.samples);
+    all.extend(vec![0i16; rate]);
+    all.chunks(rate / 10)
+        .enumerate()
+        .map(|(i, c)| AudioChunk { stream_id, seq: i as u64, sample_rate: pcm.sample_rate, samples: c.to_vec(), end_of_utterance: false })
+        .collect()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn typed_text_gives_the_same_intents_as_speech() {
+    let (mock, _actor) = setup("speech-typed").await;
+    let r = mock.robot().clone();
+    let mut intents = mock.expect(&keys::intent(&r)).await.expect("expect");
+    let mut utterances = mock.expect(&keys::utterance(&r)).await.expect("expect");
+    let typed = Utterance { id: 42, text: "Could you bring me the cell phone, please?".into(), source: UtteranceSource::Typed };
+    mock.publish(&keys::utterance_inject(&r), &typed).await.expect("inject");
+    let i = intents.next(WAIT).await.expect("intent").body;
+    assert_eq!((i.utterance_id, i.intent), (42, Intent::Bring { label: "cell phone".into() }));
+    let u = utterances.next(WAIT).await.expect("utterance").body;
+    assert_eq!((u.id, u.source), (42, UtteranceSource::Typed));
+
+    let odd = Utterance { id: 43, text: "sing me a song".into(), source: UtteranceSource::Simulated };
+    mock.publish(&keys::utterance_inject(&r), &odd).await.expect("inject");
+    let i = intents.next(WAIT).await.expect("intent").body;
+    assert_eq!(i.intent, Intent::NotUnderstood { text: "sing me a song".into() });
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn model_update_adds_multimeter_and_streamed_audio_is_recognised() {
+    let (mock, actor) = setup("speech-audio").await;
+    let r = mock.robot().clone();
+    let mut intents = mock.expect(&keys::intent(&r)).await.expect("expect");
+    mock.publish(&keys::model_update(&r), &model_update(3, &["cup", "cell phone", "multimeter"])).await.expect("update");
+    let mut labels = Vec::new();
+    for _ in 0..100 {
+        labels = ractor::call!(actor, SpeechMsg::Labels).expect("labels");
+        if labels.iter().any(|l| l == "multimeter") {
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    assert_eq!(labels, ["cell phone", "cup", "multimeter"]);
+
+    let voice = &voices()[0];
+    for c in chunks(1, &render(voice, "bring me the multimeter")) {
+        mock.publish(&keys::audio(&r), &c).await.expect("chunk");
+    }
+    let i = intents.next(WAIT).await.expect("intent").body;
+    assert_eq!(i.intent, Intent::Bring { label: "multimeter".into() }, "{i:?}");
+
+    let mut gibberish = chunks(2, &render(voice, "blorp fnargle zibbit wuzzle"));
+    if let Some(last) = gibberish.last_mut() {
+        last.end_of_utterance = true;
+    }
+    for c in gibberish {
+        mock.publish(&keys::audio(&r), &c).await.expect("chunk");
+    }
+    let i = intents.next(WAIT).await.expect("intent").body;
+    assert!(matches!(i.intent, Intent::NotUnderstood { .. }), "{i:?}");
+    let stats = ractor::call!(actor, SpeechMsg::Stats).expect("stats");
+    assert_eq!((stats.decoded, stats.not_understood, stats.grammar_updates), (2, 1, 1), "{stats:?}");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn garbage_and_bad_messages_are_dropped_and_counted() {
+    let (mock, actor) = setup("speech-garbage").await;
+    let r = mock.robot().clone();
+    let mut intents = mock.expect(&keys::intent(&r)).await.expect("expect");
+    mock.publish_raw(keys::utterance_inject(&r).key(), vec![0xff; 64]).await.expect("raw");
+    mock.publish_raw(keys::audio(&r).key(), vec![1, 2, 3]).await.expect("raw");
+    let help = Utterance { id: 7, text: "help".into(), source: UtteranceSource::Typed };
+    mock.publish(&keys::utterance_inject(&r), &help).await.expect("inject");
+    assert_eq!(intents.next(WAIT).await.expect("intent").body.intent, Intent::Help);
+    let stats = ractor::call!(actor, SpeechMsg::Stats).expect("stats");
+    assert_eq!(stats.injected, 1);
+}
