@@ -44,6 +44,7 @@ fn main() {
     let mut report = String::from("# Speech recognition figures\n\n");
     let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
     let _ = writeln!(report, "Load average at the start (other agents share the 2 cores): {}\n", load.trim());
+    let _ = writeln!(report, "Profile: {} (`cargo bench --profile dev` to reuse the dev build).\n", if cfg!(debug_assertions) { "dev" } else { "bench/release" });
     let _ = writeln!(report, "| figure | value |\n|---|---|");
     let _ = writeln!(report, "| fixture | {} utterances, {audio_s:.1} s of audio, {} voices |", corpus.len(), common::voices().len());
     for (name, garbage_loop) in [("grammar + garbage loop (default)", true), ("grammar only", false)] {

@@ -1,4 +1,5 @@
-//! Prints raw decoder scores of WAV files: `cargo run -p hri-speech --example probe -- FILE...`.
+//! Prints the command path, its gap to the garbage loop, word coverage and confidence of WAV
+//! files (used to calibrate the rejection thresholds): `cargo run -p hri-speech --example probe -- FILE...`.
 
 use std::time::Instant;
 
@@ -7,8 +8,7 @@ use hri_speech::{read_wav, Recognizer, RecognizerConfig};
 fn main() {
     let labels: Vec<String> = ["cup", "cell phone", "rubik's cube", "screwdriver", "book", "apple", "multimeter"].iter().map(|s| (*s).to_owned()).collect();
     let t0 = Instant::now();
-    let mut cfg = RecognizerConfig::default();
-    cfg.min_confidence = 0.0;
+    let cfg = RecognizerConfig { min_confidence: 0.0, ..RecognizerConfig::default() };
     let mut rec = match Recognizer::new(&cfg, &labels) {
         Ok(r) => r,
         Err(e) => {

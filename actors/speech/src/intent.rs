@@ -186,9 +186,7 @@ fn parse_core(t: &[String]) -> Option<Intent> {
     let bring_rest = if BRING_VERBS.contains(&t[0].as_str()) {
         let rest = &t[1..];
         Some(strip_prefix(rest, &[&["me"], &["us"]]).unwrap_or(rest))
-    } else if starts(t, &["pick", "up"]) {
-        Some(&t[2..])
-    } else if starts(t, &["i", "need"]) || starts(t, &["i", "want"]) {
+    } else if starts(t, &["pick", "up"]) || starts(t, &["i", "need"]) || starts(t, &["i", "want"]) {
         Some(&t[2..])
     } else {
         None

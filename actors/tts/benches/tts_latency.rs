@@ -29,6 +29,7 @@ fn main() {
     let mut report = String::from("# TTS figures\n\n");
     let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
     let _ = writeln!(report, "Load average at the start (other agents share the 2 cores): {}\n", load.trim());
+    let _ = writeln!(report, "Profile: {} (`cargo bench --profile dev` to reuse the dev build).\n", if cfg!(debug_assertions) { "dev" } else { "bench/release" });
     let _ = writeln!(report, "| engine | sentence | time to first audio (median of 5) | audio length |\n|---|---|---|---|");
     for engine in [Engine::Festival, Engine::EspeakNg] {
         for s in SENTENCES {
