@@ -13,7 +13,8 @@ export DEBIAN_FRONTEND=noninteractive
 
 log() { printf '\033[1m[setup]\033[0m %s\n' "$*" >&2; }
 
-APT_PACKAGES=(pocketsphinx pocketsphinx-en-us libpocketsphinx-dev festival espeak-ng sox iproute2
+APT_PACKAGES=(pocketsphinx pocketsphinx-en-us libpocketsphinx-dev libsphinxbase-dev festival festlex-cmu
+  festvox-kallpc16k espeak-ng sox alsa-utils iproute2
   pkg-config build-essential ca-certificates)
 missing=()
 for p in "${APT_PACKAGES[@]}"; do

@@ -33,6 +33,11 @@ pub struct DemoArgs {
     /// Give up after this many seconds.
     #[arg(long, default_value_t = 300)]
     pub timeout_s: u64,
+    /// Smallest class probability the detector reports (0.3: the shipped compact model is
+    /// unsure of small objects at the Kinect's distance; 0.5 misses the cup of fig1).
+    #[cfg(feature = "torch")]
+    #[arg(long, default_value_t = 0.3)]
+    pub score_threshold: f32,
 }
 
 /// What `report.json` holds.
@@ -68,6 +73,27 @@ fn repo_path(p: &Path) -> PathBuf {
     p.to_path_buf()
 }
 
+/// Base-class images the learner builds its negative bank from: rendered once into
+/// `OUT/negatives` (about 2 s) and reused by later runs with the same seed.
+#[cfg(feature = "torch")]
+fn negative_bank_dataset(out: &Path, seed: u64) -> Result<PathBuf> {
+    let dir = out.join(format!("negatives-seed{seed}"));
+    if dir.join("annotations.json").exists() {
+        return Ok(dir);
+    }
+    println!("rendering 60 base-class scenes for the learner's negative bank into {}", dir.display());
+    let cfg = hri_sim::dataset::DatasetConfig {
+        out: dir.clone(),
+        images: 60,
+        seed: seed.wrapping_add(1_000_003),
+        classes: hri_sim::world::ClassSet::Base,
+        size: 400,
+        views: hri_sim::dataset::Views::Scene,
+    };
+    hri_sim::dataset::generate(&cfg, None).context("rendering the negative-bank dataset")?;
+    Ok(dir)
+}
+
 /// Latest Kinect frame and detections, for the annotated PNGs.
 #[derive(Default)]
 struct Seen {
@@ -100,9 +126,11 @@ pub async fn demo(robot: RobotId, args: DemoArgs) -> Result<()> {
     #[cfg(feature = "torch")]
     {
         cfg.detector.checkpoint = repo_path(&cfg.detector.checkpoint);
+        cfg.detector.score_threshold = args.score_threshold;
         cfg.learner.checkpoint = repo_path(&cfg.learner.checkpoint);
         cfg.learner.data_dir = learner_dir.clone();
         cfg.learner.seed = args.seed;
+        cfg.learner.base_dataset = Some(negative_bank_dataset(&args.out, args.seed)?);
         if !cfg.detector.checkpoint.exists() {
             bail!("no detector weights at {} (see README: Shipped weights)", cfg.detector.checkpoint.display());
         }
