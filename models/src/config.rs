@@ -133,6 +133,25 @@ pub struct ModelConfig {
 pub const FEATURE_STRIDE: i64 = 16;
 
 impl ModelConfig {
+    /// A compact network small enough to train or run in a few milliseconds (64x64 input, fc7
+    /// of 32): the fixture of tests and benchmarks.
+    pub fn tiny() -> Self {
+        ModelConfig {
+            compact_width: 4,
+            image_size: 64,
+            anchor_sizes: vec![16.0, 32.0],
+            anchor_aspects: vec![1.0],
+            rpn_channels: 16,
+            pre_nms: 50,
+            test_proposals: 20,
+            grid: 3,
+            reduce_channels: Some(8),
+            fc_dims: [32, 32],
+            sampling: SamplingConfig { anchors_per_image: 32, train_proposals: 20, regions_per_image: 16, ..SamplingConfig::default() },
+            ..ModelConfig::compact()
+        }
+    }
+
     /// The CPU default: compact trunk, narrow recognition net, 400x400 input.
     pub fn compact() -> Self {
         ModelConfig {

@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use hri_models::checkpoint::{self, ClassEntry};
-use hri_models::config::{ModelConfig, SamplingConfig};
+use hri_models::config::ModelConfig;
 use hri_models::DetectorNet;
 use tch::Device;
 
@@ -12,20 +12,7 @@ use crate::error::DetectorError;
 
 /// A compact network small enough to run in a few milliseconds (64x64 input, fc7 of 32).
 pub fn tiny_config() -> ModelConfig {
-    ModelConfig {
-        compact_width: 4,
-        image_size: 64,
-        anchor_sizes: vec![16.0, 32.0],
-        anchor_aspects: vec![1.0],
-        rpn_channels: 16,
-        pre_nms: 50,
-        test_proposals: 20,
-        grid: 3,
-        reduce_channels: Some(8),
-        fc_dims: [32, 32],
-        sampling: SamplingConfig { anchors_per_image: 32, train_proposals: 20, regions_per_image: 16, ..SamplingConfig::default() },
-        ..ModelConfig::compact()
-    }
+    ModelConfig::tiny()
 }
 
 /// Classes of the fixture checkpoints.

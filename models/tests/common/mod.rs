@@ -3,7 +3,7 @@
 
 use hri_models::boxes::BBox;
 use hri_models::checkpoint::ClassEntry;
-use hri_models::config::{ModelConfig, SamplingConfig};
+use hri_models::config::ModelConfig;
 use hri_models::image::RgbImage;
 use hri_models::train::PreparedSample;
 use rand::{Rng, SeedableRng};
@@ -11,20 +11,7 @@ use rand_chacha::ChaCha8Rng;
 
 /// A compact network small enough to train for a few steps in a test.
 pub fn tiny_config() -> ModelConfig {
-    ModelConfig {
-        compact_width: 4,
-        image_size: 64,
-        anchor_sizes: vec![16.0, 32.0],
-        anchor_aspects: vec![1.0],
-        rpn_channels: 16,
-        pre_nms: 50,
-        test_proposals: 20,
-        grid: 3,
-        reduce_channels: Some(8),
-        fc_dims: [32, 32],
-        sampling: SamplingConfig { anchors_per_image: 32, train_proposals: 20, regions_per_image: 16, ..SamplingConfig::default() },
-        ..ModelConfig::compact()
-    }
+    ModelConfig::tiny()
 }
 
 pub fn two_classes() -> Vec<ClassEntry> {
