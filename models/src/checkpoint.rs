@@ -117,6 +117,65 @@ pub fn read_sidecar(weights: &Path) -> Result<Sidecar, ModelError> {
 
 /// Loads a checkpoint: checks the fingerprint, every tensor's presence and shape.
 pub fn load(path: &Path, device: Device) -> Result<(DetectorNet, Sidecar), ModelError> {
+    let (sidecar, tensors) = read_checked(path)?;
+    let mut net = DetectorNet::new(&sidecar.config, sidecar.classes.len(), device)?;
+    copy_into(&mut net, tensors.into_iter().collect(), path, &HashMap::new())?;
+    Ok((net, sidecar))
+}
+
+/// Initialises `net` (whose config may differ from the checkpoint's in its anchor set only)
+/// from the checkpoint at `path`. Each new anchor shape takes the objectness and box-delta
+/// rows of the nearest old shape (in log width and height), with the deltas rescaled so that
+/// it starts out predicting the same boxes. Returns (new shape index, old shape index) for
+/// every shape that is not an exact copy.
+pub fn init_from(net: &mut DetectorNet, path: &Path) -> Result<Vec<(usize, usize)>, ModelError> {
+    let (sidecar, tensors) = read_checked(path)?;
+    if sidecar.classes.len() != net.recognition().num_classes() {
+        return Err(ModelError::checkpoint(path, format!("{} classes, network has {}", sidecar.classes.len(), net.recognition().num_classes())));
+    }
+    let mut tensors: HashMap<String, Tensor> = tensors.into_iter().collect();
+    let old = crate::anchors::anchor_shapes(&sidecar.config.anchor_sizes, &sidecar.config.anchor_aspects);
+    let new = crate::anchors::anchor_shapes(&net.cfg.anchor_sizes, &net.cfg.anchor_aspects);
+    let nearest = nearest_shapes(&old, &new);
+    let moved: Vec<(usize, usize)> = nearest.iter().copied().enumerate().filter(|&(j, i)| old.len() != new.len() || i != j || old[i] != new[j]).collect();
+    if !moved.is_empty() {
+        let mut take = |name: &str| tensors.remove(name).ok_or_else(|| ModelError::checkpoint(path, format!("missing tensor {name}")));
+        let (ow, ob) = (take("localization.objectness.weight")?, take("localization.objectness.bias")?);
+        let (dw, db) = (take("localization.deltas.weight")?, take("localization.deltas.bias")?);
+        let idx = Tensor::from_slice(&nearest.iter().map(|&i| i as i64).collect::<Vec<_>>());
+        tensors.insert("localization.objectness.weight".into(), ow.f_index_select(0, &idx)?);
+        tensors.insert("localization.objectness.bias".into(), ob.f_index_select(0, &idx)?);
+        let mut rows = Vec::with_capacity(4 * new.len());
+        let (mut scale, mut shift) = (Vec::with_capacity(4 * new.len()), Vec::with_capacity(4 * new.len()));
+        for (j, &i) in nearest.iter().enumerate() {
+            let (rw, rh) = (old[i].0 / new[j].0, old[i].1 / new[j].1);
+            rows.extend((0..4).map(|c| (4 * i + c) as i64));
+            scale.extend([rw, rh, 1.0, 1.0]);
+            shift.extend([0.0, 0.0, rw.ln(), rh.ln()]);
+        }
+        let rows = Tensor::from_slice(&rows);
+        let scale = Tensor::from_slice(&scale);
+        let dw = dw.f_index_select(0, &rows)?;
+        let dw = dw.f_mul(&scale.f_view([-1, 1, 1, 1])?.f_to_kind(dw.kind())?)?;
+        let db = db.f_index_select(0, &rows)?;
+        let db = db.f_mul(&scale.f_to_kind(db.kind())?)?.f_add(&Tensor::from_slice(&shift).f_to_kind(db.kind())?)?;
+        tensors.insert("localization.deltas.weight".into(), dw);
+        tensors.insert("localization.deltas.bias".into(), db);
+    }
+    copy_into(net, tensors, path, &HashMap::new())?;
+    Ok(moved)
+}
+
+/// For each shape of `new`, the index of the closest shape of `old` (L1 in log w, log h).
+pub fn nearest_shapes(old: &[(f32, f32)], new: &[(f32, f32)]) -> Vec<usize> {
+    let d = |a: (f32, f32), b: (f32, f32)| (a.0 / b.0).ln().abs() + (a.1 / b.1).ln().abs();
+    new.iter()
+        .map(|&n| (0..old.len()).min_by(|&x, &y| d(old[x], n).total_cmp(&d(old[y], n))).unwrap_or(0))
+        .collect()
+}
+
+/// Sidecar and tensors of a checkpoint whose weights match the sidecar's fingerprint.
+fn read_checked(path: &Path) -> Result<(Sidecar, Vec<(String, Tensor)>), ModelError> {
     let sidecar = read_sidecar(path)?;
     let bytes = std::fs::read(path).map_err(|e| ModelError::io(path, e))?;
     let mut h = Fnv64::default();
@@ -128,9 +187,7 @@ pub fn load(path: &Path, device: Device) -> Result<(DetectorNet, Sidecar), Model
         ));
     }
     let tensors = Tensor::read_safetensors(path).map_err(|e| ModelError::checkpoint(path, format!("not a valid safetensors file: {e}")))?;
-    let mut net = DetectorNet::new(&sidecar.config, sidecar.classes.len(), device)?;
-    copy_into(&mut net, tensors.into_iter().collect(), path, &HashMap::new())?;
-    Ok((net, sidecar))
+    Ok((sidecar, tensors))
 }
 
 /// Copies `tensors` (names after `rename`) into the matching variables of `net`; every

@@ -10,7 +10,7 @@ use crate::dataset::Dataset;
 use crate::detector::{auto_device, init_threads, Detector};
 use crate::error::ModelError;
 use crate::metrics::{self, EvalReport};
-use crate::train::{self, TrainJob, TrainOptions};
+use crate::train::{self, LrSchedule, TrainJob, TrainOptions};
 
 /// Model commands.
 #[derive(Debug, Subcommand)]
@@ -68,6 +68,28 @@ pub struct TrainArgs {
     /// Continue training from this checkpoint (its config and classes are kept).
     #[arg(long)]
     pub resume: Option<PathBuf>,
+    /// Initialise from this checkpoint (its classes are kept) with this command's config;
+    /// unlike --resume the anchor set may change (new shapes start from the nearest old one).
+    #[arg(long, conflicts_with = "resume")]
+    pub init: Option<PathBuf>,
+    /// Learning-rate schedule from --lr.
+    #[arg(long, value_enum, default_value_t = LrSchedule::Constant)]
+    pub lr_schedule: LrSchedule,
+    /// Floor of the cosine and step schedules.
+    #[arg(long, default_value_t = 0.0)]
+    pub lr_min: f64,
+    /// Colour jitter strength (brightness, contrast, channel gains within +-this; 0: none).
+    #[arg(long, default_value_t = 0.0)]
+    pub jitter: f32,
+    /// Anchor sizes (sqrt of area, network pixels), comma-separated; default: the config's.
+    #[arg(long, value_delimiter = ',')]
+    pub anchor_sizes: Option<Vec<f32>>,
+    /// Anchor aspect ratios (height / width), comma-separated; default: the config's.
+    #[arg(long, value_delimiter = ',')]
+    pub anchor_aspects: Option<Vec<f32>>,
+    /// More training datasets (all of their images train; validation comes from --dataset).
+    #[arg(long)]
+    pub extra_dataset: Vec<PathBuf>,
     /// Hide the progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -93,6 +115,10 @@ pub struct EvalDetectArgs {
     /// Operating score threshold for total accuracy (default: the checkpoint's).
     #[arg(long)]
     pub score_threshold: Option<f32>,
+    /// Score AP COCO-style: every class of a box above 0.01 is a detection, NMS per class
+    /// (default: one label per box and class-agnostic NMS, as the robot's detector reports).
+    #[arg(long)]
+    pub per_class: bool,
 }
 
 /// Runs one model command, printing a summary to stdout.
@@ -106,19 +132,40 @@ pub fn run(cmd: Command) -> Result<(), ModelError> {
 fn run_train(a: TrainArgs) -> Result<(), ModelError> {
     init_threads(a.threads);
     train::check_out_path(&a.out)?;
-    let mut config = ModelConfig::for_trunk(a.config);
+    let mut config = match &a.init {
+        Some(p) => crate::checkpoint::read_sidecar(p)?.config,
+        None => ModelConfig::for_trunk(a.config),
+    };
     if let Some(s) = a.image_size {
         config.image_size = s;
+    }
+    if let Some(v) = a.anchor_sizes {
+        config.anchor_sizes = v;
+    }
+    if let Some(v) = a.anchor_aspects {
+        config.anchor_aspects = v;
     }
     config.validate()?;
     let job = TrainJob {
         dataset: a.dataset,
         config,
         out: a.out.clone(),
-        options: TrainOptions { steps: a.steps, lr: a.lr, seed: a.seed, val_every: a.val_every, progress: !a.quiet, ..TrainOptions::default() },
+        options: TrainOptions {
+            steps: a.steps,
+            lr: a.lr,
+            schedule: a.lr_schedule,
+            lr_min: a.lr_min,
+            jitter: a.jitter,
+            seed: a.seed,
+            val_every: a.val_every,
+            progress: !a.quiet,
+            ..TrainOptions::default()
+        },
         val_images: a.val_images,
         vgg_weights: a.vgg_weights,
         resume: a.resume,
+        init: a.init,
+        extra_datasets: a.extra_dataset,
     };
     let r = train::run_job(&job)?;
     println!("trained {} steps in {:.0} s on {:?}", r.steps, r.seconds, auto_device());
@@ -146,7 +193,7 @@ pub fn run_eval(a: EvalDetectArgs) -> Result<EvalReport, ModelError> {
     let mut hash = Fnv64::default();
     let samples = train::prepare_samples(&ds, &idx, det.net().cfg.image_size, &class_map, &mut hash, true)?;
     let mut results = Vec::new();
-    let report = train::evaluate_prepared_with(det.net(), det.classes(), &samples, Some(&mut results), det.options())?;
+    let report = train::evaluate_prepared_mode(det.net(), det.classes(), &samples, Some(&mut results), det.options(), a.per_class)?;
     std::fs::create_dir_all(&a.out).map_err(|e| ModelError::io(&a.out, e))?;
     let rp = a.out.join("eval_report.json");
     let text = serde_json::to_string_pretty(&report).map_err(|e| ModelError::json(&rp, e))?;
@@ -165,6 +212,11 @@ fn print_report(r: &EvalReport) {
             Some(v) => println!("  AP50 {name:<20} {v:.3}"),
             None => println!("  AP50 {name:<20} (no ground truth)"),
         }
+    }
+    let top1: Vec<String> =
+        r.top1_per_class.iter().filter_map(|(n, v)| v.map(|v| format!("{n} {v:.2}"))).collect();
+    if !top1.is_empty() {
+        println!("  top-1 per class: {}", top1.join(", "));
     }
     println!(
         "mAP50 {:.3}  top-1 {:.3}  total accuracy {:.3} (recall {:.3} at score >= {})  ms median {:.1} p90 {:.1}",

@@ -167,3 +167,57 @@ pub fn postprocess(raw: &RawDetections, opt: &DetectOptions, sx: f32, sy: f32) -
     let scores: Vec<f32> = cands.iter().map(|d| d.score).collect();
     boxes::nms(&bxs, &scores, opt.nms_iou, opt.max_detections).into_iter().map(|i| cands[i].clone()).collect()
 }
+
+/// COCO-style variant of [`postprocess`] for AP: every class whose probability reaches the
+/// threshold makes a detection of its box, and NMS runs per class, so one box can count
+/// for two classes. The robot's detector keeps [`postprocess`] (one label per object).
+pub fn postprocess_per_class(raw: &RawDetections, opt: &DetectOptions, sx: f32, sy: f32) -> Vec<Detection> {
+    let rows = raw.rows;
+    let mut out: Vec<Detection> = Vec::new();
+    for c in 1..rows {
+        let mut cands: Vec<Detection> = Vec::new();
+        for (i, b) in raw.boxes.iter().enumerate() {
+            let Some(&score) = raw.probs.get(i * rows + c) else { continue };
+            if score >= opt.score_threshold && b.width() > 0.0 && b.height() > 0.0 {
+                let objectness = raw.objectness.get(i).copied().unwrap_or(0.0);
+                cands.push(Detection { bbox: b.scale(sx, sy), class: c - 1, score, objectness });
+            }
+        }
+        let bxs: Vec<BBox> = cands.iter().map(|d| d.bbox).collect();
+        let scores: Vec<f32> = cands.iter().map(|d| d.score).collect();
+        out.extend(boxes::nms(&bxs, &scores, opt.nms_iou, opt.max_detections).into_iter().map(|i| cands[i].clone()));
+    }
+    out.sort_by(|a, b| b.score.total_cmp(&a.score));
+    out.truncate(opt.max_detections);
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn raw() -> RawDetections {
+        let b = BBox::new(10.0, 10.0, 30.0, 30.0);
+        let near = BBox::new(11.0, 10.0, 31.0, 30.0);
+        RawDetections {
+            proposals: vec![b, near],
+            boxes: vec![b, near],
+            // Rows: background, class 0, class 1.
+            probs: vec![0.1, 0.5, 0.4, 0.2, 0.7, 0.1],
+            rows: 3,
+            objectness: vec![0.9, 0.8],
+        }
+    }
+
+    #[test]
+    fn per_class_postprocess_keeps_each_class_of_a_box() {
+        let opt = DetectOptions { score_threshold: 0.3, nms_iou: 0.4, max_detections: 10 };
+        let one = postprocess(&raw(), &opt, 1.0, 1.0);
+        assert_eq!(one.iter().map(|d| (d.class, d.score)).collect::<Vec<_>>(), vec![(0, 0.7)]);
+        let all = postprocess_per_class(&raw(), &opt, 2.0, 2.0);
+        assert_eq!(all.iter().map(|d| (d.class, d.score)).collect::<Vec<_>>(), vec![(0, 0.7), (1, 0.4)]);
+        assert_eq!(all[1].bbox, BBox::new(20.0, 20.0, 60.0, 60.0));
+        let capped = postprocess_per_class(&raw(), &DetectOptions { max_detections: 1, ..opt }, 1.0, 1.0);
+        assert_eq!(capped.len(), 1);
+    }
+}

@@ -147,6 +147,9 @@ pub struct EvalReport {
     pub map50: f32,
     /// Top-1 recognition accuracy on ground-truth boxes.
     pub top1: f32,
+    /// (class name, top-1 on that class's ground-truth boxes); None without ground truth.
+    #[serde(default)]
+    pub top1_per_class: Vec<(String, Option<f32>)>,
     /// Precision of detections at the operating threshold (IoU > 0.5 and right class).
     pub total_accuracy: f32,
     /// Recall of those correct detections.

@@ -13,7 +13,7 @@ use crate::boxes::BBox;
 use crate::checkpoint::{self, ClassEntry, Fnv64};
 use crate::config::{ModelConfig, TrunkKind};
 use crate::dataset::Dataset;
-use crate::detector::postprocess;
+use crate::detector::{postprocess, postprocess_per_class};
 use crate::error::ModelError;
 use crate::image::{normalize, resize_u8};
 use crate::loss::LossTerms;
@@ -67,11 +67,62 @@ pub fn prepare_samples(ds: &Dataset, indices: &[usize], size: i64, class_map: &[
     Ok(out)
 }
 
+/// How the learning rate moves from `lr` over the run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+pub enum LrSchedule {
+    /// `lr` throughout.
+    #[default]
+    Constant,
+    /// Half a cosine from `lr` at step 0 down to `lr_min` at the last step.
+    Cosine,
+    /// `lr` for the first 2/3 of the steps, then `lr / 10` (floored at `lr_min`).
+    Step,
+}
+
+/// Learning rate at `step` (0-based) of a `steps`-long run.
+pub fn lr_at(schedule: LrSchedule, lr: f64, lr_min: f64, step: usize, steps: usize) -> f64 {
+    let t = if steps <= 1 { 0.0 } else { step.min(steps - 1) as f64 / (steps - 1) as f64 };
+    match schedule {
+        LrSchedule::Constant => lr,
+        LrSchedule::Cosine => lr_min + 0.5 * (lr - lr_min) * (1.0 + (std::f64::consts::PI * t).cos()),
+        LrSchedule::Step => {
+            if 3 * step < 2 * steps {
+                lr
+            } else {
+                (lr / 10.0).max(lr_min)
+            }
+        }
+    }
+}
+
+/// Colour jitter of a (3, H, W) uint8 image: one brightness offset, one contrast factor and a
+/// gain per channel, each drawn within +-`strength`; `strength` 0 returns the image unchanged.
+pub fn color_jitter(img_u8: &Tensor, strength: f32, rng: &mut ChaCha8Rng) -> Result<Tensor, ModelError> {
+    if strength <= 0.0 {
+        return Ok(img_u8.shallow_clone());
+    }
+    let s = strength.min(0.9);
+    let contrast = 1.0 + rng.gen_range(-s..=s);
+    let brightness = 255.0 * 0.5 * rng.gen_range(-s..=s);
+    let gains: Vec<f32> = (0..3).map(|_| 1.0 + 0.5 * rng.gen_range(-s..=s)).collect();
+    let x = img_u8.f_to_kind(tch::Kind::Float)?;
+    let mean = x.f_mean(tch::Kind::Float)?;
+    let g = Tensor::from_slice(&gains).f_view([3, 1, 1])?.f_to_device(x.device())?;
+    let y = x.f_sub(&mean)?.f_mul_scalar(contrast as f64)?.f_add(&mean)?.f_mul(&g)?.f_add_scalar(brightness as f64)?;
+    Ok(y.f_clamp(0.0, 255.0)?.f_round()?.f_to_kind(tch::Kind::Uint8)?)
+}
+
 /// Options of a training run.
 #[derive(Debug, Clone)]
 pub struct TrainOptions {
     pub steps: usize,
+    /// Peak (initial) Adam learning rate.
     pub lr: f64,
+    pub schedule: LrSchedule,
+    /// Floor of the decaying schedules.
+    pub lr_min: f64,
+    /// Colour jitter strength (0: none), see [`color_jitter`].
+    pub jitter: f32,
     pub seed: u64,
     /// Validate (and checkpoint when `out` is set) every this many steps; 0 = only at the end.
     pub val_every: usize,
@@ -83,7 +134,13 @@ pub struct TrainOptions {
 
 impl Default for TrainOptions {
     fn default() -> Self {
-        TrainOptions { steps: 3000, lr: 1e-4, seed: 0, val_every: 500, flip: true, progress: true, window: 50 }
+        TrainOptions {
+            steps: 3000,
+            lr: 1e-4,
+            schedule: LrSchedule::Constant,
+            lr_min: 0.0,
+            jitter: 0.0,
+            seed: 0, val_every: 500, flip: true, progress: true, window: 50 }
     }
 }
 
@@ -139,9 +196,12 @@ pub fn train(
             }
         }
         let Some(idx) = order.pop() else { break };
+        if opts.schedule != LrSchedule::Constant {
+            opt.set_learning_rate(lr_at(opts.schedule, opts.lr, opts.lr_min, step, opts.steps))?;
+        }
         let s = &train[idx];
         let mut gts = s.net_boxes();
-        let mut img = s.image.shallow_clone();
+        let mut img = color_jitter(&s.image, opts.jitter, &mut rng)?;
         if opts.flip && rng.gen_bool(0.5) {
             img = img.f_flip([2])?;
             gts = gts.iter().map(|b| BBox::new(size - b.x2, b.y1, size - b.x1, b.y2)).collect();
@@ -220,8 +280,22 @@ pub fn evaluate_prepared_with(
     net: &DetectorNet,
     classes: &[ClassEntry],
     samples: &[PreparedSample],
+    results: Option<&mut Vec<metrics::CocoResult>>,
+    options: crate::config::DetectOptions,
+) -> Result<EvalReport, ModelError> {
+    evaluate_prepared_mode(net, classes, samples, results, options, false)
+}
+
+/// [`evaluate_prepared_with`]; `per_class` scores AP on [`postprocess_per_class`] detections
+/// (every class of a box, per-class NMS) instead of one label per box. Top-1 is the same
+/// either way; total accuracy differs only where boxes of different classes overlap.
+pub fn evaluate_prepared_mode(
+    net: &DetectorNet,
+    classes: &[ClassEntry],
+    samples: &[PreparedSample],
     mut results: Option<&mut Vec<metrics::CocoResult>>,
     options: crate::config::DetectOptions,
+    per_class: bool,
 ) -> Result<EvalReport, ModelError> {
     let device = net.device();
     let mut eval_opts = options;
@@ -231,17 +305,29 @@ pub fn evaluate_prepared_with(
     let mut images = Vec::with_capacity(samples.len());
     let mut times = Vec::with_capacity(samples.len());
     let (mut top1_hits, mut objects) = (0usize, 0usize);
+    let mut class_hits = vec![(0usize, 0usize); classes.len()];
     for s in samples {
         let t0 = Instant::now();
         let x = normalize(&s.image, device)?;
         let raw = net.infer(&x)?;
-        let dets = postprocess(&raw, &eval_opts, s.sx, s.sy);
+        let dets = if per_class {
+            postprocess_per_class(&raw, &eval_opts, s.sx, s.sy)
+        } else {
+            postprocess(&raw, &eval_opts, s.sx, s.sy)
+        };
         times.push(t0.elapsed().as_secs_f64() * 1e3);
         if !s.boxes.is_empty() {
             let (_, probs) = net.region_features(&x, &s.net_boxes())?;
             let fg = probs.f_narrow(1, 1, probs.size()[1] - 1)?.f_argmax(1, false)?.f_to_device(Device::Cpu)?;
             let pred: Vec<i64> = Vec::<i64>::try_from(fg)?;
-            top1_hits += pred.iter().zip(&s.classes).filter(|(p, c)| **p as usize == **c).count();
+            for (p, c) in pred.iter().zip(&s.classes) {
+                let hit = *p as usize == *c;
+                top1_hits += usize::from(hit);
+                if let Some(e) = class_hits.get_mut(*c) {
+                    e.0 += usize::from(hit);
+                    e.1 += 1;
+                }
+            }
             objects += s.boxes.len();
         }
         if let Some(r) = results.as_deref_mut() {
@@ -257,6 +343,11 @@ pub fn evaluate_prepared_with(
         ap50_per_class: classes.iter().map(|c| c.name.clone()).zip(aps.iter().copied()).collect(),
         map50: metrics::mean_ap(&aps),
         top1: if objects == 0 { 0.0 } else { top1_hits as f32 / objects as f32 },
+        top1_per_class: classes
+            .iter()
+            .zip(&class_hits)
+            .map(|(c, &(h, n))| (c.name.clone(), (n > 0).then(|| h as f32 / n as f32)))
+            .collect(),
         total_accuracy,
         total_recall,
         operating_threshold: operating,
@@ -279,6 +370,11 @@ pub struct TrainJob {
     pub vgg_weights: Option<PathBuf>,
     /// Continue from this checkpoint instead of a fresh initialisation.
     pub resume: Option<PathBuf>,
+    /// Initialise `config`'s network from this checkpoint (its classes are kept); unlike
+    /// `resume`, the anchor set may differ (see [`checkpoint::init_from`]).
+    pub init: Option<PathBuf>,
+    /// More datasets whose images are all used for training (validation comes from `dataset`).
+    pub extra_datasets: Vec<PathBuf>,
 }
 
 pub fn run_job(job: &TrainJob) -> Result<TrainReport, ModelError> {
@@ -288,12 +384,21 @@ pub fn run_job(job: &TrainJob) -> Result<TrainReport, ModelError> {
         return Err(ModelError::dataset(&job.dataset, "need at least two images"));
     }
     tch::manual_seed(job.options.seed as i64);
-    let (mut net, classes) = match &job.resume {
-        Some(p) => {
+    let (mut net, classes) = match (&job.resume, &job.init) {
+        (Some(p), _) => {
             let (net, sc) = checkpoint::load(p, device)?;
             (net, sc.classes)
         }
-        None => {
+        (None, Some(p)) => {
+            let sc = checkpoint::read_sidecar(p)?;
+            let mut net = DetectorNet::new(&job.config, sc.classes.len(), device)?;
+            let remapped = checkpoint::init_from(&mut net, p)?;
+            if !remapped.is_empty() {
+                tracing::info!("anchor head rows remapped from {}: {remapped:?}", p.display());
+            }
+            (net, sc.classes)
+        }
+        (None, None) => {
             let classes = ds.annotated_classes();
             (DetectorNet::new(&job.config, classes.len(), device)?, classes)
         }
@@ -311,7 +416,14 @@ pub fn run_job(job: &TrainJob) -> Result<TrainReport, ModelError> {
     let mut hash = Fnv64::default();
     hash.update(ds.annotations_hash.as_bytes());
     let size = net.cfg.image_size;
-    let train_s = prepare_samples(&ds, &train_idx, size, &class_map, &mut hash, job.options.progress)?;
+    let mut train_s = prepare_samples(&ds, &train_idx, size, &class_map, &mut hash, job.options.progress)?;
+    for extra in &job.extra_datasets {
+        let eds = Dataset::open(extra)?;
+        hash.update(eds.annotations_hash.as_bytes());
+        let emap = eds.class_map(&classes)?;
+        let all: Vec<usize> = (0..eds.len()).collect();
+        train_s.extend(prepare_samples(&eds, &all, size, &emap, &mut hash, job.options.progress)?);
+    }
     let val_s = prepare_samples(&ds, &val_idx, size, &class_map, &mut hash, job.options.progress)?;
     let dataset_hash = hash.hex();
     let out = job.out.clone();
@@ -332,4 +444,40 @@ pub fn check_out_path(out: &Path) -> Result<(), ModelError> {
         return Err(ModelError::checkpoint(out, "output must end in .safetensors"));
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn schedules_start_at_lr_and_decay_to_their_floor() {
+        assert_eq!(lr_at(LrSchedule::Constant, 1e-3, 0.0, 99, 100), 1e-3);
+        assert!((lr_at(LrSchedule::Cosine, 1e-3, 1e-5, 0, 100) - 1e-3).abs() < 1e-12);
+        assert!((lr_at(LrSchedule::Cosine, 1e-3, 1e-5, 99, 100) - 1e-5).abs() < 1e-12);
+        let mid = lr_at(LrSchedule::Cosine, 1e-3, 0.0, 50, 101);
+        assert!((mid - 5e-4).abs() < 1e-9, "{mid}");
+        let cos: Vec<f64> = (0..100).map(|s| lr_at(LrSchedule::Cosine, 1e-3, 0.0, s, 100)).collect();
+        assert!(cos.windows(2).all(|w| w[1] <= w[0]));
+        assert_eq!(lr_at(LrSchedule::Step, 1e-3, 0.0, 66, 100), 1e-3);
+        assert!((lr_at(LrSchedule::Step, 1e-3, 0.0, 67, 100) - 1e-4).abs() < 1e-15);
+        assert_eq!(lr_at(LrSchedule::Step, 1e-3, 5e-4, 99, 100), 5e-4);
+        assert_eq!(lr_at(LrSchedule::Cosine, 1e-3, 0.0, 0, 1), 1e-3);
+    }
+
+    #[test]
+    fn color_jitter_is_identity_at_zero_and_stays_in_range() -> Result<(), ModelError> {
+        let img = Tensor::from_slice(&(0..48u8).map(|v| v * 5).collect::<Vec<_>>()).f_view([3, 4, 4])?;
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let same = color_jitter(&img, 0.0, &mut rng)?;
+        assert!(same.equal(&img));
+        let mut changed = 0;
+        for _ in 0..10 {
+            let j = color_jitter(&img, 0.3, &mut rng)?;
+            assert_eq!((j.size(), j.kind()), (vec![3, 4, 4], tch::Kind::Uint8));
+            changed += usize::from(!j.equal(&img));
+        }
+        assert!(changed >= 9, "jitter changed only {changed} of 10 images");
+        Ok(())
+    }
 }

@@ -13,7 +13,7 @@ use rand_chacha::ChaCha8Rng;
 use tch::Device;
 
 fn quick(steps: usize) -> TrainOptions {
-    TrainOptions { steps, lr: 1e-3, seed: 5, val_every: 0, flip: true, progress: false, window: 10 }
+    TrainOptions { steps, lr: 1e-3, seed: 5, val_every: 0, flip: true, progress: false, window: 10, ..TrainOptions::default() }
 }
 
 #[test]
@@ -157,6 +157,8 @@ fn coco_dataset_trains_and_evaluates_through_the_cli() -> Result<(), ModelError>
         val_images: 2,
         vgg_weights: None,
         resume: None,
+        init: None,
+        extra_datasets: vec![],
     };
     let r = train::run_job(&job)?;
     assert!(r.validation.is_some());
@@ -170,6 +172,7 @@ fn coco_dataset_trains_and_evaluates_through_the_cli() -> Result<(), ModelError>
         threads: 1,
         limit: 0,
         score_threshold: Some(0.1),
+        per_class: false,
     })?;
     assert_eq!(rep.images, 6);
     assert!(root.join("eval/detections_coco.json").is_file() && root.join("eval/eval_report.json").is_file());
@@ -179,5 +182,46 @@ fn coco_dataset_trains_and_evaluates_through_the_cli() -> Result<(), ModelError>
     // A malformed annotation file is a typed error.
     std::fs::write(root.join("annotations.json"), b"{\"images\": 3}").map_err(|e| ModelError::Io { path: root.into(), source: e })?;
     assert!(matches!(Dataset::open(root), Err(ModelError::Json { .. })));
+    Ok(())
+}
+
+#[test]
+fn nearest_anchor_shapes_match_in_log_space() {
+    let old = [(16.0, 16.0), (32.0, 16.0), (64.0, 64.0)];
+    let new = [(16.0, 16.0), (40.0, 15.0), (70.0, 60.0), (8.0, 8.0)];
+    assert_eq!(checkpoint::nearest_shapes(&old, &new), vec![0, 1, 2, 0]);
+}
+
+#[test]
+fn init_from_a_checkpoint_with_a_new_anchor_set_keeps_its_proposals() -> Result<(), ModelError> {
+    let dir = tempfile::tempdir().map_err(|e| ModelError::Io { path: "tmp".into(), source: e })?;
+    let (det, path) = trained_detector(dir.path())?;
+    let mut cfg = common::tiny_config();
+    cfg.pre_nms = 1000;
+    cfg.anchor_sizes = vec![16.0, 24.0, 32.0];
+    cfg.anchor_aspects = vec![0.25, 1.0, 4.0];
+    let mut net = DetectorNet::new(&cfg, 2, Device::Cpu)?;
+    let moved = checkpoint::init_from(&mut net, &path)?;
+    assert_eq!(moved.len(), 9, "every shape changes index or size: {moved:?}");
+    // The old network with every anchor decoded, for a like-for-like comparison.
+    let mut old_cfg = det.net().cfg.clone();
+    old_cfg.pre_nms = 1000;
+    let mut old = DetectorNet::new(&old_cfg, 2, Device::Cpu)?;
+    checkpoint::init_from(&mut old, &path)?;
+    let (img, _, _) = common::square_image(&mut ChaCha8Rng::seed_from_u64(4));
+    let x = hri_models::image::normalize(&img.to_tensor_u8()?, Device::Cpu)?;
+    let (a, b) = (old.infer(&x)?, net.infer(&x)?);
+    assert!(!a.proposals.is_empty());
+    let key = |v: &BBox| (v.x1 * 1e3).round() as i64;
+    let (mut pa, mut pb) = (a.proposals.clone(), b.proposals.clone());
+    pa.sort_by_key(key);
+    pb.sort_by_key(key);
+    assert_eq!(pa.len(), pb.len());
+    for (p, q) in pa.iter().zip(&pb) {
+        assert!(hri_models::boxes::iou(p, q) > 0.999, "{p:?} vs {q:?}");
+    }
+    // A checkpoint for another class count is refused.
+    let mut wrong = DetectorNet::new(&cfg, 3, Device::Cpu)?;
+    assert!(matches!(checkpoint::init_from(&mut wrong, &path), Err(ModelError::Checkpoint { .. })));
     Ok(())
 }
