@@ -3,6 +3,8 @@
 //! Uses the shipped compact checkpoint when present, random weights otherwise (the cost does
 //! not depend on the weights once 200 proposals survive NMS, which is printed).
 //! Run with OMP_WAIT_POLICY=PASSIVE on a shared machine: spinning OpenMP threads are 10x slower.
+//! HRI_BENCH_BASELINE=FILE also times another checkpoint ("compact_baseline") in the same run,
+//! for a like-for-like comparison on a noisy machine; HRI_BENCH_SKIP_VGG=1 skips the VGG-16 config.
 
 use std::path::PathBuf;
 
@@ -44,6 +46,16 @@ fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("detect_400x400_200_proposals_2_threads");
     g.sample_size(30);
     g.bench_function("compact", |b| b.iter(|| compact.detect(&img).expect("detect")));
+    if let Some(base) = std::env::var_os("HRI_BENCH_BASELINE") {
+        let baseline = Detector::load(&PathBuf::from(base), Device::Cpu).expect("baseline checkpoint");
+        let (raw, _, _) = baseline.raw(&img).expect("forward");
+        eprintln!("compact_baseline: {} proposals", raw.proposals.len());
+        g.bench_function("compact_baseline", |b| b.iter(|| baseline.detect(&img).expect("detect")));
+    }
+    if std::env::var_os("HRI_BENCH_SKIP_VGG").is_some() {
+        g.finish();
+        return;
+    }
     let vgg = random_detector(&ModelConfig::vgg16());
     let (raw, _, _) = vgg.raw(&img).expect("forward");
     eprintln!("vgg16: {} proposals (random weights)", raw.proposals.len());

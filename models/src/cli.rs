@@ -87,6 +87,11 @@ pub struct TrainArgs {
     /// Anchor aspect ratios (height / width), comma-separated; default: the config's.
     #[arg(long, value_delimiter = ',')]
     pub anchor_aspects: Option<Vec<f32>>,
+    /// Class names whose images are drawn --oversample-factor times per epoch (comma-separated).
+    #[arg(long, value_delimiter = ',')]
+    pub oversample: Vec<String>,
+    #[arg(long, default_value_t = 2)]
+    pub oversample_factor: usize,
     /// More training datasets (all of their images train; validation comes from --dataset).
     #[arg(long)]
     pub extra_dataset: Vec<PathBuf>,
@@ -156,6 +161,8 @@ fn run_train(a: TrainArgs) -> Result<(), ModelError> {
             schedule: a.lr_schedule,
             lr_min: a.lr_min,
             jitter: a.jitter,
+            oversample: vec![],
+            oversample_factor: a.oversample_factor,
             seed: a.seed,
             val_every: a.val_every,
             progress: !a.quiet,
@@ -166,6 +173,7 @@ fn run_train(a: TrainArgs) -> Result<(), ModelError> {
         resume: a.resume,
         init: a.init,
         extra_datasets: a.extra_dataset,
+        oversample_names: a.oversample,
     };
     let r = train::run_job(&job)?;
     println!("trained {} steps in {:.0} s on {:?}", r.steps, r.seconds, auto_device());

@@ -112,6 +112,17 @@ pub fn color_jitter(img_u8: &Tensor, strength: f32, rng: &mut ChaCha8Rng) -> Res
     Ok(y.f_clamp(0.0, 255.0)?.f_round()?.f_to_kind(tch::Kind::Uint8)?)
 }
 
+/// One epoch's image indices: each image once, or `factor` times when it shows one of the
+/// `oversample` classes (0-based).
+pub fn epoch_indices(train: &[PreparedSample], oversample: &[usize], factor: usize) -> Vec<usize> {
+    let mut out = Vec::with_capacity(train.len());
+    for (i, s) in train.iter().enumerate() {
+        let hit = s.classes.iter().any(|c| oversample.contains(c));
+        out.extend(std::iter::repeat(i).take(if hit { factor.max(1) } else { 1 }));
+    }
+    out
+}
+
 /// Options of a training run.
 #[derive(Debug, Clone)]
 pub struct TrainOptions {
@@ -123,6 +134,9 @@ pub struct TrainOptions {
     pub lr_min: f64,
     /// Colour jitter strength (0: none), see [`color_jitter`].
     pub jitter: f32,
+    /// Classes (0-based) whose images are drawn `oversample_factor` times per epoch.
+    pub oversample: Vec<usize>,
+    pub oversample_factor: usize,
     pub seed: u64,
     /// Validate (and checkpoint when `out` is set) every this many steps; 0 = only at the end.
     pub val_every: usize,
@@ -140,6 +154,8 @@ impl Default for TrainOptions {
             schedule: LrSchedule::Constant,
             lr_min: 0.0,
             jitter: 0.0,
+            oversample: Vec::new(),
+            oversample_factor: 1,
             seed: 0, val_every: 500, flip: true, progress: true, window: 50 }
     }
 }
@@ -186,10 +202,11 @@ pub fn train(
     let mut validation = None;
     let size = net.cfg.image_size as f32;
     let start = Instant::now();
+    let epoch = epoch_indices(train, &opts.oversample, opts.oversample_factor);
     let mut order: Vec<usize> = Vec::new();
     for step in 0..opts.steps {
         if order.is_empty() {
-            order = (0..train.len()).collect();
+            order = epoch.clone();
             for i in (1..order.len()).rev() {
                 let j = rng.gen_range(0..=i);
                 order.swap(i, j);
@@ -375,6 +392,8 @@ pub struct TrainJob {
     pub init: Option<PathBuf>,
     /// More datasets whose images are all used for training (validation comes from `dataset`).
     pub extra_datasets: Vec<PathBuf>,
+    /// Names of classes to oversample (resolved into `options.oversample`).
+    pub oversample_names: Vec<String>,
 }
 
 pub fn run_job(job: &TrainJob) -> Result<TrainReport, ModelError> {
@@ -426,8 +445,16 @@ pub fn run_job(job: &TrainJob) -> Result<TrainReport, ModelError> {
     }
     let val_s = prepare_samples(&ds, &val_idx, size, &class_map, &mut hash, job.options.progress)?;
     let dataset_hash = hash.hex();
+    let mut options = job.options.clone();
+    for name in &job.oversample_names {
+        let i = classes
+            .iter()
+            .position(|c| &c.name == name)
+            .ok_or_else(|| ModelError::InvalidConfig(format!("--oversample: no class {name:?}")))?;
+        options.oversample.push(i);
+    }
     let out = job.out.clone();
-    let report = train(&mut net, &classes, &train_s, &val_s, &job.options, |net, step, r| {
+    let report = train(&mut net, &classes, &train_s, &val_s, &options, |net, step, r| {
         let metrics = serde_json::json!({ "validation": r, "step": step });
         checkpoint::save(net, &classes, &dataset_hash, step, metrics, &out)?;
         Ok(())
@@ -463,6 +490,18 @@ mod tests {
         assert!((lr_at(LrSchedule::Step, 1e-3, 0.0, 67, 100) - 1e-4).abs() < 1e-15);
         assert_eq!(lr_at(LrSchedule::Step, 1e-3, 5e-4, 99, 100), 5e-4);
         assert_eq!(lr_at(LrSchedule::Cosine, 1e-3, 0.0, 0, 1), 1e-3);
+    }
+
+    #[test]
+    fn oversampled_classes_repeat_their_images() -> Result<(), ModelError> {
+        let sample = |classes: Vec<usize>| -> Result<PreparedSample, ModelError> {
+            Ok(PreparedSample { image_id: 1, image: Tensor::f_zeros([3, 2, 2], (tch::Kind::Uint8, Device::Cpu))?, sx: 1.0, sy: 1.0, boxes: vec![], classes })
+        };
+        let train = vec![sample(vec![0])?, sample(vec![1, 2])?, sample(vec![])?];
+        assert_eq!(epoch_indices(&train, &[], 3), vec![0, 1, 2]);
+        assert_eq!(epoch_indices(&train, &[2], 3), vec![0, 1, 1, 1, 2]);
+        assert_eq!(epoch_indices(&train, &[2, 0], 0), vec![0, 1, 2]);
+        Ok(())
     }
 
     #[test]

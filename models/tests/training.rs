@@ -159,6 +159,7 @@ fn coco_dataset_trains_and_evaluates_through_the_cli() -> Result<(), ModelError>
         resume: None,
         init: None,
         extra_datasets: vec![],
+        oversample_names: vec!["blue_block".into()],
     };
     let r = train::run_job(&job)?;
     assert!(r.validation.is_some());
