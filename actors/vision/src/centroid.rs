@@ -3,9 +3,15 @@
 //! camera pose, then the midpoint of the object's visible 3D extent.
 //!
 //! The visible surface lies in front of the object's centre; the midpoint of the trimmed
-//! world-frame extent of the surface points near the median depth (above the support plane,
-//! so the table around the object does not count) puts the centre back inside the object:
-//! from above, the top face spans the whole footprint and the front face reaches the table.
+//! world-frame extent of the object's surface points (above the support plane, so the table
+//! around the object does not count) puts the centre back inside the object: from above, the
+//! top face spans the whole footprint and the front face reaches the table. The surface is
+//! grown in the image from the inner region's median depth across small depth steps between
+//! neighbours, so an object lying along the view (long in depth, short in the image) keeps
+//! its far end and an object behind it in the box does not join.
+//! A tall object hides its back half; there the horizontal centre along the view is taken no
+//! nearer than the middle of its top (the top of a sphere, a bottle's cap, a cup's rim lie
+//! over the centre and are seen whole from above).
 
 use hri_protocol::{BBox, CameraFrame, Intrinsics};
 use nalgebra::{Isometry3, Point3};
@@ -51,6 +57,13 @@ pub struct CentroidConfig {
     pub support_margin: f64,
     /// Quantile trimmed at each end of the extent on every axis.
     pub trim: f64,
+    /// Smallest depth step (metres) allowed between neighbouring pixels of one surface; the
+    /// step grows to six pixel footprints at the median depth.
+    pub max_gap: f64,
+    /// Objects at least this tall above the support (metres) get the hidden-back correction.
+    pub tall: f64,
+    /// Points within this height of the top (metres) are the top whose middle is used.
+    pub top_band: f64,
 }
 
 impl Default for CentroidConfig {
@@ -65,6 +78,9 @@ impl Default for CentroidConfig {
             support_z: Some(0.0),
             support_margin: 0.004,
             trim: 0.02,
+            max_gap: 0.02,
+            tall: 0.04,
+            top_band: 0.006,
         }
     }
 }
@@ -141,6 +157,7 @@ pub fn centroid_raw(
     let (ixs, iys) = r.scaled(cfg.inner.clamp(0.05, 1.0)).clip(k.width, k.height).pixel_ranges();
     let (ixs, iys) = if ixs.is_empty() || iys.is_empty() { (xs.clone(), ys.clone()) } else { (ixs, iys) };
     let inner_pixels = ixs.len() * iys.len();
+    let (ixs_c, iys_c) = (ixs.clone(), iys.clone());
     let mut inner: Vec<f64> = iys.flat_map(|y| ixs.clone().map(move |x| (x, y))).filter_map(|(x, y)| depth_of(x, y)).collect();
     let needed = cfg.min_valid.max((cfg.min_valid_fraction * inner_pixels as f64).ceil() as usize).min(inner_pixels.max(1));
     if inner.len() < needed {
@@ -150,48 +167,149 @@ pub fn centroid_raw(
     let median = quantile(&inner, 0.5);
 
     let metric = clipped.width().max(clipped.height()) * median / k.fx.min(k.fy);
-    let band = (cfg.band_scale * metric).max(cfg.band_min);
-    let mut pts: [Vec<f64>; 3] = [Vec::new(), Vec::new(), Vec::new()];
-    for y in ys {
+    // A generous band (a box seen along the table can hide a long depth range) bounds the
+    // region grown from the median.
+    let band = (cfg.band_scale * metric).max(cfg.band_min) * 3.0;
+    let (x0, y0) = (xs.start, ys.start);
+    let (bw, bh) = (xs.len(), ys.len());
+    let mut cells: Vec<Option<(f64, Point3<f64>)>> = vec![None; bw * bh];
+    for y in ys.clone() {
         for x in xs.clone() {
             let Some(d) = depth_of(x, y) else { continue };
             if (d - median).abs() > band {
                 continue;
             }
             let p = pose * back_project(k, x as f64 + 0.5, y as f64 + 0.5, d);
-            if let Some(z0) = cfg.support_z {
-                if p.z <= z0 + cfg.support_margin {
-                    continue;
-                }
+            if cfg.support_z.is_some_and(|z0| p.z <= z0 + cfg.support_margin) {
+                continue;
             }
-            for (a, v) in pts.iter_mut().zip([p.x, p.y, p.z]) {
-                a.push(v);
-            }
+            cells[(y - y0) * bw + (x - x0)] = Some((d, p));
         }
     }
+    // Depth step allowed between neighbours: a surface seen at a grazing angle changes depth
+    // by several pixel footprints per pixel.
+    let step = cfg.max_gap.max(6.0 * median / k.fx.min(k.fy));
+    let surface = grow(&cells, bw, bh, (ixs_c, iys_c, x0, y0), median, step);
     let valid_fraction = inner.len() as f64 / inner_pixels.max(1) as f64;
-    if pts[0].len() < cfg.min_valid {
+    if surface.len() < cfg.min_valid {
         // Nothing stands above the support plane: fall back to the inner median ray.
         let (cu, cv) = r.center();
         let world = pose * back_project(k, cu, cv, median);
         return Ok(Centroid { world, median_depth: median, valid_fraction, points: inner.len() });
     }
-    let n = pts[0].len();
+    let n = surface.len();
+    let mut pts: [Vec<f64>; 3] = [Vec::new(), Vec::new(), Vec::new()];
+    for p in &surface {
+        for (a, v) in pts.iter_mut().zip([p.x, p.y, p.z]) {
+            a.push(v);
+        }
+    }
     let mut c = [0.0; 3];
+    let mut top = f64::NEG_INFINITY;
     for (axis, a) in pts.iter_mut().enumerate() {
         a.sort_by(f64::total_cmp);
         let (lo, hi) = (quantile(a, cfg.trim), quantile(a, 1.0 - cfg.trim));
         c[axis] = (lo + hi) / 2.0;
         if axis == 2 {
+            // The top is small on round objects: trim it less than the other ends.
+            top = quantile(a, 1.0 - cfg.trim / 4.0);
             if let Some(z0) = cfg.support_z {
                 // Resting on the support: the bottom is the plane, not the lowest visible point.
                 if lo - z0 < 0.03 {
-                    c[2] = (z0 + hi) / 2.0;
+                    c[2] = (z0 + top) / 2.0;
                 }
             }
         }
     }
+    if let Some(z0) = cfg.support_z {
+        if top - z0 >= cfg.tall {
+            hidden_back_correction(&mut c, &surface, top - cfg.top_band, &pose.translation.vector, cfg.trim);
+        }
+    }
     Ok(Centroid { world: Point3::new(c[0], c[1], c[2]), median_depth: median, valid_fraction, points: n })
+}
+
+/// The surface connected to the inner region's median depth: seeds are inner pixels within
+/// `step` of the median; a pixel joins when one within two pixels of it has joined and their
+/// depths differ by at most `step` per pixel of distance (two-pixel reach bridges dropouts).
+fn grow(
+    cells: &[Option<(f64, Point3<f64>)>],
+    bw: usize,
+    bh: usize,
+    (ixs, iys, x0, y0): (std::ops::Range<usize>, std::ops::Range<usize>, usize, usize),
+    median: f64,
+    step: f64,
+) -> Vec<Point3<f64>> {
+    let mut seen = vec![false; cells.len()];
+    let mut queue = Vec::new();
+    for y in iys {
+        for x in ixs.clone() {
+            let (i, j) = (x.wrapping_sub(x0), y.wrapping_sub(y0));
+            if i >= bw || j >= bh {
+                continue;
+            }
+            let c = j * bw + i;
+            if let Some((d, _)) = cells[c] {
+                if (d - median).abs() <= step && !seen[c] {
+                    seen[c] = true;
+                    queue.push(c);
+                }
+            }
+        }
+    }
+    let mut out = Vec::new();
+    while let Some(c) = queue.pop() {
+        let Some((d, p)) = cells[c] else { continue };
+        out.push(p);
+        let (i, j) = ((c % bw) as isize, (c / bw) as isize);
+        for dj in -2isize..=2 {
+            for di in -2isize..=2 {
+                let (ni, nj) = (i + di, j + dj);
+                if ni < 0 || nj < 0 || ni >= bw as isize || nj >= bh as isize {
+                    continue;
+                }
+                let n = nj as usize * bw + ni as usize;
+                if seen[n] {
+                    continue;
+                }
+                if let Some((dn, _)) = cells[n] {
+                    if (dn - d).abs() <= step * di.abs().max(dj.abs()) as f64 {
+                        seen[n] = true;
+                        queue.push(n);
+                    }
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Moves the horizontal centre `c` away from the camera at `eye`, along the horizontal viewing
+/// direction, to the middle of the points at least `top_z` high when that lies farther: the
+/// visible surface of a tall object stops at its silhouette, short of its back. The centre
+/// goes no farther behind the front than half the object's width across the view (trimmed by
+/// `trim`), so a top that overhangs the base (leaves, a handle) cannot drag it away.
+fn hidden_back_correction(c: &mut [f64; 3], surface: &[Point3<f64>], top_z: f64, eye: &nalgebra::Vector3<f64>, trim: f64) {
+    let Some(view) = nalgebra::Vector2::new(c[0] - eye.x, c[1] - eye.y).try_normalize(1e-9) else { return };
+    let along = |x: f64, y: f64| (x - eye.x) * view.x + (y - eye.y) * view.y;
+    let across = |x: f64, y: f64| -(x - eye.x) * view.y + (y - eye.y) * view.x;
+    let mut top: Vec<f64> = surface.iter().filter(|p| p.z >= top_z).map(|p| along(p.x, p.y)).collect();
+    if top.is_empty() {
+        return;
+    }
+    top.sort_by(f64::total_cmp);
+    let top_mid = (top[0] + top[top.len() - 1]) / 2.0;
+    let mut al: Vec<f64> = surface.iter().map(|p| along(p.x, p.y)).collect();
+    let mut ac: Vec<f64> = surface.iter().map(|p| across(p.x, p.y)).collect();
+    al.sort_by(f64::total_cmp);
+    ac.sort_by(f64::total_cmp);
+    let front = quantile(&al, trim);
+    let half_width = (quantile(&ac, 1.0 - trim) - quantile(&ac, trim)) / 2.0;
+    let shift = top_mid.min(front + half_width) - along(c[0], c[1]);
+    if shift > 0.0 {
+        c[0] += view.x * shift;
+        c[1] += view.y * shift;
+    }
 }
 
 #[cfg(test)]

@@ -116,6 +116,78 @@ pub fn segment(
     Some(Segment { rect, pixels: depths.len(), median_depth: f64::from(median) * 1e-3 })
 }
 
+/// Without depth: the pixels of `window` whose colour stands out from the window's border
+/// (the table around the object), connected to the pixel nearest `seed`; their box, or `None`
+/// when fewer than `min_pixels` qualify. `min_diff` is the smallest RGB distance (levels,
+/// largest channel difference) from the border's median colour.
+pub fn segment_colour(width: u32, height: u32, rgb: &[u8], window: &Rect, seed: (f64, f64), min_diff: u8, min_pixels: usize) -> Option<Rect> {
+    let (w, h) = (width as usize, height as usize);
+    if rgb.len() != w * h * 3 {
+        return None;
+    }
+    let (xs, ys) = window.clip(width, height).pixel_ranges();
+    let (ww, wh) = (xs.len(), ys.len());
+    if ww < 3 || wh < 3 {
+        return None;
+    }
+    let px = |x: usize, y: usize| [rgb[(y * w + x) * 3], rgb[(y * w + x) * 3 + 1], rgb[(y * w + x) * 3 + 2]];
+    let mut border: [Vec<u8>; 3] = [Vec::new(), Vec::new(), Vec::new()];
+    for y in ys.clone() {
+        for x in xs.clone() {
+            if y == ys.start || y + 1 == ys.end || x == xs.start || x + 1 == xs.end {
+                for (b, v) in border.iter_mut().zip(px(x, y)) {
+                    b.push(v);
+                }
+            }
+        }
+    }
+    let bg: Vec<u8> = border
+        .iter_mut()
+        .map(|b| {
+            let mid = b.len() / 2;
+            *b.select_nth_unstable(mid).1
+        })
+        .collect();
+    let mut mask = vec![false; ww * wh];
+    let mut best: Option<(f64, usize)> = None;
+    for (j, y) in ys.clone().enumerate() {
+        for (i, x) in xs.clone().enumerate() {
+            let c = px(x, y);
+            if c.iter().zip(&bg).map(|(a, b)| a.abs_diff(*b)).max().unwrap_or(0) >= min_diff {
+                mask[j * ww + i] = true;
+                let dist = (x as f64 + 0.5 - seed.0).powi(2) + (y as f64 + 0.5 - seed.1).powi(2);
+                if best.is_none_or(|(b, _)| dist < b) {
+                    best = Some((dist, j * ww + i));
+                }
+            }
+        }
+    }
+    let (_, start) = best?;
+    let mut stack = vec![start];
+    mask[start] = false;
+    let (mut x0, mut y0, mut x1, mut y1, mut n) = (usize::MAX, usize::MAX, 0, 0, 0);
+    while let Some(idx) = stack.pop() {
+        let (i, j) = (idx % ww, idx / ww);
+        (x0, x1, y0, y1, n) = (x0.min(i), x1.max(i), y0.min(j), y1.max(j), n + 1);
+        for (di, dj) in [(-1isize, 0isize), (1, 0), (0, -1), (0, 1)] {
+            let (ni, nj) = (i as isize + di, j as isize + dj);
+            if ni >= 0 && nj >= 0 && (ni as usize) < ww && (nj as usize) < wh {
+                let nidx = nj as usize * ww + ni as usize;
+                if mask[nidx] {
+                    mask[nidx] = false;
+                    stack.push(nidx);
+                }
+            }
+        }
+    }
+    (n >= min_pixels).then(|| Rect {
+        x0: (xs.start + x0) as f64,
+        y0: (ys.start + y0) as f64,
+        x1: (xs.start + x1 + 1) as f64,
+        y1: (ys.start + y1 + 1) as f64,
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -149,5 +221,25 @@ mod tests {
         assert!((s.median_depth - 0.9).abs() < 1e-9);
         let holes = vec![0u16; 40 * 40];
         assert_eq!(segment(&k, &pose, &holes, &q, 10), None);
+    }
+
+    #[test]
+    fn a_coloured_object_is_segmented_from_the_table_by_colour() {
+        let (w, h) = (40usize, 30usize);
+        let mut rgb = vec![0u8; w * h * 3];
+        for (i, px) in rgb.chunks_exact_mut(3).enumerate() {
+            let (x, y) = (i % w, i / w);
+            // a slightly noisy wooden table, a red block and a red speck far away
+            let t = ((x * 7 + y * 13) % 5) as u8;
+            let red = (12..20).contains(&x) && (8..22).contains(&y) || (x, y) == (35, 3);
+            px.copy_from_slice(&if red { [200, 30, 30] } else { [150 + t, 110 + t, 70] });
+        }
+        let win = Rect { x0: 5.0, y0: 2.0, x1: 30.0, y1: 28.0 };
+        let r = segment_colour(w as u32, h as u32, &rgb, &win, (15.0, 15.0), 30, 10).expect("segment");
+        assert_eq!(r, Rect { x0: 12.0, y0: 8.0, x1: 20.0, y1: 22.0 });
+        assert_eq!(segment_colour(w as u32, h as u32, &rgb, &win, (15.0, 15.0), 30, 200), None, "too few pixels");
+        assert_eq!(segment_colour(w as u32, h as u32, &rgb[3..], &win, (15.0, 15.0), 30, 10), None, "bad image size");
+        let table = Rect { x0: 22.0, y0: 0.0, x1: 33.0, y1: 30.0 };
+        assert_eq!(segment_colour(w as u32, h as u32, &rgb, &table, (27.0, 15.0), 30, 1), None, "table only");
     }
 }

@@ -3,7 +3,10 @@
 //! camera motion compensated through the known poses; its peak-to-sidelobe ratio and a
 //! forward-backward check detect failure; with depth, the box extent comes from the object's
 //! segment near the known 3D target, and after a failure the target projected through the
-//! camera pose re-acquires it. Every tracked frame yields the crop for the teach request.
+//! camera pose re-acquires it. Without depth but with a known target, the projected target
+//! places the box (the filter may refine it by `rgb_max_shift`) and the object's colour
+//! against the table around it gives the box's extent. Every tracked frame yields the crop
+//! for the teach request.
 
 use hri_protocol::{CameraFrame, ImageCrop, Intrinsics, MAX_CROP_SIDE};
 use nalgebra::{Isometry3, Point3};
@@ -12,7 +15,7 @@ use serde::{Deserialize, Serialize};
 use crate::centroid::{centroid_raw, project_world, CentroidConfig};
 use crate::image::{GreyImage, Rect};
 use crate::mosse::{Mosse, Region};
-use crate::segment::{segment, SegmentQuery};
+use crate::segment::{segment, segment_colour, SegmentQuery};
 
 /// Tracker parameters.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -45,6 +48,14 @@ pub struct TrackerConfig {
     pub min_segment_pixels: usize,
     /// Margin kept inside the image by a whole-image initial box without depth (fraction).
     pub whole_image_margin: f64,
+    /// Without depth, the largest shift (fraction of the box diagonal) the filter may make
+    /// from the box the camera motion predicts (0: the prediction alone; the filter's shifts
+    /// hurt at the helix's 24 degree view steps).
+    pub rgb_max_shift: f32,
+    /// Without depth, the colour segment is searched in the predicted box scaled by this.
+    pub rgb_window: f64,
+    /// Without depth, the colour distance from the table (levels) that marks object pixels.
+    pub rgb_min_diff: u8,
 }
 
 impl Default for TrackerConfig {
@@ -64,6 +75,9 @@ impl Default for TrackerConfig {
             default_radius: 0.2,
             min_segment_pixels: 30,
             whole_image_margin: 0.05,
+            rgb_max_shift: 0.0,
+            rgb_window: 2.2,
+            rgb_min_diff: 40,
         }
     }
 }
@@ -190,6 +204,13 @@ impl CollectionTracker {
             return Err(TrackError::BadBox(rect));
         }
         let mut t = target.map(|c| Target3 { center: c, radius: self.cfg.default_radius });
+        if let (Some(c), false) = (target, has_depth(frame)) {
+            // Without depth the box's metric size comes from the target's distance.
+            if let Some((_, _, z)) = project_world(&k, &frame.pose, &c) {
+                let metric = 0.5 * r.width().hypot(r.height()) * z / k.fx.min(k.fy);
+                t = Some(Target3 { center: c, radius: (1.3 * metric).clamp(0.04, 0.4) });
+            }
+        }
         if has_depth(frame) {
             let cc = CentroidConfig { support_z: Some(self.cfg.support_z), ..Default::default() };
             if let Ok(c) = centroid_raw(&k, &frame.pose, &frame.depth_mm, &r.to_bbox(), &cc) {
@@ -335,6 +356,25 @@ impl CollectionTracker {
                     failure = None;
                 }
                 None => failure = Some(failure.unwrap_or(LostReason::NotFound)),
+            }
+        }
+        if let (Some(_), false, Some(_)) = (self.target, has_depth(frame), now) {
+            // Without depth the known target and camera motion place the box; the filter may
+            // only refine it by a fraction of its size, and relearns the view when it fails.
+            let shift = (nr.center().0 - pred.center().0).hypot(nr.center().1 - pred.center().1);
+            if failure.is_some() || shift > f64::from(self.cfg.rgb_max_shift) * pred.width().hypot(pred.height()) {
+                nr = pred;
+                redetected = true;
+                failure = None;
+            }
+            // The box extent from the object's colour against the table around it: the aspect
+            // turns as the camera circles, which the predicted box cannot follow.
+            let window = pred.scaled(self.cfg.rgb_window);
+            if let Some(seg) = segment_colour(k.width, k.height, &frame.rgb, &window, nr.center(), self.cfg.rgb_min_diff, self.cfg.min_segment_pixels) {
+                let ratio = seg.area() / pred.area().max(1.0);
+                if (0.1..=2.0).contains(&ratio) && seg.intersect(&pred).area() > 0.0 {
+                    nr = seg;
+                }
             }
         }
         if let Some(reason) = failure {

@@ -89,22 +89,24 @@ fn report(errs: &[(String, f64)]) -> (f64, f64) {
 }
 
 #[test]
-/// Measured: 85.7% within 2 cm (the issue asks for all); the rest sit 2-4 cm towards the
-/// Kinect, whose 22 degree elevation hides the back half of round and tall objects.
+/// Measured: 75 of 77 (97.4%) within 2 cm, median 6.5 mm; the two misses (an oscilloscope
+/// probe lying along the view, a teddy bear) are 2.2-2.4 cm off. The issue asks for all.
 fn centroid_is_within_2cm_of_the_object_centre_for_unoccluded_objects() {
     let errs = centroid_errors(false);
     assert!(errs.len() >= 30, "only {} unoccluded objects", errs.len());
     let (within, median) = report(&errs);
-    assert!(within >= 0.85, "{:.1}% within 2 cm", within * 100.0);
-    assert!(median < 0.012);
-    assert!(errs.iter().all(|e| e.1 < 0.04), "an error of 4 cm or more");
+    assert!(within >= 0.97, "{:.1}% within 2 cm", within * 100.0);
+    assert!(median < 0.008);
+    assert!(errs.iter().all(|e| e.1 < 0.03), "an error of 3 cm or more");
 }
 
 #[test]
+/// Measured with 3 of 7 readings dropped: 97.4% within 2 cm, median 8.0 mm, worst 4.5 cm.
 fn centroid_survives_depth_holes() {
     let errs = centroid_errors(true);
-    let (within, _) = report(&errs);
-    assert!(within >= 0.8, "{:.1}% within 2 cm with holes", within * 100.0);
+    let (within, median) = report(&errs);
+    assert!(within >= 0.93, "{:.1}% within 2 cm with holes", within * 100.0);
+    assert!(median < 0.01);
 }
 
 #[test]
@@ -199,11 +201,12 @@ fn tracker_follows_novel_objects_along_the_helix() {
     assert!(rate >= 0.9, "success rate {rate:.3}");
 }
 
-/// Without depth the filter alone loses the object at 24 degree view steps; it must say so
-/// rather than report wrong boxes.
+/// Without depth the known target and camera poses place the box and the object's colour
+/// against the table gives its extent. Measured: 173 boxes over 174 frames, 163 with IoU > 0.3
+/// (133 over 0.5); on six other novel-class sequences (seeds 200..400, not tuned on) 139 of
+/// 174 over 0.3, 116 over 0.5. The issue's 0.9 at IoU 0.5 holds with depth only.
 #[test]
-#[ignore = "known limitation: without depth the PSR/forward-backward checks miss 27 of 35 wrong boxes (measured)"]
-fn tracker_without_depth_reports_loss_instead_of_wrong_boxes() {
+fn tracker_without_depth_keeps_the_object_from_the_known_target() {
     let (mut reported, mut right, mut total) = (0, 0, 0);
     for s in sequences() {
         let frames: Vec<CameraFrame> = s.frames.iter().map(|f| CameraFrame { depth_mm: Vec::new(), ..f.clone() }).collect();
@@ -220,8 +223,8 @@ fn tracker_without_depth_reports_loss_instead_of_wrong_boxes() {
         }
     }
     eprintln!("RGB-only: {reported} boxes reported over {total} frames, {right} with IoU > 0.3");
-    assert!(reported > 0);
-    assert!(right as f64 >= 0.8 * reported as f64, "{right} of {reported} reported boxes right");
+    assert!(reported as f64 >= 0.9 * total as f64, "only {reported} of {total} frames have a box");
+    assert!(right as f64 >= 0.85 * reported as f64, "{right} of {reported} reported boxes right");
 }
 
 #[test]
