@@ -217,6 +217,27 @@ impl std::io::Read for PartsReader<'_> {
     }
 }
 
+/// The envelope's header fields, read without knowing the body's type (recorders, replay).
+#[derive(Debug, Clone, PartialEq, Eq, serde::Deserialize)]
+pub struct EnvelopeHeader {
+    pub version: u16,
+    pub sender: String,
+    pub seq: u64,
+    pub stamp_ns: u64,
+}
+
+/// Reads the header fields that lead every envelope of any version-1 message; the body is
+/// not looked at. Fails on an unknown version or a header that does not parse.
+pub fn decode_header(bytes: &[u8]) -> Result<EnvelopeHeader, CodecError> {
+    let version = peek_version(bytes).map_err(|reason| CodecError::Malformed { ty: "envelope", reason })?;
+    if version != PROTOCOL_VERSION {
+        return Err(CodecError::UnknownVersion { got: version });
+    }
+    let (header, _): (EnvelopeHeader, usize) = bincode::serde::decode_from_slice(bytes, limited::<CONTROL_LIMIT>())
+        .map_err(|e| CodecError::Malformed { ty: "envelope", reason: e.to_string() })?;
+    Ok(header)
+}
+
 /// Reads the protocol version, the first field of every envelope.
 pub fn peek_version(bytes: &[u8]) -> Result<u16, String> {
     bincode::decode_from_slice::<u16, _>(bytes, limited::<8>())
@@ -231,6 +252,15 @@ mod tests {
 
     fn say() -> Envelope<Say> {
         Envelope::new("interaction", 3, 42, Say { id: 7, text: "hello".into(), interrupt: false })
+    }
+
+    #[test]
+    fn header_reads_without_the_body_type() {
+        let bytes = encode(&say()).expect("encode");
+        let h = decode_header(&bytes).expect("header");
+        assert_eq!((h.version, h.sender.as_str(), h.seq, h.stamp_ns), (PROTOCOL_VERSION, "interaction", 3, 42));
+        assert_eq!(decode_header(b"junk").expect_err("junk").kind(), "version");
+        assert_eq!(decode_header(&bytes[..4]).expect_err("cut").kind(), "malformed");
     }
 
     #[test]
