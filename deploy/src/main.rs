@@ -3,6 +3,7 @@
 
 mod annotate;
 mod demo;
+mod recording;
 mod roles;
 mod tools;
 
@@ -96,6 +97,10 @@ enum BusCmd {
     },
     /// Run the dialogue of Fig. 1 in the simulator, everything in this process.
     Demo(demo::DemoArgs),
+    /// Record every message on the robot's keys (or --keys) to an MCAP file.
+    Record(hri_record::cli::RecordArgs),
+    /// Republish an MCAP recording with its original timing (or --rate, --fast).
+    Replay(hri_record::cli::ReplayArgs),
 }
 
 fn main() -> Result<()> {
@@ -133,6 +138,8 @@ fn main() -> Result<()> {
             }
             BusCmd::Run { role, config } => roles::run(role, config.as_deref(), cli.zenoh.as_deref(), robot).await,
             BusCmd::Demo(args) => demo::demo(robot, args).await,
+            BusCmd::Record(args) => recording::record(tools::tool_config(cli.zenoh.as_deref())?, robot, args).await,
+            BusCmd::Replay(args) => recording::replay(tools::tool_config(cli.zenoh.as_deref())?, args).await,
         }
     })
 }
