@@ -2,6 +2,7 @@
 //! gives integrators tools to look at the bus.
 
 mod annotate;
+mod certs;
 mod demo;
 mod recording;
 mod roles;
@@ -43,6 +44,8 @@ enum Cmd {
     Listen(hri_speech::cli::ListenArgs),
     /// Speak a sentence (or write it to a WAV file) with Festival / espeak-ng.
     Say(hri_tts::cli::SayArgs),
+    /// Make a CA and host certificates for Zenoh mutual TLS (see deploy/DEPLOY.md).
+    Certs(certs::CertsArgs),
     /// Train the detector on a COCO-format dataset (writes .safetensors + .json sidecar).
     #[cfg(feature = "torch")]
     Train(hri_models::cli::TrainArgs),
@@ -94,6 +97,9 @@ enum BusCmd {
         /// Role config (TOML); see deploy/roles/.
         #[arg(long)]
         config: Option<PathBuf>,
+        /// Print the role config with every default filled in (TOML) and exit.
+        #[arg(long)]
+        print_config: bool,
     },
     /// Run the dialogue of Fig. 1 in the simulator, everything in this process.
     Demo(demo::DemoArgs),
@@ -115,6 +121,7 @@ fn main() -> Result<()> {
         Cmd::Arm(cmd) => return hri_wam::cli::run(cmd).context("hri arm"),
         Cmd::Listen(args) => return hri_speech::cli::run(hri_speech::cli::SpeechCommand::Listen(args)).context("hri listen"),
         Cmd::Say(args) => return hri_tts::cli::run(hri_tts::cli::TtsCommand::Say(args)).context("hri say"),
+        Cmd::Certs(args) => return certs::run(&args).context("hri certs"),
         #[cfg(feature = "torch")]
         Cmd::Train(args) => return hri_models::cli::run(hri_models::cli::Command::Train(args)).context("hri train"),
         #[cfg(feature = "torch")]
@@ -136,7 +143,9 @@ fn main() -> Result<()> {
             BusCmd::Echo { key_expr, count, full } => {
                 tools::echo(tools::tool_config(cli.zenoh.as_deref())?, &key_expr, count, full).await
             }
-            BusCmd::Run { role, config } => roles::run(role, config.as_deref(), cli.zenoh.as_deref(), robot).await,
+            BusCmd::Run { role, config, print_config } => {
+                roles::run(role, config.as_deref(), cli.zenoh.as_deref(), robot, print_config).await
+            }
             BusCmd::Demo(args) => demo::demo(robot, args).await,
             BusCmd::Record(args) => recording::record(tools::tool_config(cli.zenoh.as_deref())?, robot, args).await,
             BusCmd::Replay(args) => recording::replay(tools::tool_config(cli.zenoh.as_deref())?, args).await,

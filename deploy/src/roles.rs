@@ -7,7 +7,10 @@ use anyhow::{bail, Context, Result};
 use hri_bus::supervisor::{ChildSpec, RestartPolicy, SupervisorHandle};
 use hri_bus::{config, Bus};
 use hri_protocol::RobotId;
-use serde::Deserialize;
+use hri_sim::person_actor::{Outcome, PersonConfig, PersonHandle};
+use hri_sim::scenario::Scenario;
+use hri_sim::sim_world::SimWorld;
+use serde::{Deserialize, Serialize};
 use tracing::{error, info};
 
 /// `deploy/zenoh/local.json5`, the default for `hri run`.
@@ -36,7 +39,7 @@ impl Role {
 }
 
 /// A role config file (TOML). Every key is optional.
-#[derive(Debug, Default, Deserialize)]
+#[derive(Debug, Default, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct RoleConfig {
     /// Robot id, overriding `--robot`.
@@ -46,13 +49,16 @@ pub struct RoleConfig {
     /// Restart intensity of the root supervisor.
     #[serde(default)]
     pub restart: RestartConfig,
+    /// The simulated workbench (and person) in place of the real cameras and operator;
+    /// absent: no simulation. Only roles that run the arm (robot-pc, all) may have it.
+    pub sim: Option<SimConfig>,
     /// Settings of each actor; see each crate's config type for the keys.
     #[serde(default)]
     pub actors: ActorConfigs,
 }
 
 /// `[actors.<name>]` tables of a role file; a missing table takes the actor's defaults.
-#[derive(Debug, Default, Clone, Deserialize)]
+#[derive(Debug, Default, Clone, Deserialize, Serialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ActorConfigs {
     pub wam: hri_wam::WamActorConfig,
@@ -66,8 +72,40 @@ pub struct ActorConfigs {
     pub learner: hri_learner::config::LearnerConfig,
 }
 
+/// `[sim]` of a role file.
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SimConfig {
+    /// Scenario whose scene is the workbench (and whose script the person plays): a built-in
+    /// name (fig1, correct_existing, ambiguous, not_on_table) or a TOML file.
+    pub scenario: String,
+    /// Seeds the world's appearance and the person's pointing noise.
+    pub seed: u64,
+    /// Run the simulated person playing the scenario's script.
+    pub person: bool,
+    /// With `person`: exit when the script ends, 0 when it passed, non-zero when it failed.
+    pub exit_when_done: bool,
+    /// The world actor: camera sizes and rates, rendering, grasp distances.
+    pub world: hri_sim::world_actor::WorldActorConfig,
+    /// The person actor (its `seed` is replaced by `seed` above).
+    pub person_settings: hri_sim::person_actor::PersonConfig,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        Self {
+            scenario: "fig1".into(),
+            seed: 7,
+            person: false,
+            exit_when_done: false,
+            world: Default::default(),
+            person_settings: Default::default(),
+        }
+    }
+}
+
 /// `[restart]` of a role file.
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct RestartConfig {
     /// Restarts of one actor allowed within `within_s` before the process exits non-zero.
@@ -113,6 +151,11 @@ pub fn load_role_config(path: &Path) -> Result<RoleConfig> {
     Ok(cfg)
 }
 
+/// Whether this build has actor `name` (detector and learner need the `torch` feature).
+pub fn provided_by_build(name: &str) -> bool {
+    cfg!(feature = "torch") || !matches!(name, "detector" | "learner")
+}
+
 /// The supervised actors of `role` that this build provides, in start order.
 pub fn children(role: Role, bus: &Bus, cfg: &ActorConfigs) -> Vec<ChildSpec> {
     let mut specs = Vec::new();
@@ -135,17 +178,69 @@ pub fn children(role: Role, bus: &Bus, cfg: &ActorConfigs) -> Vec<ChildSpec> {
     specs
 }
 
+/// The sim world and person of a `[sim]` table: their child specs and the person's handle.
+fn sim_children(sim: &SimConfig, bus: &Bus) -> Result<(Vec<ChildSpec>, Option<PersonHandle>)> {
+    let scenario = load_scenario(&sim.scenario)?;
+    let world = SimWorld::from_scene(&scenario.scene, Some(sim.seed)).context("building the sim world")?;
+    let mut specs = vec![hri_sim::world_actor::world_child_spec(bus.clone(), sim.world.clone(), world.clone())?];
+    let mut handle = None;
+    if sim.person {
+        let cfg = PersonConfig { seed: sim.seed, ..sim.person_settings.clone() };
+        let (spec, h) = hri_sim::person_actor::person_child_spec(bus.clone(), cfg, scenario, world);
+        specs.push(spec);
+        handle = Some(h);
+    }
+    Ok((specs, handle))
+}
+
+/// A built-in scenario name or a scenario file.
+pub fn load_scenario(name: &str) -> Result<Scenario> {
+    let p = Path::new(name);
+    if p.exists() {
+        return Scenario::load(p).with_context(|| format!("scenario {}", p.display()));
+    }
+    Scenario::builtin(name).with_context(|| format!("scenario {name:?} (not a file, not a built-in)"))
+}
+
+/// Ctrl-C or SIGTERM (systemd's stop).
+async fn stop_signal() {
+    #[cfg(unix)]
+    {
+        use tokio::signal::unix::{signal, SignalKind};
+        if let Ok(mut term) = signal(SignalKind::terminate()) {
+            tokio::select! {
+                _ = tokio::signal::ctrl_c() => {}
+                _ = term.recv() => {}
+            }
+            return;
+        }
+    }
+    let _ = tokio::signal::ctrl_c().await;
+}
+
 /// `hri run`: opens the session, starts the role's actors under the root supervisor, and
-/// runs until Ctrl-C; exits non-zero when the supervisor gives up.
-pub async fn run(role: Role, config_path: Option<&Path>, zenoh_path: Option<&Path>, robot: RobotId) -> Result<()> {
+/// runs until Ctrl-C or SIGTERM (or, with `[sim] exit_when_done`, until the person's script
+/// ends); exits non-zero when the supervisor gives up or the script failed.
+pub async fn run(role: Role, config_path: Option<&Path>, zenoh_path: Option<&Path>, robot: RobotId, print_config: bool) -> Result<()> {
     let cfg = match config_path {
         Some(p) => load_role_config(p)?,
         None => RoleConfig::default(),
     };
+    if print_config {
+        print!("{}", effective_config_toml(&cfg)?);
+        return Ok(());
+    }
     let robot = match &cfg.robot {
         Some(r) => RobotId::new(r).context("robot in role config")?,
         None => robot,
     };
+    if cfg.sim.is_some() && role == Role::GpuHost {
+        bail!("[sim] runs the world next to the arm: give it to the robot-pc or all role, not gpu-host");
+    }
+    let absent: Vec<&str> = role.actors().iter().copied().filter(|a| !provided_by_build(a)).collect();
+    if !absent.is_empty() {
+        bail!("role {} needs {absent:?}, which this build leaves out (built without the `torch` feature?)", role_name(role));
+    }
     let zcfg = match zenoh_path.or(cfg.zenoh.as_deref()) {
         Some(p) => config::from_file(p)?,
         None => zenoh::Config::from_json5(LOCAL_CONFIG).map_err(|e| anyhow::anyhow!("built-in config: {e}"))?,
@@ -154,30 +249,64 @@ pub async fn run(role: Role, config_path: Option<&Path>, zenoh_path: Option<&Pat
     let node = bus.node(&format!("supervisor-{}", role_name(role)))?;
     let _alive = node.alive().await?;
     let _status = node.spawn_status(Duration::from_secs(1)).await?;
-    let specs = children(role, &bus, &cfg.actors);
-    let provided: Vec<&str> = specs.iter().map(|s| s.name()).collect();
+    let (mut specs, person) = match &cfg.sim {
+        Some(sim) => sim_children(sim, &bus)?,
+        None => (Vec::new(), None),
+    };
+    let role_specs = children(role, &bus, &cfg.actors);
+    let provided: Vec<&str> = role_specs.iter().map(|s| s.name()).collect();
     let missing: Vec<&str> = role.actors().iter().copied().filter(|a| !provided.contains(a)).collect();
-    info!(robot = %robot, role = role_name(role), actors = ?provided, "starting");
+    info!(robot = %robot, role = role_name(role), actors = ?provided, sim = cfg.sim.is_some(), "starting");
     if !missing.is_empty() {
         bail!("role {} needs {missing:?}, which this build leaves out (built without the `torch` feature?)", role_name(role));
     }
+    specs.extend(role_specs);
+    let exit_when_done = cfg.sim.as_ref().is_some_and(|s| s.exit_when_done);
+    let printer = person.as_ref().map(|p| {
+        let mut live = p.subscribe();
+        tokio::spawn(async move {
+            while let Ok(e) = live.recv().await {
+                println!("[{:6.1} s] {:?}: {}", e.t_s, e.who, e.text);
+            }
+        })
+    });
     let sup = SupervisorHandle::start(specs, cfg.restart.policy(), Some(bus.clone())).await?;
+    let script = person.clone();
     let result = sup
-        .run_until(async {
-            let _ = tokio::signal::ctrl_c().await;
+        .run_until(async move {
+            match script {
+                Some(p) if exit_when_done => {
+                    tokio::select! {
+                        _ = stop_signal() => {}
+                        _ = p.wait_done(Duration::from_secs(365 * 24 * 3600)) => {}
+                    }
+                }
+                _ => stop_signal().await,
+            }
         })
         .await;
+    if let Some(t) = printer {
+        t.abort();
+    }
     let _ = bus.close().await;
-    match result {
-        Ok(()) => {
-            info!("stopped");
-            Ok(())
-        }
-        Err(e) => {
-            error!(error = %e, "root supervisor gave up");
-            bail!("{e}")
+    if let Err(e) = result {
+        error!(error = %e, "root supervisor gave up");
+        bail!("{e}");
+    }
+    if let Some(p) = person.filter(|_| exit_when_done) {
+        match p.outcome() {
+            Outcome::Passed { elapsed_s } => println!("scenario PASSED in {elapsed_s:.1} s"),
+            Outcome::Failed { step, what, reason, .. } => bail!("scenario FAILED at step {step} ({what}): {reason}"),
+            o => bail!("stopped before the scenario ended: {o:?}"),
         }
     }
+    info!("stopped");
+    Ok(())
+}
+
+/// The role config with every default filled in, as TOML (`hri run --print-config`).
+pub fn effective_config_toml(cfg: &RoleConfig) -> Result<String> {
+    toml::to_string_pretty(cfg).context("writing the effective config as TOML")
 }
 
 pub fn role_name(role: Role) -> &'static str {
@@ -201,6 +330,39 @@ mod tests {
             config::from_file(&z).unwrap_or_else(|e| panic!("{role}: {e}"));
             assert!(cfg.restart.max_restarts > 0);
         }
+    }
+
+    #[test]
+    fn robot_pc_is_a_router_gpu_host_a_client_and_the_tls_configs_load() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+        let mode = |role: &str| {
+            let cfg = load_role_config(&root.join(format!("roles/{role}.toml"))).expect("role file");
+            let z = config::from_file(&cfg.zenoh.expect("zenoh")).expect("zenoh config");
+            z.get_json("mode").expect("mode")
+        };
+        assert_eq!(mode("robot-pc"), "\"router\"");
+        assert_eq!(mode("gpu-host"), "\"client\"");
+        for f in ["router-tls.json5", "client-tls.json5"] {
+            let z = config::from_file(&root.join("zenoh").join(f)).unwrap_or_else(|e| panic!("{f}: {e}"));
+            assert_eq!(z.get_json("transport/link/tls/enable_mtls").expect("mtls"), "true", "{f}");
+        }
+        let z = config::from_file(&root.join("zenoh/router-tls.json5")).expect("router-tls");
+        assert_eq!(z.get_json("access_control/enabled").expect("acl"), "true");
+    }
+
+    #[test]
+    fn sim_table_parses_and_print_config_round_trips() {
+        let dir = tempfile::tempdir().expect("dir");
+        let p = dir.path().join("r.toml");
+        std::fs::write(&p, "[sim]\nscenario = \"fig1\"\nperson = true\n[sim.world.kinect]\nwidth = 400\nheight = 400\nrate_hz = 2.0\n").expect("write");
+        let cfg = load_role_config(&p).expect("sim role");
+        let sim = cfg.sim.as_ref().expect("sim");
+        assert!(sim.person && !sim.exit_when_done);
+        assert_eq!(sim.world.kinect.rate_hz, 2.0);
+        let text = effective_config_toml(&cfg).expect("toml");
+        std::fs::write(&p, &text).expect("write");
+        let again = load_role_config(&p).expect("printed config loads");
+        assert_eq!(effective_config_toml(&again).expect("toml"), text);
     }
 
     #[test]
