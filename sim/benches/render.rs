@@ -59,6 +59,14 @@ fn main() {
     let c0 = cpu_ms();
     let render_400 = median_ms(&mut || drop(r.render(&world, &cam)), 60);
     let cpu_400 = c0.zip(cpu_ms()).map(|(a, b)| (b - a) / 60.0);
+    // One thread: the per-thread cost, and what a frame takes when the other core is busy.
+    let single = rayon::ThreadPoolBuilder::new().num_threads(1).build().ok().map(|pool| {
+        pool.install(|| {
+            let c0 = cpu_ms();
+            let ms = median_ms(&mut || drop(r.render(&world, &cam)), 30);
+            (ms, c0.zip(cpu_ms()).map(|(a, b)| (b - a) / 30.0))
+        })
+    });
     let kin = Camera::kinect();
     let render_kinect = median_ms(&mut || drop(r.render(&world, &kin)), 30);
 
@@ -70,6 +78,12 @@ fn main() {
     let _ = writeln!(report, "| render 400x400 RGB-D, 12 objects, median | {render_400:.2} ms |");
     if let Some(c) = cpu_400 {
         let _ = writeln!(report, "| render 400x400, CPU time per frame (all threads) | {c:.1} ms |");
+    }
+    if let Some((ms, cpu)) = single {
+        let _ = writeln!(report, "| render 400x400 on one thread, median | {ms:.2} ms |");
+        if let Some(c) = cpu {
+            let _ = writeln!(report, "| render 400x400 on one thread, CPU time per frame | {c:.1} ms |");
+        }
     }
     let _ = writeln!(report, "| render 640x480 Kinect RGB-D, 12 objects, median | {render_kinect:.2} ms |");
     for views in [Views::Scene, Views::Helix] {

@@ -147,34 +147,48 @@ pub fn sphere_interval(o: &V3, d: &V3, r: f32) -> Option<(f32, f32)> {
 
 #[inline]
 fn intersect_box(o: &V3, d: &V3, h: &V3, t_min: f32, t_max: f32) -> Option<LocalHit> {
-    let mut t0 = f32::NEG_INFINITY;
-    let mut t1 = f32::INFINITY;
-    let mut axis0 = 0usize;
-    let mut axis1 = 0usize;
-    for a in 0..3 {
-        if d[a].abs() < 1e-12 {
-            if o[a].abs() > h[a] {
-                return None;
-            }
-            continue;
+    /// Slab of one axis: the ray's entry and exit parameters, None when parallel and outside,
+    /// (-inf, inf) when parallel and inside.
+    #[inline(always)]
+    fn slab(o: f32, d: f32, h: f32) -> Option<(f32, f32)> {
+        if d.abs() < 1e-12 {
+            return if o.abs() > h { None } else { Some((f32::NEG_INFINITY, f32::INFINITY)) };
         }
-        let inv = 1.0 / d[a];
-        let mut ta = (-h[a] - o[a]) * inv;
-        let mut tb = (h[a] - o[a]) * inv;
-        if ta > tb {
-            std::mem::swap(&mut ta, &mut tb);
-        }
-        if ta > t0 {
-            t0 = ta;
-            axis0 = a;
-        }
-        if tb < t1 {
-            t1 = tb;
-            axis1 = a;
-        }
-        if t0 > t1 {
-            return None;
-        }
+        let inv = 1.0 / d;
+        let ta = (-h - o) * inv;
+        let tb = (h - o) * inv;
+        Some(if ta > tb { (tb, ta) } else { (ta, tb) })
+    }
+    // Axes in order x, y, z; a later axis replaces the entry (exit) only when strictly later
+    // (earlier), as the loop it replaces did.
+    let (ax, bx) = slab(o.x, d.x, h.x)?;
+    let (mut t0, mut t1, mut axis0, mut axis1) = (ax, bx, 0usize, 0usize);
+    if t0 > t1 {
+        return None;
+    }
+    let (ay, by) = slab(o.y, d.y, h.y)?;
+    if ay > t0 {
+        t0 = ay;
+        axis0 = 1;
+    }
+    if by < t1 {
+        t1 = by;
+        axis1 = 1;
+    }
+    if t0 > t1 {
+        return None;
+    }
+    let (az, bz) = slab(o.z, d.z, h.z)?;
+    if az > t0 {
+        t0 = az;
+        axis0 = 2;
+    }
+    if bz < t1 {
+        t1 = bz;
+        axis1 = 2;
+    }
+    if t0 > t1 {
+        return None;
     }
     let (t, axis, sign) = if t0 > t_min {
         (t0, axis0, -d[axis0].signum())
@@ -184,9 +198,12 @@ fn intersect_box(o: &V3, d: &V3, h: &V3, t_min: f32, t_max: f32) -> Option<Local
     if t <= t_min || t >= t_max {
         return None;
     }
-    let mut n = V3::zeros();
-    n[axis] = sign;
-    Some(LocalHit { t, normal: n })
+    let normal = match axis {
+        0 => V3::new(sign, 0.0, 0.0),
+        1 => V3::new(0.0, sign, 0.0),
+        _ => V3::new(0.0, 0.0, sign),
+    };
+    Some(LocalHit { t, normal })
 }
 
 #[inline]

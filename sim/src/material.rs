@@ -87,6 +87,8 @@ fn mix(a: Rgb, b: Rgb, t: f32) -> Rgb {
     [a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t, a[2] + (b[2] - a[2]) * t]
 }
 
+// Not inlined: inlined into the layer loop, every arm's set-up is hoisted and paid per call.
+#[inline(never)]
 fn apply(l: &Pattern, c: Rgb, p: &V3, n: &V3) -> Rgb {
     match *l {
         Pattern::Stripes { axis, period, duty, color } => {
@@ -280,7 +282,7 @@ fn fold(p: &V3, scale: f32) -> (f32, f32) {
 }
 
 /// Smooth 2D value noise in [0, 1] (the renderer's texture noise: 4 hashes a sample).
-#[inline]
+#[inline(always)]
 pub fn value_noise2(x: f32, y: f32, seed: u32) -> f32 {
     let (ix, fx) = ffloor(x);
     let (iy, fy) = ffloor(y);

@@ -93,7 +93,7 @@ pub struct Renderer {
 }
 
 struct RObj<'a> {
-    prims: Vec<(WorldPrim, &'a Material)>,
+    prims: Vec<RPrim<'a>>,
     center: V3,
     radius2: f32,
     /// Screen rectangle [x0, y0, x1, y1) that may contain the object.
@@ -102,6 +102,16 @@ struct RObj<'a> {
     gt: Option<usize>,
     /// Casts shadows (objects and fixtures; the table and its legs do not).
     caster: bool,
+}
+
+/// One primitive of an object with what the primary rays need precomputed.
+struct RPrim<'a> {
+    prim: WorldPrim,
+    mat: &'a Material,
+    /// Screen rectangle [x0, y0, x1, y1) that may contain the primitive.
+    rect: [i32; 4],
+    /// The camera centre in the primitive's frame (the common origin of every primary ray).
+    eye_local: V3,
 }
 
 #[derive(Clone, Copy)]
@@ -149,8 +159,11 @@ impl Renderer {
         let (amb, dif) = (world.light.ambient as f32, world.light.intensity as f32);
         let room_min = world.room.min.cast::<f32>();
         let room_max = world.room.max.cast::<f32>();
+        let room_lo = [room_min.x - eye.x, room_min.y - eye.y, room_min.z - eye.z];
+        let room_hi = [room_max.x - eye.x, room_max.y - eye.y, room_max.z - eye.z];
         let noise_seed = (world.seed as u32) ^ ((world.seed >> 32) as u32).wrapping_mul(0x9E37_79B9);
         let cfg = &self.config;
+        let grid = ShadowGrid::new(&objs, &light);
 
         let mut rgb = vec![0u8; w * h * 3];
         let mut depth = vec![0f32; w * h];
@@ -166,17 +179,17 @@ impl Renderer {
             .map(|(v, ((rgb_row, depth_row), mask_row))| {
                 let mut st = init.clone();
                 let vi = v as i32;
-                let cand: Vec<usize> = (0..objs.len()).filter(|&i| objs[i].rect[1] <= vi && vi < objs[i].rect[3]).collect();
+                let cand: Vec<(usize, &RObj)> = objs.iter().enumerate().filter(|(_, o)| o.rect[1] <= vi && vi < o.rect[3]).collect();
                 let dy = ((v as f64 + 0.5 - k.cy) / k.fy) as f32;
-                for (u, &dx) in dxs.iter().enumerate() {
+                let pixels = dxs.iter().zip(rgb_row.chunks_exact_mut(3)).zip(depth_row.iter_mut()).zip(mask_row.iter_mut());
+                for (u, (((&dx, px), depth_px), mask_px)) in pixels.enumerate() {
                     let dc = V3::new(dx, dy, 1.0);
                     let inv_len = 1.0 / dc.norm();
                     let d = rot * (dc * inv_len);
-                    let (room_t, room_n) = room_exit(&eye, &d, &room_min, &room_max);
+                    let (room_t, room_n) = room_exit(&d, &room_lo, &room_hi);
                     let mut best = Hit { t: room_t, obj: NONE, prim: 0, pl: V3::zeros(), nl: room_n };
                     let ui = u as i32;
-                    for &oi in &cand {
-                        let o = &objs[oi];
+                    for &(oi, o) in &cand {
                         if ui < o.rect[0] || ui >= o.rect[2] {
                             continue;
                         }
@@ -189,9 +202,14 @@ impl Renderer {
                         }
                         let limit = if o.gt.is_some() { f32::INFINITY } else { best.t };
                         let mut ob = Hit { t: limit, obj: NONE, prim: 0, pl: V3::zeros(), nl: V3::zeros() };
-                        for (pi, (p, _)) in o.prims.iter().enumerate() {
-                            if let Some((lh, pl)) = p.intersect(&eye, &d, 1e-4, ob.t) {
-                                ob = Hit { t: lh.t, obj: oi, prim: pi, pl, nl: lh.normal };
+                        for (pi, p) in o.prims.iter().enumerate() {
+                            if ui < p.rect[0] || ui >= p.rect[2] || vi < p.rect[1] || vi >= p.rect[3] {
+                                continue;
+                            }
+                            // WorldPrim::intersect with the ray origin's local image precomputed.
+                            let dl = p.prim.rot_inv * d;
+                            if let Some(lh) = p.prim.shape.intersect(&p.eye_local, &dl, 1e-4, ob.t) {
+                                ob = Hit { t: lh.t, obj: oi, prim: pi, pl: p.eye_local + dl * lh.t, nl: lh.normal };
                             }
                         }
                         if ob.obj == NONE {
@@ -210,7 +228,7 @@ impl Renderer {
                         (m.albedo(&p, &best.nl), best.nl, m.specular)
                     } else {
                         let o = &objs[best.obj];
-                        let (p, m) = &o.prims[best.prim];
+                        let RPrim { prim: p, mat: m, .. } = &o.prims[best.prim];
                         if let Some(g) = o.gt {
                             let s = &mut st[g];
                             s[0] += 1;
@@ -218,7 +236,7 @@ impl Renderer {
                             s[3] = s[3].max(u as u32);
                             s[4] = s[4].min(v as u32);
                             s[5] = s[5].max(v as u32);
-                            mask_row[u] = world.objects[g].instance_id as u16;
+                            *mask_px = world.objects[g].instance_id as u16;
                         }
                         (m.albedo(&best.pl, &best.nl), p.rot * best.nl, m.specular)
                     };
@@ -227,7 +245,7 @@ impl Renderer {
                     let mut lit = 0.0;
                     let mut spec_term = 0.0;
                     if ndl > 0.0 {
-                        let shadowed = cfg.shadows && occluded(&objs, &(hit_p + n * 2e-3), &light);
+                        let shadowed = cfg.shadows && occluded(&objs, &grid, &(hit_p + n * 2e-3), &light);
                         if !shadowed {
                             lit = ndl * dif;
                             let hv = (light - d).normalize();
@@ -239,16 +257,17 @@ impl Renderer {
                     }
                     let shade = amb + lit;
                     let hsh = if cfg.rgb_noise > 0.0 { hash3(u as i32, v as i32, 0, noise_seed) } else { 0 };
-                    for ch in 0..3 {
+                    for (ch, out) in px.iter_mut().enumerate() {
                         let mut c = albedo[ch] * lc[ch] * shade + spec_term;
                         c = c.clamp(0.0, 1.0) * 255.0;
                         if cfg.rgb_noise > 0.0 {
                             let bits = (hsh >> (10 * ch)) & 0x3ff;
                             c += cfg.rgb_noise * (bits as f32 / 511.5 - 1.0);
                         }
-                        rgb_row[u * 3 + ch] = (c + 0.5).clamp(0.0, 255.0) as u8;
+                        // Through i32: the same value as `as u8` for [0, 255] and NaN, without u8 saturation.
+                        *out = (c + 0.5).clamp(0.0, 255.0) as i32 as u8;
                     }
-                    depth_row[u] = best.t * inv_len;
+                    *depth_px = best.t * inv_len;
                 }
                 st
             })
@@ -281,36 +300,126 @@ impl Renderer {
     }
 }
 
-/// Any object between `p` and the light.
-fn occluded(objs: &[RObj], p: &V3, l: &V3) -> bool {
-    for o in objs.iter().filter(|o| o.caster) {
+/// Shadow casters binned by where their bounding spheres fall in a plane perpendicular to the
+/// light: a shadow ray from `p` can only hit casters listed in the cell `p` projects to.
+struct ShadowGrid {
+    e1: V3,
+    e2: V3,
+    x0: f32,
+    y0: f32,
+    inv_cell: f32,
+    n: usize,
+    /// Start of each cell's run in `items` (n * n + 1 entries).
+    start: Vec<u32>,
+    /// Caster indices into the renderer's object list, ascending within a cell.
+    items: Vec<u32>,
+}
+
+/// Cells per side of the shadow grid.
+const SHADOW_CELLS: usize = 48;
+
+impl ShadowGrid {
+    fn new(objs: &[RObj], l: &V3) -> Self {
+        let helper = if l.x.abs() < 0.9 { V3::x() } else { V3::y() };
+        let e1 = l.cross(&helper).normalize();
+        let e2 = l.cross(&e1);
+        // Disks in light space, widened so rounding in the projections can never drop a caster.
+        let disks: Vec<(u32, f32, f32, f32)> = objs
+            .iter()
+            .enumerate()
+            .filter(|(_, o)| o.caster)
+            .map(|(i, o)| (i as u32, o.center.dot(&e1), o.center.dot(&e2), o.radius2.sqrt() * 1.01 + 1e-3))
+            .collect();
+        let mut lo = (f32::INFINITY, f32::INFINITY);
+        let mut hi = (f32::NEG_INFINITY, f32::NEG_INFINITY);
+        for &(_, x, y, r) in &disks {
+            lo = (lo.0.min(x - r), lo.1.min(y - r));
+            hi = (hi.0.max(x + r), hi.1.max(y + r));
+        }
+        let n = SHADOW_CELLS;
+        let span = (hi.0 - lo.0).max(hi.1 - lo.1).max(1e-3);
+        let inv_cell = n as f32 / span;
+        let cell = |v: f32, o: f32| (((v - o) * inv_cell).floor().max(0.0) as usize).min(n - 1);
+        let mut lists: Vec<Vec<u32>> = vec![Vec::new(); n * n];
+        for &(i, x, y, r) in &disks {
+            for cy in cell(y - r, lo.1)..=cell(y + r, lo.1) {
+                for cx in cell(x - r, lo.0)..=cell(x + r, lo.0) {
+                    lists[cy * n + cx].push(i);
+                }
+            }
+        }
+        let mut start = Vec::with_capacity(n * n + 1);
+        let mut items = Vec::new();
+        for l in &lists {
+            start.push(items.len() as u32);
+            items.extend_from_slice(l);
+        }
+        start.push(items.len() as u32);
+        ShadowGrid { e1, e2, x0: lo.0, y0: lo.1, inv_cell, n, start, items }
+    }
+
+    /// Casters whose widened disk may contain the projection of `p`.
+    #[inline]
+    fn candidates(&self, p: &V3) -> &[u32] {
+        let fx = (p.dot(&self.e1) - self.x0) * self.inv_cell;
+        let fy = (p.dot(&self.e2) - self.y0) * self.inv_cell;
+        let n = self.n as f32;
+        // Also false for NaN.
+        if !(fx >= 0.0 && fy >= 0.0 && fx < n && fy < n) {
+            return &[];
+        }
+        let c = fy as usize * self.n + fx as usize;
+        &self.items[self.start[c] as usize..self.start[c + 1] as usize]
+    }
+}
+
+/// Any caster between `p` and the light `l`.
+fn occluded(objs: &[RObj], grid: &ShadowGrid, p: &V3, l: &V3) -> bool {
+    for &i in grid.candidates(p) {
+        let o = &objs[i as usize];
         let oc = p - o.center;
         let b = oc.dot(l);
         let c = oc.norm_squared() - o.radius2;
         if c > 0.0 && (b > 0.0 || b * b < c) {
             continue;
         }
-        if o.prims.iter().any(|(pr, _)| pr.intersect(p, l, 1e-4, f32::INFINITY).is_some()) {
+        if o.prims.iter().any(|pr| pr.prim.intersect(p, l, 1e-4, f32::INFINITY).is_some()) {
             return true;
         }
     }
     false
 }
 
-/// Where a ray from inside the room leaves it, with the inward normal of that face.
-fn room_exit(o: &V3, d: &V3, lo: &V3, hi: &V3) -> (f32, V3) {
+/// Where a ray from inside the room leaves it, with the inward normal of that face; `lo` and
+/// `hi` are the room's corners relative to the ray origin. Ties go to the lower axis.
+#[inline]
+fn room_exit(d: &V3, lo: &[f32; 3], hi: &[f32; 3]) -> (f32, V3) {
+    #[inline(always)]
+    fn axis(d: f32, lo: f32, hi: f32) -> (f32, f32) {
+        if d.abs() < 1e-12 {
+            (f32::INFINITY, 0.0)
+        } else if d > 0.0 {
+            (hi / d, -1.0)
+        } else {
+            (lo / d, 1.0)
+        }
+    }
+    let (tx, sx) = axis(d.x, lo[0], hi[0]);
+    let (ty, sy) = axis(d.y, lo[1], hi[1]);
+    let (tz, sz) = axis(d.z, lo[2], hi[2]);
     let mut best = f32::INFINITY;
     let mut n = V3::z();
-    for a in 0..3 {
-        if d[a].abs() < 1e-12 {
-            continue;
-        }
-        let (t, s) = if d[a] > 0.0 { ((hi[a] - o[a]) / d[a], -1.0) } else { ((lo[a] - o[a]) / d[a], 1.0) };
-        if t < best {
-            best = t;
-            n = V3::zeros();
-            n[a] = s;
-        }
+    if tx < best {
+        best = tx;
+        n = V3::new(sx, 0.0, 0.0);
+    }
+    if ty < best {
+        best = ty;
+        n = V3::new(0.0, sy, 0.0);
+    }
+    if tz < best {
+        best = tz;
+        n = V3::new(0.0, 0.0, sz);
     }
     (best.max(0.0), n)
 }
@@ -381,21 +490,32 @@ fn make<'a>(parts: Vec<(Shape, Isometry3<f64>, &'a Material)>, gt: Option<usize>
     let mut lo = Vector3::repeat(f64::INFINITY);
     let mut hi = Vector3::repeat(f64::NEG_INFINITY);
     let mut prims = Vec::with_capacity(parts.len());
-    for (shape, pose, m) in parts {
+    let eye: V3 = camera.pose.translation.vector.cast::<f32>();
+    for (shape, pose, mat) in parts {
         let h = shape.half_extents().cast::<f64>();
         let e = pose.rotation.to_rotation_matrix().matrix().abs() * h;
         lo = lo.inf(&(pose.translation.vector - e));
         hi = hi.sup(&(pose.translation.vector + e));
-        prims.push((WorldPrim::new(shape, &pose.cast::<f32>()), m));
+        let prim = WorldPrim::new(shape, &pose.cast::<f32>());
+        let eye_local = prim.rot_inv * (eye - prim.origin);
+        let rect = screen_rect(camera, &pose.translation.vector, &e);
+        prims.push(RPrim { prim, mat, rect, eye_local });
     }
     let center = (lo + hi) * 0.5;
     let half = (hi - lo) * 0.5;
     let r = half.norm() * 1.001 + 1e-4;
+    let rect = screen_rect(camera, &center, &half);
+    RObj { prims, center: center.cast::<f32>(), radius2: (r * r) as f32, rect, gt, caster }
+}
+
+/// Pixel rectangle [x0, y0, x1, y1) holding the projection of the world-axis-aligned box
+/// `center +- half` (with a pixel of margin); the whole image when the box reaches behind
+/// the camera.
+fn screen_rect(camera: &Camera, center: &Vector3<f64>, half: &Vector3<f64>) -> [i32; 4] {
     let k = camera.intrinsics;
     let full = [0, 0, k.width as i32, k.height as i32];
     let mut rect = [i32::MAX, i32::MAX, i32::MIN, i32::MIN];
-    let mut behind = false;
-    for c in corners(&half) {
+    for c in corners(half) {
         let pw = Point3::from(center + c.coords);
         match camera.project_world(&pw) {
             Some((u, v, z)) if z > 0.01 => {
@@ -404,13 +524,46 @@ fn make<'a>(parts: Vec<(Shape, Isometry3<f64>, &'a Material)>, gt: Option<usize>
                 rect[2] = rect[2].max(u.ceil() as i32 + 2);
                 rect[3] = rect[3].max(v.ceil() as i32 + 2);
             }
-            _ => behind = true,
+            _ => return full,
         }
     }
-    let rect = if behind {
-        full
-    } else {
-        [rect[0].max(0), rect[1].max(0), rect[2].min(full[2]), rect[3].min(full[3])]
-    };
-    RObj { prims, center: center.cast::<f32>(), radius2: (r * r) as f32, rect, gt, caster }
+    [rect[0].max(0), rect[1].max(0), rect[2].min(full[2]), rect[3].min(full[3])]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::camera::Intrinsics;
+    use crate::world::{ClassSet, WorldConfig};
+
+    /// Any caster between `p` and the light, testing every caster (what the grid culls).
+    fn occluded_brute(objs: &[RObj], p: &V3, l: &V3) -> bool {
+        objs.iter().filter(|o| o.caster).any(|o| o.prims.iter().any(|pr| pr.prim.intersect(p, l, 1e-4, f32::INFINITY).is_some()))
+    }
+
+    #[test]
+    fn shadow_grid_never_drops_an_occluder() {
+        let cfg = WorldConfig { classes: ClassSet::All, min_objects: 12, max_objects: 12, robot_base: true };
+        let cam = Camera::fixed(Intrinsics::square(64));
+        let (mut shadowed, mut n) = (0, 0);
+        for seed in 0..4 {
+            let world = World::random(seed, &cfg).expect("world");
+            let objs = prepare(&world, &cam);
+            let light = world.light.direction.normalize().cast::<f32>();
+            let grid = ShadowGrid::new(&objs, &light);
+            // Points on and above the table, on a lattice fine enough to graze objects' edges.
+            for i in 0..120 {
+                for j in 0..120 {
+                    for z in [0.002f32, 0.03, 0.08] {
+                        let p = V3::new(0.2 + i as f32 * 0.006, -0.6 + j as f32 * 0.01, z);
+                        let a = occluded(&objs, &grid, &p, &light);
+                        assert_eq!(a, occluded_brute(&objs, &p, &light), "seed {seed} point {p:?}");
+                        shadowed += usize::from(a);
+                        n += 1;
+                    }
+                }
+            }
+        }
+        assert!(shadowed > n / 50, "only {shadowed} of {n} points in shadow: the test would not see a dropped caster");
+    }
 }
