@@ -61,6 +61,10 @@ fn point(person: &Person, target: &Point3<f64>, cfg: &PointingConfig, rng: &mut 
     resolve(&ray, dets, cfg)
 }
 
+/// Measured with hri-vision's centroids: right 327, asked 172 (160 in crowded scenes with the
+/// right object among the two), wrong 1, none in ambiguous scenes. Other decision settings on
+/// the same scenes trade asks for confident wrong answers: (noise_deg, min_posterior) (2.5, 0.8)
+/// right 368 / wrong 5; (2.2, 0.9) 357 / 5; (2.0, 0.9) 376 / 8, 1 in an ambiguous scene.
 #[test]
 fn pointing_at_500_random_scenes_picks_the_right_object() {
     let cfg = PointingConfig::default();
