@@ -63,8 +63,9 @@ fn point(person: &Person, target: &Point3<f64>, cfg: &PointingConfig, rng: &mut 
 
 /// Measured with hri-vision's centroids: right 327, asked 172 (160 in crowded scenes with the
 /// right object among the two), wrong 1, none in ambiguous scenes. Other decision settings on
-/// the same scenes trade asks for confident wrong answers: (noise_deg, min_posterior) (2.5, 0.8)
-/// right 368 / wrong 5; (2.2, 0.9) 357 / 5; (2.0, 0.9) 376 / 8, 1 in an ambiguous scene.
+/// the same scenes trade asks for confident wrong answers (noise_deg, min_posterior: right /
+/// wrong / wrong in ambiguous scenes): (2.5, 0.8) 372 / 6 / 1; (2.2, 0.9) 360 / 6 / 1;
+/// (2.0, 0.9) 380 / 9 / 2.
 #[test]
 fn pointing_at_500_random_scenes_picks_the_right_object() {
     let cfg = PointingConfig::default();
