@@ -16,6 +16,8 @@ if ! .venv/bin/python -c 'import torchvision' >/dev/null 2>&1; then
     nvidia-nvjitlink==13.0.88 nvidia-cudnn-cu13==9.19.0.56 nvidia-cusparselt-cu13==0.8.0 \
     nvidia-nccl-cu13==2.28.9 nvidia-nvshmem-cu13==3.4.5
 fi
+# The recorder's test reads its MCAP file with the Python reader too.
+.venv/bin/python -c 'import mcap' >/dev/null 2>&1 || .venv/bin/python -m pip -q --disable-pip-version-check install mcap==1.6.0
 # libgomp's spinning worker threads collapse under CPU contention (measured 12x slower).
 export OMP_WAIT_POLICY=PASSIVE
 cargo test --workspace --no-fail-fast "$@"
