@@ -118,7 +118,7 @@ pub fn epoch_indices(train: &[PreparedSample], oversample: &[usize], factor: usi
     let mut out = Vec::with_capacity(train.len());
     for (i, s) in train.iter().enumerate() {
         let hit = s.classes.iter().any(|c| oversample.contains(c));
-        out.extend(std::iter::repeat(i).take(if hit { factor.max(1) } else { 1 }));
+        out.extend(std::iter::repeat_n(i, if hit { factor.max(1) } else { 1 }));
     }
     out
 }
