@@ -5,7 +5,15 @@
 # CI's test run: the second binary takes about 2 minutes when the workspace is built.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+# Cheap check first: the robot-PC dependency graph has neither tch nor torch-sys.
+if cargo tree -p hri --no-default-features -e normal --prefix none | grep -E "^(tch|torch-sys) "; then
+  echo "FAIL: the robot-PC build depends on libtorch crates" >&2
+  exit 1
+fi
+echo "ok: no tch / torch-sys in the robot-PC dependency graph"
 start=$(date +%s)
+# Feature unification differs without the torch crates, so this rebuilds zenoh and other
+# shared dependencies once (about 20 minutes on the 2-core machine); later runs are quick.
 cargo build -p hri --bin hri --no-default-features
 mkdir -p target/robot-pc
 cp target/debug/hri target/robot-pc/hri
