@@ -5,6 +5,9 @@
 //! binary under test, built with the same features) only to the integration tests of the
 //! package that defines it.
 
+// `serial()`'s guard is held across awaits on purpose: it keeps these tests one at a time.
+#![allow(clippy::await_holding_lock)]
+
 mod common;
 
 use std::sync::Arc;

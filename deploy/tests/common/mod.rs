@@ -305,7 +305,7 @@ impl Watch {
             let labels = env.body.detections.iter().map(|d| d.label.clone()).collect();
             if let Some(best) = env.body.detections.iter().max_by(|a, b| a.score.total_cmp(&b.score)) {
                 let mut b = l(&w2.last_boxes);
-                b.push(best.bbox.clone());
+                b.push(best.bbox);
                 if b.len() > 4 {
                     b.remove(0);
                 }
