@@ -599,6 +599,9 @@ pub struct ImageCrop {
     /// Frame the crop was cut from and its box there, for traceability.
     pub frame_id: u64,
     pub bbox: BBox,
+    /// The object's box inside the crop, in crop pixels (the rest is context around it);
+    /// `None`: the object fills the crop.
+    pub object: Option<BBox>,
 }
 
 /// Largest crop side accepted.
@@ -617,7 +620,15 @@ impl Validate for ImageCrop {
         if self.rgb.len() != n {
             return Err(ValidationError::new("rgb", format!("{} bytes, expected {n}", self.rgb.len())));
         }
-        self.bbox.validate().map_err(|e| e.within("bbox"))
+        self.bbox.validate().map_err(|e| e.within("bbox"))?;
+        if let Some(o) = &self.object {
+            o.validate().map_err(|e| e.within("object"))?;
+            let inside = o.x >= -0.5 && o.y >= -0.5 && o.x + o.w <= self.width as f32 + 0.5 && o.y + o.h <= self.height as f32 + 0.5;
+            if !inside || o.w < 1.0 || o.h < 1.0 {
+                return Err(ValidationError::new("object", format!("{o:?} is not a box of at least 1 px inside the {}x{} crop", self.width, self.height)));
+            }
+        }
+        Ok(())
     }
 }
 

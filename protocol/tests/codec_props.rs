@@ -96,6 +96,7 @@ fn crop() -> impl Strategy<Value = ImageCrop> {
         rgb: vec![v; (width * height * 3) as usize],
         frame_id,
         bbox,
+        object: (frame_id % 2 == 0).then_some(BBox { x: 0.0, y: 0.0, w: width as f32, h: height as f32 }),
     })
 }
 
@@ -331,4 +332,15 @@ fn nan_coordinates_are_refused() {
     let env = envelope(ArmRequest { request_id: 1, command: ArmCommand::PointAt { target: Point3::new(f64::NAN, 0.0, 0.0), standoff: 0.2 } });
     let bytes = encode(&env).expect("encode does not validate");
     assert!(matches!(decode::<ArmRequest>(&bytes), Err(CodecError::Invalid { .. })));
+}
+
+#[test]
+fn a_crop_object_box_outside_the_crop_is_refused() {
+    let crop = |object| ImageCrop { width: 4, height: 4, rgb: vec![1; 48], frame_id: 1, bbox: BBox { x: 0.0, y: 0.0, w: 4.0, h: 4.0 }, object };
+    assert!(crop(Some(BBox { x: 1.0, y: 1.0, w: 2.0, h: 3.0 })).validate().is_ok());
+    assert!(crop(None).validate().is_ok());
+    for bad in [BBox { x: 3.0, y: 0.0, w: 4.0, h: 4.0 }, BBox { x: 0.0, y: 0.0, w: 0.2, h: 2.0 }, BBox { x: f32::NAN, y: 0.0, w: 2.0, h: 2.0 }] {
+        let err = crop(Some(bad)).validate().expect_err("outside");
+        assert!(err.to_string().contains("object"), "{err}");
+    }
 }

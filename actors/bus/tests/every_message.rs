@@ -94,7 +94,7 @@ fn frame() -> CameraFrame {
 }
 
 fn crop() -> ImageCrop {
-    ImageCrop { width: 2, height: 2, rgb: vec![7; 12], frame_id: 9, bbox: BBox { x: 1.0, y: 1.0, w: 2.0, h: 2.0 } }
+    ImageCrop { width: 2, height: 2, rgb: vec![7; 12], frame_id: 9, bbox: BBox { x: 1.0, y: 1.0, w: 2.0, h: 2.0 }, object: None }
 }
 
 fn name_of<M: Message>(_: &M) -> &'static str {

@@ -16,7 +16,7 @@ use hri_protocol::{
 use ractor::{Actor, ActorProcessingErr, ActorRef, RpcReplyPort};
 use tracing::{debug, info, info_span, warn, Instrument};
 
-use crate::collect::{CollectParams, Collection, Output};
+use crate::collect::{scene_crop, CollectParams, Collection, Output};
 use crate::config::DetectorConfig;
 use crate::engine::{Engine, UpdateOutcome};
 use crate::worker::{Stats, StatsSnapshot, Worker, WorkerEvent};
@@ -27,6 +27,13 @@ pub const ACTOR_NAME: &str = "detector";
 /// Arm events of motions without a collection yet, kept so that a `CollectRequest` arriving
 /// after its helix has started still sees the first views.
 const EARLY_EVENTS: usize = 64;
+/// Kinect frames kept to find the one the latest detections came from.
+const RECENT_KINECT: usize = 4;
+/// Farthest a detection's centroid may lie from a collection's target to be its scene crop.
+const SCENE_CROP_RADIUS_M: f64 = 0.06;
+/// Context around the scene crop's box (share of its side): the learner sees the object
+/// among its real surroundings, as the detector will.
+const SCENE_CROP_CONTEXT: f64 = 1.5;
 /// Eye-in-hand frames kept while no collection runs, for the same reason.
 const EARLY_FRAMES: usize = 4;
 
@@ -67,6 +74,10 @@ pub struct DetectorState {
     generation: u64,
     early_events: VecDeque<ArmEvent>,
     early_frames: VecDeque<CameraFrame>,
+    /// Latest Kinect frames and detections: a collection adds the pointed object's crop
+    /// from the fixed camera's view.
+    recent_kinect: VecDeque<CameraFrame>,
+    last_detections: Option<Detections>,
     _subs: Vec<Subscription>,
     _alive: zenoh::liveliness::LivelinessToken,
     _status: StatusTask,
@@ -130,6 +141,8 @@ impl Actor for DetectorActor {
             generation: 0,
             early_events: VecDeque::new(),
             early_frames: VecDeque::new(),
+            recent_kinect: VecDeque::new(),
+            last_detections: None,
             _subs: subs,
             _alive: alive,
             _status: status,
@@ -140,6 +153,10 @@ impl Actor for DetectorActor {
         match msg {
             DetectorMsg::Kinect(frame) => {
                 Stats::bump(&st.stats.frames_received);
+                if st.recent_kinect.len() == RECENT_KINECT {
+                    st.recent_kinect.pop_front();
+                }
+                st.recent_kinect.push_back(frame.clone());
                 if st.worker.submit_frame(frame) {
                     Stats::bump(&st.stats.frames_dropped);
                 }
@@ -211,6 +228,7 @@ async fn on_worker(st: &mut DetectorState, ev: WorkerEvent) -> Result<(), ActorP
             if let Err(e) = st.detections.publish(&detections).await {
                 warn!(error = %e, frame_id = detections.frame_id, "detections not published");
             }
+            st.last_detections = Some(detections);
         }
         WorkerEvent::Update(UpdateOutcome::Applied { from, to, classes }) => {
             Stats::bump(&st.stats.updates_applied);
@@ -246,7 +264,14 @@ async fn on_collect(myself: &ActorRef<DetectorMsg>, st: &mut DetectorState, req:
     info!(collection = req.collection_id, motion = req.motion_id, label = %req.label, "collection started");
     let motion = req.motion_id;
     let id = req.collection_id;
+    let scene = st.last_detections.as_ref().and_then(|d| {
+        scene_crop(&st.recent_kinect, d, &req.target, SCENE_CROP_RADIUS_M, SCENE_CROP_CONTEXT)
+    });
+    debug!(found = scene.is_some(), "scene crop of the pointed object");
     let mut c = Collection::new(req, CollectParams::from(&st.cfg));
+    if let Some(crop) = scene {
+        c.add_scene_crop(crop);
+    }
     let mut out = Vec::new();
     for f in st.early_frames.drain(..) {
         out.extend(c.on_frame(f));

@@ -6,7 +6,7 @@
 use std::collections::VecDeque;
 
 use hri_protocol::{
-    ArmEventKind, CameraFrame, CollectPhase, CollectRequest, CollectionStatus, ImageCrop, TeachRequest, MAX_CROPS,
+    ArmEventKind, CameraFrame, CollectPhase, CollectRequest, CollectionStatus, Detections, ImageCrop, TeachRequest, MAX_CROPS,
 };
 use hri_vision::centroid::project_world;
 use hri_vision::{CollectionTracker, Rect, TrackState, TrackerConfig};
@@ -80,6 +80,8 @@ pub struct Collection {
     recent: VecDeque<CameraFrame>,
     tracker: Option<CollectionTracker>,
     crops: Vec<ImageCrop>,
+    /// Crops of the object in the fixed camera's view, sent with the helix crops.
+    scene_crops: Vec<ImageCrop>,
     /// Crops kept so far (they leave `crops` with the teach request).
     kept: u32,
     finished: bool,
@@ -104,6 +106,7 @@ impl Collection {
             recent: VecDeque::new(),
             tracker: None,
             crops: Vec::new(),
+            scene_crops: Vec::new(),
             kept: 0,
             finished: false,
             done: false,
@@ -117,6 +120,13 @@ impl Collection {
 
     pub fn crops(&self) -> &[ImageCrop] {
         &self.crops
+    }
+
+    /// Adds a crop of the object as the fixed (Kinect) camera sees it: the viewpoint the
+    /// detector will look for it from later. It travels with the helix crops but does not
+    /// count towards `min_crops`.
+    pub fn add_scene_crop(&mut self, crop: ImageCrop) {
+        self.scene_crops.push(crop);
     }
 
     pub fn tally(&self) -> TrackTally {
@@ -249,7 +259,9 @@ impl Collection {
                 self.params.min_crops
             ));
         }
-        let crops = evenly(std::mem::take(&mut self.crops), MAX_CROPS);
+        let scene = std::mem::take(&mut self.scene_crops);
+        let mut crops = evenly(std::mem::take(&mut self.crops), MAX_CROPS.saturating_sub(scene.len()));
+        crops.extend(scene.into_iter().take(MAX_CROPS));
         Output::Teach(TeachRequest {
             request_id: self.req.collection_id,
             label: self.req.label.clone(),
@@ -310,6 +322,28 @@ impl Collection {
     }
 }
 
+/// The crop, in the fixed camera's view, of the detection whose centroid lies nearest
+/// `target` (within `radius_m`), cut from the frame those detections came from at the
+/// frame's own resolution (so the object keeps the size the detector sees it at).
+pub fn scene_crop<'a>(
+    frames: impl IntoIterator<Item = &'a CameraFrame>,
+    dets: &Detections,
+    target: &nalgebra::Point3<f64>,
+    radius_m: f64,
+    context: f64,
+) -> Option<ImageCrop> {
+    let frame = frames.into_iter().find(|f| f.frame_id == dets.frame_id && f.camera == dets.camera)?;
+    let best = dets
+        .detections
+        .iter()
+        .filter_map(|d| d.centroid.map(|c| ((c - target).norm(), d)))
+        .filter(|(dist, _)| *dist <= radius_m)
+        .min_by(|a, b| a.0.total_cmp(&b.0))?;
+    let rect = Rect::from_bbox(&best.1.bbox);
+    let side = (rect.width().max(rect.height()) * (1.0 + context)).round().clamp(8.0, f64::from(hri_protocol::MAX_CROP_SIDE));
+    fixed_crop(frame, &rect, context, side as u32)
+}
+
 /// `items` thinned to at most `max`, evenly over the sequence.
 fn evenly<T>(items: Vec<T>, max: usize) -> Vec<T> {
     let n = items.len();
@@ -330,7 +364,23 @@ pub fn fixed_crop(frame: &CameraFrame, rect: &Rect, context: f64, size: u32) -> 
     let side = rect.width().max(rect.height()) * (1.0 + context);
     let cut = hri_vision::crop(frame, &Rect::from_center(cx, cy, side, side))?;
     let rgb = resize_rgb(&cut.rgb, cut.width as usize, cut.height as usize, size as usize, size as usize)?;
-    Some(ImageCrop { width: size, height: size, rgb, ..cut })
+    let object = object_in_crop(rect, &cut.bbox, size);
+    Some(ImageCrop { width: size, height: size, rgb, object, ..cut })
+}
+
+/// `rect` (frame pixels) in the pixels of a `size` x `size` crop of the frame region `region`,
+/// clipped to the crop; `None` when less than a pixel is left.
+fn object_in_crop(rect: &Rect, region: &hri_protocol::BBox, size: u32) -> Option<hri_protocol::BBox> {
+    if region.w <= 0.0 || region.h <= 0.0 {
+        return None;
+    }
+    let (sx, sy) = (f64::from(size) / f64::from(region.w), f64::from(size) / f64::from(region.h));
+    let s = f64::from(size);
+    let x0 = ((rect.x0 - f64::from(region.x)) * sx).clamp(0.0, s);
+    let y0 = ((rect.y0 - f64::from(region.y)) * sy).clamp(0.0, s);
+    let x1 = ((rect.x1 - f64::from(region.x)) * sx).clamp(0.0, s);
+    let y1 = ((rect.y1 - f64::from(region.y)) * sy).clamp(0.0, s);
+    (x1 - x0 >= 1.0 && y1 - y0 >= 1.0).then(|| hri_protocol::BBox { x: x0 as f32, y: y0 as f32, w: (x1 - x0) as f32, h: (y1 - y0) as f32 })
 }
 
 /// Bilinear resize of a row-major RGB buffer (pixel centres at `i + 0.5`, edges clamped).
@@ -484,7 +534,37 @@ mod tests {
         let c = fixed_crop(&f, &Rect { x0: 20.0, y0: 24.0, x1: 44.0, y1: 40.0 }, 0.0, 32).expect("crop");
         assert_eq!((c.width, c.height, c.rgb.len()), (32, 32, 32 * 32 * 3));
         assert_eq!((c.bbox.x, c.bbox.y, c.bbox.w, c.bbox.h), (20.0, 20.0, 24.0, 24.0));
+        let o = c.object.expect("object box");
+        let near = |a: f32, b: f32| (a - b).abs() < 1e-3;
+        assert!(near(o.x, 0.0) && near(o.w, 32.0) && near(o.y, 16.0 / 3.0) && near(o.h, 64.0 / 3.0), "{o:?}");
         assert!(fixed_crop(&f, &Rect { x0: 100.0, y0: 100.0, x1: 120.0, y1: 120.0 }, 0.0, 32).is_none());
+    }
+
+    #[test]
+    fn the_scene_crop_is_the_detection_nearest_the_target_in_its_own_frame() {
+        let det = |x: f32, c: Option<nalgebra::Point3<f64>>| hri_protocol::Detection {
+            bbox: hri_protocol::BBox { x, y: 20.0, w: 10.0, h: 10.0 },
+            label_id: 1,
+            label: "cup".into(),
+            score: 0.9,
+            objectness: 0.9,
+            centroid: c,
+        };
+        let p = nalgebra::Point3::new;
+        let dets = |frame_id| Detections {
+            camera: CameraId::EyeInHand,
+            frame_id,
+            stamp_ns: 0,
+            model_version: 1,
+            detections: vec![det(2.0, Some(p(0.5, 0.0, 0.0))), det(30.0, Some(p(0.6, 0.0, 0.0))), det(40.0, None)],
+        };
+        let frames = [frame(3), frame(4)];
+        let c = scene_crop(&frames, &dets(4), &p(0.58, 0.0, 0.0), 0.05, 0.0).expect("crop");
+        assert_eq!((c.frame_id, c.bbox.x, c.width), (4, 30.0, 10));
+        let wide = scene_crop(&frames, &dets(4), &p(0.58, 0.0, 0.0), 0.05, 1.0).expect("crop with context");
+        assert_eq!((wide.width, wide.height, wide.bbox.x), (20, 20, 25.0));
+        assert!(scene_crop(&frames, &dets(4), &p(0.9, 0.0, 0.0), 0.05, 0.0).is_none(), "nothing near");
+        assert!(scene_crop(&frames, &dets(7), &p(0.58, 0.0, 0.0), 0.05, 0.0).is_none(), "frame gone");
     }
 
     #[test]

@@ -25,7 +25,7 @@ fn request(id: u64, rng: &mut ChaCha8Rng) -> TeachRequest {
         .map(|i| {
             let (w, h) = (rng.gen_range(60..110u32), rng.gen_range(60..110u32));
             let rgb = (0..w * h * 3).map(|k| base[(k % 3) as usize].wrapping_add(rng.gen_range(0..40))).collect();
-            ImageCrop { width: w, height: h, rgb, frame_id: i, bbox: BBox { x: 10.0, y: 10.0, w: w as f32, h: h as f32 } }
+            ImageCrop { width: w, height: h, rgb, frame_id: i, bbox: BBox { x: 10.0, y: 10.0, w: w as f32, h: h as f32 }, object: None }
         })
         .collect();
     TeachRequest { request_id: id, label: format!("bench class {id}"), correction_of: None, crops }

@@ -450,5 +450,5 @@ pub fn crop(frame: &CameraFrame, rect: &Rect) -> Option<ImageCrop> {
             rgb.extend_from_slice(&frame.rgb[o..o + 3]);
         }
     }
-    Some(ImageCrop { width: ow as u32, height: oh as u32, rgb, frame_id: frame.frame_id, bbox: r.to_bbox() })
+    Some(ImageCrop { width: ow as u32, height: oh as u32, rgb, frame_id: frame.frame_id, bbox: r.to_bbox(), object: None })
 }
