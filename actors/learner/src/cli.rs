@@ -52,6 +52,16 @@ pub struct IncrementalArgs {
     /// SGD epochs per class.
     #[arg(long, default_value_t = 60)]
     pub epochs: usize,
+    /// Calibrate each new column's bias to win on at most this share of held-out bank
+    /// samples (0 turns calibration off).
+    #[arg(long, default_value_t = 0.005)]
+    pub max_fpr: f64,
+    /// Scales each teaching crop is shown at (comma separated).
+    #[arg(long, value_delimiter = ',', default_values_t = vec![1.0f32, 0.6, 0.35])]
+    pub scales: Vec<f32>,
+    /// Do not add mirrored copies of the teaching crops.
+    #[arg(long)]
+    pub no_mirror: bool,
     /// libtorch threads.
     #[arg(long, default_value_t = 2)]
     pub threads: usize,
@@ -66,6 +76,8 @@ pub fn run(cmd: EvalCommand) -> Result<(), LearnerError> {
             let mut learner = LearnerConfig { negatives_per_positive: a.negatives_per_positive, threads: a.threads, seed: a.seed, ..LearnerConfig::default() };
             learner.sgd.weight_decay = a.weight_decay;
             learner.sgd.epochs = a.epochs;
+            learner.max_false_positive_rate = (a.max_fpr > 0.0).then_some(a.max_fpr);
+            learner.augment = crate::crops::Augment { scales: a.scales, mirror: !a.no_mirror };
             let cfg = ExperimentConfig {
                 checkpoint: a.checkpoint,
                 added: a.added,

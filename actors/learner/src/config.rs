@@ -4,6 +4,7 @@ use std::path::PathBuf;
 
 use serde::{Deserialize, Serialize};
 
+use crate::crops::Augment;
 use crate::error::LearnerError;
 
 /// How negatives are drawn from the negative bank.
@@ -51,6 +52,11 @@ pub struct LearnerConfig {
     pub sgd: SgdConfig,
     /// Negatives drawn per positive.
     pub negatives_per_positive: usize,
+    /// Share of those drawn from the bank's background proposals (the rest from classes).
+    pub background_share: f64,
+    /// After training, the new column's bias is lowered until it wins on at most this share
+    /// of held-out bank samples (other classes, background); `None`: no calibration.
+    pub max_false_positive_rate: Option<f64>,
     pub sampler: SamplerKind,
     /// Smallest P_draw of any class in the bank (eq. (2) floor).
     pub draw_floor: f64,
@@ -65,6 +71,13 @@ pub struct LearnerConfig {
     /// Crop pixels to network-input pixels (1.0: crops come from frames of the network's
     /// input size, so they are pasted into the feature mosaic at their own scale).
     pub crop_scale: f32,
+    /// Scales and mirroring each teaching crop is shown at (every copy is a positive).
+    pub augment: Augment,
+    /// Context around the object in the crops the base bank is cut with (as the detector's
+    /// collection cuts them: the box squared and grown by this share of its side).
+    pub crop_context: f32,
+    /// Side of those crops, pixels (the detector's `crop_size`).
+    pub crop_size: u32,
     /// Most requests waiting; more are rejected.
     pub queue_capacity: usize,
     /// Times an interrupted request is re-run after a restart before it is failed.
@@ -84,6 +97,8 @@ impl Default for LearnerConfig {
             bank_per_class: 40,
             sgd: SgdConfig::default(),
             negatives_per_positive: 10,
+            background_share: 0.25,
+            max_false_positive_rate: Some(0.002),
             sampler: SamplerKind::Confusion,
             draw_floor: 0.01,
             seed: 0,
@@ -91,6 +106,9 @@ impl Default for LearnerConfig {
             min_crop_side: 8,
             min_negatives: 10,
             crop_scale: 1.0,
+            augment: Augment::default(),
+            crop_context: 0.1,
+            crop_size: 128,
             queue_capacity: 8,
             max_attempts: 2,
             threads: 2,
@@ -109,6 +127,12 @@ impl LearnerConfig {
         if s.epochs == 0 || s.batch == 0 {
             return bad("sgd epochs and batch must be positive".into());
         }
+        if self.max_false_positive_rate.is_some_and(|f| !(0.0..=0.5).contains(&f)) {
+            return bad(format!("max_false_positive_rate {:?} not in [0, 0.5]", self.max_false_positive_rate));
+        }
+        if !(0.0..=1.0).contains(&self.background_share) {
+            return bad(format!("background_share {} not in [0, 1]", self.background_share));
+        }
         if self.negatives_per_positive == 0 {
             return bad("negatives_per_positive must be positive".into());
         }
@@ -120,6 +144,12 @@ impl LearnerConfig {
         }
         if !(self.crop_scale.is_finite() && self.crop_scale >= 0.05 && self.crop_scale <= 20.0) {
             return bad(format!("crop_scale {} not in [0.05, 20]", self.crop_scale));
+        }
+        if self.augment.scales.is_empty() || self.augment.scales.iter().any(|s| !(s.is_finite() && *s >= 0.05 && *s <= 4.0)) {
+            return bad(format!("augment.scales {:?}: need at least one, each in [0.05, 4]", self.augment.scales));
+        }
+        if !(0.0..=2.0).contains(&self.crop_context) || !(8..=512).contains(&self.crop_size) {
+            return bad(format!("crop_context {} not in [0, 2] or crop_size {} not in 8..=512", self.crop_context, self.crop_size));
         }
         Ok(())
     }

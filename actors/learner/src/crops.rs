@@ -1,9 +1,11 @@
-//! fc7 features of teaching crops. Crops are pasted at their own scale (times `crop_scale`)
-//! into mosaics of the network's input size, several per mosaic, and each crop's box is
-//! sampled from the mosaic's feature map: the same scale and the same sampling path as an
-//! object in a frame, at one trunk pass per mosaic instead of one per crop.
+//! fc7 features of teaching crops. Crops are pasted at their own scale (times `crop_scale`,
+//! times each augmentation scale, and mirrored) into mosaics of the network's input size,
+//! several per mosaic, and the object's box inside each crop is sampled from the mosaic's
+//! feature map: the same sampling path as an object in a frame, with the crop's own context
+//! around the box, at one trunk pass per mosaic instead of one per crop.
 
 use hri_models::{BBox, Detector, RgbImage};
+use serde::{Deserialize, Serialize};
 use tch::Kind;
 
 use crate::error::LearnerError;
@@ -13,6 +15,64 @@ use crate::fsio::Features;
 pub const MOSAIC_FILL: [u8; 3] = [118, 118, 118];
 /// Pixels between crops and around the mosaic's edge.
 pub const MOSAIC_PAD: u32 = 8;
+
+/// A teaching crop: its pixels and the object's box inside it (crop pixels).
+#[derive(Debug, Clone)]
+pub struct TeachCrop {
+    pub image: RgbImage,
+    pub object: BBox,
+}
+
+impl TeachCrop {
+    /// A crop the object fills.
+    pub fn whole(image: RgbImage) -> Self {
+        let object = BBox::new(0.0, 0.0, image.width as f32, image.height as f32);
+        TeachCrop { image, object }
+    }
+
+    /// The crop mirrored left to right (box too).
+    pub fn mirrored(&self) -> Self {
+        let (w, h) = (self.image.width as usize, self.image.height as usize);
+        let mut data = Vec::with_capacity(self.image.data.len());
+        for y in 0..h {
+            for x in (0..w).rev() {
+                let k = (y * w + x) * 3;
+                data.extend_from_slice(&self.image.data[k..k + 3]);
+            }
+        }
+        let o = &self.object;
+        let wf = w as f32;
+        TeachCrop { image: RgbImage { width: self.image.width, height: self.image.height, data }, object: BBox::new(wf - o.x2, o.y1, wf - o.x1, o.y2) }
+    }
+}
+
+/// How each teaching crop is shown to the trunk: at every scale in `scales` (times
+/// `crop_scale`) and, with `mirror`, mirrored too, so one helix covers the object sizes and
+/// orientations seen at detection time. Every augmented copy is one positive.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct Augment {
+    pub scales: Vec<f32>,
+    pub mirror: bool,
+}
+
+impl Default for Augment {
+    fn default() -> Self {
+        Augment { scales: vec![1.0, 0.6, 0.35], mirror: true }
+    }
+}
+
+impl Augment {
+    /// No augmentation: each crop once at `crop_scale`.
+    pub fn none() -> Self {
+        Augment { scales: vec![1.0], mirror: false }
+    }
+
+    /// Copies per crop.
+    pub fn copies(&self) -> usize {
+        self.scales.len() * if self.mirror { 2 } else { 1 }
+    }
+}
 
 /// Bilinear resize of an RGB image to `w` x `h`.
 pub fn resize(img: &RgbImage, w: u32, h: u32) -> RgbImage {
@@ -44,7 +104,7 @@ pub fn resize(img: &RgbImage, w: u32, h: u32) -> RgbImage {
     out
 }
 
-/// One mosaic and the boxes of the crops placed in it (in the order given).
+/// One mosaic and the object boxes of the crops placed in it (in the order given).
 #[derive(Debug, Clone)]
 pub struct Mosaic {
     pub image: RgbImage,
@@ -54,13 +114,14 @@ pub struct Mosaic {
 }
 
 /// Shelf-packs `crops`, scaled by `scale` (and shrunk to fit when too large), into square
-/// mosaics of side `side`.
-pub fn mosaics(crops: &[RgbImage], side: u32, scale: f32) -> Vec<Mosaic> {
+/// mosaics of side `side`; each box is the crop's object box where the crop landed.
+pub fn mosaics(crops: &[TeachCrop], side: u32, scale: f32) -> Vec<Mosaic> {
     let room = side.saturating_sub(2 * MOSAIC_PAD).max(1);
     let mut out: Vec<Mosaic> = Vec::new();
     let mut cur: Option<Mosaic> = None;
     let (mut x, mut y, mut shelf) = (MOSAIC_PAD, MOSAIC_PAD, 0u32);
-    for (i, c) in crops.iter().enumerate() {
+    for (i, tc) in crops.iter().enumerate() {
+        let c = &tc.image;
         let mut w = (c.width as f32 * scale).round().max(1.0);
         let mut h = (c.height as f32 * scale).round().max(1.0);
         let fit = (room as f32 / w).min(room as f32 / h).min(1.0);
@@ -87,7 +148,15 @@ pub fn mosaics(crops: &[RgbImage], side: u32, scale: f32) -> Vec<Mosaic> {
                     m.image.put(x + xx, y + yy, [r.data[k], r.data[k + 1], r.data[k + 2]]);
                 }
             }
-            m.boxes.push(BBox::new(x as f32, y as f32, (x + w) as f32, (y + h) as f32));
+            let (fx, fy) = (w as f32 / c.width.max(1) as f32, h as f32 / c.height.max(1) as f32);
+            let o = &tc.object;
+            let clip = |v: f32, hi: u32| v.clamp(0.0, hi as f32);
+            m.boxes.push(BBox::new(
+                x as f32 + clip(o.x1 * fx, w),
+                y as f32 + clip(o.y1 * fy, h),
+                x as f32 + clip(o.x2 * fx, w).max(clip(o.x1 * fx, w) + 1.0),
+                y as f32 + clip(o.y2 * fy, h).max(clip(o.y1 * fy, h) + 1.0),
+            ));
             m.crops.push(i);
         }
         x += w + MOSAIC_PAD;
@@ -112,7 +181,7 @@ pub fn tensor_rows(t: &tch::Tensor) -> Result<Features, LearnerError> {
 }
 
 /// fc7 features of every crop, in input order.
-pub fn crop_features(det: &Detector, crops: &[RgbImage], scale: f32) -> Result<Features, LearnerError> {
+pub fn crop_features(det: &Detector, crops: &[TeachCrop], scale: f32) -> Result<Features, LearnerError> {
     let side = det.net().cfg.image_size as u32;
     let dim = det.feature_dim();
     let mut rows: Vec<Option<Vec<f32>>> = vec![None; crops.len()];
@@ -129,13 +198,61 @@ pub fn crop_features(det: &Detector, crops: &[RgbImage], scale: f32) -> Result<F
     Ok(out)
 }
 
+/// fc7 features of every augmented copy of every crop ([`Augment::copies`] rows per crop,
+/// scale-major: all crops at the first scale, then their mirrors, then the next scale).
+pub fn augmented_features(det: &Detector, crops: &[TeachCrop], scale: f32, aug: &Augment) -> Result<Features, LearnerError> {
+    let mirrored: Vec<TeachCrop> = if aug.mirror { crops.iter().map(TeachCrop::mirrored).collect() } else { vec![] };
+    let mut out = Features::new(det.feature_dim());
+    for &s in &aug.scales {
+        out.extend(&crop_features(det, crops, scale * s)?);
+        if aug.mirror {
+            out.extend(&crop_features(det, &mirrored, scale * s)?);
+        }
+    }
+    Ok(out)
+}
+
+/// A crop the way the detector's collection cuts one: the box squared about its centre,
+/// grown by `context` of its side, cut out of `img` (clipped), resized to `size` x `size`,
+/// with the box mapped into it. `None` when less than `min` pixels of box are left.
+pub fn context_crop(img: &RgbImage, b: &BBox, context: f32, size: u32, min: u32) -> Option<TeachCrop> {
+    let (cx, cy) = ((b.x1 + b.x2) / 2.0, (b.y1 + b.y2) / 2.0);
+    let side = (b.x2 - b.x1).max(b.y2 - b.y1) * (1.0 + context);
+    let x1 = (cx - side / 2.0).max(0.0).floor() as u32;
+    let y1 = (cy - side / 2.0).max(0.0).floor() as u32;
+    let x2 = ((cx + side / 2.0).ceil().max(0.0) as u32).min(img.width);
+    let y2 = ((cy + side / 2.0).ceil().max(0.0) as u32).min(img.height);
+    if x2 <= x1 + min || y2 <= y1 + min {
+        return None;
+    }
+    let (w, h) = (x2 - x1, y2 - y1);
+    let mut data = Vec::with_capacity((w * h * 3) as usize);
+    for y in y1..y2 {
+        let s = ((y * img.width + x1) * 3) as usize;
+        data.extend_from_slice(&img.data[s..s + (w * 3) as usize]);
+    }
+    let cut = RgbImage { width: w, height: h, data };
+    let (fx, fy) = (size as f32 / w as f32, size as f32 / h as f32);
+    let sz = size as f32;
+    let object = BBox::new(
+        ((b.x1 - x1 as f32) * fx).clamp(0.0, sz),
+        ((b.y1 - y1 as f32) * fy).clamp(0.0, sz),
+        ((b.x2 - x1 as f32) * fx).clamp(0.0, sz),
+        ((b.y2 - y1 as f32) * fy).clamp(0.0, sz),
+    );
+    if object.x2 - object.x1 < 1.0 || object.y2 - object.y1 < 1.0 {
+        return None;
+    }
+    Some(TeachCrop { image: resize(&cut, size, size), object })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     #[test]
     fn mosaics_place_every_crop_inside_without_overlap() {
-        let crops: Vec<RgbImage> = (0..30).map(|i| RgbImage::filled(40 + i, 60 - i, [i as u8, 0, 0])).collect();
+        let crops: Vec<TeachCrop> = (0..30).map(|i| TeachCrop::whole(RgbImage::filled(40 + i, 60 - i, [i as u8, 0, 0]))).collect();
         let ms = mosaics(&crops, 200, 1.0);
         let mut placed: Vec<usize> = ms.iter().flat_map(|m| m.crops.clone()).collect();
         placed.sort();
@@ -149,7 +266,7 @@ mod tests {
                 }
             }
         }
-        let big = mosaics(&[RgbImage::filled(500, 100, [1, 2, 3])], 200, 1.0);
+        let big = mosaics(&[TeachCrop::whole(RgbImage::filled(500, 100, [1, 2, 3]))], 200, 1.0);
         assert_eq!(big.len(), 1);
         assert!(big[0].boxes[0].x2 <= 200.0 - MOSAIC_PAD as f32);
     }
@@ -159,5 +276,27 @@ mod tests {
         let r = resize(&RgbImage::filled(7, 5, [10, 20, 30]), 13, 3);
         assert_eq!((r.width, r.height), (13, 3));
         assert!(r.data.chunks(3).all(|p| p == [10, 20, 30]));
+    }
+
+    #[test]
+    fn object_boxes_follow_the_crop_into_the_mosaic_and_the_mirror() {
+        let c = TeachCrop { image: RgbImage::filled(100, 50, [9, 9, 9]), object: BBox::new(10.0, 5.0, 30.0, 45.0) };
+        let m = &mosaics(std::slice::from_ref(&c), 200, 0.5)[0];
+        let b = m.boxes[0];
+        let p = MOSAIC_PAD as f32;
+        assert_eq!((b.x1, b.y1, b.x2, b.y2), (p + 5.0, p + 2.5, p + 15.0, p + 22.5));
+        let r = c.mirrored();
+        assert_eq!((r.object.x1, r.object.x2, r.object.y1), (70.0, 90.0, 5.0));
+        assert_eq!(r.mirrored().image.data, c.image.data);
+    }
+
+    #[test]
+    fn context_crops_keep_the_object_box_and_the_context() {
+        let img = RgbImage::filled(200, 100, [50, 60, 70]);
+        let c = context_crop(&img, &BBox::new(40.0, 30.0, 80.0, 50.0), 0.5, 60, 4).expect("crop");
+        assert_eq!((c.image.width, c.image.height), (60, 60));
+        // Square of side 60 around (60, 40): x 30..90, y 10..70; the box is 10..50 x 20..40 in it.
+        assert_eq!((c.object.x1, c.object.y1, c.object.x2, c.object.y2), (10.0, 20.0, 50.0, 40.0));
+        assert!(context_crop(&img, &BBox::new(-50.0, 0.0, -40.0, 5.0), 0.1, 60, 4).is_none());
     }
 }

@@ -22,11 +22,11 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
 use crate::config::{LearnerConfig, SamplerKind};
-use crate::crops::{crop_features, tensor_rows};
+use crate::crops::{augmented_features, context_crop, tensor_rows, TeachCrop};
 use crate::error::LearnerError;
 use crate::fsio::Features;
 use crate::head;
-use crate::learner::Learner;
+use crate::learner::{background_samples, object_samples, BaseBank, Learner, BACKGROUND_PER_IMAGE};
 use crate::plot::{box_plot, BoxSeries};
 
 /// Where the positives of a novel class come from.
@@ -156,27 +156,46 @@ pub fn run(cfg: &ExperimentConfig) -> Result<Vec<SamplerSummary>, LearnerError> 
             })
             .collect::<Result<_, hri_sim::SimError>>()?;
         b.finish_and_clear();
+        let is_bank = base_sets.is_empty();
         let mut set = Labelled { features: Features::new(det.feature_dim()), rows: vec![] };
         for f in &frames {
             let keep: Vec<_> = f.objects.iter().filter(|o| o.bbox[2] >= 8.0 && o.bbox[3] >= 8.0 && row_of(&o.class_name).is_some()).collect();
             if keep.is_empty() {
                 continue;
             }
+            let img = to_image(f);
             let boxes: Vec<BBox> = keep.iter().map(|o| bbox_of(&o.bbox)).collect();
-            let feats = tensor_rows(&det.features(&to_image(f), &boxes)?)?;
-            for (j, o) in keep.iter().enumerate() {
-                set.features.push(feats.row(j));
-                set.rows.push(row_of(&o.class_name).unwrap_or(0));
+            if is_bank {
+                let counts = |r: usize| set.rows.iter().filter(|x| **x == r).count();
+                let rows: Vec<usize> = keep.iter().map(|o| row_of(&o.class_name).unwrap_or(0)).collect();
+                if rows.iter().all(|&r| counts(r) >= cfg.learner.bank_per_class) {
+                    continue;
+                }
+                for (j, fs) in object_samples(&det, &img, &boxes, &cfg.learner)?.into_iter().enumerate() {
+                    for i in 0..fs.rows() {
+                        set.features.push(fs.row(i));
+                        set.rows.push(rows[j]);
+                    }
+                }
+                set.features.extend(&background_samples(&det, &img, &boxes, BACKGROUND_PER_IMAGE)?);
+                set.rows.extend(std::iter::repeat(0).take(set.features.rows() - set.rows.len()));
+            } else {
+                let feats = tensor_rows(&det.features(&img, &boxes)?)?;
+                for (j, o) in keep.iter().enumerate() {
+                    set.features.push(feats.row(j));
+                    set.rows.push(row_of(&o.class_name).unwrap_or(0));
+                }
             }
         }
         base_sets.push(set);
     }
     let base_test = base_sets.pop().unwrap_or_default();
     let bank_set = base_sets.pop().unwrap_or_default();
-    let mut bank = vec![Features::new(det.feature_dim()); names.len()];
+    let mut bank = BaseBank::empty(det.feature_dim(), names.len());
     for (i, &r) in bank_set.rows.iter().enumerate() {
-        if bank[r - 1].rows() < cfg.learner.bank_per_class {
-            bank[r - 1].push(bank_set.features.row(i));
+        match r {
+            0 => bank.background.push(bank_set.features.row(i)),
+            r => bank.classes[r - 1].push(bank_set.features.row(i)),
         }
     }
 
@@ -193,7 +212,8 @@ pub fn run(cfg: &ExperimentConfig) -> Result<Vec<SamplerSummary>, LearnerError> 
     for (ci, class) in novel.iter().enumerate() {
         let cseed = cfg.seed.wrapping_mul(1000).wrapping_add(ci as u64 * 17 + 5);
         // Positives.
-        let crops: Vec<RgbImage> = match cfg.source {
+        let lc = &cfg.learner;
+        let crops: Vec<TeachCrop> = match cfg.source {
             Source::Robot => {
                 let mut rng = ChaCha8Rng::seed_from_u64(cseed);
                 let mut world = World::empty(cseed, true);
@@ -211,7 +231,7 @@ pub fn run(cfg: &ExperimentConfig) -> Result<Vec<SamplerSummary>, LearnerError> 
                     .filter_map(|pose| {
                         let f = renderer.render(&world, &Camera { intrinsics: k, pose: *pose });
                         let o = f.objects.iter().find(|o| o.instance_id == id)?;
-                        cut(&to_image(&f), &bbox_of(&o.bbox), cfg.learner.min_crop_side)
+                        context_crop(&to_image(&f), &bbox_of(&o.bbox), lc.crop_context, lc.crop_size, lc.min_crop_side)
                     })
                     .collect()
             }
@@ -224,11 +244,11 @@ pub fn run(cfg: &ExperimentConfig) -> Result<Vec<SamplerSummary>, LearnerError> 
                     let target = world.objects.first()?.center();
                     let f = renderer.render(&world, &random_view(k, target, (0.35, 0.9), &mut rng));
                     let o = f.objects.first()?;
-                    cut(&to_image(&f), &bbox_of(&o.bbox), cfg.learner.min_crop_side)
+                    context_crop(&to_image(&f), &bbox_of(&o.bbox), lc.crop_context, lc.crop_size, lc.min_crop_side)
                 })
                 .collect(),
         };
-        positives.push(crop_features(&det, &crops, cfg.learner.crop_scale)?);
+        positives.push(augmented_features(&det, &crops, lc.crop_scale, &lc.augment)?);
         // Test portion: other instances in base scenes, seen from the workbench viewpoints.
         let tseed = cseed ^ 0x7E57;
         let frames: Vec<(Frame, u32)> = (0..cfg.test_views)

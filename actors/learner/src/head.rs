@@ -60,6 +60,50 @@ fn log_sum_exp_except(l: &[f32], skip: usize) -> f32 {
     m + s.ln()
 }
 
+/// How far row `row` is ahead of the best other row for `x` (> 0: `row` wins the argmax).
+pub fn margin(head: &HeadWeights, row: usize, x: &[f32]) -> f32 {
+    let l = logits(head, x);
+    let best_other = l.iter().enumerate().filter(|(i, _)| *i != row).map(|(_, v)| *v).fold(f32::NEG_INFINITY, f32::max);
+    l.get(row).copied().unwrap_or(f32::NEG_INFINITY) - best_other
+}
+
+/// Share of the rows of `f` on which row `row` wins.
+pub fn win_rate(head: &HeadWeights, row: usize, f: &Features) -> f64 {
+    if f.rows() == 0 {
+        return 0.0;
+    }
+    (0..f.rows()).filter(|&i| margin(head, row, f.row(i)) > 0.0).count() as f64 / f.rows() as f64
+}
+
+/// Result of [`calibrate_bias`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Calibration {
+    /// Subtracted from the row's bias.
+    pub shift: f32,
+    /// Share of the held-out negatives the row won before and after the shift.
+    pub fpr_before: f64,
+    pub fpr_after: f64,
+}
+
+/// Lowers row `row`'s bias until it wins on at most `max_fpr` of `negatives` (samples of
+/// other classes and background held out from training), so a new column cannot take over
+/// objects it was never shown; the bias is never raised.
+pub fn calibrate_bias(head: &mut HeadWeights, row: usize, negatives: &Features, max_fpr: f64) -> Calibration {
+    let mut m: Vec<f32> = (0..negatives.rows()).map(|i| margin(head, row, negatives.row(i))).filter(|v| v.is_finite()).collect();
+    let fpr_before = win_rate(head, row, negatives);
+    if m.is_empty() || row >= head.rows {
+        return Calibration { shift: 0.0, fpr_before, fpr_after: fpr_before };
+    }
+    m.sort_by(|a, b| b.total_cmp(a));
+    let allowed = (max_fpr.clamp(0.0, 1.0) * m.len() as f64).floor() as usize;
+    let shift = match m.get(allowed) {
+        Some(&t) if t > -1e-4 => t + 1e-4 + 1e-4 * t.abs(),
+        _ => 0.0,
+    };
+    head.bias[row] -= shift;
+    Calibration { shift, fpr_before, fpr_after: win_rate(head, row, negatives) }
+}
+
 /// Outcome of training one row.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RowReport {
@@ -67,6 +111,8 @@ pub struct RowReport {
     pub initial_loss: f32,
     pub final_loss: f32,
     pub steps: usize,
+    /// The bias calibration applied after training (zero shift when none was).
+    pub calibration: Option<Calibration>,
 }
 
 fn softplus(x: f32) -> f32 {
@@ -161,7 +207,7 @@ pub fn train_row(
     let mut out = head.clone();
     out.weight[row * d..(row + 1) * d].copy_from_slice(&w);
     out.bias[row] = b;
-    Ok((out, RowReport { initial_loss, final_loss: loss, steps }))
+    Ok((out, RowReport { initial_loss, final_loss: loss, steps, calibration: None }))
 }
 
 #[cfg(test)]
@@ -232,5 +278,20 @@ mod tests {
         assert!(train_row(&h, 3, &f, &f, &cfg, &mut rng, &mut |_, _| {}).is_err());
         assert!(train_row(&h, 1, &f, &Features::new(4), &cfg, &mut rng, &mut |_, _| {}).is_err());
         assert!(train_row(&h, 1, &f, &Features::new(5), &cfg, &mut rng, &mut |_, _| {}).is_err());
+    }
+
+    #[test]
+    fn calibration_caps_the_wins_on_held_out_negatives_and_never_raises_the_bias() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let mut h = head(4, 6, &mut rng);
+        h.bias[3] = 50.0;
+        let neg = cluster(&[0.5; 6], 200, &mut rng);
+        assert!(win_rate(&h, 3, &neg) > 0.9);
+        let c = calibrate_bias(&mut h, 3, &neg, 0.05);
+        assert!(c.shift > 0.0 && c.fpr_before > 0.9 && c.fpr_after <= 0.05, "{c:?}");
+        assert!((win_rate(&h, 3, &neg) - c.fpr_after).abs() < 1e-12);
+        let before = h.bias[3];
+        let again = calibrate_bias(&mut h, 3, &neg, 0.5);
+        assert_eq!((again.shift, h.bias[3]), (0.0, before));
     }
 }

@@ -5,7 +5,7 @@
 use std::path::Path;
 
 use hri_models::dataset::Dataset;
-use hri_models::{ClassEntry, Detector, HeadWeights, RgbImage};
+use hri_models::{BBox, ClassEntry, Detector, HeadWeights, RgbImage};
 use hri_protocol::{ClassInfo, LearnPhase, ModelUpdate, TeachRequest, Validate};
 use indicatif::ProgressBar;
 use rand::seq::SliceRandom;
@@ -13,12 +13,13 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use crate::config::{LearnerConfig, SamplerKind};
-use crate::crops::{crop_features, tensor_rows};
+use crate::crops::{augmented_features, context_crop, tensor_rows, TeachCrop};
 use crate::error::LearnerError;
 use crate::fsio::Features;
 use crate::head::{self, RowReport};
 use crate::sampler;
-use crate::store::{ClassRecord, LoadReport, Registry, Store, COMPLETED_KEPT, REGISTRY_FORMAT};
+use crate::crops::Augment;
+use crate::store::{ClassRecord, FileRef, LoadReport, Registry, Store, COMPLETED_KEPT, REGISTRY_FORMAT};
 
 /// Name of head row 0 in model updates.
 pub const BACKGROUND: &str = "background";
@@ -33,6 +34,10 @@ pub struct ModelState {
     pub bank: Vec<Features>,
     /// Per class: every positive taught.
     pub positives: Vec<Features>,
+    /// Background proposals of base images (boxes on no object), negatives for every class.
+    pub background: Features,
+    /// Where `background` is stored, once written.
+    pub background_ref: Option<FileRef>,
     pub completed: Vec<u64>,
 }
 
@@ -106,14 +111,16 @@ impl Learner {
                     head: l.head,
                     bank: l.bank,
                     positives: l.positives,
+                    background: l.background,
+                    background_ref: l.registry.background,
                     completed: l.registry.completed,
                 };
                 (m, false)
             }
             None => {
                 let bank = match &cfg.base_dataset {
-                    Some(ds) => build_base_bank(&detector, ds, cfg.bank_per_class, cfg.seed, false)?,
-                    None => vec![Features::new(detector.feature_dim()); detector.num_classes()],
+                    Some(ds) => build_base_bank(&detector, ds, &cfg, false)?,
+                    None => BaseBank::empty(detector.feature_dim(), detector.num_classes()),
                 };
                 (base_state(&detector, bank)?, true)
             }
@@ -129,7 +136,7 @@ impl Learner {
     }
 
     /// A learner without a data directory (experiments, benchmarks): nothing is persisted.
-    pub fn in_memory(cfg: LearnerConfig, detector: Detector, bank: Vec<Features>) -> Result<Self, LearnerError> {
+    pub fn in_memory(cfg: LearnerConfig, detector: Detector, bank: BaseBank) -> Result<Self, LearnerError> {
         cfg.validate()?;
         let trunk = trunk_of(&detector).unwrap_or_default();
         let mut model = base_state(&detector, bank)?;
@@ -173,9 +180,8 @@ impl Learner {
     pub fn teach(&mut self, req: &TeachRequest, progress: &mut dyn FnMut(LearnPhase)) -> Result<TeachOutcome, LearnerError> {
         self.check(req)?;
         progress(LearnPhase::Extracting);
-        let crops: Vec<RgbImage> =
-            req.crops.iter().map(|c| RgbImage::new(c.width, c.height, c.rgb.clone())).collect::<Result<_, _>>()?;
-        let feats = crop_features(&self.detector, &crops, self.cfg.crop_scale)?;
+        let crops: Vec<TeachCrop> = req.crops.iter().map(teach_crop).collect::<Result<_, _>>()?;
+        let feats = augmented_features(&self.detector, &crops, self.cfg.crop_scale, &self.cfg.augment)?;
         self.teach_features(req.request_id, &req.label, req.correction_of.as_deref(), &feats, progress)
     }
 
@@ -202,7 +208,17 @@ impl Learner {
         };
         positives.extend(feats);
         let drawn_rows: Vec<usize> = (1..=m.classes.len()).filter(|&r| r != row && m.pool(r).rows() > 0).collect();
-        let pools: Vec<Features> = drawn_rows.iter().map(|&r| m.pool(r)).collect();
+        let mut held_out = Features::new(d);
+        let pools: Vec<Features> = drawn_rows
+            .iter()
+            .map(|&r| {
+                let (train, calib) = split_held_out(&m.pool(r));
+                held_out.extend(&calib);
+                train
+            })
+            .collect();
+        let (background, calib) = split_held_out(&m.background);
+        held_out.extend(&calib);
         let available: usize = pools.iter().map(|p| p.rows()).sum();
         if available < self.cfg.min_negatives {
             return Err(LearnerError::rejected(format!(
@@ -222,6 +238,14 @@ impl Learner {
         for (k, i) in sampler::pick_samples(&counts, &sizes, &mut self.rng) {
             negatives.push(pools[k].row(i));
         }
+        let n_bg = ((n as f64 * self.cfg.background_share).round() as usize).min(background.rows());
+        if n_bg > 0 {
+            let mut idx: Vec<usize> = (0..background.rows()).collect();
+            idx.shuffle(&mut self.rng);
+            for i in idx.into_iter().take(n_bg) {
+                negatives.push(background.row(i));
+            }
+        }
         if let Some(cr) = correction_row.filter(|&r| r != row) {
             if let Some(k) = drawn_rows.iter().position(|&r| r == cr) {
                 let mut idx: Vec<usize> = (0..pools[k].rows()).collect();
@@ -232,12 +256,17 @@ impl Learner {
             }
         }
         let mut last = -1.0f32;
-        let (trained, report) = head::train_row(&grown, row, &positives, &negatives, &self.cfg.sgd, &mut self.rng, &mut |p, loss| {
+        let (mut trained, mut report) = head::train_row(&grown, row, &positives, &negatives, &self.cfg.sgd, &mut self.rng, &mut |p, loss| {
             if p - last >= 0.1 || p >= 1.0 {
                 last = p;
                 progress(LearnPhase::Training { progress: p.clamp(0.0, 1.0), loss });
             }
         })?;
+        if let Some(fpr) = self.cfg.max_false_positive_rate {
+            let c = head::calibrate_bias(&mut trained, row, &held_out, fpr);
+            tracing::debug!(label, shift = c.shift, fpr_before = c.fpr_before, fpr_after = c.fpr_after, held_out = held_out.rows(), "bias calibrated");
+            report.calibration = Some(c);
+        }
         let mut next = self.model.clone();
         next.head = trained;
         next.version += 1;
@@ -275,6 +304,9 @@ impl Learner {
                 }
             }
         }
+        if all && m.background_ref.is_none() && m.background.rows() > 0 {
+            m.background_ref = Some(store.write_features("bank/background.feat", &m.background)?);
+        }
         let head = store.write_head(v, &m.head)?;
         let reg = Registry {
             format: REGISTRY_FORMAT.into(),
@@ -284,6 +316,7 @@ impl Learner {
             classes: m.classes.clone(),
             head,
             completed: m.completed.clone(),
+            background: m.background_ref.clone(),
         };
         store.write_registry(&reg)?;
         if let Err(e) = store.prune(self.cfg.keep_versions) {
@@ -298,15 +331,25 @@ impl Learner {
     }
 }
 
+/// A teach request's crop with its object box (the whole crop when it has none).
+pub fn teach_crop(c: &hri_protocol::ImageCrop) -> Result<TeachCrop, LearnerError> {
+    let image = RgbImage::new(c.width, c.height, c.rgb.clone())?;
+    Ok(match &c.object {
+        Some(o) => TeachCrop { image, object: hri_models::BBox::from_xywh(o.x, o.y, o.w, o.h) },
+        None => TeachCrop::whole(image),
+    })
+}
+
 fn trunk_of(det: &Detector) -> Result<String, LearnerError> {
     det.sidecar()
         .map(|s| s.weights_fnv1a64.clone())
         .ok_or_else(|| LearnerError::Config("the detector has no checkpoint sidecar (trunk fingerprint unknown)".into()))
 }
 
-fn base_state(det: &Detector, bank: Vec<Features>) -> Result<ModelState, LearnerError> {
+fn base_state(det: &Detector, bank: BaseBank) -> Result<ModelState, LearnerError> {
     let head = det.head()?;
     let n = det.num_classes();
+    let BaseBank { classes: bank, background } = bank;
     if bank.len() != n {
         return Err(LearnerError::Config(format!("bank for {} classes, model has {n}", bank.len())));
     }
@@ -315,7 +358,16 @@ fn base_state(det: &Detector, bank: Vec<Features>) -> Result<ModelState, Learner
         .iter()
         .map(|c: &ClassEntry| ClassRecord { id: c.id, name: c.name.clone(), base: true, bank: None, positives: None })
         .collect();
-    Ok(ModelState { version: 0, classes, head, bank, positives: vec![Features::new(det.feature_dim()); n], completed: vec![] })
+    Ok(ModelState {
+        version: 0,
+        classes,
+        head,
+        bank,
+        positives: vec![Features::new(det.feature_dim()); n],
+        background,
+        background_ref: None,
+        completed: vec![],
+    })
 }
 
 /// Checks a request's crops and labels against `m` (what [`Learner::check`] does).
@@ -367,37 +419,121 @@ pub fn to_update(m: &ModelState, trunk: &str) -> ModelUpdate {
     }
 }
 
-/// fc7 features of up to `per_class` ground-truth boxes of every class of `det`, from the
-/// COCO dataset `dir` (images visited in a seeded order). Index = head row - 1.
-pub fn build_base_bank(det: &Detector, dir: &Path, per_class: usize, seed: u64, progress: bool) -> Result<Vec<Features>, LearnerError> {
+/// Splits bank samples into those training may draw (three in four) and those held out to
+/// calibrate the trained column's bias (every fourth), the same way every time.
+pub fn split_held_out(f: &Features) -> (Features, Features) {
+    let (mut train, mut calib) = (Features::new(f.dim), Features::new(f.dim));
+    for i in 0..f.rows() {
+        if i % 4 == 3 {
+            calib.push(f.row(i));
+        } else {
+            train.push(f.row(i));
+        }
+    }
+    (train, calib)
+}
+
+/// The base part of the negative bank: per base class (index = row - 1) and background.
+#[derive(Debug, Clone)]
+pub struct BaseBank {
+    pub classes: Vec<Features>,
+    pub background: Features,
+}
+
+impl BaseBank {
+    pub fn empty(dim: usize, classes: usize) -> Self {
+        BaseBank { classes: vec![Features::new(dim); classes], background: Features::new(dim) }
+    }
+}
+
+/// Largest IoU with any ground-truth box for a proposal to count as background.
+pub const BACKGROUND_IOU: f32 = 0.5;
+
+/// Bank samples of the ground-truth objects `boxes` of one base image, one set per box: the
+/// box's fc7 features in the frame and, through the path teaching crops take (context crop,
+/// mosaic, every augmentation scale), those of its crop; so a column cannot tell positives
+/// from negatives by how their features were taken.
+pub fn object_samples(det: &Detector, img: &RgbImage, boxes: &[BBox], cfg: &LearnerConfig) -> Result<Vec<Features>, LearnerError> {
+    let dim = det.feature_dim();
+    let mut out = vec![Features::new(dim); boxes.len()];
+    if boxes.is_empty() {
+        return Ok(out);
+    }
+    let f = tensor_rows(&det.features(img, boxes)?)?;
+    for (j, o) in out.iter_mut().enumerate() {
+        o.push(f.row(j));
+    }
+    let crops: Vec<(usize, TeachCrop)> =
+        boxes.iter().enumerate().filter_map(|(j, b)| context_crop(img, b, cfg.crop_context, cfg.crop_size, cfg.min_crop_side).map(|c| (j, c))).collect();
+    if crops.is_empty() {
+        return Ok(out);
+    }
+    let aug = Augment { scales: cfg.augment.scales.clone(), mirror: false };
+    let tc: Vec<TeachCrop> = crops.iter().map(|(_, c)| c.clone()).collect();
+    let cf = augmented_features(det, &tc, cfg.crop_scale, &aug)?;
+    for r in 0..cf.rows() {
+        out[crops[r % crops.len()].0].push(cf.row(r));
+    }
+    Ok(out)
+}
+
+/// Up to `n` of the detector's own proposals in `img` that overlap no ground-truth box by
+/// more than [`BACKGROUND_IOU`] (parts of objects and the table), highest objectness first: what the new column
+/// must not fire on.
+pub fn background_samples(det: &Detector, img: &RgbImage, gt: &[BBox], n: usize) -> Result<Features, LearnerError> {
+    let (raw, sx, sy) = det.raw(img)?;
+    let mut cands: Vec<(f32, BBox)> = raw
+        .boxes
+        .iter()
+        .enumerate()
+        .map(|(i, b)| (raw.objectness.get(i).copied().unwrap_or(0.0), b.scale(sx, sy)))
+        .filter(|(_, b)| b.width() >= 8.0 && b.height() >= 8.0 && gt.iter().all(|g| hri_models::boxes::iou(b, g) <= BACKGROUND_IOU))
+        .collect();
+    cands.sort_by(|a, b| b.0.total_cmp(&a.0));
+    let boxes: Vec<BBox> = cands.into_iter().take(n).map(|(_, b)| b).collect();
+    if boxes.is_empty() {
+        return Ok(Features::new(det.feature_dim()));
+    }
+    tensor_rows(&det.features(img, &boxes)?)
+}
+
+/// Background proposals taken per base image.
+pub const BACKGROUND_PER_IMAGE: usize = 16;
+
+/// The base bank from the COCO dataset `dir`: [`object_samples`] of up to
+/// `cfg.bank_per_class` ground-truth boxes of every class of `det`, and
+/// [`background_samples`] of the same images (images visited in an order seeded by `cfg.seed`).
+pub fn build_base_bank(det: &Detector, dir: &Path, cfg: &LearnerConfig, progress: bool) -> Result<BaseBank, LearnerError> {
     let ds = Dataset::open(dir)?;
     let map = ds.class_map(det.classes())?;
     let n = det.num_classes();
-    let mut bank = vec![Features::new(det.feature_dim()); n];
+    let per_class = cfg.bank_per_class;
+    let mut bank = BaseBank::empty(det.feature_dim(), n);
+    let mut taken = vec![0usize; n];
     let mut order: Vec<usize> = (0..ds.len()).collect();
-    order.shuffle(&mut ChaCha8Rng::seed_from_u64(seed));
+    order.shuffle(&mut ChaCha8Rng::seed_from_u64(cfg.seed));
     let bar = if progress { ProgressBar::new(order.len() as u64) } else { ProgressBar::hidden() };
     bar.set_message("negative bank");
     for i in order {
         bar.inc(1);
-        if bank.iter().all(|b| b.rows() >= per_class) {
+        if taken.iter().all(|t| *t >= per_class) {
             break;
         }
         let s = &ds.samples[i];
-        let keep: Vec<usize> =
-            (0..s.boxes.len()).filter(|&k| map.get(s.classes[k]).is_some_and(|&c| c < n && bank[c].rows() < per_class)).collect();
+        let keep: Vec<usize> = (0..s.boxes.len()).filter(|&k| map.get(s.classes[k]).is_some_and(|&c| c < n && taken[c] < per_class)).collect();
         if keep.is_empty() {
             continue;
         }
         let img = ds.load_image(s)?;
         let boxes: Vec<_> = keep.iter().map(|&k| s.boxes[k]).collect();
-        let f = tensor_rows(&det.features(&img, &boxes)?)?;
-        for (j, &k) in keep.iter().enumerate() {
-            let c = map[s.classes[k]];
-            if bank[c].rows() < per_class {
-                bank[c].push(f.row(j));
+        for (j, f) in object_samples(det, &img, &boxes, cfg)?.into_iter().enumerate() {
+            let c = map[s.classes[keep[j]]];
+            if taken[c] < per_class {
+                taken[c] += 1;
+                bank.classes[c].extend(&f);
             }
         }
+        bank.background.extend(&background_samples(det, &img, &s.boxes, BACKGROUND_PER_IMAGE)?);
     }
     bar.finish_and_clear();
     Ok(bank)

@@ -54,6 +54,9 @@ pub struct Registry {
     pub head: FileRef,
     /// Ids of the latest teach requests this registry includes (most recent last).
     pub completed: Vec<u64>,
+    /// Background proposals of base images in the negative bank (absent in older registries).
+    #[serde(default)]
+    pub background: Option<FileRef>,
 }
 
 /// Most completed request ids kept in a registry.
@@ -67,6 +70,7 @@ pub struct Loaded {
     /// Per class (index = row - 1): bank samples and taught positives.
     pub bank: Vec<Features>,
     pub positives: Vec<Features>,
+    pub background: Features,
 }
 
 /// What the loader found.
@@ -193,7 +197,11 @@ impl Store {
                 None => Features::new(dim),
             });
         }
-        Ok(Loaded { registry, head, bank, positives })
+        let background = match &registry.background {
+            Some(r) => self.read_features(r, dim)?,
+            None => Features::new(dim),
+        };
+        Ok(Loaded { registry, head, bank, positives, background })
     }
 
     /// Registry files by version, newest first.
@@ -244,6 +252,9 @@ impl Store {
             let Ok(bytes) = std::fs::read(path) else { continue };
             let Ok(reg) = serde_json::from_slice::<Registry>(&bytes) else { continue };
             referenced.insert(reg.head.file.clone());
+            if let Some(b) = &reg.background {
+                referenced.insert(b.file.clone());
+            }
             for c in &reg.classes {
                 for r in [&c.bank, &c.positives].into_iter().flatten() {
                     referenced.insert(r.file.clone());

@@ -41,7 +41,7 @@ fn teaching_appends_a_row_and_leaves_every_other_weight_bit_identical() -> Resul
     assert_eq!(after.rows, before.rows);
     assert_eq!(bits(&after.weight[..3 * after.cols + after.cols]), bits(&before.weight[..4 * before.cols]));
     assert_ne!(after.row(4), before.row(4));
-    assert_eq!(l.model().positives[3].rows(), 14);
+    assert_eq!(l.model().positives[3].rows(), 14 * l.config().augment.copies(), "8 + 6 crops, each augmented");
     Ok(())
 }
 
