@@ -502,14 +502,17 @@ impl Planner {
 
     fn pick(&self, target: &Point3<f64>, current: &Joints) -> Result<Plan, WamError> {
         self.validate_target("pick target", target)?;
-        if target.z < self.config.table_clearance {
+        if target.z < 0.0 {
             return Err(WamError::OutOfWorkspace {
                 x: target.x,
                 y: target.y,
                 z: target.z,
-                reason: "grasp centre would touch the table".into(),
+                reason: "grasp centre below the table top".into(),
             });
         }
+        // An object lower than the clearance (a multimeter lying flat) is grasped at the
+        // clearance height: the fingers close around its upper part, not into the table.
+        let target = &Point3::new(target.x, target.y, target.z.max(self.config.table_clearance));
         let down = Vector3::new(0.0, 0.0, -1.0);
         let above = target + Vector3::new(0.0, 0.0, self.config.approach_height);
         let q_above = self.solve(

@@ -268,3 +268,17 @@ fn planning_rejects_a_start_outside_the_limits() {
     let e = Planner::default().plan(&Motion::Home, &q);
     assert!(matches!(e, Err(WamError::OutOfLimits { joint: 4, .. })));
 }
+
+#[test]
+fn a_flat_object_is_grasped_at_the_clearance_height_and_a_target_under_the_table_is_refused() {
+    let model = WamModel::wam7();
+    let planner = Planner::default();
+    let plan = planner
+        .plan(&Motion::Pick { target: Point3::new(0.52, 0.2, 0.008) }, &WamModel::home())
+        .expect("flat object pick");
+    let close = plan.markers.iter().find(|m| m.kind == MarkerKind::CloseHand).expect("close marker");
+    let g = model.fk_world(&plan.trajectory.sample(close.t).q, EndFrame::Grasp);
+    let want = nalgebra::Vector3::new(0.52, 0.2, planner.config.table_clearance);
+    assert!((g.translation.vector - want).norm() < 1e-3, "grasp at {:?}", g.translation.vector);
+    assert!(matches!(reject(Motion::Pick { target: Point3::new(0.5, 0.0, -0.01) }), WamError::OutOfWorkspace { .. }));
+}
