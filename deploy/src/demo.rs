@@ -141,6 +141,12 @@ pub async fn demo(robot: RobotId, args: DemoArgs) -> Result<()> {
     let (person_spec, person) = hri_sim::person_actor::person_child_spec(bus.clone(), person_cfg, scenario.clone(), world.clone());
     specs.push(person_spec);
 
+    // Dialogue time: the simulated person's clock, so every printed line shares one.
+    let since = {
+        let p = person.clone();
+        move || p.elapsed_s()
+    };
+    let since_det = since.clone();
     let seen = Arc::new(Mutex::new(Seen::default()));
     let monitor = bus.node("demo-monitor")?;
     let mut subs = Vec::new();
@@ -157,6 +163,17 @@ pub async fn demo(robot: RobotId, args: DemoArgs) -> Result<()> {
             let version = env.body.model_version;
             s.detections = Some(env.body);
             if s.last_written_version != Some(version) {
+                if let Some(d) = &s.detections {
+                    let seen: Vec<String> = d
+                        .detections
+                        .iter()
+                        .map(|x| match x.centroid {
+                            Some(c) => format!("{} {:.2} at ({:.2}, {:.2})", x.label, x.score, c.x, c.y),
+                            None => format!("{} {:.2}", x.label, x.score),
+                        })
+                        .collect();
+                    println!("[{:6.1} s] detector: model v{version} sees {}", since_det(), seen.join("; "));
+                }
                 if let (Some(f), Some(d)) = (&s.frame, &s.detections) {
                     let path = dir.join(format!("model-v{version}.png"));
                     match crate::annotate::write(&path, f, d) {
@@ -168,7 +185,7 @@ pub async fn demo(robot: RobotId, args: DemoArgs) -> Result<()> {
             true
         }).await?);
     }
-    let t0 = started;
+    let t0 = since.clone();
     subs.push(monitor.subscribe_with(&keys::collection_status(&robot), move |env| {
         let c = env.body;
         let what = match &c.phase {
@@ -176,7 +193,7 @@ pub async fn demo(robot: RobotId, args: DemoArgs) -> Result<()> {
             CollectPhase::Sent { request_id } => format!("collected {} crops of {} (teach request {request_id})", c.crops, c.label),
             CollectPhase::Failed { reason } => format!("collection of {} failed: {reason}", c.label),
         };
-        println!("[{:6.1} s] detector: {what}", t0.elapsed().as_secs_f64());
+        println!("[{:6.1} s] detector: {what}", t0());
         true
     }).await?);
     subs.push(monitor.subscribe_with(&keys::learner_status(&robot), move |env| {
@@ -191,7 +208,7 @@ pub async fn demo(robot: RobotId, args: DemoArgs) -> Result<()> {
             LearnPhase::Done { model_version } => format!("learned {} (model v{model_version})", s.label),
             LearnPhase::Failed { reason } => format!("learning {} failed: {reason}", s.label),
         };
-        println!("[{:6.1} s] learner: {what}", t0.elapsed().as_secs_f64());
+        println!("[{:6.1} s] learner: {what}", since());
         true
     }).await?);
 

@@ -112,8 +112,10 @@ enum BusCmd {
 fn main() -> Result<()> {
     passive_openmp()?;
     let cli = Cli::parse();
+    // The demo prints its dialogue on stdout; its actors' logs stay at warnings unless RUST_LOG asks.
+    let default_filter = if matches!(cli.cmd, Cmd::Bus(BusCmd::Demo(_))) { "warn" } else { "info,zenoh=warn" };
     tracing_subscriber::fmt()
-        .with_env_filter(EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info,zenoh=warn")))
+        .with_env_filter(EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new(default_filter)))
         .with_writer(std::io::stderr)
         .init();
     let cmd = match cli.cmd {

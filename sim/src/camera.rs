@@ -80,7 +80,7 @@ pub struct Camera {
 }
 
 /// Fixed Kinect position: beyond the far edge of the table, facing the robot, 0.5 m up.
-pub const KINECT_EYE: [f64; 3] = [1.75, 0.0, 0.5];
+pub const KINECT_EYE: [f64; 3] = [1.35, 0.0, 0.65];
 /// Point the fixed Kinect looks at: the middle of the workspace on the table (~1.2 m away).
 pub const KINECT_TARGET: [f64; 3] = [0.65, 0.0, 0.0];
 

@@ -153,6 +153,11 @@ impl PersonHandle {
         }
     }
 
+    /// Seconds on the person's clock (the transcript's `t_s`), started by its first line.
+    pub fn elapsed_s(&self) -> f64 {
+        self.t0().elapsed().as_secs_f64()
+    }
+
     fn t0(&self) -> Instant {
         *self.inner.started.get_or_init(Instant::now)
     }
