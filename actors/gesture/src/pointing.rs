@@ -32,6 +32,9 @@ pub struct PointingConfig {
     pub steady_spread_deg: f64,
     /// Detections older than this are not pointed at, ms.
     pub max_detections_age_ms: u64,
+    /// Detections whose centroids lie closer than this are one object seen twice (two boxes,
+    /// two labels): only the higher-scoring one is a candidate, metres.
+    pub same_object_m: f64,
 }
 
 impl Default for PointingConfig {
@@ -48,6 +51,7 @@ impl Default for PointingConfig {
             steady_hold_ms: 800,
             steady_spread_deg: 3.0,
             max_detections_age_ms: 2000,
+            same_object_m: 0.035,
         }
     }
 }
@@ -106,10 +110,22 @@ impl Ray {
 }
 
 /// Picks the detection the ray points at. Detections without a centroid, or whose centroid
-/// is behind the hand, are not candidates.
+/// is behind the hand, are not candidates; of two within `same_object_m` only the
+/// higher-scoring one is.
 pub fn resolve(ray: &Ray, detections: &[Detection], cfg: &PointingConfig) -> PointingOutcome {
-    let mut cands: Vec<(f64, &Detection)> = detections
-        .iter()
+    let mut by_score: Vec<&Detection> = detections.iter().collect();
+    by_score.sort_by(|a, b| b.score.total_cmp(&a.score));
+    let mut distinct: Vec<&Detection> = Vec::with_capacity(by_score.len());
+    for d in by_score {
+        let seen = d.centroid.as_ref().is_some_and(|c| {
+            distinct.iter().any(|k| k.centroid.as_ref().is_some_and(|kc| (kc - c).norm() < cfg.same_object_m))
+        });
+        if !seen {
+            distinct.push(d);
+        }
+    }
+    let mut cands: Vec<(f64, &Detection)> = distinct
+        .into_iter()
         .filter_map(|d| {
             let c = d.centroid.as_ref()?;
             if !c.iter().all(|v| v.is_finite()) || !ray.in_front_of_hand(c) {
@@ -254,6 +270,22 @@ mod tests {
         let ray = Ray::from_skeleton(&skel(HEAD, toward(HEAD, [0.6, 0.7, 0.0], 0.4)), &cfg).expect("ray");
         assert_eq!(resolve(&ray, &dets, &cfg), PointingOutcome::NothingThere);
         assert_eq!(resolve(&ray, &[], &cfg), PointingOutcome::NothingThere);
+    }
+
+    #[test]
+    fn two_boxes_on_one_object_are_one_candidate() {
+        let cfg = PointingConfig::default();
+        let ray = Ray::from_skeleton(&skel(HEAD, toward(HEAD, [0.65, 0.1, 0.02], 0.4)), &cfg).expect("ray");
+        let mut banana = det("banana", [0.65, 0.1, 0.02]);
+        banana.score = 0.53;
+        let mut scissors = det("scissors", [0.63, 0.105, 0.02]);
+        scissors.score = 0.30;
+        match resolve(&ray, &[scissors.clone(), banana.clone()], &cfg) {
+            PointingOutcome::Target(t) => assert_eq!(t.detection.label, "banana"),
+            other => panic!("{other:?}"),
+        }
+        let apart = PointingConfig { same_object_m: 0.0, ..cfg };
+        assert!(matches!(resolve(&ray, &[scissors, banana], &apart), PointingOutcome::Ambiguous { .. }));
     }
 
     #[test]
