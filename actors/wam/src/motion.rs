@@ -139,6 +139,9 @@ pub struct PlannerConfig {
     pub line_step: f64,
     /// Lowest allowed camera/grasp height above the table (m).
     pub table_clearance: f64,
+    /// Fewest views a helix cut short at its first unreachable waypoint must keep; with
+    /// fewer the whole helix is refused.
+    pub min_helix_views: usize,
     /// Farthest target from the shoulder (m).
     pub max_reach: f64,
     /// Nearest target to the shoulder (m).
@@ -161,6 +164,7 @@ impl Default for PlannerConfig {
             helix_step: 7.5_f64.to_radians(),
             line_step: 0.02,
             table_clearance: 0.02,
+            min_helix_views: 8,
             max_reach: 1.05,
             min_reach: 0.20,
             max_waypoint_jump: 0.6,
@@ -411,31 +415,43 @@ impl Planner {
     }
 
     fn helix(&self, spec: &HelixSpec, current: &Joints) -> Result<Plan, WamError> {
-        let pts = self.helix_waypoints(spec)?;
+        let mut pts = self.helix_waypoints(spec)?;
         let mut wps = vec![Waypoint::stop(*current)];
         let mut marks = Vec::new();
         let mut seed = self.forward_seed(&spec.center);
+        let mut views_so_far = 0usize;
+        let mut cut = None;
         for (k, HelixPoint { camera: c, view }) in pts.iter().enumerate() {
             let fail = |reason: String| WamError::HelixInfeasible {
                 waypoint: k,
                 view: *view,
                 reason,
             };
-            if c.z < self.config.table_clearance {
-                return Err(fail(format!("camera at z = {:.3} m hits the table", c.z)));
-            }
-            let axis = spec.center - c;
-            let q = self
-                .solve(EndFrame::Camera, c, Some(axis), &seed, k == 0)
-                .map_err(|e| fail(e.to_string()))?;
-            if k > 0 {
-                let jump = (q - seed).amax();
-                if jump > self.config.max_waypoint_jump {
-                    return Err(fail(format!(
-                        "joint jump of {jump:.2} rad (IK branch flip)"
-                    )));
+            let q = if c.z < self.config.table_clearance {
+                Err(fail(format!("camera at z = {:.3} m hits the table", c.z)))
+            } else {
+                let axis = spec.center - c;
+                self.solve(EndFrame::Camera, c, Some(axis), &seed, k == 0)
+                    .map_err(|e| fail(e.to_string()))
+                    .and_then(|q| {
+                        let jump = (q - seed).amax();
+                        if k > 0 && jump > self.config.max_waypoint_jump {
+                            Err(fail(format!("joint jump of {jump:.2} rad (IK branch flip)")))
+                        } else {
+                            Ok(q)
+                        }
+                    })
+            };
+            let q = match q {
+                Ok(q) => q,
+                // The rest of the helix is out of reach: keep the views before it when enough.
+                Err(e) if views_so_far >= self.config.min_helix_views.max(1) => {
+                    tracing::warn!(waypoint = k, views = views_so_far, error = %e, "helix cut short at its first unreachable waypoint");
+                    cut = Some(k);
+                    break;
                 }
-            }
+                Err(e) => return Err(e),
+            };
             seed = q;
             let wp = if k == 0 || k + 1 == pts.len() {
                 Waypoint::stop(q)
@@ -445,6 +461,13 @@ impl Planner {
             wps.push(wp);
             if let Some(v) = view {
                 marks.push((k + 1, MarkerKind::View(*v)));
+                views_so_far += 1;
+            }
+        }
+        if let Some(k) = cut {
+            pts.truncate(k);
+            if let Some(last) = wps.last_mut() {
+                *last = Waypoint::stop(last.q);
             }
         }
         let (mut plan, arrivals) =

@@ -282,3 +282,25 @@ fn a_flat_object_is_grasped_at_the_clearance_height_and_a_target_under_the_table
     assert!((g.translation.vector - want).norm() < 1e-3, "grasp at {:?}", g.translation.vector);
     assert!(matches!(reject(Motion::Pick { target: Point3::new(0.5, 0.0, -0.01) }), WamError::OutOfWorkspace { .. }));
 }
+
+/// Helices whose far end leaves the joint space keep the views before it (when enough);
+/// every kept view is reached, in order, from the start of the helix.
+#[test]
+fn a_helix_out_of_reach_at_its_end_is_cut_short_at_the_first_unreachable_waypoint() {
+    let planner = Planner::default();
+    let mut cut = 0;
+    for x in [0.45, 0.55, 0.65, 0.75] {
+        for y in [-0.3, -0.15, 0.0, 0.1, 0.2, 0.3] {
+            let spec = HelixSpec::new(Point3::new(x, y, 0.02), 0.2, 0.1, 1.0, 14);
+            let Ok(plan) = planner.plan(&Motion::CollectHelix(spec), &WamModel::home()) else { continue };
+            assert!(plan.views.len() >= planner.config.min_helix_views.min(14), "{x} {y}: {} views", plan.views.len());
+            for (i, v) in plan.views.iter().enumerate() {
+                assert_eq!(v.index, i, "views are a prefix of the helix");
+            }
+            if plan.views.len() < 14 {
+                cut += 1;
+            }
+        }
+    }
+    assert!(cut > 0, "no helix in the grid was cut short");
+}
