@@ -380,7 +380,7 @@ fn object_in_crop(rect: &Rect, region: &hri_protocol::BBox, size: u32) -> Option
     let y0 = ((rect.y0 - f64::from(region.y)) * sy).clamp(0.0, s);
     let x1 = ((rect.x1 - f64::from(region.x)) * sx).clamp(0.0, s);
     let y1 = ((rect.y1 - f64::from(region.y)) * sy).clamp(0.0, s);
-    (x1 - x0 >= 1.0 && y1 - y0 >= 1.0).then(|| hri_protocol::BBox { x: x0 as f32, y: y0 as f32, w: (x1 - x0) as f32, h: (y1 - y0) as f32 })
+    (x1 - x0 >= 1.0 && y1 - y0 >= 1.0).then_some(hri_protocol::BBox { x: x0 as f32, y: y0 as f32, w: (x1 - x0) as f32, h: (y1 - y0) as f32 })
 }
 
 /// Bilinear resize of a row-major RGB buffer (pixel centres at `i + 0.5`, edges clamped).

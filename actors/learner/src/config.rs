@@ -121,7 +121,7 @@ impl LearnerConfig {
     pub fn validate(&self) -> Result<(), LearnerError> {
         let bad = |m: String| Err(LearnerError::Config(m));
         let s = &self.sgd;
-        if !(s.lr.is_finite() && s.lr > 0.0) || !(0.0..1.0).contains(&s.momentum) || !(s.weight_decay >= 0.0) {
+        if !(s.lr.is_finite() && s.lr > 0.0 && (0.0..1.0).contains(&s.momentum) && s.weight_decay.is_finite() && s.weight_decay >= 0.0) {
             return bad(format!("sgd lr {} / momentum {} / weight_decay {} out of range", s.lr, s.momentum, s.weight_decay));
         }
         if s.epochs == 0 || s.batch == 0 {

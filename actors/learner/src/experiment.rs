@@ -178,7 +178,7 @@ pub fn run(cfg: &ExperimentConfig) -> Result<Vec<SamplerSummary>, LearnerError> 
                     }
                 }
                 set.features.extend(&background_samples(&det, &img, &boxes, BACKGROUND_PER_IMAGE)?);
-                set.rows.extend(std::iter::repeat(0).take(set.features.rows() - set.rows.len()));
+                set.rows.extend(std::iter::repeat_n(0, set.features.rows() - set.rows.len()));
             } else {
                 let feats = tensor_rows(&det.features(&img, &boxes)?)?;
                 for (j, o) in keep.iter().enumerate() {
@@ -312,7 +312,7 @@ pub fn run(cfg: &ExperimentConfig) -> Result<Vec<SamplerSummary>, LearnerError> 
             let new_correct = correct(h, &added_test);
             let nb = base_test.rows.len();
             let na = added_test.rows.len();
-            let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ (ci as u64 + 1) * 0x51);
+            let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ ((ci as u64 + 1) * 0x51));
             let mix = |r: f64, rng: &mut ChaCha8Rng| -> (f64, f64) {
                 let n_new = ((r * nb as f64).round() as usize).max(1);
                 let hits = if na == 0 { 0 } else { (0..n_new).filter(|_| new_correct[rng.gen_range(0..na)]).count() };
