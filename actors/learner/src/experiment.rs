@@ -103,24 +103,6 @@ fn bbox_of(b: &[f64; 4]) -> BBox {
     BBox::from_xywh(b[0] as f32, b[1] as f32, b[2] as f32, b[3] as f32)
 }
 
-/// A crop of `img` inside `b` (clipped), None when smaller than `min` pixels.
-pub fn cut(img: &RgbImage, b: &BBox, min: u32) -> Option<RgbImage> {
-    let x1 = b.x1.max(0.0).floor() as u32;
-    let y1 = b.y1.max(0.0).floor() as u32;
-    let x2 = (b.x2.ceil() as u32).min(img.width);
-    let y2 = (b.y2.ceil() as u32).min(img.height);
-    if x2 <= x1 + min || y2 <= y1 + min {
-        return None;
-    }
-    let (w, h) = (x2 - x1, y2 - y1);
-    let mut data = Vec::with_capacity((w * h * 3) as usize);
-    for y in y1..y2 {
-        let s = ((y * img.width + x1) * 3) as usize;
-        data.extend_from_slice(&img.data[s..s + (w * 3) as usize]);
-    }
-    Some(RgbImage { width: w, height: h, data })
-}
-
 fn random_view(k: Intrinsics, target: Point3<f64>, dist: (f64, f64), rng: &mut ChaCha8Rng) -> Camera {
     let az: f64 = rng.gen_range(-1.0..1.0);
     let el: f64 = rng.gen_range(0.35..1.0);
