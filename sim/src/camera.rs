@@ -79,9 +79,11 @@ pub struct Camera {
     pub pose: Isometry3<f64>,
 }
 
-/// Fixed Kinect position: beyond the far edge of the table, facing the robot, 0.5 m up.
+/// Fixed Kinect position: beyond the far edge of the table, facing the robot, 0.65 m up, so it
+/// looks down at 42 degrees from 1.0 m (inside the detector's training views; from 1.2 m at
+/// 24 degrees the objects were too small and too flat to recognise).
 pub const KINECT_EYE: [f64; 3] = [1.35, 0.0, 0.65];
-/// Point the fixed Kinect looks at: the middle of the workspace on the table (~1.2 m away).
+/// Point the fixed Kinect looks at: the middle of the workspace on the table.
 pub const KINECT_TARGET: [f64; 3] = [0.65, 0.0, 0.0];
 
 impl Camera {
