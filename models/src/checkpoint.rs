@@ -117,7 +117,17 @@ pub fn read_sidecar(weights: &Path) -> Result<Sidecar, ModelError> {
 
 /// Loads a checkpoint: checks the fingerprint, every tensor's presence and shape.
 pub fn load(path: &Path, device: Device) -> Result<(DetectorNet, Sidecar), ModelError> {
-    let (sidecar, tensors) = read_checked(path)?;
+    load_with_descriptor(path, device, None)
+}
+
+/// [`load`] with the sidecar's descriptor replaced (a head trained without one gets zero
+/// weights on it; one trained with a different descriptor is refused by the shape check).
+pub fn load_with_descriptor(path: &Path, device: Device, descriptor: Option<crate::config::DescriptorConfig>) -> Result<(DetectorNet, Sidecar), ModelError> {
+    let (mut sidecar, tensors) = read_checked(path)?;
+    if let Some(d) = descriptor {
+        sidecar.config.descriptor = d;
+        sidecar.config.validate().map_err(|e| ModelError::checkpoint(path, e.to_string()))?;
+    }
     let mut net = DetectorNet::new(&sidecar.config, sidecar.classes.len(), device)?;
     copy_into(&mut net, tensors.into_iter().collect(), path, &HashMap::new())?;
     Ok((net, sidecar))
@@ -204,7 +214,13 @@ pub(crate) fn copy_into(net: &mut DetectorNet, tensors: HashMap<String, Tensor>,
     names.sort();
     for name in names {
         let var = &vars[name];
-        let src = tensors.remove(name).ok_or_else(|| ModelError::checkpoint(path, format!("missing tensor {name}")))?;
+        let mut src = tensors.remove(name).ok_or_else(|| ModelError::checkpoint(path, format!("missing tensor {name}")))?;
+        let fc7 = net.cfg.fc_dims[1];
+        if name == "recognition.cls.weight" && src.size().len() == 2 && var.size().len() == 2 && src.size()[0] == var.size()[0] && src.size()[1] == fc7 && var.size()[1] > fc7 {
+            // A head trained without the descriptor: its rows are zero on it.
+            let pad = Tensor::f_zeros([src.size()[0], var.size()[1] - fc7], (src.kind(), src.device()))?;
+            src = Tensor::f_cat(&[src, pad], 1)?;
+        }
         if src.size() != var.size() {
             return Err(ModelError::checkpoint(path, format!("tensor {name} has shape {:?}, network expects {:?}", src.size(), var.size())));
         }

@@ -92,6 +92,30 @@ impl Default for DetectOptions {
     }
 }
 
+/// Which map the appearance descriptor is pooled from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum DescriptorSource {
+    /// The map the recognition net samples (after the optional 1x1 reduction): no extra sampling.
+    #[default]
+    Sampling,
+    /// The trunk's own channels, sampled a second time.
+    Trunk,
+}
+
+/// An appearance descriptor of each box appended to fc7 as the class head's input: fc7 of a
+/// trunk trained on the base classes alone maps novel objects onto base classes, the pooled
+/// conv features keep what tells them apart. Base rows are zero on it, so base scores do not
+/// change; only rows the learner adds use it. `pool` 0 turns it off (the paper's head).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct DescriptorConfig {
+    pub source: DescriptorSource,
+    /// Side of the average-pooled grid (0: no descriptor).
+    pub pool: i64,
+    /// L2 norm each box's descriptor is scaled to.
+    pub scale: f64,
+}
+
 /// The whole architecture and its options.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ModelConfig {
@@ -127,6 +151,9 @@ pub struct ModelConfig {
     pub loss: LossWeights,
     pub sampling: SamplingConfig,
     pub detect: DetectOptions,
+    /// Descriptor appended to fc7 for the class head (absent in older sidecars: off).
+    #[serde(default)]
+    pub descriptor: DescriptorConfig,
 }
 
 /// Stride of both trunks' feature maps in input pixels.
@@ -173,6 +200,7 @@ impl ModelConfig {
             loss: LossWeights::default(),
             sampling: SamplingConfig::default(),
             detect: DetectOptions::default(),
+            descriptor: DescriptorConfig::default(),
         }
     }
 
@@ -217,9 +245,22 @@ impl ModelConfig {
         }
     }
 
-    /// Dimension of the fc7 features (the rows of the class head).
+    /// Dimension of the class head's input: fc7 plus the descriptor.
     pub fn feature_dim(&self) -> i64 {
-        self.fc_dims[1]
+        self.fc_dims[1] + self.descriptor_dim()
+    }
+
+    /// Channels of the map the descriptor is pooled from.
+    pub fn descriptor_channels(&self) -> i64 {
+        match self.descriptor.source {
+            DescriptorSource::Sampling => self.reduce_channels.unwrap_or_else(|| self.trunk_channels()),
+            DescriptorSource::Trunk => self.trunk_channels(),
+        }
+    }
+
+    /// Length of the descriptor (0 when off).
+    pub fn descriptor_dim(&self) -> i64 {
+        self.descriptor_channels() * self.descriptor.pool * self.descriptor.pool
     }
 
     pub fn validate(&self) -> Result<(), ModelError> {
@@ -251,6 +292,10 @@ impl ModelConfig {
         }
         if s.anchor_negative_iou > s.anchor_positive_iou {
             return bad("anchor_negative_iou above anchor_positive_iou".into());
+        }
+        let d = &self.descriptor;
+        if d.pool < 0 || d.pool > self.grid || (d.pool > 0 && !(d.scale.is_finite() && d.scale > 0.0)) {
+            return bad(format!("descriptor pool {} must be in [0, grid {}] with a positive scale, got {}", d.pool, self.grid, d.scale));
         }
         let l = &self.loss;
         if [l.class, l.bbox, l.objectness].iter().any(|w| !w.is_finite() || *w < 0.0) {

@@ -61,9 +61,32 @@ impl Detector {
 
     /// Loads a `.safetensors` checkpoint and its sidecar.
     pub fn load(path: &Path, device: Device) -> Result<Self, ModelError> {
-        let (net, sidecar) = checkpoint::load(path, device)?;
+        Self::load_with_descriptor(path, device, None)
+    }
+
+    /// Loads a checkpoint with its class-head descriptor replaced by `descriptor` (when given):
+    /// base rows stay zero on the descriptor, so base scores are those of the checkpoint.
+    pub fn load_with_descriptor(path: &Path, device: Device, descriptor: Option<crate::config::DescriptorConfig>) -> Result<Self, ModelError> {
+        let (net, sidecar) = checkpoint::load_with_descriptor(path, device, descriptor)?;
         let options = net.cfg.detect;
         Ok(Detector { net, classes: sidecar.classes.clone(), options, sidecar: Some(sidecar) })
+    }
+
+    /// What a class head must have been trained for: the weights' fingerprint, plus the
+    /// descriptor when one is configured (a head over another descriptor does not fit).
+    pub fn trunk_id(&self) -> Option<String> {
+        let d = self.net.cfg.descriptor;
+        self.sidecar.as_ref().map(|s| match d.pool {
+            0 => s.weights_fnv1a64.clone(),
+            // Letters and digits only (the protocol's trunk field): "d", source, pool, "x", scale in thousandths.
+            p => {
+                let src = match d.source {
+                    crate::config::DescriptorSource::Sampling => 's',
+                    crate::config::DescriptorSource::Trunk => 't',
+                };
+                format!("{}d{src}{p}x{}", s.weights_fnv1a64, (d.scale * 1000.0).round() as u64)
+            }
+        })
     }
 
     pub fn net(&self) -> &DetectorNet {

@@ -21,7 +21,7 @@ pub mod trunk;
 
 pub use boxes::BBox;
 pub use checkpoint::ClassEntry;
-pub use config::{DetectOptions, ModelConfig, TrunkKind};
+pub use config::{DescriptorConfig, DescriptorSource, DetectOptions, ModelConfig, TrunkKind};
 pub use detector::{Detection, Detector};
 pub use error::ModelError;
 pub use image::RgbImage;

@@ -7,7 +7,7 @@ use tch::nn::VarStore;
 use tch::{Device, Kind, Tensor};
 
 use crate::boxes::{self, BBox};
-use crate::config::{ModelConfig, FEATURE_STRIDE};
+use crate::config::{DescriptorSource, ModelConfig, FEATURE_STRIDE};
 use crate::error::ModelError;
 use crate::localization::{self, bilinear_sample, LocalizationLayer};
 use crate::loss::{detection_loss, LossInputs, LossTerms};
@@ -114,7 +114,8 @@ impl DetectorNet {
         let r = localization::sample_regions(&props, gts, classes, &cfg.sampling, rng);
         let region_t = boxes::boxes_to_tensor(&r.boxes)?.f_to_device(device)?;
         let sampled = bilinear_sample(&sampling, &region_t, FEATURE_STRIDE as f64, self.rec.grid())?;
-        let ro = self.rec.forward(&sampled, true)?;
+        let described = self.described(&feats, &region_t)?;
+        let ro = self.rec.forward(&sampled, described.as_ref(), true)?;
         let labels2: Vec<f32> = r.classes.iter().map(|&c| if c > 0 { 1.0 } else { 0.0 }).collect();
         let obj2_labels = Tensor::from_slice(&labels2).f_to_device(device)?;
         let deltas2 = ro.deltas.f_narrow(0, 0, r.num_positive as i64)?;
@@ -152,7 +153,8 @@ impl DetectorNet {
         }
         let prop_t = boxes::boxes_to_tensor(&props)?.f_to_device(self.device())?;
         let sampled = bilinear_sample(&sampling, &prop_t, FEATURE_STRIDE as f64, self.rec.grid())?;
-        let ro = self.rec.forward(&sampled, false)?;
+        let described = self.described(&feats, &prop_t)?;
+        let ro = self.rec.forward(&sampled, described.as_ref(), false)?;
         let refined = boxes::decode_tensor(&prop_t, &ro.deltas)?;
         let cpu = |t: Tensor| -> Result<Vec<f32>, ModelError> {
             Ok(Vec::<f32>::try_from(t.f_to_device(Device::Cpu)?.f_to_kind(Kind::Float)?.f_contiguous()?.f_reshape([-1])?)?)
@@ -168,13 +170,24 @@ impl DetectorNet {
         })
     }
 
-    /// fc7 features (N, D) of `regions` (network pixels), and their class probabilities (N, rows).
+    /// The trunk-sampled boxes the descriptor is pooled from, when its source is the trunk.
+    fn described(&self, trunk_features: &Tensor, boxes: &Tensor) -> Result<Option<Tensor>, ModelError> {
+        let d = self.cfg.descriptor;
+        if d.pool == 0 || d.source != DescriptorSource::Trunk {
+            return Ok(None);
+        }
+        Ok(Some(bilinear_sample(trunk_features, boxes, FEATURE_STRIDE as f64, self.rec.grid())?))
+    }
+
+    /// Class-head inputs (N, D) of `regions` (network pixels): fc7 and the descriptor, and
+    /// their class probabilities (N, rows).
     pub fn region_features(&self, input: &Tensor, regions: &[BBox]) -> Result<(Tensor, Tensor), ModelError> {
         let _guard = tch::no_grad_guard();
-        let (_, sampling) = self.maps(input)?;
+        let (feats, sampling) = self.maps(input)?;
         let t = boxes::boxes_to_tensor(regions)?.f_to_device(self.device())?;
         let sampled = bilinear_sample(&sampling, &t, FEATURE_STRIDE as f64, self.rec.grid())?;
-        let f = self.rec.fc7(&sampled, false)?;
+        let described = self.described(&feats, &t)?;
+        let f = self.rec.features(&sampled, described.as_ref(), false)?;
         let probs = self.rec.logits(&f)?.f_softmax(1, Kind::Float)?;
         Ok((f, probs))
     }

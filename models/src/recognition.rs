@@ -5,7 +5,7 @@ use serde::{Deserialize, Serialize};
 use tch::nn::Path;
 use tch::{Kind, Tensor};
 
-use crate::config::ModelConfig;
+use crate::config::{DescriptorConfig, ModelConfig};
 use crate::error::ModelError;
 use crate::layers::{Conv, Fc, PAPER_INIT};
 
@@ -65,7 +65,7 @@ impl HeadWeights {
 /// Outputs of the recognition net for N regions.
 #[derive(Debug)]
 pub struct RegionOutputs {
-    /// (N, D) fc7 features.
+    /// (N, D) class-head input: fc7, then the descriptor when configured.
     pub features: Tensor,
     /// (N,) second objectness logits.
     pub objectness: Tensor,
@@ -87,6 +87,7 @@ pub struct RecognitionNet {
     head_bias: Tensor,
     dropout: f64,
     grid: i64,
+    descriptor: DescriptorConfig,
 }
 
 impl RecognitionNet {
@@ -107,10 +108,11 @@ impl RecognitionNet {
             fc7: Fc::new(&(p / "fc7"), d6, d7, cfg.hidden_init())?,
             objectness: Fc::new(&(p / "objectness"), d7, 1, PAPER_INIT)?,
             deltas: Fc::new(&(p / "deltas"), d7, 4, PAPER_INIT)?,
-            head_weight: cls.f_var("weight", &[num_classes as i64 + 1, d7], PAPER_INIT)?,
+            head_weight: cls.f_var("weight", &[num_classes as i64 + 1, cfg.feature_dim()], PAPER_INIT)?,
             head_bias: cls.f_var("bias", &[num_classes as i64 + 1], tch::nn::Init::Const(0.0))?,
             dropout: cfg.dropout,
             grid: cfg.grid,
+            descriptor: cfg.descriptor,
         })
     }
 
@@ -133,21 +135,42 @@ impl RecognitionNet {
         Ok(self.fc7.forward(&x)?.f_relu()?.f_dropout(self.dropout, train)?)
     }
 
-    /// Class logits (N, rows) of fc7 features.
+    /// fc7, with the descriptor of `described` (the (N, C, G, G) boxes it is pooled from;
+    /// `sampled` itself for the sampling source) appended when one is configured.
+    pub fn features(&self, sampled: &Tensor, described: Option<&Tensor>, train: bool) -> Result<Tensor, ModelError> {
+        let f = self.fc7(sampled, train)?;
+        let d = self.descriptor;
+        if d.pool == 0 {
+            return Ok(f);
+        }
+        let x = described.unwrap_or(sampled);
+        let p = x.f_adaptive_avg_pool2d([d.pool, d.pool])?.f_flatten(1, -1)?;
+        let norm = p.f_norm_scalaropt_dim(2, [1i64].as_slice(), true)?.f_clamp_min(1e-6)?;
+        let p = p.f_div(&norm)?.f_mul_scalar(d.scale)?;
+        Ok(Tensor::f_cat(&[f, p], 1)?)
+    }
+
+    /// Class logits (N, rows) of class-head inputs.
     pub fn logits(&self, features: &Tensor) -> Result<Tensor, ModelError> {
         Ok(features.f_linear(&self.head_weight, Some(&self.head_bias))?)
     }
 
-    pub fn forward(&self, sampled: &Tensor, train: bool) -> Result<RegionOutputs, ModelError> {
-        let features = self.fc7(sampled, train)?;
-        let objectness = self.objectness.forward(&features)?.f_squeeze_dim(1)?;
-        let deltas = self.deltas.forward(&features)?;
+    pub fn forward(&self, sampled: &Tensor, described: Option<&Tensor>, train: bool) -> Result<RegionOutputs, ModelError> {
+        let features = self.features(sampled, described, train)?;
+        let fc7 = features.f_narrow(1, 0, self.fc7_dim())?;
+        let objectness = self.objectness.forward(&fc7)?.f_squeeze_dim(1)?;
+        let deltas = self.deltas.forward(&fc7)?;
         let logits = self.logits(&features)?;
         Ok(RegionOutputs { features, objectness, deltas, logits })
     }
 
     pub fn feature_dim(&self) -> usize {
         self.head_weight.size()[1] as usize
+    }
+
+    /// Width of fc7 (the first columns of the class-head input).
+    pub fn fc7_dim(&self) -> i64 {
+        self.fc7.weight.size()[0]
     }
 
     pub fn num_classes(&self) -> usize {

@@ -226,3 +226,37 @@ fn init_from_a_checkpoint_with_a_new_anchor_set_keeps_its_proposals() -> Result<
     assert!(matches!(checkpoint::init_from(&mut wrong, &path), Err(ModelError::Checkpoint { .. })));
     Ok(())
 }
+
+#[test]
+fn a_descriptor_appended_to_a_trained_head_leaves_base_scores_unchanged() -> Result<(), ModelError> {
+    let dir = tempfile::tempdir().map_err(|e| ModelError::Io { path: "tmp".into(), source: e })?;
+    let (_, path) = trained_detector(dir.path())?;
+    let plain = Detector::load(&path, Device::Cpu)?;
+    let d = hri_models::DescriptorConfig { source: hri_models::DescriptorSource::Sampling, pool: 2, scale: 10.0 };
+    let desc = Detector::load_with_descriptor(&path, Device::Cpu, Some(d))?;
+    let cfg = common::tiny_config();
+    let extra = (cfg.reduce_channels.unwrap_or(0) * 4) as usize;
+    assert_eq!(desc.feature_dim(), plain.feature_dim() + extra);
+    // The base rows are zero on the descriptor, so every probability is the plain head's.
+    let head = desc.head()?;
+    for r in 0..head.rows {
+        assert!(head.row(r).is_some_and(|w| w[plain.feature_dim()..].iter().all(|v| *v == 0.0)), "row {r}");
+    }
+    let (img, _, _) = common::square_image(&mut ChaCha8Rng::seed_from_u64(9));
+    let (ra, _, _) = plain.raw(&img)?;
+    let (rb, _, _) = desc.raw(&img)?;
+    assert_eq!(ra.boxes, rb.boxes);
+    let worst = ra.probs.iter().zip(&rb.probs).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+    assert!(worst < 1e-5, "probabilities moved by {worst}");
+    // The descriptor part of a feature row has the configured norm.
+    let f = Vec::<f32>::try_from(desc.features(&img, &[BBox::new(2.0, 3.0, 30.0, 40.0)])?.reshape([-1])).unwrap_or_default();
+    let norm = f[plain.feature_dim()..].iter().map(|v| v * v).sum::<f32>().sqrt();
+    assert!((norm - 10.0).abs() < 1e-3, "descriptor norm {norm}");
+    // The class head is trained for this descriptor: its trunk id says so.
+    assert_ne!(desc.trunk_id(), plain.trunk_id());
+    assert!(desc.trunk_id().is_some_and(|t| t.chars().all(|c| c.is_ascii_alphanumeric())));
+    // A descriptor larger than the grid is refused.
+    let bad = hri_models::DescriptorConfig { pool: cfg.grid + 1, ..d };
+    assert!(Detector::load_with_descriptor(&path, Device::Cpu, Some(bad)).is_err());
+    Ok(())
+}
