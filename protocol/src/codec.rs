@@ -316,8 +316,8 @@ mod tests {
 
     #[test]
     fn forged_length_does_not_allocate() {
-        // version 1, sender of claimed length u64::MAX: must fail on the limit, not allocate.
-        let mut bytes = vec![1u8, 0xFF];
+        // This version, sender of claimed length u64::MAX: must fail on the limit, not allocate.
+        let mut bytes = vec![PROTOCOL_VERSION as u8, 0xFF];
         bytes.extend_from_slice(&u64::MAX.to_le_bytes());
         let err = decode::<Utterance>(&bytes).expect_err("forged length");
         assert_eq!(err.kind(), "malformed");

@@ -640,6 +640,10 @@ pub struct TeachRequest {
     /// Set for a correction: the label the model wrongly gave this object.
     pub correction_of: Option<String>,
     pub crops: Vec<ImageCrop>,
+    /// The fixed camera's frame (scaled down uniformly to fit a crop, `object` the taught
+    /// object's box): the learner takes the object's box in it as a positive and the detector's
+    /// proposals elsewhere in it (other objects, their parts, the table) as negatives.
+    pub scene: Option<ImageCrop>,
 }
 message!(TeachRequest, "TeachRequest", SizeClass::Bulk);
 
@@ -651,6 +655,12 @@ impl Validate for TeachRequest {
         }
         if self.crops.is_empty() || self.crops.len() > MAX_CROPS {
             return Err(ValidationError::new("crops", format!("{} crops is not in 1..={MAX_CROPS}", self.crops.len())));
+        }
+        if let Some(s) = &self.scene {
+            if s.object.is_none() {
+                return Err(ValidationError::new("scene", "the scene window has no object box"));
+            }
+            check_each("scene", std::slice::from_ref(s))?;
         }
         check_each("crops", &self.crops)
     }

@@ -16,7 +16,7 @@ use hri_protocol::{
 use ractor::{Actor, ActorProcessingErr, ActorRef, RpcReplyPort};
 use tracing::{debug, info, info_span, warn, Instrument};
 
-use crate::collect::{scene_crop, CollectParams, Collection, Output};
+use crate::collect::{scene_crop, scene_window, CollectParams, Collection, Output};
 use crate::config::DetectorConfig;
 use crate::engine::{Engine, UpdateOutcome};
 use crate::worker::{Stats, StatsSnapshot, Worker, WorkerEvent};
@@ -267,10 +267,14 @@ async fn on_collect(myself: &ActorRef<DetectorMsg>, st: &mut DetectorState, req:
     let scene = st.last_detections.as_ref().and_then(|d| {
         scene_crop(&st.recent_kinect, d, &req.target, SCENE_CROP_RADIUS_M, SCENE_CROP_CONTEXT)
     });
-    debug!(found = scene.is_some(), "scene crop of the pointed object");
+    let window = st.last_detections.as_ref().and_then(|d| scene_window(&st.recent_kinect, d, &req.target, SCENE_CROP_RADIUS_M));
+    debug!(found = scene.is_some(), window = window.is_some(), "scene crop and scene window of the pointed object");
     let mut c = Collection::new(req, CollectParams::from(&st.cfg));
     if let Some(crop) = scene {
         c.add_scene_crop(crop);
+    }
+    if let Some(w) = window {
+        c.set_scene(w);
     }
     let mut out = Vec::new();
     for f in st.early_frames.drain(..) {

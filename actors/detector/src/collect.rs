@@ -82,6 +82,8 @@ pub struct Collection {
     crops: Vec<ImageCrop>,
     /// Crops of the object in the fixed camera's view, sent with the helix crops.
     scene_crops: Vec<ImageCrop>,
+    /// A window of that view around the object, sent as the request's scene.
+    scene: Option<ImageCrop>,
     /// Crops kept so far (they leave `crops` with the teach request).
     kept: u32,
     finished: bool,
@@ -107,6 +109,7 @@ impl Collection {
             tracker: None,
             crops: Vec::new(),
             scene_crops: Vec::new(),
+            scene: None,
             kept: 0,
             finished: false,
             done: false,
@@ -127,6 +130,11 @@ impl Collection {
     /// count towards `min_crops`.
     pub fn add_scene_crop(&mut self, crop: ImageCrop) {
         self.scene_crops.push(crop);
+    }
+
+    /// Sets the window of the fixed camera's view around the object ([`scene_window`]).
+    pub fn set_scene(&mut self, scene: ImageCrop) {
+        self.scene = Some(scene);
     }
 
     pub fn tally(&self) -> TrackTally {
@@ -267,6 +275,7 @@ impl Collection {
             label: self.req.label.clone(),
             correction_of: self.req.correction_of.clone(),
             crops,
+            scene: self.scene.take(),
         })
     }
 
@@ -332,6 +341,20 @@ pub fn scene_crop<'a>(
     radius_m: f64,
     context: f64,
 ) -> Option<ImageCrop> {
+    let (frame, best) = nearest_detection(frames, dets, target, radius_m)?;
+    let rect = Rect::from_bbox(&best.bbox);
+    let side = (rect.width().max(rect.height()) * (1.0 + context)).round().clamp(8.0, f64::from(hri_protocol::MAX_CROP_SIDE));
+    fixed_crop(frame, &rect, context, side as u32)
+}
+
+/// The detection whose centroid lies nearest `target` (within `radius_m`) and the frame its
+/// detections came from.
+fn nearest_detection<'a, 'b>(
+    frames: impl IntoIterator<Item = &'a CameraFrame>,
+    dets: &'b Detections,
+    target: &nalgebra::Point3<f64>,
+    radius_m: f64,
+) -> Option<(&'a CameraFrame, &'b hri_protocol::Detection)> {
     let frame = frames.into_iter().find(|f| f.frame_id == dets.frame_id && f.camera == dets.camera)?;
     let best = dets
         .detections
@@ -339,9 +362,25 @@ pub fn scene_crop<'a>(
         .filter_map(|d| d.centroid.map(|c| ((c - target).norm(), d)))
         .filter(|(dist, _)| *dist <= radius_m)
         .min_by(|a, b| a.0.total_cmp(&b.0))?;
-    let rect = Rect::from_bbox(&best.1.bbox);
-    let side = (rect.width().max(rect.height()) * (1.0 + context)).round().clamp(8.0, f64::from(hri_protocol::MAX_CROP_SIDE));
-    fixed_crop(frame, &rect, context, side as u32)
+    Some((frame, best.1))
+}
+
+/// The fixed camera's whole frame (scaled down uniformly to `MAX_CROP_SIDE` when larger, so
+/// that the detector's resize to its input distorts it exactly as it does the frame), with
+/// the box of the detection nearest `target` as its object: the scene the learner takes
+/// negatives from.
+pub fn scene_window<'a>(
+    frames: impl IntoIterator<Item = &'a CameraFrame>,
+    dets: &Detections,
+    target: &nalgebra::Point3<f64>,
+    radius_m: f64,
+) -> Option<ImageCrop> {
+    let (frame, det) = nearest_detection(frames, dets, target, radius_m)?;
+    let rect = Rect::from_bbox(&det.bbox);
+    let (fw, fh) = (f64::from(frame.intrinsics.width), f64::from(frame.intrinsics.height));
+    let cut = hri_vision::crop(frame, &Rect::from_center(fw / 2.0, fh / 2.0, fw, fh))?;
+    let object = object_in_crop(&rect, &cut.bbox, cut.width, cut.height);
+    object.is_some().then_some(ImageCrop { object, ..cut })
 }
 
 /// `items` thinned to at most `max`, evenly over the sequence.
@@ -363,23 +402,31 @@ pub fn fixed_crop(frame: &CameraFrame, rect: &Rect, context: f64, size: u32) -> 
     let (cx, cy) = rect.center();
     let side = rect.width().max(rect.height()) * (1.0 + context);
     let cut = hri_vision::crop(frame, &Rect::from_center(cx, cy, side, side))?;
-    let rgb = resize_rgb(&cut.rgb, cut.width as usize, cut.height as usize, size as usize, size as usize)?;
-    let object = object_in_crop(rect, &cut.bbox, size);
-    Some(ImageCrop { width: size, height: size, rgb, object, ..cut })
+    let (w, h) = fit_side(cut.width, cut.height, size);
+    let rgb = resize_rgb(&cut.rgb, cut.width as usize, cut.height as usize, w as usize, h as usize)?;
+    let object = object_in_crop(rect, &cut.bbox, w, h);
+    Some(ImageCrop { width: w, height: h, rgb, object, ..cut })
 }
 
-/// `rect` (frame pixels) in the pixels of a `size` x `size` crop of the frame region `region`,
+/// `w` x `h` scaled so that the longer side is `size`: a crop clipped by the frame's edge
+/// keeps its aspect instead of being stretched square.
+pub fn fit_side(w: u32, h: u32, size: u32) -> (u32, u32) {
+    let s = f64::from(size) / f64::from(w.max(h).max(1));
+    (((f64::from(w) * s).round() as u32).clamp(1, size), ((f64::from(h) * s).round() as u32).clamp(1, size))
+}
+
+/// `rect` (frame pixels) in the pixels of a `w` x `h` crop of the frame region `region`,
 /// clipped to the crop; `None` when less than a pixel is left.
-fn object_in_crop(rect: &Rect, region: &hri_protocol::BBox, size: u32) -> Option<hri_protocol::BBox> {
+fn object_in_crop(rect: &Rect, region: &hri_protocol::BBox, w: u32, h: u32) -> Option<hri_protocol::BBox> {
     if region.w <= 0.0 || region.h <= 0.0 {
         return None;
     }
-    let (sx, sy) = (f64::from(size) / f64::from(region.w), f64::from(size) / f64::from(region.h));
-    let s = f64::from(size);
-    let x0 = ((rect.x0 - f64::from(region.x)) * sx).clamp(0.0, s);
-    let y0 = ((rect.y0 - f64::from(region.y)) * sy).clamp(0.0, s);
-    let x1 = ((rect.x1 - f64::from(region.x)) * sx).clamp(0.0, s);
-    let y1 = ((rect.y1 - f64::from(region.y)) * sy).clamp(0.0, s);
+    let (sx, sy) = (f64::from(w) / f64::from(region.w), f64::from(h) / f64::from(region.h));
+    let (sw, sh) = (f64::from(w), f64::from(h));
+    let x0 = ((rect.x0 - f64::from(region.x)) * sx).clamp(0.0, sw);
+    let y0 = ((rect.y0 - f64::from(region.y)) * sy).clamp(0.0, sh);
+    let x1 = ((rect.x1 - f64::from(region.x)) * sx).clamp(0.0, sw);
+    let y1 = ((rect.y1 - f64::from(region.y)) * sy).clamp(0.0, sh);
     (x1 - x0 >= 1.0 && y1 - y0 >= 1.0).then_some(hri_protocol::BBox { x: x0 as f32, y: y0 as f32, w: (x1 - x0) as f32, h: (y1 - y0) as f32 })
 }
 
@@ -565,6 +612,13 @@ mod tests {
         assert_eq!((wide.width, wide.height, wide.bbox.x), (20, 20, 25.0));
         assert!(scene_crop(&frames, &dets(4), &p(0.9, 0.0, 0.0), 0.05, 0.0).is_none(), "nothing near");
         assert!(scene_crop(&frames, &dets(7), &p(0.58, 0.0, 0.0), 0.05, 0.0).is_none(), "frame gone");
+        // The scene window is the whole frame with the nearest detection's box as its object.
+        let w = scene_window(&frames, &dets(4), &p(0.58, 0.0, 0.0), 0.05).expect("window");
+        let f = &frames[1];
+        assert_eq!((w.frame_id, w.width, w.height), (4, f.intrinsics.width, f.intrinsics.height));
+        let o = w.object.expect("object box");
+        assert_eq!((o.x, o.y, o.w, o.h), (30.0, 20.0, 10.0, 10.0));
+        assert!(scene_window(&frames, &dets(4), &p(0.9, 0.0, 0.0), 0.05).is_none(), "nothing near");
     }
 
     #[test]

@@ -75,7 +75,7 @@ impl Default for DetectorConfig {
             tracker: TrackerConfig::default(),
             tracker_init: TrackerInit::WholeImage,
             crop_size: 128,
-            crop_context: 0.1,
+            crop_context: 1.5,
             min_crops: 5,
             view_pose_tolerance_m: 0.01,
             view_angle_tolerance_deg: 2.0,

@@ -69,7 +69,7 @@ impl Engine {
         opt.score_threshold = cfg.score_threshold;
         opt.max_detections = cfg.max_detections;
         detector.set_options(opt);
-        let trunk = detector.sidecar().map(|s| s.weights_fnv1a64.clone());
+        let trunk = detector.trunk_id();
         Ok(Self { detector, version: 0, trunk, centroid: cfg.centroid.clone() })
     }
 

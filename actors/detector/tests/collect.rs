@@ -89,7 +89,8 @@ async fn a_helix_collection_sends_crops_of_the_object_to_the_learner() {
     assert!(sent.crops.len() >= 8, "{} crops of {VIEWS} views", sent.crops.len());
     let mut on_object = 0;
     for c in &sent.crops {
-        assert_eq!((c.width, c.height, c.rgb.len()), (96, 96, 96 * 96 * 3));
+        // The longer side is the crop size; a crop clipped by the frame keeps its aspect.
+        assert_eq!((c.width.max(c.height), c.rgb.len()), (96, (c.width * c.height * 3) as usize));
         let cb = Rect::from_bbox(&c.bbox);
         let g = gt.get(&c.frame_id).expect("crop from a view frame");
         on_object += usize::from(contains(&cb, g.center()) && contains(g, cb.center()));

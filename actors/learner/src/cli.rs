@@ -57,11 +57,26 @@ pub struct IncrementalArgs {
     #[arg(long, default_value_t = 0.005)]
     pub max_fpr: f64,
     /// Scales each teaching crop is shown at (comma separated).
-    #[arg(long, value_delimiter = ',', default_values_t = vec![1.0f32, 0.6, 0.35])]
+    #[arg(long, value_delimiter = ',', default_values_t = vec![1.6f32, 1.0, 0.6])]
     pub scales: Vec<f32>,
     /// Do not add mirrored copies of the teaching crops.
     #[arg(long)]
     pub no_mirror: bool,
+    /// Context around the object in each teaching crop, as a share of its side.
+    #[arg(long, default_value_t = 1.5)]
+    pub crop_context: f32,
+    /// Paste teaching crops into base scenes, N x N per scene (0: grey mosaics).
+    #[arg(long, default_value_t = 0)]
+    pub scene_cells: u32,
+    /// Replace the checkpoint's class-head descriptor: side of its pooled grid (0: off).
+    #[arg(long)]
+    pub descriptor_pool: Option<i64>,
+    /// Norm of the descriptor (with --descriptor-pool).
+    #[arg(long, default_value_t = 10.0)]
+    pub descriptor_scale: f64,
+    /// Map the descriptor is pooled from (with --descriptor-pool).
+    #[arg(long, value_enum, default_value_t = hri_models::DescriptorSource::Sampling)]
+    pub descriptor_source: hri_models::DescriptorSource,
     /// libtorch threads.
     #[arg(long, default_value_t = 2)]
     pub threads: usize,
@@ -77,9 +92,11 @@ pub fn run(cmd: EvalCommand) -> Result<(), LearnerError> {
             learner.sgd.weight_decay = a.weight_decay;
             learner.sgd.epochs = a.epochs;
             learner.max_false_positive_rate = (a.max_fpr > 0.0).then_some(a.max_fpr);
-            learner.augment = crate::crops::Augment { scales: a.scales, mirror: !a.no_mirror };
+            learner.crop_context = a.crop_context;
+            learner.augment = crate::crops::Augment { scales: a.scales, mirror: !a.no_mirror, scene_cells: a.scene_cells };
             let cfg = ExperimentConfig {
                 checkpoint: a.checkpoint,
+                descriptor: a.descriptor_pool.map(|pool| hri_models::DescriptorConfig { source: a.descriptor_source, pool, scale: a.descriptor_scale }),
                 added: a.added,
                 source: a.source,
                 seed: a.seed,

@@ -58,6 +58,9 @@ pub struct LearnerConfig {
     /// of held-out bank samples (other classes, background); `None`: no calibration.
     pub max_false_positive_rate: Option<f64>,
     pub sampler: SamplerKind,
+    /// Share of the negatives (relative to the bank draw) taken from a request's scene
+    /// negatives, the other objects seen where the class was taught.
+    pub scene_negative_share: f64,
     /// Smallest P_draw of any class in the bank (eq. (2) floor).
     pub draw_floor: f64,
     /// Seed of initialisation, sampling and SGD order.
@@ -98,8 +101,9 @@ impl Default for LearnerConfig {
             sgd: SgdConfig::default(),
             negatives_per_positive: 10,
             background_share: 0.25,
-            max_false_positive_rate: Some(0.002),
+            max_false_positive_rate: Some(0.005),
             sampler: SamplerKind::Confusion,
+            scene_negative_share: 0.2,
             draw_floor: 0.01,
             seed: 0,
             min_crops: 5,
@@ -107,7 +111,7 @@ impl Default for LearnerConfig {
             min_negatives: 10,
             crop_scale: 1.0,
             augment: Augment::default(),
-            crop_context: 0.1,
+            crop_context: 1.5,
             crop_size: 128,
             queue_capacity: 8,
             max_attempts: 2,
@@ -147,6 +151,9 @@ impl LearnerConfig {
         }
         if self.augment.scales.is_empty() || self.augment.scales.iter().any(|s| !(s.is_finite() && *s >= 0.05 && *s <= 4.0)) {
             return bad(format!("augment.scales {:?}: need at least one, each in [0.05, 4]", self.augment.scales));
+        }
+        if !(0.0..=1.0).contains(&self.scene_negative_share) {
+            return bad(format!("scene_negative_share {} not in [0, 1]", self.scene_negative_share));
         }
         if !(0.0..=2.0).contains(&self.crop_context) || !(8..=512).contains(&self.crop_size) {
             return bad(format!("crop_context {} not in [0, 2] or crop_size {} not in 8..=512", self.crop_context, self.crop_size));

@@ -46,6 +46,26 @@ impl TeachCrop {
     }
 }
 
+/// The crop with its object box, each half of it and its centre (60%): a negative object's
+/// parts are negatives too (the detector scores boxes on parts of objects as well).
+pub fn parts(c: &TeachCrop) -> Vec<TeachCrop> {
+    let o = c.object;
+    let (cx, cy) = ((o.x1 + o.x2) / 2.0, (o.y1 + o.y2) / 2.0);
+    let (w, h) = (o.x2 - o.x1, o.y2 - o.y1);
+    [
+        o,
+        BBox::new(o.x1, o.y1, cx, o.y2),
+        BBox::new(cx, o.y1, o.x2, o.y2),
+        BBox::new(o.x1, o.y1, o.x2, cy),
+        BBox::new(o.x1, cy, o.x2, o.y2),
+        BBox::new(cx - 0.3 * w, cy - 0.3 * h, cx + 0.3 * w, cy + 0.3 * h),
+    ]
+    .into_iter()
+    .filter(|b| b.x2 - b.x1 >= 1.0 && b.y2 - b.y1 >= 1.0)
+    .map(|object| TeachCrop { image: c.image.clone(), object })
+    .collect()
+}
+
 /// How each teaching crop is shown to the trunk: at every scale in `scales` (times
 /// `crop_scale`) and, with `mirror`, mirrored too, so one helix covers the object sizes and
 /// orientations seen at detection time. Every augmented copy is one positive.
@@ -54,18 +74,22 @@ impl TeachCrop {
 pub struct Augment {
     pub scales: Vec<f32>,
     pub mirror: bool,
+    /// With background scenes given: crops are pasted into a `scene_cells` x `scene_cells`
+    /// grid of cells over a scene, one per cell at a seeded spot, so each is seen with clutter
+    /// around it as objects in frames are (0: shelf-packed on grey, no scene).
+    pub scene_cells: u32,
 }
 
 impl Default for Augment {
     fn default() -> Self {
-        Augment { scales: vec![1.0, 0.6, 0.35], mirror: true }
+        Augment { scales: vec![1.6, 1.0, 0.6], mirror: true, scene_cells: 0 }
     }
 }
 
 impl Augment {
     /// No augmentation: each crop once at `crop_scale`.
     pub fn none() -> Self {
-        Augment { scales: vec![1.0], mirror: false }
+        Augment { scales: vec![1.0], mirror: false, scene_cells: 0 }
     }
 
     /// Copies per crop.
@@ -140,24 +164,8 @@ pub fn mosaics(crops: &[TeachCrop], side: u32, scale: f32) -> Vec<Mosaic> {
             cur = Some(Mosaic { image: RgbImage::filled(side, side, MOSAIC_FILL), boxes: vec![], crops: vec![] });
             (x, y, shelf) = (MOSAIC_PAD, MOSAIC_PAD, 0);
         }
-        let r = resize(c, w, h);
         if let Some(m) = cur.as_mut() {
-            for yy in 0..h {
-                for xx in 0..w {
-                    let k = (yy as usize * w as usize + xx as usize) * 3;
-                    m.image.put(x + xx, y + yy, [r.data[k], r.data[k + 1], r.data[k + 2]]);
-                }
-            }
-            let (fx, fy) = (w as f32 / c.width.max(1) as f32, h as f32 / c.height.max(1) as f32);
-            let o = &tc.object;
-            let clip = |v: f32, hi: u32| v.clamp(0.0, hi as f32);
-            m.boxes.push(BBox::new(
-                x as f32 + clip(o.x1 * fx, w),
-                y as f32 + clip(o.y1 * fy, h),
-                x as f32 + clip(o.x2 * fx, w).max(clip(o.x1 * fx, w) + 1.0),
-                y as f32 + clip(o.y2 * fy, h).max(clip(o.y1 * fy, h) + 1.0),
-            ));
-            m.crops.push(i);
+            paste(m, i, tc, x, y, w, h);
         }
         x += w + MOSAIC_PAD;
         shelf = shelf.max(h);
@@ -180,12 +188,14 @@ pub fn tensor_rows(t: &tch::Tensor) -> Result<Features, LearnerError> {
     Ok(f)
 }
 
-/// fc7 features of every crop, in input order.
-pub fn crop_features(det: &Detector, crops: &[TeachCrop], scale: f32) -> Result<Features, LearnerError> {
+/// fc7 features of every crop, in input order: shelf-packed on grey, or pasted into scenes
+/// (`cells` x `cells` per scene, scenes taken in turn from `backgrounds`) when both are given.
+pub fn crop_features(det: &Detector, crops: &[TeachCrop], scale: f32, backgrounds: &[RgbImage], cells: u32) -> Result<Features, LearnerError> {
     let side = det.net().cfg.image_size as u32;
     let dim = det.feature_dim();
     let mut rows: Vec<Option<Vec<f32>>> = vec![None; crops.len()];
-    for m in mosaics(crops, side, scale) {
+    let ms = if backgrounds.is_empty() || cells == 0 { mosaics(crops, side, scale) } else { scene_mosaics(crops, side, scale, backgrounds, cells) };
+    for m in ms {
         let f = tensor_rows(&det.features(&m.image, &m.boxes)?)?;
         for (k, &ci) in m.crops.iter().enumerate() {
             rows[ci] = Some(f.row(k).to_vec());
@@ -200,21 +210,85 @@ pub fn crop_features(det: &Detector, crops: &[TeachCrop], scale: f32) -> Result<
 
 /// fc7 features of every augmented copy of every crop ([`Augment::copies`] rows per crop,
 /// scale-major: all crops at the first scale, then their mirrors, then the next scale).
-pub fn augmented_features(det: &Detector, crops: &[TeachCrop], scale: f32, aug: &Augment) -> Result<Features, LearnerError> {
+/// `backgrounds` are the scenes of [`Augment::scene_cells`] (none: grey mosaics).
+pub fn augmented_features(det: &Detector, crops: &[TeachCrop], scale: f32, aug: &Augment, backgrounds: &[RgbImage]) -> Result<Features, LearnerError> {
     let mirrored: Vec<TeachCrop> = if aug.mirror { crops.iter().map(TeachCrop::mirrored).collect() } else { vec![] };
     let mut out = Features::new(det.feature_dim());
-    for &s in &aug.scales {
-        out.extend(&crop_features(det, crops, scale * s)?);
+    for (k, &s) in aug.scales.iter().enumerate() {
+        // Each scale starts at another scene, so copies of one crop get different surroundings.
+        let bg = rotate(backgrounds, 2 * k);
+        out.extend(&crop_features(det, crops, scale * s, &bg, aug.scene_cells)?);
         if aug.mirror {
-            out.extend(&crop_features(det, &mirrored, scale * s)?);
+            out.extend(&crop_features(det, &mirrored, scale * s, &rotate(backgrounds, 2 * k + 1), aug.scene_cells)?);
         }
     }
     Ok(out)
 }
 
+fn rotate(v: &[RgbImage], k: usize) -> Vec<RgbImage> {
+    if v.is_empty() {
+        return vec![];
+    }
+    let k = k % v.len();
+    v[k..].iter().chain(&v[..k]).cloned().collect()
+}
+
+/// One crop per cell of a `cells` x `cells` grid over each scene (resized to `side`), each
+/// scaled by `scale` (shrunk to fit its cell) at a spot in the cell seeded by its index.
+pub fn scene_mosaics(crops: &[TeachCrop], side: u32, scale: f32, backgrounds: &[RgbImage], cells: u32) -> Vec<Mosaic> {
+    let cells = cells.max(1);
+    let cell = (side / cells).max(1);
+    let per = (cells * cells) as usize;
+    let mut out = Vec::new();
+    for (mi, chunk) in crops.chunks(per).enumerate() {
+        let bg = &backgrounds[mi % backgrounds.len().max(1)];
+        let mut m = Mosaic { image: resize(bg, side, side), boxes: vec![], crops: vec![] };
+        for (k, tc) in chunk.iter().enumerate() {
+            let i = mi * per + k;
+            let c = &tc.image;
+            let mut w = (c.width as f32 * scale).round().max(1.0);
+            let mut h = (c.height as f32 * scale).round().max(1.0);
+            let fit = (cell as f32 / w).min(cell as f32 / h).min(1.0);
+            w = (w * fit).floor().max(1.0);
+            h = (h * fit).floor().max(1.0);
+            let (w, h) = (w as u32, h as u32);
+            // A spot in the cell from a hash of the crop's index (no RNG state to carry).
+            let hash = (i as u64 + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+            let (fx, fy) = ((hash >> 40) as f32 / (1u64 << 24) as f32, ((hash >> 16) & 0xFF_FFFF) as f32 / (1u64 << 24) as f32);
+            let (cx, cy) = ((k as u32 % cells) * cell, (k as u32 / cells) * cell);
+            let x = cx + ((cell - w) as f32 * fx) as u32;
+            let y = cy + ((cell - h) as f32 * fy) as u32;
+            paste(&mut m, i, tc, x, y, w, h);
+        }
+        out.push(m);
+    }
+    out
+}
+
+fn paste(m: &mut Mosaic, i: usize, tc: &TeachCrop, x: u32, y: u32, w: u32, h: u32) {
+    let c = &tc.image;
+    let r = resize(c, w, h);
+    for yy in 0..h {
+        for xx in 0..w {
+            let k = (yy as usize * w as usize + xx as usize) * 3;
+            m.image.put(x + xx, y + yy, [r.data[k], r.data[k + 1], r.data[k + 2]]);
+        }
+    }
+    let (fx, fy) = (w as f32 / c.width.max(1) as f32, h as f32 / c.height.max(1) as f32);
+    let o = &tc.object;
+    let clip = |v: f32, hi: u32| v.clamp(0.0, hi as f32);
+    m.boxes.push(BBox::new(
+        x as f32 + clip(o.x1 * fx, w),
+        y as f32 + clip(o.y1 * fy, h),
+        x as f32 + clip(o.x2 * fx, w).max(clip(o.x1 * fx, w) + 1.0),
+        y as f32 + clip(o.y2 * fy, h).max(clip(o.y1 * fy, h) + 1.0),
+    ));
+    m.crops.push(i);
+}
+
 /// A crop the way the detector's collection cuts one: the box squared about its centre,
-/// grown by `context` of its side, cut out of `img` (clipped), resized to `size` x `size`,
-/// with the box mapped into it. `None` when less than `min` pixels of box are left.
+/// grown by `context` of its side, cut out of `img` (clipped), resized so its longer side is
+/// `size` (a crop clipped by the frame keeps its aspect), with the box mapped into it. `None` when less than `min` pixels of box are left.
 pub fn context_crop(img: &RgbImage, b: &BBox, context: f32, size: u32, min: u32) -> Option<TeachCrop> {
     let (cx, cy) = ((b.x1 + b.x2) / 2.0, (b.y1 + b.y2) / 2.0);
     let side = (b.x2 - b.x1).max(b.y2 - b.y1) * (1.0 + context);
@@ -232,18 +306,19 @@ pub fn context_crop(img: &RgbImage, b: &BBox, context: f32, size: u32, min: u32)
         data.extend_from_slice(&img.data[s..s + (w * 3) as usize]);
     }
     let cut = RgbImage { width: w, height: h, data };
-    let (fx, fy) = (size as f32 / w as f32, size as f32 / h as f32);
-    let sz = size as f32;
+    let s = size as f32 / w.max(h) as f32;
+    let (ow, oh) = (((w as f32 * s).round() as u32).clamp(1, size), ((h as f32 * s).round() as u32).clamp(1, size));
+    let (fx, fy) = (ow as f32 / w as f32, oh as f32 / h as f32);
     let object = BBox::new(
-        ((b.x1 - x1 as f32) * fx).clamp(0.0, sz),
-        ((b.y1 - y1 as f32) * fy).clamp(0.0, sz),
-        ((b.x2 - x1 as f32) * fx).clamp(0.0, sz),
-        ((b.y2 - y1 as f32) * fy).clamp(0.0, sz),
+        ((b.x1 - x1 as f32) * fx).clamp(0.0, ow as f32),
+        ((b.y1 - y1 as f32) * fy).clamp(0.0, oh as f32),
+        ((b.x2 - x1 as f32) * fx).clamp(0.0, ow as f32),
+        ((b.y2 - y1 as f32) * fy).clamp(0.0, oh as f32),
     );
     if object.x2 - object.x1 < 1.0 || object.y2 - object.y1 < 1.0 {
         return None;
     }
-    Some(TeachCrop { image: resize(&cut, size, size), object })
+    Some(TeachCrop { image: resize(&cut, ow, oh), object })
 }
 
 #[cfg(test)]

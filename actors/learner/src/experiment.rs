@@ -36,12 +36,19 @@ pub enum Source {
     Robot,
     /// Independently rendered views of other instances of the class (a generic dataset).
     Heldout,
+    /// Other instances in cluttered base scenes, features of their boxes in the frame (no
+    /// crop path): the test set's own distribution, an upper bound for the other sources.
+    Scene,
+    /// The scenes of `scene`, taught through the crop path (context crop, mosaic, scales).
+    SceneCrops,
 }
 
 /// Parameters of one run.
 #[derive(Debug, Clone)]
 pub struct ExperimentConfig {
     pub checkpoint: PathBuf,
+    /// Replaces the checkpoint's class-head descriptor.
+    pub descriptor: Option<hri_models::DescriptorConfig>,
     pub added: usize,
     pub source: Source,
     pub seed: u64,
@@ -116,7 +123,7 @@ pub fn run(cfg: &ExperimentConfig) -> Result<Vec<SamplerSummary>, LearnerError> 
     cfg.learner.validate()?;
     hri_models::detector::init_threads(cfg.learner.threads);
     std::fs::create_dir_all(&cfg.out).map_err(|e| LearnerError::io(&cfg.out, e))?;
-    let det = Detector::load(&cfg.checkpoint, tch::Device::Cpu)?;
+    let det = Detector::load_with_descriptor(&cfg.checkpoint, tch::Device::Cpu, cfg.descriptor)?;
     let names: Vec<String> = det.classes().iter().map(|c| c.name.clone()).collect();
     let row_of = |name: &str| names.iter().position(|n| n == name).map(|i| i + 1);
     let renderer = Renderer::default();
@@ -126,6 +133,9 @@ pub fn run(cfg: &ExperimentConfig) -> Result<Vec<SamplerSummary>, LearnerError> 
     // Base scenes: bank (first seed) and test set (second seed).
     let scene = |seed: u64| DatasetConfig { out: PathBuf::new(), images: cfg.base_images, seed, classes: ClassSet::Base, size: cfg.image_size, views: Views::Scene };
     let mut base_sets = Vec::new();
+    // Bank scenes that teaching crops are pasted into (with `augment.scene_cells`).
+    const SCENES: usize = 16;
+    let mut backgrounds: Vec<RgbImage> = Vec::new();
     for (which, seed) in [("bank scenes", cfg.seed.wrapping_mul(31).wrapping_add(1)), ("base test scenes", cfg.seed.wrapping_mul(31).wrapping_add(2))] {
         let sc = scene(seed);
         let b = bar(cfg.base_images, which, cfg.progress);
@@ -139,6 +149,9 @@ pub fn run(cfg: &ExperimentConfig) -> Result<Vec<SamplerSummary>, LearnerError> 
             .collect::<Result<_, hri_sim::SimError>>()?;
         b.finish_and_clear();
         let is_bank = base_sets.is_empty();
+        if is_bank {
+            backgrounds = frames.iter().take(SCENES).map(to_image).collect();
+        }
         let mut set = Labelled { features: Features::new(det.feature_dim()), rows: vec![] };
         for f in &frames {
             let keep: Vec<_> = f.objects.iter().filter(|o| o.bbox[2] >= 8.0 && o.bbox[3] >= 8.0 && row_of(&o.class_name).is_some()).collect();
@@ -195,7 +208,19 @@ pub fn run(cfg: &ExperimentConfig) -> Result<Vec<SamplerSummary>, LearnerError> 
         let cseed = cfg.seed.wrapping_mul(1000).wrapping_add(ci as u64 * 17 + 5);
         // Positives.
         let lc = &cfg.learner;
+        if cfg.source == Source::Scene {
+            let (_, feats) = scene_samples(&det, &renderer, k, class.id, cseed ^ 0x5CE7E, cfg.views, 0.55)?;
+            positives.push(feats);
+        }
         let crops: Vec<TeachCrop> = match cfg.source {
+            Source::Scene => vec![],
+            Source::SceneCrops => scene_frames(&renderer, k, class.id, cseed ^ 0x5CE7E, cfg.views, 0.55)
+                .iter()
+                .filter_map(|(f, id)| {
+                    let o = f.objects.iter().find(|o| o.instance_id == *id)?;
+                    context_crop(&to_image(f), &bbox_of(&o.bbox), lc.crop_context, lc.crop_size, lc.min_crop_side)
+                })
+                .collect(),
             Source::Robot => {
                 let mut rng = ChaCha8Rng::seed_from_u64(cseed);
                 let mut world = World::empty(cseed, true);
@@ -230,28 +255,11 @@ pub fn run(cfg: &ExperimentConfig) -> Result<Vec<SamplerSummary>, LearnerError> 
                 })
                 .collect(),
         };
-        positives.push(augmented_features(&det, &crops, lc.crop_scale, &lc.augment)?);
-        // Test portion: other instances in base scenes, seen from the workbench viewpoints.
-        let tseed = cseed ^ 0x7E57;
-        let frames: Vec<(Frame, u32)> = (0..cfg.test_views)
-            .into_par_iter()
-            .filter_map(|j| {
-                let s = tseed.wrapping_add(j as u64 * 7919);
-                let mut rng = ChaCha8Rng::seed_from_u64(s);
-                let mut world = World::random(s, &hri_sim::WorldConfig { max_objects: 6, ..Default::default() }).ok()?;
-                let id = world.place_random(class.id, &mut rng).ok()??;
-                let target = world.objects.iter().find(|o| o.instance_id == id)?.center();
-                let f = renderer.render(&world, &random_view(k, target, (0.55, 1.2), &mut rng));
-                Some((f, id))
-            })
-            .collect();
-        let mut t = Features::new(det.feature_dim());
-        for (f, id) in &frames {
-            if let Some(o) = f.objects.iter().find(|o| o.instance_id == *id && o.bbox[2] >= 8.0 && o.bbox[3] >= 8.0) {
-                let feats = tensor_rows(&det.features(&to_image(f), &[bbox_of(&o.bbox)])?)?;
-                t.push(feats.row(0));
-            }
+        if cfg.source != Source::Scene {
+            positives.push(augmented_features(&det, &crops, lc.crop_scale, &lc.augment, &backgrounds)?);
         }
+        // Test portion: other instances in base scenes, seen from the workbench viewpoints.
+        let (_, t) = scene_samples(&det, &renderer, k, class.id, cseed ^ 0x7E57, cfg.test_views, 0.55)?;
         tests.push(t);
         b.inc(1);
     }
@@ -268,7 +276,7 @@ pub fn run(cfg: &ExperimentConfig) -> Result<Vec<SamplerSummary>, LearnerError> 
     for kind in [SamplerKind::Confusion, SamplerKind::Uniform] {
         let mut lc = cfg.learner.clone();
         lc.sampler = kind;
-        let det_k = Detector::load(&cfg.checkpoint, tch::Device::Cpu)?;
+        let det_k = Detector::load_with_descriptor(&cfg.checkpoint, tch::Device::Cpu, cfg.descriptor)?;
         let mut learner = Learner::in_memory(lc, det_k, bank.clone())?;
         let base_acc = |l: &Learner| top1(&l.model().head, &base_test);
         let mut s = SamplerSummary {
@@ -283,7 +291,7 @@ pub fn run(cfg: &ExperimentConfig) -> Result<Vec<SamplerSummary>, LearnerError> 
         let mut added_test = Labelled { features: Features::new(det.feature_dim()), rows: vec![] };
         for (ci, class) in novel.iter().enumerate() {
             let t = Instant::now();
-            let out = learner.teach_features(ci as u64 + 1, class.name, None, &positives[ci], &mut |_| {})?;
+            let out = learner.teach_features(ci as u64 + 1, class.name, None, &positives[ci], &Features::new(det.feature_dim()), &mut |_| {})?;
             let ms = t.elapsed().as_secs_f64() * 1e3;
             for i in 0..tests[ci].rows() {
                 added_test.features.push(tests[ci].row(i));
@@ -317,6 +325,7 @@ pub fn run(cfg: &ExperimentConfig) -> Result<Vec<SamplerSummary>, LearnerError> 
             s.sweep.push(sweep);
             s.teach_ms.push(ms);
         }
+        write_confusion(&cfg.out.join(format!("confusion-{kind:?}.csv").to_lowercase()), learner.model(), &added_test)?;
         summaries.push(s);
     }
     let series: Vec<BoxSeries> = summaries
@@ -334,6 +343,50 @@ pub fn run(cfg: &ExperimentConfig) -> Result<Vec<SamplerSummary>, LearnerError> 
         eprintln!("data {data_s:.0} s; base test {} boxes; {} novel classes; wrote {} and {}", base_test.rows.len(), novel.len(), csv_path.display(), png.display());
     }
     Ok(summaries)
+}
+
+/// In-frame features of an instance of `class` placed in `n` random base scenes, each seen
+/// from a random viewpoint `near`..`near + 0.65` m away (objects under 8 px are skipped).
+fn scene_samples(det: &Detector, renderer: &Renderer, k: Intrinsics, class: u32, seed: u64, n: usize, near: f64) -> Result<(usize, Features), LearnerError> {
+    let frames = scene_frames(renderer, k, class, seed, n, near);
+    let mut t = Features::new(det.feature_dim());
+    for (f, id) in &frames {
+        if let Some(o) = f.objects.iter().find(|o| o.instance_id == *id && o.bbox[2] >= 8.0 && o.bbox[3] >= 8.0) {
+            let feats = tensor_rows(&det.features(&to_image(f), &[bbox_of(&o.bbox)])?)?;
+            t.push(feats.row(0));
+        }
+    }
+    Ok((frames.len(), t))
+}
+
+/// `n` random base scenes with an instance of `class` placed in each (and its instance id).
+fn scene_frames(renderer: &Renderer, k: Intrinsics, class: u32, seed: u64, n: usize, near: f64) -> Vec<(Frame, u32)> {
+    (0..n)
+        .into_par_iter()
+        .filter_map(|j| {
+            let s = seed.wrapping_add(j as u64 * 7919);
+            let mut rng = ChaCha8Rng::seed_from_u64(s);
+            let mut world = World::random(s, &hri_sim::WorldConfig { max_objects: 6, ..Default::default() }).ok()?;
+            let id = world.place_random(class, &mut rng).ok()??;
+            let target = world.objects.iter().find(|o| o.instance_id == id)?.center();
+            let f = renderer.render(&world, &random_view(k, target, (near, near + 0.65), &mut rng));
+            Some((f, id))
+        })
+        .collect()
+}
+
+/// Writes, per added class, how its test samples were predicted (class, predicted, count).
+fn write_confusion(path: &Path, model: &crate::learner::ModelState, set: &Labelled) -> Result<(), LearnerError> {
+    let name = |row: usize| model.classes.get(row.wrapping_sub(1)).map(|c| c.name.clone()).unwrap_or_else(|| format!("row{row}"));
+    let mut counts: std::collections::BTreeMap<(usize, usize), usize> = Default::default();
+    for i in 0..set.rows.len() {
+        *counts.entry((set.rows[i], head::predict(&model.head, set.features.row(i)))).or_default() += 1;
+    }
+    let mut text = String::from("class,predicted,count\n");
+    for ((t, p), n) in counts {
+        text.push_str(&format!("{},{},{n}\n", name(t), name(p)));
+    }
+    std::fs::write(path, text).map_err(|e| LearnerError::io(path, e))
 }
 
 fn correct(h: &hri_models::HeadWeights, set: &Labelled) -> Vec<bool> {

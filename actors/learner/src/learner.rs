@@ -181,23 +181,41 @@ impl Learner {
         self.check(req)?;
         progress(LearnPhase::Extracting);
         let crops: Vec<TeachCrop> = req.crops.iter().map(teach_crop).collect::<Result<_, _>>()?;
-        let feats = augmented_features(&self.detector, &crops, self.cfg.crop_scale, &self.cfg.augment)?;
-        self.teach_features(req.request_id, &req.label, req.correction_of.as_deref(), &feats, progress)
+        let mut feats = augmented_features(&self.detector, &crops, self.cfg.crop_scale, &self.cfg.augment, &[])?;
+        let mut scene = Features::new(feats.dim);
+        if let Some(w) = &req.scene {
+            let tc = teach_crop(w)?;
+            let (pos, neg) = scene_samples(&self.detector, &tc.image, &tc.object, SCENE_NEGATIVES)?;
+            for _ in 0..self.cfg.augment.copies() {
+                feats.extend(&pos);
+            }
+            scene = neg;
+        }
+        self.teach_features(req.request_id, &req.label, req.correction_of.as_deref(), &feats, &scene, progress)
     }
 
-    /// Teaches `label` from fc7 features of its positives (one row each).
+    /// Teaches `label` from the features of its positives (one row each); `scene` holds
+    /// features of the other objects in the scene it was taught in (may be empty): trained
+    /// against at `scene_negative_share` of the negatives, and the column wins on none of them.
     pub fn teach_features(
         &mut self,
         request_id: u64,
         label: &str,
         correction_of: Option<&str>,
         feats: &Features,
+        scene: &Features,
         progress: &mut dyn FnMut(LearnPhase),
     ) -> Result<TeachOutcome, LearnerError> {
         let plan = check_plan(&self.model, label, correction_of)?;
         let d = self.model.head.cols;
-        if feats.dim != d || feats.rows() == 0 {
-            return Err(LearnerError::rejected(format!("{} features of dimension {}, head has {d}", feats.rows(), feats.dim)));
+        if feats.dim != d || feats.rows() == 0 || (scene.rows() > 0 && scene.dim != d) {
+            return Err(LearnerError::rejected(format!(
+                "{} features of dimension {} and {} scene negatives of {}, head has {d}",
+                feats.rows(),
+                feats.dim,
+                scene.rows(),
+                scene.dim
+            )));
         }
         let correction_row = correction_of.and_then(|c| self.model.row_of(c));
         let m = &self.model;
@@ -255,6 +273,10 @@ impl Learner {
                 }
             }
         }
+        let n_scene = (n as f64 * self.cfg.scene_negative_share).round() as usize;
+        for k in 0..if scene.rows() > 0 { n_scene } else { 0 } {
+            negatives.push(scene.row(k % scene.rows()));
+        }
         let mut last = -1.0f32;
         let (mut trained, mut report) = head::train_row(&grown, row, &positives, &negatives, &self.cfg.sgd, &mut self.rng, &mut |p, loss| {
             if p - last >= 0.1 || p >= 1.0 {
@@ -266,6 +288,10 @@ impl Learner {
             let c = head::calibrate_bias(&mut trained, row, &held_out, fpr);
             tracing::debug!(label, shift = c.shift, fpr_before = c.fpr_before, fpr_after = c.fpr_after, held_out = held_out.rows(), "bias calibrated");
             report.calibration = Some(c);
+        }
+        if scene.rows() > 0 {
+            let c = head::calibrate_bias(&mut trained, row, scene, 0.0);
+            tracing::debug!(label, shift = c.shift, won_before = c.fpr_before, scene = scene.rows(), "bias kept below the scene's other objects");
         }
         let mut next = self.model.clone();
         next.head = trained;
@@ -341,8 +367,7 @@ pub fn teach_crop(c: &hri_protocol::ImageCrop) -> Result<TeachCrop, LearnerError
 }
 
 fn trunk_of(det: &Detector) -> Result<String, LearnerError> {
-    det.sidecar()
-        .map(|s| s.weights_fnv1a64.clone())
+    det.trunk_id()
         .ok_or_else(|| LearnerError::Config("the detector has no checkpoint sidecar (trunk fingerprint unknown)".into()))
 }
 
@@ -468,9 +493,9 @@ pub fn object_samples(det: &Detector, img: &RgbImage, boxes: &[BBox], cfg: &Lear
     if crops.is_empty() {
         return Ok(out);
     }
-    let aug = Augment { scales: cfg.augment.scales.clone(), mirror: false };
+    let aug = Augment { scales: cfg.augment.scales.clone(), mirror: false, scene_cells: cfg.augment.scene_cells };
     let tc: Vec<TeachCrop> = crops.iter().map(|(_, c)| c.clone()).collect();
-    let cf = augmented_features(det, &tc, cfg.crop_scale, &aug)?;
+    let cf = augmented_features(det, &tc, cfg.crop_scale, &aug, std::slice::from_ref(img))?;
     for r in 0..cf.rows() {
         out[crops[r % crops.len()].0].push(cf.row(r));
     }
@@ -495,6 +520,36 @@ pub fn background_samples(det: &Detector, img: &RgbImage, gt: &[BBox], n: usize)
         return Ok(Features::new(det.feature_dim()));
     }
     tensor_rows(&det.features(img, &boxes)?)
+}
+
+
+/// Scene negatives taken from a request's scene window.
+pub const SCENE_NEGATIVES: usize = 256;
+/// Largest IoU with the taught object for a proposal in its scene to be a negative.
+pub const SCENE_NEGATIVE_IOU: f32 = 0.1;
+
+/// In a window of the fixed camera's view: the in-frame features of the taught object's box
+/// (one row), and those of up to `n` proposals whose refined boxes overlap it by at most
+/// [`SCENE_NEGATIVE_IOU`] (the other objects, their parts, the table), most objectness
+/// first: the proposals whose scores would put a detection of the class somewhere else.
+pub fn scene_samples(det: &Detector, img: &RgbImage, object: &BBox, n: usize) -> Result<(Features, Features), LearnerError> {
+    let pos = tensor_rows(&det.features(img, std::slice::from_ref(object))?)?;
+    let (raw, sx, sy) = det.raw(img)?;
+    let mut cands: Vec<(f32, BBox)> = raw
+        .proposals
+        .iter()
+        .zip(&raw.boxes)
+        .enumerate()
+        .filter(|(_, (_, b))| hri_models::boxes::iou(&b.scale(sx, sy), object) <= SCENE_NEGATIVE_IOU)
+        .map(|(i, (p, _))| (raw.objectness.get(i).copied().unwrap_or(0.0), p.scale(sx, sy)))
+        .filter(|(_, p)| p.width() >= 4.0 && p.height() >= 4.0)
+        .collect();
+    cands.sort_by(|a, b| b.0.total_cmp(&a.0));
+    let boxes: Vec<BBox> = cands.into_iter().take(n).map(|(_, b)| b).collect();
+    if boxes.is_empty() {
+        return Ok((pos, Features::new(det.feature_dim())));
+    }
+    Ok((pos, tensor_rows(&det.features(img, &boxes)?)?))
 }
 
 /// Background proposals taken per base image.

@@ -141,3 +141,35 @@ fn corrupt_files_fall_back_to_the_previous_good_version() -> Result<(), LearnerE
     assert!(report.skipped[0].1.contains("checksum"), "{}", report.skipped[0].1);
     Ok(())
 }
+
+#[test]
+fn a_scene_with_the_request_keeps_the_new_column_off_everything_else_in_it() -> Result<(), LearnerError> {
+    let dir = tempfile::tempdir().map_err(|e| LearnerError::io("tmp", e))?;
+    // Without the bank's calibration, so that only the scene keeps the column off.
+    let mut cfg = config(dir.path());
+    cfg.max_false_positive_rate = None;
+    let (mut l, _) = Learner::open(cfg)?;
+    // The fixed camera's view: the taught object (orange), a look-alike and another object;
+    // the column must stay off both, however alike.
+    let mut img = hri_models::RgbImage::filled(64, 64, [120, 120, 120]);
+    img.fill_rect(4, 4, 24, 24, [250, 140, 20]);
+    img.fill_rect(34, 6, 60, 30, [250, 140, 20]);
+    img.fill_rect(8, 36, 40, 60, [20, 160, 40]);
+    let object = hri_protocol::BBox { x: 4.0, y: 4.0, w: 20.0, h: 20.0 };
+    let scene = hri_protocol::ImageCrop { width: 64, height: 64, rgb: img.data.clone(), frame_id: 1, bbox: hri_protocol::BBox { x: 0.0, y: 0.0, w: 64.0, h: 64.0 }, object: Some(object) };
+    let mut req = teach(1, "multimeter", [250, 140, 20], 6);
+    req.scene = Some(scene);
+    let out = l.teach(&req, &mut |_| {})?;
+    let head = &l.model().head;
+    let obj = hri_models::BBox::from_xywh(object.x, object.y, object.w, object.h);
+    let (pos, neg) = hri_learner::learner::scene_samples(l.detector(), &img, &obj, hri_learner::learner::SCENE_NEGATIVES)?;
+    assert_eq!(pos.rows(), 1);
+    assert!(neg.rows() > 0, "the tiny detector proposes boxes away from the object");
+    for i in 0..neg.rows() {
+        assert!(hri_learner::head::margin(head, out.row, neg.row(i)) <= 0.0, "the new column wins on scene proposal {i}");
+    }
+    // The in-frame positive was taught with the crops: one copy per augmentation of a crop.
+    let copies = l.config().augment.copies();
+    assert_eq!(l.model().positives[out.row - 1].rows(), 6 * copies + copies);
+    Ok(())
+}

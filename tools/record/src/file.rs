@@ -346,8 +346,8 @@ mod tests {
             topics,
             vec![
                 ("hri/wam1/tts/say".into(), String::new(), "unknown".into()),
-                ("hri/wam1/tts/say".into(), "Say".into(), "1".into()),
-                ("hri/wam1/tts/spoken".into(), "Spoken".into(), "1".into()),
+                ("hri/wam1/tts/say".into(), "Say".into(), hri_protocol::PROTOCOL_VERSION.to_string()),
+                ("hri/wam1/tts/spoken".into(), "Spoken".into(), hri_protocol::PROTOCOL_VERSION.to_string()),
             ]
         );
         assert_eq!(summary.stats.expect("stats").message_count, 21);
