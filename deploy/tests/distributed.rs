@@ -18,7 +18,7 @@ use common::*;
 /// fig1 with the world and person on the robot PC and the detector and learner in a second
 /// process: detections reach the interaction, the helix collection request reaches the
 /// detector, the teach request the learner, and its model update the detector and the
-/// interaction, which says it learned the multimeter.
+/// interaction, which says it learned the multimeter; then it fetches the multimeter.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn fig1_across_robot_pc_and_gpu_host_processes() {
     let _g = serial();
@@ -75,11 +75,10 @@ async fn fig1_across_robot_pc_and_gpu_host_processes() {
             .map(|k| (k, w.delivered("detector", k), w.delivered("learner", k), w.delivered("interaction", k))),
         ctx(&robot_pc, &gpu)
     );
-    if std::env::var_os("HRI_FULL_SCENARIO").is_some() {
-        let st = robot_pc.wait_exit(Duration::from_secs(150));
-        eprintln!("scenario ended: {st:?}\n{}", robot_pc.stdout_text());
-    }
+    // The final fetch: the robot-PC process exits 0 only when the person got the multimeter.
     assert!(gpu.running(), "gpu-host died\n{}", gpu.tail());
+    let st = robot_pc.wait_exit(Duration::from_secs(120));
+    assert!(st.is_some_and(|s| s.success()), "the scenario did not pass ({st:?})\n{}\n{}", robot_pc.stdout_text(), gpu.tail());
     gpu.terminate(Duration::from_secs(10));
     robot_pc.terminate(Duration::from_secs(10));
     let _ = bus.close().await;

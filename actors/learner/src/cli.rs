@@ -65,6 +65,10 @@ pub struct IncrementalArgs {
     /// Context around the object in each teaching crop, as a share of its side.
     #[arg(long, default_value_t = 1.5)]
     pub crop_context: f32,
+    /// With `--source robot`: also teach from the fixed camera's view of the table, as the
+    /// live system does (the object's box in it, the proposals away from it as negatives).
+    #[arg(long)]
+    pub with_scene: bool,
     /// Paste teaching crops into base scenes, N x N per scene (0: grey mosaics).
     #[arg(long, default_value_t = 0)]
     pub scene_cells: u32,
@@ -97,6 +101,7 @@ pub fn run(cmd: EvalCommand) -> Result<(), LearnerError> {
             let cfg = ExperimentConfig {
                 checkpoint: a.checkpoint,
                 descriptor: a.descriptor_pool.map(|pool| hri_models::DescriptorConfig { source: a.descriptor_source, pool, scale: a.descriptor_scale }),
+                with_scene: a.with_scene,
                 added: a.added,
                 source: a.source,
                 seed: a.seed,

@@ -61,6 +61,9 @@ pub struct LearnerConfig {
     /// Share of the negatives (relative to the bank draw) taken from a request's scene
     /// negatives, the other objects seen where the class was taught.
     pub scene_negative_share: f64,
+    /// Share of the held-out bank a new column may win on so that it wins on the object the
+    /// person pointed at, in the fixed camera's view (above `max_false_positive_rate`).
+    pub scene_max_false_positive_rate: f64,
     /// Smallest P_draw of any class in the bank (eq. (2) floor).
     pub draw_floor: f64,
     /// Seed of initialisation, sampling and SGD order.
@@ -104,6 +107,7 @@ impl Default for LearnerConfig {
             max_false_positive_rate: Some(0.005),
             sampler: SamplerKind::Confusion,
             scene_negative_share: 0.2,
+            scene_max_false_positive_rate: 0.02,
             draw_floor: 0.01,
             seed: 0,
             min_crops: 5,
@@ -152,8 +156,8 @@ impl LearnerConfig {
         if self.augment.scales.is_empty() || self.augment.scales.iter().any(|s| !(s.is_finite() && *s >= 0.05 && *s <= 4.0)) {
             return bad(format!("augment.scales {:?}: need at least one, each in [0.05, 4]", self.augment.scales));
         }
-        if !(0.0..=1.0).contains(&self.scene_negative_share) {
-            return bad(format!("scene_negative_share {} not in [0, 1]", self.scene_negative_share));
+        if !(0.0..=1.0).contains(&self.scene_negative_share) || !(0.0..=1.0).contains(&self.scene_max_false_positive_rate) {
+            return bad(format!("scene_negative_share {} or scene_max_false_positive_rate {} not in [0, 1]", self.scene_negative_share, self.scene_max_false_positive_rate));
         }
         if !(0.0..=2.0).contains(&self.crop_context) || !(8..=512).contains(&self.crop_size) {
             return bad(format!("crop_context {} not in [0, 2] or crop_size {} not in 8..=512", self.crop_context, self.crop_size));

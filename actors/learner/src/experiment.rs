@@ -26,7 +26,7 @@ use crate::crops::{augmented_features, context_crop, tensor_rows, TeachCrop};
 use crate::error::LearnerError;
 use crate::fsio::Features;
 use crate::head;
-use crate::learner::{background_samples, object_samples, BaseBank, Learner, BACKGROUND_PER_IMAGE};
+use crate::learner::{background_samples, object_samples, scene_samples as scene_samples_of, BaseBank, Learner, BACKGROUND_PER_IMAGE, SCENE_NEGATIVES};
 use crate::plot::{box_plot, BoxSeries};
 
 /// Where the positives of a novel class come from.
@@ -49,6 +49,9 @@ pub struct ExperimentConfig {
     pub checkpoint: PathBuf,
     /// Replaces the checkpoint's class-head descriptor.
     pub descriptor: Option<hri_models::DescriptorConfig>,
+    /// With `robot`: also teach from the fixed camera's view of the collection's table (the
+    /// object's in-frame box and the proposals away from it), as the live system does.
+    pub with_scene: bool,
     pub added: usize,
     pub source: Source,
     pub seed: u64,
@@ -202,6 +205,7 @@ pub fn run(cfg: &ExperimentConfig) -> Result<Vec<SamplerSummary>, LearnerError> 
     }
     let novel = &novel[..cfg.added];
     let mut positives: Vec<Features> = Vec::new();
+    let mut scenes: Vec<crate::learner::SceneSamples> = Vec::new();
     let mut tests: Vec<Features> = Vec::new();
     let b = bar(novel.len(), "novel classes", cfg.progress);
     for (ci, class) in novel.iter().enumerate() {
@@ -212,6 +216,7 @@ pub fn run(cfg: &ExperimentConfig) -> Result<Vec<SamplerSummary>, LearnerError> 
             let (_, feats) = scene_samples(&det, &renderer, k, class.id, cseed ^ 0x5CE7E, cfg.views, 0.55)?;
             positives.push(feats);
         }
+        let (mut scene_pos, mut scene_neg) = (Features::new(det.feature_dim()), Features::new(det.feature_dim()));
         let crops: Vec<TeachCrop> = match cfg.source {
             Source::Scene => vec![],
             Source::SceneCrops => scene_frames(&renderer, k, class.id, cseed ^ 0x5CE7E, cfg.views, 0.55)
@@ -231,6 +236,14 @@ pub fn run(cfg: &ExperimentConfig) -> Result<Vec<SamplerSummary>, LearnerError> 
                     world.place_random(base[rng.gen_range(0..base.len())].id, &mut rng)?;
                 }
                 let center = world.objects.iter().find(|o| o.instance_id == id).map(|o| o.center()).unwrap_or(Point3::new(0.6, 0.0, 0.05));
+                if cfg.with_scene {
+                    let f = renderer.render(&world, &Camera::kinect());
+                    if let Some(o) = f.objects.iter().find(|o| o.instance_id == id) {
+                        let (pos, neg) = scene_samples_of(&det, &to_image(&f), &bbox_of(&o.bbox), SCENE_NEGATIVES)?;
+                        scene_pos = pos;
+                        scene_neg = neg;
+                    }
+                }
                 let (r, pitch, turns) = HELIX;
                 let poses = helix_views(&center, r, pitch, turns, cfg.views);
                 poses
@@ -256,8 +269,13 @@ pub fn run(cfg: &ExperimentConfig) -> Result<Vec<SamplerSummary>, LearnerError> 
                 .collect(),
         };
         if cfg.source != Source::Scene {
-            positives.push(augmented_features(&det, &crops, lc.crop_scale, &lc.augment, &backgrounds)?);
+            let mut p = augmented_features(&det, &crops, lc.crop_scale, &lc.augment, &backgrounds)?;
+            for _ in 0..lc.augment.copies() {
+                p.extend(&scene_pos);
+            }
+            positives.push(p);
         }
+        scenes.push(crate::learner::SceneSamples { positive: scene_pos, negatives: scene_neg });
         // Test portion: other instances in base scenes, seen from the workbench viewpoints.
         let (_, t) = scene_samples(&det, &renderer, k, class.id, cseed ^ 0x7E57, cfg.test_views, 0.55)?;
         tests.push(t);
@@ -291,7 +309,7 @@ pub fn run(cfg: &ExperimentConfig) -> Result<Vec<SamplerSummary>, LearnerError> 
         let mut added_test = Labelled { features: Features::new(det.feature_dim()), rows: vec![] };
         for (ci, class) in novel.iter().enumerate() {
             let t = Instant::now();
-            let out = learner.teach_features(ci as u64 + 1, class.name, None, &positives[ci], &Features::new(det.feature_dim()), &mut |_| {})?;
+            let out = learner.teach_features(ci as u64 + 1, class.name, None, &positives[ci], &scenes[ci], &mut |_| {})?;
             let ms = t.elapsed().as_secs_f64() * 1e3;
             for i in 0..tests[ci].rows() {
                 added_test.features.push(tests[ci].row(i));

@@ -182,33 +182,35 @@ impl Learner {
         progress(LearnPhase::Extracting);
         let crops: Vec<TeachCrop> = req.crops.iter().map(teach_crop).collect::<Result<_, _>>()?;
         let mut feats = augmented_features(&self.detector, &crops, self.cfg.crop_scale, &self.cfg.augment, &[])?;
-        let mut scene = Features::new(feats.dim);
+        let mut scene = SceneSamples::empty(feats.dim);
         if let Some(w) = &req.scene {
             let tc = teach_crop(w)?;
             let (pos, neg) = scene_samples(&self.detector, &tc.image, &tc.object, SCENE_NEGATIVES)?;
             for _ in 0..self.cfg.augment.copies() {
                 feats.extend(&pos);
             }
-            scene = neg;
+            scene = SceneSamples { positive: pos, negatives: neg };
         }
         self.teach_features(req.request_id, &req.label, req.correction_of.as_deref(), &feats, &scene, progress)
     }
 
-    /// Teaches `label` from the features of its positives (one row each); `scene` holds
-    /// features of the other objects in the scene it was taught in (may be empty): trained
-    /// against at `scene_negative_share` of the negatives, and the column wins on none of them.
+    /// Teaches `label` from the features of its positives (one row each). `scene` is what the
+    /// fixed camera saw where it was taught (may be empty): its negatives are trained against
+    /// at `scene_negative_share` of the negatives and the column wins on none of them; it wins
+    /// on the scene's object when that costs at most `scene_max_false_positive_rate` of the bank.
     pub fn teach_features(
         &mut self,
         request_id: u64,
         label: &str,
         correction_of: Option<&str>,
         feats: &Features,
-        scene: &Features,
+        scene: &SceneSamples,
         progress: &mut dyn FnMut(LearnPhase),
     ) -> Result<TeachOutcome, LearnerError> {
         let plan = check_plan(&self.model, label, correction_of)?;
         let d = self.model.head.cols;
-        if feats.dim != d || feats.rows() == 0 || (scene.rows() > 0 && scene.dim != d) {
+        let (scene_pos, scene) = (&scene.positive, &scene.negatives);
+        if feats.dim != d || feats.rows() == 0 || (scene.rows() > 0 && scene.dim != d) || (scene_pos.rows() > 0 && scene_pos.dim != d) {
             return Err(LearnerError::rejected(format!(
                 "{} features of dimension {} and {} scene negatives of {}, head has {d}",
                 feats.rows(),
@@ -292,6 +294,10 @@ impl Learner {
         if scene.rows() > 0 {
             let c = head::calibrate_bias(&mut trained, row, scene, 0.0);
             tracing::debug!(label, shift = c.shift, won_before = c.fpr_before, scene = scene.rows(), "bias kept below the scene's other objects");
+        }
+        if scene_pos.rows() > 0 {
+            let r = head::raise_to_win(&mut trained, row, scene_pos.row(0), scene, &held_out, self.cfg.scene_max_false_positive_rate);
+            tracing::debug!(label, need = r.need, scene_room = r.scene_room, bank_room = r.bank_room, applied = r.applied, won = head::margin(&trained, row, scene_pos.row(0)) > 0.0, "the pointed object in the fixed camera's view");
         }
         let mut next = self.model.clone();
         next.head = trained;
@@ -522,6 +528,20 @@ pub fn background_samples(det: &Detector, img: &RgbImage, gt: &[BBox], n: usize)
     tensor_rows(&det.features(img, &boxes)?)
 }
 
+
+/// What the fixed camera saw where a class was taught: the object's in-frame features (one
+/// row, or none) and the proposals away from it ([`scene_samples`]).
+#[derive(Debug, Clone)]
+pub struct SceneSamples {
+    pub positive: Features,
+    pub negatives: Features,
+}
+
+impl SceneSamples {
+    pub fn empty(dim: usize) -> Self {
+        SceneSamples { positive: Features::new(dim), negatives: Features::new(dim) }
+    }
+}
 
 /// Scene negatives taken from a request's scene window.
 pub const SCENE_NEGATIVES: usize = 256;
