@@ -15,6 +15,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard, OnceLock};
 use std::time::{Duration, Instant};
 
+
 use hri_bus::supervisor::ChildSpec;
 use hri_bus::{Bus, Publisher, StatusTask, Subscription};
 use hri_protocol::envelope::now_ns;
@@ -30,6 +31,9 @@ use tracing::{info, info_span, warn, Instrument};
 use crate::person::{Person, Skeleton};
 use crate::scenario::{PointTarget, RobotLog, Rule, Scenario, Step};
 use crate::sim_world::SimWorld;
+
+/// Seeds of pointing gestures made in reply to the robot start here (steps use their index).
+const REPLY_POINT_SEED: usize = 1 << 20;
 
 /// Name of the person actor.
 pub const PERSON_ACTOR: &str = "sim-person";
@@ -260,7 +264,8 @@ struct Runner {
     speaking: VecDeque<(u64, String, Instant)>,
     last_activity: Instant,
     rule_counts: Vec<u32>,
-    replies: VecDeque<String>,
+    /// Lines to say in reply (after pointing at the object, when given).
+    replies: VecDeque<(String, Option<String>)>,
 }
 
 impl Runner {
@@ -309,7 +314,7 @@ impl Runner {
                 continue;
             }
             self.rule_counts[i] += 1;
-            self.replies.push_back(r.say.clone());
+            self.replies.push_back((r.say.clone(), r.point.clone()));
         }
     }
 
@@ -324,7 +329,12 @@ impl Runner {
     async fn wait_until(&mut self, deadline: tokio::time::Instant, mut done: impl FnMut(&mut Self) -> bool) -> bool {
         loop {
             if !self.replies.is_empty() && self.quiet_for(self.scenario.quiet) {
-                if let Some(text) = self.replies.pop_front() {
+                if let Some((text, point)) = self.replies.pop_front() {
+                    if let Some(o) = point {
+                        // A fresh gesture: its own noise, seeded apart from the script's steps.
+                        let n = self.rule_counts.iter().sum::<u32>() as usize;
+                        self.point(REPLY_POINT_SEED + n, PointTarget::Object(o));
+                    }
                     self.speak(&text, true).await;
                 }
             }

@@ -210,6 +210,8 @@ impl Step {
 pub struct Rule {
     pub when: LineMatch,
     pub say: String,
+    /// Points at this object again (a fresh gesture) before saying `say`.
+    pub point: Option<String>,
     /// Most times it fires (unlimited when `None`).
     pub max: Option<u32>,
 }
@@ -249,6 +251,8 @@ struct RawRule {
     #[serde(default)]
     any: Option<Phrases>,
     say: String,
+    #[serde(default)]
+    point: Option<String>,
     #[serde(default)]
     max: Option<u32>,
 }
@@ -388,7 +392,8 @@ impl Scenario {
             check_say(origin, &what, &r.say)?;
             let all = phrases(origin, &format!("{what}.when"), r.when)?;
             let any = r.any.map(|a| phrases(origin, &format!("{what}.any"), a)).transpose()?.unwrap_or_default();
-            rules.push(Rule { when: LineMatch { all, any }, say: r.say, max: r.max });
+            let point = r.point.map(|o| known(&format!("{what}.point"), &o)).transpose()?;
+            rules.push(Rule { when: LineMatch { all, any }, say: r.say, point, max: r.max });
         }
 
         if raw.steps.is_empty() {
@@ -548,6 +553,12 @@ mod tests {
         assert_eq!(f.final_receive(), Some("multimeter"));
         assert_eq!(f.novel_classes_mentioned(), ["multimeter"]);
         assert!(f.steps.contains(&Step::Point(PointTarget::Object("multimeter".into()))));
+        // Asked to point again, the person points at the multimeter afresh and says it again.
+        let again = f.rules.iter().find(|r| r.when.matches("Please point at it again and tell me what it is.")).expect("re-point rule");
+        assert_eq!((again.point.as_deref(), again.say.as_str()), (Some("multimeter"), "this is a multimeter"));
+        let mut bad = BUILTIN.iter().find(|(n, _)| *n == "fig1").map(|(_, t)| t.to_string()).expect("fig1 text");
+        bad = bad.replace("point = \"multimeter\"\nsay = \"this is a multimeter\"\nmax = 2", "point = \"oscilloscope\"\nsay = \"this is a multimeter\"\nmax = 2");
+        assert!(Scenario::parse(&bad, "bad.toml").is_err(), "a rule pointing at an object not on the table is refused");
         let a = Scenario::builtin("ambiguous").expect("ambiguous");
         assert!(a.steps.iter().any(|s| matches!(s, Step::Point(PointTarget::Between(..)))));
         assert!(!a.rules.is_empty());
