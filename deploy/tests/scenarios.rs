@@ -1,0 +1,56 @@
+//! `hri demo` plays the built-in scenarios end to end in one process (every actor, the
+//! shipped detector, the simulated person in text mode): the ones that must pass do, with the
+//! right object handed over and the report on disk.
+
+#[allow(dead_code)]
+mod common;
+
+use std::process::{Command, Stdio};
+
+use common::{serial, HRI};
+
+/// Runs `hri demo --scenario NAME` and returns its report.
+fn demo(name: &str) -> serde_json::Value {
+    let dir = tempfile::tempdir().expect("dir");
+    let out = dir.path().join(name);
+    let run = Command::new(HRI)
+        .args(["demo", "--scenario", name, "--timeout-s", "240", "--out"])
+        .arg(&out)
+        .env("OMP_WAIT_POLICY", "PASSIVE")
+        .stdin(Stdio::null())
+        .output()
+        .expect("hri demo");
+    let text = std::fs::read_to_string(out.join("report.json")).unwrap_or_default();
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    assert!(run.status.success(), "hri demo --scenario {name} failed ({})\n{stdout}\n{}", run.status, String::from_utf8_lossy(&run.stderr));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("report.json of {name}: {e}\n{stdout}"))
+}
+
+fn handed_over(report: &serde_json::Value) -> Vec<String> {
+    report["handed_over"].as_array().map(|a| a.iter().filter_map(|h| h["class_name"].as_str().map(str::to_owned)).collect()).unwrap_or_default()
+}
+
+/// Asked for a cup that is not on the table, the robot says it cannot see one and fetches
+/// nothing; then it fetches the book.
+#[test]
+fn an_object_not_on_the_table_is_not_fetched() {
+    let _g = serial();
+    let r = demo("not_on_table");
+    assert_eq!(r["passed"], serde_json::Value::Bool(true), "{r}");
+    assert_eq!(handed_over(&r), ["book"], "{r}");
+    let robot_lines: Vec<String> = r["transcript"]
+        .as_array()
+        .map(|t| t.iter().filter(|e| e["who"] == "robot").filter_map(|e| e["text"].as_str().map(str::to_lowercase)).collect())
+        .unwrap_or_default();
+    assert!(robot_lines.iter().any(|l| l.contains("see") && l.contains("cup")), "no 'I can't see a cup': {robot_lines:?}");
+}
+
+/// "This is a remote" about a remote: the robot keeps (or refines) its remote class and then
+/// fetches the remote.
+#[test]
+fn teaching_a_known_class_then_fetching_it() {
+    let _g = serial();
+    let r = demo("correct_existing");
+    assert_eq!(r["passed"], serde_json::Value::Bool(true), "{r}");
+    assert_eq!(handed_over(&r), ["remote"], "{r}");
+}
