@@ -17,6 +17,10 @@ use serde::Serialize;
 
 use crate::roles::{self, ActorConfigs, Role};
 
+/// The demo's (and the laptop console's) detector score threshold.
+#[cfg(feature = "torch")]
+pub(crate) const SCORE_THRESHOLD: f32 = 0.3;
+
 /// Options of `hri demo`.
 #[derive(Debug, clap::Args)]
 pub struct DemoArgs {
@@ -36,7 +40,7 @@ pub struct DemoArgs {
     /// Smallest class probability the detector reports (0.3: the shipped compact model is
     /// unsure of small objects at the Kinect's distance; 0.5 misses the cup of fig1).
     #[cfg(feature = "torch")]
-    #[arg(long, default_value_t = 0.3)]
+    #[arg(long, default_value_t = SCORE_THRESHOLD)]
     pub score_threshold: f32,
 }
 
@@ -76,7 +80,7 @@ fn repo_path(p: &Path) -> PathBuf {
 /// Base-class images the learner builds its negative bank from: rendered once into
 /// `OUT/negatives` (about 2 s) and reused by later runs with the same seed.
 #[cfg(feature = "torch")]
-fn negative_bank_dataset(out: &Path, seed: u64) -> Result<PathBuf> {
+pub(crate) fn negative_bank_dataset(out: &Path, seed: u64) -> Result<PathBuf> {
     let dir = out.join(format!("negatives-seed{seed}"));
     if dir.join("annotations.json").exists() {
         return Ok(dir);

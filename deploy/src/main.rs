@@ -3,6 +3,7 @@
 
 mod annotate;
 mod certs;
+mod console;
 mod demo;
 mod recording;
 mod roles;
@@ -100,6 +101,10 @@ enum BusCmd {
         /// Print the role config with every default filled in (TOML) and exit.
         #[arg(long)]
         print_config: bool,
+        /// Be the person at the keyboard: typed lines are utterances, `:point N` points at
+        /// what the fixed camera sees (the role must run speech; `all` or `robot-pc`).
+        #[arg(long)]
+        console: bool,
     },
     /// Run the dialogue of Fig. 1 in the simulator, everything in this process.
     Demo(demo::DemoArgs),
@@ -112,8 +117,10 @@ enum BusCmd {
 fn main() -> Result<()> {
     passive_openmp()?;
     let cli = Cli::parse();
-    // The demo prints its dialogue on stdout; its actors' logs stay at warnings unless RUST_LOG asks.
-    let default_filter = if matches!(cli.cmd, Cmd::Bus(BusCmd::Demo(_))) { "warn" } else { "info,zenoh=warn" };
+    // The demo and the console print the dialogue on stdout; their actors' logs stay at
+    // warnings unless RUST_LOG asks.
+    let quiet = matches!(cli.cmd, Cmd::Bus(BusCmd::Demo(_)) | Cmd::Bus(BusCmd::Run { console: true, .. }));
+    let default_filter = if quiet { "warn" } else { "info,zenoh=warn" };
     tracing_subscriber::fmt()
         .with_env_filter(EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new(default_filter)))
         .with_writer(std::io::stderr)
@@ -145,8 +152,8 @@ fn main() -> Result<()> {
             BusCmd::Echo { key_expr, count, full } => {
                 tools::echo(tools::tool_config(cli.zenoh.as_deref())?, &key_expr, count, full).await
             }
-            BusCmd::Run { role, config, print_config } => {
-                roles::run(role, config.as_deref(), cli.zenoh.as_deref(), robot, print_config).await
+            BusCmd::Run { role, config, print_config, console } => {
+                roles::run(role, config.as_deref(), cli.zenoh.as_deref(), robot, print_config, console).await
             }
             BusCmd::Demo(args) => demo::demo(robot, args).await,
             BusCmd::Record(args) => recording::record(tools::tool_config(cli.zenoh.as_deref())?, robot, args).await,

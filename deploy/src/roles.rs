@@ -221,11 +221,26 @@ async fn stop_signal() {
 /// `hri run`: opens the session, starts the role's actors under the root supervisor, and
 /// runs until Ctrl-C or SIGTERM (or, with `[sim] exit_when_done`, until the person's script
 /// ends); exits non-zero when the supervisor gives up or the script failed.
-pub async fn run(role: Role, config_path: Option<&Path>, zenoh_path: Option<&Path>, robot: RobotId, print_config: bool) -> Result<()> {
-    let cfg = match config_path {
+pub async fn run(role: Role, config_path: Option<&Path>, zenoh_path: Option<&Path>, robot: RobotId, print_config: bool, console: bool) -> Result<()> {
+    let mut cfg = match config_path {
         Some(p) => load_role_config(p)?,
         None => RoleConfig::default(),
     };
+    if console && role == Role::All {
+        // A laptop session: the simulated workbench (fig1's table, no simulated person) and,
+        // unless configured, a rendered negative bank, so teaching works out of the box.
+        let sim = cfg.sim.get_or_insert_with(SimConfig::default);
+        sim.person = false;
+        #[cfg(feature = "torch")]
+        if cfg.actors.learner.base_dataset.is_none() {
+            cfg.actors.learner.base_dataset = Some(crate::demo::negative_bank_dataset(Path::new("data"), sim.seed)?);
+        }
+        // As in the demo: the compact model is unsure of small objects at the Kinect's distance.
+        #[cfg(feature = "torch")]
+        if config_path.is_none() {
+            cfg.actors.detector.score_threshold = crate::demo::SCORE_THRESHOLD;
+        }
+    }
     if print_config {
         print!("{}", effective_config_toml(&cfg)?);
         return Ok(());
@@ -234,6 +249,9 @@ pub async fn run(role: Role, config_path: Option<&Path>, zenoh_path: Option<&Pat
         Some(r) => RobotId::new(r).context("robot in role config")?,
         None => robot,
     };
+    if console && !role.actors().contains(&"speech") {
+        bail!("--console types what the person says: it needs the speech actor (role all or robot-pc)");
+    }
     if cfg.sim.is_some() && role == Role::GpuHost {
         bail!("[sim] runs the world next to the arm: give it to the robot-pc or all role, not gpu-host");
     }
@@ -272,8 +290,16 @@ pub async fn run(role: Role, config_path: Option<&Path>, zenoh_path: Option<&Pat
     });
     let sup = SupervisorHandle::start(specs, cfg.restart.policy(), Some(bus.clone())).await?;
     let script = person.clone();
+    let console_bus = bus.clone();
     let result = sup
         .run_until(async move {
+            if console {
+                tokio::select! {
+                    _ = stop_signal() => {}
+                    r = crate::console::run(&console_bus) => if let Err(e) = r { error!(error = %e, "console stopped") },
+                }
+                return;
+            }
             match script {
                 Some(p) if exit_when_done => {
                     tokio::select! {
