@@ -137,6 +137,14 @@ pub struct Mosaic {
     pub crops: Vec<usize>,
 }
 
+/// The size of `c` scaled by `scale`, shrunk (aspect kept) to fit a `room` x `room` square.
+fn fitted(c: &RgbImage, scale: f32, room: u32) -> (u32, u32) {
+    let w = (c.width as f32 * scale).round().max(1.0);
+    let h = (c.height as f32 * scale).round().max(1.0);
+    let fit = (room as f32 / w).min(room as f32 / h).min(1.0);
+    ((w * fit).floor().max(1.0) as u32, (h * fit).floor().max(1.0) as u32)
+}
+
 /// Shelf-packs `crops`, scaled by `scale` (and shrunk to fit when too large), into square
 /// mosaics of side `side`; each box is the crop's object box where the crop landed.
 pub fn mosaics(crops: &[TeachCrop], side: u32, scale: f32) -> Vec<Mosaic> {
@@ -145,13 +153,7 @@ pub fn mosaics(crops: &[TeachCrop], side: u32, scale: f32) -> Vec<Mosaic> {
     let mut cur: Option<Mosaic> = None;
     let (mut x, mut y, mut shelf) = (MOSAIC_PAD, MOSAIC_PAD, 0u32);
     for (i, tc) in crops.iter().enumerate() {
-        let c = &tc.image;
-        let mut w = (c.width as f32 * scale).round().max(1.0);
-        let mut h = (c.height as f32 * scale).round().max(1.0);
-        let fit = (room as f32 / w).min(room as f32 / h).min(1.0);
-        w = (w * fit).floor().max(1.0);
-        h = (h * fit).floor().max(1.0);
-        let (w, h) = (w as u32, h as u32);
+        let (w, h) = fitted(&tc.image, scale, room);
         if x + w + MOSAIC_PAD > side {
             x = MOSAIC_PAD;
             y += shelf + MOSAIC_PAD;
@@ -245,13 +247,7 @@ pub fn scene_mosaics(crops: &[TeachCrop], side: u32, scale: f32, backgrounds: &[
         let mut m = Mosaic { image: resize(bg, side, side), boxes: vec![], crops: vec![] };
         for (k, tc) in chunk.iter().enumerate() {
             let i = mi * per + k;
-            let c = &tc.image;
-            let mut w = (c.width as f32 * scale).round().max(1.0);
-            let mut h = (c.height as f32 * scale).round().max(1.0);
-            let fit = (cell as f32 / w).min(cell as f32 / h).min(1.0);
-            w = (w * fit).floor().max(1.0);
-            h = (h * fit).floor().max(1.0);
-            let (w, h) = (w as u32, h as u32);
+            let (w, h) = fitted(&tc.image, scale, cell);
             // A spot in the cell from a hash of the crop's index (no RNG state to carry).
             let hash = (i as u64 + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15);
             let (fx, fy) = ((hash >> 40) as f32 / (1u64 << 24) as f32, ((hash >> 16) & 0xFF_FFFF) as f32 / (1u64 << 24) as f32);
