@@ -368,6 +368,9 @@ mod tests {
         };
         assert_eq!(mode("robot-pc"), "\"router\"");
         assert_eq!(mode("gpu-host"), "\"client\"");
+        // The client waits for a router that starts after it instead of failing at once.
+        let gz = config::from_file(&root.join("zenoh/client.json5")).expect("client");
+        assert_eq!(gz.get_json("connect/timeout_ms").expect("timeout"), "30000");
         for f in ["router-tls.json5", "client-tls.json5"] {
             let z = config::from_file(&root.join("zenoh").join(f)).unwrap_or_else(|e| panic!("{f}: {e}"));
             assert_eq!(z.get_json("transport/link/tls/enable_mtls").expect("mtls"), "true", "{f}");

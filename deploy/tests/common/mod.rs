@@ -42,7 +42,7 @@ pub fn router_json5(listen: &str) -> String {
 /// A Zenoh client config connecting to `connect`.
 pub fn client_json5(connect: &str) -> String {
     format!(
-        r#"{{ mode: "client", connect: {{ endpoints: ["{connect}"] }}, scouting: {{ multicast: {{ enabled: false }} }},
+        r#"{{ mode: "client", connect: {{ endpoints: ["{connect}"], timeout_ms: 30000 }}, scouting: {{ multicast: {{ enabled: false }} }},
             transport: {{ link: {{ rx: {{ max_message_size: 67108864 }} }} }} }}"#
     )
 }
