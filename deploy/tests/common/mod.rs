@@ -142,6 +142,8 @@ impl Proc {
         cmd.args(["run", "--role", role, "--config"])
             .arg(config)
             .env("OMP_WAIT_POLICY", "PASSIVE")
+            // An error exit prints its cause without a backtrace, so it stays in `tail()`.
+            .env("RUST_LIB_BACKTRACE", "0")
             .env("RUST_LOG", "info,zenoh=warn")
             .stdin(Stdio::null())
             .stdout(std::fs::File::create(&stdout).expect("stdout file"))
