@@ -553,7 +553,6 @@ pub const SCENE_NEGATIVE_IOU: f32 = 0.1;
 /// [`SCENE_NEGATIVE_IOU`] (the other objects, their parts, the table), most objectness
 /// first: the proposals whose scores would put a detection of the class somewhere else.
 pub fn scene_samples(det: &Detector, img: &RgbImage, object: &BBox, n: usize) -> Result<(Features, Features), LearnerError> {
-    let pos = tensor_rows(&det.features(img, std::slice::from_ref(object))?)?;
     let (raw, sx, sy) = det.raw(img)?;
     let mut cands: Vec<(f32, BBox)> = raw
         .proposals
@@ -565,11 +564,15 @@ pub fn scene_samples(det: &Detector, img: &RgbImage, object: &BBox, n: usize) ->
         .filter(|(_, p)| p.width() >= 4.0 && p.height() >= 4.0)
         .collect();
     cands.sort_by(|a, b| b.0.total_cmp(&a.0));
-    let boxes: Vec<BBox> = cands.into_iter().take(n).map(|(_, b)| b).collect();
-    if boxes.is_empty() {
-        return Ok((pos, Features::new(det.feature_dim())));
+    // The object first, then the negatives: one trunk pass for all of them.
+    let boxes: Vec<BBox> = std::iter::once(*object).chain(cands.into_iter().take(n).map(|(_, b)| b)).collect();
+    let all = tensor_rows(&det.features(img, &boxes)?)?;
+    let (mut pos, mut neg) = (Features::new(all.dim), Features::new(all.dim));
+    pos.push(all.row(0));
+    for i in 1..all.rows() {
+        neg.push(all.row(i));
     }
-    Ok((pos, tensor_rows(&det.features(img, &boxes)?)?))
+    Ok((pos, neg))
 }
 
 /// Background proposals taken per base image.
