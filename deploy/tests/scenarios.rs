@@ -38,10 +38,7 @@ fn an_object_not_on_the_table_is_not_fetched() {
     let r = demo("not_on_table");
     assert_eq!(r["passed"], serde_json::Value::Bool(true), "{r}");
     assert_eq!(handed_over(&r), ["book"], "{r}");
-    let robot_lines: Vec<String> = r["transcript"]
-        .as_array()
-        .map(|t| t.iter().filter(|e| e["who"] == "robot").filter_map(|e| e["text"].as_str().map(str::to_lowercase)).collect())
-        .unwrap_or_default();
+    let robot_lines = lines_of(&r, "robot");
     assert!(robot_lines.iter().any(|l| l.contains("see") && l.contains("cup")), "no 'I can't see a cup': {robot_lines:?}");
 }
 
@@ -53,4 +50,25 @@ fn teaching_a_known_class_then_fetching_it() {
     let r = demo("correct_existing");
     assert_eq!(r["passed"], serde_json::Value::Bool(true), "{r}");
     assert_eq!(handed_over(&r), ["remote"], "{r}");
+}
+
+fn lines_of(report: &serde_json::Value, who: &str) -> Vec<String> {
+    report["transcript"]
+        .as_array()
+        .map(|t| t.iter().filter(|e| e["who"] == who).filter_map(|e| e["text"].as_str().map(str::to_lowercase)).collect())
+        .unwrap_or_default()
+}
+
+/// Pointing between the multimeter and the cup: the robot asks about each while pointing at
+/// it, the person says yes only to the multimeter, and the robot learns and fetches that one.
+#[test]
+fn ambiguous_pointing_is_resolved_by_asking() {
+    let _g = serial();
+    let r = demo("ambiguous");
+    assert_eq!(r["passed"], serde_json::Value::Bool(true), "{r}");
+    assert_eq!(handed_over(&r), ["multimeter"], "{r}");
+    let robot = lines_of(&r, "robot");
+    assert!(robot.iter().any(|l| l.starts_with("did you mean this")), "no confirmation question: {robot:?}");
+    let person = lines_of(&r, "person");
+    assert!(person.iter().any(|l| l.starts_with("yes")), "the person never confirmed: {person:?}");
 }

@@ -109,7 +109,10 @@ pub fn run(cmd: SimCommand) -> Result<(), SimError> {
                 println!("  object {:<14} {:<12} at ({:.2}, {:.2})", n, o.class_name, c.x, c.y);
             }
             for r in &sc.rules {
-                println!("  rule: on a line with {:?} say {:?}", r.when.all, r.say);
+                match &r.reply {
+                    crate::scenario::Reply::Say(t) => println!("  rule: on a line with {:?} say {:?}", r.when.all, t),
+                    crate::scenario::Reply::Confirm(o) => println!("  rule: on a line with {:?} answer whether the arm points at the {o}", r.when.all),
+                }
             }
             for (i, st) in sc.steps.iter().enumerate() {
                 println!("  {:>2}. {}", i + 1, st.describe());

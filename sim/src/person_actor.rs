@@ -29,7 +29,7 @@ use tokio::sync::{broadcast, mpsc, watch};
 use tracing::{info, info_span, warn, Instrument};
 
 use crate::person::{Person, Skeleton};
-use crate::scenario::{PointTarget, RobotLog, Rule, Scenario, Step};
+use crate::scenario::{PointTarget, Reply, RobotLog, Rule, Scenario, Step};
 use crate::sim_world::SimWorld;
 
 /// Seeds of pointing gestures made in reply to the robot start here (steps use their index).
@@ -240,6 +240,11 @@ pub fn ray_angle_deg(head: &Point3<f64>, hand: &Point3<f64>, p: &Point3<f64>) ->
     (hand - head).angle(&(p - head)).to_degrees()
 }
 
+/// How long the arm must hold still before the person judges what it points at, ms.
+const CONFIRM_STILL_MS: u64 = 300;
+/// Longest wait for the arm to hold still, s.
+const CONFIRM_SETTLE_CAP_S: f64 = 8.0;
+
 enum Heard {
     Say(Say),
     Spoken(Spoken),
@@ -264,8 +269,8 @@ struct Runner {
     speaking: VecDeque<(u64, String, Instant)>,
     last_activity: Instant,
     rule_counts: Vec<u32>,
-    /// Lines to say in reply (after pointing at the object, when given).
-    replies: VecDeque<(String, Option<String>)>,
+    /// Replies to give (after pointing at the object, when given).
+    replies: VecDeque<(Reply, Option<String>)>,
 }
 
 impl Runner {
@@ -314,7 +319,7 @@ impl Runner {
                 continue;
             }
             self.rule_counts[i] += 1;
-            self.replies.push_back((r.say.clone(), r.point.clone()));
+            self.replies.push_back((r.reply.clone(), r.point.clone()));
         }
     }
 
@@ -329,12 +334,16 @@ impl Runner {
     async fn wait_until(&mut self, deadline: tokio::time::Instant, mut done: impl FnMut(&mut Self) -> bool) -> bool {
         loop {
             if !self.replies.is_empty() && self.quiet_for(self.scenario.quiet) {
-                if let Some((text, point)) = self.replies.pop_front() {
+                if let Some((reply, point)) = self.replies.pop_front() {
                     if let Some(o) = point {
                         // A fresh gesture: its own noise, seeded apart from the script's steps.
                         let n = self.rule_counts.iter().sum::<u32>() as usize;
                         self.point(REPLY_POINT_SEED + n, PointTarget::Object(o));
                     }
+                    let text = match reply {
+                        Reply::Say(text) => text,
+                        Reply::Confirm(object) => self.confirm(&object).await,
+                    };
                     self.speak(&text, true).await;
                 }
             }
@@ -352,6 +361,36 @@ impl Runner {
                     None => tokio::time::sleep_until(tick).await,
                 },
                 _ = tokio::time::sleep_until(tick) => {}
+            }
+        }
+    }
+
+    /// "yes" when the arm, once it holds still, points at `object`; "no" otherwise.
+    async fn confirm(&mut self, object: &str) -> String {
+        let cap = Instant::now() + Duration::from_secs_f64(CONFIRM_SETTLE_CAP_S);
+        let mut last = self.world.tool_pose();
+        let mut still_since = Instant::now();
+        while Instant::now() < cap && still_since.elapsed() < Duration::from_millis(CONFIRM_STILL_MS) {
+            tokio::time::sleep(Duration::from_millis(50)).await;
+            let now = self.world.tool_pose();
+            let moved = match (&last, &now) {
+                (Some(a), Some(b)) => (a.translation.vector - b.translation.vector).norm() > 0.002 || a.rotation.angle_to(&b.rotation) > 0.005,
+                _ => true,
+            };
+            if moved {
+                still_since = Instant::now();
+            }
+            last = now;
+        }
+        match self.world.pointed_at() {
+            Some((name, angle)) => {
+                let yes = name == object;
+                self.handle.record(Who::Gesture, format!("sees the arm point at the {name} ({angle:.1} deg), meant the {object}"));
+                if yes { "yes" } else { "no" }.to_owned()
+            }
+            None => {
+                self.handle.record(Who::Gesture, format!("cannot tell what the arm points at, meant the {object}"));
+                "no".to_owned()
             }
         }
     }

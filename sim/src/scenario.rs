@@ -29,6 +29,10 @@
 //! when = ["did you mean", "cell phone"]   # every phrase must appear in the line
 //! say = "yes"
 //! max = 3                             # optional: fire at most this often
+//! [[rule]]
+//! when = ["did you mean"]
+//! confirm = "multimeter"              # instead of say: once the arm holds still, "yes" if it
+//!                                     # points at this object, "no" otherwise
 //!
 //! [[step]]                            # each step has exactly one action key:
 //! say = "bring me the multimeter"     # speak (after the robot falls silent)
@@ -209,8 +213,8 @@ impl Step {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Rule {
     pub when: LineMatch,
-    pub say: String,
-    /// Points at this object again (a fresh gesture) before saying `say`.
+    pub reply: Reply,
+    /// Points at this object again (a fresh gesture) before replying.
     pub point: Option<String>,
     /// Most times it fires (unlimited when `None`).
     pub max: Option<u32>,
@@ -244,13 +248,26 @@ impl Phrases {
     }
 }
 
+/// What a rule answers.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum Reply {
+    /// This line.
+    Say(String),
+    /// "yes" when the arm points at this object (scene name), "no" otherwise: the person
+    /// looks at what the robot points at while it asks.
+    Confirm(String),
+}
+
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RawRule {
     when: Phrases,
     #[serde(default)]
     any: Option<Phrases>,
-    say: String,
+    #[serde(default)]
+    say: Option<String>,
+    #[serde(default)]
+    confirm: Option<String>,
     #[serde(default)]
     point: Option<String>,
     #[serde(default)]
@@ -389,11 +406,18 @@ impl Scenario {
         let mut rules = Vec::new();
         for (i, r) in raw.rules.into_iter().enumerate() {
             let what = format!("rule {}", i + 1);
-            check_say(origin, &what, &r.say)?;
+            let reply = match (r.say, r.confirm) {
+                (Some(text), None) => {
+                    check_say(origin, &what, &text)?;
+                    Reply::Say(text)
+                }
+                (None, Some(o)) => Reply::Confirm(known(&format!("{what}.confirm"), &o)?),
+                _ => return Err(invalid(format!("{what}: needs exactly one of say, confirm"))),
+            };
             let all = phrases(origin, &format!("{what}.when"), r.when)?;
             let any = r.any.map(|a| phrases(origin, &format!("{what}.any"), a)).transpose()?.unwrap_or_default();
             let point = r.point.map(|o| known(&format!("{what}.point"), &o)).transpose()?;
-            rules.push(Rule { when: LineMatch { all, any }, say: r.say, point, max: r.max });
+            rules.push(Rule { when: LineMatch { all, any }, reply, point, max: r.max });
         }
 
         if raw.steps.is_empty() {
@@ -555,7 +579,7 @@ mod tests {
         assert!(f.steps.contains(&Step::Point(PointTarget::Object("multimeter".into()))));
         // Asked to point again, the person points at the multimeter afresh and says it again.
         let again = f.rules.iter().find(|r| r.when.matches("Please point at it again and tell me what it is.")).expect("re-point rule");
-        assert_eq!((again.point.as_deref(), again.say.as_str()), (Some("multimeter"), "this is a multimeter"));
+        assert_eq!((again.point.as_deref(), &again.reply), (Some("multimeter"), &Reply::Say("this is a multimeter".into())));
         let mut bad = BUILTIN.iter().find(|(n, _)| *n == "fig1").map(|(_, t)| t.to_string()).expect("fig1 text");
         bad = bad.replace("point = \"multimeter\"\nsay = \"this is a multimeter\"\nmax = 2", "point = \"oscilloscope\"\nsay = \"this is a multimeter\"\nmax = 2");
         assert!(Scenario::parse(&bad, "bad.toml").is_err(), "a rule pointing at an object not on the table is refused");
@@ -624,7 +648,11 @@ point = "cup"
         );
         assert!(e.contains("2 objects") && e.contains("cup 1"), "{e}");
         let e = err("name = \"x\"\n[[rule]]\nwhen = \"mean\"\n[[step]]\nrest = true\n");
-        assert!(e.contains("missing field") && e.contains("say"), "{e}");
+        assert!(e.contains("rule 1") && e.contains("say, confirm"), "{e}");
+        let e = err("name = \"x\"\n[[rule]]\nwhen = \"mean\"\nsay = \"yes\"\nconfirm = \"cup\"\n[scene]\n[[scene.objects]]\nclass = \"cup\"\n[[step]]\nrest = true\n");
+        assert!(e.contains("exactly one of say, confirm"), "{e}");
+        let e = err("name = \"x\"\n[[rule]]\nwhen = \"mean\"\nconfirm = \"unicorn\"\n[[step]]\nrest = true\n");
+        assert!(e.contains("rule 1.confirm") && e.contains("unicorn"), "{e}");
     }
 
     #[test]

@@ -261,6 +261,28 @@ impl SimWorld {
         self.truth().find(name).map(|o| o.center)
     }
 
+    /// Latest tool pose from the arm state.
+    pub fn tool_pose(&self) -> Option<Isometry3<f64>> {
+        self.lock().tool_pose
+    }
+
+    /// The object on the table the tool's z axis points at (smallest angle to its centre,
+    /// in front of the tool), with that angle in degrees: what a person sees the arm point at.
+    pub fn pointed_at(&self) -> Option<(String, f64)> {
+        let tool = self.tool_pose()?;
+        let origin = Point3::from(tool.translation.vector);
+        let axis = tool.rotation * Vector3::z();
+        self.truth()
+            .objects
+            .into_iter()
+            .filter(|o| o.place == Place::OnTable && (o.center - origin).dot(&axis) > 0.0)
+            .map(|o| {
+                let a = (o.center - origin).angle(&axis).to_degrees();
+                (o.name, a)
+            })
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+    }
+
     /// Latest eye-in-hand camera pose from the arm state.
     pub fn camera_pose(&self) -> Option<Isometry3<f64>> {
         self.lock().camera_pose
@@ -377,6 +399,23 @@ mod tests {
     fn tool_over(p: Point3<f64>) -> Isometry3<f64> {
         let down = UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0);
         Isometry3::from_parts(Translation3::new(p.x, p.y, p.z + 0.15), down)
+    }
+
+    #[test]
+    fn the_object_pointed_at_is_the_one_nearest_the_tool_axis() {
+        let w = world();
+        assert_eq!(w.pointed_at(), None, "no arm state yet");
+        for name in ["cup", "book", "multimeter"] {
+            let c = w.center_of(name).expect("object");
+            let tool = tool_over(c + Vector3::new(0.0, 0.0, 0.2));
+            w.on_arm_state(tool, tool);
+            let (got, angle) = w.pointed_at().expect("something below the tool");
+            assert_eq!(got, name);
+            assert!(angle < 1e-6, "{angle}");
+        }
+        let up = Isometry3::from_parts(Translation3::new(0.6, 0.0, 0.5), UnitQuaternion::identity());
+        w.on_arm_state(up, up);
+        assert_eq!(w.pointed_at(), None, "pointing at the ceiling");
     }
 
     #[test]

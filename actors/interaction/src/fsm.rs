@@ -129,7 +129,9 @@ pub enum State {
     /// Asking the gesture tracker what the person points at.
     AwaitingPointing { request: u64, label: String, deadline: u64 },
     /// Pointing was ambiguous: asked about `first` (pointed at); yes means `first`, no `second`.
-    Confirming { label: String, first: Object, second: Object, asking: Option<u64>, deadline: u64 },
+    /// Pointing at `first` and asking whether it was meant; `second` is the other candidate
+    /// while it has not been asked about.
+    Confirming { label: String, first: Object, second: Option<Object>, asking: Option<u64>, deadline: u64 },
     /// Helix request sent.
     StartingCollection { request: u64, teach: Teach, deadline: u64 },
     /// The arm runs the helix while the detector crops the object.
@@ -199,9 +201,10 @@ impl State {
                 format!("{what} {}{at} ({} of {})", with_article(&o.label), index + 1, objects.len())
             }
             State::AwaitingPointing { label, .. } => format!("asking the gesture tracker which object is the {label}"),
-            State::Confirming { first, second, .. } => {
-                format!("asking: the {} or the {}", first.label, second.label)
+            State::Confirming { first, second: Some(second), .. } => {
+                format!("asking: this {} (or the {})", first.label, second.label)
             }
+            State::Confirming { first, second: None, .. } => format!("asking: this {}", first.label),
             State::StartingCollection { teach, .. } => {
                 format!("starting the helix around the {} at {}", teach.label, fmt_point(&teach.target))
             }
@@ -715,20 +718,36 @@ impl Dialogue {
                 if let Some(target) = first.centroid {
                     self.arm(ArmCommand::PointAt { target, standoff: self.cfg.point_standoff });
                 }
-                let template = if first.label == second.label { &s.ask_ambiguous_same } else { &s.ask_ambiguous };
-                let asking = self.say(template, &[("first", &first.label), ("second", &second.label)]);
+                let asking = self.say(&s.ask_ambiguous, &[("first", &first.label), ("second", &second.label)]);
                 let deadline = self.now + self.cfg.timeouts.speak_ms + self.cfg.timeouts.confirm_ms;
-                self.go(State::Confirming { label, first, second, asking: Some(asking), deadline });
+                self.go(State::Confirming { label, first, second: Some(second), asking: Some(asking), deadline });
             }
             PointingOutcome::NothingThere => self.speak(&s.nothing_there, &[]),
             PointingOutcome::NoPerson => self.speak(&s.no_person, &[]),
         }
     }
 
+    /// Yes: the object pointed at is the one. No: point at the other candidate and ask about
+    /// it, or, when both were denied, ask the person to point again.
     fn confirm(&mut self, yes: bool) {
         let State::Confirming { label, first, second, .. } = &self.state else { return };
-        let (label, chosen) = (label.clone(), if yes { first.clone() } else { second.clone() });
-        self.teach(label, chosen);
+        let label = label.clone();
+        if yes {
+            let chosen = first.clone();
+            return self.teach(label, chosen);
+        }
+        let Some(other) = second.clone() else {
+            self.home();
+            let s = self.sentences().clone();
+            return self.speak(&s.point_again, &[]);
+        };
+        if let Some(target) = other.centroid {
+            self.arm(ArmCommand::PointAt { target, standoff: self.cfg.point_standoff });
+        }
+        let s = self.sentences().clone();
+        let asking = self.say(&s.ask_ambiguous_other, &[("first", &other.label), ("second", &other.label)]);
+        let deadline = self.now + self.cfg.timeouts.speak_ms + self.cfg.timeouts.confirm_ms;
+        self.go(State::Confirming { label, first: other, second: None, asking: Some(asking), deadline });
     }
 
     fn teach(&mut self, label: String, object: Object) {

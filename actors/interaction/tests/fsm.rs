@@ -348,27 +348,52 @@ fn pointing_at_what_it_already_is_teaches_nothing() {
     assert!(arms(&out).iter().all(|a| a.command == ArmCommand::Home));
 }
 
+fn ambiguous_phone_or_mouse(r: &mut Rig) -> Vec<Action> {
+    let q = points(&r.send(this_is("multimeter")))[0];
+    let amb = PointingOutcome::Ambiguous {
+        first: PointedObject { detection: det("cell phone", 100.0, Some(PHONE)), angle_deg: 4.0 },
+        second: PointedObject { detection: det("mouse", 300.0, Some(MOUSE)), angle_deg: 5.0 },
+    };
+    r.send(pointed(q, amb))
+}
+
 #[test]
-fn ambiguous_pointing_is_confirmed_with_yes_or_no() {
-    for (answer, chosen) in [(Intent::Yes, PHONE), (Intent::No, MOUSE)] {
+fn ambiguous_pointing_asks_about_the_nearer_then_the_other() {
+    for (answers, chosen) in [(vec![Intent::Yes], PHONE), (vec![Intent::No, Intent::Yes], MOUSE)] {
         let mut r = Rig::fig1();
-        let q = points(&r.send(this_is("multimeter")))[0];
-        let amb = PointingOutcome::Ambiguous {
-            first: PointedObject { detection: det("cell phone", 100.0, Some(PHONE)), angle_deg: 4.0 },
-            second: PointedObject { detection: det("mouse", 300.0, Some(MOUSE)), angle_deg: 5.0 },
-        };
-        let out = r.send(pointed(q, amb));
-        assert_eq!(says(&out), ["Did you mean the cell phone or the mouse?"]);
+        let mut out = ambiguous_phone_or_mouse(&mut r);
+        assert_eq!(says(&out), ["Did you mean this cell phone?"]);
         assert_eq!(only_arm(&out).command, ArmCommand::PointAt { target: p(PHONE), standoff: 0.25 }, "points at the first");
         assert_eq!(r.name(), "Confirming");
-        r.send(said(say_ids(&out)[0]));
-        let out = r.send(intent(answer.clone()));
+        for answer in &answers {
+            r.send(said(say_ids(&out)[0]));
+            out = r.send(intent(answer.clone()));
+            if *answer == Intent::No {
+                assert_eq!(says(&out), ["Or this mouse?"]);
+                assert_eq!(only_arm(&out).command, ArmCommand::PointAt { target: p(MOUSE), standoff: 0.25 }, "points at the other");
+                assert_eq!(r.name(), "Confirming");
+            }
+        }
         let helix = only_arm(&out);
         let ArmCommand::CollectHelix { center, .. } = helix.command else { panic!("{helix:?}") };
-        assert_eq!(center, p(chosen), "{answer:?}");
+        assert_eq!(center, p(chosen), "{answers:?}");
         assert_eq!(r.name(), "StartingCollection");
         assert_eq!(r.d.counters().confirmations, 1);
     }
+}
+
+#[test]
+fn ambiguous_pointing_denied_twice_asks_to_point_again() {
+    let mut r = Rig::fig1();
+    let out = ambiguous_phone_or_mouse(&mut r);
+    r.send(said(say_ids(&out)[0]));
+    let out = r.send(intent(Intent::No));
+    r.send(said(say_ids(&out)[0]));
+    let out = r.send(intent(Intent::No));
+    assert_eq!(says(&out), ["I did not get an answer. Please point at it again and tell me what it is."]);
+    assert_eq!(only_arm(&out).command, ArmCommand::Home);
+    assert!(collects(&out).is_empty());
+    assert_eq!(r.name(), "Speaking");
 }
 
 #[test]

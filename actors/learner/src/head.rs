@@ -104,16 +104,16 @@ pub fn calibrate_bias(head: &mut HeadWeights, row: usize, negatives: &Features, 
     Calibration { shift, fpr_before, fpr_after: win_rate(head, row, negatives) }
 }
 
-/// Raises row `row`'s bias just enough that it wins on `positive` (the object the person
-/// pointed at, seen by the fixed camera), unless that would make it win on any of
+/// Raises row `row`'s bias just enough that it wins on one of `positives` (the object the
+/// person pointed at, as the fixed camera sees it), unless that would make it win on any of
 /// `scene_negatives` or on more than `max_fpr` of `held_out`.
-pub fn raise_to_win(head: &mut HeadWeights, row: usize, positive: &[f32], scene_negatives: &Features, held_out: &Features, max_fpr: f64) -> Raise {
+pub fn raise_to_win(head: &mut HeadWeights, row: usize, positives: &Features, scene_negatives: &Features, held_out: &Features, max_fpr: f64) -> Raise {
     const EPS: f32 = 1e-4;
-    let none = Raise { need: 0.0, scene_room: f32::INFINITY, bank_room: f32::INFINITY, applied: 0.0 };
+    let none = Raise { need: 0.0, scene_room: f32::INFINITY, bank_room: f32::INFINITY, bank_fpr_at_need: 0.0, applied: 0.0 };
     if row >= head.rows {
         return none;
     }
-    let m = margin(head, row, positive);
+    let m = (0..positives.rows()).map(|i| margin(head, row, positives.row(i))).filter(|v| v.is_finite()).fold(f32::NEG_INFINITY, f32::max);
     if !m.is_finite() || m > 0.0 {
         return none;
     }
@@ -123,9 +123,10 @@ pub fn raise_to_win(head: &mut HeadWeights, row: usize, positive: &[f32], scene_
     bank.sort_by(|a, b| b.total_cmp(a));
     let allowed = (max_fpr.clamp(0.0, 1.0) * bank.len() as f64).floor() as usize;
     let bank_room = bank.get(allowed).map_or(f32::INFINITY, |&t| -t - EPS);
+    let bank_fpr_at_need = if bank.is_empty() { 0.0 } else { bank.iter().filter(|&&v| v + need > 0.0).count() as f64 / bank.len() as f64 };
     let applied = if need <= scene_room.min(bank_room) { need } else { 0.0 };
     head.bias[row] += applied;
-    Raise { need, scene_room, bank_room, applied }
+    Raise { need, scene_room, bank_room, bank_fpr_at_need, applied }
 }
 
 /// What [`raise_to_win`] needed, had room for, and did.
@@ -136,6 +137,8 @@ pub struct Raise {
     /// Largest raise that keeps it off every scene negative, and within the bank's limit.
     pub scene_room: f32,
     pub bank_room: f32,
+    /// Share of the held-out bank the row would win on after raising it by `need`.
+    pub bank_fpr_at_need: f64,
     /// Raise applied (`need` or 0).
     pub applied: f32,
 }
@@ -337,19 +340,23 @@ mod tests {
         let base = head(3, 4, &mut rng);
         let mut h = append_row(&base, &mut rng).expect("row");
         let pos = [1.0, 0.0, 0.0, 0.0];
+        let mut positives = Features::new(4);
+        positives.push(&[0.5, 0.0, 0.0, 0.0]);
+        positives.push(&pos);
         h.weight[3 * 4..4 * 4].copy_from_slice(&[2.0, 0.0, 0.0, 0.0]);
         h.bias[3] = -50.0;
         assert!(margin(&h, 3, &pos) < 0.0);
         let far = cluster(&[0.0, 0.0, 3.0, 0.0], 50, &mut rng);
         // Room enough: raised just past the best other row.
         let mut a = h.clone();
-        let r = raise_to_win(&mut a, 3, &pos, &Features::new(4), &far, 0.0);
+        let r = raise_to_win(&mut a, 3, &positives, &Features::new(4), &far, 0.0);
         assert!(r.applied > 0.0 && margin(&a, 3, &pos) > 0.0 && win_rate(&a, 3, &far) == 0.0, "{r:?}");
+        assert!(margin(&a, 3, &[0.5, 0.0, 0.0, 0.0]) < 0.0, "raised to win on the easiest positive only");
         // A scene negative just like the object: no raise.
         let mut twin = Features::new(4);
         twin.push(&pos);
         let mut b = h.clone();
-        assert_eq!(raise_to_win(&mut b, 3, &pos, &twin, &far, 1.0).applied, 0.0);
+        assert_eq!(raise_to_win(&mut b, 3, &positives, &twin, &far, 1.0).applied, 0.0);
         assert_eq!(b.bias[3], h.bias[3]);
         // Bank samples like the object: allowed only up to max_fpr of them.
         let mut bank = far.clone();
@@ -357,8 +364,8 @@ mod tests {
             bank.push(&pos);
         }
         let mut c = h.clone();
-        assert_eq!(raise_to_win(&mut c, 3, &pos, &Features::new(4), &bank, 0.05).applied, 0.0, "10 of 60 is over 5%");
+        assert_eq!(raise_to_win(&mut c, 3, &positives, &Features::new(4), &bank, 0.05).applied, 0.0, "10 of 60 is over 5%");
         let mut d = h.clone();
-        assert!(raise_to_win(&mut d, 3, &pos, &Features::new(4), &bank, 0.2).applied > 0.0, "10 of 60 is under 20%");
+        assert!(raise_to_win(&mut d, 3, &positives, &Features::new(4), &bank, 0.2).applied > 0.0, "10 of 60 is under 20%");
     }
 }

@@ -296,8 +296,9 @@ impl Learner {
             tracing::debug!(label, shift = c.shift, won_before = c.fpr_before, scene = scene.rows(), "bias kept below the scene's other objects");
         }
         if scene_pos.rows() > 0 {
-            let r = head::raise_to_win(&mut trained, row, scene_pos.row(0), scene, &held_out, self.cfg.scene_max_false_positive_rate);
-            tracing::debug!(label, need = r.need, scene_room = r.scene_room, bank_room = r.bank_room, applied = r.applied, won = head::margin(&trained, row, scene_pos.row(0)) > 0.0, "the pointed object in the fixed camera's view");
+            let r = head::raise_to_win(&mut trained, row, scene_pos, scene, &held_out, self.cfg.scene_max_false_positive_rate);
+            let won = (0..scene_pos.rows()).any(|i| head::margin(&trained, row, scene_pos.row(i)) > 0.0);
+            tracing::debug!(label, need = r.need, scene_room = r.scene_room, bank_room = r.bank_room, bank_fpr_at_need = r.bank_fpr_at_need, applied = r.applied, won, "the pointed object in the fixed camera's view");
         }
         let mut next = self.model.clone();
         next.head = trained;
@@ -529,8 +530,8 @@ pub fn background_samples(det: &Detector, img: &RgbImage, gt: &[BBox], n: usize)
 }
 
 
-/// What the fixed camera saw where a class was taught: the object's in-frame features (one
-/// row, or none) and the proposals away from it ([`scene_samples`]).
+/// What the fixed camera saw where a class was taught: the object's in-frame features (its box
+/// and the proposals on it, or none) and the proposals away from it ([`scene_samples`]).
 #[derive(Debug, Clone)]
 pub struct SceneSamples {
     pub positive: Features,
@@ -547,30 +548,46 @@ impl SceneSamples {
 pub const SCENE_NEGATIVES: usize = 256;
 /// Largest IoU with the taught object for a proposal in its scene to be a negative.
 pub const SCENE_NEGATIVE_IOU: f32 = 0.1;
+/// Proposals on the taught object taken as extra in-frame positives.
+pub const SCENE_POSITIVES: usize = 8;
+/// Smallest IoU of a proposal's refined box with the taught object for it to be a positive.
+pub const SCENE_POSITIVE_IOU: f32 = 0.6;
 
 /// In a window of the fixed camera's view: the in-frame features of the taught object's box
-/// (one row), and those of up to `n` proposals whose refined boxes overlap it by at most
-/// [`SCENE_NEGATIVE_IOU`] (the other objects, their parts, the table), most objectness
-/// first: the proposals whose scores would put a detection of the class somewhere else.
+/// and of up to [`SCENE_POSITIVES`] proposals the detector refines onto it (IoU >=
+/// [`SCENE_POSITIVE_IOU`]: what it scores when it looks for the object there), and those of up
+/// to `n` proposals whose refined boxes overlap it by at most [`SCENE_NEGATIVE_IOU`] (the other
+/// objects, their parts, the table), most objectness first.
 pub fn scene_samples(det: &Detector, img: &RgbImage, object: &BBox, n: usize) -> Result<(Features, Features), LearnerError> {
     let (raw, sx, sy) = det.raw(img)?;
-    let mut cands: Vec<(f32, BBox)> = raw
-        .proposals
-        .iter()
-        .zip(&raw.boxes)
-        .enumerate()
-        .filter(|(_, (_, b))| hri_models::boxes::iou(&b.scale(sx, sy), object) <= SCENE_NEGATIVE_IOU)
-        .map(|(i, (p, _))| (raw.objectness.get(i).copied().unwrap_or(0.0), p.scale(sx, sy)))
-        .filter(|(_, p)| p.width() >= 4.0 && p.height() >= 4.0)
-        .collect();
-    cands.sort_by(|a, b| b.0.total_cmp(&a.0));
-    // The object first, then the negatives: one trunk pass for all of them.
-    let boxes: Vec<BBox> = std::iter::once(*object).chain(cands.into_iter().take(n).map(|(_, b)| b)).collect();
+    let (mut on, mut away): (Vec<(f32, BBox)>, Vec<(f32, BBox)>) = (Vec::new(), Vec::new());
+    for (i, (p, b)) in raw.proposals.iter().zip(&raw.boxes).enumerate() {
+        let p = p.scale(sx, sy);
+        if p.width() < 4.0 || p.height() < 4.0 {
+            continue;
+        }
+        let o = raw.objectness.get(i).copied().unwrap_or(0.0);
+        let iou = hri_models::boxes::iou(&b.scale(sx, sy), object);
+        if iou <= SCENE_NEGATIVE_IOU {
+            away.push((o, p));
+        } else if iou >= SCENE_POSITIVE_IOU {
+            on.push((o, p));
+        }
+    }
+    on.sort_by(|a, b| b.0.total_cmp(&a.0));
+    away.sort_by(|a, b| b.0.total_cmp(&a.0));
+    let n_on = on.len().min(SCENE_POSITIVES);
+    // The object and its proposals first, then the negatives: one trunk pass for all of them.
+    let boxes: Vec<BBox> =
+        std::iter::once(*object).chain(on.into_iter().take(n_on).map(|(_, b)| b)).chain(away.into_iter().take(n).map(|(_, b)| b)).collect();
     let all = tensor_rows(&det.features(img, &boxes)?)?;
     let (mut pos, mut neg) = (Features::new(all.dim), Features::new(all.dim));
-    pos.push(all.row(0));
-    for i in 1..all.rows() {
-        neg.push(all.row(i));
+    for i in 0..all.rows() {
+        if i <= n_on {
+            pos.push(all.row(i));
+        } else {
+            neg.push(all.row(i));
+        }
     }
     Ok((pos, neg))
 }

@@ -163,13 +163,13 @@ fn a_scene_with_the_request_keeps_the_new_column_off_everything_else_in_it() -> 
     let head = &l.model().head;
     let obj = hri_models::BBox::from_xywh(object.x, object.y, object.w, object.h);
     let (pos, neg) = hri_learner::learner::scene_samples(l.detector(), &img, &obj, hri_learner::learner::SCENE_NEGATIVES)?;
-    assert_eq!(pos.rows(), 1);
+    assert!((1..=1 + hri_learner::learner::SCENE_POSITIVES).contains(&pos.rows()), "{} in-frame positives", pos.rows());
     assert!(neg.rows() > 0, "the tiny detector proposes boxes away from the object");
     for i in 0..neg.rows() {
         assert!(hri_learner::head::margin(head, out.row, neg.row(i)) <= 0.0, "the new column wins on scene proposal {i}");
     }
-    // The in-frame positive was taught with the crops: one copy per augmentation of a crop.
+    // The in-frame positives were taught with the crops: one copy per augmentation of a crop.
     let copies = l.config().augment.copies();
-    assert_eq!(l.model().positives[out.row - 1].rows(), 6 * copies + copies);
+    assert_eq!(l.model().positives[out.row - 1].rows(), 6 * copies + pos.rows() * copies);
     Ok(())
 }
