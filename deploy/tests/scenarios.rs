@@ -42,14 +42,16 @@ fn an_object_not_on_the_table_is_not_fetched() {
     assert!(robot_lines.iter().any(|l| l.contains("see") && l.contains("cup")), "no 'I can't see a cup': {robot_lines:?}");
 }
 
-/// "This is a remote" about a remote: the robot keeps (or refines) its remote class and then
-/// fetches the remote.
+/// "This is a spoon" about a spoon the robot took for a toothbrush: the robot says it was
+/// wrong, refines its spoon class and then fetches the spoon.
 #[test]
-fn teaching_a_known_class_then_fetching_it() {
+fn a_mislabelled_known_class_is_corrected_then_fetched() {
     let _g = serial();
     let r = demo("correct_existing");
     assert_eq!(r["passed"], serde_json::Value::Bool(true), "{r}");
-    assert_eq!(handed_over(&r), ["remote"], "{r}");
+    assert_eq!(handed_over(&r), ["spoon"], "{r}");
+    let robot = lines_of(&r, "robot");
+    assert!(robot.iter().any(|l| l.starts_with("sorry, i thought it was")), "no correction was made: {robot:?}");
 }
 
 fn lines_of(report: &serde_json::Value, who: &str) -> Vec<String> {
