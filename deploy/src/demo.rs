@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 use anyhow::{bail, Context, Result};
 use hri_bus::supervisor::{RestartPolicy, SupervisorHandle};
 use hri_bus::{config, Bus};
-use hri_protocol::{keys, CameraFrame, CameraId, CollectPhase, Detections, LearnPhase, RobotId};
+use hri_protocol::{keys, CameraFrame, CameraId, CollectPhase, Detections, LearnPhase, RobotId, UtteranceSource};
 use hri_sim::person_actor::{Outcome, PersonConfig};
 use hri_sim::scenario::Scenario;
 use hri_sim::sim_world::SimWorld;
@@ -37,6 +37,12 @@ pub struct DemoArgs {
     /// Give up after this many seconds.
     #[arg(long, default_value_t = 300)]
     pub timeout_s: u64,
+    /// The person speaks instead of typing: each line is synthesised (espeak-ng, a voice unlike
+    /// the robot's Festival one), published as microphone audio on `hri/<robot>/mic/audio` and
+    /// recognised by the speech actor's PocketSphinx grammar, with the simulator's novel class
+    /// names in it as teachable labels.
+    #[arg(long)]
+    pub voice: bool,
     /// Smallest class probability the detector reports (0.3: the shipped compact model is
     /// unsure of small objects at the Kinect's distance; 0.5 misses the cup of fig1).
     #[cfg(feature = "torch")]
@@ -49,6 +55,8 @@ pub struct DemoArgs {
 struct Report {
     scenario: String,
     seed: u64,
+    /// The person spoke (audio through the recogniser) rather than typed.
+    voice: bool,
     passed: bool,
     outcome: Outcome,
     elapsed_s: f64,
@@ -98,6 +106,23 @@ pub(crate) fn negative_bank_dataset(out: &Path, seed: u64) -> Result<PathBuf> {
     Ok(dir)
 }
 
+/// The simulated person's voice for `--voice`: espeak-ng's `en-us` (Festival when it is
+/// missing), at the recogniser's 16 kHz.
+struct PersonVoice(hri_tts::VoiceConfig);
+
+impl Default for PersonVoice {
+    fn default() -> Self {
+        Self(hri_tts::VoiceConfig { engine: hri_tts::Engine::EspeakNg, espeak_voice: "en-us".into(), fallback: true, ..Default::default() })
+    }
+}
+
+impl hri_sim::Voice for PersonVoice {
+    fn render(&self, text: &str) -> Result<(u32, Vec<i16>), String> {
+        let s = hri_tts::synthesize(&self.0, text).map_err(|e| e.to_string())?;
+        Ok((s.audio.sample_rate, s.audio.samples))
+    }
+}
+
 /// Latest Kinect frame and detections, for the annotated PNGs.
 #[derive(Default)]
 struct Seen {
@@ -139,10 +164,15 @@ pub async fn demo(robot: RobotId, args: DemoArgs) -> Result<()> {
             bail!("no detector weights at {} (see README: Shipped weights)", cfg.detector.checkpoint.display());
         }
     }
+    if args.voice {
+        cfg.speech.teachable = hri_sim::catalog::novel_classes().iter().map(|c| c.name.to_owned()).collect();
+        cfg.speech.bus_audio = true;
+    }
     let mut specs = vec![hri_sim::world_actor::world_child_spec(bus.clone(), WorldActorConfig::default(), world.clone())?];
     specs.extend(roles::children(Role::All, &bus, &cfg));
     let person_cfg = PersonConfig { seed: args.seed, ..PersonConfig::default() };
-    let (person_spec, person) = hri_sim::person_actor::person_child_spec(bus.clone(), person_cfg, scenario.clone(), world.clone());
+    let voice: Option<Arc<dyn hri_sim::Voice>> = args.voice.then(|| Arc::new(PersonVoice::default()) as Arc<dyn hri_sim::Voice>);
+    let (person_spec, person) = hri_sim::person_child_spec_with_voice(bus.clone(), person_cfg, scenario.clone(), world.clone(), voice);
     specs.push(person_spec);
 
     // Dialogue time: the simulated person's clock, so every printed line shares one.
@@ -151,6 +181,7 @@ pub async fn demo(robot: RobotId, args: DemoArgs) -> Result<()> {
         move || p.elapsed_s()
     };
     let since_det = since.clone();
+    let since_speech = since.clone();
     let seen = Arc::new(Mutex::new(Seen::default()));
     let monitor = bus.node("demo-monitor")?;
     let mut subs = Vec::new();
@@ -216,6 +247,17 @@ pub async fn demo(robot: RobotId, args: DemoArgs) -> Result<()> {
         true
     }).await?);
 
+    if args.voice {
+        let t = since_speech;
+        subs.push(monitor.subscribe_with(&keys::utterance(&robot), move |env| {
+            let u = env.body;
+            if let UtteranceSource::Speech { confidence } = u.source {
+                let text = if u.text.is_empty() { "nothing".to_owned() } else { format!("{:?}", u.text) };
+                println!("[{:6.1} s] speech: heard {text} (confidence {confidence:.2})", t());
+            }
+            true
+        }).await?);
+    }
     let mut live = person.subscribe();
     let printer = tokio::spawn(async move {
         while let Ok(e) = live.recv().await {
@@ -242,6 +284,7 @@ pub async fn demo(robot: RobotId, args: DemoArgs) -> Result<()> {
     let report = Report {
         scenario: scenario.name.clone(),
         seed: args.seed,
+        voice: args.voice,
         passed,
         outcome: outcome.clone(),
         elapsed_s: started.elapsed().as_secs_f64(),

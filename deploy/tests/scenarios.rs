@@ -11,10 +11,17 @@ use common::{serial, HRI};
 
 /// Runs `hri demo --scenario NAME` and returns its report.
 fn demo(name: &str) -> serde_json::Value {
+    demo_with(name, &[]).0
+}
+
+/// Runs `hri demo --scenario NAME EXTRA..` and returns its report and standard output.
+fn demo_with(name: &str, extra: &[&str]) -> (serde_json::Value, String) {
     let dir = tempfile::tempdir().expect("dir");
     let out = dir.path().join(name);
     let run = Command::new(HRI)
-        .args(["demo", "--scenario", name, "--timeout-s", "240", "--out"])
+        .args(["demo", "--scenario", name, "--timeout-s", "240"])
+        .args(extra)
+        .arg("--out")
         .arg(&out)
         .env("OMP_WAIT_POLICY", "PASSIVE")
         .stdin(Stdio::null())
@@ -23,7 +30,8 @@ fn demo(name: &str) -> serde_json::Value {
     let text = std::fs::read_to_string(out.join("report.json")).unwrap_or_default();
     let stdout = String::from_utf8_lossy(&run.stdout);
     assert!(run.status.success(), "hri demo --scenario {name} failed ({})\n{stdout}\n{}", run.status, String::from_utf8_lossy(&run.stderr));
-    serde_json::from_str(&text).unwrap_or_else(|e| panic!("report.json of {name}: {e}\n{stdout}"))
+    let report = serde_json::from_str(&text).unwrap_or_else(|e| panic!("report.json of {name}: {e}\n{stdout}"));
+    (report, stdout.into_owned())
 }
 
 fn handed_over(report: &serde_json::Value) -> Vec<String> {
@@ -73,4 +81,19 @@ fn ambiguous_pointing_is_resolved_by_asking() {
     assert!(robot.iter().any(|l| l.starts_with("did you mean this")), "no confirmation question: {robot:?}");
     let person = lines_of(&r, "person");
     assert!(person.iter().any(|l| l.starts_with("yes")), "the person never confirmed: {person:?}");
+}
+
+/// Fig. 1 with the person's lines as audio (espeak-ng) recognised by PocketSphinx: every line
+/// is heard as the intent it was meant as, and the multimeter is fetched.
+#[test]
+fn fig1_with_the_person_speaking() {
+    let _g = serial();
+    let (r, stdout) = demo_with("fig1", &["--voice"]);
+    assert_eq!(r["passed"], serde_json::Value::Bool(true), "{r}");
+    assert_eq!(r["voice"], serde_json::Value::Bool(true), "{r}");
+    assert_eq!(handed_over(&r), ["multimeter"], "{r}");
+    let spoken = lines_of(&r, "person");
+    assert!(spoken.iter().all(|l| l.contains("[voice,")), "a line went as text: {spoken:?}");
+    let heard = stdout.lines().filter(|l| l.contains("speech: heard")).count();
+    assert!(heard >= spoken.len(), "{heard} recognitions for {} spoken lines\n{stdout}", spoken.len());
 }

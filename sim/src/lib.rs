@@ -30,7 +30,7 @@ pub use catalog::{base_classes, novel_classes, ClassInfo, CLASSES, CONFUSABLE_PA
 pub use person::{Person, Skeleton};
 pub use render::{Frame, GtObject, RenderConfig, Renderer, RgbdImage};
 pub use world::{ClassSet, World, WorldConfig};
-pub use person_actor::{person_child_spec, Entry, Outcome, PersonConfig, PersonHandle, Who, PERSON_ACTOR};
+pub use person_actor::{person_child_spec, person_child_spec_with_voice, Entry, Outcome, PersonConfig, PersonHandle, Voice, Who, PERSON_ACTOR};
 pub use scenario::{Scenario, ScenarioError, Step, BUILTIN, DEFAULT_SCENARIO};
 pub use scene::{SceneObject, SceneSpec};
 pub use sim_world::{GroundTruth, HandedOver, ObjectTruth, Place, SimWorld};

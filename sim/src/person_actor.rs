@@ -19,7 +19,7 @@ use std::time::{Duration, Instant};
 use hri_bus::supervisor::ChildSpec;
 use hri_bus::{Bus, Publisher, StatusTask, Subscription};
 use hri_protocol::envelope::now_ns;
-use hri_protocol::{keys, Say, Skeleton as BusSkeleton, Spoken, SpokenOutcome, Utterance, UtteranceSource};
+use hri_protocol::{keys, AudioChunk, Say, Skeleton as BusSkeleton, Spoken, SpokenOutcome, Utterance, UtteranceSource};
 use nalgebra::{Point3, UnitQuaternion};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -240,6 +240,19 @@ pub fn ray_angle_deg(head: &Point3<f64>, hand: &Point3<f64>, p: &Point3<f64>) ->
     (hand - head).angle(&(p - head)).to_degrees()
 }
 
+/// Renders the person's lines as audio for runs where they go through the speech actor's
+/// recogniser (`hri demo --voice`): 16-bit mono PCM and its sample rate.
+pub trait Voice: Send + Sync {
+    fn render(&self, text: &str) -> Result<(u32, Vec<i16>), String>;
+}
+
+/// Silence before and after a spoken line, seconds (the endpointer needs some on each side).
+const VOICE_PAD_S: f64 = 0.3;
+/// Audio per `AudioChunk`, seconds; chunks go out at the pace of speech.
+const VOICE_CHUNK_S: f64 = 0.1;
+/// `AudioChunk::stream_id` of the simulated person's voice (plus its `person_id`).
+pub const VOICE_STREAM_BASE: u32 = 1000;
+
 /// How long the arm must hold still before the person judges what it points at, ms.
 const CONFIRM_STILL_MS: u64 = 300;
 /// Longest wait for the arm to hold still, s.
@@ -262,6 +275,9 @@ struct Runner {
     world: SimWorld,
     handle: PersonHandle,
     utter: Publisher<Utterance>,
+    /// Where the lines go as audio instead of text, with the voice that renders them.
+    voice: Option<(Arc<dyn Voice>, Publisher<AudioChunk>)>,
+    audio_seq: u64,
     gesture: watch::Sender<Gesture>,
     inbox: mpsc::UnboundedReceiver<Heard>,
     log: RobotLog,
@@ -396,17 +412,57 @@ impl Runner {
     }
 
     async fn speak(&mut self, text: &str, from_rule: bool) {
+        let line = if from_rule { format!("{text} (reply)") } else { text.to_owned() };
+        if let Some((voice, _)) = &self.voice {
+            let (voice, t) = (voice.clone(), text.to_owned());
+            match tokio::task::spawn_blocking(move || voice.render(&t)).await {
+                Ok(Ok((rate, samples))) => {
+                    self.handle.record(Who::Person, format!("{line} [voice, {:.1} s]", samples.len() as f64 / f64::from(rate.max(1))));
+                    self.say_aloud(rate, &samples).await;
+                    self.last_activity = Instant::now();
+                    return;
+                }
+                Ok(Err(e)) => self.handle.record(Who::Script, format!("voice failed ({e}); typing the line instead")),
+                Err(e) => self.handle.record(Who::Script, format!("voice task failed ({e}); typing the line instead")),
+            }
+        }
         let id = self.handle.inner.utterance_seq.fetch_add(1, Ordering::Relaxed);
         let u = Utterance { id, text: text.to_owned(), source: UtteranceSource::Simulated };
         if !matches!(self.utter.wait_matched(Duration::from_secs(2)).await, Ok(true)) {
             self.handle.record(Who::Script, "nobody subscribes to utterances yet; speaking anyway");
         }
-        self.handle.record(Who::Person, if from_rule { format!("{text} (reply)") } else { text.to_owned() });
+        self.handle.record(Who::Person, line);
         if let Err(e) = self.utter.publish(&u).await {
             self.handle.record(Who::Script, format!("utterance not published: {e}"));
         }
         // Whatever the robot says next answers this, not what came before.
         self.last_activity = Instant::now();
+    }
+
+    /// Publishes one line's audio as a microphone would: padded with silence, in chunks at the
+    /// pace of speech, the last one marked as the end of the utterance.
+    async fn say_aloud(&mut self, rate: u32, samples: &[i16]) {
+        let Some((_, mic)) = &self.voice else { return };
+        let pad = vec![0i16; (f64::from(rate) * VOICE_PAD_S) as usize];
+        let all: Vec<i16> = pad.iter().chain(samples).chain(&pad).copied().collect();
+        let chunk = ((f64::from(rate) * VOICE_CHUNK_S) as usize).max(1);
+        let n = all.len().div_ceil(chunk);
+        let mut tick = tokio::time::interval(Duration::from_secs_f64(VOICE_CHUNK_S));
+        for (i, part) in all.chunks(chunk).enumerate() {
+            tick.tick().await;
+            let c = AudioChunk {
+                stream_id: VOICE_STREAM_BASE + self.cfg.person_id,
+                seq: self.audio_seq,
+                sample_rate: rate,
+                samples: part.to_vec(),
+                end_of_utterance: i + 1 == n,
+            };
+            self.audio_seq += 1;
+            if let Err(e) = mic.publish(&c).await {
+                self.handle.record(Who::Script, format!("audio not published: {e}"));
+                return;
+            }
+        }
     }
 
     fn point(&mut self, index: usize, target: PointTarget) {
@@ -546,6 +602,8 @@ pub struct PersonArgs {
     pub scenario: Scenario,
     pub world: SimWorld,
     pub handle: PersonHandle,
+    /// Speak through the microphone key instead of typing (`None`: text).
+    pub voice: Option<Arc<dyn Voice>>,
 }
 
 /// Live state of the person actor.
@@ -566,11 +624,15 @@ impl Actor for PersonActor {
     type Arguments = PersonArgs;
 
     async fn pre_start(&self, myself: ActorRef<PersonMsg>, args: PersonArgs) -> Result<PersonState, ActorProcessingErr> {
-        let PersonArgs { bus, cfg, scenario, world, handle } = args;
+        let PersonArgs { bus, cfg, scenario, world, handle, voice } = args;
         handle.t0();
         let node = bus.node(PERSON_ACTOR)?;
         let robot = bus.robot().clone();
         let utter = node.publisher(&keys::utterance_inject(&robot)).await?;
+        let voice = match voice {
+            Some(v) => Some((v, node.publisher(&keys::audio(&robot)).await?)),
+            None => None,
+        };
         let skeletons = node.publisher(&keys::skeleton(&robot)).await?;
         let subs = vec![
             node.subscribe(&keys::say(&robot), myself.clone(), |env| PersonMsg::Say(env.body)).await?,
@@ -604,6 +666,8 @@ impl Actor for PersonActor {
             world,
             handle,
             utter,
+            voice,
+            audio_seq: 0,
             gesture,
             inbox,
             log: RobotLog::default(),
@@ -638,12 +702,31 @@ impl Actor for PersonActor {
 /// How the supervisor starts (and restarts) the person, and the handle to read its transcript
 /// and outcome. A restart resumes at the step that was running.
 pub fn person_child_spec(bus: Bus, cfg: PersonConfig, scenario: Scenario, world: SimWorld) -> (ChildSpec, PersonHandle) {
+    person_child_spec_with_voice(bus, cfg, scenario, world, None)
+}
+
+/// As [`person_child_spec`]; with a voice the person's lines go out as audio on the microphone
+/// key (for the speech actor's recogniser) instead of as typed text.
+pub fn person_child_spec_with_voice(
+    bus: Bus,
+    cfg: PersonConfig,
+    scenario: Scenario,
+    world: SimWorld,
+    voice: Option<Arc<dyn Voice>>,
+) -> (ChildSpec, PersonHandle) {
     let handle = PersonHandle::new();
     let h = handle.clone();
     let spec = ChildSpec::new(PERSON_ACTOR, move || {
         (
             PersonActor,
-            PersonArgs { bus: bus.clone(), cfg: cfg.clone(), scenario: scenario.clone(), world: world.clone(), handle: h.clone() },
+            PersonArgs {
+                bus: bus.clone(),
+                cfg: cfg.clone(),
+                scenario: scenario.clone(),
+                world: world.clone(),
+                handle: h.clone(),
+                voice: voice.clone(),
+            },
         )
     });
     (spec, handle)

@@ -27,6 +27,9 @@ pub struct SpeechConfig {
     pub vad: VadConfig,
     /// Labels in the grammar until the first `ModelUpdate`.
     pub labels: Vec<String>,
+    /// Labels the person may teach, kept in the grammar beside the model's classes: a
+    /// closed-vocabulary recogniser cannot hear "this is a multimeter" before it knows the word.
+    pub teachable: Vec<String>,
     /// Decode `AudioChunk`s from the bus (a microphone on another machine).
     pub bus_audio: bool,
     /// A local ALSA microphone (needs the `alsa` cargo feature and `arecord`).
@@ -41,6 +44,7 @@ impl Default for SpeechConfig {
             recognizer: RecognizerConfig::default(),
             vad: VadConfig::default(),
             labels: Vec::new(),
+            teachable: Vec::new(),
             bus_audio: true,
             mic: None,
             status_period_ms: 1000,
@@ -213,6 +217,16 @@ impl SpeechState {
     }
 }
 
+/// `labels` and then the teachable ones it does not have yet.
+fn with_teachable(mut labels: Vec<String>, teachable: &[String]) -> Vec<String> {
+    for t in teachable {
+        if !labels.contains(t) {
+            labels.push(t.clone());
+        }
+    }
+    labels
+}
+
 impl Actor for SpeechActor {
     type Msg = SpeechMsg;
     type State = SpeechState;
@@ -220,7 +234,7 @@ impl Actor for SpeechActor {
 
     async fn pre_start(&self, myself: ActorRef<SpeechMsg>, args: SpeechArgs) -> Result<SpeechState, ActorProcessingErr> {
         let cfg = args.cfg;
-        let (rc, labels) = (cfg.recognizer.clone(), cfg.labels.clone());
+        let (rc, labels) = (cfg.recognizer.clone(), with_teachable(cfg.labels.clone(), &cfg.teachable));
         let recognizer = tokio::task::spawn_blocking(move || Recognizer::new(&rc, &labels)).await??;
         info!(labels = recognizer.labels().len(), "speech starting");
         let node = args.bus.node("speech")?;
@@ -280,7 +294,7 @@ impl Actor for SpeechActor {
                 if state.model_version.is_some_and(|v| v >= update.version) {
                     return Ok(());
                 }
-                let labels: Vec<String> = update.classes.iter().filter(|c| c.id != 0).map(|c| c.name.clone()).collect();
+                let labels = with_teachable(update.classes.iter().filter(|c| c.id != 0).map(|c| c.name.clone()).collect(), &state.cfg.teachable);
                 let rec = state.recognizer.clone();
                 let span = info_span!("grammar_update", version = update.version, labels = labels.len());
                 let report = tokio::task::spawn_blocking(move || rec.lock().unwrap_or_else(|p| p.into_inner()).set_labels(&labels))

@@ -15,13 +15,48 @@ use ractor::{Actor, ActorRef};
 const WAIT: Duration = Duration::from_secs(20);
 
 async fn setup(robot: &str) -> (MockPeer, ActorRef<SpeechMsg>) {
+    setup_with(robot, &[]).await
+}
+
+async fn setup_with(robot: &str, teachable: &[&str]) -> (MockPeer, ActorRef<SpeechMsg>) {
     let robot = RobotId::new(robot).expect("robot");
     let port = config::free_tcp_port().expect("port");
     let bus = Bus::open(config::loopback_peer(Some(port), &[]).expect("config"), robot.clone()).await.expect("bus");
     let mock = MockPeer::connect_loopback(port, robot).await.expect("mock");
-    let cfg = SpeechConfig { labels: vec!["cup".into(), "cell phone".into()], ..SpeechConfig::default() };
+    let cfg = SpeechConfig {
+        labels: vec!["cup".into(), "cell phone".into()],
+        teachable: teachable.iter().map(|t| (*t).to_owned()).collect(),
+        ..SpeechConfig::default()
+    };
     let (actor, _) = Actor::spawn(None, SpeechActor, SpeechArgs { bus, cfg }).await.expect("spawn speech");
     (mock, actor)
+}
+
+/// A teachable label is in the grammar before the model has it (the person can say "this is
+/// a multimeter" to teach it) and stays there when a model update without it arrives.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn teachable_labels_are_heard_before_they_are_learned() {
+    let (mock, actor) = setup_with("speech-teachable", &["multimeter"]).await;
+    let r = mock.robot().clone();
+    let labels: Vec<String> = ractor::call!(actor, SpeechMsg::Labels).expect("labels");
+    assert_eq!(labels, ["cell phone", "cup", "multimeter"]);
+    let mut intents = mock.expect(&keys::intent(&r)).await.expect("expect");
+    let voice = &voices()[2];
+    for c in chunks(1, &render(voice, "this is a multimeter")) {
+        mock.publish(&keys::audio(&r), &c).await.expect("chunk");
+    }
+    let i = intents.next(WAIT).await.expect("intent").body;
+    assert_eq!(i.intent, Intent::ThisIs { label: "multimeter".into() }, "{i:?}");
+    mock.publish(&keys::model_update(&r), &model_update(2, &["cup", "book"])).await.expect("update");
+    let mut labels = Vec::new();
+    for _ in 0..100 {
+        labels = ractor::call!(actor, SpeechMsg::Labels).expect("labels");
+        if labels.iter().any(|l| l == "book") {
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    assert_eq!(labels, ["book", "cup", "multimeter"]);
 }
 
 fn model_update(version: u64, names: &[&str]) -> ModelUpdate {
