@@ -38,6 +38,10 @@ pub struct DetectorConfig {
     pub score_threshold: f32,
     /// Most detections per frame (overrides the checkpoint's option; at most 256).
     pub max_detections: usize,
+    /// A detection overlapping a higher-scoring one of the same label by at least this share of
+    /// the smaller box is the same object (a part of it, or a loose box around it) and is
+    /// dropped; 1 keeps all.
+    pub max_containment: f32,
     /// Robust-depth centroid parameters.
     pub centroid: CentroidConfig,
     /// Collection tracker parameters.
@@ -71,6 +75,7 @@ impl Default for DetectorConfig {
             threads: 2,
             score_threshold: 0.5,
             max_detections: 50,
+            max_containment: 0.7,
             centroid: CentroidConfig::default(),
             tracker: TrackerConfig::default(),
             tracker_init: TrackerInit::WholeImage,
@@ -99,6 +104,9 @@ impl DetectorConfig {
         }
         if self.max_detections == 0 || self.max_detections > hri_protocol::MAX_DETECTIONS {
             return bad("max_detections", format!("{} not in 1..={}", self.max_detections, hri_protocol::MAX_DETECTIONS));
+        }
+        if !(0.0..=1.0).contains(&self.max_containment) {
+            return bad("max_containment", format!("{} not in [0, 1]", self.max_containment));
         }
         if self.crop_size < 8 || self.crop_size > MAX_CROP_SIDE {
             return bad("crop_size", format!("{} not in 8..={MAX_CROP_SIDE}", self.crop_size));

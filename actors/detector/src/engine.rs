@@ -37,6 +37,7 @@ pub struct Engine {
     /// Fingerprint of the checkpoint's weights file (its sidecar's); `None` for a bare network.
     trunk: Option<String>,
     centroid: CentroidConfig,
+    max_containment: f32,
 }
 
 /// Where inference runs.
@@ -70,7 +71,7 @@ impl Engine {
         opt.max_detections = cfg.max_detections;
         detector.set_options(opt);
         let trunk = detector.trunk_id();
-        Ok(Self { detector, version: 0, trunk, centroid: cfg.centroid.clone() })
+        Ok(Self { detector, version: 0, trunk, centroid: cfg.centroid.clone(), max_containment: cfg.max_containment })
     }
 
     /// Wraps a bare network (tests and benchmarks).
@@ -164,7 +165,7 @@ impl Engine {
             frame_id: frame.frame_id,
             stamp_ns: frame.stamp_ns,
             model_version: self.version,
-            detections: describe(&found, self.detector.classes(), &view, &self.centroid),
+            detections: drop_parts(describe(&found, self.detector.classes(), &view, &self.centroid), self.max_containment),
         })
     }
 }
@@ -203,6 +204,29 @@ pub fn describe(found: &[hri_models::Detection], classes: &[ClassEntry], view: &
     out
 }
 
+/// Drops each detection that overlaps a higher-scoring detection of the same label by at least
+/// `max_containment` of the smaller box: one box inside the other is one object (a part of it,
+/// or a loose box around it), which class-agnostic NMS keeps when their IoU is small.
+pub fn drop_parts(mut dets: Vec<Detection>, max_containment: f32) -> Vec<Detection> {
+    if max_containment >= 1.0 {
+        return dets;
+    }
+    dets.sort_by(|a, b| b.score.total_cmp(&a.score));
+    let mut kept: Vec<Detection> = Vec::with_capacity(dets.len());
+    for d in dets {
+        let inside = |k: &Detection| {
+            let w = (d.bbox.x + d.bbox.w).min(k.bbox.x + k.bbox.w) - d.bbox.x.max(k.bbox.x);
+            let h = (d.bbox.y + d.bbox.h).min(k.bbox.y + k.bbox.h) - d.bbox.y.max(k.bbox.y);
+            let area = (d.bbox.w * d.bbox.h).min(k.bbox.w * k.bbox.h);
+            area > 0.0 && w > 0.0 && h > 0.0 && w * h / area >= max_containment
+        };
+        if !kept.iter().any(|k| k.label_id == d.label_id && inside(k)) {
+            kept.push(d);
+        }
+    }
+    kept
+}
+
 /// Model class entries for the update's classes (background excluded): a class the model
 /// already knows keeps its category id, a new one gets the next free id.
 fn entries_for(current: &[ClassEntry], names: &[ClassInfo]) -> Vec<ClassEntry> {
@@ -222,6 +246,22 @@ fn entries_for(current: &[ClassEntry], names: &[ClassInfo]) -> Vec<ClassEntry> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn det(label_id: u32, score: f32, x: f32, y: f32, w: f32, h: f32) -> Detection {
+        Detection { bbox: BBox { x, y, w, h }, label_id, label: format!("c{label_id}"), score, objectness: 1.0, centroid: None }
+    }
+
+    #[test]
+    fn boxes_nested_with_a_better_detection_of_their_label_are_dropped() {
+        let whole = det(5, 0.9, 100.0, 100.0, 60.0, 40.0);
+        let part = det(5, 0.5, 110.0, 105.0, 20.0, 20.0);
+        let other_label = det(3, 0.6, 112.0, 106.0, 20.0, 20.0);
+        let half_out = det(5, 0.4, 140.0, 100.0, 40.0, 40.0);
+        let around = det(5, 0.3, 90.0, 90.0, 90.0, 60.0);
+        let got = drop_parts(vec![part.clone(), other_label.clone(), whole.clone(), half_out.clone(), around], 0.8);
+        assert_eq!(got, vec![whole.clone(), other_label.clone(), half_out.clone()]);
+        assert_eq!(drop_parts(vec![whole.clone(), part.clone()], 1.0).len(), 2, "1 keeps everything");
+    }
 
     #[test]
     fn known_classes_keep_their_ids_and_new_ones_get_fresh_ids() {
