@@ -95,6 +95,10 @@ pub struct TrainArgs {
     /// More training datasets (all of their images train; validation comes from --dataset).
     #[arg(long)]
     pub extra_dataset: Vec<PathBuf>,
+    /// Train only the variables whose names start with one of these (comma-separated), e.g.
+    /// `recognition.cls` to fit the class layer of a --resume'd checkpoint on its descriptor.
+    #[arg(long, value_delimiter = ',')]
+    pub train_only: Vec<String>,
     /// Hide the progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -174,6 +178,7 @@ fn run_train(a: TrainArgs) -> Result<(), ModelError> {
         init: a.init,
         extra_datasets: a.extra_dataset,
         oversample_names: a.oversample,
+        train_only: a.train_only,
     };
     let r = train::run_job(&job)?;
     println!("trained {} steps in {:.0} s on {:?}", r.steps, r.seconds, auto_device());

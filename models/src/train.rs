@@ -394,6 +394,8 @@ pub struct TrainJob {
     pub extra_datasets: Vec<PathBuf>,
     /// Names of classes to oversample (resolved into `options.oversample`).
     pub oversample_names: Vec<String>,
+    /// When not empty, only variables whose names start with one of these are trained.
+    pub train_only: Vec<String>,
 }
 
 pub fn run_job(job: &TrainJob) -> Result<TrainReport, ModelError> {
@@ -428,6 +430,21 @@ pub fn run_job(job: &TrainJob) -> Result<TrainReport, ModelError> {
         net.freeze_trunk()?;
     } else if net.cfg.trunk == TrunkKind::Vgg16 {
         tracing::warn!("vgg16 config without --vgg-weights: the trunk is trained from scratch");
+    }
+    if !job.train_only.is_empty() {
+        let mut trained = Vec::new();
+        for (name, t) in net.vs.variables() {
+            if job.train_only.iter().any(|p| name.starts_with(p.as_str())) {
+                trained.push(name);
+            } else {
+                let _ = t.f_set_requires_grad(false)?;
+            }
+        }
+        if trained.is_empty() {
+            return Err(ModelError::InvalidConfig(format!("--train-only {:?} matches no variable", job.train_only)));
+        }
+        trained.sort();
+        tracing::info!(?trained, "training only these variables");
     }
     let n_val = job.val_images.min(ds.len() / 5).max(1);
     let train_idx: Vec<usize> = (0..ds.len() - n_val).collect();

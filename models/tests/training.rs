@@ -160,9 +160,28 @@ fn coco_dataset_trains_and_evaluates_through_the_cli() -> Result<(), ModelError>
         init: None,
         extra_datasets: vec![],
         oversample_names: vec!["blue_block".into()],
+        train_only: vec![],
     };
     let r = train::run_job(&job)?;
     assert!(r.validation.is_some());
+
+    // Resumed with --train-only recognition.cls: the class layer moves, nothing else does.
+    let head_only = root.join("head-only.safetensors");
+    let job2 = train::TrainJob { out: head_only.clone(), resume: Some(out.clone()), train_only: vec!["recognition.cls".into()], ..job.clone() };
+    train::run_job(&job2)?;
+    let before: std::collections::HashMap<String, tch::Tensor> = tch::Tensor::read_safetensors(&out)?.into_iter().collect();
+    let after = tch::Tensor::read_safetensors(&head_only)?;
+    assert_eq!(before.len(), after.len());
+    let mut moved = Vec::new();
+    for (name, t) in &after {
+        if !before[name].equal(t) {
+            moved.push(name.clone());
+        }
+    }
+    moved.sort();
+    assert_eq!(moved, ["recognition.cls.bias", "recognition.cls.weight"]);
+    let bad = train::TrainJob { train_only: vec!["nothing.like.this".into()], ..job2.clone() };
+    assert!(train::run_job(&bad).is_err(), "a prefix matching no variable is refused");
     let sc = checkpoint::read_sidecar(&out)?;
     assert_eq!(sc.classes.len(), 2);
     assert_eq!(sc.dataset_hash.len(), 16);
