@@ -48,15 +48,20 @@ async fn teachable_labels_are_heard_before_they_are_learned() {
     let i = intents.next(WAIT).await.expect("intent").body;
     assert_eq!(i.intent, Intent::ThisIs { label: "multimeter".into() }, "{i:?}");
     mock.publish(&keys::model_update(&r), &model_update(2, &["cup", "book"])).await.expect("update");
+    assert_eq!(labels_once_with(&actor, "book").await, ["book", "cup", "multimeter"]);
+}
+
+/// The grammar's labels once they include `label` (or after 5 s, whatever they are then).
+async fn labels_once_with(actor: &ActorRef<SpeechMsg>, label: &str) -> Vec<String> {
     let mut labels = Vec::new();
     for _ in 0..100 {
         labels = ractor::call!(actor, SpeechMsg::Labels).expect("labels");
-        if labels.iter().any(|l| l == "book") {
+        if labels.iter().any(|l| l == label) {
             break;
         }
         tokio::time::sleep(Duration::from_millis(50)).await;
     }
-    assert_eq!(labels, ["book", "cup", "multimeter"]);
+    labels
 }
 
 fn model_update(version: u64, names: &[&str]) -> ModelUpdate {
@@ -103,15 +108,7 @@ async fn model_update_adds_multimeter_and_streamed_audio_is_recognised() {
     let r = mock.robot().clone();
     let mut intents = mock.expect(&keys::intent(&r)).await.expect("expect");
     mock.publish(&keys::model_update(&r), &model_update(3, &["cup", "cell phone", "multimeter"])).await.expect("update");
-    let mut labels = Vec::new();
-    for _ in 0..100 {
-        labels = ractor::call!(actor, SpeechMsg::Labels).expect("labels");
-        if labels.iter().any(|l| l == "multimeter") {
-            break;
-        }
-        tokio::time::sleep(Duration::from_millis(50)).await;
-    }
-    assert_eq!(labels, ["cell phone", "cup", "multimeter"]);
+    assert_eq!(labels_once_with(&actor, "multimeter").await, ["cell phone", "cup", "multimeter"]);
 
     let voice = &voices()[0];
     for c in chunks(1, &render(voice, "bring me the multimeter")) {
