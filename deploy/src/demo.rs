@@ -16,6 +16,7 @@ use hri_sim::world_actor::WorldActorConfig;
 use serde::Serialize;
 
 use crate::roles::{self, ActorConfigs, Role};
+use crate::viz::Viz;
 
 /// The demo's (and the laptop console's) detector score threshold.
 #[cfg(feature = "torch")]
@@ -43,6 +44,14 @@ pub struct DemoArgs {
     /// names in it as teachable labels.
     #[arg(long)]
     pub voice: bool,
+    /// Log the run to this Rerun recording (.rrd; open it with `rerun FILE`): camera images
+    /// with boxes and labels, depth, the arm and the camera frustums in 3D, the pointing ray
+    /// and centroids, the dialogue, learning progress. Needs the `viz` cargo feature.
+    #[arg(long)]
+    pub rrd: Option<PathBuf>,
+    /// Stream the same to a Rerun viewer, starting `rerun` when none listens (needs `viz`).
+    #[arg(long)]
+    pub spawn: bool,
     /// Smallest class probability the detector reports (0.3: the shipped compact model is
     /// unsure of small objects at the Kinect's distance; 0.5 misses the cup of fig1).
     #[cfg(feature = "torch")]
@@ -134,6 +143,11 @@ struct Seen {
 pub async fn demo(robot: RobotId, args: DemoArgs) -> Result<()> {
     let started = Instant::now();
     let scenario = load_scenario(&args.scenario)?;
+    let viz: Option<Arc<Viz>> = match (&args.rrd, args.spawn) {
+        (Some(p), _) => Some(Arc::new(Viz::save(p).with_context(|| format!("--rrd {}", p.display()))?)),
+        (None, true) => Some(Arc::new(Viz::spawn().context("--spawn")?)),
+        (None, false) => None,
+    };
     std::fs::create_dir_all(args.out.join("frames")).with_context(|| format!("creating {}", args.out.display()))?;
     let learner_dir = args.out.join("learner");
     if learner_dir.exists() {
@@ -186,14 +200,37 @@ pub async fn demo(robot: RobotId, args: DemoArgs) -> Result<()> {
     let monitor = bus.node("demo-monitor")?;
     let mut subs = Vec::new();
     {
-        let seen = seen.clone();
+        let (seen, viz, t) = (seen.clone(), viz.clone(), since.clone());
         subs.push(monitor.subscribe_with(&keys::camera_frame(&robot, CameraId::Kinect), move |env| {
+            if let Some(v) = &viz {
+                v.frame(t(), &env.body);
+            }
             seen.lock().map(|mut s| s.frame = Some(env.body)).is_ok()
         }).await?);
     }
+    if let Some(v) = &viz {
+        let (v1, t1) = (v.clone(), since.clone());
+        subs.push(monitor.subscribe_with(&keys::camera_frame(&robot, CameraId::EyeInHand), move |env| {
+            v1.frame(t1(), &env.body);
+            true
+        }).await?);
+        let (v2, t2) = (v.clone(), since.clone());
+        subs.push(monitor.subscribe_with(&keys::arm_state(&robot), move |env| {
+            v2.arm(t2(), &env.body);
+            true
+        }).await?);
+        let (v3, t3) = (v.clone(), since.clone());
+        subs.push(monitor.subscribe_with(&keys::skeleton(&robot), move |env| {
+            v3.skeleton(t3(), &env.body);
+            true
+        }).await?);
+    }
     {
-        let (seen, dir) = (seen.clone(), args.out.join("frames"));
+        let (seen, dir, viz) = (seen.clone(), args.out.join("frames"), viz.clone());
         subs.push(monitor.subscribe_with(&keys::detections(&robot), move |env| {
+            if let Some(v) = &viz {
+                v.detections(since_det(), &env.body);
+            }
             let Ok(mut s) = seen.lock() else { return false };
             let version = env.body.model_version;
             s.detections = Some(env.body);
@@ -231,8 +268,12 @@ pub async fn demo(robot: RobotId, args: DemoArgs) -> Result<()> {
         println!("[{:6.1} s] detector: {what}", t0());
         true
     }).await?);
+    let viz_learner = viz.clone();
     subs.push(monitor.subscribe_with(&keys::learner_status(&robot), move |env| {
         let s = env.body;
+        if let Some(v) = &viz_learner {
+            v.learner(since(), &s);
+        }
         let what = match &s.phase {
             LearnPhase::Queued { position } => format!("{} queued at {position}", s.label),
             LearnPhase::Extracting => format!("extracting features of {}", s.label),
@@ -259,9 +300,13 @@ pub async fn demo(robot: RobotId, args: DemoArgs) -> Result<()> {
         }).await?);
     }
     let mut live = person.subscribe();
+    let viz_lines = viz.clone();
     let printer = tokio::spawn(async move {
         while let Ok(e) = live.recv().await {
             println!("[{:6.1} s] {:?}: {}", e.t_s, e.who, e.text);
+            if let Some(v) = &viz_lines {
+                v.line(e.t_s, &format!("{:?}", e.who), &e.text);
+            }
         }
     });
 
@@ -299,6 +344,13 @@ pub async fn demo(robot: RobotId, args: DemoArgs) -> Result<()> {
     drop(subs);
     printer.abort();
     let _ = bus.close().await;
+    if let Some(v) = &viz {
+        v.finish();
+        match &args.rrd {
+            Some(p) => println!("rerun recording {} ({} log errors): open it with `rerun {}`", p.display(), v.errors(), p.display()),
+            None => println!("streamed to the Rerun viewer ({} log errors)", v.errors()),
+        }
+    }
     println!(
         "{} in {:.1} s: {:?}; handed over {:?} (expected {:?}); report {}",
         if passed { "PASSED" } else { "FAILED" },

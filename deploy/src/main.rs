@@ -8,6 +8,11 @@ mod demo;
 mod recording;
 mod roles;
 mod tools;
+#[cfg(feature = "viz")]
+mod viz;
+#[cfg(not(feature = "viz"))]
+#[path = "viz_off.rs"]
+mod viz;
 
 use std::path::PathBuf;
 
