@@ -13,6 +13,8 @@ use crate::metrics::{self, EvalReport};
 use crate::train::{self, LrSchedule, TrainJob, TrainOptions};
 
 /// Model commands.
+// Parsed once per process: the variants' size difference does not matter.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Subcommand)]
 pub enum Command {
     /// Train the detector on a COCO-format dataset and write a .safetensors checkpoint.
