@@ -89,13 +89,12 @@ fn report(errs: &[(String, f64)]) -> (f64, f64) {
 }
 
 #[test]
-/// Measured: 75 of 77 (97.4%) within 2 cm, median 6.5 mm; the two misses (an oscilloscope
-/// probe lying along the view, a teddy bear) are 2.2-2.4 cm off. The issue asks for all.
+/// Measured (fourth session): 71 of 71 within 2 cm, median 5.5 mm, worst 1.95 cm (a bowl).
 fn centroid_is_within_2cm_of_the_object_centre_for_unoccluded_objects() {
     let errs = centroid_errors(false);
     assert!(errs.len() >= 30, "only {} unoccluded objects", errs.len());
     let (within, median) = report(&errs);
-    assert!(within >= 0.97, "{:.1}% within 2 cm", within * 100.0);
+    assert!(within >= 1.0, "{:.1}% within 2 cm", within * 100.0);
     assert!(median < 0.008);
     assert!(errs.iter().all(|e| e.1 < 0.03), "an error of 3 cm or more");
 }
