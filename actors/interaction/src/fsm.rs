@@ -128,9 +128,8 @@ pub enum State {
     Showing { objects: Vec<Object>, index: usize, step: ShowStep, deadline: u64 },
     /// Asking the gesture tracker what the person points at.
     AwaitingPointing { request: u64, label: String, deadline: u64 },
-    /// Pointing was ambiguous: asked about `first` (pointed at); yes means `first`, no `second`.
-    /// Pointing at `first` and asking whether it was meant; `second` is the other candidate
-    /// while it has not been asked about.
+    /// Pointing was ambiguous: pointing at `first` and asking whether it was meant; `second` is
+    /// the other candidate while it has not been asked about.
     Confirming { label: String, first: Object, second: Option<Object>, asking: Option<u64>, deadline: u64 },
     /// Helix request sent.
     StartingCollection { request: u64, teach: Teach, deadline: u64 },
@@ -715,12 +714,7 @@ impl Dialogue {
             PointingOutcome::Ambiguous { first, second } => {
                 self.counters.confirmations += 1;
                 let (first, second) = (Object::from(&first.detection), Object::from(&second.detection));
-                if let Some(target) = first.centroid {
-                    self.arm(ArmCommand::PointAt { target, standoff: self.cfg.point_standoff });
-                }
-                let asking = self.say(&s.ask_ambiguous, &[("first", &first.label), ("second", &second.label)]);
-                let deadline = self.now + self.cfg.timeouts.speak_ms + self.cfg.timeouts.confirm_ms;
-                self.go(State::Confirming { label, first, second: Some(second), asking: Some(asking), deadline });
+                self.ask_about(label, first, Some(second), &s.ask_ambiguous);
             }
             PointingOutcome::NothingThere => self.speak(&s.nothing_there, &[]),
             PointingOutcome::NoPerson => self.speak(&s.no_person, &[]),
@@ -736,18 +730,24 @@ impl Dialogue {
             let chosen = first.clone();
             return self.teach(label, chosen);
         }
+        let s = self.sentences().clone();
         let Some(other) = second.clone() else {
             self.home();
-            let s = self.sentences().clone();
             return self.speak(&s.point_again, &[]);
         };
-        if let Some(target) = other.centroid {
+        self.ask_about(label, other, None, &s.ask_ambiguous_other);
+    }
+
+    /// Points at `asked` and asks `template` about it (`{first}`: its label, `{second}`: the
+    /// other candidate's, or its own when none is left), then waits for yes or no.
+    fn ask_about(&mut self, label: String, asked: Object, other: Option<Object>, template: &str) {
+        if let Some(target) = asked.centroid {
             self.arm(ArmCommand::PointAt { target, standoff: self.cfg.point_standoff });
         }
-        let s = self.sentences().clone();
-        let asking = self.say(&s.ask_ambiguous_other, &[("first", &other.label), ("second", &other.label)]);
+        let second = other.as_ref().map_or(asked.label.as_str(), |o| o.label.as_str()).to_owned();
+        let asking = self.say(template, &[("first", &asked.label), ("second", &second)]);
         let deadline = self.now + self.cfg.timeouts.speak_ms + self.cfg.timeouts.confirm_ms;
-        self.go(State::Confirming { label, first: other, second: None, asking: Some(asking), deadline });
+        self.go(State::Confirming { label, first: asked, second: other, asking: Some(asking), deadline });
     }
 
     fn teach(&mut self, label: String, object: Object) {
