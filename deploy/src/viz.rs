@@ -44,15 +44,18 @@ fn due(slot: &mut Option<Instant>, period: Duration) -> bool {
     true
 }
 
+fn v3(v: &nalgebra::Vector3<f64>) -> [f32; 3] {
+    [v.x as f32, v.y as f32, v.z as f32]
+}
+
 fn p3(p: &nalgebra::Point3<f64>) -> [f32; 3] {
-    [p.x as f32, p.y as f32, p.z as f32]
+    v3(&p.coords)
 }
 
 fn transform(pose: &Isometry3<f64>) -> rerun::Transform3D {
-    let t = pose.translation.vector;
     let q = pose.rotation.quaternion();
     rerun::Transform3D::from_translation_rotation(
-        [t.x as f32, t.y as f32, t.z as f32],
+        v3(&pose.translation.vector),
         rerun::Quaternion::from_xyzw([q.i as f32, q.j as f32, q.k as f32, q.w as f32]),
     )
 }
@@ -77,9 +80,13 @@ impl Viz {
         v
     }
 
+    fn last(&self) -> std::sync::MutexGuard<'_, Last> {
+        self.last.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
     fn check(&self, r: rerun::RecordingStreamResult<()>) {
         if let Err(e) = r {
-            let mut l = self.last.lock().unwrap_or_else(|p| p.into_inner());
+            let mut l = self.last();
             l.errors += 1;
             if l.errors <= 3 {
                 tracing::warn!(error = %e, "rerun log failed");
@@ -98,7 +105,7 @@ impl Viz {
             CameraId::EyeInHand => (1, "world/eye_in_hand"),
         };
         {
-            let mut l = self.last.lock().unwrap_or_else(|p| p.into_inner());
+            let mut l = self.last();
             let s = if slot == 0 { &mut l.kinect } else { &mut l.eye };
             if !due(s, IMAGE_PERIOD) {
                 return;
@@ -144,7 +151,7 @@ impl Viz {
     /// The arm: a line through the link frames' origins (base to flange) and the tool point.
     pub fn arm(&self, t_s: f64, s: &ArmState) {
         {
-            let mut l = self.last.lock().unwrap_or_else(|p| p.into_inner());
+            let mut l = self.last();
             if !due(&mut l.arm, ARM_PERIOD) {
                 return;
             }
@@ -157,12 +164,8 @@ impl Viz {
         let frames = self.wam.link_frames(&q);
         let base = self.wam.world_from_base;
         let mut strip: Vec<[f32; 3]> = vec![[base.pos.x as f32, base.pos.y as f32, 0.0]];
-        strip.extend(frames.frames.iter().map(|f| {
-            let p = base.compose(f).pos;
-            [p.x as f32, p.y as f32, p.z as f32]
-        }));
-        let tool = s.tool_pose.translation.vector;
-        strip.push([tool.x as f32, tool.y as f32, tool.z as f32]);
+        strip.extend(frames.frames.iter().map(|f| v3(&base.compose(f).pos)));
+        strip.push(v3(&s.tool_pose.translation.vector));
         self.check(self.rec.log("world/arm/links", &rerun::LineStrips3D::new([strip]).with_radii([0.02])));
         self.check(self.rec.log("world/arm/tool", &transform(&s.tool_pose)));
     }
@@ -203,7 +206,7 @@ impl Viz {
 
     /// Rerun log calls that failed so far.
     pub fn errors(&self) -> u64 {
-        self.last.lock().map(|l| l.errors).unwrap_or(0)
+        self.last().errors
     }
 
     /// Flushes everything to the sink (the file is complete after this).

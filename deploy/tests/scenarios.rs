@@ -44,8 +44,7 @@ fn handed_over(report: &serde_json::Value) -> Vec<String> {
 fn an_object_not_on_the_table_is_not_fetched() {
     let _g = serial();
     let r = demo("not_on_table");
-    assert_eq!(r["passed"], serde_json::Value::Bool(true), "{r}");
-    assert_eq!(handed_over(&r), ["book"], "{r}");
+    assert_passed_handing_over(&r, "book");
     let robot_lines = lines_of(&r, "robot");
     assert!(robot_lines.iter().any(|l| l.contains("see") && l.contains("cup")), "no 'I can't see a cup': {robot_lines:?}");
 }
@@ -56,10 +55,15 @@ fn an_object_not_on_the_table_is_not_fetched() {
 fn a_mislabelled_known_class_is_corrected_then_fetched() {
     let _g = serial();
     let r = demo("correct_existing");
-    assert_eq!(r["passed"], serde_json::Value::Bool(true), "{r}");
-    assert_eq!(handed_over(&r), ["spoon"], "{r}");
+    assert_passed_handing_over(&r, "spoon");
     let robot = lines_of(&r, "robot");
     assert!(robot.iter().any(|l| l.starts_with("sorry, i thought it was")), "no correction was made: {robot:?}");
+}
+
+/// The scenario passed and the person was handed exactly `object`.
+fn assert_passed_handing_over(report: &serde_json::Value, object: &str) {
+    assert_eq!(report["passed"], serde_json::Value::Bool(true), "{report}");
+    assert_eq!(handed_over(report), [object], "{report}");
 }
 
 fn lines_of(report: &serde_json::Value, who: &str) -> Vec<String> {
@@ -75,8 +79,7 @@ fn lines_of(report: &serde_json::Value, who: &str) -> Vec<String> {
 fn ambiguous_pointing_is_resolved_by_asking() {
     let _g = serial();
     let r = demo("ambiguous");
-    assert_eq!(r["passed"], serde_json::Value::Bool(true), "{r}");
-    assert_eq!(handed_over(&r), ["multimeter"], "{r}");
+    assert_passed_handing_over(&r, "multimeter");
     let robot = lines_of(&r, "robot");
     assert!(robot.iter().any(|l| l.starts_with("did you mean this")), "no confirmation question: {robot:?}");
     let person = lines_of(&r, "person");
@@ -89,9 +92,8 @@ fn ambiguous_pointing_is_resolved_by_asking() {
 fn fig1_with_the_person_speaking() {
     let _g = serial();
     let (r, stdout) = demo_with("fig1", &["--voice"]);
-    assert_eq!(r["passed"], serde_json::Value::Bool(true), "{r}");
+    assert_passed_handing_over(&r, "multimeter");
     assert_eq!(r["voice"], serde_json::Value::Bool(true), "{r}");
-    assert_eq!(handed_over(&r), ["multimeter"], "{r}");
     let spoken = lines_of(&r, "person");
     assert!(spoken.iter().all(|l| l.contains("[voice,")), "a line went as text: {spoken:?}");
     let heard = stdout.lines().filter(|l| l.contains("speech: heard")).count();
