@@ -172,8 +172,37 @@ pub fn init_from(net: &mut DetectorNet, path: &Path) -> Result<Vec<(usize, usize
         tensors.insert("localization.deltas.weight".into(), dw);
         tensors.insert("localization.deltas.bias".into(), db);
     }
+    if net.cfg.fine_channels.is_some() && sidecar.config.fine_channels.is_none() {
+        add_fine_branch(net, &mut tensors)?;
+    }
     copy_into(net, tensors, path, &HashMap::new())?;
     Ok(moved)
+}
+
+/// Widens a checkpoint without the stride-8 branch to `net`'s: the branch's conv keeps its
+/// fresh initialisation and fc6 and the class head get zero columns for the appended samples,
+/// so the widened network starts out computing exactly what the checkpoint did.
+fn add_fine_branch(net: &DetectorNet, tensors: &mut HashMap<String, Tensor>) -> Result<(), ModelError> {
+    let _guard = tch::no_grad_guard();
+    for (name, var) in net.vs.variables() {
+        if name.starts_with("recognition.fine.") {
+            tensors.insert(name, var.f_detach()?.copy());
+        }
+    }
+    let cls_cols = net.recognition().feature_dim() as i64;
+    for (name, cols) in [("recognition.fc6.weight", net.cfg.sampled_channels() * net.cfg.grid * net.cfg.grid), ("recognition.cls.weight", cls_cols)] {
+        if let Some(src) = tensors.remove(name) {
+            let size = src.size();
+            let src = if size.len() == 2 && size[1] < cols {
+                let pad = Tensor::f_zeros([size[0], cols - size[1]], (src.kind(), src.device()))?;
+                Tensor::f_cat(&[src, pad], 1)?
+            } else {
+                src
+            };
+            tensors.insert(name.to_string(), src);
+        }
+    }
+    Ok(())
 }
 
 /// For each shape of `new`, the index of the closest shape of `old` (L1 in log w, log h).

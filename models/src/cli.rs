@@ -89,6 +89,10 @@ pub struct TrainArgs {
     /// Anchor aspect ratios (height / width), comma-separated; default: the config's.
     #[arg(long, value_delimiter = ',')]
     pub anchor_aspects: Option<Vec<f32>>,
+    /// Channels sampled from the trunk's stride-8 map beside the stride-16 one (thin
+    /// objects); with --init from a checkpoint without them, training starts from its outputs.
+    #[arg(long)]
+    pub fine_channels: Option<i64>,
     /// Class names whose images are drawn --oversample-factor times per epoch (comma-separated).
     #[arg(long, value_delimiter = ',')]
     pub oversample: Vec<String>,
@@ -155,6 +159,9 @@ fn run_train(a: TrainArgs) -> Result<(), ModelError> {
     }
     if let Some(v) = a.anchor_aspects {
         config.anchor_aspects = v;
+    }
+    if a.fine_channels.is_some() {
+        config.fine_channels = a.fine_channels;
     }
     config.validate()?;
     let job = TrainJob {

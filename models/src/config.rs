@@ -154,10 +154,18 @@ pub struct ModelConfig {
     /// Descriptor appended to fc7 for the class head (absent in older sidecars: off).
     #[serde(default)]
     pub descriptor: DescriptorConfig,
+    /// Channels of a 1x1 conv on the trunk's stride-8 map, sampled on the same grid and
+    /// appended to the stride-16 samples: thin objects (cutlery) span under one stride-16
+    /// cell across. None (older sidecars): stride 16 only.
+    #[serde(default)]
+    pub fine_channels: Option<i64>,
 }
 
 /// Stride of both trunks' feature maps in input pixels.
 pub const FEATURE_STRIDE: i64 = 16;
+
+/// Stride of the trunks' finer map (compact conv4, VGG-16 conv4_3) that `fine_channels` samples.
+pub const FINE_STRIDE: i64 = 8;
 
 impl ModelConfig {
     /// A compact network small enough to train or run in a few milliseconds (64x64 input, fc7
@@ -201,6 +209,7 @@ impl ModelConfig {
             sampling: SamplingConfig::default(),
             detect: DetectOptions::default(),
             descriptor: DescriptorConfig::default(),
+            fine_channels: None,
         }
     }
 
@@ -250,10 +259,23 @@ impl ModelConfig {
         self.fc_dims[1] + self.descriptor_dim()
     }
 
+    /// Channels of the trunk's stride-8 map.
+    pub fn trunk_fine_channels(&self) -> i64 {
+        match self.trunk {
+            TrunkKind::Compact => 4 * self.compact_width,
+            TrunkKind::Vgg16 => 512,
+        }
+    }
+
+    /// Channels of each sampled box: the stride-16 samples, then the stride-8 ones.
+    pub fn sampled_channels(&self) -> i64 {
+        self.reduce_channels.unwrap_or_else(|| self.trunk_channels()) + self.fine_channels.unwrap_or(0)
+    }
+
     /// Channels of the map the descriptor is pooled from.
     pub fn descriptor_channels(&self) -> i64 {
         match self.descriptor.source {
-            DescriptorSource::Sampling => self.reduce_channels.unwrap_or_else(|| self.trunk_channels()),
+            DescriptorSource::Sampling => self.sampled_channels(),
             DescriptorSource::Trunk => self.trunk_channels(),
         }
     }
@@ -279,6 +301,9 @@ impl ModelConfig {
         }
         if matches!(self.reduce_channels, Some(c) if c < 1) {
             return bad("reduce_channels must be positive".into());
+        }
+        if matches!(self.fine_channels, Some(c) if c < 1) {
+            return bad("fine_channels must be positive".into());
         }
         if self.test_proposals == 0 || self.pre_nms == 0 {
             return bad("test_proposals and pre_nms must be positive".into());

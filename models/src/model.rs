@@ -7,7 +7,7 @@ use tch::nn::VarStore;
 use tch::{Device, Kind, Tensor};
 
 use crate::boxes::{self, BBox};
-use crate::config::{DescriptorSource, ModelConfig, FEATURE_STRIDE};
+use crate::config::{DescriptorSource, ModelConfig, FEATURE_STRIDE, FINE_STRIDE};
 use crate::error::ModelError;
 use crate::localization::{self, bilinear_sample, LocalizationLayer};
 use crate::loss::{detection_loss, LossInputs, LossTerms};
@@ -26,6 +26,12 @@ pub struct RawDetections {
     pub rows: usize,
     /// Sigmoid of the second objectness.
     pub objectness: Vec<f32>,
+}
+
+/// The maps boxes are sampled from: the (reduced) stride-16 map and the optional stride-8 one.
+struct Maps {
+    sampling: Tensor,
+    fine: Option<Tensor>,
 }
 
 /// Trunk, localization layer and recognition net in one VarStore.
@@ -80,11 +86,22 @@ impl DetectorNet {
         self.trunk.forward(input)
     }
 
-    /// Trunk features and the map boxes are sampled from.
-    fn maps(&self, input: &Tensor) -> Result<(Tensor, Tensor), ModelError> {
-        let feats = self.trunk.forward(input)?;
+    /// Trunk features and the maps boxes are sampled from.
+    fn maps(&self, input: &Tensor) -> Result<(Tensor, Maps), ModelError> {
+        let (fine, feats) = self.trunk.forward_levels(input)?;
         let sampling = self.rec.sampling_map(&feats)?;
-        Ok((feats, sampling))
+        let fine = self.rec.fine_map(&fine)?;
+        Ok((feats, Maps { sampling, fine }))
+    }
+
+    /// (N, C, G, G) samples of `boxes` (N, 4): the stride-16 map's channels, then the
+    /// stride-8 map's.
+    fn sample(&self, maps: &Maps, boxes: &Tensor) -> Result<Tensor, ModelError> {
+        let coarse = bilinear_sample(&maps.sampling, boxes, FEATURE_STRIDE as f64, self.rec.grid())?;
+        match &maps.fine {
+            Some(f) => Ok(Tensor::f_cat(&[coarse, bilinear_sample(f, boxes, FINE_STRIDE as f64, self.rec.grid())?], 1)?),
+            None => Ok(coarse),
+        }
     }
 
     /// Eq. (1) for one image `input` (1, 3, S, S) with ground truth `gts` (network pixels)
@@ -113,7 +130,7 @@ impl DetectorNet {
         )?;
         let r = localization::sample_regions(&props, gts, classes, &cfg.sampling, rng);
         let region_t = boxes::boxes_to_tensor(&r.boxes)?.f_to_device(device)?;
-        let sampled = bilinear_sample(&sampling, &region_t, FEATURE_STRIDE as f64, self.rec.grid())?;
+        let sampled = self.sample(&sampling, &region_t)?;
         let described = self.described(&feats, &region_t)?;
         let ro = self.rec.forward(&sampled, described.as_ref(), true)?;
         let labels2: Vec<f32> = r.classes.iter().map(|&c| if c > 0 { 1.0 } else { 0.0 }).collect();
@@ -152,7 +169,7 @@ impl DetectorNet {
             return Ok(RawDetections { proposals: vec![], boxes: vec![], probs: vec![], rows, objectness: vec![] });
         }
         let prop_t = boxes::boxes_to_tensor(&props)?.f_to_device(self.device())?;
-        let sampled = bilinear_sample(&sampling, &prop_t, FEATURE_STRIDE as f64, self.rec.grid())?;
+        let sampled = self.sample(&sampling, &prop_t)?;
         let described = self.described(&feats, &prop_t)?;
         let ro = self.rec.forward(&sampled, described.as_ref(), false)?;
         let refined = boxes::decode_tensor(&prop_t, &ro.deltas)?;
@@ -185,7 +202,7 @@ impl DetectorNet {
         let _guard = tch::no_grad_guard();
         let (feats, sampling) = self.maps(input)?;
         let t = boxes::boxes_to_tensor(regions)?.f_to_device(self.device())?;
-        let sampled = bilinear_sample(&sampling, &t, FEATURE_STRIDE as f64, self.rec.grid())?;
+        let sampled = self.sample(&sampling, &t)?;
         let described = self.described(&feats, &t)?;
         let f = self.rec.features(&sampled, described.as_ref(), false)?;
         let probs = self.rec.logits(&f)?.f_softmax(1, Kind::Float)?;

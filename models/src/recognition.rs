@@ -79,6 +79,8 @@ pub struct RegionOutputs {
 #[derive(Debug)]
 pub struct RecognitionNet {
     reduce: Option<Conv>,
+    /// 1x1 conv on the trunk's stride-8 map (`fine_channels`).
+    fine: Option<Conv>,
     fc6: Fc,
     fc7: Fc,
     objectness: Fc,
@@ -98,12 +100,16 @@ impl RecognitionNet {
             Some(r) => Some(Conv::new(&(p / "reduce"), c, r, 1, 1, 0, cfg.hidden_init())?),
             None => None,
         };
-        let c_sampled = cfg.reduce_channels.unwrap_or(c);
-        let d_in = c_sampled * cfg.grid * cfg.grid;
+        let fine = match cfg.fine_channels {
+            Some(f) => Some(Conv::new(&(p / "fine"), cfg.trunk_fine_channels(), f, 1, 1, 0, cfg.hidden_init())?),
+            None => None,
+        };
+        let d_in = cfg.sampled_channels() * cfg.grid * cfg.grid;
         let [d6, d7] = cfg.fc_dims;
         let cls = p / "cls";
         Ok(RecognitionNet {
             reduce,
+            fine,
             fc6: Fc::new(&(p / "fc6"), d_in, d6, cfg.hidden_init())?,
             fc7: Fc::new(&(p / "fc7"), d6, d7, cfg.hidden_init())?,
             objectness: Fc::new(&(p / "objectness"), d7, 1, PAPER_INIT)?,
@@ -125,6 +131,14 @@ impl RecognitionNet {
         match &self.reduce {
             Some(r) => Ok(r.forward(trunk_features)?.f_relu()?),
             None => Ok(trunk_features.shallow_clone()),
+        }
+    }
+
+    /// The stride-8 map sampled beside it, when `fine_channels` is set.
+    pub fn fine_map(&self, trunk_fine: &Tensor) -> Result<Option<Tensor>, ModelError> {
+        match &self.fine {
+            Some(f) => Ok(Some(f.forward(trunk_fine)?.f_relu()?)),
+            None => Ok(None),
         }
     }
 

@@ -54,19 +54,26 @@ impl Vgg16Trunk {
         names
     }
 
-    pub fn forward(&self, x: &Tensor) -> Result<Tensor, ModelError> {
+    /// conv4_3 + ReLU (stride 8) and conv5_3 + ReLU (stride 16).
+    pub fn forward_levels(&self, x: &Tensor) -> Result<(Tensor, Tensor), ModelError> {
         let mut x = x.shallow_clone();
         let mut prev: Option<usize> = None;
+        let mut pools = 0;
+        let mut fine = None;
         for (index, conv) in &self.convs {
             if let Some(p) = prev {
                 if *index == p + 3 {
+                    if pools == 3 {
+                        fine = Some(x.shallow_clone());
+                    }
                     x = x.f_max_pool2d([2, 2], [2, 2], [0, 0], [1, 1], false)?;
+                    pools += 1;
                 }
             }
             x = conv.forward(&x)?.f_relu()?;
             prev = Some(*index);
         }
-        Ok(x)
+        Ok((fine.unwrap_or_else(|| x.shallow_clone()), x))
     }
 }
 
@@ -89,12 +96,17 @@ impl CompactTrunk {
         Ok(CompactTrunk { convs })
     }
 
-    pub fn forward(&self, x: &Tensor) -> Result<Tensor, ModelError> {
+    /// conv4 (stride 8, 4w channels) and conv6 (stride 16, 8w channels).
+    pub fn forward_levels(&self, x: &Tensor) -> Result<(Tensor, Tensor), ModelError> {
         let mut x = x.shallow_clone();
-        for conv in &self.convs {
+        let mut fine = None;
+        for (i, conv) in self.convs.iter().enumerate() {
             x = conv.forward(&x)?.f_relu()?;
+            if i == 3 {
+                fine = Some(x.shallow_clone());
+            }
         }
-        Ok(x)
+        Ok((fine.unwrap_or_else(|| x.shallow_clone()), x))
     }
 }
 
@@ -113,10 +125,16 @@ impl Trunk {
         })
     }
 
+    /// The stride-16 feature map.
     pub fn forward(&self, x: &Tensor) -> Result<Tensor, ModelError> {
+        Ok(self.forward_levels(x)?.1)
+    }
+
+    /// The stride-8 and stride-16 maps.
+    pub fn forward_levels(&self, x: &Tensor) -> Result<(Tensor, Tensor), ModelError> {
         match self {
-            Trunk::Compact(t) => t.forward(x),
-            Trunk::Vgg16(t) => t.forward(x),
+            Trunk::Compact(t) => t.forward_levels(x),
+            Trunk::Vgg16(t) => t.forward_levels(x),
         }
     }
 }
