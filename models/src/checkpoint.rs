@@ -172,20 +172,27 @@ pub fn init_from(net: &mut DetectorNet, path: &Path) -> Result<Vec<(usize, usize
         tensors.insert("localization.deltas.weight".into(), dw);
         tensors.insert("localization.deltas.bias".into(), db);
     }
-    if net.cfg.fine_channels.is_some() && sidecar.config.fine_channels.is_none() {
+    let (old, new) = (&sidecar.config, &net.cfg);
+    let added = |o: Option<i64>, n: Option<i64>| o.is_none() && n.is_some();
+    if added(old.fine_channels, new.fine_channels) || added(old.finest_channels, new.finest_channels) {
+        // Appended samples only: a checkpoint with the stride-4 branch but not the stride-8 one
+        // would need its columns moved, not padded.
+        if added(old.fine_channels, new.fine_channels) && old.finest_channels.is_some() {
+            return Err(ModelError::checkpoint(path, "cannot add the stride-8 branch in front of a stride-4 one".to_string()));
+        }
         add_fine_branch(net, &mut tensors)?;
     }
     copy_into(net, tensors, path, &HashMap::new())?;
     Ok(moved)
 }
 
-/// Widens a checkpoint without the stride-8 branch to `net`'s: the branch's conv keeps its
-/// fresh initialisation and fc6 and the class head get zero columns for the appended samples,
+/// Widens a checkpoint without the stride-8 or stride-4 branch to `net`'s: a new branch's
+/// conv keeps its fresh initialisation and fc6 and the class head get zero columns for the appended samples,
 /// so the widened network starts out computing exactly what the checkpoint did.
 fn add_fine_branch(net: &DetectorNet, tensors: &mut HashMap<String, Tensor>) -> Result<(), ModelError> {
     let _guard = tch::no_grad_guard();
     for (name, var) in net.vs.variables() {
-        if name.starts_with("recognition.fine.") {
+        if (name.starts_with("recognition.fine.") || name.starts_with("recognition.finest.")) && !tensors.contains_key(&name) {
             tensors.insert(name, var.f_detach()?.copy());
         }
     }

@@ -93,6 +93,9 @@ pub struct TrainArgs {
     /// objects); with --init from a checkpoint without them, training starts from its outputs.
     #[arg(long)]
     pub fine_channels: Option<i64>,
+    /// The same from the stride-4 map, appended after them.
+    #[arg(long)]
+    pub finest_channels: Option<i64>,
     /// Class names whose images are drawn --oversample-factor times per epoch (comma-separated).
     #[arg(long, value_delimiter = ',')]
     pub oversample: Vec<String>,
@@ -162,6 +165,9 @@ fn run_train(a: TrainArgs) -> Result<(), ModelError> {
     }
     if a.fine_channels.is_some() {
         config.fine_channels = a.fine_channels;
+    }
+    if a.finest_channels.is_some() {
+        config.finest_channels = a.finest_channels;
     }
     config.validate()?;
     let job = TrainJob {

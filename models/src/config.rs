@@ -159,6 +159,9 @@ pub struct ModelConfig {
     /// cell across. None (older sidecars): stride 16 only.
     #[serde(default)]
     pub fine_channels: Option<i64>,
+    /// The same from the stride-4 map (compact conv2, VGG-16 conv3_3), appended after them.
+    #[serde(default)]
+    pub finest_channels: Option<i64>,
 }
 
 /// Stride of both trunks' feature maps in input pixels.
@@ -166,6 +169,9 @@ pub const FEATURE_STRIDE: i64 = 16;
 
 /// Stride of the trunks' finer map (compact conv4, VGG-16 conv4_3) that `fine_channels` samples.
 pub const FINE_STRIDE: i64 = 8;
+
+/// Stride of the finest map (compact conv2, VGG-16 conv3_3) that `finest_channels` samples.
+pub const FINEST_STRIDE: i64 = 4;
 
 impl ModelConfig {
     /// A compact network small enough to train or run in a few milliseconds (64x64 input, fc7
@@ -210,6 +216,7 @@ impl ModelConfig {
             detect: DetectOptions::default(),
             descriptor: DescriptorConfig::default(),
             fine_channels: None,
+            finest_channels: None,
         }
     }
 
@@ -267,9 +274,17 @@ impl ModelConfig {
         }
     }
 
-    /// Channels of each sampled box: the stride-16 samples, then the stride-8 ones.
+    /// Channels of the trunk's stride-4 map.
+    pub fn trunk_finest_channels(&self) -> i64 {
+        match self.trunk {
+            TrunkKind::Compact => 2 * self.compact_width,
+            TrunkKind::Vgg16 => 256,
+        }
+    }
+
+    /// Channels of each sampled box: the stride-16 samples, then the stride-8 and -4 ones.
     pub fn sampled_channels(&self) -> i64 {
-        self.reduce_channels.unwrap_or_else(|| self.trunk_channels()) + self.fine_channels.unwrap_or(0)
+        self.reduce_channels.unwrap_or_else(|| self.trunk_channels()) + self.fine_channels.unwrap_or(0) + self.finest_channels.unwrap_or(0)
     }
 
     /// Channels of the map the descriptor is pooled from.
@@ -302,8 +317,8 @@ impl ModelConfig {
         if matches!(self.reduce_channels, Some(c) if c < 1) {
             return bad("reduce_channels must be positive".into());
         }
-        if matches!(self.fine_channels, Some(c) if c < 1) {
-            return bad("fine_channels must be positive".into());
+        if [self.fine_channels, self.finest_channels].iter().any(|c| matches!(c, Some(c) if *c < 1)) {
+            return bad("fine_channels and finest_channels must be positive".into());
         }
         if self.test_proposals == 0 || self.pre_nms == 0 {
             return bad("test_proposals and pre_nms must be positive".into());

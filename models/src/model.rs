@@ -7,7 +7,7 @@ use tch::nn::VarStore;
 use tch::{Device, Kind, Tensor};
 
 use crate::boxes::{self, BBox};
-use crate::config::{DescriptorSource, ModelConfig, FEATURE_STRIDE, FINE_STRIDE};
+use crate::config::{DescriptorSource, ModelConfig, FEATURE_STRIDE, FINEST_STRIDE, FINE_STRIDE};
 use crate::error::ModelError;
 use crate::localization::{self, bilinear_sample, LocalizationLayer};
 use crate::loss::{detection_loss, LossInputs, LossTerms};
@@ -28,10 +28,12 @@ pub struct RawDetections {
     pub objectness: Vec<f32>,
 }
 
-/// The maps boxes are sampled from: the (reduced) stride-16 map and the optional stride-8 one.
+/// The maps boxes are sampled from: the (reduced) stride-16 map and the optional stride-8
+/// and stride-4 ones.
 struct Maps {
     sampling: Tensor,
     fine: Option<Tensor>,
+    finest: Option<Tensor>,
 }
 
 /// Trunk, localization layer and recognition net in one VarStore.
@@ -88,19 +90,25 @@ impl DetectorNet {
 
     /// Trunk features and the maps boxes are sampled from.
     fn maps(&self, input: &Tensor) -> Result<(Tensor, Maps), ModelError> {
-        let (fine, feats) = self.trunk.forward_levels(input)?;
-        let sampling = self.rec.sampling_map(&feats)?;
-        let fine = self.rec.fine_map(&fine)?;
-        Ok((feats, Maps { sampling, fine }))
+        let levels = self.trunk.forward_levels(input)?;
+        let sampling = self.rec.sampling_map(&levels.s16)?;
+        let (fine, finest) = self.rec.fine_maps(&levels)?;
+        Ok((levels.s16, Maps { sampling, fine, finest }))
     }
 
     /// (N, C, G, G) samples of `boxes` (N, 4): the stride-16 map's channels, then the
-    /// stride-8 map's.
+    /// stride-8 and stride-4 maps'.
     fn sample(&self, maps: &Maps, boxes: &Tensor) -> Result<Tensor, ModelError> {
-        let coarse = bilinear_sample(&maps.sampling, boxes, FEATURE_STRIDE as f64, self.rec.grid())?;
-        match &maps.fine {
-            Some(f) => Ok(Tensor::f_cat(&[coarse, bilinear_sample(f, boxes, FINE_STRIDE as f64, self.rec.grid())?], 1)?),
-            None => Ok(coarse),
+        let g = self.rec.grid();
+        let mut parts = vec![bilinear_sample(&maps.sampling, boxes, FEATURE_STRIDE as f64, g)?];
+        for (map, stride) in [(&maps.fine, FINE_STRIDE), (&maps.finest, FINEST_STRIDE)] {
+            if let Some(m) = map {
+                parts.push(bilinear_sample(m, boxes, stride as f64, g)?);
+            }
+        }
+        match parts.len() {
+            1 => Ok(parts.remove(0)),
+            _ => Ok(Tensor::f_cat(&parts, 1)?),
         }
     }
 

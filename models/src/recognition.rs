@@ -79,8 +79,9 @@ pub struct RegionOutputs {
 #[derive(Debug)]
 pub struct RecognitionNet {
     reduce: Option<Conv>,
-    /// 1x1 conv on the trunk's stride-8 map (`fine_channels`).
+    /// 1x1 convs on the trunk's stride-8 and stride-4 maps (`fine_channels`, `finest_channels`).
     fine: Option<Conv>,
+    finest: Option<Conv>,
     fc6: Fc,
     fc7: Fc,
     objectness: Fc,
@@ -100,16 +101,16 @@ impl RecognitionNet {
             Some(r) => Some(Conv::new(&(p / "reduce"), c, r, 1, 1, 0, cfg.hidden_init())?),
             None => None,
         };
-        let fine = match cfg.fine_channels {
-            Some(f) => Some(Conv::new(&(p / "fine"), cfg.trunk_fine_channels(), f, 1, 1, 0, cfg.hidden_init())?),
-            None => None,
-        };
+        let branch = |name: &str, c_in: i64, c: Option<i64>| c.map(|c| Conv::new(&(p / name), c_in, c, 1, 1, 0, cfg.hidden_init())).transpose();
+        let fine = branch("fine", cfg.trunk_fine_channels(), cfg.fine_channels)?;
+        let finest = branch("finest", cfg.trunk_finest_channels(), cfg.finest_channels)?;
         let d_in = cfg.sampled_channels() * cfg.grid * cfg.grid;
         let [d6, d7] = cfg.fc_dims;
         let cls = p / "cls";
         Ok(RecognitionNet {
             reduce,
             fine,
+            finest,
             fc6: Fc::new(&(p / "fc6"), d_in, d6, cfg.hidden_init())?,
             fc7: Fc::new(&(p / "fc7"), d6, d7, cfg.hidden_init())?,
             objectness: Fc::new(&(p / "objectness"), d7, 1, PAPER_INIT)?,
@@ -134,12 +135,15 @@ impl RecognitionNet {
         }
     }
 
-    /// The stride-8 map sampled beside it, when `fine_channels` is set.
-    pub fn fine_map(&self, trunk_fine: &Tensor) -> Result<Option<Tensor>, ModelError> {
-        match &self.fine {
-            Some(f) => Ok(Some(f.forward(trunk_fine)?.f_relu()?)),
-            None => Ok(None),
-        }
+    /// The stride-8 and stride-4 maps sampled beside it, where configured.
+    pub fn fine_maps(&self, levels: &crate::trunk::Levels) -> Result<(Option<Tensor>, Option<Tensor>), ModelError> {
+        let map = |conv: &Option<Conv>, x: &Tensor| -> Result<Option<Tensor>, ModelError> {
+            match conv {
+                Some(c) => Ok(Some(c.forward(x)?.f_relu()?)),
+                None => Ok(None),
+            }
+        };
+        Ok((map(&self.fine, &levels.s8)?, map(&self.finest, &levels.s4)?))
     }
 
     /// fc7 features of (N, C, G, G) sampled boxes.

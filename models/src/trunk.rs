@@ -1,4 +1,4 @@
-//! Convolutional trunks (stride 16): torchvision's VGG-16 `features[:30]` and a compact CNN.
+//! Convolutional trunks (stride 16, with their stride-4 and -8 maps for thin objects): torchvision's VGG-16 `features[:30]` and a compact CNN.
 
 use tch::nn::Path;
 use tch::Tensor;
@@ -54,27 +54,32 @@ impl Vgg16Trunk {
         names
     }
 
-    /// conv4_3 + ReLU (stride 8) and conv5_3 + ReLU (stride 16).
-    pub fn forward_levels(&self, x: &Tensor) -> Result<(Tensor, Tensor), ModelError> {
+    /// conv3_3 (stride 4), conv4_3 (stride 8) and conv5_3 (stride 16), each after its ReLU.
+    pub fn forward_levels(&self, x: &Tensor) -> Result<Levels, ModelError> {
         let mut x = x.shallow_clone();
         let mut prev: Option<usize> = None;
-        let mut pools = 0;
-        let mut fine = None;
+        let mut pooled = Vec::new();
         for (index, conv) in &self.convs {
             if let Some(p) = prev {
                 if *index == p + 3 {
-                    if pools == 3 {
-                        fine = Some(x.shallow_clone());
-                    }
+                    pooled.push(x.shallow_clone());
                     x = x.f_max_pool2d([2, 2], [2, 2], [0, 0], [1, 1], false)?;
-                    pools += 1;
                 }
             }
             x = conv.forward(&x)?.f_relu()?;
             prev = Some(*index);
         }
-        Ok((fine.unwrap_or_else(|| x.shallow_clone()), x))
+        let at = |i: usize| pooled.get(i).map(|t| t.shallow_clone()).unwrap_or_else(|| x.shallow_clone());
+        Ok(Levels { s4: at(2), s8: at(3), s16: x.shallow_clone() })
     }
+}
+
+/// A trunk's feature maps at strides 4, 8 and 16.
+#[derive(Debug)]
+pub struct Levels {
+    pub s4: Tensor,
+    pub s8: Tensor,
+    pub s16: Tensor,
 }
 
 /// Compact CPU trunk: six 3x3 convs with ReLU, four of them stride 2 (total stride 16),
@@ -96,17 +101,16 @@ impl CompactTrunk {
         Ok(CompactTrunk { convs })
     }
 
-    /// conv4 (stride 8, 4w channels) and conv6 (stride 16, 8w channels).
-    pub fn forward_levels(&self, x: &Tensor) -> Result<(Tensor, Tensor), ModelError> {
+    /// conv2 (stride 4, 2w channels), conv4 (stride 8, 4w) and conv6 (stride 16, 8w).
+    pub fn forward_levels(&self, x: &Tensor) -> Result<Levels, ModelError> {
         let mut x = x.shallow_clone();
-        let mut fine = None;
-        for (i, conv) in self.convs.iter().enumerate() {
+        let mut taps = Vec::new();
+        for conv in &self.convs {
             x = conv.forward(&x)?.f_relu()?;
-            if i == 3 {
-                fine = Some(x.shallow_clone());
-            }
+            taps.push(x.shallow_clone());
         }
-        Ok((fine.unwrap_or_else(|| x.shallow_clone()), x))
+        let at = |i: usize| taps.get(i).map(|t| t.shallow_clone()).unwrap_or_else(|| x.shallow_clone());
+        Ok(Levels { s4: at(1), s8: at(3), s16: x.shallow_clone() })
     }
 }
 
@@ -127,11 +131,11 @@ impl Trunk {
 
     /// The stride-16 feature map.
     pub fn forward(&self, x: &Tensor) -> Result<Tensor, ModelError> {
-        Ok(self.forward_levels(x)?.1)
+        Ok(self.forward_levels(x)?.s16)
     }
 
-    /// The stride-8 and stride-16 maps.
-    pub fn forward_levels(&self, x: &Tensor) -> Result<(Tensor, Tensor), ModelError> {
+    /// The stride-4, -8 and -16 maps.
+    pub fn forward_levels(&self, x: &Tensor) -> Result<Levels, ModelError> {
         match self {
             Trunk::Compact(t) => t.forward_levels(x),
             Trunk::Vgg16(t) => t.forward_levels(x),

@@ -281,11 +281,12 @@ fn a_descriptor_appended_to_a_trained_head_leaves_base_scores_unchanged() -> Res
 }
 
 #[test]
-fn a_checkpoint_widened_with_the_stride8_branch_starts_from_its_outputs_and_learns_it() -> Result<(), ModelError> {
+fn a_checkpoint_widened_with_the_stride8_and_stride4_branches_starts_from_its_outputs_and_learns_them() -> Result<(), ModelError> {
     let dir = tempfile::tempdir().map_err(|e| ModelError::Io { path: "tmp".into(), source: e })?;
     let (det, path) = trained_detector(dir.path())?;
     let mut cfg = common::tiny_config();
     cfg.fine_channels = Some(4);
+    cfg.finest_channels = Some(2);
     let mut net = DetectorNet::new(&cfg, 2, Device::Cpu)?;
     checkpoint::init_from(&mut net, &path)?;
     let (img, _, _) = common::square_image(&mut ChaCha8Rng::seed_from_u64(9));
@@ -294,17 +295,17 @@ fn a_checkpoint_widened_with_the_stride8_branch_starts_from_its_outputs_and_lear
     assert_eq!(a.proposals, b.proposals);
     let worst = a.probs.iter().zip(&b.probs).map(|(p, q)| (p - q).abs()).fold(0.0f32, f32::max);
     assert!(worst < 1e-5, "probabilities moved by {worst}");
-    // fc6 reads the stride-16 samples, then the stride-8 ones: the latter start at zero.
+    // fc6 reads the stride-16 samples, then the stride-8 and stride-4 ones: these start at zero.
     let coarse = cfg.reduce_channels.unwrap_or(0) * cfg.grid * cfg.grid;
-    let fc6 = |n: &DetectorNet| n.vs.variables().get("recognition.fc6.weight").map(|w| w.narrow(1, coarse, 4 * cfg.grid * cfg.grid).abs().sum(tch::Kind::Float).double_value(&[]));
+    let fc6 = |n: &DetectorNet| n.vs.variables().get("recognition.fc6.weight").map(|w| w.narrow(1, coarse, 6 * cfg.grid * cfg.grid).abs().sum(tch::Kind::Float).double_value(&[]));
     assert_eq!(fc6(&net), Some(0.0));
     train::train(&mut net, &common::two_classes(), &common::prepared_squares(6, 3), &[], &quick(5), |_, _, _| Ok(()))?;
-    assert!(fc6(&net).is_some_and(|s| s > 0.0), "the stride-8 columns did not learn");
+    assert!(fc6(&net).is_some_and(|s| s > 0.0), "the stride-8 and -4 columns did not learn");
     // The widened network saves and loads like any other.
     let wide = dir.path().join("wide.safetensors");
     checkpoint::save(&net, &common::two_classes(), "abc", 5, serde_json::json!({}), &wide)?;
     let loaded = Detector::load(&wide, Device::Cpu)?;
-    assert_eq!(loaded.net().cfg.fine_channels, Some(4));
+    assert_eq!((loaded.net().cfg.fine_channels, loaded.net().cfg.finest_channels), (Some(4), Some(2)));
     let boxes = [BBox::new(2.0, 3.0, 30.0, 40.0)];
     let f = Detector::from_net(net, common::two_classes())?.features(&img, &boxes)?;
     assert!(f.allclose(&loaded.features(&img, &boxes)?, 1e-6, 1e-6, false));
