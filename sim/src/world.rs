@@ -237,6 +237,12 @@ impl World {
     /// instance id, or None when no free spot was found.
     pub fn place_random(&mut self, class_id: u32, rng: &mut ChaCha8Rng) -> Result<Option<u32>, SimError> {
         let model = catalog::build_instance(class_id, rng).ok_or(SimError::UnknownClass(class_id))?;
+        self.place_model_random(model, rng)
+    }
+
+    /// Places `model` (a given instance, e.g. one the robot was taught) at a random free spot
+    /// of the workspace with a random yaw; returns its instance id, or None when none was free.
+    pub fn place_model_random(&mut self, model: ObjectModel, rng: &mut ChaCha8Rng) -> Result<Option<u32>, SimError> {
         let r_self = footprint(&model);
         for _ in 0..200 {
             let r = rng.gen_range(PLACE_RADIUS.0..PLACE_RADIUS.1);
@@ -307,6 +313,23 @@ mod tests {
             // resting on the table: box bottom at z = 0
             assert!((o.pose.translation.z - o.half_extents().z).abs() < 1e-9);
             assert!(!catalog::class_by_id(o.class_id).expect("class").novel);
+        }
+    }
+
+    #[test]
+    fn a_given_instance_is_placed_whole_at_a_free_spot() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let novel = catalog::novel_classes();
+        let model = catalog::build_instance(novel[0].id, &mut rng).expect("novel class");
+        let mut w = World::random(4, &WorldConfig { max_objects: 6, ..Default::default() }).expect("world");
+        let before = w.objects.len();
+        let id = w.place_model_random(model.clone(), &mut rng).expect("valid").expect("a free spot");
+        assert_eq!(w.objects.len(), before + 1);
+        let placed = w.objects.iter().find(|o| o.instance_id == id).expect("placed");
+        assert_eq!((placed.model.clone(), placed.class_id), (model.clone(), novel[0].id));
+        for o in w.objects.iter().filter(|o| o.instance_id != id) {
+            let d = (o.pose.translation.vector.xy() - placed.pose.translation.vector.xy()).norm();
+            assert!(d > 0.9 * (footprint(&o.model) + footprint(&model)), "overlaps instance {}", o.instance_id);
         }
     }
 

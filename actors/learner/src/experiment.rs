@@ -87,6 +87,9 @@ pub struct SamplerSummary {
     pub base_top1: Vec<f64>,
     /// Top-1 on the added classes' test samples after each addition.
     pub added_top1: Vec<f64>,
+    /// With `robot`: top-1 on other instances of the added classes (not the taught one) in
+    /// base scenes, after each addition; a harder test than the paper's.
+    pub other_instances_top1: Vec<f64>,
     /// Mixed accuracy at ratio 0.1 after each addition.
     pub mixed_at_0_1: Vec<f64>,
     /// Accuracy on the new samples drawn at ratio 0.1.
@@ -207,19 +210,21 @@ pub fn run(cfg: &ExperimentConfig) -> Result<Vec<SamplerSummary>, LearnerError> 
     let mut positives: Vec<Features> = Vec::new();
     let mut scenes: Vec<crate::learner::SceneSamples> = Vec::new();
     let mut tests: Vec<Features> = Vec::new();
+    let mut others: Vec<Features> = Vec::new();
     let b = bar(novel.len(), "novel classes", cfg.progress);
     for (ci, class) in novel.iter().enumerate() {
         let cseed = cfg.seed.wrapping_mul(1000).wrapping_add(ci as u64 * 17 + 5);
         // Positives.
         let lc = &cfg.learner;
         if cfg.source == Source::Scene {
-            let (_, feats) = scene_samples(&det, &renderer, k, class.id, cseed ^ 0x5CE7E, cfg.views, 0.55)?;
+            let (_, feats) = scene_samples(&det, &renderer, k, Placed::Class(class.id), cseed ^ 0x5CE7E, cfg.views, 0.55)?;
             positives.push(feats);
         }
         let (mut scene_pos, mut scene_neg) = (Features::new(det.feature_dim()), Features::new(det.feature_dim()));
+        let mut taught = None;
         let crops: Vec<TeachCrop> = match cfg.source {
             Source::Scene => vec![],
-            Source::SceneCrops => scene_frames(&renderer, k, class.id, cseed ^ 0x5CE7E, cfg.views, 0.55)
+            Source::SceneCrops => scene_frames(&renderer, k, Placed::Class(class.id), cseed ^ 0x5CE7E, cfg.views, 0.55)
                 .iter()
                 .filter_map(|(f, id)| {
                     let o = f.objects.iter().find(|o| o.instance_id == *id)?;
@@ -230,6 +235,7 @@ pub fn run(cfg: &ExperimentConfig) -> Result<Vec<SamplerSummary>, LearnerError> 
                 let mut rng = ChaCha8Rng::seed_from_u64(cseed);
                 let mut world = World::empty(cseed, true);
                 let model = catalog::build_instance(class.id, &mut rng).ok_or(hri_sim::SimError::UnknownClass(class.id))?;
+                taught = Some(model.clone());
                 let id = world.add_object(model, rng.gen_range(0.55..0.7), rng.gen_range(-0.15..0.15), rng.gen_range(-3.1..3.1))?;
                 let base = catalog::base_classes();
                 for _ in 0..rng.gen_range(0..5) {
@@ -276,9 +282,17 @@ pub fn run(cfg: &ExperimentConfig) -> Result<Vec<SamplerSummary>, LearnerError> 
             positives.push(p);
         }
         scenes.push(crate::learner::SceneSamples { positive: scene_pos, negatives: scene_neg });
-        // Test portion: other instances in base scenes, seen from the workbench viewpoints.
-        let (_, t) = scene_samples(&det, &renderer, k, class.id, cseed ^ 0x7E57, cfg.test_views, 0.55)?;
-        tests.push(t);
+        // Test portion: the taught instance (robot: the paper's test portion is part of the
+        // object's own collection) or other instances, placed in base scenes at new spots and
+        // seen from the workbench viewpoints.
+        let (_, t) = scene_samples(&det, &renderer, k, Placed::Class(class.id), cseed ^ 0x7E57, cfg.test_views, 0.55)?;
+        match &taught {
+            Some(m) => {
+                tests.push(scene_samples(&det, &renderer, k, Placed::Instance(m), cseed ^ 0x7E58, cfg.test_views, 0.55)?.1);
+                others.push(t);
+            }
+            None => tests.push(t),
+        }
         b.inc(1);
     }
     b.finish_and_clear();
@@ -289,7 +303,7 @@ pub fn run(cfg: &ExperimentConfig) -> Result<Vec<SamplerSummary>, LearnerError> 
     let csv_path = cfg.out.join("incremental.csv");
     let mut csv = std::fs::File::create(&csv_path).map_err(|e| LearnerError::io(&csv_path, e))?;
     let w = |csv: &mut std::fs::File, s: String| csv.write_all(s.as_bytes()).map_err(|e| LearnerError::io(&csv_path, e));
-    w(&mut csv, "sampler,source,seed,added,ratio,accuracy,base_top1,added_top1,drawn_added_top1,teach_ms\n".into())?;
+    w(&mut csv, "sampler,source,seed,added,ratio,accuracy,base_top1,added_top1,drawn_added_top1,other_instances_top1,teach_ms\n".into())?;
     let mut summaries = Vec::new();
     for kind in [SamplerKind::Confusion, SamplerKind::Uniform] {
         let mut lc = cfg.learner.clone();
@@ -301,12 +315,14 @@ pub fn run(cfg: &ExperimentConfig) -> Result<Vec<SamplerSummary>, LearnerError> 
             sampler: kind,
             base_top1: vec![base_acc(&learner)],
             added_top1: vec![],
+            other_instances_top1: vec![],
             mixed_at_0_1: vec![],
             added_at_0_1: vec![],
             sweep: vec![],
             teach_ms: vec![],
         };
         let mut added_test = Labelled { features: Features::new(det.feature_dim()), rows: vec![] };
+        let mut other_test = Labelled { features: Features::new(det.feature_dim()), rows: vec![] };
         for (ci, class) in novel.iter().enumerate() {
             let t = Instant::now();
             let out = learner.teach_features(ci as u64 + 1, class.name, None, &positives[ci], &scenes[ci], &mut |_| {})?;
@@ -314,6 +330,12 @@ pub fn run(cfg: &ExperimentConfig) -> Result<Vec<SamplerSummary>, LearnerError> 
             for i in 0..tests[ci].rows() {
                 added_test.features.push(tests[ci].row(i));
                 added_test.rows.push(out.row);
+            }
+            if let Some(o) = others.get(ci) {
+                for i in 0..o.rows() {
+                    other_test.features.push(o.row(i));
+                    other_test.rows.push(out.row);
+                }
             }
             let h = &learner.model().head;
             let base_correct = correct(h, &base_test);
@@ -327,17 +349,19 @@ pub fn run(cfg: &ExperimentConfig) -> Result<Vec<SamplerSummary>, LearnerError> 
                 let base_hits = base_correct.iter().filter(|c| **c).count();
                 ((base_hits + hits) as f64 / (nb + n_new) as f64, hits as f64 / n_new as f64)
             };
+            let other = if other_test.rows.is_empty() { f64::NAN } else { top1(h, &other_test) };
             let mut sweep = Vec::new();
             for &r in &ratios {
                 let (acc, drawn) = mix(r, &mut rng);
                 sweep.push(acc);
                 let b1 = frac(&base_correct);
                 let a1 = frac(&new_correct);
-                w(&mut csv, format!("{kind:?},{:?},{},{},{r:.2},{acc:.4},{b1:.4},{a1:.4},{drawn:.4},{ms:.1}\n", cfg.source, cfg.seed, ci + 1))?;
+                w(&mut csv, format!("{kind:?},{:?},{},{},{r:.2},{acc:.4},{b1:.4},{a1:.4},{drawn:.4},{other:.4},{ms:.1}\n", cfg.source, cfg.seed, ci + 1))?;
             }
             let (m01, d01) = mix(0.1, &mut rng);
             s.base_top1.push(frac(&base_correct));
             s.added_top1.push(frac(&new_correct));
+            s.other_instances_top1.push(other);
             s.mixed_at_0_1.push(m01);
             s.added_at_0_1.push(d01);
             s.sweep.push(sweep);
@@ -363,10 +387,19 @@ pub fn run(cfg: &ExperimentConfig) -> Result<Vec<SamplerSummary>, LearnerError> 
     Ok(summaries)
 }
 
-/// In-frame features of an instance of `class` placed in `n` random base scenes, each seen
-/// from a random viewpoint `near`..`near + 0.65` m away (objects under 8 px are skipped).
-fn scene_samples(det: &Detector, renderer: &Renderer, k: Intrinsics, class: u32, seed: u64, n: usize, near: f64) -> Result<(usize, Features), LearnerError> {
-    let frames = scene_frames(renderer, k, class, seed, n, near);
+/// What is placed in each test scene.
+#[derive(Clone, Copy)]
+enum Placed<'a> {
+    /// A fresh instance of the class.
+    Class(u32),
+    /// This instance (the one the robot was taught).
+    Instance(&'a hri_sim::catalog::ObjectModel),
+}
+
+/// In-frame features of `what` placed in `n` random base scenes, each seen from a random
+/// viewpoint `near`..`near + 0.65` m away (objects under 8 px are skipped).
+fn scene_samples(det: &Detector, renderer: &Renderer, k: Intrinsics, what: Placed, seed: u64, n: usize, near: f64) -> Result<(usize, Features), LearnerError> {
+    let frames = scene_frames(renderer, k, what, seed, n, near);
     let mut t = Features::new(det.feature_dim());
     for (f, id) in &frames {
         if let Some(o) = f.objects.iter().find(|o| o.instance_id == *id && o.bbox[2] >= 8.0 && o.bbox[3] >= 8.0) {
@@ -377,15 +410,19 @@ fn scene_samples(det: &Detector, renderer: &Renderer, k: Intrinsics, class: u32,
     Ok((frames.len(), t))
 }
 
-/// `n` random base scenes with an instance of `class` placed in each (and its instance id).
-fn scene_frames(renderer: &Renderer, k: Intrinsics, class: u32, seed: u64, n: usize, near: f64) -> Vec<(Frame, u32)> {
+/// `n` random base scenes with `what` placed in each (and its instance id).
+fn scene_frames(renderer: &Renderer, k: Intrinsics, what: Placed, seed: u64, n: usize, near: f64) -> Vec<(Frame, u32)> {
     (0..n)
         .into_par_iter()
         .filter_map(|j| {
             let s = seed.wrapping_add(j as u64 * 7919);
             let mut rng = ChaCha8Rng::seed_from_u64(s);
             let mut world = World::random(s, &hri_sim::WorldConfig { max_objects: 6, ..Default::default() }).ok()?;
-            let id = world.place_random(class, &mut rng).ok()??;
+            let id = match what {
+                Placed::Class(c) => world.place_random(c, &mut rng),
+                Placed::Instance(m) => world.place_model_random(m.clone(), &mut rng),
+            }
+            .ok()??;
             let target = world.objects.iter().find(|o| o.instance_id == id)?.center();
             let f = renderer.render(&world, &random_view(k, target, (near, near + 0.65), &mut rng));
             Some((f, id))
@@ -433,11 +470,15 @@ pub fn summary_text(s: &[SamplerSummary]) -> String {
         let bk = x.base_top1.last().copied().unwrap_or(0.0);
         let mean_ms = x.teach_ms.iter().sum::<f64>() / x.teach_ms.len().max(1) as f64;
         t.push_str(&format!(
-            "{:?}: base top-1 {b0:.3} -> {bk:.3} after {k} classes (drop {:.1} points); added-class top-1 {:.3} (drawn at ratio 0.1: {:.3}); mixed top-1 at ratio 0.1 {:.3}; head training {mean_ms:.0} ms/class\n",
+            "{:?}: base top-1 {b0:.3} -> {bk:.3} after {k} classes (drop {:.1} points); added-class top-1 {:.3} (drawn at ratio 0.1: {:.3}){}; mixed top-1 at ratio 0.1 {:.3}; head training {mean_ms:.0} ms/class\n",
             x.sampler,
             (b0 - bk) * 100.0,
             x.added_top1.last().copied().unwrap_or(0.0),
             x.added_at_0_1.last().copied().unwrap_or(0.0),
+            match x.other_instances_top1.last() {
+                Some(o) if o.is_finite() => format!("; other instances of the added classes {o:.3}"),
+                _ => String::new(),
+            },
             x.mixed_at_0_1.last().copied().unwrap_or(0.0),
         ));
     }
