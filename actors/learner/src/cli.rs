@@ -50,7 +50,7 @@ pub struct IncrementalArgs {
     #[arg(long, default_value_t = 1e-4)]
     pub weight_decay: f32,
     /// SGD epochs per class.
-    #[arg(long, default_value_t = 60)]
+    #[arg(long, default_value_t = 40)]
     pub epochs: usize,
     /// Calibrate each new column's bias to win on at most this share of held-out bank
     /// samples (0 turns calibration off).

@@ -32,7 +32,7 @@ pub struct SgdConfig {
 
 impl Default for SgdConfig {
     fn default() -> Self {
-        SgdConfig { lr: 0.05, momentum: 0.9, weight_decay: 1e-4, epochs: 60, batch: 32 }
+        SgdConfig { lr: 0.05, momentum: 0.9, weight_decay: 1e-4, epochs: 40, batch: 32 }
     }
 }
 

@@ -18,12 +18,30 @@ use crate::fsio::Features;
 /// Standard deviation of a new row's initial weights (the paper's N(0, 0.01)).
 pub const INIT_STD: f32 = 0.01;
 
+/// Dot product in eight independent lanes, so that it vectorises (a single running sum is
+/// kept in order by the compiler and does not); the same order every call, so deterministic.
+pub fn dot(a: &[f32], b: &[f32]) -> f32 {
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let mut lanes = [0.0f32; 8];
+    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
+    let tail: f32 = ca.remainder().iter().zip(cb.remainder()).map(|(x, y)| x * y).sum();
+    for (x, y) in ca.zip(cb) {
+        if let (Ok(x), Ok(y)) = (<&[f32; 8]>::try_from(x), <&[f32; 8]>::try_from(y)) {
+            for k in 0..8 {
+                lanes[k] += x[k] * y[k];
+            }
+        }
+    }
+    lanes.iter().sum::<f32>() + tail
+}
+
 /// Logits of every row for feature vector `x`.
 pub fn logits(head: &HeadWeights, x: &[f32]) -> Vec<f32> {
     (0..head.rows)
         .map(|r| {
             let w = &head.weight[r * head.cols..(r + 1) * head.cols];
-            w.iter().zip(x).map(|(a, b)| a * b).sum::<f32>() + head.bias[r]
+            dot(w, x) + head.bias[r]
         })
         .collect()
 }
@@ -203,7 +221,7 @@ pub fn train_row(
     let loss_of = |w: &[f32], b: f32| -> f32 {
         xs.iter()
             .map(|(x, y, wt, lse)| {
-                let m = w.iter().zip(x.iter()).map(|(a, c)| a * c).sum::<f32>() + b - lse;
+                let m = dot(w, x) + b - lse;
                 wt * if *y > 0.5 { softplus(-m) } else { softplus(m) }
             })
             .sum()
@@ -212,23 +230,35 @@ pub fn train_row(
     let mut order: Vec<usize> = (0..xs.len()).collect();
     let n = xs.len() as f32;
     let mut steps = 0;
-    let mut loss = initial_loss;
-    let mut gw = vec![0.0f32; d];
+
+    // Gradient (weights, bias) and loss of a slice of a batch.
+    let grad = |idx: &[usize], w: &[f32], b: f32, scale: f32| -> (Vec<f32>, f32, f32) {
+        let mut gw = vec![0.0f32; d];
+        let (mut gb, mut l) = (0.0f32, 0.0f32);
+        for &i in idx {
+            let (x, y, wt, lse) = xs[i];
+            let m = dot(w, x) + b - lse;
+            l += wt * if y > 0.5 { softplus(-m) } else { softplus(m) };
+            let g = (1.0 / (1.0 + (-m).exp()) - y) * wt * scale;
+            for (gk, xk) in gw.iter_mut().zip(x) {
+                *gk += g * xk;
+            }
+            gb += g;
+        }
+        (gw, gb, l)
+    };
     for epoch in 0..sgd.epochs {
         order.shuffle(rng);
+        // The loss over the epoch's own forward passes (no extra pass over the samples).
+        let mut epoch_loss = 0.0f32;
         for batch in order.chunks(sgd.batch) {
-            gw.iter_mut().for_each(|g| *g = 0.0);
-            let mut gb = 0.0f32;
             let scale = n / batch.len() as f32;
-            for &i in batch {
-                let (x, y, wt, lse) = xs[i];
-                let m = w.iter().zip(x).map(|(a, c)| a * c).sum::<f32>() + b - lse;
-                let g = (1.0 / (1.0 + (-m).exp()) - y) * wt * scale;
-                for (gk, xk) in gw.iter_mut().zip(x) {
-                    *gk += g * xk;
-                }
-                gb += g;
-            }
+            // Two halves on two threads, summed in a fixed order: deterministic.
+            let (lo, hi) = batch.split_at(batch.len() / 2);
+            let ((mut gw, gb1, l1), (gw2, gb2, l2)) = rayon::join(|| grad(lo, &w, b, scale), || grad(hi, &w, b, scale));
+            gw.iter_mut().zip(&gw2).for_each(|(a, c)| *a += c);
+            let gb = gb1 + gb2;
+            epoch_loss += l1 + l2;
             for k in 0..d {
                 vw[k] = sgd.momentum * vw[k] + gw[k] + sgd.weight_decay * w[k];
                 w[k] -= lr_w * vw[k];
@@ -237,11 +267,14 @@ pub fn train_row(
             b -= lr_b * vb;
             steps += 1;
         }
-        loss = loss_of(&w, b);
-        if !loss.is_finite() {
-            return Err(LearnerError::Diverged(format!("loss {loss} at epoch {epoch}")));
+        if !epoch_loss.is_finite() {
+            return Err(LearnerError::Diverged(format!("loss {epoch_loss} at epoch {epoch}")));
         }
-        progress((epoch + 1) as f32 / sgd.epochs as f32, loss);
+        progress((epoch + 1) as f32 / sgd.epochs as f32, epoch_loss);
+    }
+    let loss = loss_of(&w, b);
+    if !loss.is_finite() {
+        return Err(LearnerError::Diverged(format!("loss {loss} after training")));
     }
     let mut out = head.clone();
     out.weight[row * d..(row + 1) * d].copy_from_slice(&w);
@@ -270,6 +303,17 @@ mod tests {
             f.push(&row);
         }
         f
+    }
+
+    #[test]
+    fn dot_equals_the_plain_sum_for_every_tail_length() {
+        let mut rng = ChaCha8Rng::seed_from_u64(2);
+        for n in [0, 1, 7, 8, 9, 17, 100] {
+            let a: Vec<f32> = (0..n).map(|_| normal(&mut rng)).collect();
+            let b: Vec<f32> = (0..n).map(|_| normal(&mut rng)).collect();
+            let plain: f64 = a.iter().zip(&b).map(|(x, y)| (*x as f64) * (*y as f64)).sum();
+            assert!((dot(&a, &b) as f64 - plain).abs() < 1e-4, "n {n}");
+        }
     }
 
     #[test]
