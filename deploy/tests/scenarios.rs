@@ -49,13 +49,13 @@ fn an_object_not_on_the_table_is_not_fetched() {
     assert!(robot_lines.iter().any(|l| l.contains("see") && l.contains("cup")), "no 'I can't see a cup': {robot_lines:?}");
 }
 
-/// "This is a spoon" about a spoon the robot took for a toothbrush: the robot says it was
-/// wrong, refines its spoon class and then fetches the spoon.
+/// "This is a fork" about a fork the robot took for a toothbrush: the robot says it was
+/// wrong, refines its fork class and then fetches the fork.
 #[test]
 fn a_mislabelled_known_class_is_corrected_then_fetched() {
     let _g = serial();
     let r = demo("correct_existing");
-    assert_passed_handing_over(&r, "spoon");
+    assert_passed_handing_over(&r, "fork");
     let robot = lines_of(&r, "robot");
     assert!(robot.iter().any(|l| l.starts_with("sorry, i thought it was")), "no correction was made: {robot:?}");
 }

@@ -122,19 +122,22 @@ pub fn calibrate_bias(head: &mut HeadWeights, row: usize, negatives: &Features, 
     Calibration { shift, fpr_before, fpr_after: win_rate(head, row, negatives) }
 }
 
-/// Raises row `row`'s bias just enough that it wins on one of `positives` (the object the
-/// person pointed at, as the fixed camera sees it), unless that would make it win on any of
-/// `scene_negatives` or on more than `max_fpr` of `held_out`.
+/// Raises row `row`'s bias just enough that it wins on at least half of `positives` (the
+/// object the person pointed at, as the fixed camera sees it: its box and the proposals the
+/// detector refines onto it, so that the box the detector keeps is likely among them), unless
+/// that would make it win on any of `scene_negatives` or on more than `max_fpr` of `held_out`.
 pub fn raise_to_win(head: &mut HeadWeights, row: usize, positives: &Features, scene_negatives: &Features, held_out: &Features, max_fpr: f64) -> Raise {
     const EPS: f32 = 1e-4;
     let none = Raise { need: 0.0, scene_room: f32::INFINITY, bank_room: f32::INFINITY, bank_fpr_at_need: 0.0, applied: 0.0 };
     if row >= head.rows {
         return none;
     }
-    let m = (0..positives.rows()).map(|i| margin(head, row, positives.row(i))).filter(|v| v.is_finite()).fold(f32::NEG_INFINITY, f32::max);
-    if !m.is_finite() || m > 0.0 {
-        return none;
-    }
+    let mut ms: Vec<f32> = (0..positives.rows()).map(|i| margin(head, row, positives.row(i))).filter(|v| v.is_finite()).collect();
+    ms.sort_by(|a, b| b.total_cmp(a));
+    let m = match ms.get(ms.len().div_ceil(2).saturating_sub(1)) {
+        Some(&m) if m <= 0.0 => m,
+        _ => return none,
+    };
     let need = -m + EPS;
     let scene_room = (0..scene_negatives.rows()).map(|i| -margin(head, row, scene_negatives.row(i))).fold(f32::INFINITY, f32::min) - EPS;
     let mut bank: Vec<f32> = (0..held_out.rows()).map(|i| margin(head, row, held_out.row(i))).filter(|v| v.is_finite()).collect();
@@ -395,7 +398,7 @@ mod tests {
         let mut a = h.clone();
         let r = raise_to_win(&mut a, 3, &positives, &Features::new(4), &far, 0.0);
         assert!(r.applied > 0.0 && margin(&a, 3, &pos) > 0.0 && win_rate(&a, 3, &far) == 0.0, "{r:?}");
-        assert!(margin(&a, 3, &[0.5, 0.0, 0.0, 0.0]) < 0.0, "raised to win on the easiest positive only");
+        assert!(margin(&a, 3, &[0.5, 0.0, 0.0, 0.0]) < 0.0, "raised to win on one of two positives only");
         // A scene negative just like the object: no raise.
         let mut twin = Features::new(4);
         twin.push(&pos);
@@ -411,5 +414,12 @@ mod tests {
         assert_eq!(raise_to_win(&mut c, 3, &positives, &Features::new(4), &bank, 0.05).applied, 0.0, "10 of 60 is over 5%");
         let mut d = h.clone();
         assert!(raise_to_win(&mut d, 3, &positives, &Features::new(4), &bank, 0.2).applied > 0.0, "10 of 60 is under 20%");
+        // Of three positives it must win on two: the easiest and the middle one.
+        let mut three = positives.clone();
+        three.push(&[0.2, 0.0, 0.0, 0.0]);
+        let mut e = h.clone();
+        assert!(raise_to_win(&mut e, 3, &three, &Features::new(4), &far, 0.0).applied > 0.0);
+        let won = |hh: &HeadWeights| (0..three.rows()).filter(|&i| margin(hh, 3, three.row(i)) > 0.0).count();
+        assert_eq!(won(&e), 2);
     }
 }
