@@ -79,6 +79,14 @@ pub struct Labelled {
     pub rows: Vec<usize>,
 }
 
+impl Labelled {
+    /// Appends every row of `f`, labelled `row`.
+    fn extend(&mut self, f: &Features, row: usize) {
+        self.features.extend(f);
+        self.rows.extend(std::iter::repeat_n(row, f.rows()));
+    }
+}
+
 /// Summary of a run, per sampler.
 #[derive(Debug, Clone)]
 pub struct SamplerSummary {
@@ -327,15 +335,9 @@ pub fn run(cfg: &ExperimentConfig) -> Result<Vec<SamplerSummary>, LearnerError> 
             let t = Instant::now();
             let out = learner.teach_features(ci as u64 + 1, class.name, None, &positives[ci], &scenes[ci], &mut |_| {})?;
             let ms = t.elapsed().as_secs_f64() * 1e3;
-            for i in 0..tests[ci].rows() {
-                added_test.features.push(tests[ci].row(i));
-                added_test.rows.push(out.row);
-            }
+            added_test.extend(&tests[ci], out.row);
             if let Some(o) = others.get(ci) {
-                for i in 0..o.rows() {
-                    other_test.features.push(o.row(i));
-                    other_test.rows.push(out.row);
-                }
+                other_test.extend(o, out.row);
             }
             let h = &learner.model().head;
             let base_correct = correct(h, &base_test);
