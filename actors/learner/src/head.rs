@@ -27,10 +27,8 @@ pub fn dot(a: &[f32], b: &[f32]) -> f32 {
     let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
     let tail: f32 = ca.remainder().iter().zip(cb.remainder()).map(|(x, y)| x * y).sum();
     for (x, y) in ca.zip(cb) {
-        if let (Ok(x), Ok(y)) = (<&[f32; 8]>::try_from(x), <&[f32; 8]>::try_from(y)) {
-            for k in 0..8 {
-                lanes[k] += x[k] * y[k];
-            }
+        for k in 0..8 {
+            lanes[k] += x[k] * y[k];
         }
     }
     lanes.iter().sum::<f32>() + tail
@@ -234,34 +232,25 @@ pub fn train_row(
     let n = xs.len() as f32;
     let mut steps = 0;
 
-    // Gradient (weights, bias) and loss of a slice of a batch.
-    let grad = |idx: &[usize], w: &[f32], b: f32, scale: f32| -> (Vec<f32>, f32, f32) {
-        let mut gw = vec![0.0f32; d];
-        let (mut gb, mut l) = (0.0f32, 0.0f32);
-        for &i in idx {
-            let (x, y, wt, lse) = xs[i];
-            let m = dot(w, x) + b - lse;
-            l += wt * if y > 0.5 { softplus(-m) } else { softplus(m) };
-            let g = (1.0 / (1.0 + (-m).exp()) - y) * wt * scale;
-            for (gk, xk) in gw.iter_mut().zip(x) {
-                *gk += g * xk;
-            }
-            gb += g;
-        }
-        (gw, gb, l)
-    };
+    let mut gw = vec![0.0f32; d];
     for epoch in 0..sgd.epochs {
         order.shuffle(rng);
         // The loss over the epoch's own forward passes (no extra pass over the samples).
         let mut epoch_loss = 0.0f32;
         for batch in order.chunks(sgd.batch) {
+            gw.iter_mut().for_each(|g| *g = 0.0);
+            let mut gb = 0.0f32;
             let scale = n / batch.len() as f32;
-            // Two halves on two threads, summed in a fixed order: deterministic.
-            let (lo, hi) = batch.split_at(batch.len() / 2);
-            let ((mut gw, gb1, l1), (gw2, gb2, l2)) = rayon::join(|| grad(lo, &w, b, scale), || grad(hi, &w, b, scale));
-            gw.iter_mut().zip(&gw2).for_each(|(a, c)| *a += c);
-            let gb = gb1 + gb2;
-            epoch_loss += l1 + l2;
+            for &i in batch {
+                let (x, y, wt, lse) = xs[i];
+                let m = dot(&w, x) + b - lse;
+                epoch_loss += wt * if y > 0.5 { softplus(-m) } else { softplus(m) };
+                let g = (1.0 / (1.0 + (-m).exp()) - y) * wt * scale;
+                for (gk, xk) in gw.iter_mut().zip(x) {
+                    *gk += g * xk;
+                }
+                gb += g;
+            }
             for k in 0..d {
                 vw[k] = sgd.momentum * vw[k] + gw[k] + sgd.weight_decay * w[k];
                 w[k] -= lr_w * vw[k];
