@@ -23,7 +23,9 @@ fn request(id: u64, rng: &mut ChaCha8Rng) -> TeachRequest {
     let base: [u8; 3] = [rng.gen(), rng.gen(), rng.gen()];
     let crops = (0..40)
         .map(|i| {
-            let (w, h) = (rng.gen_range(60..110u32), rng.gen_range(60..110u32));
+            // As the detector's collection cuts them: the longer side is its crop_size (128).
+            let short = rng.gen_range(90..=128u32);
+            let (w, h) = if i % 2 == 0 { (128, short) } else { (short, 128) };
             let rgb = (0..w * h * 3).map(|k| base[(k % 3) as usize].wrapping_add(rng.gen_range(0..40))).collect();
             ImageCrop { width: w, height: h, rgb, frame_id: i, bbox: BBox { x: 10.0, y: 10.0, w: w as f32, h: h as f32 }, object: None }
         })

@@ -38,30 +38,39 @@ pub struct IncrementalArgs {
     #[arg(long, default_value_t = 30)]
     pub test_views: usize,
     /// Base scenes for the bank and for the base test set (each).
-    #[arg(long, default_value_t = 120)]
+    #[arg(long, default_value_t = 240)]
     pub base_images: usize,
     /// Rendered image side (the network's input size).
     #[arg(long, default_value_t = 400)]
     pub image_size: u32,
+    /// Base-bank samples kept per base class.
+    #[arg(long, default_value_t = 40)]
+    pub bank_per_class: usize,
     /// Negatives drawn per positive.
     #[arg(long, default_value_t = 10)]
     pub negatives_per_positive: usize,
     /// L2 penalty of the trained row.
     #[arg(long, default_value_t = 1e-4)]
     pub weight_decay: f32,
-    /// SGD epochs per class.
-    #[arg(long, default_value_t = 40)]
+    /// SGD epochs per class and round.
+    #[arg(long, default_value_t = 20)]
     pub epochs: usize,
     /// Calibrate each new column's bias to win on at most this share of held-out bank
     /// samples (0 turns calibration off).
-    #[arg(long, default_value_t = 0.005)]
+    #[arg(long, default_value_t = 0.004)]
     pub max_fpr: f64,
+    /// Copies of each hard negative in the second round of training (0: one round only).
+    #[arg(long, default_value_t = 6)]
+    pub hard_negative_copies: usize,
+    /// Bank samples within this logit margin of the new column count as hard negatives.
+    #[arg(long, default_value_t = 0.0)]
+    pub hard_negative_margin: f32,
     /// Scales each teaching crop is shown at (comma separated).
-    #[arg(long, value_delimiter = ',', default_values_t = vec![1.6f32, 1.0, 0.6])]
+    #[arg(long, value_delimiter = ',', default_values_t = vec![3.0f32, 1.0, 0.6])]
     pub scales: Vec<f32>,
-    /// Do not add mirrored copies of the teaching crops.
+    /// Add mirrored copies of the teaching crops (the helix already sees both sides).
     #[arg(long)]
-    pub no_mirror: bool,
+    pub mirror: bool,
     /// Context around the object in each teaching crop, as a share of its side.
     #[arg(long, default_value_t = 1.5)]
     pub crop_context: f32,
@@ -92,12 +101,14 @@ pub struct IncrementalArgs {
 pub fn run(cmd: EvalCommand) -> Result<(), LearnerError> {
     match cmd {
         EvalCommand::Incremental(a) => {
-            let mut learner = LearnerConfig { negatives_per_positive: a.negatives_per_positive, threads: a.threads, seed: a.seed, ..LearnerConfig::default() };
+            let mut learner = LearnerConfig { negatives_per_positive: a.negatives_per_positive, bank_per_class: a.bank_per_class, threads: a.threads, seed: a.seed, ..LearnerConfig::default() };
             learner.sgd.weight_decay = a.weight_decay;
             learner.sgd.epochs = a.epochs;
             learner.max_false_positive_rate = (a.max_fpr > 0.0).then_some(a.max_fpr);
             learner.crop_context = a.crop_context;
-            learner.augment = crate::crops::Augment { scales: a.scales, mirror: !a.no_mirror, scene_cells: a.scene_cells };
+            learner.hard_negative_copies = a.hard_negative_copies;
+            learner.hard_negative_margin = a.hard_negative_margin;
+            learner.augment = crate::crops::Augment { scales: a.scales, mirror: a.mirror, scene_cells: a.scene_cells };
             let cfg = ExperimentConfig {
                 checkpoint: a.checkpoint,
                 descriptor: a.descriptor_pool.map(|pool| hri_models::DescriptorConfig { source: a.descriptor_source, pool, scale: a.descriptor_scale }),

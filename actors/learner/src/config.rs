@@ -25,14 +25,14 @@ pub struct SgdConfig {
     pub momentum: f32,
     /// L2 penalty on the trained row.
     pub weight_decay: f32,
-    /// Passes over positives + negatives.
+    /// Passes over positives + negatives (per round: see `hard_negative_copies`).
     pub epochs: usize,
     pub batch: usize,
 }
 
 impl Default for SgdConfig {
     fn default() -> Self {
-        SgdConfig { lr: 0.05, momentum: 0.9, weight_decay: 1e-4, epochs: 40, batch: 32 }
+        SgdConfig { lr: 0.05, momentum: 0.9, weight_decay: 1e-4, epochs: 20, batch: 32 }
     }
 }
 
@@ -58,6 +58,11 @@ pub struct LearnerConfig {
     /// of held-out bank samples (other classes, background); `None`: no calibration.
     pub max_false_positive_rate: Option<f64>,
     pub sampler: SamplerKind,
+    /// After training, the bank samples (of the training split) the column wins on or comes
+    /// within `hard_negative_margin` of are added this many times to the negatives and the
+    /// column is trained again from where it stopped (0: one round, no bootstrapping).
+    pub hard_negative_copies: usize,
+    pub hard_negative_margin: f32,
     /// Share of the negatives (relative to the bank draw) taken from a request's scene
     /// negatives, the other objects seen where the class was taught.
     pub scene_negative_share: f64,
@@ -104,8 +109,10 @@ impl Default for LearnerConfig {
             sgd: SgdConfig::default(),
             negatives_per_positive: 10,
             background_share: 0.25,
-            max_false_positive_rate: Some(0.005),
+            max_false_positive_rate: Some(0.004),
             sampler: SamplerKind::Confusion,
+            hard_negative_copies: 6,
+            hard_negative_margin: 0.0,
             scene_negative_share: 0.2,
             scene_max_false_positive_rate: 0.02,
             draw_floor: 0.01,
@@ -126,6 +133,11 @@ impl Default for LearnerConfig {
 }
 
 impl LearnerConfig {
+    /// Bank rows per base object: its box in the frame and its crop at every augment scale.
+    pub fn bank_group(&self) -> usize {
+        1 + self.augment.scales.len()
+    }
+
     pub fn validate(&self) -> Result<(), LearnerError> {
         let bad = |m: String| Err(LearnerError::Config(m));
         let s = &self.sgd;
@@ -140,6 +152,9 @@ impl LearnerConfig {
         }
         if !(0.0..=1.0).contains(&self.background_share) {
             return bad(format!("background_share {} not in [0, 1]", self.background_share));
+        }
+        if !(self.hard_negative_margin.is_finite() && self.hard_negative_margin >= 0.0) {
+            return bad(format!("hard_negative_margin {} must be finite and not negative", self.hard_negative_margin));
         }
         if self.negatives_per_positive == 0 {
             return bad("negatives_per_positive must be positive".into());

@@ -82,7 +82,7 @@ pub struct Augment {
 
 impl Default for Augment {
     fn default() -> Self {
-        Augment { scales: vec![1.6, 1.0, 0.6], mirror: true, scene_cells: 0 }
+        Augment { scales: vec![3.0, 1.0, 0.6], mirror: false, scene_cells: 0 }
     }
 }
 

@@ -95,6 +95,9 @@ pub struct SamplerSummary {
     pub base_top1: Vec<f64>,
     /// Top-1 on the added classes' test samples after each addition.
     pub added_top1: Vec<f64>,
+    /// With `robot`: top-1 on the taught instances in base scenes seen from the workbench
+    /// viewpoints (what the fixed camera sees in the dialogue), after each addition.
+    pub workbench_top1: Vec<f64>,
     /// With `robot`: top-1 on other instances of the added classes (not the taught one) in
     /// base scenes, after each addition; a harder test than the paper's.
     pub other_instances_top1: Vec<f64>,
@@ -167,6 +170,7 @@ pub fn run(cfg: &ExperimentConfig) -> Result<Vec<SamplerSummary>, LearnerError> 
             backgrounds = frames.iter().take(SCENES).map(to_image).collect();
         }
         let mut set = Labelled { features: Features::new(det.feature_dim()), rows: vec![] };
+        let mut taken = vec![0usize; names.len() + 1];
         for f in &frames {
             let keep: Vec<_> = f.objects.iter().filter(|o| o.bbox[2] >= 8.0 && o.bbox[3] >= 8.0 && row_of(&o.class_name).is_some()).collect();
             if keep.is_empty() {
@@ -175,16 +179,18 @@ pub fn run(cfg: &ExperimentConfig) -> Result<Vec<SamplerSummary>, LearnerError> 
             let img = to_image(f);
             let boxes: Vec<BBox> = keep.iter().map(|o| bbox_of(&o.bbox)).collect();
             if is_bank {
-                let counts = |r: usize| set.rows.iter().filter(|x| **x == r).count();
+                // As `build_base_bank`: up to `bank_per_class` objects of each class.
                 let rows: Vec<usize> = keep.iter().map(|o| row_of(&o.class_name).unwrap_or(0)).collect();
-                if rows.iter().all(|&r| counts(r) >= cfg.learner.bank_per_class) {
+                if rows.iter().all(|&r| taken[r] >= cfg.learner.bank_per_class) {
                     continue;
                 }
                 for (j, fs) in object_samples(&det, &img, &boxes, &cfg.learner)?.into_iter().enumerate() {
-                    for i in 0..fs.rows() {
-                        set.features.push(fs.row(i));
-                        set.rows.push(rows[j]);
+                    if taken[rows[j]] >= cfg.learner.bank_per_class || fs.rows() == 0 {
+                        continue;
                     }
+                    taken[rows[j]] += 1;
+                    set.features.extend(&fs);
+                    set.rows.extend(std::iter::repeat_n(rows[j], fs.rows()));
                 }
                 set.features.extend(&background_samples(&det, &img, &boxes, BACKGROUND_PER_IMAGE)?);
                 set.rows.extend(std::iter::repeat_n(0, set.features.rows() - set.rows.len()));
@@ -219,6 +225,7 @@ pub fn run(cfg: &ExperimentConfig) -> Result<Vec<SamplerSummary>, LearnerError> 
     let mut scenes: Vec<crate::learner::SceneSamples> = Vec::new();
     let mut tests: Vec<Features> = Vec::new();
     let mut others: Vec<Features> = Vec::new();
+    let mut workbench: Vec<Features> = Vec::new();
     let b = bar(novel.len(), "novel classes", cfg.progress);
     for (ci, class) in novel.iter().enumerate() {
         let cseed = cfg.seed.wrapping_mul(1000).wrapping_add(ci as u64 * 17 + 5);
@@ -241,33 +248,18 @@ pub fn run(cfg: &ExperimentConfig) -> Result<Vec<SamplerSummary>, LearnerError> 
                 .collect(),
             Source::Robot => {
                 let mut rng = ChaCha8Rng::seed_from_u64(cseed);
-                let mut world = World::empty(cseed, true);
                 let model = catalog::build_instance(class.id, &mut rng).ok_or(hri_sim::SimError::UnknownClass(class.id))?;
-                taught = Some(model.clone());
-                let id = world.add_object(model, rng.gen_range(0.55..0.7), rng.gen_range(-0.15..0.15), rng.gen_range(-3.1..3.1))?;
-                let base = catalog::base_classes();
-                for _ in 0..rng.gen_range(0..5) {
-                    world.place_random(base[rng.gen_range(0..base.len())].id, &mut rng)?;
-                }
-                let center = world.objects.iter().find(|o| o.instance_id == id).map(|o| o.center()).unwrap_or(Point3::new(0.6, 0.0, 0.05));
+                let c = helix_collection(&renderer, k, &model, cseed, &mut rng, cfg.views)?;
+                taught = Some(model);
                 if cfg.with_scene {
-                    let f = renderer.render(&world, &Camera::kinect());
-                    if let Some(o) = f.objects.iter().find(|o| o.instance_id == id) {
+                    let f = renderer.render(&c.world, &Camera::kinect());
+                    if let Some(o) = f.objects.iter().find(|o| o.instance_id == c.id) {
                         let (pos, neg) = scene_samples_of(&det, &to_image(&f), &bbox_of(&o.bbox), SCENE_NEGATIVES)?;
                         scene_pos = pos;
                         scene_neg = neg;
                     }
                 }
-                let (r, pitch, turns) = HELIX;
-                let poses = helix_views(&center, r, pitch, turns, cfg.views);
-                poses
-                    .par_iter()
-                    .filter_map(|pose| {
-                        let f = renderer.render(&world, &Camera { intrinsics: k, pose: *pose });
-                        let o = f.objects.iter().find(|o| o.instance_id == id)?;
-                        context_crop(&to_image(&f), &bbox_of(&o.bbox), lc.crop_context, lc.crop_size, lc.min_crop_side)
-                    })
-                    .collect()
+                c.frames.iter().filter_map(|(f, o)| context_crop(&to_image(f), o, lc.crop_context, lc.crop_size, lc.min_crop_side)).collect()
             }
             Source::Heldout => (0..cfg.views)
                 .into_par_iter()
@@ -290,13 +282,22 @@ pub fn run(cfg: &ExperimentConfig) -> Result<Vec<SamplerSummary>, LearnerError> 
             positives.push(p);
         }
         scenes.push(crate::learner::SceneSamples { positive: scene_pos, negatives: scene_neg });
-        // Test portion: the taught instance (robot: the paper's test portion is part of the
-        // object's own collection) or other instances, placed in base scenes at new spots and
-        // seen from the workbench viewpoints.
+        // Test portion. Robot: as in the paper, part of the robot's own collection of the
+        // object: a second helix collection of the taught instance (another table, light,
+        // spot, yaw and clutter), its box in each eye-in-hand frame; beside it the same
+        // instance and other instances in base scenes from the workbench viewpoints. Other
+        // sources: other instances from the workbench viewpoints.
         let (_, t) = scene_samples(&det, &renderer, k, Placed::Class(class.id), cseed ^ 0x7E57, cfg.test_views, 0.55)?;
         match &taught {
             Some(m) => {
-                tests.push(scene_samples(&det, &renderer, k, Placed::Instance(m), cseed ^ 0x7E58, cfg.test_views, 0.55)?.1);
+                let tseed = cseed ^ 0x7E59;
+                let c = helix_collection(&renderer, k, m, tseed, &mut ChaCha8Rng::seed_from_u64(tseed), cfg.test_views)?;
+                let mut own = Features::new(det.feature_dim());
+                for (f, o) in c.frames.iter().filter(|(_, o)| o.x2 - o.x1 >= 8.0 && o.y2 - o.y1 >= 8.0) {
+                    own.extend(&tensor_rows(&det.features(&to_image(f), std::slice::from_ref(o))?)?);
+                }
+                tests.push(own);
+                workbench.push(scene_samples(&det, &renderer, k, Placed::Instance(m), cseed ^ 0x7E58, cfg.test_views, 0.55)?.1);
                 others.push(t);
             }
             None => tests.push(t),
@@ -311,7 +312,7 @@ pub fn run(cfg: &ExperimentConfig) -> Result<Vec<SamplerSummary>, LearnerError> 
     let csv_path = cfg.out.join("incremental.csv");
     let mut csv = std::fs::File::create(&csv_path).map_err(|e| LearnerError::io(&csv_path, e))?;
     let w = |csv: &mut std::fs::File, s: String| csv.write_all(s.as_bytes()).map_err(|e| LearnerError::io(&csv_path, e));
-    w(&mut csv, "sampler,source,seed,added,ratio,accuracy,base_top1,added_top1,drawn_added_top1,other_instances_top1,teach_ms\n".into())?;
+    w(&mut csv, "sampler,source,seed,added,ratio,accuracy,base_top1,added_top1,drawn_added_top1,workbench_top1,other_instances_top1,teach_ms\n".into())?;
     let mut summaries = Vec::new();
     for kind in [SamplerKind::Confusion, SamplerKind::Uniform] {
         let mut lc = cfg.learner.clone();
@@ -323,6 +324,7 @@ pub fn run(cfg: &ExperimentConfig) -> Result<Vec<SamplerSummary>, LearnerError> 
             sampler: kind,
             base_top1: vec![base_acc(&learner)],
             added_top1: vec![],
+            workbench_top1: vec![],
             other_instances_top1: vec![],
             mixed_at_0_1: vec![],
             added_at_0_1: vec![],
@@ -331,6 +333,7 @@ pub fn run(cfg: &ExperimentConfig) -> Result<Vec<SamplerSummary>, LearnerError> 
         };
         let mut added_test = Labelled { features: Features::new(det.feature_dim()), rows: vec![] };
         let mut other_test = Labelled { features: Features::new(det.feature_dim()), rows: vec![] };
+        let mut workbench_test = Labelled { features: Features::new(det.feature_dim()), rows: vec![] };
         for (ci, class) in novel.iter().enumerate() {
             let t = Instant::now();
             let out = learner.teach_features(ci as u64 + 1, class.name, None, &positives[ci], &scenes[ci], &mut |_| {})?;
@@ -338,6 +341,9 @@ pub fn run(cfg: &ExperimentConfig) -> Result<Vec<SamplerSummary>, LearnerError> 
             added_test.extend(&tests[ci], out.row);
             if let Some(o) = others.get(ci) {
                 other_test.extend(o, out.row);
+            }
+            if let Some(o) = workbench.get(ci) {
+                workbench_test.extend(o, out.row);
             }
             let h = &learner.model().head;
             let base_correct = correct(h, &base_test);
@@ -351,18 +357,20 @@ pub fn run(cfg: &ExperimentConfig) -> Result<Vec<SamplerSummary>, LearnerError> 
                 let base_hits = base_correct.iter().filter(|c| **c).count();
                 ((base_hits + hits) as f64 / (nb + n_new) as f64, hits as f64 / n_new as f64)
             };
-            let other = if other_test.rows.is_empty() { f64::NAN } else { top1(h, &other_test) };
+            let top1_or_nan = |set: &Labelled| if set.rows.is_empty() { f64::NAN } else { top1(h, set) };
+            let (bench, other) = (top1_or_nan(&workbench_test), top1_or_nan(&other_test));
             let mut sweep = Vec::new();
             for &r in &ratios {
                 let (acc, drawn) = mix(r, &mut rng);
                 sweep.push(acc);
                 let b1 = frac(&base_correct);
                 let a1 = frac(&new_correct);
-                w(&mut csv, format!("{kind:?},{:?},{},{},{r:.2},{acc:.4},{b1:.4},{a1:.4},{drawn:.4},{other:.4},{ms:.1}\n", cfg.source, cfg.seed, ci + 1))?;
+                w(&mut csv, format!("{kind:?},{:?},{},{},{r:.2},{acc:.4},{b1:.4},{a1:.4},{drawn:.4},{bench:.4},{other:.4},{ms:.1}\n", cfg.source, cfg.seed, ci + 1))?;
             }
             let (m01, d01) = mix(0.1, &mut rng);
             s.base_top1.push(frac(&base_correct));
             s.added_top1.push(frac(&new_correct));
+            s.workbench_top1.push(bench);
             s.other_instances_top1.push(other);
             s.mixed_at_0_1.push(m01);
             s.added_at_0_1.push(d01);
@@ -387,6 +395,36 @@ pub fn run(cfg: &ExperimentConfig) -> Result<Vec<SamplerSummary>, LearnerError> 
         eprintln!("data {data_s:.0} s; base test {} boxes; {} novel classes; wrote {} and {}", base_test.rows.len(), novel.len(), csv_path.display(), png.display());
     }
     Ok(summaries)
+}
+
+/// One helix collection: the world the object stands in, its instance id, and each
+/// eye-in-hand frame in which it is seen with its box.
+struct Collection {
+    world: World,
+    id: u32,
+    frames: Vec<(Frame, BBox)>,
+}
+
+/// The robot's collection of `model`: the instance on a table drawn from `seed` (spot and yaw
+/// from `rng`, 0 to 4 base objects around it) and `views` eye-in-hand frames along the helix.
+fn helix_collection(renderer: &Renderer, k: Intrinsics, model: &hri_sim::catalog::ObjectModel, seed: u64, rng: &mut ChaCha8Rng, views: usize) -> Result<Collection, LearnerError> {
+    let mut world = World::empty(seed, true);
+    let id = world.add_object(model.clone(), rng.gen_range(0.55..0.7), rng.gen_range(-0.15..0.15), rng.gen_range(-3.1..3.1))?;
+    let base = catalog::base_classes();
+    for _ in 0..rng.gen_range(0..5) {
+        world.place_random(base[rng.gen_range(0..base.len())].id, rng)?;
+    }
+    let center = world.objects.iter().find(|o| o.instance_id == id).map(|o| o.center()).unwrap_or(Point3::new(0.6, 0.0, 0.05));
+    let (r, pitch, turns) = HELIX;
+    let frames = helix_views(&center, r, pitch, turns, views)
+        .par_iter()
+        .filter_map(|pose| {
+            let f = renderer.render(&world, &Camera { intrinsics: k, pose: *pose });
+            let b = bbox_of(&f.objects.iter().find(|o| o.instance_id == id)?.bbox);
+            Some((f, b))
+        })
+        .collect();
+    Ok(Collection { world, id, frames })
 }
 
 /// What is placed in each test scene.
@@ -472,11 +510,15 @@ pub fn summary_text(s: &[SamplerSummary]) -> String {
         let bk = x.base_top1.last().copied().unwrap_or(0.0);
         let mean_ms = x.teach_ms.iter().sum::<f64>() / x.teach_ms.len().max(1) as f64;
         t.push_str(&format!(
-            "{:?}: base top-1 {b0:.3} -> {bk:.3} after {k} classes (drop {:.1} points); added-class top-1 {:.3} (drawn at ratio 0.1: {:.3}){}; mixed top-1 at ratio 0.1 {:.3}; head training {mean_ms:.0} ms/class\n",
+            "{:?}: base top-1 {b0:.3} -> {bk:.3} after {k} classes (drop {:.1} points); added-class top-1 {:.3} (drawn at ratio 0.1: {:.3}){}{}; mixed top-1 at ratio 0.1 {:.3}; head training {mean_ms:.0} ms/class\n",
             x.sampler,
             (b0 - bk) * 100.0,
             x.added_top1.last().copied().unwrap_or(0.0),
             x.added_at_0_1.last().copied().unwrap_or(0.0),
+            match x.workbench_top1.last() {
+                Some(o) if o.is_finite() => format!("; the taught objects from the workbench viewpoints {o:.3}"),
+                _ => String::new(),
+            },
             match x.other_instances_top1.last() {
                 Some(o) if o.is_finite() => format!("; other instances of the added classes {o:.3}"),
                 _ => String::new(),

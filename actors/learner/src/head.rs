@@ -10,6 +10,7 @@ use hri_models::HeadWeights;
 use rand::seq::SliceRandom;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
 
 use crate::config::SgdConfig;
 use crate::error::LearnerError;
@@ -83,12 +84,32 @@ pub fn margin(head: &HeadWeights, row: usize, x: &[f32]) -> f32 {
     l.get(row).copied().unwrap_or(f32::NEG_INFINITY) - best_other
 }
 
+/// [`margin`] of row `row` on every row of `f`, in order (in parallel: banks are thousands).
+pub fn margins(head: &HeadWeights, row: usize, f: &Features) -> Vec<f32> {
+    (0..f.rows()).into_par_iter().map(|i| margin(head, row, f.row(i))).collect()
+}
+
 /// Share of the rows of `f` on which row `row` wins.
 pub fn win_rate(head: &HeadWeights, row: usize, f: &Features) -> f64 {
     if f.rows() == 0 {
         return 0.0;
     }
-    (0..f.rows()).filter(|&i| margin(head, row, f.row(i)) > 0.0).count() as f64 / f.rows() as f64
+    margins(head, row, f).iter().filter(|&&m| m > 0.0).count() as f64 / f.rows() as f64
+}
+
+/// The rows of `pools` on which row `row` wins or comes within `within` of winning: the hard
+/// negatives a column is trained against again (bootstrapping), so that what it was never
+/// drawn against cannot take it over.
+pub fn hard_negatives(head: &HeadWeights, row: usize, pools: &[&Features], within: f32) -> Features {
+    let mut out = Features::new(head.cols);
+    for p in pools {
+        for (i, m) in margins(head, row, p).into_iter().enumerate() {
+            if m > -within {
+                out.push(p.row(i));
+            }
+        }
+    }
+    out
 }
 
 /// Result of [`calibrate_bias`].
@@ -105,8 +126,9 @@ pub struct Calibration {
 /// other classes and background held out from training), so a new column cannot take over
 /// objects it was never shown; the bias is never raised.
 pub fn calibrate_bias(head: &mut HeadWeights, row: usize, negatives: &Features, max_fpr: f64) -> Calibration {
-    let mut m: Vec<f32> = (0..negatives.rows()).map(|i| margin(head, row, negatives.row(i))).filter(|v| v.is_finite()).collect();
-    let fpr_before = win_rate(head, row, negatives);
+    let mut m: Vec<f32> = margins(head, row, negatives);
+    let fpr_before = if m.is_empty() { 0.0 } else { m.iter().filter(|&&v| v > 0.0).count() as f64 / m.len() as f64 };
+    m.retain(|v| v.is_finite());
     if m.is_empty() || row >= head.rows {
         return Calibration { shift: 0.0, fpr_before, fpr_after: fpr_before };
     }
@@ -138,7 +160,8 @@ pub fn raise_to_win(head: &mut HeadWeights, row: usize, positives: &Features, sc
     };
     let need = -m + EPS;
     let scene_room = (0..scene_negatives.rows()).map(|i| -margin(head, row, scene_negatives.row(i))).fold(f32::INFINITY, f32::min) - EPS;
-    let mut bank: Vec<f32> = (0..held_out.rows()).map(|i| margin(head, row, held_out.row(i))).filter(|v| v.is_finite()).collect();
+    let mut bank: Vec<f32> = margins(head, row, held_out);
+    bank.retain(|v| v.is_finite());
     bank.sort_by(|a, b| b.total_cmp(a));
     let allowed = (max_fpr.clamp(0.0, 1.0) * bank.len() as f64).floor() as usize;
     let bank_room = bank.get(allowed).map_or(f32::INFINITY, |&t| -t - EPS);
@@ -169,6 +192,8 @@ pub struct RowReport {
     pub initial_loss: f32,
     pub final_loss: f32,
     pub steps: usize,
+    /// Hard negatives found after the first round (0: no second round).
+    pub hard_negatives: usize,
     /// The bias calibration applied after training (zero shift when none was).
     pub calibration: Option<Calibration>,
 }
@@ -271,7 +296,7 @@ pub fn train_row(
     let mut out = head.clone();
     out.weight[row * d..(row + 1) * d].copy_from_slice(&w);
     out.bias[row] = b;
-    Ok((out, RowReport { initial_loss, final_loss: loss, steps, calibration: None }))
+    Ok((out, RowReport { initial_loss, final_loss: loss, steps, hard_negatives: 0, calibration: None }))
 }
 
 #[cfg(test)]
@@ -341,6 +366,38 @@ mod tests {
                 _ => false,
             }
         }
+    }
+
+    #[test]
+    fn hard_negatives_are_the_pool_rows_won_or_nearly_won_and_training_on_them_drops_the_wins() -> Result<(), LearnerError> {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let mut h = append_row(&head(3, 4, &mut rng), &mut rng)?;
+        h.weight[3 * 4..4 * 4].copy_from_slice(&[4.0, 0.0, 0.0, 0.0]);
+        let (a, b) = (cluster(&[2.0, 0.0, 0.0, 0.0], 40, &mut rng), cluster(&[-2.0, 0.0, 0.0, 0.0], 40, &mut rng));
+        let hard = hard_negatives(&h, 3, &[&a, &b], 0.0);
+        let won: Vec<&[f32]> = [&a, &b].iter().flat_map(|p| (0..p.rows()).map(|i| p.row(i))).filter(|x| margin(&h, 3, x) > 0.0).collect();
+        assert!(!won.is_empty() && hard.rows() == won.len(), "{} hard of {} won", hard.rows(), won.len());
+        assert!((0..hard.rows()).all(|i| won.contains(&hard.row(i))));
+        let mut lost: Vec<f32> = [&a, &b].iter().flat_map(|p| margins(&h, 3, p)).filter(|m| *m <= 0.0).collect();
+        lost.sort_by(|x, y| y.total_cmp(x));
+        let within = -lost[lost.len() / 2] + 1e-3;
+        let near = hard_negatives(&h, 3, &[&a, &b], within);
+        assert_eq!(near.rows(), won.len() + lost.len() / 2 + 1, "a margin adds the nearly won rows, no others");
+        // Trained once against a few of `a`, again with every hard one: fewer wins on `a`.
+        let pos = cluster(&[0.0, 2.0, 0.0, 0.0], 30, &mut rng);
+        let mut few = Features::new(4);
+        for i in 0..3 {
+            few.push(a.row(i));
+        }
+        few.extend(&cluster(&[0.0, -2.0, 0.0, 0.0], 30, &mut rng));
+        let cfg = SgdConfig::default();
+        let (once, _) = train_row(&h, 3, &pos, &few, &cfg, &mut rng, &mut |_, _| {})?;
+        let mut more = few.clone();
+        more.extend(&hard_negatives(&once, 3, &[&a], 0.0));
+        let (twice, _) = train_row(&once, 3, &pos, &more, &cfg, &mut rng, &mut |_, _| {})?;
+        assert!(win_rate(&twice, 3, &a) < win_rate(&once, 3, &a), "{} -> {}", win_rate(&once, 3, &a), win_rate(&twice, 3, &a));
+        assert!(win_rate(&twice, 3, &pos) > 0.9);
+        Ok(())
     }
 
     #[test]

@@ -227,17 +227,18 @@ impl Learner {
             Plan::Refine { row } => (row, m.head.clone(), m.pool(row)),
         };
         positives.extend(feats);
-        let drawn_rows: Vec<usize> = (1..=m.classes.len()).filter(|&r| r != row && m.pool(r).rows() > 0).collect();
+        let drawn_rows: Vec<usize> = (1..=m.classes.len()).filter(|&r| r != row && m.bank[r - 1].rows() + m.positives[r - 1].rows() > 0).collect();
         let mut held_out = Features::new(d);
+        let group = self.cfg.bank_group();
         let pools: Vec<Features> = drawn_rows
             .iter()
             .map(|&r| {
-                let (train, calib) = split_held_out(&m.pool(r));
+                let (train, calib) = split_held_out(&m.pool(r), group);
                 held_out.extend(&calib);
                 train
             })
             .collect();
-        let (background, calib) = split_held_out(&m.background);
+        let (background, calib) = split_held_out(&m.background, 1);
         held_out.extend(&calib);
         let available: usize = pools.iter().map(|p| p.rows()).sum();
         if available < self.cfg.min_negatives {
@@ -279,13 +280,30 @@ impl Learner {
         for k in 0..if scene.rows() > 0 { n_scene } else { 0 } {
             negatives.push(scene.row(k % scene.rows()));
         }
+        let rounds = if self.cfg.hard_negative_copies > 0 { 2.0 } else { 1.0 };
         let mut last = -1.0f32;
-        let (mut trained, mut report) = head::train_row(&grown, row, &positives, &negatives, &self.cfg.sgd, &mut self.rng, &mut |p, loss| {
+        let mut report_progress = |round: f32, p: f32, loss: f32| {
+            let p = ((round + p) / rounds).clamp(0.0, 1.0);
             if p - last >= 0.1 || p >= 1.0 {
                 last = p;
-                progress(LearnPhase::Training { progress: p.clamp(0.0, 1.0), loss });
+                progress(LearnPhase::Training { progress: p, loss });
             }
-        })?;
+        };
+        let (mut trained, mut report) = head::train_row(&grown, row, &positives, &negatives, &self.cfg.sgd, &mut self.rng, &mut |p, l| report_progress(0.0, p, l))?;
+        if self.cfg.hard_negative_copies > 0 {
+            let mut searched: Vec<&Features> = pools.iter().collect();
+            searched.push(&background);
+            let hard = head::hard_negatives(&trained, row, &searched, self.cfg.hard_negative_margin);
+            tracing::debug!(label, hard = hard.rows(), searched = searched.iter().map(|f| f.rows()).sum::<usize>(), "hard negatives");
+            for _ in 0..self.cfg.hard_negative_copies {
+                negatives.extend(&hard);
+            }
+            let first = report;
+            (trained, report) = head::train_row(&trained, row, &positives, &negatives, &self.cfg.sgd, &mut self.rng, &mut |p, l| report_progress(1.0, p, l))?;
+            report.initial_loss = first.initial_loss;
+            report.steps += first.steps;
+            report.hard_negatives = hard.rows();
+        }
         if let Some(fpr) = self.cfg.max_false_positive_rate {
             let c = head::calibrate_bias(&mut trained, row, &held_out, fpr);
             tracing::debug!(label, shift = c.shift, fpr_before = c.fpr_before, fpr_after = c.fpr_after, held_out = held_out.rows(), "bias calibrated");
@@ -452,11 +470,14 @@ pub fn to_update(m: &ModelState, trunk: &str) -> ModelUpdate {
 }
 
 /// Splits bank samples into those training may draw (three in four) and those held out to
-/// calibrate the trained column's bias (every fourth), the same way every time.
-pub fn split_held_out(f: &Features) -> (Features, Features) {
+/// calibrate the trained column's bias (every fourth), the same way every time; rows come in
+/// groups of `group` (one object's views, see [`object_samples`]) and a group is never split,
+/// so the held-out objects are seen neither in the frame nor as crops in training.
+pub fn split_held_out(f: &Features, group: usize) -> (Features, Features) {
     let (mut train, mut calib) = (Features::new(f.dim), Features::new(f.dim));
+    let group = group.max(1);
     for i in 0..f.rows() {
-        if i % 4 == 3 {
+        if (i / group) % 4 == 3 {
             calib.push(f.row(i));
         } else {
             train.push(f.row(i));
@@ -484,21 +505,20 @@ pub const BACKGROUND_IOU: f32 = 0.5;
 /// Bank samples of the ground-truth objects `boxes` of one base image, one set per box: the
 /// box's fc7 features in the frame and, through the path teaching crops take (context crop,
 /// mosaic, every augmentation scale), those of its crop; so a column cannot tell positives
-/// from negatives by how their features were taken.
+/// from negatives by how their features were taken. Each set holds
+/// [`LearnerConfig::bank_group`] rows, or none for a box too small to crop.
 pub fn object_samples(det: &Detector, img: &RgbImage, boxes: &[BBox], cfg: &LearnerConfig) -> Result<Vec<Features>, LearnerError> {
     let dim = det.feature_dim();
     let mut out = vec![Features::new(dim); boxes.len()];
-    if boxes.is_empty() {
-        return Ok(out);
-    }
-    let f = tensor_rows(&det.features(img, boxes)?)?;
-    for (j, o) in out.iter_mut().enumerate() {
-        o.push(f.row(j));
-    }
     let crops: Vec<(usize, TeachCrop)> =
         boxes.iter().enumerate().filter_map(|(j, b)| context_crop(img, b, cfg.crop_context, cfg.crop_size, cfg.min_crop_side).map(|c| (j, c))).collect();
     if crops.is_empty() {
         return Ok(out);
+    }
+    let kept: Vec<BBox> = crops.iter().map(|(j, _)| boxes[*j]).collect();
+    let f = tensor_rows(&det.features(img, &kept)?)?;
+    for (k, (j, _)) in crops.iter().enumerate() {
+        out[*j].push(f.row(k));
     }
     let aug = Augment { scales: cfg.augment.scales.clone(), mirror: false, scene_cells: cfg.augment.scene_cells };
     let tc: Vec<TeachCrop> = crops.iter().map(|(_, c)| c.clone()).collect();
@@ -623,7 +643,7 @@ pub fn build_base_bank(det: &Detector, dir: &Path, cfg: &LearnerConfig, progress
         let boxes: Vec<_> = keep.iter().map(|&k| s.boxes[k]).collect();
         for (j, f) in object_samples(det, &img, &boxes, cfg)?.into_iter().enumerate() {
             let c = map[s.classes[keep[j]]];
-            if taken[c] < per_class {
+            if taken[c] < per_class && f.rows() > 0 {
                 taken[c] += 1;
                 bank.classes[c].extend(&f);
             }
@@ -632,4 +652,23 @@ pub fn build_base_bank(det: &Detector, dir: &Path, cfg: &LearnerConfig, progress
     }
     bar.finish_and_clear();
     Ok(bank)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_held_out_split_keeps_each_object_whole_and_holds_out_every_fourth() {
+        let mut f = Features::new(1);
+        for i in 0..26 {
+            f.push(&[i as f32]);
+        }
+        let (train, calib) = split_held_out(&f, 3);
+        let held: Vec<f32> = (0..calib.rows()).map(|i| calib.row(i)[0]).collect();
+        assert_eq!(held, vec![9.0, 10.0, 11.0, 21.0, 22.0, 23.0], "objects 3 and 7 of 3 rows each");
+        assert_eq!(train.rows() + calib.rows(), 26);
+        let (t1, c1) = split_held_out(&f, 0);
+        assert_eq!((t1.rows(), c1.rows()), (20, 6), "group 0 counts as single rows");
+    }
 }
