@@ -292,11 +292,7 @@ pub fn run(cfg: &ExperimentConfig) -> Result<Vec<SamplerSummary>, LearnerError> 
             Some(m) => {
                 let tseed = cseed ^ 0x7E59;
                 let c = helix_collection(&renderer, k, m, tseed, &mut ChaCha8Rng::seed_from_u64(tseed), cfg.test_views)?;
-                let mut own = Features::new(det.feature_dim());
-                for (f, o) in c.frames.iter().filter(|(_, o)| o.x2 - o.x1 >= 8.0 && o.y2 - o.y1 >= 8.0) {
-                    own.extend(&tensor_rows(&det.features(&to_image(f), std::slice::from_ref(o))?)?);
-                }
-                tests.push(own);
+                tests.push(box_features(&det, c.frames.iter().map(|(f, o)| (f, *o)))?);
                 workbench.push(scene_samples(&det, &renderer, k, Placed::Instance(m), cseed ^ 0x7E58, cfg.test_views, 0.55)?.1);
                 others.push(t);
             }
@@ -440,14 +436,19 @@ enum Placed<'a> {
 /// viewpoint `near`..`near + 0.65` m away (objects under 8 px are skipped).
 fn scene_samples(det: &Detector, renderer: &Renderer, k: Intrinsics, what: Placed, seed: u64, n: usize, near: f64) -> Result<(usize, Features), LearnerError> {
     let frames = scene_frames(renderer, k, what, seed, n, near);
+    let boxes = frames.iter().filter_map(|(f, id)| f.objects.iter().find(|o| o.instance_id == *id).map(|o| (f, bbox_of(&o.bbox))));
+    Ok((frames.len(), box_features(det, boxes)?))
+}
+
+/// In-frame features of one box per frame; boxes under 8 px on a side are skipped.
+fn box_features<'a>(det: &Detector, boxes: impl IntoIterator<Item = (&'a Frame, BBox)>) -> Result<Features, LearnerError> {
     let mut t = Features::new(det.feature_dim());
-    for (f, id) in &frames {
-        if let Some(o) = f.objects.iter().find(|o| o.instance_id == *id && o.bbox[2] >= 8.0 && o.bbox[3] >= 8.0) {
-            let feats = tensor_rows(&det.features(&to_image(f), &[bbox_of(&o.bbox)])?)?;
-            t.push(feats.row(0));
+    for (f, b) in boxes {
+        if b.x2 - b.x1 >= 8.0 && b.y2 - b.y1 >= 8.0 {
+            t.extend(&tensor_rows(&det.features(&to_image(f), &[b])?)?);
         }
     }
-    Ok((frames.len(), t))
+    Ok(t)
 }
 
 /// `n` random base scenes with `what` placed in each (and its instance id).

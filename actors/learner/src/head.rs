@@ -91,10 +91,15 @@ pub fn margins(head: &HeadWeights, row: usize, f: &Features) -> Vec<f32> {
 
 /// Share of the rows of `f` on which row `row` wins.
 pub fn win_rate(head: &HeadWeights, row: usize, f: &Features) -> f64 {
-    if f.rows() == 0 {
+    share_won(&margins(head, row, f))
+}
+
+/// Share of `margins` above zero (0 when there are none).
+fn share_won(margins: &[f32]) -> f64 {
+    if margins.is_empty() {
         return 0.0;
     }
-    margins(head, row, f).iter().filter(|&&m| m > 0.0).count() as f64 / f.rows() as f64
+    margins.iter().filter(|&&m| m > 0.0).count() as f64 / margins.len() as f64
 }
 
 /// The rows of `pools` on which row `row` wins or comes within `within` of winning: the hard
@@ -127,7 +132,7 @@ pub struct Calibration {
 /// objects it was never shown; the bias is never raised.
 pub fn calibrate_bias(head: &mut HeadWeights, row: usize, negatives: &Features, max_fpr: f64) -> Calibration {
     let mut m: Vec<f32> = margins(head, row, negatives);
-    let fpr_before = if m.is_empty() { 0.0 } else { m.iter().filter(|&&v| v > 0.0).count() as f64 / m.len() as f64 };
+    let fpr_before = share_won(&m);
     m.retain(|v| v.is_finite());
     if m.is_empty() || row >= head.rows {
         return Calibration { shift: 0.0, fpr_before, fpr_after: fpr_before };
@@ -152,14 +157,15 @@ pub fn raise_to_win(head: &mut HeadWeights, row: usize, positives: &Features, sc
     if row >= head.rows {
         return none;
     }
-    let mut ms: Vec<f32> = (0..positives.rows()).map(|i| margin(head, row, positives.row(i))).filter(|v| v.is_finite()).collect();
+    let mut ms: Vec<f32> = margins(head, row, positives);
+    ms.retain(|v| v.is_finite());
     ms.sort_by(|a, b| b.total_cmp(a));
     let m = match ms.get(ms.len().div_ceil(2).saturating_sub(1)) {
         Some(&m) if m <= 0.0 => m,
         _ => return none,
     };
     let need = -m + EPS;
-    let scene_room = (0..scene_negatives.rows()).map(|i| -margin(head, row, scene_negatives.row(i))).fold(f32::INFINITY, f32::min) - EPS;
+    let scene_room = margins(head, row, scene_negatives).iter().map(|m| -m).fold(f32::INFINITY, f32::min) - EPS;
     let mut bank: Vec<f32> = margins(head, row, held_out);
     bank.retain(|v| v.is_finite());
     bank.sort_by(|a, b| b.total_cmp(a));
