@@ -57,6 +57,10 @@ pub struct DemoArgs {
     #[cfg(feature = "torch")]
     #[arg(long, default_value_t = SCORE_THRESHOLD)]
     pub score_threshold: f32,
+    /// Where the learner's negative-bank scenes are rendered and reused (default: OUT), so
+    /// several runs (e.g. `hri bench tables`) share one.
+    #[arg(long)]
+    pub bank: Option<PathBuf>,
 }
 
 /// What `report.json` holds.
@@ -173,7 +177,8 @@ pub async fn demo(robot: RobotId, args: DemoArgs) -> Result<()> {
         cfg.learner.checkpoint = repo_path(&cfg.learner.checkpoint);
         cfg.learner.data_dir = learner_dir.clone();
         cfg.learner.seed = args.seed;
-        cfg.learner.base_dataset = Some(negative_bank_dataset(&args.out, args.seed)?);
+        let bank_seed = if args.bank.is_some() { 0 } else { args.seed };
+        cfg.learner.base_dataset = Some(negative_bank_dataset(args.bank.as_deref().unwrap_or(&args.out), bank_seed)?);
         if !cfg.detector.checkpoint.exists() {
             bail!("no detector weights at {} (see README: Shipped weights)", cfg.detector.checkpoint.display());
         }

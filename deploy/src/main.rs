@@ -2,6 +2,8 @@
 //! gives integrators tools to look at the bus.
 
 mod annotate;
+#[cfg(feature = "torch")]
+mod bench;
 mod certs;
 mod console;
 mod demo;
@@ -63,6 +65,10 @@ enum Cmd {
     #[cfg(feature = "torch")]
     #[command(subcommand)]
     Detector(hri_detector::cli::DetectorCmd),
+    /// Benchmarks of the whole system in the simulator (e.g. `hri bench tables --n 30`).
+    #[cfg(feature = "torch")]
+    #[command(subcommand)]
+    Bench(bench::BenchCmd),
 }
 
 /// `hri eval ...`.
@@ -147,6 +153,8 @@ fn main() -> Result<()> {
         Cmd::Eval(EvalCmd::Learner(cmd)) => return hri_learner::cli::run(cmd).context("hri eval"),
         #[cfg(feature = "torch")]
         Cmd::Detector(cmd) => return hri_detector::cli::run(cmd).context("hri detector"),
+        #[cfg(feature = "torch")]
+        Cmd::Bench(cmd) => return bench::run(cmd).context("hri bench"),
         Cmd::Bus(cmd) => cmd,
     };
     let robot = RobotId::new(&cli.robot).context("--robot")?;

@@ -204,7 +204,7 @@ async fn gpu_host_killed_while_training_comes_back_with_its_classes() {
         let target = if cycle % 2 == 1 { Point3::new(0.55, -0.28, 0.02) } else { Point3::new(0.50, 0.30, 0.02) };
         let cmd = ArmRequest { request_id: cycle as u64, command: ArmCommand::PointAt { target, standoff: 0.25 } };
         let reply = node.query(&keys::arm_command(&r), &cmd, Duration::from_secs(10)).await.expect("arm");
-        let ArmReply::Accepted { motion_id } = reply.body else { panic!("arm refused: {:?}", reply.body) };
+        let ArmReply::Accepted { motion_id, .. } = reply.body else { panic!("arm refused: {:?}", reply.body) };
         let t_kill = std::time::Instant::now();
         gpu.kill9();
         let says_before = w.says().len();

@@ -484,17 +484,32 @@ impl Validate for ArmRequest {
 /// The arm's answer to an [`ArmRequest`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum ArmReply {
-    /// The motion will run (or runs now) under `motion_id`; events carry that id.
-    Accepted { motion_id: u64 },
+    /// The motion will run (or runs now) under `motion_id`; events carry that id. For a helix
+    /// collection `views` is the number of views planned (it can be fewer than asked for when
+    /// only an arc around the object is reachable) and `arc_deg` the angle they span about the
+    /// object; both 0 for other motions.
+    Accepted { motion_id: u64, views: u32, arc_deg: f32 },
     /// Nothing moved.
     Rejected { reason: String },
 }
 message!(ArmReply, "ArmReply", SizeClass::Control);
 
+impl ArmReply {
+    /// Accepted, for a motion that takes no views.
+    pub fn accepted(motion_id: u64) -> Self {
+        ArmReply::Accepted { motion_id, views: 0, arc_deg: 0.0 }
+    }
+}
+
 impl Validate for ArmReply {
     fn validate(&self) -> Result<(), ValidationError> {
         match self {
-            ArmReply::Accepted { .. } => Ok(()),
+            ArmReply::Accepted { arc_deg, .. } => {
+                if !(arc_deg.is_finite() && (0.0..=1080.0).contains(arc_deg)) {
+                    return Err(ValidationError::new("arc_deg", format!("{arc_deg} not in [0, 1080]")));
+                }
+                Ok(())
+            }
             ArmReply::Rejected { reason } => check_text("reason", reason),
         }
     }

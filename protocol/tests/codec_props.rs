@@ -181,7 +181,7 @@ proptest! {
     #[test]
     fn arm(id in any::<u64>(), c in arm_command(), r in text(), accepted in any::<bool>()) {
         round_trip(ArmRequest { request_id: id, command: c })?;
-        round_trip(if accepted { ArmReply::Accepted { motion_id: id } } else { ArmReply::Rejected { reason: r } })?;
+        round_trip(if accepted { ArmReply::accepted(id) } else { ArmReply::Rejected { reason: r } })?;
     }
 
     #[test]

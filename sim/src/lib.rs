@@ -21,6 +21,7 @@ pub mod render;
 pub mod render_worker;
 pub mod scenario;
 pub mod scene;
+pub mod tables;
 pub mod sim_world;
 pub mod world;
 pub mod world_actor;

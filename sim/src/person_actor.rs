@@ -285,8 +285,8 @@ struct Runner {
     speaking: VecDeque<(u64, String, Instant)>,
     last_activity: Instant,
     rule_counts: Vec<u32>,
-    /// Replies to give (after pointing at the object, when given).
-    replies: VecDeque<(Reply, Option<String>)>,
+    /// Replies to give (after moving and pointing at the objects, when given).
+    replies: VecDeque<(Reply, Option<(String, [f64; 2])>, Option<String>)>,
 }
 
 impl Runner {
@@ -335,7 +335,7 @@ impl Runner {
                 continue;
             }
             self.rule_counts[i] += 1;
-            self.replies.push_back((r.reply.clone(), r.point.clone()));
+            self.replies.push_back((r.reply.clone(), r.moves.clone(), r.point.clone()));
         }
     }
 
@@ -350,7 +350,10 @@ impl Runner {
     async fn wait_until(&mut self, deadline: tokio::time::Instant, mut done: impl FnMut(&mut Self) -> bool) -> bool {
         loop {
             if !self.replies.is_empty() && self.quiet_for(self.scenario.quiet) {
-                if let Some((reply, point)) = self.replies.pop_front() {
+                if let Some((reply, moves, point)) = self.replies.pop_front() {
+                    if let Some((o, to)) = moves {
+                        self.move_object(&o, to);
+                    }
                     if let Some(o) = point {
                         // A fresh gesture: its own noise, seeded apart from the script's steps.
                         let n = self.rule_counts.iter().sum::<u32>() as usize;
@@ -465,6 +468,14 @@ impl Runner {
         }
     }
 
+    /// Puts an object down at `to` on the table, as a person would when asked.
+    fn move_object(&mut self, object: &str, to: [f64; 2]) {
+        match self.world.move_object(object, to[0], to[1]) {
+            Ok(()) => self.handle.record(Who::Gesture, format!("moves the {object} to ({:.2}, {:.2})", to[0], to[1])),
+            Err(e) => self.handle.record(Who::Script, format!("cannot move the {object}: {e}")),
+        }
+    }
+
     fn point(&mut self, index: usize, target: PointTarget) {
         let person = self.scenario.person.person();
         let mut rng = ChaCha8Rng::seed_from_u64(self.cfg.seed ^ (index as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
@@ -518,6 +529,10 @@ impl Runner {
             }
             Step::Point(t) => {
                 self.point(index, t.clone());
+                Ok(())
+            }
+            Step::Move { object, to } => {
+                self.move_object(object, *to);
                 Ok(())
             }
             Step::Rest => {

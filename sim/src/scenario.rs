@@ -54,7 +54,13 @@
 //! wait_quiet = 1.0                    # wait until the robot has been silent this long
 //! [[step]]
 //! receive = "multimeter"              # wait to be handed this object (another one fails)
+//! [[step]]
+//! move = "multimeter"                 # put the object down elsewhere on the table
+//! to = [0.55, 0.0]                    # x, y, metres
 //! ```
+//!
+//! A rule may also `move` an object (with `to`) before it points and replies, e.g. when the
+//! robot asks for the object closer.
 //!
 //! Robot lines are what the Tts actor reports as spoken. Phrases match whole words,
 //! case-insensitively, ignoring punctuation (`"don't know"` matches "I DON'T know."). An
@@ -189,6 +195,8 @@ pub enum Step {
     Wait(Duration),
     WaitQuiet { quiet: Duration, timeout: Duration },
     Receive { object: String, timeout: Duration },
+    /// Put the object down at (x, y) on the table (metres, world frame).
+    Move { object: String, to: [f64; 2] },
 }
 
 impl Step {
@@ -205,6 +213,7 @@ impl Step {
             Step::Wait(d) => format!("wait {:.1} s", d.as_secs_f64()),
             Step::WaitQuiet { quiet, .. } => format!("wait for {:.1} s of robot silence", quiet.as_secs_f64()),
             Step::Receive { object, .. } => format!("receive the {object}"),
+            Step::Move { object, to } => format!("move the {object} to ({:.2}, {:.2})", to[0], to[1]),
         }
     }
 }
@@ -214,6 +223,8 @@ impl Step {
 pub struct Rule {
     pub when: LineMatch,
     pub reply: Reply,
+    /// Moves this object to (x, y) on the table before pointing and replying.
+    pub moves: Option<(String, [f64; 2])>,
     /// Points at this object again (a fresh gesture) before replying.
     pub point: Option<String>,
     /// Most times it fires (unlimited when `None`).
@@ -270,6 +281,10 @@ struct RawRule {
     confirm: Option<String>,
     #[serde(default)]
     point: Option<String>,
+    #[serde(default, rename = "move")]
+    move_object: Option<String>,
+    #[serde(default)]
+    to: Option<[f64; 2]>,
     #[serde(default)]
     max: Option<u32>,
 }
@@ -287,6 +302,9 @@ struct RawStep {
     wait_s: Option<f64>,
     wait_quiet: Option<f64>,
     receive: Option<String>,
+    #[serde(rename = "move")]
+    move_object: Option<String>,
+    to: Option<[f64; 2]>,
     timeout_s: Option<f64>,
 }
 
@@ -306,6 +324,16 @@ struct RawScenario {
     rules: Vec<RawRule>,
     #[serde(default, rename = "step")]
     steps: Vec<RawStep>,
+}
+
+/// A table position (x, y) in metres, finite and on the table.
+fn on_table(origin: &str, what: &str, to: [f64; 2]) -> Result<[f64; 2], ScenarioError> {
+    let [x, y] = to;
+    if x.is_finite() && y.is_finite() && (-0.3..=1.4).contains(&x) && (-0.75..=0.75).contains(&y) {
+        Ok(to)
+    } else {
+        Err(ScenarioError::Invalid { origin: origin.into(), what: format!("{what}: ({x}, {y}) is off the table (x in -0.3..1.4, y in -0.75..0.75)") })
+    }
 }
 
 /// Lower-case words of `s`: letters, digits and apostrophes; everything else separates.
@@ -417,7 +445,12 @@ impl Scenario {
             let all = phrases(origin, &format!("{what}.when"), r.when)?;
             let any = r.any.map(|a| phrases(origin, &format!("{what}.any"), a)).transpose()?.unwrap_or_default();
             let point = r.point.map(|o| known(&format!("{what}.point"), &o)).transpose()?;
-            rules.push(Rule { when: LineMatch { all, any }, reply, point, max: r.max });
+            let moves = match (r.move_object, r.to) {
+                (Some(o), Some(to)) => Some((known(&format!("{what}.move"), &o)?, on_table(origin, &format!("{what}.to"), to)?)),
+                (None, None) => None,
+                _ => return Err(invalid(format!("{what}: `move` and `to` go together"))),
+            };
+            rules.push(Rule { when: LineMatch { all, any }, reply, moves, point, max: r.max });
         }
 
         if raw.steps.is_empty() {
@@ -436,12 +469,16 @@ impl Scenario {
                 s.wait_s.is_some(),
                 s.wait_quiet.is_some(),
                 s.receive.is_some(),
+                s.move_object.is_some(),
             ];
             let n = actions.iter().filter(|a| **a).count();
             if n != 1 {
                 return Err(invalid(format!(
-                    "{what}: needs exactly one of say, expect, expect_each, point, point_between, rest, wait_s, wait_quiet, receive (found {n})"
+                    "{what}: needs exactly one of say, expect, expect_each, point, point_between, rest, wait_s, wait_quiet, receive, move (found {n})"
                 )));
+            }
+            if s.to.is_some() != s.move_object.is_some() {
+                return Err(invalid(format!("{what}: `move` and `to` go together")));
             }
             if s.any.is_some() && s.expect.is_none() {
                 return Err(invalid(format!("{what}: `any` only goes with `expect`")));
@@ -487,6 +524,8 @@ impl Scenario {
                 Step::WaitQuiet { quiet: secs(origin, &format!("{what}.wait_quiet"), q, 600.0)?, timeout }
             } else if let Some(o) = s.receive {
                 Step::Receive { object: known(&format!("{what}.receive"), &o)?, timeout }
+            } else if let (Some(o), Some(to)) = (s.move_object, s.to) {
+                Step::Move { object: known(&format!("{what}.move"), &o)?, to: on_table(origin, &format!("{what}.to"), to)? }
             } else {
                 return Err(invalid(format!("{what}: no action")));
             };

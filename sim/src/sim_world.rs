@@ -261,6 +261,30 @@ impl SimWorld {
         self.truth().find(name).map(|o| o.center)
     }
 
+    /// Moves the object called `name` (on the table, not held) to (x, y), keeping its height
+    /// and yaw: the person putting it down elsewhere.
+    pub fn move_object(&self, name: &str, x: f64, y: f64) -> Result<(), SimError> {
+        if !(x.is_finite() && y.is_finite()) {
+            return Err(SimError::InvalidConfig(format!("cannot move {name:?} to a non-finite position")));
+        }
+        {
+            let mut s = self.lock();
+            let i = s.names.iter().position(|n| n == name).or_else(|| {
+                let same: Vec<usize> = s.world.objects.iter().enumerate().filter(|(_, o)| o.class_name == name).map(|(i, _)| i).collect();
+                (same.len() == 1).then(|| same[0])
+            });
+            let Some(i) = i else { return Err(SimError::InvalidConfig(format!("no object {name:?} in the world"))) };
+            if s.places[i] != Place::OnTable || s.held.as_ref().is_some_and(|h| h.index == i) {
+                return Err(SimError::InvalidConfig(format!("the {name} is not on the table")));
+            }
+            let t = &mut s.world.objects[i].pose.translation;
+            t.x = x;
+            t.y = y;
+        }
+        self.bump();
+        Ok(())
+    }
+
     /// Latest tool pose from the arm state.
     pub fn tool_pose(&self) -> Option<Isometry3<f64>> {
         self.lock().tool_pose

@@ -54,7 +54,7 @@ impl Actor for Responder {
             Request::Arm(req, reply) => {
                 let answer = match req.command {
                     ArmCommand::Stop => ArmReply::Rejected { reason: "already stopped".into() },
-                    _ => ArmReply::Accepted { motion_id: req.request_id + 100 },
+                    _ => ArmReply::accepted(req.request_id + 100),
                 };
                 reply.send(answer)?;
             }
@@ -177,7 +177,7 @@ async fn every_message_kind_crosses_the_bus() {
     subs.push(node.serve(&keys::pointing(&r), responder.clone(), |e, p| Request::Point(e.body, p), t).await.expect("serve point"));
 
     let reply = mock.query(&keys::arm_command(&r), &ArmRequest { request_id: 7, command: ArmCommand::Home }, WAIT).await.expect("arm query");
-    assert_eq!(reply, ArmReply::Accepted { motion_id: 107 });
+    assert_eq!(reply, ArmReply::accepted(107));
     let reply = mock.query(&keys::arm_command(&r), &ArmRequest { request_id: 8, command: ArmCommand::Stop }, WAIT).await.expect("arm query");
     assert_eq!(reply, ArmReply::Rejected { reason: "already stopped".into() });
     let teach = TeachRequest { request_id: 5, label: "multimeter".into(), correction_of: Some("cell phone".into()), crops: vec![crop(), crop()], scene: None };

@@ -32,6 +32,9 @@ pub struct Timeouts {
     pub model_update_ms: u64,
     /// How long a request waits for perception to come back.
     pub perception_wait_ms: u64,
+    /// Longest robot silence while the person waits on a collection, learning or fetch:
+    /// past it the robot says what it is doing.
+    pub silence_ms: u64,
 }
 
 impl Default for Timeouts {
@@ -48,6 +51,7 @@ impl Default for Timeouts {
             learn_ms: 120_000,
             model_update_ms: 15_000,
             perception_wait_ms: 60_000,
+            silence_ms: 8_000,
         }
     }
 }
@@ -63,11 +67,14 @@ pub struct HelixParams {
     pub turns: f64,
     /// Evenly spaced views at which the detector crops the object.
     pub views: u32,
+    /// Times a failed collection (tracker lost, no crops, timed out) is run again before the
+    /// person is asked to point again.
+    pub retries: u32,
 }
 
 impl Default for HelixParams {
     fn default() -> Self {
-        Self { radius: 0.15, pitch: 0.03, turns: 0.75, views: 14 }
+        Self { radius: 0.15, pitch: 0.03, turns: 0.75, views: 14, retries: 1 }
     }
 }
 
@@ -120,6 +127,20 @@ pub struct Sentences {
     pub arm_failed: String,
     pub arm_no_answer: String,
     pub timeout: String,
+    /// The helix was refused: no arc around the object is reachable.
+    pub collect_unreachable: String,
+    /// Only an arc of the helix is reachable (`{side}`, `{views}`).
+    pub collect_partial: String,
+    /// The collection failed once and is tried again.
+    pub collect_retry: String,
+    /// Said by the watchdog when the robot has been silent while the person waits.
+    pub progress: String,
+    /// What the person can do after a failed lesson (the `{next}` of a failure).
+    pub next_teach: String,
+    /// After a failed fetch.
+    pub next_fetch: String,
+    /// After any other failure.
+    pub next_ask: String,
 }
 
 impl Default for Sentences {
@@ -140,18 +161,18 @@ impl Default for Sentences {
             ask_ambiguous: s("Did you mean this {first}?"),
             ask_ambiguous_other: s("Or this {second}?"),
             point_again: s("I did not get an answer. Please point at it again and tell me what it is."),
-            nothing_there: s("I don't see anything where you are pointing."),
-            no_person: s("I can't see you pointing."),
-            pointing_failed: s("I could not tell where you are pointing: {reason}."),
+            nothing_there: s("I don't see anything where you are pointing. Please point at the object again and tell me what it is."),
+            no_person: s("I can't see you pointing. Please point at the object again and tell me what it is."),
+            pointing_failed: s("I could not tell where you are pointing: {reason}. Please point again and tell me what it is."),
             already_known: s("Yes, this is {a_label}. I know it already."),
             new_class: s("So this is {a_label}."),
             correction: s("Sorry, I thought it was {a_other}."),
             looking: s("I am looking at the {label}."),
             learning: s("Learning."),
             learned: s("I learned {label}."),
-            collect_failed: s("I could not collect pictures of the {label}: {reason}."),
-            learn_failed: s("I could not learn the {label}: {reason}."),
-            no_model: s("I trained on the {label}, but the new model did not arrive."),
+            collect_failed: s("I could not collect pictures of the {label}: {reason}. {next}"),
+            learn_failed: s("I could not learn the {label}: {reason}. {next}"),
+            no_model: s("I trained on the {label}, but the new model did not arrive. {next}"),
             busy: s("I am busy {what}. Say stop to cancel."),
             stopped: s("OK, I stopped."),
             sorry_abort: s("Sorry. I stopped."),
@@ -164,16 +185,23 @@ impl Default for Sentences {
             perception_lost: s("I can't see the table; I am waiting for my perception."),
             perception_back: s("I can see again."),
             perception_gone: s("I still can't see the table. Please ask me again later."),
-            arm_rejected: s("My arm cannot do that: {reason}."),
-            arm_failed: s("My arm stopped: {reason}."),
-            arm_no_answer: s("My arm did not answer: {reason}."),
-            timeout: s("Sorry, {what} took too long."),
+            arm_rejected: s("My arm cannot do that: {reason}. {next}"),
+            arm_failed: s("My arm stopped: {reason}. {next}"),
+            arm_no_answer: s("My arm did not answer: {reason}. {next}"),
+            timeout: s("Sorry, {what} took too long. {next}"),
+            collect_unreachable: s("I cannot look around the {label} from here: {reason}. Please move it closer to me and tell me what it is."),
+            collect_partial: s("I can only see the {label} from {side}, so I will learn it from {views} views."),
+            collect_retry: s("I could not finish looking at the {label}: {reason}. I will look at it again."),
+            progress: s("Still {what}."),
+            next_teach: s("Please point at it again and tell me what it is."),
+            next_fetch: s("Ask me again to bring you the {label}."),
+            next_ask: s("Please ask me again."),
         }
     }
 }
 
 impl Sentences {
-    fn all(&self) -> [(&'static str, &str); 41] {
+    fn all(&self) -> [(&'static str, &str); 48] {
         [
             ("dont_know", &self.dont_know),
             ("cannot_see", &self.cannot_see),
@@ -216,6 +244,13 @@ impl Sentences {
             ("arm_failed", &self.arm_failed),
             ("arm_no_answer", &self.arm_no_answer),
             ("timeout", &self.timeout),
+            ("collect_unreachable", &self.collect_unreachable),
+            ("collect_partial", &self.collect_partial),
+            ("collect_retry", &self.collect_retry),
+            ("progress", &self.progress),
+            ("next_teach", &self.next_teach),
+            ("next_fetch", &self.next_fetch),
+            ("next_ask", &self.next_ask),
         ]
     }
 }
@@ -298,6 +333,7 @@ impl InteractionConfig {
             ("timeouts.learn_ms", t.learn_ms),
             ("timeouts.model_update_ms", t.model_update_ms),
             ("timeouts.perception_wait_ms", t.perception_wait_ms),
+            ("timeouts.silence_ms", t.silence_ms),
             ("perception_stale_ms", self.perception_stale_ms),
             ("skeleton_max_age_ms", self.skeleton_max_age_ms),
             ("tick_ms", self.tick_ms),

@@ -94,6 +94,8 @@ pub struct Teach {
     pub correction_of: Option<String>,
     pub seen_as: String,
     pub target: Point3<f64>,
+    /// Collections of this lesson started so far (a failed one is retried `helix.retries` times).
+    pub attempt: u32,
 }
 
 /// One step of "what do you see".
@@ -222,6 +224,18 @@ impl State {
         }
     }
 
+    /// A long wait during which the person waits for the robot (the silence watchdog's states).
+    fn person_waits(&self) -> bool {
+        matches!(
+            self,
+            State::WaitingForPerception { .. }
+                | State::StartingCollection { .. }
+                | State::Collecting { .. }
+                | State::Learning { .. }
+                | State::Fetching { .. }
+        )
+    }
+
     /// Waiting on this arm motion's events.
     fn motion(&self) -> Option<u64> {
         match self {
@@ -277,6 +291,10 @@ pub struct Counters {
     pub timeouts: u64,
     pub perception_lost: u64,
     pub stops: u64,
+    /// Progress lines said by the silence watchdog.
+    pub progress_lines: u64,
+    /// Collections run again after a failure.
+    pub collection_retries: u64,
 }
 
 /// The interaction controller: state plus what it knows of the world.
@@ -295,6 +313,8 @@ pub struct Dialogue {
     told_lost: bool,
     hand: Option<(u64, Point3<f64>)>,
     early_arm: VecDeque<ArmEvent>,
+    /// When the robot last said something (ms), for the silence watchdog.
+    last_said: u64,
     published: Option<(&'static str, String)>,
     request: u64,
     counters: Counters,
@@ -317,6 +337,7 @@ impl Dialogue {
             told_lost: false,
             hand: None,
             early_arm: VecDeque::new(),
+            last_said: 0,
             published: None,
             request: 0,
             counters: Counters::default(),
@@ -404,6 +425,7 @@ impl Dialogue {
     fn say_text(&mut self, text: String, interrupt: bool) -> u64 {
         let id = self.id();
         self.counters.says += 1;
+        self.last_said = self.now;
         self.out.push(Action::Say(Say { id, text, interrupt }));
         id
     }
@@ -456,6 +478,24 @@ impl Dialogue {
         if self.state.deadline().is_some_and(|d| self.now >= d) {
             self.counters.timeouts += 1;
             self.on_timeout();
+        } else if self.state.person_waits() && self.now.saturating_sub(self.last_said) >= self.cfg.timeouts.silence_ms {
+            self.counters.progress_lines += 1;
+            let (t, what) = (self.sentences().progress.clone(), self.state.detail());
+            self.say(&t, &[("what", &what)]);
+        }
+    }
+
+    /// What the person can do after the current activity fails.
+    fn next_step(&self) -> String {
+        let s = self.sentences();
+        match &self.state {
+            State::AwaitingPointing { .. }
+            | State::Confirming { .. }
+            | State::StartingCollection { .. }
+            | State::Collecting { .. }
+            | State::Learning { .. } => s.next_teach.clone(),
+            State::Fetching { label, .. } => render(&s.next_fetch, &[("label", label)]),
+            _ => s.next_ask.clone(),
         }
     }
 
@@ -768,17 +808,35 @@ impl Dialogue {
             }
             None => self.say(&s.new_class, &[("label", &label), ("a_label", &a), ("other", &object.label)]),
         };
+        self.start_collection(Teach { label, correction_of, seen_as: object.label, target, attempt: 0 });
+    }
+
+    /// Asks the arm for the helix around the lesson's target.
+    fn start_collection(&mut self, mut teach: Teach) {
         let h = self.cfg.helix.clone();
         let request = self.arm(ArmCommand::CollectHelix {
-            center: target,
+            center: teach.target,
             radius: h.radius,
             pitch: h.pitch,
             turns: h.turns,
             views: h.views,
         });
-        let teach = Teach { label, correction_of, seen_as: object.label, target };
+        teach.attempt += 1;
         let deadline = self.now + self.cfg.timeouts.arm_reply_ms + self.cfg.tick_ms;
         self.go(State::StartingCollection { request, teach, deadline });
+    }
+
+    /// A collection failed: run it again while retries are left, else say so and ask the person.
+    fn collection_failed(&mut self, teach: Teach, reason: &str) {
+        let s = self.sentences().clone();
+        if teach.attempt <= self.cfg.helix.retries {
+            self.counters.collection_retries += 1;
+            self.say(&s.collect_retry, &[("label", &teach.label), ("reason", reason)]);
+            return self.start_collection(teach);
+        }
+        self.home();
+        let label = teach.label.clone();
+        self.speak(&s.collect_failed, &[("label", &label), ("reason", reason), ("next", &s.next_teach)]);
     }
 
     // ---- the arm --------------------------------------------------------------------------
@@ -801,7 +859,7 @@ impl Dialogue {
         }
         let s = self.sentences().clone();
         let motion = match result {
-            Ok(ArmReply::Accepted { motion_id }) => motion_id,
+            Ok(ArmReply::Accepted { motion_id, .. }) => motion_id,
             Ok(ArmReply::Rejected { reason }) => {
                 self.counters.arm_rejected += 1;
                 let reason = short(&reason);
@@ -812,12 +870,22 @@ impl Dialogue {
                     let deadline = self.now + self.cfg.timeouts.speak_ms;
                     return self.go(State::Showing { objects, index, step: ShowStep::Saying { say }, deadline });
                 }
-                return self.speak(&s.arm_rejected, &[("reason", &reason)]);
+                if let State::StartingCollection { teach, .. } = &self.state {
+                    let label = teach.label.clone();
+                    return self.speak(&s.collect_unreachable, &[("label", &label), ("reason", &reason)]);
+                }
+                let next = self.next_step();
+                return self.speak(&s.arm_rejected, &[("reason", &reason), ("next", &next)]);
             }
             Err(reason) => {
+                let next = self.next_step();
                 self.home();
-                return self.speak(&s.arm_no_answer, &[("reason", &short(&reason))]);
+                return self.speak(&s.arm_no_answer, &[("reason", &short(&reason)), ("next", &next)]);
             }
+        };
+        let planned = match &result {
+            Ok(ArmReply::Accepted { views, arc_deg, .. }) => Some((*views, *arc_deg)),
+            _ => None,
         };
         let now = self.now;
         let t = self.cfg.timeouts.clone();
@@ -838,8 +906,19 @@ impl Dialogue {
                     correction_of: teach.correction_of.clone(),
                     target: teach.target,
                 }));
-                self.say(&s.looking, &[("label", &teach.label)]);
-                let of = self.cfg.helix.views;
+                let asked = self.cfg.helix.views;
+                let of = match planned {
+                    Some((views, arc_deg)) if views > 0 && views < asked => {
+                        let side = if arc_deg < 150.0 { "one side" } else { "part of the way around" };
+                        let n = views.to_string();
+                        self.say(&s.collect_partial, &[("label", &teach.label), ("side", side), ("views", &n)]);
+                        views
+                    }
+                    _ => {
+                        self.say(&s.looking, &[("label", &teach.label)]);
+                        asked
+                    }
+                };
                 self.go(State::Collecting {
                     teach,
                     motion,
@@ -891,8 +970,17 @@ impl Dialogue {
                 *helix = None;
                 return;
             }
+            if let State::Collecting { teach, crops, .. } = &self.state {
+                // Too few views to learn from: look again (the crops so far are dropped).
+                if *crops == 0 {
+                    let teach = teach.clone();
+                    let why = format!("my arm stopped: {reason}");
+                    return self.collection_failed(teach, &why);
+                }
+            }
+            let next = self.next_step();
             self.home();
-            return self.speak(&s.arm_failed, &[("reason", &reason)]);
+            return self.speak(&s.arm_failed, &[("reason", &reason), ("next", &next)]);
         }
         let now = self.now;
         match (&mut self.state, e.kind) {
@@ -951,10 +1039,8 @@ impl Dialogue {
             CollectPhase::Sent { request_id } => self.enter_learning(Some(request_id)),
             CollectPhase::Failed { reason } => {
                 let State::Collecting { teach, .. } = &self.state else { return };
-                let label = teach.label.clone();
-                self.home();
-                let t = self.sentences().collect_failed.clone();
-                self.speak(&t, &[("label", &label), ("reason", &short(&reason))]);
+                let teach = teach.clone();
+                self.collection_failed(teach, &short(&reason));
             }
         }
     }
@@ -1010,8 +1096,8 @@ impl Dialogue {
                 }
             }
             LearnPhase::Failed { reason } => {
-                let t = self.sentences().learn_failed.clone();
-                self.speak(&t, &[("label", &label), ("reason", &short(&reason))]);
+                let s = self.sentences().clone();
+                self.speak(&s.learn_failed, &[("label", &label), ("reason", &short(&reason)), ("next", &s.next_teach)]);
             }
         }
     }
@@ -1032,6 +1118,8 @@ impl Dialogue {
 
     fn on_timeout(&mut self) {
         let s = self.sentences().clone();
+        let next = self.next_step();
+        let next = next.as_str();
         match std::mem::replace(&mut self.state, State::Idle) {
             State::Idle => {}
             State::Speaking { say, .. } => {
@@ -1046,10 +1134,10 @@ impl Dialogue {
             State::Showing { objects, index, .. } => {
                 self.home();
                 let what = format!("pointing at the {}", objects[index].label);
-                self.speak(&s.timeout, &[("what", &what)]);
+                self.speak(&s.timeout, &[("what", &what), ("next", next)]);
             }
             State::AwaitingPointing { .. } => {
-                self.speak(&s.timeout, &[("what", "finding where you point")]);
+                self.speak(&s.timeout, &[("what", "finding where you point"), ("next", next)]);
             }
             State::Confirming { .. } => {
                 self.home();
@@ -1057,13 +1145,9 @@ impl Dialogue {
             }
             State::StartingCollection { teach, .. } => {
                 let what = format!("starting to look at the {}", teach.label);
-                self.speak(&s.timeout, &[("what", &what)]);
+                self.speak(&s.timeout, &[("what", &what), ("next", next)]);
             }
-            State::Collecting { teach, .. } => {
-                self.home();
-                let what = format!("collecting pictures of the {}", teach.label);
-                self.speak(&s.timeout, &[("what", &what)]);
-            }
+            State::Collecting { teach, .. } => self.collection_failed(teach, "it took too long"),
             State::Learning { teach, helix, model_version: Some(v), .. } => {
                 tracing::warn!(model_version = v, "no detections with the new model in time");
                 self.state = State::Learning {
@@ -1079,16 +1163,16 @@ impl Dialogue {
                 self.learned();
             }
             State::Learning { teach, done_version: Some(_), .. } => {
-                self.speak(&s.no_model, &[("label", &teach.label)]);
+                self.speak(&s.no_model, &[("label", &teach.label), ("next", next)]);
             }
             State::Learning { teach, .. } => {
                 let what = format!("learning the {}", teach.label);
-                self.speak(&s.timeout, &[("what", &what)]);
+                self.speak(&s.timeout, &[("what", &what), ("next", next)]);
             }
             State::Fetching { label, .. } => {
                 self.home();
                 let what = format!("fetching the {label}");
-                self.speak(&s.timeout, &[("what", &what)]);
+                self.speak(&s.timeout, &[("what", &what), ("next", next)]);
             }
         }
     }

@@ -55,6 +55,7 @@ fn test_config() -> InteractionConfig {
         learn_ms: 5_000,
         model_update_ms: 3_000,
         perception_wait_ms: 3_000,
+        silence_ms: 8_000,
     };
     let helix = HelixParams { views: VIEWS, ..HelixParams::default() };
     InteractionConfig { timeouts, helix, tick_ms: 20, perception_stale_ms: 1_500, ..InteractionConfig::default() }
@@ -108,7 +109,7 @@ async fn play_arm(mock: Arc<MockPeer>, log: mpsc::UnboundedSender<Seen>) -> hri_
             let motion_id = next.fetch_add(1, Ordering::Relaxed);
             let _ = log.send(Seen::Arm(req.command.clone()));
             let _ = tx.send((req.command, motion_id));
-            Ok(ArmReply::Accepted { motion_id })
+            Ok(ArmReply::accepted(motion_id))
         })
         .await
         .expect("serve arm");

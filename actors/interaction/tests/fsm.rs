@@ -44,7 +44,7 @@ fn said(id: u64) -> Event {
 }
 
 fn accepted(request_id: u64, motion_id: u64) -> Event {
-    Event::ArmReply { request_id, result: Ok(ArmReply::Accepted { motion_id }) }
+    Event::ArmReply { request_id, result: Ok(ArmReply::accepted(motion_id)) }
 }
 
 fn arm_ev(motion_id: u64, kind: ArmEventKind) -> Event {
@@ -416,9 +416,9 @@ fn ambiguous_between_two_of_a_kind_asks_about_this_one_and_times_out() {
 #[test]
 fn pointing_at_nothing_or_without_a_person_is_said() {
     let cases: Vec<(Result<PointingOutcome, String>, &str)> = vec![
-        (Ok(PointingOutcome::NothingThere), "I don't see anything where you are pointing."),
-        (Ok(PointingOutcome::NoPerson), "I can't see you pointing."),
-        (Err("no reply on hri/x/gesture/point within 3000 ms".into()), "I could not tell where you are pointing: no reply on hri/x/gesture/point within 3000 ms."),
+        (Ok(PointingOutcome::NothingThere), "I don't see anything where you are pointing. Please point at the object again and tell me what it is."),
+        (Ok(PointingOutcome::NoPerson), "I can't see you pointing. Please point at the object again and tell me what it is."),
+        (Err("no reply on hri/x/gesture/point within 3000 ms".into()), "I could not tell where you are pointing: no reply on hri/x/gesture/point within 3000 ms. Please point again and tell me what it is."),
         (Ok(target(det("cell phone", 1.0, None))), "I can see the cell phone, but I can't tell where it is."),
     ];
     for (outcome, want) in cases {
@@ -520,15 +520,15 @@ fn into(which: &str) -> Rig {
 fn every_wait_times_out_with_a_spoken_failure() {
     let t = InteractionConfig::default().timeouts;
     let cases = [
-        ("arm reply (showing)", t.arm_reply_ms, Some("Sorry, pointing at the cell phone took too long."), "Speaking"),
-        ("point-at motion", t.point_ms, Some("Sorry, pointing at the cell phone took too long."), "Speaking"),
-        ("pointing", t.pointing_ms, Some("Sorry, finding where you point took too long."), "Speaking"),
-        ("helix reply", t.arm_reply_ms, Some("Sorry, starting to look at the multimeter took too long."), "Speaking"),
-        ("collection", t.collect_ms, Some("Sorry, collecting pictures of the multimeter took too long."), "Speaking"),
-        ("learning", t.learn_ms, Some("Sorry, learning the multimeter took too long."), "Speaking"),
-        ("model update", t.model_update_ms, Some("I trained on the multimeter, but the new model did not arrive."), "Speaking"),
+        ("arm reply (showing)", t.arm_reply_ms, Some("Sorry, pointing at the cell phone took too long. Please ask me again."), "Speaking"),
+        ("point-at motion", t.point_ms, Some("Sorry, pointing at the cell phone took too long. Please ask me again."), "Speaking"),
+        ("pointing", t.pointing_ms, Some("Sorry, finding where you point took too long. Please point at it again and tell me what it is."), "Speaking"),
+        ("helix reply", t.arm_reply_ms, Some("Sorry, starting to look at the multimeter took too long. Please point at it again and tell me what it is."), "Speaking"),
+        ("collection", t.collect_ms, Some("I could not finish looking at the multimeter: it took too long. I will look at it again."), "StartingCollection"),
+        ("learning", t.learn_ms, Some("Sorry, learning the multimeter took too long. Please point at it again and tell me what it is."), "Speaking"),
+        ("model update", t.model_update_ms, Some("I trained on the multimeter, but the new model did not arrive. Please point at it again and tell me what it is."), "Speaking"),
         ("new detections", t.model_update_ms, Some("I learned multimeter."), "Speaking"),
-        ("pick", t.pick_ms, Some("Sorry, fetching the cell phone took too long."), "Speaking"),
+        ("pick", t.pick_ms, Some("Sorry, fetching the cell phone took too long. Ask me again to bring you the cell phone."), "Speaking"),
         ("speech", t.speak_ms, None, "Idle"),
         ("perception", t.perception_wait_ms, Some("I still can't see the table. Please ask me again later."), "Speaking"),
     ];
@@ -539,11 +539,15 @@ fn every_wait_times_out_with_a_spoken_failure() {
         assert_eq!(r.name(), before, "{which}: gave up early: {early:?}");
         let out = r.wait(600);
         let got = says(&out);
-        let got: Vec<&str> = got.iter().map(|s| s.as_str()).filter(|s| !s.starts_with("I can't see the table")).collect();
+        let got: Vec<&str> = got.iter().map(|s| s.as_str()).filter(|s| !s.starts_with("I can't see the table") && !s.starts_with("Still ")).collect();
         assert_eq!(got, want.into_iter().collect::<Vec<_>>(), "{which}");
         assert_eq!(r.name(), state, "{which}");
         assert!(r.d.counters().timeouts >= 1, "{which}");
-        let arm_moving = matches!(which, "point-at motion" | "collection" | "pick" | "arm reply (showing)");
+        let arm_moving = matches!(which, "point-at motion" | "pick" | "arm reply (showing)");
+        if which == "collection" {
+            assert!(arms(&out).iter().any(|a| matches!(a.command, ArmCommand::CollectHelix { .. })), "{which}: collected again");
+            assert_eq!(r.d.counters().collection_retries, 1);
+        }
         if arm_moving {
             assert!(arms(&out).iter().any(|a| a.command == ArmCommand::Home), "{which}: arm sent home");
         }
@@ -560,7 +564,7 @@ fn arm_rejections_and_failures_are_spoken() {
     let mut r = Rig::fig1();
     let q = only_arm(&r.send(bring("cell phone")));
     let out = r.send(Event::ArmReply { request_id: q.request_id, result: Ok(ArmReply::Rejected { reason: "out of reach".into() }) });
-    assert_eq!(says(&out), ["My arm cannot do that: out of reach."]);
+    assert_eq!(says(&out), ["My arm cannot do that: out of reach. Ask me again to bring you the cell phone."]);
     assert_eq!(r.d.counters().arm_rejected, 1);
 
     // A pick that fails half way goes home.
@@ -568,7 +572,7 @@ fn arm_rejections_and_failures_are_spoken() {
     let q = only_arm(&r.send(bring("cell phone")));
     r.send(accepted(q.request_id, 40));
     let out = r.send(arm_ev(40, ArmEventKind::Failed { reason: "grasp slipped".into() }));
-    assert_eq!(says(&out), ["My arm stopped: grasp slipped."]);
+    assert_eq!(says(&out), ["My arm stopped: grasp slipped. Ask me again to bring you the cell phone."]);
     assert_eq!(only_arm(&out).command, ArmCommand::Home);
 
     // A point-at that cannot be reached is said, and the next object is shown.
@@ -583,12 +587,12 @@ fn arm_rejections_and_failures_are_spoken() {
     let mut r = Rig::fig1();
     let q = only_arm(&r.send(bring("cell phone")));
     let out = r.send(Event::ArmReply { request_id: q.request_id, result: Err("no reply within 5000 ms".into()) });
-    assert_eq!(says(&out), ["My arm did not answer: no reply within 5000 ms."]);
+    assert_eq!(says(&out), ["My arm did not answer: no reply within 5000 ms. Ask me again to bring you the cell phone."]);
 
     // A helix preempted by someone else.
     let mut r = into("collection");
     let out = r.send(arm_ev(3, ArmEventKind::Preempted));
-    assert_eq!(says(&out), ["My arm stopped: another motion replaced mine."]);
+    assert_eq!(says(&out), ["I could not finish looking at the multimeter: my arm stopped: another motion replaced mine. I will look at it again."]);
 
     // The detector failing the collection.
     let mut r = into("collection");
@@ -602,12 +606,12 @@ fn arm_rejections_and_failures_are_spoken() {
         phase: CollectPhase::Failed { reason: "lost track".into() },
     };
     let out = r.send(Event::Collection(failed));
-    assert_eq!(says(&out), ["I could not collect pictures of the multimeter: lost track."]);
+    assert_eq!(says(&out), ["I could not finish looking at the multimeter: lost track. I will look at it again."]);
 
     // The learner failing.
     let mut r = into("learning");
     let failed = LearnerStatus { request_id: 4, label: "multimeter".into(), phase: LearnPhase::Failed { reason: "no crops".into() } };
-    assert_eq!(says(&r.send(Event::Learner(failed))), ["I could not learn the multimeter: no crops."]);
+    assert_eq!(says(&r.send(Event::Learner(failed))), ["I could not learn the multimeter: no crops. Please point at it again and tell me what it is."]);
 }
 
 #[test]
@@ -765,4 +769,82 @@ fn every_state_is_published_once_per_change() {
     assert!(matches!(State::Showing { objects: vec![], index: 0, step: ShowStep::Saying { say: 1 }, deadline: 0 }.detail().as_str(), "done showing"));
     let f = State::Fetching { label: "cup".into(), step: FetchStep::HandOverRequested { request: 1 }, deadline: 0 };
     assert_eq!(f.detail(), "handing over the cup");
+}
+
+/// A helix the arm refuses: the robot says why and asks for the object closer, then listens.
+#[test]
+fn a_refused_collection_asks_for_the_object_closer_and_listens_again() {
+    let mut r = Rig::fig1();
+    let q = points(&r.send(this_is("multimeter")))[0];
+    let helix = only_arm(&r.send(pointed(q, target(det("cell phone", 100.0, Some(PHONE))))));
+    assert!(matches!(helix.command, ArmCommand::CollectHelix { .. }));
+    let reason = "the best arc has 3 views, 8 needed";
+    let out = r.send(Event::ArmReply { request_id: helix.request_id, result: Ok(ArmReply::Rejected { reason: reason.into() }) });
+    assert_eq!(
+        says(&out),
+        [format!("I cannot look around the multimeter from here: {reason}. Please move it closer to me and tell me what it is.")]
+    );
+    assert!(collects(&out).is_empty());
+    r.finish_speaking();
+    assert_eq!(r.name(), "Idle", "back to listening");
+    let out = r.send(this_is("multimeter"));
+    assert_eq!(points(&out).len(), 1, "the next 'this is' is served");
+}
+
+/// Only an arc of the helix is reachable: the robot says so before it moves and expects that many views.
+#[test]
+fn a_partial_collection_is_announced_with_its_views() {
+    let mut r = Rig::fig1();
+    let q = points(&r.send(this_is("multimeter")))[0];
+    let helix = only_arm(&r.send(pointed(q, target(det("cell phone", 100.0, Some(PHONE))))));
+    let reply = ArmReply::Accepted { motion_id: 9, views: 9, arc_deg: 120.0 };
+    let out = r.send(Event::ArmReply { request_id: helix.request_id, result: Ok(reply) });
+    assert_eq!(says(&out), ["I can only see the multimeter from one side, so I will learn it from 9 views."]);
+    assert_eq!(collects(&out).len(), 1);
+    let State::Collecting { of, .. } = r.d.state() else { panic!("{}", r.name()) };
+    assert_eq!(*of, 9);
+}
+
+/// A collection that fails twice (retries = 1) ends in a spoken next step and the robot listens again.
+#[test]
+fn a_collection_failing_twice_asks_to_point_again() {
+    let mut r = into("collection");
+    let fail = |r: &mut Rig| {
+        let State::Collecting { collection, .. } = r.d.state() else { panic!("{}", r.name()) };
+        let failed = CollectionStatus {
+            collection_id: *collection,
+            label: "multimeter".into(),
+            views: 2,
+            of: 14,
+            crops: 0,
+            phase: CollectPhase::Failed { reason: "lost track".into() },
+        };
+        r.send(Event::Collection(failed))
+    };
+    let out = fail(&mut r);
+    let helix = only_arm(&out);
+    assert!(matches!(helix.command, ArmCommand::CollectHelix { .. }), "collected again");
+    r.send(accepted(helix.request_id, 7));
+    assert_eq!(r.name(), "Collecting");
+    let out = fail(&mut r);
+    assert_eq!(says(&out), ["I could not collect pictures of the multimeter: lost track. Please point at it again and tell me what it is."]);
+    assert_eq!(only_arm(&out).command, ArmCommand::Home);
+    r.finish_speaking();
+    assert_eq!(r.name(), "Idle");
+}
+
+/// While the person waits on a long collection the robot is never silent for longer than `silence_ms`.
+#[test]
+fn the_watchdog_says_what_the_robot_is_doing_during_long_waits() {
+    let mut r = into("collection");
+    let silence = r.cfg.timeouts.silence_ms;
+    let out = r.wait(silence + 200);
+    let lines = says(&out);
+    assert_eq!(lines.len(), 1, "{lines:?}");
+    assert!(lines[0].starts_with("Still collecting the multimeter"), "{lines:?}");
+    assert_eq!(r.d.counters().progress_lines, 1);
+    assert_eq!(r.name(), "Collecting", "the watchdog does not change the state");
+    let mut r = Rig::fig1();
+    let out = r.wait(3 * silence);
+    assert!(!says(&out).iter().any(|l| l.starts_with("Still")), "no progress lines while idle: {:?}", says(&out));
 }

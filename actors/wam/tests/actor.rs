@@ -51,7 +51,7 @@ async fn send(mock: &MockPeer, id: u64, command: ArmCommand) -> Result<ArmReply,
 
 async fn accepted(mock: &MockPeer, id: u64, command: ArmCommand) -> u64 {
     match send(mock, id, command.clone()).await.expect("reply") {
-        ArmReply::Accepted { motion_id } => motion_id,
+        ArmReply::Accepted { motion_id, .. } => motion_id,
         ArmReply::Rejected { reason } => panic!("{command:?} rejected: {reason}"),
     }
 }
@@ -59,7 +59,7 @@ async fn accepted(mock: &MockPeer, id: u64, command: ArmCommand) -> u64 {
 async fn rejected(mock: &MockPeer, command: ArmCommand) -> String {
     match send(mock, 1, command.clone()).await.expect("reply") {
         ArmReply::Rejected { reason } => reason,
-        ArmReply::Accepted { motion_id } => panic!("{command:?} accepted as {motion_id}"),
+        ArmReply::Accepted { motion_id, .. } => panic!("{command:?} accepted as {motion_id}"),
     }
 }
 
