@@ -27,7 +27,7 @@ pub struct RandomTable {
     pub novel: String,
     /// Where the novel object stands (x, y), metres.
     pub novel_at: [f64; 2],
-    /// A free spot in easy reach for the `move` reply, metres.
+    /// A free spot in easy reach for the `move` reply (the roomiest one when none is free), metres.
     pub closer: [f64; 2],
 }
 
@@ -60,21 +60,27 @@ pub fn random_table(seed: u64) -> Result<RandomTable, SimError> {
     let c = built.world.objects[idx].center();
     let r_novel = footprint(&built.world.objects[idx].model);
     let others: Vec<_> = built.world.objects.iter().enumerate().filter(|(i, _)| *i != idx).map(|(_, o)| o).collect();
-    let free = |x: f64, y: f64| {
-        others.iter().all(|o| {
-            let d = (o.pose.translation.x - x).hypot(o.pose.translation.y - y);
-            d > 1.1 * (r_novel + footprint(&o.model)) + 0.02
-        })
+    // Clearance of a spot: the smallest gap between the object's footprint and another's.
+    let clearance = |x: f64, y: f64| {
+        others
+            .iter()
+            .map(|o| (o.pose.translation.x - x).hypot(o.pose.translation.y - y) - (r_novel + footprint(&o.model)))
+            .fold(f64::INFINITY, f64::min)
     };
     // Nearest free spot to the middle of the easy-reach band (r 0.42-0.72 m, bearing +-50 deg);
     // where that band is full the object stays where it is.
     let mut best: Option<(f64, [f64; 2])> = None;
+    let mut roomiest: Option<(f64, [f64; 2])> = None;
     for ri in 0..=12 {
         let r = 0.42 + 0.025 * f64::from(ri);
         for bi in -20..=20 {
             let b = f64::from(bi) * 2.5_f64.to_radians();
             let (x, y) = (r * b.cos(), r * b.sin());
-            if !free(x, y) {
+            let gap = clearance(x, y);
+            if roomiest.is_none_or(|(g0, _)| gap > g0) {
+                roomiest = Some((gap, [x, y]));
+            }
+            if gap < 0.03 {
                 continue;
             }
             let cost = (r - 0.55).abs() + 0.3 * b.abs();
@@ -83,7 +89,8 @@ pub fn random_table(seed: u64) -> Result<RandomTable, SimError> {
             }
         }
     }
-    let closer = best.map(|(_, p)| p).unwrap_or([c.x, c.y]);
+    // A crowded band: the spot with the most room (the person pushes things aside a little).
+    let closer = best.or(roomiest).map(|(_, p)| p).unwrap_or([c.x, c.y]);
     Ok(RandomTable { seed, scene, novel, novel_at: [c.x, c.y], closer })
 }
 
@@ -288,7 +295,7 @@ mod tests {
             let s = t.scenario().unwrap_or_else(|e| panic!("table {i}: {e}\n{}", t.scenario_toml()));
             assert_eq!(s.final_receive(), Some(t.novel.as_str()));
             let r = t.closer[0].hypot(t.closer[1]);
-            assert!((0.41..=0.73).contains(&r) || t.closer == t.novel_at, "closer spot at {r} m");
+            assert!((0.41..=0.73).contains(&r), "closer spot at {r} m");
         }
         assert!(novels.len() >= 6, "only {novels:?} in 40 tables");
     }

@@ -127,7 +127,8 @@ pub struct Sentences {
     pub arm_failed: String,
     pub arm_no_answer: String,
     pub timeout: String,
-    /// The helix was refused: no arc around the object is reachable.
+    /// The helix was refused: no arc around the object is reachable (the arm's reason is logged
+    /// and shown in the state's detail, not spoken: it is long and technical).
     pub collect_unreachable: String,
     /// Only an arc of the helix is reachable (`{side}`, `{views}`).
     pub collect_partial: String,
@@ -189,7 +190,7 @@ impl Default for Sentences {
             arm_failed: s("My arm stopped: {reason}. {next}"),
             arm_no_answer: s("My arm did not answer: {reason}. {next}"),
             timeout: s("Sorry, {what} took too long. {next}"),
-            collect_unreachable: s("I cannot look around the {label} from here: {reason}. Please move it closer to me and tell me what it is."),
+            collect_unreachable: s("My arm cannot reach around the {label} to look at it. Please move it closer to me and tell me what it is."),
             collect_partial: s("I can only see the {label} from {side}, so I will learn it from {views} views."),
             collect_retry: s("I could not finish looking at the {label}: {reason}. I will look at it again."),
             progress: s("Still {what}."),

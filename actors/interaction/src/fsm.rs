@@ -872,6 +872,7 @@ impl Dialogue {
                 }
                 if let State::StartingCollection { teach, .. } = &self.state {
                     let label = teach.label.clone();
+                    tracing::warn!(label = %label, reason = %reason, "helix collection refused by the arm");
                     return self.speak(&s.collect_unreachable, &[("label", &label), ("reason", &reason)]);
                 }
                 let next = self.next_step();

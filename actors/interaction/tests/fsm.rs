@@ -782,7 +782,7 @@ fn a_refused_collection_asks_for_the_object_closer_and_listens_again() {
     let out = r.send(Event::ArmReply { request_id: helix.request_id, result: Ok(ArmReply::Rejected { reason: reason.into() }) });
     assert_eq!(
         says(&out),
-        [format!("I cannot look around the multimeter from here: {reason}. Please move it closer to me and tell me what it is.")]
+        ["My arm cannot reach around the multimeter to look at it. Please move it closer to me and tell me what it is."]
     );
     assert!(collects(&out).is_empty());
     r.finish_speaking();
