@@ -39,7 +39,10 @@ if [ ! -x .venv/bin/python ]; then
   python3 -m venv .venv || { log "python3 -m venv failed: apt-get install python3-venv"; exit 1; }
 fi
 PIP=(.venv/bin/python -m pip -q --disable-pip-version-check)
-if ! .venv/bin/python -m pip show torch 2>/dev/null | grep -q "^Version: ${TORCH_VERSION}"; then
+# The version is read into a variable first: `pip show | grep -q` under pipefail fails when grep
+# exits at its first match and pip dies of SIGPIPE, which reinstalled torch on every run.
+TORCH_INSTALLED=$(.venv/bin/python -m pip show torch 2>/dev/null | sed -n 's/^Version: //p' || true)
+if [ "$TORCH_INSTALLED" != "$TORCH_VERSION" ]; then
   if command -v nvidia-smi >/dev/null && nvidia-smi >/dev/null 2>&1; then
     log "pip: torch==${TORCH_VERSION} with its CUDA libraries (GPU found)"
     "${PIP[@]}" install "torch==${TORCH_VERSION}"
