@@ -145,6 +145,30 @@ impl Detector {
         Ok(postprocess(&raw, &self.options, sx, sy))
     }
 
+    /// [`Self::detect`] with `extra` boxes (image pixels, e.g. depth segments of objects the
+    /// localization layer may miss) added to the proposals before scoring and NMS. Also
+    /// returns, per extra box, what the network made of it alone (refined box, best class
+    /// with its probability, objectness), whatever the threshold.
+    pub fn detect_with_extra_boxes(&self, image: &RgbImage, extra: &[BBox]) -> Result<(Vec<Detection>, Vec<Detection>), ModelError> {
+        for b in extra {
+            b.validate()?;
+        }
+        let (x, sx, sy) = prepare(image, self.net.cfg.image_size, self.net.device())?;
+        let scaled: Vec<BBox> = extra.iter().map(|b| b.scale(1.0 / sx, 1.0 / sy)).collect();
+        let raw = self.net.infer_with_extra(&x, &scaled)?;
+        let first = raw.boxes.len().saturating_sub(extra.len());
+        let rows = raw.rows;
+        let own = (first..first + extra.len())
+            .map(|i| {
+                let p = raw.probs.get(i * rows..(i + 1) * rows).unwrap_or(&[]);
+                let (c, score) = p.iter().copied().enumerate().skip(1).max_by(|a, b| a.1.total_cmp(&b.1)).unwrap_or((1, 0.0));
+                let bbox = raw.boxes.get(i).map_or(extra[i - first], |b| b.scale(sx, sy));
+                Detection { bbox, class: c - 1, score, objectness: raw.objectness.get(i).copied().unwrap_or(0.0) }
+            })
+            .collect();
+        Ok((postprocess(&raw, &self.options, sx, sy), own))
+    }
+
     /// fc7 features (N, D) of `boxes` given in the image's pixels.
     pub fn features(&self, image: &RgbImage, boxes: &[BBox]) -> Result<Tensor, ModelError> {
         Ok(self.region_outputs(image, boxes)?.0)

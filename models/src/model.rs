@@ -165,13 +165,21 @@ impl DetectorNet {
 
     /// Inference forward: proposals, their refined boxes, class probabilities, objectness.
     pub fn infer(&self, input: &Tensor) -> Result<RawDetections, ModelError> {
+        self.infer_with_extra(input, &[])
+    }
+
+    /// [`Self::infer`] with `extra` boxes (network pixels, e.g. depth segments) appended to the
+    /// localization layer's proposals (clipped to the input), so the recognition net scores
+    /// and refines them too; their outputs are the last `extra.len()` rows.
+    pub fn infer_with_extra(&self, input: &Tensor, extra: &[BBox]) -> Result<RawDetections, ModelError> {
         let _guard = tch::no_grad_guard();
         let cfg = &self.cfg;
         let (feats, sampling) = self.maps(input)?;
         let out = self.loc.forward(&feats)?;
         let size = cfg.image_size as f32;
-        let (props, _) =
+        let (mut props, _) =
             localization::proposals(&out, size, cfg.pre_nms, cfg.proposal_nms_iou, cfg.test_proposals, cfg.min_proposal_size)?;
+        props.extend(extra.iter().map(|b| b.clip(size, size)));
         let rows = self.rec.num_classes() + 1;
         if props.is_empty() {
             return Ok(RawDetections { proposals: vec![], boxes: vec![], probs: vec![], rows, objectness: vec![] });

@@ -16,6 +16,9 @@ pub use keys::{ActorName, KeyError, RobotId, Service, Topic};
 pub use messages::*;
 pub use validate::{Validate, ValidationError};
 
+/// Label of a detection the model has no class for (a depth blob on the table that no box covers).
+pub const UNKNOWN_OBJECT: &str = "unknown object";
+
 /// A type that travels on the bus: serialisable, validated on receipt, with a size class
 /// that bounds its encoded length.
 pub trait Message:

@@ -326,6 +326,9 @@ async fn publish_status(publisher: &Publisher<CollectionStatus>, status: &Collec
 async fn apply(myself: &ActorRef<DetectorMsg>, st: &mut DetectorState, out: Vec<Output>) {
     for o in out {
         let Some(c) = st.collection.as_ref() else { return };
+        if matches!(o, Output::Failed(_) | Output::Teach(_)) {
+            st.stats.crops_rejected.fetch_add(u64::from(c.tally().rejected), std::sync::atomic::Ordering::Relaxed);
+        }
         match o {
             Output::Status(s) => publish_status(&st.collection_status, &s).await,
             Output::AwaitFrames => {

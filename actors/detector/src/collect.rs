@@ -9,7 +9,7 @@ use hri_protocol::{
     ArmEventKind, CameraFrame, CollectPhase, CollectRequest, CollectionStatus, Detections, ImageCrop, TeachRequest, MAX_CROPS,
 };
 use hri_vision::centroid::project_world;
-use hri_vision::{CollectionTracker, Rect, TrackState, TrackerConfig};
+use hri_vision::{centroid_raw, CentroidConfig, CollectionTracker, Rect, TrackState, TrackerConfig};
 use nalgebra::Isometry3;
 
 use crate::config::{DetectorConfig, TrackerInit};
@@ -28,6 +28,13 @@ pub struct CollectParams {
     pub min_crops: usize,
     pub pose_tolerance_m: f64,
     pub angle_tolerance_rad: f64,
+    /// A tracked box whose 3D centroid lies farther from the request's target than the larger
+    /// of this (metres) ...
+    pub target_tolerance_m: f64,
+    /// ... and this many times the box's metric half-diagonal holds something else: no crop.
+    pub target_tolerance_extent: f64,
+    /// Centroid parameters for that check.
+    pub centroid: CentroidConfig,
 }
 
 impl From<&DetectorConfig> for CollectParams {
@@ -40,6 +47,9 @@ impl From<&DetectorConfig> for CollectParams {
             min_crops: c.min_crops,
             pose_tolerance_m: c.view_pose_tolerance_m,
             angle_tolerance_rad: c.view_angle_tolerance_deg.to_radians(),
+            target_tolerance_m: c.crop_target_tolerance_m,
+            target_tolerance_extent: c.crop_target_tolerance_extent,
+            centroid: c.centroid.clone(),
         }
     }
 }
@@ -66,6 +76,8 @@ pub struct TrackTally {
     pub lost: u32,
     /// Views whose frame never came.
     pub missed: u32,
+    /// Tracked views whose box lay too far from the target in 3D: no crop kept.
+    pub rejected: u32,
 }
 
 /// A collection in progress.
@@ -260,8 +272,12 @@ impl Collection {
     fn finish(&mut self) -> Output {
         self.done = true;
         if self.crops.len() < self.params.min_crops {
+            let rejected = match self.tally.rejected {
+                0 => String::new(),
+                n => format!(" ({n} views showed something other than the object at the target)"),
+            };
             return Output::Failed(format!(
-                "only {} crops from {} views, {} needed",
+                "only {} crops from {} views, {} needed{rejected}",
                 self.crops.len(),
                 self.views,
                 self.params.min_crops
@@ -309,10 +325,39 @@ impl Collection {
                 None
             }
         };
+        let rect = rect.filter(|r| match self.off_target(frame, r) {
+            Some((dist, tol)) => {
+                self.tally.rejected += 1;
+                tracing::info!(
+                    frame_id = frame.frame_id,
+                    dist_m = dist,
+                    tolerance_m = tol,
+                    rejected = self.tally.rejected,
+                    "crop rejected: the tracked box is not at the target"
+                );
+                if let Some(t) = self.tracker.as_mut() {
+                    t.drop_track();
+                }
+                false
+            }
+            None => true,
+        });
         if let Some(c) = rect.and_then(|r| fixed_crop(frame, &r, self.params.crop_context, self.params.crop_size)) {
             self.crops.push(c);
             self.kept += 1;
         }
+    }
+
+    /// `Some((distance, tolerance))` when the 3D centroid of `rect` in `frame` (from its depth
+    /// and camera pose) lies farther from the request's target than the tolerance; `None` when
+    /// it is near or cannot be computed (no depth).
+    fn off_target(&self, frame: &CameraFrame, rect: &Rect) -> Option<(f64, f64)> {
+        let k = frame.intrinsics;
+        let c = centroid_raw(&k, &frame.pose, &frame.depth_mm, &rect.to_bbox(), &self.params.centroid).ok()?;
+        let half_diag = 0.5 * rect.width().hypot(rect.height()) * c.median_depth / k.fx.min(k.fy);
+        let tol = self.params.target_tolerance_m.max(self.params.target_tolerance_extent * half_diag);
+        let dist = (c.world - self.req.target).norm();
+        (dist > tol).then_some((dist, tol))
     }
 
     fn init(&self, t: &mut CollectionTracker, frame: &CameraFrame) -> Result<hri_vision::TrackStep, hri_vision::TrackError> {

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use hri_protocol::MAX_CROP_SIDE;
-use hri_vision::{CentroidConfig, TrackerConfig};
+use hri_vision::{BlobConfig, CentroidConfig, TrackerConfig};
 use serde::{Deserialize, Serialize};
 
 use crate::error::DetectorError;
@@ -22,6 +22,37 @@ pub enum TrackerInit {
     WholeImage,
     /// On a box around the target projected through the view's camera pose.
     ProjectedTarget,
+}
+
+/// Depth-segment proposals on the fixed camera's frames: blobs standing out of the table.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct DepthProposals {
+    /// Add the blobs' boxes to the model's proposals, so that the recognition net scores them
+    /// too (a taught flat object the localization layer misses still gets its box).
+    pub propose: bool,
+    /// Report a blob that no detection covers as an `unknown object` detection, so that it can
+    /// be pointed at and taught.
+    pub report_unknown: bool,
+    /// A blob is covered when at least this share of its pixels lies inside reported boxes.
+    pub covered_fraction: f64,
+    /// Score of an `unknown object` detection (its objectness is the network's for its box).
+    pub unknown_score: f32,
+    /// What counts as a blob.
+    pub blobs: BlobConfig,
+}
+
+impl Default for DepthProposals {
+    fn default() -> Self {
+        Self { propose: true, report_unknown: true, covered_fraction: 0.5, unknown_score: 0.3, blobs: BlobConfig::default() }
+    }
+}
+
+impl DepthProposals {
+    /// Whether the blobs are needed at all.
+    pub fn enabled(&self) -> bool {
+        self.propose || self.report_unknown
+    }
 }
 
 /// Everything the detector actor needs; rebuilt into a fresh actor on every restart.
@@ -44,6 +75,8 @@ pub struct DetectorConfig {
     pub max_containment: f32,
     /// Robust-depth centroid parameters.
     pub centroid: CentroidConfig,
+    /// Depth blobs on the table as extra proposals and `unknown object` detections.
+    pub depth_proposals: DepthProposals,
     /// Collection tracker parameters.
     pub tracker: TrackerConfig,
     pub tracker_init: TrackerInit,
@@ -53,6 +86,11 @@ pub struct DetectorConfig {
     pub crop_context: f64,
     /// Fewest crops for a teach request; fewer and the collection fails.
     pub min_crops: usize,
+    /// A helix view's tracked box whose 3D centroid lies farther from the collection's target
+    /// than the larger of this (metres) and `crop_target_tolerance_extent` times the box's
+    /// metric half-diagonal is of another object: its crop is rejected.
+    pub crop_target_tolerance_m: f64,
+    pub crop_target_tolerance_extent: f64,
     /// An eye-in-hand frame belongs to a view when its camera is this close (metres) ...
     pub view_pose_tolerance_m: f64,
     /// ... and this close in orientation (degrees) to the pose of `ViewReached`.
@@ -77,11 +115,14 @@ impl Default for DetectorConfig {
             max_detections: 50,
             max_containment: 0.7,
             centroid: CentroidConfig::default(),
+            depth_proposals: DepthProposals::default(),
             tracker: TrackerConfig::default(),
             tracker_init: TrackerInit::WholeImage,
             crop_size: 128,
             crop_context: 1.5,
             min_crops: 5,
+            crop_target_tolerance_m: 0.04,
+            crop_target_tolerance_extent: 1.0,
             view_pose_tolerance_m: 0.01,
             view_angle_tolerance_deg: 2.0,
             view_frame_wait_ms: 2000,
@@ -108,6 +149,20 @@ impl DetectorConfig {
         if !(0.0..=1.0).contains(&self.max_containment) {
             return bad("max_containment", format!("{} not in [0, 1]", self.max_containment));
         }
+        let dp = &self.depth_proposals;
+        if !(0.0..=1.0).contains(&dp.covered_fraction) {
+            return bad("depth_proposals.covered_fraction", format!("{} not in [0, 1]", dp.covered_fraction));
+        }
+        if !(0.0..=1.0).contains(&dp.unknown_score) {
+            return bad("depth_proposals.unknown_score", format!("{} not in [0, 1]", dp.unknown_score));
+        }
+        let b = &dp.blobs;
+        if !(b.min_height.is_finite() && b.max_height.is_finite() && 0.0 <= b.min_height && b.min_height < b.max_height) {
+            return bad("depth_proposals.blobs.min_height", format!("{} must be in [0, max_height = {})", b.min_height, b.max_height));
+        }
+        if !(b.table_x.0 < b.table_x.1 && b.table_y.0 < b.table_y.1) {
+            return bad("depth_proposals.blobs.table_x", format!("empty table {:?} x {:?}", b.table_x, b.table_y));
+        }
         if self.crop_size < 8 || self.crop_size > MAX_CROP_SIDE {
             return bad("crop_size", format!("{} not in 8..={MAX_CROP_SIDE}", self.crop_size));
         }
@@ -117,7 +172,12 @@ impl DetectorConfig {
         if self.min_crops == 0 || self.min_crops > hri_protocol::MAX_CROPS {
             return bad("min_crops", format!("{} not in 1..={}", self.min_crops, hri_protocol::MAX_CROPS));
         }
-        for (field, v) in [("view_pose_tolerance_m", self.view_pose_tolerance_m), ("view_angle_tolerance_deg", self.view_angle_tolerance_deg)] {
+        for (field, v) in [
+            ("view_pose_tolerance_m", self.view_pose_tolerance_m),
+            ("view_angle_tolerance_deg", self.view_angle_tolerance_deg),
+            ("crop_target_tolerance_m", self.crop_target_tolerance_m),
+            ("crop_target_tolerance_extent", self.crop_target_tolerance_extent),
+        ] {
             if !v.is_finite() || v <= 0.0 {
                 return bad(field, format!("{v} must be positive"));
             }
@@ -151,6 +211,10 @@ mod tests {
         let cfg: DetectorConfig = serde_json::from_str(r#"{"threads": 4, "crop_size": 96}"#).expect("partial config");
         assert_eq!((cfg.threads, cfg.crop_size, cfg.min_crops), (4, 96, 5));
         assert_eq!(cfg.checkpoint, PathBuf::from(DEFAULT_CHECKPOINT));
+        let cfg: DetectorConfig = serde_json::from_str(r#"{"depth_proposals": {"report_unknown": false, "blobs": {"min_height": 0.01}}}"#)
+            .expect("nested partial config");
+        let dp = &cfg.depth_proposals;
+        assert!(dp.propose && !dp.report_unknown && dp.blobs.min_height == 0.01 && dp.blobs.max_height == 0.35);
     }
 
     #[test]
@@ -161,6 +225,14 @@ mod tests {
             (DetectorConfig { score_threshold: 1.5, ..Default::default() }, "score_threshold"),
             (DetectorConfig { max_detections: 1000, ..Default::default() }, "max_detections"),
             (DetectorConfig { view_pose_tolerance_m: f64::NAN, ..Default::default() }, "view_pose_tolerance_m"),
+            (DetectorConfig { crop_target_tolerance_m: -1.0, ..Default::default() }, "crop_target_tolerance_m"),
+            (
+                DetectorConfig {
+                    depth_proposals: DepthProposals { covered_fraction: 2.0, ..Default::default() },
+                    ..Default::default()
+                },
+                "depth_proposals.covered_fraction",
+            ),
         ] {
             match cfg.validate() {
                 Err(DetectorError::Config { field: f, .. }) => assert_eq!(f, field),

@@ -1,22 +1,26 @@
 //! The model side of the actor, without the bus: runs the network on a camera frame, turns its
 //! boxes into protocol detections with 3D centroids, and swaps the class head on a
-//! `ModelUpdate` after checking version order and shape.
+//! `ModelUpdate` after checking version order and shape. Depth blobs standing out of the table
+//! join the model's proposals, and a blob no detection covers is reported as an
+//! [`UNKNOWN_OBJECT`] so that it can be pointed at and taught.
 
 use std::path::Path;
 
 use hri_models::checkpoint::ClassEntry;
 use hri_models::{Detector, DetectorNet, HeadWeights};
 use hri_protocol::validate::check_label;
-use hri_protocol::{BBox, CameraFrame, ClassInfo, Detection, Detections, Intrinsics, ModelUpdate};
-use hri_vision::{centroid_raw, CentroidConfig};
+use hri_protocol::{BBox, CameraFrame, ClassInfo, Detection, Detections, Intrinsics, ModelUpdate, UNKNOWN_OBJECT};
+use hri_vision::{centroid_raw, table_blobs, Blob, CentroidConfig, Rect};
 use nalgebra::Isometry3;
 use tch::Device;
 
-use crate::config::DetectorConfig;
+use crate::config::{DepthProposals, DetectorConfig};
 use crate::error::DetectorError;
 
 /// Name of head row 0 in the class lists this actor reports.
 pub const BACKGROUND: &str = "background";
+/// `label_id` of an [`UNKNOWN_OBJECT`] detection: the background row, no class of the model.
+pub const UNKNOWN_LABEL_ID: u32 = 0;
 
 /// What became of a `ModelUpdate`.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -38,6 +42,7 @@ pub struct Engine {
     trunk: Option<String>,
     centroid: CentroidConfig,
     max_containment: f32,
+    depth: DepthProposals,
 }
 
 /// Where inference runs.
@@ -71,7 +76,14 @@ impl Engine {
         opt.max_detections = cfg.max_detections;
         detector.set_options(opt);
         let trunk = detector.trunk_id();
-        Ok(Self { detector, version: 0, trunk, centroid: cfg.centroid.clone(), max_containment: cfg.max_containment })
+        Ok(Self {
+            detector,
+            version: 0,
+            trunk,
+            centroid: cfg.centroid.clone(),
+            max_containment: cfg.max_containment,
+            depth: cfg.depth_proposals.clone(),
+        })
     }
 
     /// Wraps a bare network (tests and benchmarks).
@@ -154,20 +166,56 @@ impl Engine {
         }
     }
 
-    /// Detections in `frame` with their world centroids, tagged with the head version.
+    /// Detections in `frame` with their world centroids, tagged with the head version; with
+    /// depth, the table's blobs are proposed to the model and those left uncovered reported as
+    /// unknown objects (as configured).
     pub fn detect(&self, frame: CameraFrame) -> Result<Detections, DetectorError> {
         let k = frame.intrinsics;
+        let blobs = if self.depth.enabled() { table_blobs(&k, &frame.pose, &frame.depth_mm, &self.depth.blobs) } else { Vec::new() };
         let image = hri_models::RgbImage::new(k.width, k.height, frame.rgb).map_err(|e| DetectorError::Frame(e.to_string()))?;
-        let found = self.detector.detect(&image)?;
+        let extra: Vec<hri_models::BBox> = if self.depth.propose {
+            blobs.iter().map(|b| hri_models::BBox::new(b.rect.x0 as f32, b.rect.y0 as f32, b.rect.x1 as f32, b.rect.y1 as f32)).collect()
+        } else {
+            Vec::new()
+        };
+        let (found, own) = if extra.is_empty() { (self.detector.detect(&image)?, Vec::new()) } else { self.detector.detect_with_extra_boxes(&image, &extra)? };
         let view = View { intrinsics: &k, pose: &frame.pose, depth_mm: &frame.depth_mm };
-        Ok(Detections {
-            camera: frame.camera,
-            frame_id: frame.frame_id,
-            stamp_ns: frame.stamp_ns,
-            model_version: self.version,
-            detections: drop_parts(describe(&found, self.detector.classes(), &view, &self.centroid), self.max_containment),
-        })
+        let mut detections = drop_parts(describe(&found, self.detector.classes(), &view, &self.centroid), self.max_containment);
+        if self.depth.report_unknown {
+            let objectness: Vec<Option<f32>> = (0..blobs.len()).map(|i| own.get(i).map(|d| d.objectness)).collect();
+            let unknown = unknown_objects(&blobs, &objectness, &detections, k.width, &self.depth);
+            if !unknown.is_empty() {
+                tracing::debug!(n = unknown.len(), blobs = blobs.len(), "depth blobs without a detection reported as unknown objects");
+            }
+            detections.extend(unknown);
+            detections.truncate(self.detector.options().max_detections.min(hri_protocol::MAX_DETECTIONS));
+        }
+        Ok(Detections { camera: frame.camera, frame_id: frame.frame_id, stamp_ns: frame.stamp_ns, model_version: self.version, detections })
     }
+}
+
+/// The blobs of which less than `cfg.covered_fraction` lies inside the boxes of `detections`,
+/// as [`UNKNOWN_OBJECT`] detections: the blob's box and centre, score `cfg.unknown_score`,
+/// objectness the network's for the blob's box (`objectness[i]`) or that score.
+pub fn unknown_objects(blobs: &[Blob], objectness: &[Option<f32>], detections: &[Detection], width: u32, cfg: &DepthProposals) -> Vec<Detection> {
+    let boxes: Vec<Rect> = detections.iter().map(|d| Rect::from_bbox(&d.bbox)).collect();
+    blobs
+        .iter()
+        .enumerate()
+        .filter(|(_, b)| b.covered_by(width, &boxes) < cfg.covered_fraction)
+        .map(|(i, b)| {
+            let score = cfg.unknown_score.clamp(0.0, 1.0);
+            let objectness = objectness.get(i).copied().flatten().filter(|o| o.is_finite()).map_or(score, |o| o.clamp(0.0, 1.0));
+            Detection {
+                bbox: b.rect.to_bbox(),
+                label_id: UNKNOWN_LABEL_ID,
+                label: UNKNOWN_OBJECT.to_owned(),
+                score,
+                objectness,
+                centroid: Some(b.center),
+            }
+        })
+        .collect()
 }
 
 /// The parts of a frame a centroid needs.

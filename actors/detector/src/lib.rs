@@ -16,7 +16,7 @@ pub mod fixtures;
 pub mod worker;
 
 pub use actor::{child_spec, DetectorActor, DetectorArgs, DetectorMsg, ACTOR_NAME};
-pub use config::{DetectorConfig, TrackerInit, DEFAULT_CHECKPOINT};
+pub use config::{DepthProposals, DetectorConfig, TrackerInit, DEFAULT_CHECKPOINT};
 pub use engine::{Engine, UpdateOutcome};
 pub use error::DetectorError;
 pub use worker::StatsSnapshot;

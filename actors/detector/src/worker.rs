@@ -42,6 +42,8 @@ pub struct Stats {
     pub collections_sent: AtomicU64,
     pub collections_failed: AtomicU64,
     pub crops_kept: AtomicU64,
+    /// Helix views whose tracked box lay too far from the collection's target (no crop).
+    pub crops_rejected: AtomicU64,
     /// Time spent in the network and centroids, microseconds, over all processed frames.
     pub inference_us: AtomicU64,
 }
@@ -59,6 +61,7 @@ pub struct StatsSnapshot {
     pub collections_sent: u64,
     pub collections_failed: u64,
     pub crops_kept: u64,
+    pub crops_rejected: u64,
     pub inference_us: u64,
     /// Head version serving now.
     pub model_version: u64,
@@ -82,6 +85,7 @@ impl Stats {
             collections_sent: g(&self.collections_sent),
             collections_failed: g(&self.collections_failed),
             crops_kept: g(&self.crops_kept),
+            crops_rejected: g(&self.crops_rejected),
             inference_us: g(&self.inference_us),
             model_version,
         }

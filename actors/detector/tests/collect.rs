@@ -123,3 +123,37 @@ async fn a_helix_collection_sends_crops_of_the_object_to_the_learner() {
     assert_eq!((st.collections_sent, st.collections_failed), (1, 2));
     actor.stop(None);
 }
+
+/// Issue: the collection's crops must be of the pointed object. A helix around one object with
+/// the request's target 15 cm away from it: every box the tracker holds has its 3D centroid far
+/// from the target, so no crop is kept and the rejections are counted; with the right target
+/// none is.
+#[test]
+fn crops_whose_3d_centroid_is_far_from_the_target_are_rejected() {
+    use hri_detector::collect::{CollectParams, Collection, Output};
+    let (center, frames, _) = helix(3);
+    let run = |target: Point3<f64>| {
+        let params = CollectParams::from(&hri_detector::DetectorConfig { min_crops: 3, crop_size: 32, ..Default::default() });
+        let req = CollectRequest { collection_id: 1, motion_id: 2, label: "multimeter".into(), correction_of: None, target };
+        let mut c = Collection::new(req, params);
+        let of = frames.len() as u32;
+        for (i, f) in frames.iter().enumerate() {
+            c.on_arm_event(&ArmEventKind::ViewReached { index: i as u32, of, camera_pose: f.pose });
+            c.on_frame(f.clone());
+        }
+        let kept = c.crops().len();
+        let out = c.on_arm_event(&ArmEventKind::Finished);
+        (kept, c.tally(), out)
+    };
+    let (kept, tally, out) = run(center);
+    eprintln!("right target: {kept} crops, {tally:?}");
+    assert!(kept >= 8 && tally.rejected == 0, "{kept} crops, {tally:?}");
+    assert!(matches!(out[..], [Output::Teach(_)]));
+    let (kept, tally, out) = run(center + nalgebra::Vector3::new(0.0, 0.15, 0.0));
+    eprintln!("target 15 cm off: {kept} crops, {tally:?}");
+    // The first view's box is rejected; the tracker, sent back to the target, finds nothing
+    // there to re-acquire and keeps no crop.
+    assert_eq!(kept, 0, "{tally:?}");
+    assert!(tally.rejected >= 1 && tally.rejected == tally.tracked + tally.reacquired, "{tally:?}");
+    assert!(matches!(&out[..], [Output::Failed(r)] if r.contains("something other than the object")), "{out:?}");
+}

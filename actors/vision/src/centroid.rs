@@ -64,6 +64,9 @@ pub struct CentroidConfig {
     pub tall: f64,
     /// Points within this height of the top (metres) are the top whose middle is used.
     pub top_band: f64,
+    /// Lowest centroid height above the support plane, metres: the centre of a thin or flat
+    /// object is never on or below the table (the arm refuses targets below it).
+    pub min_height: f64,
 }
 
 impl Default for CentroidConfig {
@@ -81,6 +84,7 @@ impl Default for CentroidConfig {
             max_gap: 0.02,
             tall: 0.04,
             top_band: 0.006,
+            min_height: 0.005,
         }
     }
 }
@@ -189,12 +193,24 @@ pub fn centroid_raw(
     // Depth step allowed between neighbours: a surface seen at a grazing angle changes depth
     // by several pixel footprints per pixel.
     let step = cfg.max_gap.max(6.0 * median / k.fx.min(k.fy));
-    let surface = grow(&cells, bw, bh, (ixs_c, iys_c, x0, y0), median, step);
+    let mut surface = grow(&cells, bw, bh, (ixs_c.clone(), iys_c.clone(), x0, y0), median, step);
     let valid_fraction = inner.len() as f64 / inner_pixels.max(1) as f64;
     if surface.len() < cfg.min_valid {
-        // Nothing stands above the support plane: fall back to the inner median ray.
+        // A thin object over the table: the inner median is the table behind or under it, so
+        // seed the surface from the median depth of what stands above the support in the
+        // inner region instead (not the whole box: a loose box reaches other objects).
+        if let Some(raised) = raised_median(&cells, bw, bh, (&ixs_c, &iys_c, x0, y0)) {
+            surface = grow(&cells, bw, bh, (ixs_c, iys_c, x0, y0), raised, step);
+        }
+    }
+    if surface.len() < cfg.min_valid {
+        // Nothing stands above the support plane: the inner median ray (the table under a flat
+        // object gives its place), no lower than `min_height` over the support.
         let (cu, cv) = r.center();
-        let world = pose * back_project(k, cu, cv, median);
+        let mut world = pose * back_project(k, cu, cv, median);
+        if let Some(z0) = cfg.support_z {
+            world.z = world.z.max(z0 + cfg.min_height);
+        }
         return Ok(Centroid { world, median_depth: median, valid_fraction, points: inner.len() });
     }
     let n = surface.len();
@@ -225,8 +241,29 @@ pub fn centroid_raw(
         if top - z0 >= cfg.tall {
             hidden_back_correction(&mut c, &surface, top - cfg.top_band, &pose.translation.vector, cfg.trim);
         }
+        c[2] = c[2].max(z0 + cfg.min_height);
     }
     Ok(Centroid { world: Point3::new(c[0], c[1], c[2]), median_depth: median, valid_fraction, points: n })
+}
+
+/// Median depth of the cells in the given ranges that stand above the support, if any do.
+fn raised_median(
+    cells: &[Option<(f64, Point3<f64>)>],
+    bw: usize,
+    bh: usize,
+    (ixs, iys, x0, y0): (&std::ops::Range<usize>, &std::ops::Range<usize>, usize, usize),
+) -> Option<f64> {
+    let mut d: Vec<f64> = iys
+        .clone()
+        .flat_map(|y| ixs.clone().map(move |x| (x.wrapping_sub(x0), y.wrapping_sub(y0))))
+        .filter(|&(i, j)| i < bw && j < bh)
+        .filter_map(|(i, j)| cells[j * bw + i].map(|(d, _)| d))
+        .collect();
+    if d.is_empty() {
+        return None;
+    }
+    d.sort_by(f64::total_cmp);
+    Some(quantile(&d, 0.5))
 }
 
 /// The surface connected to the inner region's median depth: seeds are inner pixels within
@@ -289,7 +326,7 @@ fn grow(
 /// visible surface of a tall object stops at its silhouette, short of its back. The centre
 /// goes no farther behind the front than half the object's width across the view (trimmed by
 /// `trim`), so a top that overhangs the base (leaves, a handle) cannot drag it away.
-fn hidden_back_correction(c: &mut [f64; 3], surface: &[Point3<f64>], top_z: f64, eye: &nalgebra::Vector3<f64>, trim: f64) {
+pub(crate) fn hidden_back_correction(c: &mut [f64; 3], surface: &[Point3<f64>], top_z: f64, eye: &nalgebra::Vector3<f64>, trim: f64) {
     let Some(view) = nalgebra::Vector2::new(c[0] - eye.x, c[1] - eye.y).try_normalize(1e-9) else { return };
     let along = |x: f64, y: f64| (x - eye.x) * view.x + (y - eye.y) * view.y;
     let across = |x: f64, y: f64| -(x - eye.x) * view.y + (y - eye.y) * view.x;
@@ -359,6 +396,49 @@ mod tests {
             .expect("centroid");
         assert_eq!(c.median_depth, 1.5);
         assert!(c.valid_fraction < 0.7);
+    }
+
+    /// Depth (mm) of the table seen from `pose`, with a flat box of `top` height over the
+    /// table region `[x0, x1] x [y0, y1]` (its top only: the sides of a thin object are a pixel).
+    fn table_with_slab(k: &Intrinsics, pose: &Isometry3<f64>, (x0, x1, y0, y1): (f64, f64, f64, f64), top: f64) -> Vec<u16> {
+        let eye = pose.translation.vector;
+        let mut depth = vec![0u16; (k.width * k.height) as usize];
+        for v in 0..k.height {
+            for u in 0..k.width {
+                let ray = back_project(k, f64::from(u) + 0.5, f64::from(v) + 0.5, 1.0);
+                let dir = pose.rotation * ray.coords;
+                let at = |z: f64| (dir.z < 0.0).then(|| (z - eye.z) / dir.z).map(|t| (t, eye + dir * t));
+                let hit = at(top).filter(|(_, p)| (x0..=x1).contains(&p.x) && (y0..=y1).contains(&p.y)).or_else(|| at(0.0));
+                if let Some((t, _)) = hit {
+                    // z-depth: the ray was scaled to z = 1 in the camera frame.
+                    depth[(v * k.width + u) as usize] = (t * 1000.0).round() as u16;
+                }
+            }
+        }
+        depth
+    }
+
+    #[test]
+    fn a_thin_object_has_its_centroid_above_the_table_top() {
+        // The fixed camera's view (from 1.35, 0, 0.65 towards 0.65, 0, 0) at 160x120.
+        let k = Intrinsics { width: 160, height: 120, fx: 131.25, fy: 131.25, cx: 80.0, cy: 60.0 };
+        let pose = hri_sim::look_at(&Point3::new(1.35, 0.0, 0.65), &Point3::new(0.65, 0.0, 0.0));
+        let cfg = CentroidConfig::default();
+        let at = Point3::new(0.6, 0.1, 0.0);
+        // A 3 mm strip (under the support margin) and a 7 mm one, each 10 cm by 1.5 cm, in a
+        // loose box: the inner region's median depth is the table around them.
+        for top in [0.003, 0.007] {
+            let depth = table_with_slab(&k, &pose, (at.x - 0.0075, at.x + 0.0075, at.y - 0.05, at.y + 0.05), top);
+            let corners = [(-0.0075, -0.05), (0.0075, -0.05), (-0.0075, 0.05), (0.0075, 0.05)]
+                .map(|(dx, dy)| project_world(&k, &pose, &Point3::new(at.x + dx, at.y + dy, top)).expect("in view"));
+            let (u0, u1) = corners.iter().fold((f64::MAX, f64::MIN), |(a, b), c| (a.min(c.0), b.max(c.0)));
+            let (v0, v1) = corners.iter().fold((f64::MAX, f64::MIN), |(a, b), c| (a.min(c.1), b.max(c.1)));
+            let loose = Rect { x0: u0, y0: v0, x1: u1, y1: v1 }.scaled(1.6).to_bbox();
+            let c = centroid_raw(&k, &pose, &depth, &loose, &cfg).expect("centroid");
+            assert!(c.world.z >= cfg.min_height - 1e-9 && c.world.z <= 0.01, "{top} m strip: centroid {}", c.world);
+            let off = (c.world.x - at.x).hypot(c.world.y - at.y);
+            assert!(off < 0.015, "{top} m strip: centroid {} is {off:.3} m from it", c.world);
+        }
     }
 
     #[test]

@@ -194,6 +194,12 @@ impl CollectionTracker {
         self.target
     }
 
+    /// Forgets the current box (the caller found it holds something other than the target):
+    /// the next [`Self::step`] re-acquires the object from the projected target.
+    pub fn drop_track(&mut self) {
+        self.rect = None;
+    }
+
     /// Initialises on `rect` in `frame`. With depth and no `target`, the target comes from the
     /// box's centroid; its radius from the box's metric size.
     pub fn init_box(&mut self, frame: &CameraFrame, rect: Rect, target: Option<Point3<f64>>) -> Result<TrackStep, TrackError> {

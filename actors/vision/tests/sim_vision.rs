@@ -6,8 +6,12 @@ use hri_protocol::{BBox, CameraFrame, CameraId, Intrinsics};
 use hri_sim::dataset::{helix_world, HELIX};
 use hri_sim::render::Frame;
 use hri_sim::{helix_views, look_at, Camera, ClassSet, Renderer, World, WorldConfig};
-use hri_vision::{centroid, crop, CentroidConfig, CentroidError, CollectionTracker, Rect, TrackState, TrackerConfig};
-use nalgebra::{Isometry3, Point3, Vector3};
+use hri_sim::catalog::{build_instance, Part};
+use hri_sim::geometry::{Placed, Shape};
+use hri_sim::material::Material;
+use hri_vision::{centroid, crop, table_blobs, BlobConfig, CentroidConfig, CentroidError, CollectionTracker, Rect, TrackState, TrackerConfig};
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use rand::SeedableRng;
 
 fn to_protocol(k: hri_sim::Intrinsics) -> Intrinsics {
     Intrinsics { width: k.width, height: k.height, fx: k.fx, fy: k.fy, cx: k.cx, cy: k.cy }
@@ -281,4 +285,106 @@ fn crops_fit_the_teach_request_limits() {
     let big = CameraFrame { ..s.frames[0].clone() };
     let c = crop(&big, &Rect { x0: 0.0, y0: 0.0, x1: 200.0, y1: 200.0 }).expect("crop");
     assert!(c.width <= hri_protocol::MAX_CROP_SIDE && c.height <= hri_protocol::MAX_CROP_SIDE);
+}
+
+/// The fixed camera's 320x240 view of `world`.
+fn kinect_view(world: &World, id: u64) -> (CameraFrame, Frame) {
+    let k = hri_sim::Intrinsics { width: 320, height: 240, fx: 262.5, fy: 262.5, cx: 160.0, cy: 120.0 };
+    let cam = Camera::fixed(k);
+    let f = Renderer::default().render(world, &cam);
+    (camera_frame(&f, &cam, id), f)
+}
+
+/// A breadboard (the flat novel object, 9 mm thick) at (0.6, 0.15) and a cup at (0.75, -0.2)
+/// beside the robot's base; with `intruders`, the arm reaching down over the table and a
+/// person's forearm coming in from the side (neither is an object on the table).
+fn flat_object_world(intruders: bool) -> World {
+    let mut world = World::empty(7, true);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    let board = build_instance(32, &mut rng).expect("breadboard");
+    world.add_object(board, 0.6, 0.15, 0.3).expect("placed");
+    let cup = build_instance(1, &mut rng).expect("cup");
+    world.add_object(cup, 0.75, -0.2, 0.0).expect("placed");
+    if intruders {
+        let grey = Material::plain([0.8, 0.8, 0.82]);
+        let skin = Material::plain([0.85, 0.65, 0.55]);
+        // The forearm: from the shoulder's height down to 6 cm over the table, tilted.
+        let from = Vector3::new(0.15, 0.35, 0.5);
+        let to = Vector3::new(0.45, 0.4, 0.09);
+        let axis = to - from;
+        let rot = UnitQuaternion::rotation_between(&Vector3::z(), &axis).expect("not opposite");
+        let pose = Isometry3::from_parts(Translation3::from((from + to) / 2.0), rot).cast::<f32>();
+        let half_length = (axis.norm() / 2.0) as f32;
+        world.fixtures.push(Part { placed: Placed { shape: Shape::Capsule { radius: 0.03, half_length }, pose }, material: grey });
+        // A person's forearm over the table from beyond the image's side, 20 cm up.
+        let pose = Isometry3::translation(0.35, -0.75, 0.2).cast::<f32>();
+        world.fixtures.push(Part { placed: Placed { shape: Shape::Cuboid { half: [0.035, 0.3, 0.035] }, pose }, material: skin });
+    }
+    world
+}
+
+/// Issue: a thin object's centroid came out on (below) the table and the arm refused it.
+#[test]
+fn a_flat_breadboard_has_its_centroid_above_the_table_from_tight_and_loose_boxes() {
+    let (cf, f) = kinect_view(&flat_object_world(false), 1);
+    let o = f.objects.iter().find(|o| o.class_name == "breadboard").expect("breadboard in view");
+    let gt = Point3::from(o.pose.translation.vector);
+    let tight = rect_of(&o.bbox);
+    let cfg = CentroidConfig::default();
+    for scale in [0.8, 1.0, 1.5, 2.0] {
+        let (cx, cy) = tight.center();
+        let b = Rect::from_center(cx, cy, tight.width() * scale, tight.height() * scale);
+        let c = centroid(&cf, &b.to_bbox(), &cfg).expect("centroid");
+        assert!(c.world.z >= cfg.min_height - 1e-9 && c.world.z < 0.012, "box x{scale}: centroid {}", c.world);
+        let off = (c.world.x - gt.x).hypot(c.world.y - gt.y);
+        assert!(off < 0.02, "box x{scale}: centroid {} is {off:.3} m from {gt}", c.world);
+    }
+}
+
+#[test]
+fn table_blobs_are_the_objects_not_the_arm_the_person_or_the_robot_base() {
+    for intruders in [false, true] {
+        let world = flat_object_world(intruders);
+        let (cf, f) = kinect_view(&world, 2);
+        let blobs = table_blobs(&cf.intrinsics, &cf.pose, &cf.depth_mm, &BlobConfig::default());
+        let centres: Vec<String> = blobs.iter().map(|b| format!("{:.3?} h {:.3}", b.center.coords.as_slice(), b.height)).collect();
+        assert_eq!(blobs.len(), 2, "intruders {intruders}: blobs at {centres:?}");
+        for o in &f.objects {
+            let gt = Point3::from(o.pose.translation.vector);
+            let b = blobs.iter().find(|b| (b.center.x - gt.x).hypot(b.center.y - gt.y) < 0.02);
+            let b = b.unwrap_or_else(|| panic!("no blob within 2 cm of the {} at {gt}: {centres:?}", o.class_name));
+            assert!((b.center.z - gt.z).abs() < 0.015 && b.center.z >= 0.005, "{}: blob centre {} for {gt}", o.class_name, b.center);
+            let r = rect_of(&o.bbox);
+            assert!(b.rect.iou(&r) > 0.6, "{}: blob box {:?}, object box {r:?}", o.class_name, b.rect);
+        }
+    }
+}
+
+/// Measured on the 16 random scenes (320x240): 77 blobs, all on objects; 65 of the 71
+/// unoccluded objects under one.
+#[test]
+fn table_blobs_of_random_scenes_lie_on_objects() {
+    let (mut blobs_n, mut on_object, mut clear, mut found) = (0, 0, 0, 0);
+    for (cf, f, world) in scenes() {
+        let blobs = table_blobs(&cf.intrinsics, &cf.pose, &cf.depth_mm, &BlobConfig::default());
+        for b in &blobs {
+            blobs_n += 1;
+            // On an object: its centre over one's footprint (merged neighbours count as on).
+            let near = world.objects.iter().any(|o| {
+                let r = o.half_extents().x.hypot(o.half_extents().y);
+                (b.center.x - o.pose.translation.x).hypot(b.center.y - o.pose.translation.y) < r + 0.02
+            });
+            on_object += usize::from(near);
+            if !near {
+                eprintln!("blob off the objects at {} (box {:?})", b.center, b.rect);
+            }
+        }
+        for o in f.objects.iter().filter(|o| o.visible_fraction > 0.95) {
+            clear += 1;
+            found += usize::from(blobs.iter().any(|b| b.rect.intersect(&rect_of(&o.bbox)).area() > 0.5 * rect_of(&o.bbox).area()));
+        }
+    }
+    eprintln!("blobs: {blobs_n}, {on_object} on objects; {found} of {clear} unoccluded objects under a blob");
+    assert_eq!(on_object, blobs_n, "blobs off the objects");
+    assert!(found as f64 >= 0.9 * clear as f64, "{found} of {clear} unoccluded objects under a blob");
 }

@@ -86,3 +86,30 @@ pub fn identity_frame(frame_id: u64) -> CameraFrame {
     let rgb = (0..48 * 36 * 3).map(|i| (i * 11 % 253) as u8).collect();
     CameraFrame { camera: CameraId::Kinect, frame_id, stamp_ns: frame_id, intrinsics: k, pose: Isometry3::identity(), rgb, depth_mm: Vec::new() }
 }
+
+/// A breadboard (the flat novel object, 9 mm thick) at (0.6, 0.15) and a cup at (0.75, -0.2)
+/// beside the robot's base; with `intruders`, the arm reaching down over the table and a
+/// person's forearm coming in from the image's side (neither is an object on the table).
+pub fn flat_object_world(intruders: bool) -> hri_sim::World {
+    use hri_sim::catalog::Part;
+    use hri_sim::geometry::{Placed, Shape};
+    use hri_sim::material::Material;
+    use hri_sim::{SceneObject, SceneSpec};
+    use nalgebra::{Translation3, UnitQuaternion, Vector3};
+    let o = |class: &str, x: f64, y: f64, yaw: f64| SceneObject { class: class.into(), name: None, at: Some([x, y]), yaw_deg: Some(yaw) };
+    let spec = SceneSpec { seed: 7, robot_base: true, objects: vec![o("breadboard", 0.6, 0.15, 17.0), o("cup", 0.75, -0.2, 0.0)] };
+    let mut world = spec.build(None).expect("scene").world;
+    if intruders {
+        // The forearm: from the shoulder's height down to 6 cm over the table, tilted.
+        let (from, to) = (Vector3::new(0.15, 0.35, 0.5), Vector3::new(0.45, 0.4, 0.09));
+        let rot = UnitQuaternion::rotation_between(&Vector3::z(), &(to - from)).expect("not opposite");
+        let pose = Isometry3::from_parts(Translation3::from((from + to) / 2.0), rot).cast::<f32>();
+        let shape = Shape::Capsule { radius: 0.03, half_length: ((to - from).norm() / 2.0) as f32 };
+        world.fixtures.push(Part { placed: Placed { shape, pose }, material: Material::plain([0.8, 0.8, 0.82]) });
+        // A person's forearm over the table from beyond the image's side, 20 cm up.
+        let pose = Isometry3::translation(0.35, -0.75, 0.2).cast::<f32>();
+        let shape = Shape::Cuboid { half: [0.035, 0.3, 0.035] };
+        world.fixtures.push(Part { placed: Placed { shape, pose }, material: Material::plain([0.85, 0.65, 0.55]) });
+    }
+    world
+}
