@@ -800,7 +800,9 @@ impl Dialogue {
             self.home();
             return self.speak(&s.already_known, &[("label", &label), ("a_label", &a)]);
         }
-        let correction_of = self.is_known(&label).then(|| object.label.clone());
+        // A depth blob the model has no name for is no wrong label to correct.
+        let unnamed = object.label == hri_protocol::UNKNOWN_OBJECT;
+        let correction_of = (self.is_known(&label) && !unnamed).then(|| object.label.clone());
         match &correction_of {
             Some(other) => {
                 let a_other = with_article(other);

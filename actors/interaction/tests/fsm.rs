@@ -848,3 +848,16 @@ fn the_watchdog_says_what_the_robot_is_doing_during_long_waits() {
     let out = r.wait(3 * silence);
     assert!(!says(&out).iter().any(|l| l.starts_with("Still")), "no progress lines while idle: {:?}", says(&out));
 }
+
+/// Pointing at a depth blob the detector could not name teaches it as a new class, with no
+/// "I thought it was" and no correction for the learner.
+#[test]
+fn an_unknown_object_is_taught_without_a_correction() {
+    let mut r = Rig::fig1();
+    let (out, c) = teach_until_collecting(&mut r, "breadboard", det(hri_protocol::UNKNOWN_OBJECT, 200.0, Some(PHONE)), 5);
+    assert_eq!(says(&out), ["So this is a breadboard.", "I am looking at the breadboard."]);
+    assert_eq!(c.correction_of, None);
+    let mut r = Rig::fig1();
+    let (_, c) = teach_until_collecting(&mut r, "cup", det(hri_protocol::UNKNOWN_OBJECT, 200.0, Some(PHONE)), 5);
+    assert_eq!(c.correction_of, None, "a known label on an unnamed blob refines it, without a correction");
+}
