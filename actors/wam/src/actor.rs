@@ -313,9 +313,7 @@ impl WamRuntime {
         let _g = lock(&self.send_lock);
         self.user_stops.fetch_add(1, Ordering::AcqRel);
         self.stop_loop();
-        ArmReply::Accepted {
-            motion_id: self.new_id(),
-        }
+        ArmReply::accepted(self.new_id())
     }
 
     /// Waits until the loop has taken every motion and stop sent so far and no stop ramp runs.
@@ -390,6 +388,7 @@ impl WamRuntime {
             Err(e) => return rejected(e),
         };
         let views = u32::try_from(plan.views.len()).unwrap_or(u32::MAX);
+        let arc_deg = plan.arc_deg as f32;
         let _g = lock(&self.send_lock);
         if self.user_stops.load(Ordering::Acquire) != epoch {
             return rejected("cancelled by a Stop".into());
@@ -399,7 +398,7 @@ impl WamRuntime {
         match self.handle.execute(id, plan) {
             Ok(()) => {
                 self.last_sent.fetch_max(id, Ordering::AcqRel);
-                ArmReply::Accepted { motion_id: id }
+                ArmReply::Accepted { motion_id: id, views, arc_deg }
             }
             Err(e) => {
                 lock(&self.motions).remove(&id);
@@ -724,7 +723,7 @@ impl Actor for WamController {
                 let span = info_span!("wam_request", request_id = req.request_id, command = command_name(&req.command));
                 let answer = state.rt.request(&state.cfg, &req.command).instrument(span.clone()).await;
                 span.in_scope(|| match &answer {
-                    ArmReply::Accepted { motion_id } => info!(motion_id, "accepted"),
+                    ArmReply::Accepted { motion_id, .. } => info!(motion_id, "accepted"),
                     ArmReply::Rejected { reason } => info!(%reason, "rejected"),
                 });
                 if reply.send(answer).is_err() {

@@ -6,7 +6,7 @@ use std::fmt::Write as _;
 
 use crate::error::{ensure_finite, WamError};
 use crate::kinematics::{EndFrame, IkGoal, IkOptions, Joints, Orientation, WamModel, DOF};
-use crate::motion::{HelixSpec, Motion, Planner};
+use crate::motion::{HelixSpec, Planner};
 
 /// Seed configuration of `hri arm ik`: elbow bent, wrist mid-range, away from every limit.
 pub const IK_SEED: [f64; DOF] = [0.0, 0.4, 0.0, 1.6, -1.6, 0.5, 0.0];
@@ -154,13 +154,25 @@ pub fn render(cmd: &ArmCommand) -> Result<String, WamError> {
                 spec.height = *h;
             }
             let planner = Planner::default();
-            let plan = planner.plan(&Motion::CollectHelix(spec), &WamModel::home())?;
+            let (plan, choice) = planner.plan_collection(&spec, &WamModel::home())?;
             let _ = writeln!(
                 out,
-                "helix around ({cx:.3}, {cy:.3}, {cz:.3}) m: {} views, {:.2} s from home",
+                "helix around ({cx:.3}, {cy:.3}, {cz:.3}) m: {} views over {:.0} deg, {:.2} s from home",
                 plan.views.len(),
+                plan.arc_deg,
                 plan.trajectory.duration()
             );
+            if choice.rank > 0 || !choice.full {
+                let _ = writeln!(
+                    out,
+                    "{}: start {:.0} deg from the shoulder direction, {}, radius {:.3} m, height {:.3} m",
+                    if choice.full { "full helix" } else { "reachable arc" },
+                    choice.phase_deg,
+                    if choice.clockwise { "clockwise" } else { "counter-clockwise" },
+                    choice.radius,
+                    choice.height
+                );
+            }
             for v in &plan.views {
                 let p = v.camera.translation.vector;
                 let _ = writeln!(

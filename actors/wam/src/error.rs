@@ -44,6 +44,15 @@ pub enum WamError {
         view: Option<usize>,
         reason: String,
     },
+    /// No helix around the object, nor an arc of one with enough views, is reachable: says how
+    /// many views the best arc had and what stopped the other waypoints.
+    #[error("the best reachable arc has {views} of {asked} helix views ({needed} needed): {reason}")]
+    CollectionInfeasible {
+        views: usize,
+        asked: usize,
+        needed: usize,
+        reason: String,
+    },
     /// A motion parameter is out of its documented range.
     #[error("invalid argument {name}: {reason}")]
     InvalidArgument { name: String, reason: String },

@@ -384,6 +384,32 @@ impl WamModel {
     /// descent), but the answer is always checked against the goal: nothing is clamped into a
     /// "solution" that misses it.
     pub fn ik(&self, goal: &IkGoal, seed: &Joints, opts: &IkOptions) -> Result<Joints, WamError> {
+        self.ik_counted(goal, seed, opts, true).0
+    }
+
+    /// [`WamModel::ik`] that also returns the descent iterations it spent (planners budget
+    /// their searches with it); without `diagnose` it skips the descent outside the limits
+    /// that tells a joint-limit miss from an unreachable pose, and says only `Unreachable`.
+    pub fn ik_counted(
+        &self,
+        goal: &IkGoal,
+        seed: &Joints,
+        opts: &IkOptions,
+        diagnose: bool,
+    ) -> (Result<Joints, WamError>, usize) {
+        let mut iterations = 0;
+        let r = self.ik_inner(goal, seed, opts, diagnose, &mut iterations);
+        (r, iterations)
+    }
+
+    fn ik_inner(
+        &self,
+        goal: &IkGoal,
+        seed: &Joints,
+        opts: &IkOptions,
+        diagnose: bool,
+        iterations: &mut usize,
+    ) -> Result<Joints, WamError> {
         ensure_finite("IK target position", goal.position.coords.as_slice())?;
         match goal.orientation {
             Orientation::Free => {}
@@ -403,7 +429,7 @@ impl WamModel {
                     rng.gen_range((self.lower[i] + 0.02 * span)..(self.upper[i] - 0.02 * span))
                 })
             };
-            let (q, ep, er, converged) = self.dls(goal, &offset, start, opts, true);
+            let (q, ep, er, converged) = self.dls(goal, &offset, start, opts, true, iterations);
             if converged && self.check_joints(&q).is_ok() {
                 return Ok(q);
             }
@@ -411,17 +437,19 @@ impl WamModel {
                 best_err = (ep, er);
             }
         }
-        // No solution inside the limits: say whether one exists outside them.
-        let free = IkOptions {
-            null_space_gain: 0.0,
-            max_iterations: opts.max_iterations * 2,
-            ..*opts
-        };
-        let (q, _, _, converged) = self.dls(goal, &offset, *seed, &free, false);
-        if converged {
-            let q = self.wrap_into_limits(q);
-            self.check_joints(&q)?;
-            return Ok(q);
+        if diagnose {
+            // No solution inside the limits: say whether one exists outside them.
+            let free = IkOptions {
+                null_space_gain: 0.0,
+                max_iterations: opts.max_iterations * 2,
+                ..*opts
+            };
+            let (q, _, _, converged) = self.dls(goal, &offset, *seed, &free, false, iterations);
+            if converged {
+                let q = self.wrap_into_limits(q);
+                self.check_joints(&q)?;
+                return Ok(q);
+            }
         }
         Err(WamError::Unreachable {
             reason: format!(
@@ -458,12 +486,14 @@ impl WamModel {
         mut q: Joints,
         opts: &IkOptions,
         bounded: bool,
+        iterations: &mut usize,
     ) -> (Joints, f64, f64, bool) {
         let lambda2 = opts.damping * opts.damping;
         let mut ep = f64::INFINITY;
         let mut er = f64::INFINITY;
         let refine_from = opts.max_iterations * 2 / 3;
         for it in 0..opts.max_iterations {
+            *iterations += 1;
             let lf = self.link_frames(&q);
             let end = lf.flange().compose(offset);
             let (e, p_err, r_err) = pose_error(goal, &end);

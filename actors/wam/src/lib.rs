@@ -22,5 +22,8 @@ pub use control::{
 };
 pub use error::WamError;
 pub use kinematics::{EndFrame, IkGoal, IkOptions, Joints, Orientation, WamModel, DOF};
-pub use motion::{HelixSpec, Marker, MarkerKind, Motion, Plan, Planner, PlannerConfig, ViewPose};
+pub use motion::{
+    CollectSearch, HelixChoice, HelixSpec, Marker, MarkerKind, Motion, Plan, Planner,
+    PlannerConfig, ViewPose,
+};
 pub use trajectory::{time_parameterize, Limits, Trajectory, Waypoint};

@@ -8,11 +8,13 @@
 //! a motion's first pose is not checked against objects on the table.
 
 use nalgebra::{Isometry3, Point3, Unit, Vector3};
-use std::f64::consts::TAU;
 
 use crate::error::{ensure_finite, WamError};
 use crate::kinematics::{EndFrame, IkGoal, IkOptions, Joints, Orientation, WamModel};
 use crate::trajectory::{time_parameterize, Limits, Trajectory, Waypoint};
+
+mod collect;
+pub use collect::{CollectSearch, HelixChoice};
 
 /// A helical data-collection path around an object (paper section III): the camera climbs a
 /// helix about the vertical axis through `center`, its optical axis kept on `center`.
@@ -53,7 +55,8 @@ pub enum Motion {
     Home,
     /// Aim the tool axis at `target` from `standoff` metres along the shoulder-target line.
     PointAt { target: Point3<f64>, standoff: f64 },
-    /// Collect views along a helix.
+    /// Collect views along a helix; where it is out of reach, along another helix around the
+    /// object or a reachable arc of one (see [`Planner::plan_collection`]).
     CollectHelix(HelixSpec),
     /// Approach `target` from above, close the hand on it, lift.
     Pick { target: Point3<f64> },
@@ -110,6 +113,8 @@ pub struct Plan {
     pub markers: Vec<Marker>,
     /// Helix views (empty for other motions).
     pub views: Vec<ViewPose>,
+    /// Angle the views span about the object's vertical axis (deg); 0 for other motions.
+    pub arc_deg: f64,
 }
 
 /// A camera position on a helix and the view taken there, if any.
@@ -139,8 +144,8 @@ pub struct PlannerConfig {
     pub line_step: f64,
     /// Lowest allowed camera/grasp height above the table (m).
     pub table_clearance: f64,
-    /// Fewest views a helix cut short at its first unreachable waypoint must keep; with
-    /// fewer the whole helix is refused.
+    /// Fewest views a collection arc (a contiguous part of a helix that is not reachable in
+    /// full) must keep; with fewer reachable anywhere the collection is refused.
     pub min_helix_views: usize,
     /// Farthest target from the shoulder (m).
     pub max_reach: f64,
@@ -149,6 +154,8 @@ pub struct PlannerConfig {
     /// Largest joint change between consecutive helix/line waypoints (rad) before the path
     /// is declared discontinuous (an IK branch flip).
     pub max_waypoint_jump: f64,
+    /// Bounds of the search for a reachable helix or arc around the object.
+    pub collect: CollectSearch,
     pub ik: IkOptions,
     pub limits: Limits,
 }
@@ -168,6 +175,7 @@ impl Default for PlannerConfig {
             max_reach: 1.05,
             min_reach: 0.20,
             max_waypoint_jump: 0.6,
+            collect: CollectSearch::default(),
             ik: IkOptions::default(),
             limits: Limits::default(),
         }
@@ -193,7 +201,7 @@ impl Planner {
         match motion {
             Motion::Home => self.home(current),
             Motion::PointAt { target, standoff } => self.point_at(target, *standoff, current),
-            Motion::CollectHelix(spec) => self.helix(spec, current),
+            Motion::CollectHelix(spec) => Ok(self.plan_collection(spec, current)?.0),
             Motion::Pick { target } => self.pick(target, current),
             Motion::HandOver { to } => self.hand_over(to, current),
         }
@@ -260,6 +268,7 @@ impl Planner {
                 trajectory,
                 markers,
                 views: Vec::new(),
+                arc_deg: 0.0,
             },
             arrivals,
         ))
@@ -278,6 +287,35 @@ impl Planner {
         seed: &Joints,
         restarts: bool,
     ) -> Result<Joints, WamError> {
+        let n = if restarts { self.config.ik.restarts } else { 0 };
+        self.solve_with(end, world_pos, axis_world, seed, n)
+    }
+
+    /// IK of `end` at `world_pos` (world) with its z axis along `axis_world` when given, from
+    /// `seed` and then `restarts` random starts.
+    fn solve_with(
+        &self,
+        end: EndFrame,
+        world_pos: &Point3<f64>,
+        axis_world: Option<Vector3<f64>>,
+        seed: &Joints,
+        restarts: usize,
+    ) -> Result<Joints, WamError> {
+        let goal = self.goal(end, world_pos, axis_world)?;
+        let opts = IkOptions {
+            restarts,
+            ..self.config.ik
+        };
+        self.model.ik(&goal, seed, &opts)
+    }
+
+    /// The IK goal (base frame) for `end` at `world_pos` with its z axis along `axis_world`.
+    fn goal(
+        &self,
+        end: EndFrame,
+        world_pos: &Point3<f64>,
+        axis_world: Option<Vector3<f64>>,
+    ) -> Result<IkGoal, WamError> {
         let orientation = match axis_world {
             Some(a) => {
                 let ab = self.model.world_dir_to_base(&a);
@@ -291,16 +329,11 @@ impl Planner {
             }
             None => Orientation::Free,
         };
-        let goal = IkGoal {
+        Ok(IkGoal {
             end,
             position: self.model.world_to_base(world_pos),
             orientation,
-        };
-        let mut opts = self.config.ik;
-        if !restarts {
-            opts.restarts = 0;
-        }
-        self.model.ik(&goal, seed, &opts)
+        })
     }
 
     fn point_at(
@@ -355,144 +388,11 @@ impl Planner {
         Point3::from(self.model.world_from_base.pos)
     }
 
-    /// Camera positions along the helix and the view index of each waypoint.
+    /// Camera positions along the asked helix (start towards the shoulder, counter-clockwise)
+    /// and the view index of each waypoint.
     pub fn helix_waypoints(&self, spec: &HelixSpec) -> Result<Vec<HelixPoint>, WamError> {
-        ensure_finite(
-            "helix parameters",
-            &[spec.radius, spec.pitch, spec.turns, spec.height],
-        )?;
-        self.validate_target("helix center", &spec.center)?;
-        let range = |name: &str, v: f64, lo: f64, hi: f64| {
-            if v < lo || v > hi {
-                Err(WamError::InvalidArgument {
-                    name: name.into(),
-                    reason: format!("{v} not in [{lo}, {hi}]"),
-                })
-            } else {
-                Ok(())
-            }
-        };
-        range("radius", spec.radius, 0.05, 0.40)?;
-        range("pitch", spec.pitch, -0.3, 0.3)?;
-        range("height", spec.height, 0.0, 0.5)?;
-        if !(spec.turns > 0.0 && spec.turns <= 1.5) {
-            return Err(WamError::InvalidArgument {
-                name: "turns".into(),
-                reason: format!("{} not in (0, 1.5]", spec.turns),
-            });
-        }
-        if spec.views == 0 || spec.views > 120 {
-            return Err(WamError::InvalidArgument {
-                name: "views".into(),
-                reason: format!("{} not in [1, 120]", spec.views),
-            });
-        }
-        let shoulder = self.shoulder_world();
-        let phi0 = (shoulder.y - spec.center.y).atan2(shoulder.x - spec.center.x);
-        let total = TAU * spec.turns;
-        let intervals = spec.views.saturating_sub(1).max(1);
-        let per = ((total / intervals as f64) / self.config.helix_step)
-            .ceil()
-            .max(1.0) as usize;
-        let n_seg = intervals * per;
-        let mut out = Vec::with_capacity(n_seg + 1);
-        for i in 0..=n_seg {
-            let frac = i as f64 / n_seg as f64;
-            let phi = phi0 + total * frac;
-            let c = Point3::new(
-                spec.center.x + spec.radius * phi.cos(),
-                spec.center.y + spec.radius * phi.sin(),
-                spec.center.z + spec.height + spec.pitch * spec.turns * frac,
-            );
-            let view = if spec.views == 1 {
-                (i == 0).then_some(0)
-            } else {
-                (i % per == 0).then_some(i / per)
-            };
-            out.push(HelixPoint { camera: c, view });
-        }
-        Ok(out)
-    }
-
-    fn helix(&self, spec: &HelixSpec, current: &Joints) -> Result<Plan, WamError> {
-        let mut pts = self.helix_waypoints(spec)?;
-        let mut wps = vec![Waypoint::stop(*current)];
-        let mut marks = Vec::new();
-        let mut seed = self.forward_seed(&spec.center);
-        let mut views_so_far = 0usize;
-        let mut cut = None;
-        for (k, HelixPoint { camera: c, view }) in pts.iter().enumerate() {
-            let fail = |reason: String| WamError::HelixInfeasible {
-                waypoint: k,
-                view: *view,
-                reason,
-            };
-            let q = if c.z < self.config.table_clearance {
-                Err(fail(format!("camera at z = {:.3} m hits the table", c.z)))
-            } else {
-                let axis = spec.center - c;
-                self.solve(EndFrame::Camera, c, Some(axis), &seed, k == 0)
-                    .map_err(|e| fail(e.to_string()))
-                    .and_then(|q| {
-                        let jump = (q - seed).amax();
-                        if k > 0 && jump > self.config.max_waypoint_jump {
-                            Err(fail(format!("joint jump of {jump:.2} rad (IK branch flip)")))
-                        } else {
-                            Ok(q)
-                        }
-                    })
-            };
-            let q = match q {
-                Ok(q) => q,
-                // The rest of the helix is out of reach: keep the views before it when enough.
-                Err(e) if views_so_far >= self.config.min_helix_views.max(1) => {
-                    tracing::warn!(waypoint = k, views = views_so_far, error = %e, "helix cut short at its first unreachable waypoint");
-                    cut = Some(k);
-                    break;
-                }
-                Err(e) => return Err(e),
-            };
-            seed = q;
-            let wp = if k == 0 || k + 1 == pts.len() {
-                Waypoint::stop(q)
-            } else {
-                Waypoint::via(q)
-            };
-            wps.push(wp);
-            if let Some(v) = view {
-                marks.push((k + 1, MarkerKind::View(*v)));
-                views_so_far += 1;
-            }
-        }
-        if let Some(k) = cut {
-            pts.truncate(k);
-            if let Some(last) = wps.last_mut() {
-                *last = Waypoint::stop(last.q);
-            }
-        }
-        let (mut plan, arrivals) =
-            self.finish("collect_helix", &wps, marks)
-                .map_err(|e| WamError::HelixInfeasible {
-                    waypoint: 0,
-                    view: None,
-                    reason: e.to_string(),
-                })?;
-        plan.views = pts
-            .iter()
-            .enumerate()
-            .filter_map(|(k, hp)| {
-                hp.view.map(|index| {
-                    let joints = wps[k + 1].q;
-                    ViewPose {
-                        index,
-                        t: arrivals[k + 1],
-                        joints,
-                        camera: self.model.fk_world(&joints, EndFrame::Camera),
-                    }
-                })
-            })
-            .collect();
-        Ok(plan)
+        self.check_helix(spec)?;
+        Ok(self.asked_points(spec))
     }
 
     /// Waypoints of a straight line of `end` from `from` to `to` (world), axis fixed.

@@ -255,11 +255,12 @@ fn bad_targets_are_rejected_with_reasons() {
         reject(Motion::CollectHelix(h)),
         WamError::InvalidArgument { .. }
     ));
-    // Centre within reach, but the far side of a wide helix leaves the arm's joint space.
+    // Centre within reach, but a wide helix around it leaves the arm's reach almost
+    // everywhere: no arc of it keeps enough views, and the refusal says how many it had.
     let h = HelixSpec::new(p(0.95, 0.0, 0.05), 0.35, 0.1, 1.0, 12);
     let e = reject(Motion::CollectHelix(h));
-    assert!(matches!(e, WamError::HelixInfeasible { .. }), "{e}");
-    assert!(!e.to_string().is_empty());
+    assert!(matches!(e, WamError::CollectionInfeasible { views, needed: 8, .. } if views < 8), "{e}");
+    assert!(e.to_string().contains("helix views"), "{e}");
 }
 
 #[test]
@@ -283,10 +284,10 @@ fn a_flat_object_is_grasped_at_the_clearance_height_and_a_target_under_the_table
     assert!(matches!(reject(Motion::Pick { target: Point3::new(0.5, 0.0, -0.01) }), WamError::OutOfWorkspace { .. }));
 }
 
-/// Helices whose far end leaves the joint space keep the views before it (when enough);
-/// every kept view is reached, in order, from the start of the helix.
+/// Helices whose far side leaves the joint space keep a reachable arc (when it has enough
+/// views), its views re-indexed from 0 in the order they are reached.
 #[test]
-fn a_helix_out_of_reach_at_its_end_is_cut_short_at_the_first_unreachable_waypoint() {
+fn a_helix_out_of_reach_on_one_side_keeps_a_reachable_arc() {
     let planner = Planner::default();
     let mut cut = 0;
     for x in [0.45, 0.55, 0.65, 0.75] {
@@ -295,12 +296,12 @@ fn a_helix_out_of_reach_at_its_end_is_cut_short_at_the_first_unreachable_waypoin
             let Ok(plan) = planner.plan(&Motion::CollectHelix(spec), &WamModel::home()) else { continue };
             assert!(plan.views.len() >= planner.config.min_helix_views.min(14), "{x} {y}: {} views", plan.views.len());
             for (i, v) in plan.views.iter().enumerate() {
-                assert_eq!(v.index, i, "views are a prefix of the helix");
+                assert_eq!(v.index, i, "views are re-indexed from 0");
             }
             if plan.views.len() < 14 {
                 cut += 1;
             }
         }
     }
-    assert!(cut > 0, "no helix in the grid was cut short");
+    assert!(cut > 0, "no helix in the grid kept only an arc");
 }
