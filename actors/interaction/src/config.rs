@@ -78,6 +78,30 @@ impl Default for HelixParams {
     }
 }
 
+/// Where objects the dialogue can talk about and fetch stand: the table top (world frame, m).
+/// Detections whose centroid lies elsewhere (a wall, the person, the floor) are ignored.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TableArea {
+    pub x: (f64, f64),
+    pub y: (f64, f64),
+    /// Highest centroid above the table top.
+    pub max_height: f64,
+}
+
+impl Default for TableArea {
+    fn default() -> Self {
+        Self { x: (-0.35, 1.45), y: (-0.8, 0.8), max_height: 0.6 }
+    }
+}
+
+impl TableArea {
+    /// Whether a centroid lies over the table, below `max_height`.
+    pub fn contains(&self, p: &nalgebra::Point3<f64>) -> bool {
+        (self.x.0..=self.x.1).contains(&p.x) && (self.y.0..=self.y.1).contains(&p.y) && (-0.05..=self.max_height).contains(&p.z)
+    }
+}
+
 /// Every sentence, as a template. Placeholders: `{label}`, `{a_label}` (with its article),
 /// `{other}`, `{a_other}`, `{first}`, `{second}`, `{reason}`, `{what}`. The first letter of
 /// the result is capitalised.
@@ -262,6 +286,7 @@ impl Sentences {
 pub struct InteractionConfig {
     pub timeouts: Timeouts,
     pub helix: HelixParams,
+    pub table: TableArea,
     /// Distance the tool stops short of a centroid it points at (m).
     pub point_standoff: f64,
     /// Kinect detections older than this mean perception is lost (ms).
@@ -287,6 +312,7 @@ impl Default for InteractionConfig {
         Self {
             timeouts: Timeouts::default(),
             helix: HelixParams::default(),
+            table: TableArea::default(),
             point_standoff: 0.25,
             perception_stale_ms: 10_000,
             announce_perception: true,
@@ -359,6 +385,17 @@ impl InteractionConfig {
             return Err(bad("helix.views", format!("{} is not in 1..=1000", h.views)));
         }
         range("point_standoff", self.point_standoff, 0.0, 2.0)?;
+        let t = &self.table;
+        let ordered = |f: &str, (lo, hi): (f64, f64)| {
+            if lo.is_finite() && hi.is_finite() && lo < hi {
+                Ok(())
+            } else {
+                Err(bad(f, format!("({lo}, {hi}) is not an increasing finite range")))
+            }
+        };
+        ordered("table.x", t.x)?;
+        ordered("table.y", t.y)?;
+        range("table.max_height", t.max_height, 0.01, 3.0)?;
         if self.max_shown == 0 {
             return Err(bad("max_shown", "must show at least one object"));
         }

@@ -503,7 +503,8 @@ impl Dialogue {
         if d.camera != CameraId::Kinect {
             return;
         }
-        self.detections = d.detections;
+        let table = &self.cfg.table;
+        self.detections = d.detections.into_iter().filter(|x| x.centroid.is_none_or(|c| table.contains(&c))).collect();
         self.last_detections = Some(self.now);
         if let State::Learning { model_version: Some(v), .. } = &self.state {
             if d.model_version >= *v {

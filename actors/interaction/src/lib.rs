@@ -12,6 +12,6 @@ pub mod fsm;
 pub mod transcript;
 
 pub use actor::{child_spec, InteractionActor, InteractionArgs, InteractionMsg, ACTOR_NAME};
-pub use config::{HelixParams, InteractionConfig, Sentences, Timeouts};
+pub use config::{HelixParams, InteractionConfig, Sentences, TableArea, Timeouts};
 pub use error::InteractionError;
 pub use fsm::{Action, Dialogue, Event, State};

@@ -596,16 +596,7 @@ fn arm_rejections_and_failures_are_spoken() {
 
     // The detector failing the collection.
     let mut r = into("collection");
-    let State::Collecting { collection, .. } = r.d.state() else { panic!() };
-    let failed = CollectionStatus {
-        collection_id: *collection,
-        label: "multimeter".into(),
-        views: 2,
-        of: 14,
-        crops: 0,
-        phase: CollectPhase::Failed { reason: "lost track".into() },
-    };
-    let out = r.send(Event::Collection(failed));
+    let out = fail_collection(&mut r, "lost track");
     assert_eq!(says(&out), ["I could not finish looking at the multimeter: lost track. I will look at it again."]);
 
     // The learner failing.
@@ -805,22 +796,25 @@ fn a_partial_collection_is_announced_with_its_views() {
     assert_eq!(*of, 9);
 }
 
+/// The detector reports the running collection of the multimeter failed, with no crops.
+fn fail_collection(r: &mut Rig, reason: &str) -> Vec<Action> {
+    let State::Collecting { collection, .. } = r.d.state() else { panic!("not collecting: {}", r.name()) };
+    let failed = CollectionStatus {
+        collection_id: *collection,
+        label: "multimeter".into(),
+        views: 2,
+        of: 14,
+        crops: 0,
+        phase: CollectPhase::Failed { reason: reason.into() },
+    };
+    r.send(Event::Collection(failed))
+}
+
 /// A collection that fails twice (retries = 1) ends in a spoken next step and the robot listens again.
 #[test]
 fn a_collection_failing_twice_asks_to_point_again() {
     let mut r = into("collection");
-    let fail = |r: &mut Rig| {
-        let State::Collecting { collection, .. } = r.d.state() else { panic!("{}", r.name()) };
-        let failed = CollectionStatus {
-            collection_id: *collection,
-            label: "multimeter".into(),
-            views: 2,
-            of: 14,
-            crops: 0,
-            phase: CollectPhase::Failed { reason: "lost track".into() },
-        };
-        r.send(Event::Collection(failed))
-    };
+    let fail = |r: &mut Rig| fail_collection(r, "lost track");
     let out = fail(&mut r);
     let helix = only_arm(&out);
     assert!(matches!(helix.command, ArmCommand::CollectHelix { .. }), "collected again");
@@ -860,4 +854,23 @@ fn an_unknown_object_is_taught_without_a_correction() {
     let mut r = Rig::fig1();
     let (_, c) = teach_until_collecting(&mut r, "cup", det(hri_protocol::UNKNOWN_OBJECT, 200.0, Some(PHONE)), 5);
     assert_eq!(c.correction_of, None, "a known label on an unnamed blob refines it, without a correction");
+}
+
+/// A detection whose centroid is off the table (the new class firing on a wall behind the
+/// robot) is neither named nor fetched; the one on the table is.
+#[test]
+fn detections_off_the_table_are_ignored() {
+    let mut r = Rig::fig1();
+    r.send(model(2, &["cell phone", "mouse", "cup", "probe"]));
+    let mut wall = det("probe", 20.0, Some([-1.6, -0.5, 0.01]));
+    wall.score = 0.99;
+    let mut on_table = det("probe", 200.0, Some([0.6, 0.1, 0.02]));
+    on_table.score = 0.6;
+    r.send(seen(vec![wall.clone()]));
+    let out = r.send(bring("probe"));
+    assert_eq!(says(&out), ["I can't see a probe, can you show me?"], "the wall is no probe");
+    r.finish_speaking();
+    r.send(seen(vec![wall, on_table]));
+    let q = only_arm(&r.send(bring("probe")));
+    assert_eq!(q.command, ArmCommand::Pick { target: p([0.6, 0.1, 0.02]) });
 }

@@ -142,6 +142,8 @@ pub struct PlannerConfig {
     pub helix_step: f64,
     /// Largest Cartesian distance between two waypoints of a straight line (m).
     pub line_step: f64,
+    /// Tilts of the pick's approach from the vertical, away from the shoulder, tried in turn (deg).
+    pub pick_tilts_deg: [f64; 4],
     /// Lowest allowed camera/grasp height above the table (m).
     pub table_clearance: f64,
     /// Fewest views a collection arc (a contiguous part of a helix that is not reachable in
@@ -170,6 +172,7 @@ impl Default for PlannerConfig {
             hand_time: 0.8,
             helix_step: 7.5_f64.to_radians(),
             line_step: 0.02,
+            pick_tilts_deg: [0.0, 20.0, 35.0, 50.0],
             table_clearance: 0.02,
             min_helix_views: 8,
             max_reach: 1.05,
@@ -436,18 +439,36 @@ impl Planner {
         // An object lower than the clearance (a multimeter lying flat) is grasped at the
         // clearance height: the fingers close around its upper part, not into the table.
         let target = &Point3::new(target.x, target.y, target.z.max(self.config.table_clearance));
-        let down = Vector3::new(0.0, 0.0, -1.0);
-        let above = target + Vector3::new(0.0, 0.0, self.config.approach_height);
-        let q_above = self.solve(
-            EndFrame::Grasp,
-            &above,
-            Some(down),
-            &self.forward_seed(target),
-            true,
-        )?;
-        let descent = self.line(EndFrame::Grasp, &above, target, down, &q_above)?;
+        // Straight down first; an object near the edge of the reach is approached with the hand
+        // tilted away from the shoulder (as a person reaches far), each tilt tried in turn.
+        let shoulder = self.shoulder_world();
+        let radial = Vector3::new(target.x - shoulder.x, target.y - shoulder.y, 0.0).try_normalize(1e-9).unwrap_or_else(Vector3::x);
+        let mut last_err = None;
+        for tilt_deg in self.config.pick_tilts_deg {
+            let t = tilt_deg.to_radians();
+            let axis = Vector3::new(0.0, 0.0, -t.cos()) + radial * t.sin();
+            let above = target - axis * self.config.approach_height;
+            if above.z < self.config.table_clearance {
+                continue;
+            }
+            match self.pick_along(target, &above, axis, current) {
+                Ok(plan) => return Ok(plan),
+                Err(e) => last_err = Some(e),
+            }
+        }
+        Err(last_err.unwrap_or(WamError::Unreachable {
+            reason: "no approach direction above the table".into(),
+            position_error_m: f64::NAN,
+            orientation_error_deg: f64::NAN,
+        }))
+    }
+
+    /// A pick approaching `target` from `above` along `axis` (the tool's z), then lifting back.
+    fn pick_along(&self, target: &Point3<f64>, above: &Point3<f64>, axis: Vector3<f64>, current: &Joints) -> Result<Plan, WamError> {
+        let q_above = self.solve(EndFrame::Grasp, above, Some(axis), &self.forward_seed(target), true)?;
+        let descent = self.line(EndFrame::Grasp, above, target, axis, &q_above)?;
         let q_grasp = descent.last().copied().unwrap_or(q_above);
-        let lift = self.line(EndFrame::Grasp, target, &above, down, &q_grasp)?;
+        let lift = self.line(EndFrame::Grasp, target, above, axis, &q_grasp)?;
         let mut wps = vec![Waypoint::stop(*current), Waypoint::stop(q_above)];
         let n_desc = descent.len();
         for (i, q) in descent.into_iter().enumerate() {

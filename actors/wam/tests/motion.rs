@@ -305,3 +305,23 @@ fn a_helix_out_of_reach_on_one_side_keeps_a_reachable_arc() {
     }
     assert!(cut > 0, "no helix in the grid kept only an arc");
 }
+
+/// An object at the edge of the reach that a straight-down approach cannot reach (pliers at
+/// (0.49, -0.58) on a random table) is picked with the hand tilted away from the shoulder.
+#[test]
+fn a_reach_edge_pick_tilts_the_approach() {
+    let model = WamModel::wam7();
+    let planner = Planner::default();
+    let target = Point3::new(0.493, -0.581, 0.02);
+    let plan = planner.plan(&Motion::Pick { target }, &WamModel::home()).expect("reach-edge pick");
+    let close = plan.markers.iter().find(|m| m.kind == MarkerKind::CloseHand).expect("close marker");
+    let g = model.fk_world(&plan.trajectory.sample(close.t).q, EndFrame::Grasp);
+    assert!((g.translation.vector - target.coords).norm() < 1e-3, "grasp at {:?}", g.translation.vector);
+    let axis = g.rotation * nalgebra::Vector3::z();
+    assert!(axis.z < -0.6, "the hand still points downwards: {axis:?}");
+    let mut t = 0.0;
+    while t <= plan.trajectory.duration() {
+        model.check_joints(&plan.trajectory.sample(t).q).unwrap_or_else(|e| panic!("t {t:.2}: {e}"));
+        t += 0.05;
+    }
+}
