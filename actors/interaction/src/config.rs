@@ -78,8 +78,9 @@ impl Default for HelixParams {
     }
 }
 
-/// Where objects the dialogue can talk about and fetch stand: the table top (world frame, m).
-/// Detections whose centroid lies elsewhere (a wall, the person, the floor) are ignored.
+/// Where objects the dialogue can talk about and fetch stand: the table top in front of the
+/// arm's base (world frame, m). Detections whose centroid lies elsewhere (a wall, the person,
+/// the floor, the table behind the robot) are ignored.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct TableArea {
@@ -91,7 +92,7 @@ pub struct TableArea {
 
 impl Default for TableArea {
     fn default() -> Self {
-        Self { x: (-0.35, 1.45), y: (-0.8, 0.8), max_height: 0.6 }
+        Self { x: (0.05, 1.45), y: (-0.8, 0.8), max_height: 0.6 }
     }
 }
 
@@ -166,6 +167,8 @@ pub struct Sentences {
     pub next_fetch: String,
     /// After any other failure.
     pub next_ask: String,
+    /// A fetch of a taught object that the detector does not name yet, from where it was taught.
+    pub bring_from_memory: String,
 }
 
 impl Default for Sentences {
@@ -221,12 +224,13 @@ impl Default for Sentences {
             next_teach: s("Please point at it again and tell me what it is."),
             next_fetch: s("Ask me again to bring you the {label}."),
             next_ask: s("Please ask me again."),
+            bring_from_memory: s("I will bring you the {label} from where you showed it to me."),
         }
     }
 }
 
 impl Sentences {
-    fn all(&self) -> [(&'static str, &str); 48] {
+    fn all(&self) -> [(&'static str, &str); 49] {
         [
             ("dont_know", &self.dont_know),
             ("cannot_see", &self.cannot_see),
@@ -276,6 +280,7 @@ impl Sentences {
             ("next_teach", &self.next_teach),
             ("next_fetch", &self.next_fetch),
             ("next_ask", &self.next_ask),
+            ("bring_from_memory", &self.bring_from_memory),
         ]
     }
 }
@@ -287,6 +292,9 @@ pub struct InteractionConfig {
     pub timeouts: Timeouts,
     pub helix: HelixParams,
     pub table: TableArea,
+    /// A detection this close (m) to where a class was taught in this dialogue is that object
+    /// when it is fetched.
+    pub memory_radius: f64,
     /// Distance the tool stops short of a centroid it points at (m).
     pub point_standoff: f64,
     /// Kinect detections older than this mean perception is lost (ms).
@@ -313,6 +321,7 @@ impl Default for InteractionConfig {
             timeouts: Timeouts::default(),
             helix: HelixParams::default(),
             table: TableArea::default(),
+            memory_radius: 0.06,
             point_standoff: 0.25,
             perception_stale_ms: 10_000,
             announce_perception: true,
@@ -396,6 +405,7 @@ impl InteractionConfig {
         ordered("table.x", t.x)?;
         ordered("table.y", t.y)?;
         range("table.max_height", t.max_height, 0.01, 3.0)?;
+        range("memory_radius", self.memory_radius, 0.0, 1.0)?;
         if self.max_shown == 0 {
             return Err(bad("max_shown", "must show at least one object"));
         }

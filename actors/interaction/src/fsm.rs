@@ -295,6 +295,8 @@ pub struct Counters {
     pub progress_lines: u64,
     /// Collections run again after a failure.
     pub collection_retries: u64,
+    /// Fetches of a taught object found where it was taught, not by its label.
+    pub fetched_by_memory: u64,
 }
 
 /// The interaction controller: state plus what it knows of the world.
@@ -313,8 +315,10 @@ pub struct Dialogue {
     told_lost: bool,
     hand: Option<(u64, Point3<f64>)>,
     early_arm: VecDeque<ArmEvent>,
-    /// When the robot last said something (ms), for the silence watchdog.
+    /// When the robot last said or finished saying something (ms), for the silence watchdog.
     last_said: u64,
+    /// Where each class taught in this dialogue was when it was taught (latest lesson last).
+    taught: Vec<(String, Point3<f64>)>,
     published: Option<(&'static str, String)>,
     request: u64,
     counters: Counters,
@@ -338,6 +342,7 @@ impl Dialogue {
             hand: None,
             early_arm: VecDeque::new(),
             last_said: 0,
+            taught: Vec::new(),
             published: None,
             request: 0,
             counters: Counters::default(),
@@ -561,6 +566,7 @@ impl Dialogue {
     // ---- speech in and out ----------------------------------------------------------------
 
     fn on_spoken(&mut self, s: Spoken) {
+        self.last_said = self.now;
         if matches!(s.outcome, SpokenOutcome::Failed { .. }) {
             self.counters.spoken_failed += 1;
         }
@@ -686,16 +692,39 @@ impl Dialogue {
             return self.speak(&s.dont_know, &[("label", &label), ("a_label", &a)]);
         }
         let seen: Vec<&Detection> = self.detections.iter().filter(|d| d.label == label).collect();
-        let best = seen
-            .iter()
-            .filter_map(|d| d.centroid.map(|c| (d.score, c)))
-            .max_by(|x, y| x.0.total_cmp(&y.0))
-            .map(|(_, c)| c);
-        match (seen.is_empty(), best) {
-            (true, _) => self.speak(&s.cannot_see, &[("label", &label), ("a_label", &a)]),
-            (false, None) => self.speak(&s.no_location, &[("label", &label)]),
-            (false, Some(target)) => {
-                self.say(&s.bring_start, &[("label", &label)]);
+        let best_of = |ds: &[&Detection]| {
+            ds.iter().filter_map(|d| d.centroid.map(|c| (d.score, c))).max_by(|x, y| x.0.total_cmp(&y.0)).map(|(_, c)| c)
+        };
+        // Where this dialogue taught the class: a detection of it there first; with none, the
+        // object standing there (the new class may not win on it yet from the fixed camera).
+        let spot = self.taught.iter().rev().find(|(l, _)| *l == label).map(|(_, p)| *p);
+        let r = self.cfg.memory_radius;
+        let near = |d: &&Detection| spot.zip(d.centroid).is_some_and(|(p, c)| (c - p).norm() <= r);
+        let at_spot: Vec<&Detection> = seen.iter().copied().filter(near).collect();
+        let remembered = match spot {
+            Some(p) if at_spot.is_empty() => self
+                .detections
+                .iter()
+                .filter(near)
+                .filter_map(|d| d.centroid)
+                .min_by(|a, b| (a - p).norm().total_cmp(&(b - p).norm())),
+            _ => None,
+        };
+        let best = best_of(&at_spot).or(best_of(&seen));
+        let (seen_any, best, from_memory) = match remembered {
+            Some(c) => (true, Some(c), true),
+            None => (!seen.is_empty(), best, false),
+        };
+        match (seen_any, best) {
+            (false, _) => self.speak(&s.cannot_see, &[("label", &label), ("a_label", &a)]),
+            (true, None) => self.speak(&s.no_location, &[("label", &label)]),
+            (true, Some(target)) => {
+                if from_memory {
+                    self.counters.fetched_by_memory += 1;
+                    self.say(&s.bring_from_memory, &[("label", &label)]);
+                } else {
+                    self.say(&s.bring_start, &[("label", &label)]);
+                }
                 let request = self.arm(ArmCommand::Pick { target });
                 let deadline = self.now + self.cfg.timeouts.arm_reply_ms + self.cfg.tick_ms;
                 self.go(State::Fetching { label, step: FetchStep::PickRequested { request }, deadline });
@@ -1109,6 +1138,8 @@ impl Dialogue {
     fn learned(&mut self) {
         let State::Learning { teach, helix, .. } = &self.state else { return };
         let (label, helix_running) = (teach.label.clone(), helix.is_some());
+        self.taught.retain(|(l, _)| *l != label);
+        self.taught.push((label.clone(), teach.target));
         self.known.insert(label.clone());
         self.counters.learned += 1;
         if helix_running {

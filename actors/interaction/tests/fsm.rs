@@ -874,3 +874,27 @@ fn detections_off_the_table_are_ignored() {
     let q = only_arm(&r.send(bring("probe")));
     assert_eq!(q.command, ArmCommand::Pick { target: p([0.6, 0.1, 0.02]) });
 }
+
+/// Right after a lesson the new class may win on another object before it wins on the taught
+/// one from the fixed camera: "bring me the X" takes the object standing where X was taught,
+/// and says so; a detection of X there is taken as usual.
+#[test]
+fn a_taught_object_is_fetched_from_where_it_was_taught() {
+    let elsewhere = [0.9, -0.4, 0.05];
+    let mut r = into("new detections");
+    let out = r.send(seen_v(2, vec![det("cell phone", 100.0, Some(PHONE)), det("multimeter", 300.0, Some(elsewhere))]));
+    assert_eq!(says(&out), ["I learned multimeter."]);
+    r.finish_speaking();
+    let out = r.send(bring("multimeter"));
+    assert_eq!(says(&out), ["I will bring you the multimeter from where you showed it to me."]);
+    assert_eq!(only_arm(&out).command, ArmCommand::Pick { target: p(PHONE) });
+    assert_eq!(r.d.counters().fetched_by_memory, 1);
+
+    let mut r = into("new detections");
+    r.send(seen_v(2, vec![det("multimeter", 100.0, Some(PHONE)), det("multimeter", 300.0, Some(elsewhere))]));
+    r.finish_speaking();
+    let out = r.send(bring("multimeter"));
+    assert_eq!(says(&out), ["I will bring you the multimeter."]);
+    assert_eq!(only_arm(&out).command, ArmCommand::Pick { target: p(PHONE) }, "the one where it was taught");
+    assert_eq!(r.d.counters().fetched_by_memory, 0);
+}
