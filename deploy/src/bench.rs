@@ -66,6 +66,7 @@ struct Row {
     robot_lines: usize,
     moved: bool,
     partial_collection: bool,
+    fetched_by_memory: bool,
     wall_s: f64,
 }
 
@@ -76,6 +77,9 @@ struct Summary {
     tables: usize,
     passed: usize,
     success_rate: f64,
+    /// Passed tables whose fetch took the object where it was taught (the new class did not
+    /// win on it from the fixed camera).
+    passed_by_memory: usize,
     /// Failure cause (its first sentence) -> tables.
     causes: BTreeMap<String, usize>,
     time_to_learn_median_s: Option<f64>,
@@ -116,12 +120,12 @@ fn csv_field(s: &str) -> String {
 
 fn write_csv(path: &Path, rows: &[Row]) -> Result<()> {
     let mut t = String::from(
-        "table,seed,novel,novel_x,novel_y,base_objects,passed,cause,time_to_learn_s,person_turns,robot_lines,moved,partial_collection,wall_s\n",
+        "table,seed,novel,novel_x,novel_y,base_objects,passed,cause,time_to_learn_s,person_turns,robot_lines,moved,partial_collection,fetched_by_memory,wall_s\n",
     );
     for r in rows {
         let ttl = r.time_to_learn_s.map(|v| format!("{v:.2}")).unwrap_or_default();
         t.push_str(&format!(
-            "{},{},{},{:.3},{:.3},{},{},{},{ttl},{},{},{},{},{:.1}\n",
+            "{},{},{},{:.3},{:.3},{},{},{},{ttl},{},{},{},{},{},{:.1}\n",
             r.table,
             r.seed,
             csv_field(&r.novel),
@@ -134,6 +138,7 @@ fn write_csv(path: &Path, rows: &[Row]) -> Result<()> {
             r.robot_lines,
             r.moved,
             r.partial_collection,
+            r.fetched_by_memory,
             r.wall_s
         ));
     }
@@ -232,6 +237,7 @@ fn tables(args: &TablesArgs) -> Result<()> {
             robot_lines: m.robot_lines,
             moved: m.moved,
             partial_collection: m.partial_collection,
+            fetched_by_memory: m.fetched_by_memory,
             wall_s,
         };
         bar.println(format!(
@@ -259,6 +265,7 @@ fn tables(args: &TablesArgs) -> Result<()> {
         tables: rows.len(),
         passed,
         success_rate: passed as f64 / rows.len().max(1) as f64,
+        passed_by_memory: rows.iter().filter(|r| r.passed && r.fetched_by_memory).count(),
         causes,
         time_to_learn_median_s: median(ttl.clone()),
         time_to_learn_max_s: ttl.iter().copied().reduce(f64::max),
@@ -268,13 +275,14 @@ fn tables(args: &TablesArgs) -> Result<()> {
     };
     write_atomic(&args.out.join("summary.json"), serde_json::to_string_pretty(&summary)?.as_bytes())?;
     let mut md = format!(
-        "# hri bench tables --n {} --seed {} (from {})\n\n{} of {} tables passed ({:.0}%). Time to learn: median {} s, max {} s. Person turns: {:.1} a table. Wall time {:.0} s.\n\n",
+        "# hri bench tables --n {} --seed {} (from {})\n\n{} of {} tables passed ({:.0}%; {} of them fetched from where the object was taught). Time to learn: median {} s, max {} s. Person turns: {:.1} a table. Wall time {:.0} s.\n\n",
         args.n,
         args.seed,
         args.from,
         passed,
         rows.len(),
         100.0 * summary.success_rate,
+        summary.passed_by_memory,
         summary.time_to_learn_median_s.map_or("-".into(), |v| format!("{v:.1}")),
         summary.time_to_learn_max_s.map_or("-".into(), |v| format!("{v:.1}")),
         summary.person_turns_mean,

@@ -194,6 +194,8 @@ pub struct DialogueMetrics {
     pub moved: bool,
     /// The robot said it could see the object only from part of the way around.
     pub partial_collection: bool,
+    /// The robot fetched the object from where it was taught, not by its new label.
+    pub fetched_by_memory: bool,
 }
 
 /// Words that make a robot line a failure report.
@@ -221,6 +223,9 @@ pub fn dialogue_metrics(transcript: &[Entry], novel: &str) -> DialogueMetrics {
                 }
                 if contains_phrase(&w, "only see") {
                     m.partial_collection = true;
+                }
+                if contains_phrase(&w, "from where you showed it") {
+                    m.fetched_by_memory = true;
                 }
                 if FAILURE_WORDS.iter().any(|f| contains_phrase(&w, f)) && !contains_phrase(&w, "still") {
                     m.failures.push(e.text.clone());
@@ -266,12 +271,13 @@ mod tests {
             e(9.5, Who::Robot, "Still learning the glue gun."),
             e(10.0, Who::Robot, "I learned glue gun."),
             e(11.0, Who::Person, "bring me the glue gun"),
+            e(13.0, Who::Robot, "I will bring you the glue gun from where you showed it to me."),
         ];
         let m = dialogue_metrics(&t, "glue gun");
         assert_eq!(m.time_to_learn_s, Some(8.0));
         assert_eq!(m.person_turns, 3);
-        assert_eq!(m.robot_lines, 4);
-        assert!(m.moved && m.partial_collection);
+        assert_eq!(m.robot_lines, 5);
+        assert!(m.moved && m.partial_collection && m.fetched_by_memory);
         assert_eq!(m.failures.len(), 1, "{:?}", m.failures);
         let failed = Outcome::Failed { step: 6, what: "receive the glue gun".into(), reason: "nothing handed over within 120 s".into(), elapsed_s: 140.0 };
         let cause = failure_cause(&m, &failed).expect("a cause");

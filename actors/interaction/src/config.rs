@@ -169,6 +169,8 @@ pub struct Sentences {
     pub next_ask: String,
     /// A fetch of a taught object that the detector does not name yet, from where it was taught.
     pub bring_from_memory: String,
+    /// Nothing where the person points, the second time in a row.
+    pub nothing_there_move: String,
 }
 
 impl Default for Sentences {
@@ -225,12 +227,13 @@ impl Default for Sentences {
             next_fetch: s("Ask me again to bring you the {label}."),
             next_ask: s("Please ask me again."),
             bring_from_memory: s("I will bring you the {label} from where you showed it to me."),
+            nothing_there_move: s("I still don't see anything where you are pointing. Please move it closer to me and tell me what it is."),
         }
     }
 }
 
 impl Sentences {
-    fn all(&self) -> [(&'static str, &str); 49] {
+    fn all(&self) -> [(&'static str, &str); 50] {
         [
             ("dont_know", &self.dont_know),
             ("cannot_see", &self.cannot_see),
@@ -281,6 +284,7 @@ impl Sentences {
             ("next_fetch", &self.next_fetch),
             ("next_ask", &self.next_ask),
             ("bring_from_memory", &self.bring_from_memory),
+            ("nothing_there_move", &self.nothing_there_move),
         ]
     }
 }

@@ -319,6 +319,8 @@ pub struct Dialogue {
     last_said: u64,
     /// Where each class taught in this dialogue was when it was taught (latest lesson last).
     taught: Vec<(String, Point3<f64>)>,
+    /// Pointing answers in a row that found nothing there.
+    nothing_there: u32,
     published: Option<(&'static str, String)>,
     request: u64,
     counters: Counters,
@@ -343,6 +345,7 @@ impl Dialogue {
             early_arm: VecDeque::new(),
             last_said: 0,
             taught: Vec::new(),
+            nothing_there: 0,
             published: None,
             request: 0,
             counters: Counters::default(),
@@ -779,6 +782,9 @@ impl Dialogue {
             Ok(t) => t,
             Err(reason) => return self.speak(&s.pointing_failed, &[("reason", &short(&reason))]),
         };
+        if !matches!(target.outcome, PointingOutcome::NothingThere) {
+            self.nothing_there = 0;
+        }
         match target.outcome {
             PointingOutcome::Target(PointedObject { detection, .. }) => self.teach(label, Object::from(&detection)),
             PointingOutcome::Ambiguous { first, second } => {
@@ -786,7 +792,12 @@ impl Dialogue {
                 let (first, second) = (Object::from(&first.detection), Object::from(&second.detection));
                 self.ask_about(label, first, Some(second), &s.ask_ambiguous);
             }
-            PointingOutcome::NothingThere => self.speak(&s.nothing_there, &[]),
+            PointingOutcome::NothingThere => {
+                // Twice nothing: the object may lie where the fixed camera cannot see it well.
+                self.nothing_there += 1;
+                let t = if self.nothing_there >= 2 { &s.nothing_there_move } else { &s.nothing_there };
+                self.speak(t, &[]);
+            }
             PointingOutcome::NoPerson => self.speak(&s.no_person, &[]),
         }
     }

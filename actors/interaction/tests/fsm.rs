@@ -898,3 +898,23 @@ fn a_taught_object_is_fetched_from_where_it_was_taught() {
     assert_eq!(only_arm(&out).command, ArmCommand::Pick { target: p(PHONE) }, "the one where it was taught");
     assert_eq!(r.d.counters().fetched_by_memory, 0);
 }
+
+/// Nothing where the person points twice in a row: the robot asks for the object closer.
+#[test]
+fn nothing_seen_twice_where_the_person_points_asks_for_the_object_closer() {
+    let mut r = Rig::fig1();
+    let mut heard = Vec::new();
+    for _ in 0..2 {
+        let q = points(&r.send(this_is("tape measure")))[0];
+        heard.extend(says(&r.send(pointed(q, PointingOutcome::NothingThere))));
+        r.finish_speaking();
+    }
+    assert_eq!(
+        heard,
+        [
+            "I don't see anything where you are pointing. Please point at the object again and tell me what it is.",
+            "I still don't see anything where you are pointing. Please move it closer to me and tell me what it is.",
+        ]
+    );
+    assert_eq!(r.name(), "Idle");
+}
