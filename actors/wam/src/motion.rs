@@ -124,6 +124,19 @@ pub struct HelixPoint {
     pub view: Option<usize>,
 }
 
+impl Plan {
+    /// The view indices of the plan's markers, in time order.
+    pub fn view_markers(&self) -> Vec<usize> {
+        self.markers
+            .iter()
+            .filter_map(|m| match m.kind {
+                MarkerKind::View(i) => Some(i),
+                _ => None,
+            })
+            .collect()
+    }
+}
+
 /// Tunable geometry of the motions.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PlannerConfig {

@@ -4,7 +4,7 @@
 //! re-indexing and the arc angle.
 
 use hri_wam::kinematics::{EndFrame, IkGoal, IkOptions, Joints, Orientation, WamModel};
-use hri_wam::motion::{HelixChoice, HelixSpec, MarkerKind, Motion, Plan, Planner};
+use hri_wam::motion::{HelixChoice, HelixSpec, Motion, Plan, Planner};
 use hri_wam::WamError;
 use nalgebra::{Point3, Unit, Vector3};
 
@@ -82,14 +82,7 @@ fn check_collection(p: &Planner, spec: &HelixSpec, plan: &Plan) {
         assert!(heights(model, &q).iter().all(|z| *z >= 0.0), "t {t:.2}: under the table");
         t += 0.02;
     }
-    let marks: Vec<usize> = plan
-        .markers
-        .iter()
-        .filter_map(|m| match m.kind {
-            MarkerKind::View(i) => Some(i),
-            _ => None,
-        })
-        .collect();
+    let marks = plan.view_markers();
     assert_eq!(marks, (0..plan.views.len()).collect::<Vec<_>>(), "view markers re-indexed");
     let mut angle = 0.0;
     let mut last_az: Option<f64> = None;

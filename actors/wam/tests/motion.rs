@@ -80,14 +80,7 @@ fn helix_views_keep_the_object_centred() {
         let r = ((p.x - spec.center.x).powi(2) + (p.y - spec.center.y).powi(2)).sqrt();
         assert!((r - spec.radius).abs() < 1e-3, "view {k} radius {r}");
     }
-    let views: Vec<usize> = plan
-        .markers
-        .iter()
-        .filter_map(|m| match m.kind {
-            MarkerKind::View(i) => Some(i),
-            _ => None,
-        })
-        .collect();
+    let views = plan.view_markers();
     assert_eq!(views, (0..spec.views).collect::<Vec<_>>());
     // Between views the object stays inside the image, so the tracker never loses it.
     let t_first = plan.views[0].t;
