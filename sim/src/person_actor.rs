@@ -34,6 +34,8 @@ use crate::sim_world::SimWorld;
 
 /// Seeds of pointing gestures made in reply to the robot start here (steps use their index).
 const REPLY_POINT_SEED: usize = 1 << 20;
+/// Seconds a person takes to put a moved object down before pointing at it again.
+const MOVE_SETTLE_S: f64 = 1.5;
 
 /// Name of the person actor.
 pub const PERSON_ACTOR: &str = "sim-person";
@@ -353,6 +355,8 @@ impl Runner {
                 if let Some((reply, moves, point)) = self.replies.pop_front() {
                     if let Some((o, to)) = moves {
                         self.move_object(&o, to);
+                        // Putting it down takes a moment; the cameras see it there before the person points.
+                        tokio::time::sleep(Duration::from_secs_f64(MOVE_SETTLE_S)).await;
                     }
                     if let Some(o) = point {
                         // A fresh gesture: its own noise, seeded apart from the script's steps.
