@@ -28,6 +28,9 @@ pub struct Timeouts {
     pub collect_ms: u64,
     /// Learning: from the crops being sent to the learner's `Done`.
     pub learn_ms: u64,
+    /// Learning that lasts longer than this is announced ("Learning."); a faster one is not,
+    /// so "I learned X" follows the last view without a sentence in between.
+    pub learning_line_ms: u64,
     /// From the learner's `Done` to the `ModelUpdate` carrying the label.
     pub model_update_ms: u64,
     /// How long a request waits for perception to come back.
@@ -49,6 +52,7 @@ impl Default for Timeouts {
             confirm_ms: 20_000,
             collect_ms: 120_000,
             learn_ms: 120_000,
+            learning_line_ms: 1_500,
             model_update_ms: 15_000,
             perception_wait_ms: 60_000,
             silence_ms: 8_000,
@@ -371,6 +375,7 @@ impl InteractionConfig {
             ("timeouts.confirm_ms", t.confirm_ms),
             ("timeouts.collect_ms", t.collect_ms),
             ("timeouts.learn_ms", t.learn_ms),
+            ("timeouts.learning_line_ms", t.learning_line_ms),
             ("timeouts.model_update_ms", t.model_update_ms),
             ("timeouts.perception_wait_ms", t.perception_wait_ms),
             ("timeouts.silence_ms", t.silence_ms),

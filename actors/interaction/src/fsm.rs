@@ -148,6 +148,8 @@ pub enum State {
         /// The model carrying the label arrived; waiting for detections made with it.
         model_version: Option<u64>,
         phase: String,
+        /// When to say the learning line if learning has not ended by then (said once).
+        announce: Option<u64>,
         deadline: u64,
     },
     /// Pick, then hand over.
@@ -481,6 +483,14 @@ impl Dialogue {
                 self.told_lost = true;
                 let t = self.sentences().perception_lost.clone();
                 self.say(&t, &[]);
+            }
+        }
+        if let State::Learning { teach, announce: announce @ Some(_), .. } = &mut self.state {
+            if announce.is_some_and(|at| self.now >= at) {
+                *announce = None;
+                let label = teach.label.clone();
+                let t = self.sentences().learning.clone();
+                self.say(&t, &[("label", &label)]);
             }
         }
         if self.state.deadline().is_some_and(|d| self.now >= d) {
@@ -1093,8 +1103,6 @@ impl Dialogue {
         let State::Collecting { teach, motion, arm_done, .. } = std::mem::replace(&mut self.state, State::Idle) else {
             return;
         };
-        let t = self.sentences().learning.clone();
-        self.say(&t, &[("label", &teach.label)]);
         let deadline = self.now + self.cfg.timeouts.learn_ms;
         self.go(State::Learning {
             teach,
@@ -1104,6 +1112,7 @@ impl Dialogue {
             done_version: None,
             model_version: None,
             phase: "crops sent".into(),
+            announce: Some(self.now + self.cfg.timeouts.learning_line_ms),
             deadline,
         });
     }
@@ -1204,6 +1213,7 @@ impl Dialogue {
                     done_version: None,
                     model_version: Some(v),
                     phase: String::new(),
+                    announce: None,
                     deadline: self.now,
                 };
                 self.learned();

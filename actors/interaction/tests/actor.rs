@@ -53,6 +53,8 @@ fn test_config() -> InteractionConfig {
         confirm_ms: 3_000,
         collect_ms: 5_000,
         learn_ms: 5_000,
+        // Past the learn timeout: the mock learner's speed under load does not change the lines.
+        learning_line_ms: 6_000,
         model_update_ms: 3_000,
         perception_wait_ms: 3_000,
         silence_ms: 8_000,
@@ -268,7 +270,6 @@ async fn fig1_dialogue_over_zenoh() {
             "A mouse.",
             "So this is a multimeter.",
             "I am looking at the multimeter.",
-            "Learning.",
             "I learned multimeter.",
             "I will bring you the multimeter.",
             "Here is the multimeter.",

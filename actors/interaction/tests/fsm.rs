@@ -264,8 +264,12 @@ fn fig1_the_whole_dialogue() {
         phase: CollectPhase::Sent { request_id: 77 },
     };
     let out = r.send(Event::Collection(sent));
-    assert_eq!(says(&out), ["Learning."]);
+    assert!(says(&out).is_empty(), "a fast lesson is not announced: {:?}", says(&out));
     assert_eq!(r.name(), "Learning");
+    let line = r.cfg.timeouts.learning_line_ms;
+    assert!(says(&r.wait(line - r.cfg.tick_ms)).is_empty());
+    assert_eq!(says(&r.wait(2 * r.cfg.tick_ms)), ["Learning."], "a slow one is, once");
+    assert!(says(&r.wait(line)).is_empty());
     let other = LearnerStatus { request_id: 5, label: "cup".into(), phase: LearnPhase::Done { model_version: 9 } };
     r.send(Event::Learner(other));
     assert_eq!(r.name(), "Learning", "another request's status is not ours");
@@ -326,7 +330,7 @@ fn correction_of_an_existing_class_names_the_wrong_label() {
     // The learner's status overtakes the detector's "sent"; the model overtakes "done".
     let training = LearnerStatus { request_id: 12, label: "multimeter".into(), phase: LearnPhase::Extracting };
     let out = r.send(Event::Learner(training));
-    assert_eq!(says(&out), ["Learning."]);
+    assert!(says(&out).is_empty());
     assert!(r.d.state().detail().contains("(was cell phone)"));
     let State::Learning { helix, .. } = r.d.state() else { panic!() };
     assert_eq!(*helix, Some(8), "the helix has not finished yet");

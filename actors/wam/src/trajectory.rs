@@ -222,18 +222,25 @@ pub fn time_parameterize(
         .iter()
         .map(|w| cartesian_points(model, &w.q))
         .collect();
+    // A rest-to-rest quintic peaks at 1.875x its mean speed and needs the acceleration term; a
+    // segment through a via point moves near its mean speed, so it starts from that and the
+    // passes below lengthen whatever a sample shows over a limit.
     let mut durs: Vec<f64> = (0..n - 1)
         .map(|k| {
+            let stops = rest[k] && rest[k + 1];
+            let peak = if stops { 1.875 } else { 1.0 };
             let dq = waypoints[k + 1].q - waypoints[k].q;
             let mut t: f64 = 0.02;
             for i in 0..DOF {
-                t = t.max(1.875 * dq[i].abs() / (limits.velocity[i] * m));
-                t = t.max((5.7735 * dq[i].abs() / (limits.acceleration[i] * m)).sqrt());
+                t = t.max(peak * dq[i].abs() / (limits.velocity[i] * m));
+                if stops {
+                    t = t.max((5.7735 * dq[i].abs() / (limits.acceleration[i] * m)).sqrt());
+                }
             }
             let dist = (0..4)
                 .map(|p| (points[k + 1][p] - points[k][p]).norm())
                 .fold(0.0, f64::max);
-            t.max(1.875 * dist / (limits.cartesian_speed * m))
+            t.max(peak * dist / (limits.cartesian_speed * m))
         })
         .collect();
 

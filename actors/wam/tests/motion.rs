@@ -318,3 +318,28 @@ fn a_reach_edge_pick_tilts_the_approach() {
         t += 0.05;
     }
 }
+
+/// Through via points the arm keeps moving: ten 0.1 rad steps of the shoulder take well under
+/// the time of stopping at each, and no faster than the joint's speed limit allows.
+#[test]
+fn a_path_through_via_points_is_faster_than_stopping_at_each() {
+    use hri_wam::trajectory::{time_parameterize, Limits, Waypoint};
+    let model = WamModel::wam7();
+    let q0 = WamModel::home();
+    let q = |k: usize| {
+        let mut q = q0;
+        q[0] += 0.1 * k as f64;
+        q
+    };
+    let path = |via: bool| -> Vec<Waypoint> {
+        (0..=10)
+            .map(|k| if via && k > 0 && k < 10 { Waypoint::via(q(k)) } else { Waypoint::stop(q(k)) })
+            .collect()
+    };
+    let limits = Limits::default();
+    let via = time_parameterize(&model, &path(true), &limits).expect("via path").duration();
+    let stops = time_parameterize(&model, &path(false), &limits).expect("stop path").duration();
+    let least = 1.0 / MAX_JOINT_VELOCITY[0];
+    assert!(via < 0.75 * stops, "via {via:.2} s against stopping {stops:.2} s");
+    assert!(via >= least, "1 rad in {via:.2} s is faster than the speed limit allows");
+}
