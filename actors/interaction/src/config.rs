@@ -36,7 +36,8 @@ pub struct Timeouts {
     /// How long a request waits for perception to come back.
     pub perception_wait_ms: u64,
     /// Longest robot silence while the person waits on a collection, learning or fetch:
-    /// past it the robot says what it is doing.
+    /// past it the robot says what it is doing (9.5 s: a sentence takes about 0.5 s to
+    /// synthesise, so the person never waits 10 s in silence).
     pub silence_ms: u64,
 }
 
@@ -55,7 +56,7 @@ impl Default for Timeouts {
             learning_line_ms: 1_500,
             model_update_ms: 15_000,
             perception_wait_ms: 60_000,
-            silence_ms: 8_000,
+            silence_ms: 9_500,
         }
     }
 }
