@@ -42,6 +42,8 @@ fn survey(planner: &Planner) -> String {
     let (mut full, mut asked, mut arc, mut refused, mut outside) = (0, 0, 0, 0, 0);
     let (mut arc_views, mut arc_deg) = (0usize, 0.0);
     let mut times = Vec::new();
+    // Seconds from home to the first view, and from the first view to the last.
+    let (mut reach_s, mut views_s) = (Vec::new(), Vec::new());
     let mut lines = String::new();
     let mut worst = (0.0, Point3::origin());
     for p in grid() {
@@ -54,6 +56,10 @@ fn survey(planner: &Planner) -> String {
         }
         let what = match r {
             Ok((plan, c)) => {
+                if let (Some(a), Some(b)) = (plan.views.first(), plan.views.last()) {
+                    reach_s.push(a.t);
+                    views_s.push(b.t - a.t);
+                }
                 if c.full {
                     full += 1;
                     asked += usize::from(c.rank == 0);
@@ -62,8 +68,9 @@ fn survey(planner: &Planner) -> String {
                     arc_views += plan.views.len();
                     arc_deg += plan.arc_deg;
                 }
+                let (first, last) = (plan.views.first().map_or(0.0, |v| v.t), plan.views.last().map_or(0.0, |v| v.t));
                 format!(
-                    "{} {:2} views {:3.0} deg  phase {:4.0} {} r {:.2} h {:.2} redundancy {} rank {:3} of {:3}",
+                    "{} {:2} views {:3.0} deg  first view {first:4.2} s, last {last:5.2} s  phase {:4.0} {} r {:.2} h {:.2} redundancy {} rank {:3} of {:3}",
                     if c.full { "full" } else { "arc " },
                     plan.views.len(),
                     plan.arc_deg,
@@ -88,6 +95,8 @@ fn survey(planner: &Planner) -> String {
         let _ = writeln!(lines, "({:.2}, {:5.2}, {:.3})  {ms:7.1} ms  {what}", p.x, p.y, p.z);
     }
     times.sort_by(f64::total_cmp);
+    reach_s.sort_by(f64::total_cmp);
+    views_s.sort_by(f64::total_cmp);
     let n = times.len();
     let share = |k: usize| 100.0 * k as f64 / n as f64;
     let mut out = String::new();
@@ -104,6 +113,14 @@ fn survey(planner: &Planner) -> String {
         worst.1.x,
         worst.1.y,
         worst.1.z
+    );
+    let _ = writeln!(
+        out,
+        "motion: home to the first view median {:.2} s (worst {:.2}), first to last view median {:.2} s (worst {:.2})",
+        percentile(&reach_s, 0.5),
+        reach_s.last().copied().unwrap_or(0.0),
+        percentile(&views_s, 0.5),
+        views_s.last().copied().unwrap_or(0.0)
     );
     let _ = writeln!(
         out,

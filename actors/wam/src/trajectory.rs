@@ -67,12 +67,13 @@ impl Waypoint {
     }
 }
 
-/// A knot of the trajectory: time (s from its start), position and velocity.
+/// A knot of the trajectory: time (s from its start), position, velocity and acceleration.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Knot {
     pub t: f64,
     pub q: Joints,
     pub v: Joints,
+    pub a: Joints,
 }
 
 /// Position, velocity and acceleration at one instant.
@@ -83,7 +84,8 @@ pub struct Sample {
     pub qdd: Joints,
 }
 
-/// Piecewise quintic Hermite trajectory with zero acceleration at every knot (C2).
+/// Piecewise quintic Hermite trajectory, continuous in acceleration (C2): between via knots it
+/// is the cubic spline through them, and it starts and stops at rest with zero acceleration.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Trajectory {
     knots: Vec<Knot>,
@@ -98,6 +100,7 @@ impl Trajectory {
                 t: 0.0,
                 q,
                 v: Joints::zeros(),
+                a: Joints::zeros(),
             }],
             arrivals: vec![0.0],
         }
@@ -150,31 +153,39 @@ impl Trajectory {
         let i = self.knots.partition_point(|k| k.t <= t).clamp(1, n - 1) - 1;
         let (a, b) = (&self.knots[i], &self.knots[i + 1]);
         let dur = b.t - a.t;
-        hermite(&a.q, &a.v, &b.q, &b.v, dur, (t - a.t) / dur)
+        hermite(a, b, dur, (t - a.t) / dur)
     }
 }
 
-/// Quintic Hermite with zero end accelerations on a segment of duration `dur`, at `s` in [0,1].
-fn hermite(p0: &Joints, v0: &Joints, p1: &Joints, v1: &Joints, dur: f64, s: f64) -> Sample {
+/// Quintic Hermite from knot `a` to knot `b` (positions, velocities, accelerations) over a
+/// segment of duration `dur`, at `s` in [0,1].
+fn hermite(a: &Knot, b: &Knot, dur: f64, s: f64) -> Sample {
     let s2 = s * s;
     let s3 = s2 * s;
     let s4 = s3 * s;
     let s5 = s4 * s;
     let h0 = 1.0 - 10.0 * s3 + 15.0 * s4 - 6.0 * s5;
     let h1 = s - 6.0 * s3 + 8.0 * s4 - 3.0 * s5;
+    let h2 = 0.5 * s2 - 1.5 * s3 + 1.5 * s4 - 0.5 * s5;
+    let h3 = 0.5 * s3 - s4 + 0.5 * s5;
     let h4 = -4.0 * s3 + 7.0 * s4 - 3.0 * s5;
     let h5 = 1.0 - h0;
     let d0 = -30.0 * s2 + 60.0 * s3 - 30.0 * s4;
     let d1 = 1.0 - 18.0 * s2 + 32.0 * s3 - 15.0 * s4;
+    let d2 = s - 4.5 * s2 + 6.0 * s3 - 2.5 * s4;
+    let d3 = 1.5 * s2 - 4.0 * s3 + 2.5 * s4;
     let d4 = -12.0 * s2 + 28.0 * s3 - 15.0 * s4;
-    let a0 = -60.0 * s + 180.0 * s2 - 120.0 * s3;
-    let a1 = -36.0 * s + 96.0 * s2 - 60.0 * s3;
-    let a4 = -24.0 * s + 84.0 * s2 - 60.0 * s3;
-    let dp = p1 - p0;
+    let e0 = -60.0 * s + 180.0 * s2 - 120.0 * s3;
+    let e1 = -36.0 * s + 96.0 * s2 - 60.0 * s3;
+    let e2 = 1.0 - 9.0 * s + 18.0 * s2 - 10.0 * s3;
+    let e3 = 3.0 * s - 12.0 * s2 + 10.0 * s3;
+    let e4 = -24.0 * s + 84.0 * s2 - 60.0 * s3;
+    let dp = b.q - a.q;
+    let t2 = dur * dur;
     Sample {
-        q: p0 * h0 + p1 * h5 + (v0 * h1 + v1 * h4) * dur,
-        qd: dp * (-d0 / dur) + v0 * d1 + v1 * d4,
-        qdd: dp * (-a0 / (dur * dur)) + (v0 * a1 + v1 * a4) / dur,
+        q: a.q * h0 + b.q * h5 + (a.v * h1 + b.v * h4) * dur + (a.a * h2 + b.a * h3) * t2,
+        qd: dp * (-d0 / dur) + a.v * d1 + b.v * d4 + (a.a * d2 + b.a * d3) * dur,
+        qdd: dp * (-e0 / t2) + (a.v * e1 + b.v * e4) / dur + a.a * e2 + b.a * e3,
     }
 }
 
@@ -184,6 +195,50 @@ const MAX_TIMING_PASSES: usize = 80;
 /// Times a path through `waypoints` so that every sample respects `limits` and the joint
 /// limits of `model`; the first and last waypoints are always at rest.
 pub fn time_parameterize(
+    model: &WamModel,
+    waypoints: &[Waypoint],
+    limits: &Limits,
+) -> Result<Trajectory, WamError> {
+    let (path, index) = subdivide(waypoints);
+    let mut tr = time_path(model, &path, limits)?;
+    if path.len() > waypoints.len() {
+        tr.arrivals = index.iter().map(|&i| tr.arrivals[i]).collect();
+    }
+    Ok(tr)
+}
+
+/// Longest joint move (rad) of one piece of a rest-to-rest segment.
+const REST_PIECE: f64 = 0.3;
+/// Most pieces a rest-to-rest segment is cut into.
+const MAX_PIECES: usize = 12;
+
+/// Cuts each long segment between two rests into pieces along the same joint-space line, joined
+/// by via points: one quintic from rest to rest peaks at 1.875x its mean speed, the spline
+/// through the pieces cruises near the limit. Returns the path and where each waypoint is in it.
+fn subdivide(waypoints: &[Waypoint]) -> (Vec<Waypoint>, Vec<usize>) {
+    let n = waypoints.len();
+    let stops = |k: usize| k == 0 || k + 1 == n || waypoints[k].rest || waypoints[k].hold > 0.0;
+    let mut path = Vec::with_capacity(n);
+    let mut index = Vec::with_capacity(n);
+    for (k, w) in waypoints.iter().enumerate() {
+        if k > 0 && stops(k - 1) && stops(k) {
+            let (a, b) = (waypoints[k - 1].q, w.q);
+            let far = (b - a).amax();
+            if far.is_finite() {
+                let pieces = ((far / REST_PIECE).ceil() as usize).clamp(1, MAX_PIECES);
+                for j in 1..pieces {
+                    path.push(Waypoint::via(a + (b - a) * (j as f64 / pieces as f64)));
+                }
+            }
+        }
+        index.push(path.len());
+        path.push(*w);
+    }
+    (path, index)
+}
+
+/// [`time_parameterize`] of a path whose every waypoint is kept as given.
+fn time_path(
     model: &WamModel,
     waypoints: &[Waypoint],
     limits: &Limits,
@@ -207,6 +262,7 @@ pub fn time_parameterize(
             t: first.hold,
             q: first.q,
             v: Joints::zeros(),
+            a: Joints::zeros(),
         });
         return Ok(tr);
     }
@@ -245,17 +301,18 @@ pub fn time_parameterize(
         .collect();
 
     for _ in 0..MAX_TIMING_PASSES {
-        let vels = knot_velocities(waypoints, &durs, &rest);
+        let (vels, accs) = spline_knots(waypoints, &durs, &rest);
         let mut changed = false;
         for k in 0..n - 1 {
-            let (a, b) = (&waypoints[k], &waypoints[k + 1]);
             let dur = durs[k];
+            let a = Knot { t: 0.0, q: waypoints[k].q, v: vels[k], a: accs[k] };
+            let b = Knot { t: dur, q: waypoints[k + 1].q, v: vels[k + 1], a: accs[k + 1] };
             let mut ratio: f64 = 0.0;
             let mut out_of_limits = false;
             let mut prev = points[k];
             for s_i in 1..=SAMPLES_PER_SEGMENT {
                 let s = s_i as f64 / SAMPLES_PER_SEGMENT as f64;
-                let smp = hermite(&a.q, &vels[k], &b.q, &vels[k + 1], dur, s);
+                let smp = hermite(&a, &b, dur, s);
                 for i in 0..DOF {
                     ratio = ratio.max(smp.qd[i].abs() / (limits.velocity[i] * m));
                     ratio = ratio.max((smp.qdd[i].abs() / (limits.acceleration[i] * m)).sqrt());
@@ -290,6 +347,7 @@ pub fn time_parameterize(
                     t,
                     q: waypoints[k].q,
                     v: vels[k],
+                    a: accs[k],
                 };
                 knots.push(knot);
                 arrivals.push(t);
@@ -321,24 +379,49 @@ fn cartesian_points(model: &WamModel, q: &Joints) -> [nalgebra::Vector3<f64>; 4]
     ]
 }
 
-/// Knot velocities: zero at rest knots, else the harmonic mean of the neighbouring slopes
-/// (zero where they change sign), which keeps each joint monotone between knots.
-fn knot_velocities(waypoints: &[Waypoint], durs: &[f64], rest: &[bool]) -> Vec<Joints> {
+/// Knot velocities and accelerations: zero at rest knots; between two rest knots, those of the
+/// cubic spline through the via knots with `durs`, whose acceleration is continuous, so the
+/// arm passes a via knot without the slow-down a zero-acceleration knot would force.
+fn spline_knots(waypoints: &[Waypoint], durs: &[f64], rest: &[bool]) -> (Vec<Joints>, Vec<Joints>) {
     let n = waypoints.len();
-    (0..n)
+    let q = |k: usize| waypoints[k].q;
+    let mut vels = vec![Joints::zeros(); n];
+    let mut start = 0;
+    for end in 1..n {
+        if !rest[end] {
+            continue;
+        }
+        // Interior knots start+1..end-1: v[k-1]/h0 + 2(1/h0 + 1/h1) v[k] + v[k+1]/h1 = rhs[k],
+        // with v[start] = v[end] = 0; Thomas algorithm (the coefficients do not depend on the joint).
+        let m = end - start - 1;
+        if m > 0 {
+            let mut c = vec![0.0; m];
+            let mut d = vec![Joints::zeros(); m];
+            for j in 0..m {
+                let k = start + 1 + j;
+                let (h0, h1) = (durs[k - 1], durs[k]);
+                let (lo, diag, up) = (1.0 / h0, 2.0 * (1.0 / h0 + 1.0 / h1), 1.0 / h1);
+                let rhs = ((q(k) - q(k - 1)) / (h0 * h0) + (q(k + 1) - q(k)) / (h1 * h1)) * 3.0;
+                let (cp, dp) = if j == 0 { (0.0, Joints::zeros()) } else { (c[j - 1], d[j - 1]) };
+                let denom = diag - lo * cp;
+                c[j] = up / denom;
+                d[j] = (rhs - dp * lo) / denom;
+            }
+            for j in (0..m).rev() {
+                let next = if j + 1 < m { vels[start + 2 + j] } else { Joints::zeros() };
+                vels[start + 1 + j] = d[j] - next * c[j];
+            }
+        }
+        start = end;
+    }
+    let accs = (0..n)
         .map(|k| {
             if rest[k] {
                 return Joints::zeros();
             }
-            let s0 = (waypoints[k].q - waypoints[k - 1].q) / durs[k - 1];
-            let s1 = (waypoints[k + 1].q - waypoints[k].q) / durs[k];
-            Joints::from_fn(|i, _| {
-                if s0[i] * s1[i] <= 0.0 {
-                    0.0
-                } else {
-                    2.0 * s0[i] * s1[i] / (s0[i] + s1[i])
-                }
-            })
+            let h = durs[k];
+            (q(k + 1) - q(k)) * (6.0 / (h * h)) - (vels[k] * 4.0 + vels[k + 1] * 2.0) / h
         })
-        .collect()
+        .collect();
+    (vels, accs)
 }

@@ -343,3 +343,33 @@ fn a_path_through_via_points_is_faster_than_stopping_at_each() {
     assert!(via < 0.75 * stops, "via {via:.2} s against stopping {stops:.2} s");
     assert!(via >= least, "1 rad in {via:.2} s is faster than the speed limit allows");
 }
+
+/// A long move between two rests is cut into pieces along the same joint-space line (the
+/// spline through them cruises where one quintic would peak at 1.875x its mean speed): it
+/// never leaves the line, overshoots or exceeds a limit, and is no slower than one quintic.
+#[test]
+fn a_long_rest_to_rest_move_cruises_on_its_joint_line() {
+    use hri_wam::trajectory::{time_parameterize, Limits, Waypoint};
+    let model = WamModel::wam7();
+    let a = WamModel::home();
+    let mut b = a;
+    b[4] -= 2.0;
+    b[3] -= 0.5;
+    let limits = Limits::default();
+    let tr = time_parameterize(&model, &[Waypoint::stop(a), Waypoint::stop(b)], &limits).expect("move");
+    let one_quintic = 1.875 * 2.0 / (MAX_JOINT_VELOCITY[4] * limits.margin);
+    assert!(tr.duration() <= 1.02 * one_quintic, "{:.2} s against {one_quintic:.2} s", tr.duration());
+    assert_eq!(tr.arrivals(), [0.0, tr.duration()], "arrivals are those of the two waypoints");
+    let mut t = 0.0;
+    while t <= tr.duration() {
+        let s = tr.sample(t);
+        let u = (s.q[4] - a[4]) / (b[4] - a[4]);
+        assert!((-1e-9..=1.0 + 1e-9).contains(&u), "joint 4 overshoots at {t:.2} s: {u}");
+        assert!((s.q[3] - (a[3] + u * (b[3] - a[3]))).abs() < 1e-6, "off the joint line at {t:.2} s");
+        for i in [0, 1, 2, 5, 6] {
+            assert!((s.q[i] - a[i]).abs() < 1e-9);
+        }
+        assert!(s.qd[4].abs() <= MAX_JOINT_VELOCITY[4] && s.qdd[4].abs() <= MAX_JOINT_ACCELERATION[4]);
+        t += 1e-3;
+    }
+}
