@@ -659,8 +659,15 @@ pub struct TeachRequest {
     /// object's box): the learner takes the object's box in it as a positive and the detector's
     /// proposals elsewhere in it (other objects, their parts, the table) as negatives.
     pub scene: Option<ImageCrop>,
+    /// Boxes (scene pixels) the detector proposes in that frame beside the localization
+    /// layer's (depth segments standing out of the table): the learner takes them as scene
+    /// samples too, so the new class is kept off every box the detector will score there.
+    pub scene_proposals: Vec<BBox>,
 }
 message!(TeachRequest, "TeachRequest", SizeClass::Bulk);
+
+/// Most extra scene proposals in one teach request.
+pub const MAX_SCENE_PROPOSALS: usize = 64;
 
 impl Validate for TeachRequest {
     fn validate(&self) -> Result<(), ValidationError> {
@@ -677,6 +684,13 @@ impl Validate for TeachRequest {
             }
             check_each("scene", std::slice::from_ref(s))?;
         }
+        if self.scene_proposals.len() > MAX_SCENE_PROPOSALS {
+            return Err(ValidationError::new("scene_proposals", format!("{} exceeds {MAX_SCENE_PROPOSALS}", self.scene_proposals.len())));
+        }
+        if !self.scene_proposals.is_empty() && self.scene.is_none() {
+            return Err(ValidationError::new("scene_proposals", "scene proposals without a scene"));
+        }
+        check_each("scene_proposals", &self.scene_proposals)?;
         check_each("crops", &self.crops)
     }
 }

@@ -206,7 +206,7 @@ proptest! {
 
     #[test]
     fn teach(id in any::<u64>(), l in label(), c in proptest::option::of(label()), crops in proptest::collection::vec(crop(), 1..5), r in text(), accepted in any::<bool>()) {
-        round_trip(TeachRequest { request_id: id, label: l, correction_of: c, scene: crops.iter().find(|c| c.object.is_some()).cloned(), crops })?;
+        round_trip(TeachRequest { request_id: id, label: l, correction_of: c, scene: crops.iter().find(|c| c.object.is_some()).cloned(), scene_proposals: Vec::new(), crops })?;
         round_trip(if accepted { TeachReply::Accepted { request_id: id, position: 2 } } else { TeachReply::Rejected { request_id: id, reason: r } })?;
     }
 

@@ -10,13 +10,13 @@ use hri_bus::supervisor::ChildSpec;
 use hri_bus::{Bus, Node, Publisher, StatusTask, Subscription};
 use hri_protocol::validate::MAX_TEXT_LEN;
 use hri_protocol::{
-    keys, ArmEvent, CameraFrame, CameraId, CollectPhase, CollectRequest, CollectionStatus, Detections, ModelUpdate, TeachReply,
-    TeachRequest,
+    keys, ArmEvent, BBox, CameraFrame, CameraId, CollectPhase, CollectRequest, CollectionStatus, Detections, ImageCrop, ModelUpdate,
+    TeachReply, TeachRequest,
 };
 use ractor::{Actor, ActorProcessingErr, ActorRef, RpcReplyPort};
 use tracing::{debug, info, info_span, warn, Instrument};
 
-use crate::collect::{scene_crop, scene_window, CollectParams, Collection, Output};
+use crate::collect::{proposals_in_window, scene_crop, scene_window, CollectParams, Collection, Output};
 use crate::config::DetectorConfig;
 use crate::engine::{Engine, UpdateOutcome};
 use crate::worker::{Stats, StatsSnapshot, Worker, WorkerEvent};
@@ -274,7 +274,9 @@ async fn on_collect(myself: &ActorRef<DetectorMsg>, st: &mut DetectorState, req:
         c.add_scene_crop(crop);
     }
     if let Some(w) = window {
-        c.set_scene(w);
+        let proposals = scene_proposals(st, &w);
+        debug!(n = proposals.len(), "depth-segment proposals in the scene window");
+        c.set_scene(w, proposals);
     }
     let mut out = Vec::new();
     for f in st.early_frames.drain(..) {
@@ -352,6 +354,18 @@ async fn apply(myself: &ActorRef<DetectorMsg>, st: &mut DetectorState, out: Vec<
     if st.collection.as_ref().is_some_and(Collection::is_done) {
         st.collection = None;
     }
+}
+
+/// The depth-segment boxes the engine adds to the proposals of the scene window's frame, in
+/// the window's pixels (none when depth proposals are off or the frame is gone).
+fn scene_proposals(st: &DetectorState, window: &ImageCrop) -> Vec<BBox> {
+    let dp = &st.cfg.depth_proposals;
+    if !dp.propose {
+        return Vec::new();
+    }
+    let Some(f) = st.recent_kinect.iter().find(|f| f.frame_id == window.frame_id) else { return Vec::new() };
+    let rects: Vec<hri_vision::Rect> = hri_vision::table_blobs(&f.intrinsics, &f.pose, &f.depth_mm, &dp.blobs).into_iter().map(|b| b.rect).collect();
+    proposals_in_window(&rects, window)
 }
 
 /// Queries the learner without holding up frames, then publishes `Sent` or `Failed`.

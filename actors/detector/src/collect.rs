@@ -96,6 +96,8 @@ pub struct Collection {
     scene_crops: Vec<ImageCrop>,
     /// A window of that view around the object, sent as the request's scene.
     scene: Option<ImageCrop>,
+    /// The depth-segment proposals in that window (its pixels).
+    scene_proposals: Vec<hri_protocol::BBox>,
     /// Crops kept so far (they leave `crops` with the teach request).
     kept: u32,
     finished: bool,
@@ -122,6 +124,7 @@ impl Collection {
             crops: Vec::new(),
             scene_crops: Vec::new(),
             scene: None,
+            scene_proposals: Vec::new(),
             kept: 0,
             finished: false,
             done: false,
@@ -144,9 +147,11 @@ impl Collection {
         self.scene_crops.push(crop);
     }
 
-    /// Sets the window of the fixed camera's view around the object ([`scene_window`]).
-    pub fn set_scene(&mut self, scene: ImageCrop) {
+    /// Sets the window of the fixed camera's view around the object ([`scene_window`]) and
+    /// the extra proposals the detector scores in it ([`proposals_in_window`]).
+    pub fn set_scene(&mut self, scene: ImageCrop, proposals: Vec<hri_protocol::BBox>) {
         self.scene = Some(scene);
+        self.scene_proposals = proposals;
     }
 
     pub fn tally(&self) -> TrackTally {
@@ -292,6 +297,7 @@ impl Collection {
             correction_of: self.req.correction_of.clone(),
             crops,
             scene: self.scene.take(),
+            scene_proposals: std::mem::take(&mut self.scene_proposals),
         })
     }
 
@@ -426,6 +432,17 @@ pub fn scene_window<'a>(
     let cut = hri_vision::crop(frame, &Rect::from_center(fw / 2.0, fh / 2.0, fw, fh))?;
     let object = object_in_crop(&rect, &cut.bbox, cut.width, cut.height);
     object.is_some().then_some(ImageCrop { object, ..cut })
+}
+
+/// `boxes` (frame pixels) in the pixels of `window` (a [`scene_window`] of that frame), those
+/// left with at least 4 px a side, at most [`hri_protocol::MAX_SCENE_PROPOSALS`].
+pub fn proposals_in_window(boxes: &[Rect], window: &ImageCrop) -> Vec<hri_protocol::BBox> {
+    boxes
+        .iter()
+        .filter_map(|r| object_in_crop(r, &window.bbox, window.width, window.height))
+        .filter(|b| b.w >= 4.0 && b.h >= 4.0)
+        .take(hri_protocol::MAX_SCENE_PROPOSALS)
+        .collect()
 }
 
 /// `items` thinned to at most `max`, evenly over the sequence.
@@ -664,6 +681,17 @@ mod tests {
         let o = w.object.expect("object box");
         assert_eq!((o.x, o.y, o.w, o.h), (30.0, 20.0, 10.0, 10.0));
         assert!(scene_window(&frames, &dets(4), &p(0.9, 0.0, 0.0), 0.05).is_none(), "nothing near");
+        // Depth-segment proposals in the window's pixels: clipped to it, slivers and boxes
+        // outside dropped.
+        let (fw, fh) = (f64::from(f.intrinsics.width), f64::from(f.intrinsics.height));
+        let r = |x0, y0, x1, y1| Rect { x0, y0, x1, y1 };
+        let rects = [r(5.0, 6.0, 25.0, 30.0), r(fw - 10.0, 0.0, fw + 20.0, 12.0), r(fw + 5.0, 0.0, fw + 30.0, 9.0), r(0.0, 0.0, 2.0, fh)];
+        let got = proposals_in_window(&rects, &w);
+        assert_eq!(got.len(), 2, "{got:?}");
+        assert_eq!((got[0].x, got[0].y, got[0].w, got[0].h), (5.0, 6.0, 20.0, 24.0));
+        assert_eq!((got[1].x, got[1].w), (fw as f32 - 10.0, 10.0));
+        let many = vec![r(5.0, 6.0, 25.0, 30.0); hri_protocol::MAX_SCENE_PROPOSALS + 3];
+        assert_eq!(proposals_in_window(&many, &w).len(), hri_protocol::MAX_SCENE_PROPOSALS);
     }
 
     #[test]

@@ -176,6 +176,8 @@ pub struct Sentences {
     pub bring_from_memory: String,
     /// Nothing where the person points, the second time in a row.
     pub nothing_there_move: String,
+    /// The person said no to the only object near the pointing ray.
+    pub not_that: String,
 }
 
 impl Default for Sentences {
@@ -233,12 +235,13 @@ impl Default for Sentences {
             next_ask: s("Please ask me again."),
             bring_from_memory: s("I will bring you the {label} from where you showed it to me."),
             nothing_there_move: s("I still don't see anything where you are pointing. Please move it closer to me and tell me what it is."),
+            not_that: s("Then I don't see the {label} where you are pointing. Please point at it again and tell me what it is."),
         }
     }
 }
 
 impl Sentences {
-    fn all(&self) -> [(&'static str, &str); 50] {
+    fn all(&self) -> [(&'static str, &str); 51] {
         [
             ("dont_know", &self.dont_know),
             ("cannot_see", &self.cannot_see),
@@ -290,6 +293,7 @@ impl Sentences {
             ("next_ask", &self.next_ask),
             ("bring_from_memory", &self.bring_from_memory),
             ("nothing_there_move", &self.nothing_there_move),
+            ("not_that", &self.not_that),
         ]
     }
 }
@@ -304,6 +308,9 @@ pub struct InteractionConfig {
     /// A detection this close (m) to where a class was taught in this dialogue is that object
     /// when it is fetched.
     pub memory_radius: f64,
+    /// A pointed object farther off the pointing ray than this (deg; the gesture tracker's
+    /// noise is 2.5 deg) may not be the one meant: the robot points at it and asks.
+    pub confirm_angle_deg: f64,
     /// Distance the tool stops short of a centroid it points at (m).
     pub point_standoff: f64,
     /// Kinect detections older than this mean perception is lost (ms).
@@ -331,6 +338,7 @@ impl Default for InteractionConfig {
             helix: HelixParams::default(),
             table: TableArea::default(),
             memory_radius: 0.06,
+            confirm_angle_deg: 5.0,
             point_standoff: 0.25,
             perception_stale_ms: 10_000,
             announce_perception: true,
@@ -416,6 +424,7 @@ impl InteractionConfig {
         ordered("table.y", t.y)?;
         range("table.max_height", t.max_height, 0.01, 3.0)?;
         range("memory_radius", self.memory_radius, 0.0, 1.0)?;
+        range("confirm_angle_deg", self.confirm_angle_deg, 0.0, 180.0)?;
         if self.max_shown == 0 {
             return Err(bad("max_shown", "must show at least one object"));
         }

@@ -323,6 +323,8 @@ pub struct Dialogue {
     taught: Vec<(String, Point3<f64>)>,
     /// Pointing answers in a row that found nothing there.
     nothing_there: u32,
+    /// Noes in a row to the only object near the pointing ray.
+    denied: u32,
     published: Option<(&'static str, String)>,
     request: u64,
     counters: Counters,
@@ -348,6 +350,7 @@ impl Dialogue {
             last_said: 0,
             taught: Vec::new(),
             nothing_there: 0,
+            denied: 0,
             published: None,
             request: 0,
             counters: Counters::default(),
@@ -796,6 +799,11 @@ impl Dialogue {
             self.nothing_there = 0;
         }
         match target.outcome {
+            PointingOutcome::Target(PointedObject { detection, angle_deg }) if angle_deg > self.cfg.confirm_angle_deg => {
+                // Far off the ray: perhaps the object meant is one the fixed camera does not see.
+                self.counters.confirmations += 1;
+                self.ask_about(label, Object::from(&detection), None, &s.ask_ambiguous);
+            }
             PointingOutcome::Target(PointedObject { detection, .. }) => self.teach(label, Object::from(&detection)),
             PointingOutcome::Ambiguous { first, second } => {
                 self.counters.confirmations += 1;
@@ -824,7 +832,12 @@ impl Dialogue {
         let s = self.sentences().clone();
         let Some(other) = second.clone() else {
             self.home();
-            return self.speak(&s.point_again, &[]);
+            // Twice no to what lies near the ray: the object may be where the camera cannot see it.
+            self.denied += 1;
+            if self.denied >= 2 {
+                return self.speak(&s.nothing_there_move, &[]);
+            }
+            return self.speak(&s.not_that, &[("label", &label)]);
         };
         self.ask_about(label, other, None, &s.ask_ambiguous_other);
     }
@@ -842,6 +855,7 @@ impl Dialogue {
     }
 
     fn teach(&mut self, label: String, object: Object) {
+        self.denied = 0;
         let s = self.sentences().clone();
         let a = with_article(&label);
         let Some(target) = object.centroid else {

@@ -394,10 +394,45 @@ fn ambiguous_pointing_denied_twice_asks_to_point_again() {
     let out = r.send(intent(Intent::No));
     r.send(said(say_ids(&out)[0]));
     let out = r.send(intent(Intent::No));
-    assert_eq!(says(&out), ["I did not get an answer. Please point at it again and tell me what it is."]);
+    assert_eq!(says(&out), ["Then I don't see the multimeter where you are pointing. Please point at it again and tell me what it is."]);
     assert_eq!(only_arm(&out).command, ArmCommand::Home);
     assert!(collects(&out).is_empty());
     assert_eq!(r.name(), "Speaking");
+}
+
+/// The only object near the ray but far off it (the object meant may be one the fixed camera
+/// does not see): the robot points at it and asks; no, twice, asks for the object closer; an
+/// object on the ray is taught at once.
+#[test]
+fn a_target_far_off_the_ray_is_asked_about_and_two_noes_ask_for_it_closer() {
+    let mut r = Rig::fig1();
+    let far = r.cfg.confirm_angle_deg + 1.0;
+    let target = |angle_deg| PointingOutcome::Target(PointedObject { detection: det("cell phone", 100.0, Some(PHONE)), angle_deg });
+    for (round, expect) in [
+        (0, "Then I don't see the multimeter where you are pointing. Please point at it again and tell me what it is."),
+        (1, "I still don't see anything where you are pointing. Please move it closer to me and tell me what it is."),
+    ] {
+        let q = points(&r.send(this_is("multimeter")))[0];
+        let out = r.send(pointed(q, target(far)));
+        assert_eq!(says(&out), ["Did you mean this cell phone?"], "round {round}");
+        assert_eq!(only_arm(&out).command, ArmCommand::PointAt { target: p(PHONE), standoff: 0.25 });
+        r.send(said(say_ids(&out)[0]));
+        let out = r.send(intent(Intent::No));
+        assert_eq!(says(&out), [expect], "round {round}");
+        assert!(collects(&out).is_empty());
+        r.finish_speaking();
+    }
+    assert_eq!(r.d.counters().confirmations, 2);
+    // Yes to it: taught; and a target on the ray needs no question.
+    let q = points(&r.send(this_is("multimeter")))[0];
+    let out = r.send(pointed(q, target(far)));
+    r.send(said(say_ids(&out)[0]));
+    let out = r.send(intent(Intent::Yes));
+    assert_eq!(says(&out), ["So this is a multimeter."]);
+    let mut r = Rig::fig1();
+    let q = points(&r.send(this_is("multimeter")))[0];
+    let out = r.send(pointed(q, target(r.cfg.confirm_angle_deg - 1.0)));
+    assert_eq!(says(&out), ["So this is a multimeter."]);
 }
 
 #[test]

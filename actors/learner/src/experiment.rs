@@ -254,7 +254,7 @@ pub fn run(cfg: &ExperimentConfig) -> Result<Vec<SamplerSummary>, LearnerError> 
                 if cfg.with_scene {
                     let f = renderer.render(&c.world, &Camera::kinect());
                     if let Some(o) = f.objects.iter().find(|o| o.instance_id == c.id) {
-                        let (pos, neg) = scene_samples_of(&det, &to_image(&f), &bbox_of(&o.bbox), SCENE_NEGATIVES)?;
+                        let (pos, neg) = scene_samples_of(&det, &to_image(&f), &bbox_of(&o.bbox), &[], SCENE_NEGATIVES)?;
                         scene_pos = pos;
                         scene_neg = neg;
                     }

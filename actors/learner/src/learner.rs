@@ -185,7 +185,8 @@ impl Learner {
         let mut scene = SceneSamples::empty(feats.dim);
         if let Some(w) = &req.scene {
             let tc = teach_crop(w)?;
-            let (pos, neg) = scene_samples(&self.detector, &tc.image, &tc.object, SCENE_NEGATIVES)?;
+            let extra: Vec<BBox> = req.scene_proposals.iter().map(|o| BBox::from_xywh(o.x, o.y, o.w, o.h)).collect();
+            let (pos, neg) = scene_samples(&self.detector, &tc.image, &tc.object, &extra, SCENE_NEGATIVES)?;
             for _ in 0..self.cfg.augment.copies() {
                 feats.extend(&pos);
             }
@@ -577,8 +578,10 @@ pub const SCENE_POSITIVE_IOU: f32 = 0.6;
 /// and of up to [`SCENE_POSITIVES`] proposals the detector refines onto it (IoU >=
 /// [`SCENE_POSITIVE_IOU`]: what it scores when it looks for the object there), and those of up
 /// to `n` proposals whose refined boxes overlap it by at most [`SCENE_NEGATIVE_IOU`] (the other
-/// objects, their parts, the table), most objectness first.
-pub fn scene_samples(det: &Detector, img: &RgbImage, object: &BBox, n: usize) -> Result<(Features, Features), LearnerError> {
+/// objects, their parts, the table), most objectness first. `extra` are the boxes the detector
+/// proposes there beside the localization layer's (depth segments): each is a positive or a
+/// negative by the same IoU rules, so the class cannot win on a box only they bring.
+pub fn scene_samples(det: &Detector, img: &RgbImage, object: &BBox, extra: &[BBox], n: usize) -> Result<(Features, Features), LearnerError> {
     let (raw, sx, sy) = det.raw(img)?;
     let (mut on, mut away): (Vec<(f32, BBox)>, Vec<(f32, BBox)>) = (Vec::new(), Vec::new());
     for (i, (p, b)) in raw.proposals.iter().zip(&raw.boxes).enumerate() {
@@ -596,10 +599,19 @@ pub fn scene_samples(det: &Detector, img: &RgbImage, object: &BBox, n: usize) ->
     }
     on.sort_by(|a, b| b.0.total_cmp(&a.0));
     away.sort_by(|a, b| b.0.total_cmp(&a.0));
-    let n_on = on.len().min(SCENE_POSITIVES);
+    let mut on: Vec<BBox> = on.into_iter().take(SCENE_POSITIVES).map(|(_, b)| b).collect();
+    let mut away: Vec<BBox> = away.into_iter().take(n).map(|(_, b)| b).collect();
+    for b in extra.iter().filter(|b| b.width() >= 4.0 && b.height() >= 4.0 && b.validate().is_ok()) {
+        let iou = hri_models::boxes::iou(b, object);
+        if iou <= SCENE_NEGATIVE_IOU {
+            away.push(*b);
+        } else if iou >= SCENE_POSITIVE_IOU {
+            on.push(*b);
+        }
+    }
+    let n_on = on.len();
     // The object and its proposals first, then the negatives: one trunk pass for all of them.
-    let boxes: Vec<BBox> =
-        std::iter::once(*object).chain(on.into_iter().take(n_on).map(|(_, b)| b)).chain(away.into_iter().take(n).map(|(_, b)| b)).collect();
+    let boxes: Vec<BBox> = std::iter::once(*object).chain(on).chain(away).collect();
     let all = tensor_rows(&det.features(img, &boxes)?)?;
     let (mut pos, mut neg) = (Features::new(all.dim), Features::new(all.dim));
     for i in 0..all.rows() {

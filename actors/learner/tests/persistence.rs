@@ -159,10 +159,19 @@ fn a_scene_with_the_request_keeps_the_new_column_off_everything_else_in_it() -> 
     let scene = hri_protocol::ImageCrop { width: 64, height: 64, rgb: img.data.clone(), frame_id: 1, bbox: hri_protocol::BBox { x: 0.0, y: 0.0, w: 64.0, h: 64.0 }, object: Some(object) };
     let mut req = teach(1, "multimeter", [250, 140, 20], 6);
     req.scene = Some(scene);
+    // The detector's depth-segment box on the look-alike: scored at inference, so a negative.
+    let look_alike = hri_protocol::BBox { x: 34.0, y: 6.0, w: 26.0, h: 24.0 };
+    req.scene_proposals = vec![look_alike, object, hri_protocol::BBox { x: 50.0, y: 50.0, w: 2.0, h: 2.0 }];
     let out = l.teach(&req, &mut |_| {})?;
     let head = &l.model().head;
     let obj = hri_models::BBox::from_xywh(object.x, object.y, object.w, object.h);
-    let (pos, neg) = hri_learner::learner::scene_samples(l.detector(), &img, &obj, hri_learner::learner::SCENE_NEGATIVES)?;
+    let extra: Vec<hri_models::BBox> = req.scene_proposals.iter().map(|b| hri_models::BBox::from_xywh(b.x, b.y, b.w, b.h)).collect();
+    let (pos, neg) = hri_learner::learner::scene_samples(l.detector(), &img, &obj, &extra, hri_learner::learner::SCENE_NEGATIVES)?;
+    let (pos0, neg0) = hri_learner::learner::scene_samples(l.detector(), &img, &obj, &[], hri_learner::learner::SCENE_NEGATIVES)?;
+    assert_eq!((pos.rows(), neg.rows()), (pos0.rows() + 1, neg0.rows() + 1), "the box on the object is a positive, the look-alike's a negative, the sliver neither");
+    let la = hri_models::BBox::from_xywh(look_alike.x, look_alike.y, look_alike.w, look_alike.h);
+    let f = hri_learner::learner::scene_samples(l.detector(), &img, &la, &[], 0)?.0;
+    assert!(hri_learner::head::margin(head, out.row, f.row(0)) <= 0.0, "the new column wins on the look-alike's depth box");
     assert!((1..=1 + hri_learner::learner::SCENE_POSITIVES).contains(&pos.rows()), "{} in-frame positives", pos.rows());
     assert!(neg.rows() > 0, "the tiny detector proposes boxes away from the object");
     for i in 0..neg.rows() {
