@@ -69,6 +69,10 @@ pub struct LearnerConfig {
     /// Share of the held-out bank a new column may win on so that it wins on the object the
     /// person pointed at, in the fixed camera's view (above `max_false_positive_rate`).
     pub scene_max_false_positive_rate: f64,
+    /// Logit margin by which a new column loses on the scene's other objects and, where that
+    /// allows, wins on the pointed object (1.0: a two-way tie's 0.5 becomes at most 0.27, under
+    /// the detector's 0.3 threshold).
+    pub scene_gap: f32,
     /// Smallest P_draw of any class in the bank (eq. (2) floor).
     pub draw_floor: f64,
     /// Seed of initialisation, sampling and SGD order.
@@ -115,6 +119,7 @@ impl Default for LearnerConfig {
             hard_negative_margin: 0.0,
             scene_negative_share: 0.2,
             scene_max_false_positive_rate: 0.02,
+            scene_gap: 1.0,
             draw_floor: 0.01,
             seed: 0,
             min_crops: 5,
@@ -170,6 +175,9 @@ impl LearnerConfig {
         }
         if self.augment.scales.is_empty() || self.augment.scales.iter().any(|s| !(s.is_finite() && *s >= 0.05 && *s <= 4.0)) {
             return bad(format!("augment.scales {:?}: need at least one, each in [0.05, 4]", self.augment.scales));
+        }
+        if !(self.scene_gap.is_finite() && (0.0..=10.0).contains(&self.scene_gap)) {
+            return bad(format!("scene_gap {} not in [0, 10]", self.scene_gap));
         }
         if !(0.0..=1.0).contains(&self.scene_negative_share) || !(0.0..=1.0).contains(&self.scene_max_false_positive_rate) {
             return bad(format!("scene_negative_share {} or scene_max_false_positive_rate {} not in [0, 1]", self.scene_negative_share, self.scene_max_false_positive_rate));

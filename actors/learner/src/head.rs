@@ -147,48 +147,49 @@ pub fn calibrate_bias(head: &mut HeadWeights, row: usize, negatives: &Features, 
     Calibration { shift, fpr_before, fpr_after: win_rate(head, row, negatives) }
 }
 
-/// Raises row `row`'s bias just enough that it wins on at least half of `positives` (the
-/// object the person pointed at, as the fixed camera sees it: its box and the proposals the
-/// detector refines onto it, so that the box the detector keeps is likely among them), unless
-/// that would make it win on any of `scene_negatives` or on more than `max_fpr` of `held_out`.
-pub fn raise_to_win(head: &mut HeadWeights, row: usize, positives: &Features, scene_negatives: &Features, held_out: &Features, max_fpr: f64) -> Raise {
+/// Shifts row `row`'s bias so that it loses on every one of `scene_negatives` (the other
+/// objects in the fixed camera's view where it was taught) by at least `gap`, and, within that
+/// and within `max_fpr` of `held_out` for any raise, wins on at least half of `positives` (the
+/// pointed object as that camera sees it) by `gap`, or at least wins there; a raise that cannot
+/// make it win is not made. A bias at the boundary would show the
+/// nearest neighbour at a score of 0.5; the gap keeps it under a detection threshold.
+pub fn place_bias(head: &mut HeadWeights, row: usize, positives: &Features, scene_negatives: &Features, held_out: &Features, max_fpr: f64, gap: f32) -> Placement {
     const EPS: f32 = 1e-4;
-    let none = Raise { need: 0.0, scene_room: f32::INFINITY, bank_room: f32::INFINITY, bank_fpr_at_need: 0.0, applied: 0.0 };
+    let none = Placement { positive: None, negative: None, shift: 0.0, bank_room: f32::INFINITY, won: false };
     if row >= head.rows {
         return none;
     }
     let mut ms: Vec<f32> = margins(head, row, positives);
     ms.retain(|v| v.is_finite());
     ms.sort_by(|a, b| b.total_cmp(a));
-    let m = match ms.get(ms.len().div_ceil(2).saturating_sub(1)) {
-        Some(&m) if m <= 0.0 => m,
-        _ => return none,
-    };
-    let need = -m + EPS;
-    let scene_room = margins(head, row, scene_negatives).iter().map(|m| -m).fold(f32::INFINITY, f32::min) - EPS;
+    let positive = ms.get(ms.len().div_ceil(2).saturating_sub(1)).copied();
+    let negative = margins(head, row, scene_negatives).into_iter().filter(|v| v.is_finite()).reduce(f32::max);
     let mut bank: Vec<f32> = margins(head, row, held_out);
     bank.retain(|v| v.is_finite());
     bank.sort_by(|a, b| b.total_cmp(a));
     let allowed = (max_fpr.clamp(0.0, 1.0) * bank.len() as f64).floor() as usize;
     let bank_room = bank.get(allowed).map_or(f32::INFINITY, |&t| -t - EPS);
-    let bank_fpr_at_need = if bank.is_empty() { 0.0 } else { bank.iter().filter(|&&v| v + need > 0.0).count() as f64 / bank.len() as f64 };
-    let applied = if need <= scene_room.min(bank_room) { need } else { 0.0 };
-    head.bias[row] += applied;
-    Raise { need, scene_room, bank_room, bank_fpr_at_need, applied }
+    let want = positive.map_or(0.0, |m| (gap - m).max(0.0));
+    let keep_off = negative.map_or(f32::INFINITY, |m| -gap - m);
+    let hi = if want > 0.0 { keep_off.min(bank_room.max(0.0)) } else { keep_off };
+    // A raise that cannot make the object win is not made (it would only add false positives).
+    let shift = if want <= hi || positive.is_some_and(|m| m + hi > 0.0) { want.min(hi) } else { keep_off.min(0.0) };
+    head.bias[row] += shift;
+    Placement { positive, negative, shift, bank_room, won: positive.is_some_and(|m| m + shift > 0.0) }
 }
 
-/// What [`raise_to_win`] needed, had room for, and did.
+/// What [`place_bias`] found and did.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Raise {
-    /// Raise that would make the row win on the positive (0: it already did).
-    pub need: f32,
-    /// Largest raise that keeps it off every scene negative, and within the bank's limit.
-    pub scene_room: f32,
+pub struct Placement {
+    /// Margin on the middle positive and on the highest scene negative, before the shift.
+    pub positive: Option<f32>,
+    pub negative: Option<f32>,
+    /// Added to the bias (negative: lowered).
+    pub shift: f32,
+    /// Largest raise the held-out bank allowed.
     pub bank_room: f32,
-    /// Share of the held-out bank the row would win on after raising it by `need`.
-    pub bank_fpr_at_need: f64,
-    /// Raise applied (`need` or 0).
-    pub applied: f32,
+    /// The middle positive is won after the shift.
+    pub won: bool,
 }
 
 /// Outcome of training one row.
@@ -434,44 +435,51 @@ mod tests {
     }
 
     #[test]
-    fn the_pointed_object_is_won_only_within_the_scene_and_bank_limits() {
+    fn the_pointed_object_is_won_by_the_gap_only_within_the_scene_and_bank_limits() {
         let mut rng = ChaCha8Rng::seed_from_u64(4);
         let base = head(3, 4, &mut rng);
         let mut h = append_row(&base, &mut rng).expect("row");
         let pos = [1.0, 0.0, 0.0, 0.0];
         let mut positives = Features::new(4);
-        positives.push(&[0.5, 0.0, 0.0, 0.0]);
+        positives.push(&[0.2, 0.0, 0.0, 0.0]);
         positives.push(&pos);
-        h.weight[3 * 4..4 * 4].copy_from_slice(&[2.0, 0.0, 0.0, 0.0]);
+        h.weight[3 * 4..4 * 4].copy_from_slice(&[6.0, 0.0, 0.0, 0.0]);
         h.bias[3] = -50.0;
         assert!(margin(&h, 3, &pos) < 0.0);
         let far = cluster(&[0.0, 0.0, 3.0, 0.0], 50, &mut rng);
-        // Room enough: raised just past the best other row.
+        let none = Features::new(4);
+        let gap = 1.0;
+        // Room enough: raised until the better of two positives wins by the gap, no further.
         let mut a = h.clone();
-        let r = raise_to_win(&mut a, 3, &positives, &Features::new(4), &far, 0.0);
-        assert!(r.applied > 0.0 && margin(&a, 3, &pos) > 0.0 && win_rate(&a, 3, &far) == 0.0, "{r:?}");
-        assert!(margin(&a, 3, &[0.5, 0.0, 0.0, 0.0]) < 0.0, "raised to win on one of two positives only");
-        // A scene negative just like the object: no raise.
+        let p = place_bias(&mut a, 3, &positives, &none, &far, 0.0, gap);
+        assert!(p.shift > 0.0 && p.won && (margin(&a, 3, &pos) - gap).abs() < 1e-3 && win_rate(&a, 3, &far) == 0.0, "{p:?}");
+        assert!(margin(&a, 3, &[0.2, 0.0, 0.0, 0.0]) < 0.0, "raised to win on one of two positives only");
+        let again = place_bias(&mut a, 3, &positives, &none, &far, 0.0, gap);
+        assert_eq!(again.shift, 0.0, "a won object is left as it is");
+        // A scene negative just like the object: no raise (it could not win the object); one
+        // that wins is lowered to lose by the gap.
         let mut twin = Features::new(4);
         twin.push(&pos);
         let mut b = h.clone();
-        assert_eq!(raise_to_win(&mut b, 3, &positives, &twin, &far, 1.0).applied, 0.0);
-        assert_eq!(b.bias[3], h.bias[3]);
-        // Bank samples like the object: allowed only up to max_fpr of them.
+        let p = place_bias(&mut b, 3, &positives, &twin, &far, 1.0, gap);
+        assert!(p.shift == 0.0 && !p.won && b.bias[3] == h.bias[3], "{p:?}");
+        let mut won = a.clone();
+        let p = place_bias(&mut won, 3, &none, &twin, &far, 0.0, gap);
+        assert!(p.shift < 0.0 && (margin(&won, 3, &pos) + gap).abs() < 1e-3, "{p:?}");
+        // A scene negative between the two: the object wins only as far as the gap below it allows.
+        let mut near = Features::new(4);
+        near.push(&[0.3, 0.0, 0.0, 0.0]);
+        let mut c = h.clone();
+        let p = place_bias(&mut c, 3, &positives, &near, &far, 0.0, gap);
+        assert!(margin(&c, 3, near.row(0)) <= -gap + 1e-3 && p.won, "{p:?}");
+        // Bank samples like the object: a raise only up to max_fpr of them.
         let mut bank = far.clone();
         for _ in 0..10 {
             bank.push(&pos);
         }
-        let mut c = h.clone();
-        assert_eq!(raise_to_win(&mut c, 3, &positives, &Features::new(4), &bank, 0.05).applied, 0.0, "10 of 60 is over 5%");
         let mut d = h.clone();
-        assert!(raise_to_win(&mut d, 3, &positives, &Features::new(4), &bank, 0.2).applied > 0.0, "10 of 60 is under 20%");
-        // Of three positives it must win on two: the easiest and the middle one.
-        let mut three = positives.clone();
-        three.push(&[0.2, 0.0, 0.0, 0.0]);
+        assert!(!place_bias(&mut d, 3, &positives, &none, &bank, 0.05, gap).won, "10 of 60 is over 5%");
         let mut e = h.clone();
-        assert!(raise_to_win(&mut e, 3, &three, &Features::new(4), &far, 0.0).applied > 0.0);
-        let won = |hh: &HeadWeights| (0..three.rows()).filter(|&i| margin(hh, 3, three.row(i)) > 0.0).count();
-        assert_eq!(won(&e), 2);
+        assert!(place_bias(&mut e, 3, &positives, &none, &bank, 0.2, gap).won, "10 of 60 is under 20%");
     }
 }

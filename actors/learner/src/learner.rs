@@ -310,14 +310,9 @@ impl Learner {
             tracing::debug!(label, shift = c.shift, fpr_before = c.fpr_before, fpr_after = c.fpr_after, held_out = held_out.rows(), "bias calibrated");
             report.calibration = Some(c);
         }
-        if scene.rows() > 0 {
-            let c = head::calibrate_bias(&mut trained, row, scene, 0.0);
-            tracing::debug!(label, shift = c.shift, won_before = c.fpr_before, scene = scene.rows(), "bias kept below the scene's other objects");
-        }
-        if scene_pos.rows() > 0 {
-            let r = head::raise_to_win(&mut trained, row, scene_pos, scene, &held_out, self.cfg.scene_max_false_positive_rate);
-            let won = (0..scene_pos.rows()).any(|i| head::margin(&trained, row, scene_pos.row(i)) > 0.0);
-            tracing::debug!(label, need = r.need, scene_room = r.scene_room, bank_room = r.bank_room, bank_fpr_at_need = r.bank_fpr_at_need, applied = r.applied, won, "the pointed object in the fixed camera's view");
+        if scene.rows() > 0 || scene_pos.rows() > 0 {
+            let p = head::place_bias(&mut trained, row, scene_pos, scene, &held_out, self.cfg.scene_max_false_positive_rate, self.cfg.scene_gap);
+            tracing::debug!(label, positive = ?p.positive, negative = ?p.negative, shift = p.shift, bank_room = p.bank_room, won = p.won, scene = scene.rows(), "bias placed between the pointed object and the scene's other objects");
         }
         let mut next = self.model.clone();
         next.head = trained;
