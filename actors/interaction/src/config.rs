@@ -79,7 +79,7 @@ pub struct HelixParams {
 
 impl Default for HelixParams {
     fn default() -> Self {
-        Self { radius: 0.15, pitch: 0.03, turns: 0.75, views: 14, retries: 1 }
+        Self { radius: 0.15, pitch: 0.03, turns: 0.5, views: 10, retries: 1 }
     }
 }
 

@@ -276,7 +276,7 @@ async fn fig1_dialogue_over_zenoh() {
         ]
     );
     let arm: Vec<ArmCommand> = all.iter().filter_map(|s| if let Seen::Arm(c) = s { Some(c.clone()) } else { None }).collect();
-    let helix = ArmCommand::CollectHelix { center: p(PHONE), radius: 0.15, pitch: 0.03, turns: 0.75, views: VIEWS };
+    let helix = ArmCommand::CollectHelix { center: p(PHONE), radius: 0.15, pitch: 0.03, turns: 0.5, views: VIEWS };
     assert_eq!(
         arm,
         [

@@ -235,31 +235,31 @@ fn fig1_the_whole_dialogue() {
     let (out, c) = teach_until_collecting(&mut r, "multimeter", det("cell phone", 100.0, Some(PHONE)), 20);
     assert_eq!(says(&out), ["So this is a multimeter.", "I am looking at the multimeter."]);
     let helix = arms(&out)[0].command.clone();
-    assert_eq!(helix, ArmCommand::CollectHelix { center: p(PHONE), radius: 0.15, pitch: 0.03, turns: 0.75, views: 14 });
+    assert_eq!(helix, ArmCommand::CollectHelix { center: p(PHONE), radius: 0.15, pitch: 0.03, turns: 0.5, views: 10 });
     assert_eq!((c.motion_id, c.label.as_str(), c.correction_of.clone(), c.target), (20, "multimeter", None, p(PHONE)));
 
     // D: the helix runs, the detector crops, the learner trains.
     let cam = Isometry3::identity();
-    for i in 0..14 {
-        r.send(arm_ev(20, ArmEventKind::ViewReached { index: i, of: 14, camera_pose: cam }));
+    for i in 0..10 {
+        r.send(arm_ev(20, ArmEventKind::ViewReached { index: i, of: 10, camera_pose: cam }));
         r.send(Event::Collection(CollectionStatus {
             collection_id: c.collection_id,
             label: "multimeter".into(),
             views: i + 1,
-            of: 14,
+            of: 10,
             crops: i + 1,
             phase: CollectPhase::Collecting,
         }));
     }
     let State::Collecting { views, crops, .. } = r.d.state() else { panic!("{:?}", r.d.state()) };
-    assert_eq!((*views, *crops), (14, 14));
+    assert_eq!((*views, *crops), (10, 10));
     let out = r.send(arm_ev(20, ArmEventKind::Finished));
     assert_eq!(only_arm(&out).command, ArmCommand::Home);
     let sent = CollectionStatus {
         collection_id: c.collection_id,
         label: "multimeter".into(),
-        views: 14,
-        of: 14,
+        views: 10,
+        of: 10,
         crops: 14,
         phase: CollectPhase::Sent { request_id: 77 },
     };

@@ -13,7 +13,8 @@ use std::fmt::Write as _;
 use std::hint::black_box;
 use std::time::{Duration, Instant};
 
-/// The interaction's default helix (radius 0.15 m, pitch 0.03 m, 0.75 turns, 14 views).
+/// The interaction's former default helix (radius 0.15 m, pitch 0.03 m, 0.75 turns, 14 views):
+/// harder to reach than today's 0.5 turns and 10 views, which is a part of it.
 fn spec(p: Point3<f64>) -> HelixSpec {
     HelixSpec::new(p, 0.15, 0.03, 0.75, 14)
 }

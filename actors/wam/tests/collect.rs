@@ -8,8 +8,8 @@ use hri_wam::motion::{HelixChoice, HelixSpec, Motion, Plan, Planner};
 use hri_wam::WamError;
 use nalgebra::{Point3, Unit, Vector3};
 
-/// The interaction's default collection helix around `center` (radius 0.15 m, pitch 0.03 m,
-/// 0.75 turns, 14 views, camera 45 degrees above the object).
+/// The interaction's former default collection helix around `center` (radius 0.15 m, pitch
+/// 0.03 m, 0.75 turns, 14 views, camera 45 degrees above the object; now 0.5 turns, 10 views).
 fn default_spec(x: f64, y: f64, z: f64) -> HelixSpec {
     HelixSpec::new(Point3::new(x, y, z), 0.15, 0.03, 0.75, 14)
 }
