@@ -191,6 +191,8 @@ fn hermite(a: &Knot, b: &Knot, dur: f64, s: f64) -> Sample {
 
 const SAMPLES_PER_SEGMENT: usize = 48;
 const MAX_TIMING_PASSES: usize = 80;
+/// Passes that lengthen only the segments over a limit, before all are lengthened together.
+const LOCAL_TIMING_PASSES: usize = 40;
 
 /// Times a path through `waypoints` so that every sample respects `limits` and the joint
 /// limits of `model`; the first and last waypoints are always at rest.
@@ -200,11 +202,30 @@ pub fn time_parameterize(
     limits: &Limits,
 ) -> Result<Trajectory, WamError> {
     let (path, index) = subdivide(waypoints);
-    let mut tr = time_path(model, &path, limits)?;
-    if path.len() > waypoints.len() {
-        tr.arrivals = index.iter().map(|&i| tr.arrivals[i]).collect();
+    match time_path(model, &path, limits, KnotRule::Spline) {
+        Ok(mut tr) => {
+            if path.len() > waypoints.len() {
+                tr.arrivals = index.iter().map(|&i| tr.arrivals[i]).collect();
+            }
+            Ok(tr)
+        }
+        // The spline couples every segment of a run, and lengthening one can push another over
+        // a limit; the monotone knots always settle (as they always have), only slower.
+        Err(WamError::TrajectoryInfeasible { reason }) => {
+            tracing::debug!(%reason, waypoints = waypoints.len(), "spline timing did not settle; monotone knots");
+            time_path(model, waypoints, limits, KnotRule::Monotone)
+        }
+        Err(e) => Err(e),
     }
-    Ok(tr)
+}
+
+/// How the velocities and accelerations at the knots are chosen.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum KnotRule {
+    /// [`spline_knots`]: continuous acceleration, fast through via points.
+    Spline,
+    /// [`monotone_knots`]: zero acceleration at every knot, each joint monotone between knots.
+    Monotone,
 }
 
 /// Longest joint move (rad) of one piece of a rest-to-rest segment.
@@ -242,6 +263,7 @@ fn time_path(
     model: &WamModel,
     waypoints: &[Waypoint],
     limits: &Limits,
+    rule: KnotRule,
 ) -> Result<Trajectory, WamError> {
     let Some(first) = waypoints.first() else {
         return Err(WamError::TrajectoryInfeasible {
@@ -300,9 +322,13 @@ fn time_path(
         })
         .collect();
 
-    for _ in 0..MAX_TIMING_PASSES {
-        let (vels, accs) = spline_knots(waypoints, &durs, &rest);
+    for pass in 0..MAX_TIMING_PASSES {
+        let (vels, accs) = match rule {
+            KnotRule::Spline => spline_knots(waypoints, &durs, &rest),
+            KnotRule::Monotone => monotone_knots(waypoints, &durs, &rest),
+        };
         let mut changed = false;
+        let mut ratios = vec![0.0f64; n - 1];
         for k in 0..n - 1 {
             let dur = durs[k];
             let a = Knot { t: 0.0, q: waypoints[k].q, v: vels[k], a: accs[k] };
@@ -333,9 +359,24 @@ fn time_path(
                 rest[k + 1] = true;
                 changed = true;
             }
-            if ratio > 1.0 {
-                durs[k] *= ratio * 1.01;
-                changed = true;
+            ratios[k] = ratio;
+        }
+        // Each segment over a limit is lengthened by its own ratio; where that has not settled
+        // (the spline couples the segments) all are, by the worst: the same path, slower, so
+        // every speed falls by that ratio and every acceleration by its square.
+        let worst = ratios.iter().copied().fold(0.0, f64::max);
+        if worst > 1.0 {
+            changed = true;
+            if pass < LOCAL_TIMING_PASSES {
+                for (d, r) in durs.iter_mut().zip(&ratios) {
+                    if *r > 1.0 {
+                        *d *= r * 1.01;
+                    }
+                }
+            } else {
+                for d in durs.iter_mut() {
+                    *d *= worst * 1.01;
+                }
             }
         }
         if !changed {
@@ -424,4 +465,59 @@ fn spline_knots(waypoints: &[Waypoint], durs: &[f64], rest: &[bool]) -> (Vec<Joi
         })
         .collect();
     (vels, accs)
+}
+
+/// Knot velocities: zero at rest knots, else the harmonic mean of the neighbouring slopes (zero
+/// where they change sign), which keeps each joint monotone between knots; zero accelerations.
+fn monotone_knots(waypoints: &[Waypoint], durs: &[f64], rest: &[bool]) -> (Vec<Joints>, Vec<Joints>) {
+    let n = waypoints.len();
+    let vels = (0..n)
+        .map(|k| {
+            if rest[k] {
+                return Joints::zeros();
+            }
+            let s0 = (waypoints[k].q - waypoints[k - 1].q) / durs[k - 1];
+            let s1 = (waypoints[k + 1].q - waypoints[k].q) / durs[k];
+            Joints::from_fn(|i, _| if s0[i] * s1[i] <= 0.0 { 0.0 } else { 2.0 * s0[i] * s1[i] / (s0[i] + s1[i]) })
+        })
+        .collect();
+    (vels, vec![Joints::zeros(); n])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    /// Seeded random paths through via points (a wandering walk inside the joint limits, with
+    /// some rests): every one is timed, whether the spline settles or the monotone knots take over.
+    #[test]
+    fn every_random_via_path_is_timed_within_the_passes() {
+        let model = WamModel::wam7();
+        let limits = Limits::default();
+        let mut rng = ChaCha8Rng::seed_from_u64(19);
+        let (mut spline_failed, mut paths) = (0, 0);
+        for _ in 0..150 {
+            let n = rng.gen_range(3..30);
+            let step = rng.gen_range(0.01..0.4);
+            let mut q = WamModel::home();
+            let mut wps = vec![Waypoint::stop(q)];
+            for k in 1..n {
+                for i in 0..DOF {
+                    let span = model.upper[i] - model.lower[i];
+                    q[i] = (q[i] + rng.gen_range(-step..step) * span / 2.0).clamp(model.lower[i] + 0.05, model.upper[i] - 0.05);
+                }
+                wps.push(if k + 1 == n || rng.gen_bool(0.1) { Waypoint::stop(q) } else { Waypoint::via(q) });
+            }
+            paths += 1;
+            if time_path(&model, &wps, &limits, KnotRule::Spline).is_err() {
+                spline_failed += 1;
+            }
+            let tr = time_parameterize(&model, &wps, &limits).unwrap_or_else(|e| panic!("{} waypoints, step {step:.2}: {e}", wps.len()));
+            assert_eq!(tr.arrivals().len(), wps.len());
+            assert!(tr.arrivals().windows(2).all(|w| w[0] < w[1]));
+        }
+        eprintln!("{spline_failed} of {paths} paths needed the monotone knots");
+    }
 }
