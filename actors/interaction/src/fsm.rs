@@ -488,7 +488,7 @@ impl Dialogue {
                 self.say(&t, &[]);
             }
         }
-        if let State::Learning { teach, announce: announce @ Some(_), .. } = &mut self.state {
+        if let State::Learning { teach, announce, .. } = &mut self.state {
             if announce.is_some_and(|at| self.now >= at) {
                 *announce = None;
                 let label = teach.label.clone();

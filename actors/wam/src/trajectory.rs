@@ -428,10 +428,7 @@ fn spline_knots(waypoints: &[Waypoint], durs: &[f64], rest: &[bool]) -> (Vec<Joi
     let q = |k: usize| waypoints[k].q;
     let mut vels = vec![Joints::zeros(); n];
     let mut start = 0;
-    for end in 1..n {
-        if !rest[end] {
-            continue;
-        }
+    for end in (1..n).filter(|&e| rest[e]) {
         // Interior knots start+1..end-1: v[k-1]/h0 + 2(1/h0 + 1/h1) v[k] + v[k+1]/h1 = rhs[k],
         // with v[start] = v[end] = 0; Thomas algorithm (the coefficients do not depend on the joint).
         let m = end - start - 1;
