@@ -150,6 +150,8 @@ pub enum State {
         phase: String,
         /// When to say the learning line if learning has not ended by then (said once).
         announce: Option<u64>,
+        /// The learning line while it is being spoken: "I learned X" cuts it short.
+        announcing: Option<u64>,
         deadline: u64,
     },
     /// Pick, then hand over.
@@ -450,8 +452,13 @@ impl Dialogue {
 
     /// Says it and waits for it to be spoken, then idles.
     fn speak(&mut self, template: &str, vars: &[(&str, &str)]) {
+        self.speak_over(template, vars, false);
+    }
+
+    /// [`Self::speak`], cutting short what is being said when `interrupt`.
+    fn speak_over(&mut self, template: &str, vars: &[(&str, &str)], interrupt: bool) {
         let text = render(template, vars);
-        let say = self.say_text(text.clone(), false);
+        let say = self.say_text(text.clone(), interrupt);
         let deadline = self.now + self.cfg.timeouts.speak_ms;
         self.go(State::Speaking { say, text, deadline });
     }
@@ -493,7 +500,10 @@ impl Dialogue {
                 *announce = None;
                 let label = teach.label.clone();
                 let t = self.sentences().learning.clone();
-                self.say(&t, &[("label", &label)]);
+                let id = self.say(&t, &[("label", &label)]);
+                if let State::Learning { announcing, .. } = &mut self.state {
+                    *announcing = Some(id);
+                }
             }
         }
         if self.state.deadline().is_some_and(|d| self.now >= d) {
@@ -596,6 +606,7 @@ impl Dialogue {
                 *asking = None;
                 *deadline = self.now + self.cfg.timeouts.confirm_ms;
             }
+            State::Learning { announcing, .. } if *announcing == Some(s.id) => *announcing = None,
             _ => {}
         }
     }
@@ -1127,6 +1138,7 @@ impl Dialogue {
             model_version: None,
             phase: "crops sent".into(),
             announce: Some(self.now + self.cfg.timeouts.learning_line_ms),
+            announcing: None,
             deadline,
         });
     }
@@ -1138,7 +1150,9 @@ impl Dialogue {
             }
         }
         let (model_version, now, wait_model) = (self.model_version, self.now, self.cfg.timeouts.model_update_ms);
-        let State::Learning { teach, request, phase, done_version, deadline, .. } = &mut self.state else { return };
+        let State::Learning { teach, request, phase, done_version, deadline, announce, .. } = &mut self.state else {
+            return;
+        };
         let ours = match request {
             Some(r) => *r == l.request_id,
             None => teach.label == l.label,
@@ -1157,6 +1171,8 @@ impl Dialogue {
             LearnPhase::Done { model_version: v } => {
                 *phase = format!("trained, waiting for model {v}");
                 *done_version = Some(v);
+                // Trained: "Learning." would only delay "I learned X" behind it.
+                *announce = None;
                 *deadline = now + wait_model;
                 if model_version >= v && self.known.contains(&label) {
                     self.model_arrived(model_version);
@@ -1170,8 +1186,8 @@ impl Dialogue {
     }
 
     fn learned(&mut self) {
-        let State::Learning { teach, helix, .. } = &self.state else { return };
-        let (label, helix_running) = (teach.label.clone(), helix.is_some());
+        let State::Learning { teach, helix, announcing, .. } = &self.state else { return };
+        let (label, helix_running, cut) = (teach.label.clone(), helix.is_some(), announcing.is_some());
         self.taught.retain(|(l, _)| *l != label);
         self.taught.push((label.clone(), teach.target));
         self.known.insert(label.clone());
@@ -1180,7 +1196,7 @@ impl Dialogue {
             self.home();
         }
         let t = self.sentences().learned.clone();
-        self.speak(&t, &[("label", &label)]);
+        self.speak_over(&t, &[("label", &label)], cut);
     }
 
     // ---- timeouts -------------------------------------------------------------------------
@@ -1228,6 +1244,7 @@ impl Dialogue {
                     model_version: Some(v),
                     phase: String::new(),
                     announce: None,
+                    announcing: None,
                     deadline: self.now,
                 };
                 self.learned();

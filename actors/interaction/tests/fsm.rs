@@ -556,6 +556,43 @@ fn into(which: &str) -> Rig {
 }
 
 #[test]
+fn a_lesson_trained_before_the_learning_line_is_not_announced() {
+    let mut r = into("model update");
+    let line = r.cfg.timeouts.learning_line_ms;
+    assert!(says(&r.wait(line + 2 * r.cfg.tick_ms)).is_empty(), "trained: no \"Learning.\" in front of \"I learned\"");
+    r.send(model(2, &["cell phone", "mouse", "cup", "multimeter"]));
+    let out = r.send(seen_v(2, vec![det("multimeter", 100.0, Some(METER))]));
+    assert_eq!(says(&out), ["I learned multimeter."]);
+}
+
+/// The `interrupt` flags of the sentences in `a`.
+fn interrupts(a: &[Action]) -> Vec<bool> {
+    a.iter().filter_map(|a| if let Action::Say(s) = a { Some(s.interrupt) } else { None }).collect()
+}
+
+#[test]
+fn i_learned_cuts_short_a_learning_line_still_being_spoken_and_only_that() {
+    let finish = |r: &mut Rig| {
+        let done = LearnerStatus { request_id: 4, label: "multimeter".into(), phase: LearnPhase::Done { model_version: 2 } };
+        r.send(Event::Learner(done));
+        r.send(model(2, &["cell phone", "mouse", "cup", "multimeter"]));
+        r.send(seen_v(2, vec![det("multimeter", 100.0, Some(METER))]))
+    };
+    let mut r = into("learning");
+    let line = r.cfg.timeouts.learning_line_ms;
+    let out = r.wait(line + r.cfg.tick_ms);
+    assert_eq!(says(&out), ["Learning."]);
+    let out = finish(&mut r);
+    assert_eq!((says(&out), interrupts(&out)), (vec!["I learned multimeter.".to_owned()], vec![true]));
+
+    let mut r = into("learning");
+    let id = say_ids(&r.wait(line + r.cfg.tick_ms))[0];
+    r.send(said(id));
+    let out = finish(&mut r);
+    assert_eq!(interrupts(&out), [false], "the learning line was over: nothing to cut");
+}
+
+#[test]
 fn every_wait_times_out_with_a_spoken_failure() {
     let t = InteractionConfig::default().timeouts;
     let cases = [
