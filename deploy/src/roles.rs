@@ -173,7 +173,11 @@ pub fn children(role: Role, bus: &Bus, cfg: &ActorConfigs) -> Vec<ChildSpec> {
             "learner" => Some(hri_learner::actor::child_spec(b, cfg.learner.clone())),
             _ => None,
         };
-        specs.extend(spec);
+        // Beside the arm only the arm's own failure may stop the process (the arm then holds
+        // its position): losing the voice, the ears or the detector parks that actor and the
+        // arm runs on. The GPU host has no arm: it exits for systemd to restart it.
+        let critical = *name == "wam" || !role.actors().contains(&"wam");
+        specs.extend(spec.map(|s| if critical { s } else { s.non_critical() }));
     }
     specs
 }

@@ -734,3 +734,122 @@ async fn fuzz_every_key_while_the_dialogue_runs() {
     gpu.terminate(Duration::from_secs(10));
     let _ = bus.close().await;
 }
+
+/// A tool subscribed to everything and then suspended (SIGSTOP, as a laptop lid closing on
+/// `hri echo`) does not hold up the arm's state stream for a healthy subscriber: the arm's
+/// state and events drop at the stalled link instead of waiting for it (they waited up to
+/// the 5 s it takes Zenoh to close a slow link). Prints the largest gaps before and during.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_suspended_subscriber_does_not_hold_up_the_arm_state_stream() {
+    use hri_protocol::keys;
+    let _g = serial();
+    let dir = tempfile::tempdir().expect("dir");
+    let robot = "ss1";
+    let endpoint = format!("tcp/127.0.0.1:{}", port());
+    let (rz, cz) = (dir.path().join("router.json5"), dir.path().join("client.json5"));
+    std::fs::write(&rz, router_json5(&endpoint)).expect("write");
+    std::fs::write(&cz, client_json5(&endpoint)).expect("write");
+    let rc = dir.path().join("robot-pc.toml");
+    // The world renders both cameras' frames: enough traffic to fill a stalled link quickly.
+    std::fs::write(&rc, robot_pc_toml(robot, &rz, "[sim]\nscenario = \"fig1\"\nseed = 7\n")).expect("write");
+    let mut robot_pc = Proc::spawn("robot-pc", dir.path(), "robot-pc", &rc, &[]);
+    let bus = observer(&endpoint, robot).await;
+    let node = bus.node("test-observer").expect("node");
+    let states: Shared<std::time::Instant> = shared();
+    let s2 = states.clone();
+    let _st = node
+        .subscribe_with(&keys::arm_state(node.robot()), move |_| {
+            lock(&s2).push(std::time::Instant::now());
+            true
+        })
+        .await
+        .expect("state sub");
+    let streaming = wait_for(Duration::from_secs(60), || (lock(&states).len() > 200).then_some(())).await;
+    assert!(streaming.is_some(), "no arm state\n{}", robot_pc.tail());
+
+    // The slow reader: `hri echo` on every key, its stdout a file, then stopped.
+    let echo_out = std::fs::File::create(dir.path().join("echo.stdout")).expect("file");
+    let mut echo = std::process::Command::new(HRI)
+        .args(["echo", &format!("hri/{robot}/**"), "--robot", robot, "--zenoh"])
+        .arg(&cz)
+        .stdout(echo_out)
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("spawn echo");
+    tokio::time::sleep(Duration::from_secs(3)).await;
+    let t_stop = std::time::Instant::now();
+    // SAFETY: signalling our own child process by its pid.
+    assert_eq!(unsafe { libc::kill(echo.id() as i32, libc::SIGSTOP) }, 0, "SIGSTOP");
+    tokio::time::sleep(Duration::from_secs(8)).await;
+    let t_end = std::time::Instant::now();
+    // SAFETY: as above.
+    unsafe { libc::kill(echo.id() as i32, libc::SIGCONT) };
+    let _ = echo.kill();
+    let _ = echo.wait();
+
+    let gap = |from: std::time::Instant, to: std::time::Instant| {
+        let st = lock(&states);
+        let ts: Vec<u64> = st.iter().filter(|t| **t >= from && **t <= to).map(|t| t.duration_since(from).as_nanos() as u64).collect();
+        (ts.len(), max_gap_ms(&ts))
+    };
+    let (n0, before) = gap(t_stop - Duration::from_secs(3), t_stop);
+    let (n1, during) = gap(t_stop, t_end);
+    eprintln!("STALLED-READER: {n0} arm states in the 3 s before the SIGSTOP, largest gap {before:.1} ms; {n1} in the 8 s after, largest gap {during:.1} ms");
+    assert!(robot_pc.running(), "robot-pc died\n{}", robot_pc.tail());
+    // The issue's figure is 20 ms (a benchmark's business on a loaded 2-core machine); the
+    // bound asserted is what a blocked publisher misses: Zenoh closes the slow link after 5 s.
+    assert!(during < 1500.0, "arm state held up {during:.0} ms by a suspended subscriber\n{}", robot_pc.tail());
+    assert!(n1 > 8 * 50, "only {n1} arm states in 8 s beside a suspended subscriber");
+    robot_pc.terminate(Duration::from_secs(10));
+    let _ = bus.close().await;
+}
+
+/// A text-to-speech actor that cannot start (its sink folder cannot be created) is restarted,
+/// then parked with its error on its status key; the robot-PC process and the arm's state
+/// stream run on (the process exited after 4.9 s).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_failing_tts_is_parked_and_the_arm_runs_on() {
+    use hri_protocol::keys;
+    let _g = serial();
+    let dir = tempfile::tempdir().expect("dir");
+    let robot = "tp1";
+    let endpoint = format!("tcp/127.0.0.1:{}", port());
+    let rz = dir.path().join("router.json5");
+    std::fs::write(&rz, router_json5(&endpoint)).expect("write");
+    // A regular file where the sink's folder's parent should be: create_dir_all fails.
+    let blocker = dir.path().join("not-a-dir");
+    std::fs::write(&blocker, b"x").expect("write");
+    let rc = dir.path().join("robot-pc.toml");
+    let toml = format!(
+        "robot = \"{robot}\"\nzenoh = \"{}\"\n[restart]\nmax_restarts = 2\nwithin_s = 30\nbackoff_ms = 50\nbackoff_max_ms = 200\n\
+         [actors.tts.sink]\nkind = \"file\"\ndir = \"{}\"\n",
+        rz.display(),
+        blocker.join("wav").display()
+    );
+    std::fs::write(&rc, toml).expect("write");
+    let mut robot_pc = Proc::spawn("robot-pc", dir.path(), "robot-pc", &rc, &[]);
+    let bus = observer(&endpoint, robot).await;
+    let node = bus.node("test-observer").expect("node");
+    let (w, _subs) = Watch::start(&node, &["tts", "wam"]).await;
+    let states: Shared<std::time::Instant> = shared();
+    let s2 = states.clone();
+    let _st = node
+        .subscribe_with(&keys::arm_state(node.robot()), move |_| {
+            lock(&s2).push(std::time::Instant::now());
+            true
+        })
+        .await
+        .expect("state sub");
+    let parked = wait_for(Duration::from_secs(60), || status_of(&w, "tts").and_then(|s| s.parked)).await;
+    let Some(reason) = parked else { panic!("tts never reported parked: {:?}\n{}", status_of(&w, "tts"), robot_pc.tail()) };
+    assert!(reason.contains("tts"), "the reason names the actor: {reason}");
+    // Well past the 4.9 s after which the process used to exit: still up, the arm streaming.
+    tokio::time::sleep(Duration::from_secs(6)).await;
+    assert!(robot_pc.running(), "robot-pc exited after tts failed\n{}", robot_pc.tail());
+    let t = std::time::Instant::now() - Duration::from_secs(2);
+    let recent = lock(&states).iter().filter(|s| **s >= t).count();
+    assert!(recent > 50, "only {recent} arm states in the last 2 s\n{}", robot_pc.tail());
+    assert!(status_of(&w, "wam").is_some_and(|s| s.parked.is_none()), "{:?}", status_of(&w, "wam"));
+    robot_pc.terminate(Duration::from_secs(10));
+    let _ = bus.close().await;
+}

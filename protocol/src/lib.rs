@@ -28,4 +28,21 @@ pub trait Message:
     const NAME: &'static str;
     /// Bounds the encoded size of the whole envelope.
     const SIZE: SizeClass;
+    /// What a congested link does with it.
+    const DELIVERY: Delivery = Delivery::Reliable;
+}
+
+/// What a congested link (a stalled or slow subscriber) does with a message type, so that one
+/// slow reader cannot hold up the publisher for everyone else.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Delivery {
+    /// Each message counts (requests, replies, sentences, model updates): the publisher waits
+    /// for room on the link.
+    Reliable,
+    /// A periodic stream (skeletons, detections, statuses, microphone audio): dropped at a
+    /// congested link, never waited for.
+    Stream,
+    /// The arm's state and events: dropped at a congested link, never waited for, and sent
+    /// ahead of everything else.
+    RealTime,
 }

@@ -18,6 +18,13 @@ macro_rules! message {
             const SIZE: SizeClass = $size;
         }
     };
+    ($ty:ty, $name:literal, $size:expr, $delivery:expr) => {
+        impl Message for $ty {
+            const NAME: &'static str = $name;
+            const SIZE: SizeClass = $size;
+            const DELIVERY: crate::Delivery = $delivery;
+        }
+    };
 }
 
 /// A rigid transform (rotation and translation) in metres.
@@ -176,7 +183,7 @@ pub struct Detections {
     pub model_version: u64,
     pub detections: Vec<Detection>,
 }
-message!(Detections, "Detections", SizeClass::Control);
+message!(Detections, "Detections", SizeClass::Control, crate::Delivery::Stream);
 
 /// Most detections accepted in one message.
 pub const MAX_DETECTIONS: usize = 256;
@@ -276,7 +283,7 @@ pub struct AudioChunk {
     /// Set on the last chunk of an utterance when the source does its own endpointing.
     pub end_of_utterance: bool,
 }
-message!(AudioChunk, "AudioChunk", SizeClass::Control);
+message!(AudioChunk, "AudioChunk", SizeClass::Control, crate::Delivery::Stream);
 
 impl Validate for AudioChunk {
     fn validate(&self) -> Result<(), ValidationError> {
@@ -350,7 +357,7 @@ pub struct Skeleton {
     /// Tracker confidence in [0, 1].
     pub confidence: f32,
 }
-message!(Skeleton, "Skeleton", SizeClass::Control);
+message!(Skeleton, "Skeleton", SizeClass::Control, crate::Delivery::Stream);
 
 impl Validate for Skeleton {
     fn validate(&self) -> Result<(), ValidationError> {
@@ -548,7 +555,7 @@ pub struct ArmState {
     /// Control-loop ticks that overran their period since start.
     pub overruns: u64,
 }
-message!(ArmState, "ArmState", SizeClass::Control);
+message!(ArmState, "ArmState", SizeClass::Control, crate::Delivery::RealTime);
 
 impl Validate for ArmState {
     fn validate(&self) -> Result<(), ValidationError> {
@@ -586,7 +593,7 @@ pub struct ArmEvent {
     pub motion_id: u64,
     pub kind: ArmEventKind,
 }
-message!(ArmEvent, "ArmEvent", SizeClass::Control);
+message!(ArmEvent, "ArmEvent", SizeClass::Control, crate::Delivery::RealTime);
 
 impl Validate for ArmEvent {
     fn validate(&self) -> Result<(), ValidationError> {
@@ -891,7 +898,7 @@ pub struct InteractionState {
     /// Entered at, ns since the Unix epoch.
     pub since_ns: u64,
 }
-message!(InteractionState, "InteractionState", SizeClass::Control);
+message!(InteractionState, "InteractionState", SizeClass::Control, crate::Delivery::Stream);
 
 impl Validate for InteractionState {
     fn validate(&self) -> Result<(), ValidationError> {
@@ -917,14 +924,20 @@ pub struct ActorStatus {
     pub counters: Vec<KeyCounters>,
     /// Restarts of this actor by its supervisor.
     pub restarts: u32,
+    /// Why its supervisor stopped restarting it (a non-critical actor that kept failing): the
+    /// rest of the process runs on without it.
+    pub parked: Option<String>,
 }
-message!(ActorStatus, "ActorStatus", SizeClass::Control);
+message!(ActorStatus, "ActorStatus", SizeClass::Control, crate::Delivery::Stream);
 
 impl Validate for ActorStatus {
     fn validate(&self) -> Result<(), ValidationError> {
         check_name("actor", &self.actor)?;
         for (i, c) in self.counters.iter().enumerate() {
             check_text(&format!("counters[{i}].key"), &c.key)?;
+        }
+        if let Some(p) = &self.parked {
+            check_text("parked", p)?;
         }
         Ok(())
     }

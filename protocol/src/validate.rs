@@ -128,6 +128,12 @@ pub fn check_text(field: &str, text: &str) -> Result<(), ValidationError> {
     Ok(())
 }
 
+/// `text` made to pass [`check_text`]: control characters become spaces, and it is cut to
+/// `MAX_TEXT_LEN` characters (an error reason that must travel, whatever it contains).
+pub fn fit_text(text: &str) -> String {
+    text.chars().take(MAX_TEXT_LEN).map(|c| if c.is_control() && c != '\n' && c != '\t' { ' ' } else { c }).collect()
+}
+
 /// Validates every element of a slice, naming the failing index.
 pub fn check_each<T: Validate>(field: &str, items: &[T]) -> Result<(), ValidationError> {
     for (i, item) in items.iter().enumerate() {
@@ -169,5 +175,7 @@ mod tests {
         assert!(check_name("s", "a/b").is_err());
         assert!(check_text("t", "bring me the multimeter").is_ok());
         assert!(check_text("t", "bell\u{7}").is_err());
+        assert!(check_text("t", &fit_text("bell\u{7}\r")).is_ok());
+        assert!(check_text("t", &fit_text(&"x".repeat(5000))).is_ok());
     }
 }

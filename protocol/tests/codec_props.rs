@@ -236,7 +236,7 @@ proptest! {
     fn interaction_and_status(s in "[A-Za-z]{1,20}", d in text(), k in "[a-z/]{1,30}", n in any::<u64>()) {
         round_trip(InteractionState { state: s, detail: d, since_ns: n })?;
         let counters = vec![KeyCounters { key: k, delivered: n, decode_errors: 1, invalid: 2, oversize: 3 }];
-        round_trip(ActorStatus { actor: "wam".into(), counters, restarts: 1 })?;
+        round_trip(ActorStatus { actor: "wam".into(), counters, restarts: 1, parked: Some("tts sink: permission denied".into()) })?;
     }
 
     /// Random bytes: every decoder answers with an error or a valid message, never a panic.

@@ -8,7 +8,7 @@ use std::time::Duration;
 
 use hri_protocol::envelope::now_ns;
 use hri_protocol::{
-    codec, keys, ActorName, ActorStatus, CodecError, Envelope, Message, RobotId, Service, SizeClass, Topic,
+    codec, keys, ActorName, ActorStatus, CodecError, Delivery, Envelope, Message, RobotId, Service, SizeClass, Topic,
 };
 use ractor::{ActorRef, RpcReplyPort};
 use tracing::{debug, warn};
@@ -34,6 +34,7 @@ struct Inner {
 struct ActorEntry {
     keys: BTreeMap<String, Arc<KeyStats>>,
     restarts: u32,
+    parked: Option<String>,
 }
 
 impl std::fmt::Debug for Bus {
@@ -70,6 +71,11 @@ impl Bus {
         self.registry().entry(actor.to_owned()).or_default().restarts += 1;
     }
 
+    /// Records that the supervisor stopped restarting `actor`, and why.
+    pub fn note_parked(&self, actor: &str, reason: &str) {
+        self.registry().entry(actor.to_owned()).or_default().parked = Some(hri_protocol::validate::fit_text(reason));
+    }
+
     /// Counters and restarts of one actor of this process.
     pub fn status_of(&self, actor: &str) -> ActorStatus {
         let reg = self.registry();
@@ -78,6 +84,7 @@ impl Bus {
             actor: actor.to_owned(),
             counters: entry.map(|e| e.keys.iter().map(|(k, s)| s.snapshot(k)).collect()).unwrap_or_default(),
             restarts: entry.map_or(0, |e| e.restarts),
+            parked: entry.and_then(|e| e.parked.clone()),
         }
     }
 
@@ -139,12 +146,17 @@ impl std::fmt::Debug for Subscription {
     }
 }
 
-fn qos(size: SizeClass) -> (CongestionControl, Priority) {
-    match size {
+/// Congestion control and priority of message type `M`: nothing a stalled reader could hold
+/// up waits for it except what must not be lost.
+fn qos<M: Message>() -> (CongestionControl, Priority) {
+    match (M::SIZE, M::DELIVERY) {
         // A late frame is worthless: drop it rather than stall the camera.
-        SizeClass::Frame => (CongestionControl::Drop, Priority::DataLow),
-        SizeClass::Bulk => (CongestionControl::Block, Priority::Data),
-        SizeClass::Control => (CongestionControl::Block, Priority::InteractiveHigh),
+        (SizeClass::Frame, _) => (CongestionControl::Drop, Priority::DataLow),
+        (_, Delivery::RealTime) => (CongestionControl::Drop, Priority::RealTime),
+        (SizeClass::Bulk, Delivery::Stream) => (CongestionControl::Drop, Priority::Data),
+        (SizeClass::Bulk, Delivery::Reliable) => (CongestionControl::Block, Priority::Data),
+        (SizeClass::Control, Delivery::Stream) => (CongestionControl::Drop, Priority::InteractiveLow),
+        (SizeClass::Control, Delivery::Reliable) => (CongestionControl::Block, Priority::InteractiveHigh),
     }
 }
 
@@ -167,7 +179,7 @@ impl Node {
 
     /// Declares a typed publisher on `topic`.
     pub async fn publisher<M: Message>(&self, topic: &Topic<M>) -> Result<Publisher<M>, BusError> {
-        let (cc, prio) = qos(M::SIZE);
+        let (cc, prio) = qos::<M>();
         let inner = self
             .session()
             .declare_publisher(topic.key().to_owned())
@@ -447,5 +459,21 @@ impl<M: Message> Publisher<M> {
     /// The key published on.
     pub fn key(&self) -> &str {
         self.inner.key_expr().as_str()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use hri_protocol::{ArmEvent, ArmState, CameraFrame, ModelUpdate, Say, Skeleton};
+
+    #[test]
+    fn only_what_must_not_be_lost_waits_for_a_congested_link() {
+        assert_eq!(qos::<ArmState>(), (CongestionControl::Drop, Priority::RealTime));
+        assert_eq!(qos::<ArmEvent>(), (CongestionControl::Drop, Priority::RealTime));
+        assert_eq!(qos::<Skeleton>().0, CongestionControl::Drop);
+        assert_eq!(qos::<CameraFrame>().0, CongestionControl::Drop);
+        assert_eq!(qos::<Say>().0, CongestionControl::Block);
+        assert_eq!(qos::<ModelUpdate>().0, CongestionControl::Block);
     }
 }

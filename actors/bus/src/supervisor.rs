@@ -1,7 +1,8 @@
 //! The process root supervisor: spawns the actors of a role linked to itself and restarts a
 //! failed one with exponential backoff, until it fails more than `max_restarts` times within
-//! `within`; then the supervisor stops and [`SupervisorHandle::wait`] returns the reason, so
-//! the process can exit non-zero.
+//! `within`. A critical child (the arm) then stops the supervisor and
+//! [`SupervisorHandle::wait`] returns the reason, so the process can exit non-zero; any other
+//! child is parked: no more restarts, its reason on its status key, the rest running on.
 
 use std::collections::VecDeque;
 use std::future::Future;
@@ -54,6 +55,7 @@ type StartFn = Arc<dyn Fn(ActorCell) -> StartFuture + Send + Sync>;
 pub struct ChildSpec {
     name: String,
     start: StartFn,
+    critical: bool,
 }
 
 impl std::fmt::Debug for ChildSpec {
@@ -75,11 +77,23 @@ impl ChildSpec {
                 Ok(r.get_cell())
             })
         });
-        Self { name: name.to_owned(), start }
+        Self { name: name.to_owned(), start, critical: true }
+    }
+
+    /// A child the process can run without (speech, tts, gesture, ...): after too many
+    /// failures it is parked instead of stopping the process.
+    pub fn non_critical(mut self) -> Self {
+        self.critical = false;
+        self
     }
 
     pub fn name(&self) -> &str {
         &self.name
+    }
+
+    /// Whether its giving up stops the process.
+    pub fn is_critical(&self) -> bool {
+        self.critical
     }
 }
 
@@ -100,12 +114,17 @@ pub enum SupervisorMsg {
     Restart(usize),
     /// The current actor of each child, by name (`None` while it waits for a restart).
     Children(RpcReplyPort<Vec<(String, Option<ActorCell>)>>),
+    /// The parked children and why each was parked.
+    Parked(RpcReplyPort<Vec<(String, String)>>),
 }
 
 struct Child {
     spec: ChildSpec,
     cell: Option<ActorCell>,
     failures: VecDeque<Instant>,
+    parked: Option<String>,
+    /// A parked child's status, published in its place (with the reason) until shutdown.
+    parked_status: Option<crate::StatusTask>,
 }
 
 /// Arguments of the supervisor actor.
@@ -137,12 +156,12 @@ impl Supervisor {
             }
             Err(e) => {
                 let reason = format!("start failed: {e}");
-                Self::child_down(myself, state, idx, reason);
+                Self::child_down(myself, state, idx, reason).await;
             }
         }
     }
 
-    fn child_down(myself: &ActorRef<SupervisorMsg>, state: &mut SupervisorState, idx: usize, reason: String) {
+    async fn child_down(myself: &ActorRef<SupervisorMsg>, state: &mut SupervisorState, idx: usize, reason: String) {
         let policy = state.policy.clone();
         let Some(child) = state.children.get_mut(idx) else { return };
         child.cell = None;
@@ -159,6 +178,21 @@ impl Supervisor {
                 within_s: policy.within.as_secs(),
                 last_error: reason,
             };
+            if !child.spec.critical {
+                error!(child = %child.spec.name, error = %err, "parking a non-critical actor; the rest runs on without it");
+                if let Some(bus) = &state.bus {
+                    bus.note_parked(&child.spec.name, &err.to_string());
+                    match bus.node(&child.spec.name) {
+                        Ok(node) => match node.spawn_status(Duration::from_secs(1)).await {
+                            Ok(task) => child.parked_status = Some(task),
+                            Err(e) => warn!(child = %child.spec.name, error = %e, "parked status not published"),
+                        },
+                        Err(e) => warn!(child = %child.spec.name, error = %e, "parked status not published"),
+                    }
+                }
+                child.parked = Some(err.to_string());
+                return;
+            }
             error!(error = %err, "supervisor giving up");
             let _ = state.exit.send(Some(err.clone()));
             myself.stop(Some(err.to_string()));
@@ -179,7 +213,8 @@ impl Actor for Supervisor {
     type Arguments = SupervisorArgs;
 
     async fn pre_start(&self, myself: ActorRef<Self::Msg>, args: SupervisorArgs) -> Result<Self::State, ActorProcessingErr> {
-        let children = args.children.into_iter().map(|spec| Child { spec, cell: None, failures: VecDeque::new() }).collect();
+        let children =
+            args.children.into_iter().map(|spec| Child { spec, cell: None, failures: VecDeque::new(), parked: None, parked_status: None }).collect();
         let mut state = SupervisorState { children, policy: args.policy, bus: args.bus, exit: args.exit };
         for idx in 0..state.children.len() {
             Self::spawn_child(&myself, &mut state, idx).await;
@@ -192,6 +227,11 @@ impl Actor for Supervisor {
             SupervisorMsg::Restart(idx) => Self::spawn_child(&myself, state, idx).await,
             SupervisorMsg::Children(reply) => {
                 let list = state.children.iter().map(|c| (c.spec.name.clone(), c.cell.clone())).collect();
+                let _ = reply.send(list);
+            }
+            SupervisorMsg::Parked(reply) => {
+                let list =
+                    state.children.iter().filter_map(|c| Some((c.spec.name.clone(), c.parked.clone()?))).collect();
                 let _ = reply.send(list);
             }
         }
@@ -213,7 +253,7 @@ impl Actor for Supervisor {
         };
         let id = cell.get_id();
         if let Some(idx) = state.children.iter().position(|c| c.cell.as_ref().is_some_and(|c| c.get_id() == id)) {
-            Self::child_down(&myself, state, idx, reason);
+            Self::child_down(&myself, state, idx, reason).await;
         }
         Ok(())
     }
@@ -253,6 +293,11 @@ impl SupervisorHandle {
     /// The current actor of each child, by name.
     pub async fn children(&self) -> Vec<(String, Option<ActorCell>)> {
         ractor::call!(self.actor, SupervisorMsg::Children).unwrap_or_default()
+    }
+
+    /// The parked children and why each was parked.
+    pub async fn parked(&self) -> Vec<(String, String)> {
+        ractor::call!(self.actor, SupervisorMsg::Parked).unwrap_or_default()
     }
 
     /// The current actor of child `name`, typed.

@@ -167,7 +167,7 @@ async fn every_message_kind_crosses_the_bus() {
         trunk: "cbf29ce484222325".into(),
     });
     send!(keys::interaction_state(&r), InteractionState { state: "Collecting".into(), detail: "multimeter".into(), since_ns: 9 });
-    send!(keys::actor_status(&r, &actor), ActorStatus { actor: "learner".into(), counters: vec![KeyCounters::default()], restarts: 1 });
+    send!(keys::actor_status(&r, &actor), ActorStatus { actor: "learner".into(), counters: vec![KeyCounters::default()], restarts: 1, parked: None });
     assert_eq!(expected.len(), subs.len());
 
     let (responder, _) = Actor::spawn(None, Responder, ()).await.expect("spawn responder");

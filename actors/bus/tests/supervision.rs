@@ -51,13 +51,32 @@ fn fast_policy(max_restarts: u32) -> RestartPolicy {
 }
 
 async fn current(sup: &SupervisorHandle) -> ActorRef<Msg> {
+    current_named(sup, "learner").await
+}
+
+async fn current_named(sup: &SupervisorHandle, name: &str) -> ActorRef<Msg> {
     for _ in 0..200 {
-        if let Some(a) = sup.child::<Msg>("learner").await {
+        if let Some(a) = sup.child::<Msg>(name).await {
             return a;
         }
         tokio::time::sleep(Duration::from_millis(5)).await;
     }
-    panic!("learner never came back");
+    panic!("{name} never came back");
+}
+
+/// Fails child `name` `times` times, each time once its replacement is up.
+async fn fail(sup: &SupervisorHandle, name: &str, times: usize) {
+    let mut last_id = None;
+    let mut failures = 0;
+    while failures < times {
+        let a = current_named(sup, name).await;
+        if Some(a.get_id()) != last_id {
+            last_id = Some(a.get_id());
+            a.cast(Msg::Boom).expect("cast");
+            failures += 1;
+        }
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -110,6 +129,48 @@ async fn restart_intensity_limit_stops_the_supervisor() {
         }
         other => panic!("expected IntensityExceeded, got {other:?}"),
     }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_non_critical_actor_that_keeps_failing_is_parked_and_the_rest_runs_on() {
+    let (arm_store, voice_store): (Store, Store) = (Arc::default(), Arc::default());
+    let (a, v) = (arm_store.clone(), voice_store.clone());
+    let arm = ChildSpec::new("arm", move || (Learner, a.clone()));
+    let voice = ChildSpec::new("voice", move || (Learner, v.clone())).non_critical();
+    assert!(arm.is_critical() && !voice.is_critical());
+    let sup = SupervisorHandle::start(vec![arm, voice], fast_policy(2), None).await.expect("start");
+    fail(&sup, "voice", 3).await;
+    let mut parked = Vec::new();
+    for _ in 0..200 {
+        parked = sup.parked().await;
+        if !parked.is_empty() {
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+    assert_eq!(parked.len(), 1, "{parked:?}");
+    assert_eq!(parked[0].0, "voice");
+    assert!(parked[0].1.contains("corrupt request"), "the reason names the last error: {}", parked[0].1);
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    assert!(sup.child::<Msg>("voice").await.is_none(), "a parked actor is not restarted");
+    // The arm still answers, and the supervisor has not given up.
+    let arm = current_named(&sup, "arm").await;
+    arm.cast(Msg::Learn("holding".into())).expect("cast");
+    assert_eq!(ractor::call!(arm, Msg::Known).expect("call"), vec!["holding".to_owned()]);
+    let still = tokio::time::timeout(Duration::from_millis(300), sup.wait()).await;
+    assert!(still.is_err(), "the supervisor stopped for a non-critical actor: {still:?}");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_critical_actor_that_keeps_failing_still_stops_the_supervisor() {
+    let (arm_store, voice_store): (Store, Store) = (Arc::default(), Arc::default());
+    let (a, v) = (arm_store.clone(), voice_store.clone());
+    let arm = ChildSpec::new("arm", move || (Learner, a.clone()));
+    let voice = ChildSpec::new("voice", move || (Learner, v.clone())).non_critical();
+    let sup = SupervisorHandle::start(vec![arm, voice], fast_policy(2), None).await.expect("start");
+    fail(&sup, "arm", 3).await;
+    let result = tokio::time::timeout(Duration::from_secs(5), sup.wait()).await.expect("supervisor stops");
+    assert!(matches!(result, Err(SupervisorError::IntensityExceeded { ref child, .. }) if child == "arm"), "{result:?}");
 }
 
 #[test]
