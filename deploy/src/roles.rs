@@ -168,7 +168,14 @@ pub fn children(role: Role, bus: &Bus, cfg: &ActorConfigs) -> Vec<ChildSpec> {
             "tts" => Some(hri_tts::child_spec(b, cfg.tts.clone())),
             "interaction" => Some(hri_interaction::child_spec(b, cfg.interaction.clone())),
             #[cfg(feature = "torch")]
-            "detector" => Some(hri_detector::child_spec(b, cfg.detector.clone())),
+            "detector" => {
+                // Beside its learner the detector applies only updates signed with its key.
+                let mut d = cfg.detector.clone();
+                if d.model_key.is_none() && role.actors().contains(&"learner") {
+                    d.model_key = Some(cfg.learner.model_key_path());
+                }
+                Some(hri_detector::child_spec(b, d))
+            }
             #[cfg(feature = "torch")]
             "learner" => Some(hri_learner::actor::child_spec(b, cfg.learner.clone())),
             _ => None,

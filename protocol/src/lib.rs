@@ -8,6 +8,7 @@ pub mod codec;
 pub mod envelope;
 pub mod keys;
 pub mod messages;
+pub mod signing;
 pub mod validate;
 
 pub use codec::{decode, encode, encode_parts, CodecError, SizeClass};

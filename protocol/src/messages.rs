@@ -863,6 +863,12 @@ pub struct ModelUpdate {
     /// Fingerprint of the trunk checkpoint the head was trained on (FNV-1a 64 hex of the
     /// weights file, as in its sidecar); a detector with another trunk rejects the update.
     pub trunk: String,
+    /// The learner instance (its start time, ns since the Unix epoch): updates are ordered by
+    /// (epoch, version), so a restarted learner that restored an older registry is followed.
+    pub epoch: u64,
+    /// HMAC-SHA256 of the rest under the installation's model key ([`crate::signing`]); empty
+    /// when the learner has no key.
+    pub signature: Vec<u8>,
 }
 message!(ModelUpdate, "ModelUpdate", SizeClass::Bulk);
 
@@ -874,6 +880,9 @@ impl Validate for ModelUpdate {
         self.head.validate().map_err(|e| e.within("head"))?;
         if self.trunk.len() > MAX_TRUNK_LEN || !self.trunk.chars().all(|c| c.is_ascii_alphanumeric()) {
             return Err(ValidationError::new("trunk", format!("{:?} is not 0..={MAX_TRUNK_LEN} ASCII letters and digits", self.trunk)));
+        }
+        if !self.signature.is_empty() && self.signature.len() != crate::signing::SIGNATURE_LEN {
+            return Err(ValidationError::new("signature", format!("{} bytes, not 0 or {}", self.signature.len(), crate::signing::SIGNATURE_LEN)));
         }
         if self.classes.len() != self.head.rows as usize {
             return Err(ValidationError::new("classes", format!("{} classes for {} head rows", self.classes.len(), self.head.rows)));

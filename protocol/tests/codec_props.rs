@@ -109,7 +109,7 @@ fn model_update() -> impl Strategy<Value = ModelUpdate> {
             weight: (0..rows * cols).map(|i| i as f32 * 0.01).collect(),
             bias: vec![0.5; rows as usize],
         };
-        ModelUpdate { version, classes, head, trunk: format!("{version:016x}") }
+        ModelUpdate { version, classes, head, trunk: format!("{version:016x}"), epoch: version / 2, signature: vec![1; 32] }
     })
 }
 

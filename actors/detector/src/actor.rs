@@ -105,6 +105,9 @@ impl Actor for DetectorActor {
         cfg.validate()?;
         let load_cfg = cfg.clone();
         let engine = tokio::task::spawn_blocking(move || Engine::load(&load_cfg)).await??;
+        if !engine.authenticates() {
+            warn!("no model key configured: model updates from any peer are applied (set actors.detector.model_key)");
+        }
         info!(
             checkpoint = %cfg.checkpoint.display(),
             classes = engine.detector().num_classes(),
@@ -238,6 +241,10 @@ async fn on_worker(st: &mut DetectorState, ev: WorkerEvent) -> Result<(), ActorP
         WorkerEvent::Update(UpdateOutcome::Stale { current, got }) => {
             Stats::bump(&st.stats.updates_stale);
             info!(current, got, "model update ignored: not newer than the head in use");
+        }
+        WorkerEvent::Update(UpdateOutcome::Refused { version, reason }) => {
+            Stats::bump(&st.stats.updates_refused);
+            warn!(version, reason = %reason, "model update refused; the current head keeps serving");
         }
         WorkerEvent::Update(UpdateOutcome::Rejected { version, reason }) => {
             Stats::bump(&st.stats.updates_rejected);

@@ -103,6 +103,13 @@ pub struct DetectorConfig {
     pub teach_timeout_ms: u64,
     /// Period of the bus-status publication and the counters log, ms.
     pub status_period_ms: u64,
+    /// The installation's model key (the learner's, created by whichever starts first): only
+    /// model updates signed with it are applied. `None`: unsigned updates are applied too
+    /// (a warning at start; `hri run` sets the learner's key when both run in one role).
+    pub model_key: Option<PathBuf>,
+    /// Within one learner instance (epoch), an update more than this many versions ahead of
+    /// the head in use is refused as implausible.
+    pub max_version_jump: u64,
 }
 
 impl Default for DetectorConfig {
@@ -129,6 +136,8 @@ impl Default for DetectorConfig {
             collection_timeout_ms: 120_000,
             teach_timeout_ms: 10_000,
             status_period_ms: 1000,
+            model_key: None,
+            max_version_jump: 1000,
         }
     }
 }

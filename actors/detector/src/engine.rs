@@ -8,6 +8,7 @@ use std::path::Path;
 
 use hri_models::checkpoint::ClassEntry;
 use hri_models::{Detector, DetectorNet, HeadWeights};
+use hri_protocol::signing::ModelKey;
 use hri_protocol::validate::check_label;
 use hri_protocol::{BBox, CameraFrame, ClassInfo, Detection, Detections, Intrinsics, ModelUpdate, UNKNOWN_OBJECT};
 use hri_vision::{centroid_raw, table_blobs, Blob, CentroidConfig, Rect};
@@ -22,15 +23,22 @@ pub const BACKGROUND: &str = "background";
 /// `label_id` of an [`UNKNOWN_OBJECT`] detection: the background row, no class of the model.
 pub const UNKNOWN_LABEL_ID: u32 = 0;
 
+/// Without a model key, an update whose learner epoch (start time) lies further ahead of this
+/// clock is refused: it would outrank every real learner.
+const FUTURE_EPOCH_NS: u64 = 60_000_000_000;
+
 /// What became of a `ModelUpdate`.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum UpdateOutcome {
     /// The new head serves from the next frame on.
     Applied { from: u64, to: u64, classes: usize },
-    /// Not newer than the head in use; ignored.
+    /// Not newer (by learner epoch, then version) than the head in use; ignored.
     Stale { current: u64, got: u64 },
     /// Does not fit this network; the current head keeps serving.
     Rejected { version: u64, reason: String },
+    /// Not from this installation's learner (unsigned, forged or altered, or an implausible
+    /// version jump); the current head keeps serving.
+    Refused { version: u64, reason: String },
 }
 
 /// A loaded detector with the version of its head.
@@ -38,6 +46,11 @@ pub enum UpdateOutcome {
 pub struct Engine {
     detector: Detector,
     version: u64,
+    /// Learner instance of the head in use (0: the checkpoint's).
+    epoch: u64,
+    /// Only updates signed with it are applied; `None`: any.
+    key: Option<ModelKey>,
+    max_version_jump: u64,
     /// Fingerprint of the checkpoint's weights file (its sidecar's); `None` for a bare network.
     trunk: Option<String>,
     centroid: CentroidConfig,
@@ -76,9 +89,13 @@ impl Engine {
         opt.max_detections = cfg.max_detections;
         detector.set_options(opt);
         let trunk = detector.trunk_id();
+        let key = cfg.model_key.as_deref().map(ModelKey::load_or_create).transpose()?;
         Ok(Self {
             detector,
             version: 0,
+            epoch: 0,
+            key,
+            max_version_jump: cfg.max_version_jump,
             trunk,
             centroid: cfg.centroid.clone(),
             max_containment: cfg.max_containment,
@@ -137,10 +154,29 @@ impl Engine {
         Ok(())
     }
 
-    /// Swaps in the head of `u` if it is newer and fits; the old head stays otherwise.
+    /// Whether updates must carry the model key's signature.
+    pub fn authenticates(&self) -> bool {
+        self.key.is_some()
+    }
+
+    /// Swaps in the head of `u` if it is this installation's learner's, newer (by epoch, then
+    /// version) and fits; the old head stays otherwise.
     pub fn apply_update(&mut self, u: &ModelUpdate) -> UpdateOutcome {
-        if u.version <= self.version {
+        if let Some(k) = &self.key {
+            if !k.verify(u) {
+                let why = if u.signature.is_empty() { "unsigned" } else { "signature does not verify" };
+                return UpdateOutcome::Refused { version: u.version, reason: format!("{why}: not from this installation's learner") };
+            }
+        }
+        if self.key.is_none() && u.epoch > hri_protocol::envelope::now_ns().saturating_add(FUTURE_EPOCH_NS) {
+            return UpdateOutcome::Refused { version: u.version, reason: format!("learner epoch {} is in the future", u.epoch) };
+        }
+        if (u.epoch, u.version) <= (self.epoch, self.version) {
             return UpdateOutcome::Stale { current: self.version, got: u.version };
+        }
+        if u.epoch == self.epoch && u.version - self.version > self.max_version_jump {
+            let reason = format!("version {} is {} ahead of {} (at most {})", u.version, u.version - self.version, self.version, self.max_version_jump);
+            return UpdateOutcome::Refused { version: u.version, reason };
         }
         if let Err(reason) = self.check_update(u) {
             return UpdateOutcome::Rejected { version: u.version, reason };
@@ -160,6 +196,7 @@ impl Engine {
             Ok(()) => {
                 let from = self.version;
                 self.version = u.version;
+                self.epoch = u.epoch;
                 UpdateOutcome::Applied { from, to: u.version, classes: n }
             }
             Err(e) => UpdateOutcome::Rejected { version: u.version, reason: e.to_string() },

@@ -21,4 +21,6 @@ pub enum DetectorError {
     Worker(String),
     #[error("io {path}: {source}")]
     Io { path: PathBuf, source: std::io::Error },
+    #[error(transparent)]
+    Key(#[from] hri_protocol::signing::SigningError),
 }

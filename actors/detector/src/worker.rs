@@ -39,6 +39,8 @@ pub struct Stats {
     pub updates_applied: AtomicU64,
     pub updates_stale: AtomicU64,
     pub updates_rejected: AtomicU64,
+    /// Updates not from this installation's learner (unsigned, forged, implausible).
+    pub updates_refused: AtomicU64,
     pub collections_sent: AtomicU64,
     pub collections_failed: AtomicU64,
     pub crops_kept: AtomicU64,
@@ -58,6 +60,7 @@ pub struct StatsSnapshot {
     pub updates_applied: u64,
     pub updates_stale: u64,
     pub updates_rejected: u64,
+    pub updates_refused: u64,
     pub collections_sent: u64,
     pub collections_failed: u64,
     pub crops_kept: u64,
@@ -82,6 +85,7 @@ impl Stats {
             updates_applied: g(&self.updates_applied),
             updates_stale: g(&self.updates_stale),
             updates_rejected: g(&self.updates_rejected),
+            updates_refused: g(&self.updates_refused),
             collections_sent: g(&self.collections_sent),
             collections_failed: g(&self.collections_failed),
             crops_kept: g(&self.crops_kept),
@@ -269,6 +273,8 @@ mod tests {
             classes: ["background", "cup", "pliers"].iter().enumerate().map(|(i, n)| ClassInfo { id: i as u32, name: (*n).into() }).collect(),
             head: HeadWeights { rows: 3, cols, weight: vec![0.0; 3 * cols as usize], bias: vec![0.0, 0.0, 9.0] },
             trunk: String::new(),
+            epoch: 0,
+            signature: Vec::new(),
         };
         worker.submit_update(head(2, 32));
         worker.submit_update(head(3, 31));

@@ -21,6 +21,8 @@ fn update(version: u64, names: &[&str], winner: usize, cols: u32, trunk: &str) -
             .collect(),
         head: HeadWeights { rows: rows as u32, cols, weight: vec![0.0; rows * cols as usize], bias },
         trunk: trunk.into(),
+        epoch: 0,
+        signature: Vec::new(),
     }
 }
 
@@ -81,4 +83,55 @@ async fn model_updates_swap_the_head_forward_only_and_misfits_are_rejected() {
     assert_eq!(last.model_version, 8);
     assert!(last.detections.iter().all(|d| d.label == "pliers" && d.label_id == 4));
     actor.stop(None);
+}
+
+/// With the installation's model key, only updates its learner signed go in: a forged head
+/// (another key, version 2^60, a class renamed "gun") and an unsigned one are refused and
+/// counted, and the real learner's next update is applied (the forged one used to lock it out).
+/// A restarted learner (higher epoch) is followed to a lower version; an implausible jump
+/// within one epoch is refused.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn only_updates_signed_with_the_model_key_go_in_ordered_by_epoch_then_version() {
+    use hri_detector::DetectorConfig;
+    use hri_protocol::signing::ModelKey;
+    let (dir, ckpt) = tiny_checkpoint();
+    let trunk = hri_models::checkpoint::read_sidecar(&ckpt).expect("sidecar").weights_fnv1a64;
+    let t = trunk.as_str();
+    let key_path = dir.path().join("model.key");
+    let key = ModelKey::load_or_create(&key_path).expect("key");
+    let (bus, mock) = actor_side_and_mock("det-signed").await;
+    let actor = spawn(&bus, DetectorConfig { model_key: Some(key_path), ..test_config(ckpt) }).await;
+    let topic = keys::model_update(bus.robot());
+    let signed = |mut u: ModelUpdate, epoch: u64| {
+        u.epoch = epoch;
+        key.sign(&mut u);
+        u
+    };
+
+    let mut forged = update(1 << 60, &["gun", "cell phone"], 1, 32, t);
+    forged.epoch = 5;
+    ModelKey::random().sign(&mut forged);
+    mock.publish(&topic, &forged).await.expect("publish");
+    mock.publish(&topic, &update(2, &["cup", "cell phone"], 1, 32, t)).await.expect("publish");
+    let s = wait_stats(&actor, |s| s.updates_refused == 2).await;
+    assert_eq!((s.updates_applied, s.model_version), (0, 0), "{s:?}");
+    // The real learner's update after the forgery goes in.
+    mock.publish(&topic, &signed(update(3, &["cup", "cell phone"], 1, 32, t), 5)).await.expect("publish");
+    let s = wait_stats(&actor, |s| s.updates_applied == 1).await;
+    assert_eq!(s.model_version, 3);
+    // A signed but altered update does not verify.
+    let mut altered = signed(update(4, &["cup", "cell phone"], 1, 32, t), 5);
+    altered.classes[1].name = "gun".into();
+    mock.publish(&topic, &altered).await.expect("publish");
+    wait_stats(&actor, |s| s.updates_refused == 3).await;
+    // The learner restarted with an older registry: a higher epoch wins over a higher version.
+    mock.publish(&topic, &signed(update(2, &["cup", "pliers"], 2, 32, t), 9)).await.expect("publish");
+    let s = wait_stats(&actor, |s| s.updates_applied == 2).await;
+    assert_eq!(s.model_version, 2);
+    // Within that epoch, 2 -> 5000 is not a lesson but a forgery or a bug.
+    mock.publish(&topic, &signed(update(5000, &["cup", "pliers"], 2, 32, t), 9)).await.expect("publish");
+    let s = wait_stats(&actor, |s| s.updates_refused == 4).await;
+    assert_eq!((s.updates_applied, s.model_version), (2, 2), "{s:?}");
+    mock.publish(&topic, &signed(update(2, &["cup", "pliers"], 2, 32, t), 5)).await.expect("publish");
+    wait_stats(&actor, |s| s.updates_stale == 1).await;
 }

@@ -139,6 +139,8 @@ fn a_taught_flat_object_is_detected_through_its_depth_proposal() {
         classes: names.iter().enumerate().map(|(i, n)| ClassInfo { id: i as u32, name: (*n).into() }).collect(),
         head: HeadWeights { rows: head.rows as u32 + 1, cols: dim as u32, weight, bias: biases },
         trunk: engine.trunk().unwrap_or_default().to_owned(),
+        epoch: 0,
+        signature: Vec::new(),
     };
     assert!(matches!(engine.apply_update(&update), hri_detector::UpdateOutcome::Applied { .. }));
     let got = engine.detect(frame.clone()).expect("detect");

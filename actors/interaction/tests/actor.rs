@@ -39,7 +39,7 @@ fn model(version: u64, names: &[&str]) -> ModelUpdate {
     let mut classes = vec![ClassInfo { id: 0, name: "background".into() }];
     classes.extend(names.iter().enumerate().map(|(i, n)| ClassInfo { id: i as u32 + 1, name: n.to_string() }));
     let rows = classes.len() as u32;
-    ModelUpdate { version, classes, head: HeadWeights { rows, cols: 2, weight: vec![0.0; rows as usize * 2], bias: vec![0.0; rows as usize] }, trunk: "0123abcd".into() }
+    ModelUpdate { version, classes, head: HeadWeights { rows, cols: 2, weight: vec![0.0; rows as usize * 2], bias: vec![0.0; rows as usize] }, trunk: "0123abcd".into(), epoch: 0, signature: Vec::new() }
 }
 
 fn test_config() -> InteractionConfig {

@@ -9,6 +9,7 @@ use std::time::Duration;
 
 use hri_bus::supervisor::ChildSpec;
 use hri_bus::{Bus, Publisher, StatusTask, Subscription};
+use hri_protocol::signing::ModelKey;
 use hri_protocol::{keys, LearnPhase, LearnerStatus, ModelUpdate, TeachReply, TeachRequest};
 use ractor::{Actor, ActorProcessingErr, ActorRef, RpcReplyPort};
 use tracing::{info, info_span, warn, Instrument};
@@ -58,6 +59,9 @@ pub struct LearnerState {
     running: Option<u64>,
     seq: u64,
     last_update: ModelUpdate,
+    /// Signs every update; `epoch` (this instance's start) orders them after a restart.
+    key: ModelKey,
+    epoch: u64,
     status_pub: Publisher<LearnerStatus>,
     model_pub: Publisher<ModelUpdate>,
     _subs: Vec<Subscription>,
@@ -76,6 +80,13 @@ async fn status(p: &Publisher<LearnerStatus>, request_id: u64, label: &str, phas
     if let Err(e) = p.publish(&LearnerStatus { request_id, label: label.to_owned(), phase }).await {
         warn!(error = %e, "cannot publish learner status");
     }
+}
+
+/// `update` of learner instance `epoch`, signed with `key`.
+fn signed(key: &ModelKey, epoch: u64, mut update: ModelUpdate) -> ModelUpdate {
+    update.epoch = epoch;
+    key.sign(&mut update);
+    update
 }
 
 async fn publish_model(p: &Publisher<ModelUpdate>, update: &ModelUpdate) {
@@ -177,7 +188,10 @@ async fn start(myself: ActorRef<LearnerMsg>, args: LearnerArgs) -> Result<Learne
                 }
             }
         });
-        let last_update = core.model_update();
+        let key_path = args.cfg.model_key_path();
+        let key = tokio::task::spawn_blocking(move || ModelKey::load_or_create(&key_path)).await??;
+        let epoch = hri_protocol::envelope::now_ns();
+        let last_update = signed(&key, epoch, core.model_update());
         info!(version = last_update.version, classes = last_update.classes.len() - 1, pending = queue.len(), "learner ready");
         let state = LearnerState {
             snapshot: core.model().clone(),
@@ -188,6 +202,8 @@ async fn start(myself: ActorRef<LearnerMsg>, args: LearnerArgs) -> Result<Learne
             queue: queue.into(),
             running: None,
             last_update,
+            key,
+            epoch,
             status_pub,
             model_pub,
             _subs: vec![teach],
@@ -242,7 +258,7 @@ async fn handle(myself: ActorRef<LearnerMsg>, msg: LearnerMsg, st: &mut LearnerS
                 match result {
                     Ok(out) => {
                         info!(request_id = id, version = out.update.version, row = out.row, loss = out.report.final_loss, "learned");
-                        st.last_update = out.update;
+                        st.last_update = signed(&st.key, st.epoch, out.update);
                         st.snapshot = core.model().clone();
                         publish_model(&st.model_pub, &st.last_update).await;
                         status(&st.status_pub, id, &job.request.label, LearnPhase::Done { model_version: st.last_update.version }).await;

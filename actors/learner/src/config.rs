@@ -101,6 +101,16 @@ pub struct LearnerConfig {
     pub threads: usize,
     /// Registries kept on disk (older ones and their files are deleted).
     pub keep_versions: usize,
+    /// The installation's model key, which signs every model update (created when absent);
+    /// `None`: `model.key` in `data_dir`. The detector must be given the same file.
+    pub model_key: Option<PathBuf>,
+}
+
+impl LearnerConfig {
+    /// Where the model key is.
+    pub fn model_key_path(&self) -> PathBuf {
+        self.model_key.clone().unwrap_or_else(|| self.data_dir.join("model.key"))
+    }
 }
 
 impl Default for LearnerConfig {
@@ -133,6 +143,7 @@ impl Default for LearnerConfig {
             max_attempts: 2,
             threads: 2,
             keep_versions: 3,
+            model_key: None,
         }
     }
 }

@@ -462,6 +462,8 @@ pub fn to_update(m: &ModelState, trunk: &str) -> ModelUpdate {
             bias: m.head.bias.clone(),
         },
         trunk: trunk.to_owned(),
+        epoch: 0,
+        signature: Vec::new(),
     }
 }
 

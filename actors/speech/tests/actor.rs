@@ -68,7 +68,7 @@ fn model_update(version: u64, names: &[&str]) -> ModelUpdate {
     let classes: Vec<ClassInfo> =
         std::iter::once("background").chain(names.iter().copied()).enumerate().map(|(i, n)| ClassInfo { id: i as u32, name: n.into() }).collect();
     let rows = classes.len() as u32;
-    ModelUpdate { version, classes, head: HeadWeights { rows, cols: 2, weight: vec![0.0; rows as usize * 2], bias: vec![0.0; rows as usize] }, trunk: "0123abcd".into() }
+    ModelUpdate { version, classes, head: HeadWeights { rows, cols: 2, weight: vec![0.0; rows as usize * 2], bias: vec![0.0; rows as usize] }, trunk: "0123abcd".into(), epoch: 0, signature: Vec::new() }
 }
 
 /// Audio as a microphone would stream it: silence, the speech, silence, in 100 ms chunks.
