@@ -105,6 +105,11 @@ impl LearnerState {
         if let Err(e) = self.requests.bump_attempts(&mut job) {
             warn!(error = %e, request_id = job.request.request_id, "cannot record the attempt; running anyway");
         }
+        if job.attempts > 1 {
+            // Started before a restart: the interaction tells the person it goes on.
+            let resumed = LearnPhase::Resumed { attempt: job.attempts };
+            let _ = myself.cast(LearnerMsg::Progress(job.request.request_id, job.request.label.clone(), resumed));
+        }
         self.running = Some(job.request.request_id);
         let me = myself.clone();
         tokio::task::spawn_blocking(move || {

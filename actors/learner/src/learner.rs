@@ -97,13 +97,36 @@ impl Learner {
         hri_models::detector::init_threads(cfg.threads);
         let detector = Detector::load(&cfg.checkpoint, tch::Device::Cpu)?;
         let trunk = trunk_of(&detector)?;
-        let store = Store::open(&cfg.data_dir)?;
-        let (loaded, report) = store.load_latest(&trunk)?;
+        let mut store = Store::open(&cfg.data_dir)?;
+        let (loaded, mut report) = store.load_latest(&trunk)?;
         let rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ report.max_seen_version.wrapping_mul(0x9E37_79B9_7F4A_7C15));
         let (model, fresh) = match loaded {
-            Some(l) => {
+            Some(mut l) => {
                 if l.head.cols != detector.feature_dim() {
                     return Err(LearnerError::corrupt(store.dir(), format!("head of {} columns, trunk gives {} features", l.head.cols, detector.feature_dim())));
+                }
+                for (file, why) in &l.damaged {
+                    tracing::error!(file = %store.dir().join(file).display(), reason = %why, "damaged file: loaded without it, kept on disk");
+                }
+                report.damaged.clone_from(&l.damaged);
+                if !l.damaged.is_empty() {
+                    store.hold_prune(format!("{} damaged file(s) in version {}", l.damaged.len(), l.registry.version));
+                }
+                let rebuild_bank = l.bank_damaged();
+                if rebuild_bank {
+                    // The bank is derived from the base dataset: rebuilt, every taught class kept.
+                    let base = match &cfg.base_dataset {
+                        Some(ds) => build_base_bank(&detector, ds, &cfg, false)?,
+                        None => BaseBank::empty(detector.feature_dim(), detector.num_classes()),
+                    };
+                    for (i, f) in base.classes.into_iter().enumerate() {
+                        if let (Some(b), Some(c)) = (l.bank.get_mut(i), l.registry.classes.get_mut(i)) {
+                            *b = f;
+                            c.bank = None;
+                        }
+                    }
+                    l.background = base.background;
+                    l.registry.background = None;
                 }
                 let m = ModelState {
                     version: l.registry.version,
@@ -115,7 +138,7 @@ impl Learner {
                     background_ref: l.registry.background,
                     completed: l.registry.completed,
                 };
-                (m, false)
+                (m, rebuild_bank)
             }
             None => {
                 let bank = match &cfg.base_dataset {
@@ -344,7 +367,8 @@ impl Learner {
             let row = i + 1;
             if all || changed == Some(row) {
                 if (all && c.bank.is_none()) && m.bank[i].rows() > 0 {
-                    c.bank = Some(store.write_features(&format!("bank/base-c{row:03}.feat"), &m.bank[i])?);
+                    // Named by version: a rebuilt bank never overwrites the one older versions name.
+                    c.bank = Some(store.write_features(&format!("bank/base-c{row:03}-v{v:010}.feat"), &m.bank[i])?);
                 }
                 if m.positives[i].rows() > 0 && (changed == Some(row) || c.positives.is_none()) {
                     c.positives = Some(store.write_features(&format!("features/c{row:03}-v{v:010}.feat"), &m.positives[i])?);
@@ -352,7 +376,7 @@ impl Learner {
             }
         }
         if all && m.background_ref.is_none() && m.background.rows() > 0 {
-            m.background_ref = Some(store.write_features("bank/background.feat", &m.background)?);
+            m.background_ref = Some(store.write_features(&format!("bank/background-v{v:010}.feat"), &m.background)?);
         }
         let head = store.write_head(v, &m.head)?;
         let reg = Registry {
@@ -364,6 +388,7 @@ impl Learner {
             head,
             completed: m.completed.clone(),
             background: m.background_ref.clone(),
+            checksum: None,
         };
         store.write_registry(&reg)?;
         if let Err(e) = store.prune(self.cfg.keep_versions) {

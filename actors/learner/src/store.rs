@@ -3,8 +3,10 @@
 //! with checksums), `heads/`, `features/` (positives of taught classes), `bank/` (base-class
 //! negatives), `requests/` (accepted teach requests not yet done). Every file is replaced
 //! atomically; a registry only names files written before it, so a crash at any point leaves
-//! the last complete registry loadable. A damaged registry or file makes the loader fall back
-//! to the previous good registry and say why.
+//! the last complete registry loadable. Every file has a checksum (the registry its own). A
+//! damaged registry or head makes the loader fall back to the previous good registry and say
+//! why; a damaged bank or positives file costs only that file (the bank is rebuilt, the class
+//! keeps its head row); and nothing is pruned while anything failed to load.
 
 use std::path::{Path, PathBuf};
 
@@ -57,6 +59,17 @@ pub struct Registry {
     /// Background proposals of base images in the negative bank (absent in older registries).
     #[serde(default)]
     pub background: Option<FileRef>,
+    /// FNV-1a 64 of this registry's JSON written with `checksum: null` (absent in older ones).
+    #[serde(default)]
+    pub checksum: Option<String>,
+}
+
+impl Registry {
+    /// The checksum of this registry's content.
+    fn content_checksum(&self) -> Result<String, serde_json::Error> {
+        let bare = Registry { checksum: None, ..self.clone() };
+        Ok(fsio::fnv_hex(&serde_json::to_vec_pretty(&bare)?))
+    }
 }
 
 /// Most completed request ids kept in a registry.
@@ -71,6 +84,16 @@ pub struct Loaded {
     pub bank: Vec<Features>,
     pub positives: Vec<Features>,
     pub background: Features,
+    /// Bank and positives files that were damaged, and why: loaded empty, their references
+    /// cleared in `registry` (so the bank is rebuilt and the class keeps only its head row).
+    pub damaged: Vec<(PathBuf, String)>,
+}
+
+impl Loaded {
+    /// Whether a damaged file emptied part of the negative bank.
+    pub fn bank_damaged(&self) -> bool {
+        self.damaged.iter().any(|(p, _)| p.starts_with("bank"))
+    }
 }
 
 /// What the loader found.
@@ -80,6 +103,8 @@ pub struct LoadReport {
     pub skipped: Vec<(PathBuf, String)>,
     /// Highest version named by any registry file, usable or not.
     pub max_seen_version: u64,
+    /// Bank and positives files of the loaded registry that were damaged, and why.
+    pub damaged: Vec<(PathBuf, String)>,
 }
 
 /// An accepted teach request waiting on disk, with how often it was started.
@@ -98,6 +123,8 @@ pub struct Store {
     dir: PathBuf,
     /// Test hook standing in for a kill: writes still allowed before every later one fails.
     writes_left: Option<usize>,
+    /// Set when anything failed to load: pruning is held so no version or file is lost.
+    hold_prune: Option<String>,
 }
 
 impl Store {
@@ -106,7 +133,7 @@ impl Store {
             let d = dir.join(sub);
             std::fs::create_dir_all(&d).map_err(|e| LearnerError::io(&d, e))?;
         }
-        Ok(Store { dir: dir.to_path_buf(), writes_left: None })
+        Ok(Store { dir: dir.to_path_buf(), writes_left: None, hold_prune: None })
     }
 
     pub fn dir(&self) -> &Path {
@@ -143,10 +170,12 @@ impl Store {
         Ok(r)
     }
 
-    /// Writes the registry: the commit point of a version.
+    /// Writes the registry (with its checksum): the commit point of a version.
     pub fn write_registry(&mut self, reg: &Registry) -> Result<(), LearnerError> {
         let name = registry_name(reg.version);
-        let text = serde_json::to_vec_pretty(reg).map_err(|e| LearnerError::json(self.dir.join(&name), e))?;
+        let json = |e| LearnerError::json(self.dir.join(&name), e);
+        let reg = Registry { checksum: Some(reg.content_checksum().map_err(json)?), ..reg.clone() };
+        let text = serde_json::to_vec_pretty(&reg).map_err(json)?;
         self.write(&name, &text).map(|_| ())
     }
 
@@ -175,9 +204,16 @@ impl Store {
     /// Reads one registry and everything it names.
     pub fn load_registry(&self, path: &Path) -> Result<Loaded, LearnerError> {
         let bytes = std::fs::read(path).map_err(|e| LearnerError::io(path, e))?;
-        let registry: Registry = serde_json::from_slice(&bytes).map_err(|e| LearnerError::corrupt(path, format!("not a registry: {e}")))?;
+        let mut registry: Registry =
+            serde_json::from_slice(&bytes).map_err(|e| LearnerError::corrupt(path, format!("not a registry: {e}")))?;
         if registry.format != REGISTRY_FORMAT {
             return Err(LearnerError::corrupt(path, format!("format {:?}, expected {REGISTRY_FORMAT:?}", registry.format)));
+        }
+        if let Some(want) = &registry.checksum {
+            let got = registry.content_checksum().map_err(|e| LearnerError::json(path, e))?;
+            if &got != want {
+                return Err(LearnerError::corrupt(path, format!("checksum {got} differs from the registry's own {want}")));
+            }
         }
         let (hp, hb) = self.read_checked(&registry.head)?;
         let head = fsio::decode_head(&hp, &hb)?;
@@ -185,23 +221,25 @@ impl Store {
             return Err(LearnerError::corrupt(path, format!("{}x{} head for {} classes of {} features", head.rows, head.cols, registry.classes.len(), registry.feature_dim)));
         }
         let dim = registry.feature_dim;
+        let mut damaged = Vec::new();
+        // A damaged bank or positives file empties that matrix only (and is named).
+        let mut features = |r: &mut Option<FileRef>| match r.as_ref().map(|f| (f.file.clone(), self.read_features(f, dim))) {
+            None => Features::new(dim),
+            Some((_, Ok(f))) => f,
+            Some((file, Err(e))) => {
+                damaged.push((PathBuf::from(file), e.to_string()));
+                *r = None;
+                Features::new(dim)
+            }
+        };
         let mut bank = Vec::with_capacity(registry.classes.len());
         let mut positives = Vec::with_capacity(registry.classes.len());
-        for c in &registry.classes {
-            bank.push(match &c.bank {
-                Some(r) => self.read_features(r, dim)?,
-                None => Features::new(dim),
-            });
-            positives.push(match &c.positives {
-                Some(r) => self.read_features(r, dim)?,
-                None => Features::new(dim),
-            });
+        for c in &mut registry.classes {
+            bank.push(features(&mut c.bank));
+            positives.push(features(&mut c.positives));
         }
-        let background = match &registry.background {
-            Some(r) => self.read_features(r, dim)?,
-            None => Features::new(dim),
-        };
-        Ok(Loaded { registry, head, bank, positives, background })
+        let background = features(&mut registry.background);
+        Ok(Loaded { registry, head, bank, positives, background, damaged })
     }
 
     /// Registry files by version, newest first.
@@ -222,9 +260,9 @@ impl Store {
 
     /// The newest registry that loads completely, with the reasons newer ones were skipped.
     /// A registry for another trunk is an error, not a fallback.
-    pub fn load_latest(&self, trunk: &str) -> Result<(Option<Loaded>, LoadReport), LearnerError> {
+    pub fn load_latest(&mut self, trunk: &str) -> Result<(Option<Loaded>, LoadReport), LearnerError> {
         let regs = self.registries()?;
-        let mut report = LoadReport { skipped: vec![], max_seen_version: regs.first().map(|r| r.0).unwrap_or(0) };
+        let mut report = LoadReport { skipped: vec![], max_seen_version: regs.first().map(|r| r.0).unwrap_or(0), damaged: vec![] };
         for (_, path) in regs {
             match self.load_registry(&path) {
                 Ok(l) if l.registry.trunk != trunk => {
@@ -232,6 +270,7 @@ impl Store {
                 }
                 Ok(l) => return Ok((Some(l), report)),
                 Err(e) => {
+                    self.hold_prune.get_or_insert_with(|| format!("{} failed to load", path.display()));
                     tracing::warn!(registry = %path.display(), error = %e, "skipping unusable registry; trying the previous one");
                     report.skipped.push((path, e.to_string()));
                 }
@@ -240,8 +279,18 @@ impl Store {
         Ok((None, report))
     }
 
-    /// Keeps the `keep` newest registries and deletes files none of them names, and temp files.
+    /// Holds pruning for the rest of this store's life (something failed to load).
+    pub fn hold_prune(&mut self, why: String) {
+        self.hold_prune.get_or_insert(why);
+    }
+
+    /// Keeps the `keep` newest registries and deletes files none of them names, and temp files;
+    /// nothing while pruning is held.
     pub fn prune(&mut self, keep: usize) -> Result<(), LearnerError> {
+        if let Some(why) = &self.hold_prune {
+            tracing::warn!(reason = %why, "not pruning old versions: something failed to load, nothing is deleted");
+            return Ok(());
+        }
         let regs = self.registries()?;
         let mut referenced = std::collections::HashSet::new();
         for (i, (_, path)) in regs.iter().enumerate() {

@@ -136,9 +136,91 @@ fn corrupt_files_fall_back_to_the_previous_good_version() -> Result<(), LearnerE
     let mut b = std::fs::read(&p).map_err(|e| LearnerError::io(&p, e))?;
     b[30] ^= 0xff;
     std::fs::write(&p, b).map_err(|e| LearnerError::io(&p, e))?;
-    let (_, report) = Learner::open(config(dir.path()))?;
-    assert!(!report.skipped.is_empty());
-    assert!(report.skipped[0].1.contains("checksum"), "{}", report.skipped[0].1);
+    let (l, report) = Learner::open(config(dir.path()))?;
+    assert!(report.skipped.is_empty(), "a damaged positives file costs that file only: {:?}", report.skipped);
+    assert_eq!(report.damaged.len(), 1, "{:?}", report.damaged);
+    assert_eq!(report.damaged[0].0, std::path::PathBuf::from(&f.file), "named");
+    assert!(report.damaged[0].1.contains("checksum"), "{}", report.damaged[0].1);
+    assert!(l.model().classes.iter().any(|c| c.name == "multimeter"), "the class keeps its head row");
+    assert!(p.exists(), "the damaged file is kept, not pruned");
+    Ok(())
+}
+
+/// Names of the classes of the model.
+fn names(l: &Learner) -> Vec<String> {
+    l.model().classes.iter().map(|c| c.name.clone()).collect()
+}
+
+#[test]
+fn a_damaged_bank_is_rebuilt_without_losing_a_taught_class_and_nothing_is_pruned() -> Result<(), LearnerError> {
+    let dir = tempfile::tempdir().map_err(|e| LearnerError::io("tmp", e))?;
+    let mut cfg = config(dir.path());
+    cfg.keep_versions = 1;
+    let (mut l, _) = Learner::open(cfg.clone())?;
+    l.teach(&teach(1, "multimeter", [220, 220, 20], 6), &mut |_| {})?;
+    l.teach(&teach(2, "pliers", [20, 220, 220], 6), &mut |_| {})?;
+    let v = l.model().version;
+    drop(l);
+    let bank: Vec<_> = std::fs::read_dir(dir.path().join("bank")).map_err(|e| LearnerError::io("bank", e))?.flatten().map(|e| e.path()).collect();
+    let background = bank.iter().find(|p| p.to_string_lossy().contains("background")).cloned();
+    let Some(background) = background else { return Err(LearnerError::Config(format!("no background file in {bank:?}"))) };
+    // Four bytes flipped in the bank every registry shares (all three were rejected).
+    let mut b = std::fs::read(&background).map_err(|e| LearnerError::io(&background, e))?;
+    for i in [40, 41, 42, 43] {
+        b[i] ^= 0x5a;
+    }
+    std::fs::write(&background, b).map_err(|e| LearnerError::io(&background, e))?;
+    let (l, report) = Learner::open(cfg.clone())?;
+    assert!(report.skipped.is_empty(), "{:?}", report.skipped);
+    assert!(report.damaged.iter().any(|(p, _)| p.to_string_lossy().contains("background")), "{:?}", report.damaged);
+    let n = names(&l);
+    assert!(n.contains(&"multimeter".into()) && n.contains(&"pliers".into()), "both taught classes kept: {n:?}");
+    assert!(l.model().version > v, "the rebuilt bank is a new version");
+    assert!(l.model().background.rows() > 0, "the bank is rebuilt");
+    assert!(dir.path().join(hri_learner::store::registry_name(v)).exists(), "version {v} is not pruned (keep_versions 1)");
+    assert!(background.exists(), "the damaged file is kept for a person to look at");
+    drop(l);
+    // The next start is clean again and has everything.
+    let (l, report) = Learner::open(cfg)?;
+    assert!(report.skipped.is_empty() && report.damaged.is_empty(), "{report:?}");
+    assert!(names(&l).contains(&"pliers".into()));
+    Ok(())
+}
+
+#[test]
+fn a_damaged_registry_or_head_falls_back_and_holds_pruning() -> Result<(), LearnerError> {
+    let dir = tempfile::tempdir().map_err(|e| LearnerError::io("tmp", e))?;
+    let mut cfg = config(dir.path());
+    cfg.keep_versions = 1;
+    let (mut l, _) = Learner::open(cfg.clone())?;
+    l.teach(&teach(1, "multimeter", [220, 220, 20], 6), &mut |_| {})?;
+    l.teach(&teach(2, "pliers", [20, 220, 220], 6), &mut |_| {})?;
+    let v = l.model().version;
+    drop(l);
+    let reg_path = dir.path().join(hri_learner::store::registry_name(v));
+    // A class renamed in place: the registry still parses, its own checksum catches it.
+    let text = std::fs::read_to_string(&reg_path).map_err(|e| LearnerError::io(&reg_path, e))?;
+    let changed = text.replacen("\"pliers\"", "\"plierz\"", 1);
+    assert_ne!(changed, text);
+    std::fs::write(&reg_path, changed).map_err(|e| LearnerError::io(&reg_path, e))?;
+    let (mut l, report) = Learner::open(cfg.clone())?;
+    assert!(report.skipped.iter().any(|(_, why)| why.contains("registry's own")), "{:?}", report.skipped);
+    assert!(!names(&l).contains(&"pliers".into()), "the last good version serves");
+    // Teaching after the fallback prunes nothing: the damaged version stays for a person.
+    l.teach(&teach(3, "glue gun", [220, 20, 220], 6), &mut |_| {})?;
+    assert!(reg_path.exists(), "version {v} was pruned while it failed to load");
+    drop(l);
+    // A truncated head file of the newest version: the previous version serves, nothing pruned.
+    let (l, _) = Learner::open(cfg.clone())?;
+    let newest = l.model().version;
+    drop(l);
+    let head = dir.path().join(format!("heads/head-v{newest:010}.bin"));
+    let b = std::fs::read(&head).map_err(|e| LearnerError::io(&head, e))?;
+    std::fs::write(&head, &b[..b.len() / 2]).map_err(|e| LearnerError::io(&head, e))?;
+    let (l, report) = Learner::open(cfg)?;
+    assert!(report.skipped.iter().any(|(p, _)| p.ends_with(hri_learner::store::registry_name(newest))), "{:?}", report.skipped);
+    assert!(l.model().version > newest);
+    assert!(head.exists() && reg_path.exists(), "nothing pruned");
     Ok(())
 }
 
