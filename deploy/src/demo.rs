@@ -288,6 +288,7 @@ pub async fn demo(robot: RobotId, args: DemoArgs) -> Result<()> {
             }
             LearnPhase::Done { model_version } => format!("learned {} (model v{model_version})", s.label),
             LearnPhase::Failed { reason } => format!("learning {} failed: {reason}", s.label),
+            LearnPhase::Resumed { attempt } => format!("learning {} again after a restart (attempt {attempt})", s.label),
         };
         println!("[{:6.1} s] learner: {what}", since());
         true

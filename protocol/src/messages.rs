@@ -730,6 +730,8 @@ pub enum LearnPhase {
     Training { progress: f32, loss: f32 },
     Done { model_version: u64 },
     Failed { reason: String },
+    /// A request interrupted by the learner's restart is run again (`attempt`: its starts).
+    Resumed { attempt: u32 },
 }
 
 /// Progress of the learner, published on its status key.

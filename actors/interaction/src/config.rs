@@ -139,6 +139,10 @@ pub struct Sentences {
     pub looking: String,
     pub learning: String,
     pub learned: String,
+    /// "I learned X" of a lesson the learner's restart interrupted and then finished.
+    pub learned_after_restart: String,
+    /// A lesson the learner's restart interrupted and could not finish.
+    pub resume_failed: String,
     pub collect_failed: String,
     pub learn_failed: String,
     pub no_model: String,
@@ -207,6 +211,8 @@ impl Default for Sentences {
             looking: s("I am looking at the {label}."),
             learning: s("Learning."),
             learned: s("I learned {label}."),
+            learned_after_restart: s("I was interrupted while learning the {label}; I have learned it now."),
+            resume_failed: s("I was interrupted while learning the {label} and could not finish: {reason}. {next}"),
             collect_failed: s("I could not collect pictures of the {label}: {reason}. {next}"),
             learn_failed: s("I could not learn the {label}: {reason}. {next}"),
             no_model: s("I trained on the {label}, but the new model did not arrive. {next}"),
@@ -241,7 +247,7 @@ impl Default for Sentences {
 }
 
 impl Sentences {
-    fn all(&self) -> [(&'static str, &str); 51] {
+    fn all(&self) -> [(&'static str, &str); 53] {
         [
             ("dont_know", &self.dont_know),
             ("cannot_see", &self.cannot_see),
@@ -266,6 +272,8 @@ impl Sentences {
             ("looking", &self.looking),
             ("learning", &self.learning),
             ("learned", &self.learned),
+            ("learned_after_restart", &self.learned_after_restart),
+            ("resume_failed", &self.resume_failed),
             ("collect_failed", &self.collect_failed),
             ("learn_failed", &self.learn_failed),
             ("no_model", &self.no_model),

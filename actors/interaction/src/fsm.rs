@@ -8,7 +8,7 @@
 //! with the request id the machine chose; arm events that arrive before the reply that names
 //! their motion are kept and replayed.
 
-use std::collections::{BTreeSet, VecDeque};
+use std::collections::{BTreeMap, BTreeSet, VecDeque};
 
 use hri_protocol::{
     ArmCommand, ArmEvent, ArmEventKind, ArmReply, ArmRequest, CameraId, CollectPhase, CollectRequest,
@@ -327,6 +327,8 @@ pub struct Dialogue {
     nothing_there: u32,
     /// Noes in a row to the only object near the pointing ray.
     denied: u32,
+    /// Requests the learner resumed after its restart, with their labels.
+    resumed: BTreeMap<u64, String>,
     published: Option<(&'static str, String)>,
     request: u64,
     counters: Counters,
@@ -353,6 +355,7 @@ impl Dialogue {
             taught: Vec::new(),
             nothing_there: 0,
             denied: 0,
+            resumed: BTreeMap::new(),
             published: None,
             request: 0,
             counters: Counters::default(),
@@ -1149,6 +1152,17 @@ impl Dialogue {
                 self.enter_learning(Some(l.request_id));
             }
         }
+        if let LearnPhase::Resumed { .. } = l.phase {
+            self.resumed.insert(l.request_id, l.label.clone());
+        }
+        let waited_on = match &self.state {
+            State::Learning { request: Some(r), .. } => *r == l.request_id,
+            State::Learning { request: None, teach, .. } => teach.label == l.label,
+            _ => false,
+        };
+        if !waited_on {
+            return self.resumed_outcome(&l);
+        }
         let (model_version, now, wait_model) = (self.model_version, self.now, self.cfg.timeouts.model_update_ms);
         let State::Learning { teach, request, phase, done_version, deadline, announce, .. } = &mut self.state else {
             return;
@@ -1179,15 +1193,39 @@ impl Dialogue {
                 }
             }
             LearnPhase::Failed { reason } => {
+                self.resumed.remove(&l.request_id);
                 let s = self.sentences().clone();
                 self.speak(&s.learn_failed, &[("label", &label), ("reason", &short(&reason)), ("next", &s.next_teach)]);
             }
+            LearnPhase::Resumed { attempt } => *phase = format!("learning again after a restart (attempt {attempt})"),
+        }
+    }
+
+    /// The end of a lesson the learner resumed after a restart while the dialogue had moved
+    /// on (it timed out, or the interaction restarted too): said, so the person knows.
+    fn resumed_outcome(&mut self, l: &LearnerStatus) {
+        let s = self.sentences().clone();
+        let (template, reason) = match &l.phase {
+            LearnPhase::Done { .. } => (s.learned_after_restart, String::new()),
+            LearnPhase::Failed { reason } => (s.resume_failed, short(reason)),
+            _ => return,
+        };
+        let Some(label) = self.resumed.remove(&l.request_id) else { return };
+        if matches!(l.phase, LearnPhase::Done { .. }) {
+            self.known.insert(label.clone());
+        }
+        let vars = [("label", label.as_str()), ("reason", reason.as_str()), ("next", s.next_teach.as_str())];
+        if matches!(self.state, State::Idle) {
+            self.speak(&template, &vars);
+        } else {
+            self.say(&template, &vars);
         }
     }
 
     fn learned(&mut self) {
-        let State::Learning { teach, helix, announcing, .. } = &self.state else { return };
+        let State::Learning { teach, helix, announcing, request, .. } = &self.state else { return };
         let (label, helix_running, cut) = (teach.label.clone(), helix.is_some(), announcing.is_some());
+        let resumed = request.is_some_and(|r| self.resumed.remove(&r).is_some());
         self.taught.retain(|(l, _)| *l != label);
         self.taught.push((label.clone(), teach.target));
         self.known.insert(label.clone());
@@ -1195,7 +1233,8 @@ impl Dialogue {
         if helix_running {
             self.home();
         }
-        let t = self.sentences().learned.clone();
+        let s = self.sentences();
+        let t = if resumed { s.learned_after_restart.clone() } else { s.learned.clone() };
         self.speak_over(&t, &[("label", &label)], cut);
     }
 

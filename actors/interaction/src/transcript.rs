@@ -143,6 +143,7 @@ pub fn learner_line(l: &LearnerStatus) -> Line {
         }
         LearnPhase::Done { model_version } => format!("done, model {model_version}"),
         LearnPhase::Failed { reason } => format!("failed: {reason}"),
+        LearnPhase::Resumed { attempt } => format!("resumed after a restart (attempt {attempt})"),
     };
     line(Who::Learner, format!("{}: {phase}", l.label))
 }

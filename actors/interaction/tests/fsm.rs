@@ -593,6 +593,45 @@ fn i_learned_cuts_short_a_learning_line_still_being_spoken_and_only_that() {
 }
 
 #[test]
+fn a_lesson_resumed_after_the_learners_restart_is_said_whether_waited_for_or_not() {
+    let status = |phase| Event::Learner(LearnerStatus { request_id: 4, label: "multimeter".into(), phase });
+    // Still waited for: "I learned" becomes the interrupted-and-learned line.
+    let mut r = into("learning");
+    r.send(status(LearnPhase::Resumed { attempt: 2 }));
+    assert!(r.d.state().detail().contains("after a restart"), "{}", r.d.state().detail());
+    r.send(status(LearnPhase::Done { model_version: 2 }));
+    r.send(model(2, &["cell phone", "mouse", "cup", "multimeter"]));
+    let out = r.send(seen_v(2, vec![det("multimeter", 100.0, Some(METER))]));
+    assert_eq!(says(&out), ["I was interrupted while learning the multimeter; I have learned it now."]);
+
+    // The dialogue gave up waiting (timed out) before the restarted learner finished.
+    let mut r = into("learning");
+    let out = r.wait(r.cfg.timeouts.learn_ms + r.cfg.tick_ms);
+    assert!(!says(&out).is_empty(), "the timeout is said");
+    r.finish_speaking();
+    assert_eq!(r.name(), "Idle");
+    r.send(status(LearnPhase::Resumed { attempt: 2 }));
+    let out = r.send(status(LearnPhase::Done { model_version: 2 }));
+    assert_eq!(says(&out), ["I was interrupted while learning the multimeter; I have learned it now."]);
+    r.finish_speaking();
+    let out = says(&r.send(bring("multimeter")));
+    assert!(!out.is_empty() && !out.iter().any(|t| t.contains("know what")), "the class is known now: {out:?}");
+
+    // Resumed and failed again: said too, with what to do.
+    let mut r = into("learning");
+    r.wait(r.cfg.timeouts.learn_ms + r.cfg.tick_ms);
+    r.finish_speaking();
+    r.send(status(LearnPhase::Resumed { attempt: 3 }));
+    let out = r.send(status(LearnPhase::Failed { reason: "interrupted 3 times; giving up".into() }));
+    let said = says(&out);
+    assert_eq!(said.len(), 1, "{said:?}");
+    assert!(said[0].starts_with("I was interrupted while learning the multimeter and could not finish"), "{said:?}");
+    // Another request's ending, never resumed, is not ours to announce.
+    let out = r.send(Event::Learner(LearnerStatus { request_id: 9, label: "cup".into(), phase: LearnPhase::Done { model_version: 3 } }));
+    assert!(says(&out).is_empty());
+}
+
+#[test]
 fn every_wait_times_out_with_a_spoken_failure() {
     let t = InteractionConfig::default().timeouts;
     let cases = [
