@@ -11,7 +11,7 @@ use hri_sim::person_actor::{Outcome, PersonConfig, PersonHandle};
 use hri_sim::scenario::Scenario;
 use hri_sim::sim_world::SimWorld;
 use serde::{Deserialize, Serialize};
-use tracing::{error, info};
+use tracing::{error, info, warn};
 
 /// `deploy/zenoh/local.json5`, the default for `hri run`.
 const LOCAL_CONFIG: &str = include_str!("../zenoh/local.json5");
@@ -55,6 +55,10 @@ pub struct RoleConfig {
     /// Settings of each actor; see each crate's config type for the keys.
     #[serde(default)]
     pub actors: ActorConfigs,
+    /// Start although the Zenoh config listens beyond this host without mutual TLS and access
+    /// control (anyone who reaches the port could command the arm); logged at every start.
+    #[serde(default)]
+    pub insecure_network: bool,
 }
 
 /// `[actors.<name>]` tables of a role file; a missing table takes the actor's defaults.
@@ -274,6 +278,16 @@ pub async fn run(role: Role, config_path: Option<&Path>, zenoh_path: Option<&Pat
         Some(p) => config::from_file(p)?,
         None => zenoh::Config::from_json5(LOCAL_CONFIG).map_err(|e| anyhow::anyhow!("built-in config: {e}"))?,
     };
+    if let Some(endpoint) = config::unguarded_listen_endpoint(&zcfg) {
+        if !cfg.insecure_network {
+            bail!(
+                "the Zenoh config listens on {endpoint} without mutual TLS and access control: anyone who reaches it \
+                 could command the arm. Use deploy/zenoh/router-tls.json5 (deploy/DEPLOY.md, section 3), listen on \
+                 127.0.0.1 only, or set insecure_network = true in the role file to accept the risk"
+            );
+        }
+        warn!(%endpoint, "INSECURE: listening without mutual TLS and access control (insecure_network = true); anyone who reaches it can command the arm");
+    }
     let bus = Bus::open(zcfg, robot.clone()).await.context("opening the Zenoh session (is port 7447 taken? pass --zenoh)")?;
     let node = bus.node(&format!("supervisor-{}", role_name(role)))?;
     let _alive = node.alive().await?;

@@ -76,29 +76,53 @@ pub async fn topics(cfg: zenoh::Config, robot: RobotId, wait_ms: u64) -> Result<
 }
 
 /// Prints each message on `key_expr` as one JSON line; undecodable ones as an error line.
+/// Samples `hri echo` holds while its output is slow (a pipe nobody reads, a stopped
+/// terminal); later ones are dropped and counted instead of growing without bound.
+pub const ECHO_QUEUE: usize = 1024;
+
+/// Queues one sample for printing, or counts it dropped when `ECHO_QUEUE` are waiting.
+fn enqueue<T>(tx: &mpsc::Sender<T>, item: T, dropped: &std::sync::atomic::AtomicU64) {
+    if tx.try_send(item).is_err() {
+        dropped.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    }
+}
+
 pub async fn echo(cfg: zenoh::Config, key_expr: &str, count: Option<u64>, full: bool) -> Result<()> {
+    use std::sync::atomic::{AtomicU64, Ordering};
     let robot = hri_protocol::keys::split(key_expr).and_then(|(r, _, _)| RobotId::new(r).ok());
     let bus = open(cfg, robot.unwrap_or(RobotId::new("any")?)).await?;
-    let (tx, mut rx) = mpsc::unbounded_channel::<(String, Vec<u8>)>();
+    let (tx, mut rx) = mpsc::channel::<(String, Vec<u8>)>(ECHO_QUEUE);
+    let dropped = std::sync::Arc::new(AtomicU64::new(0));
+    let d2 = dropped.clone();
     let _sub = bus
         .session()
         .declare_subscriber(key_expr.to_owned())
         .callback(move |s: zenoh::sample::Sample| {
-            let _ = tx.send((s.key_expr().as_str().to_owned(), s.payload().to_bytes().into_owned()));
+            enqueue(&tx, (s.key_expr().as_str().to_owned(), s.payload().to_bytes().into_owned()), &d2);
         })
         .await
         .map_err(|e| anyhow::anyhow!("subscribe to {key_expr}: {e}"))?;
     let mut seen = 0u64;
+    let mut reported = 0u64;
     loop {
         let (key, bytes) = tokio::select! {
             m = rx.recv() => match m { Some(m) => m, None => break },
             _ = tokio::signal::ctrl_c() => break,
         };
+        let now = dropped.load(Ordering::Relaxed);
+        if now > reported {
+            eprintln!("{}", serde_json::json!({ "dropped": now - reported, "dropped_total": now, "why": "output slower than the messages" }));
+            reported = now;
+        }
         println!("{}", echo_line(&key, &bytes, full));
         seen += 1;
         if count.is_some_and(|n| seen >= n) {
             break;
         }
+    }
+    let total = dropped.load(Ordering::Relaxed);
+    if total > 0 {
+        eprintln!("{}", serde_json::json!({ "dropped_total": total }));
     }
     Ok(())
 }
@@ -123,6 +147,17 @@ pub fn echo_line(key: &str, bytes: &[u8], full: bool) -> serde_json::Value {
 mod tests {
     use super::*;
     use hri_protocol::{encode, Envelope, Message, Say};
+
+    #[test]
+    fn a_full_echo_queue_drops_and_counts_instead_of_growing() {
+        let (tx, mut rx) = mpsc::channel::<u32>(2);
+        let dropped = std::sync::atomic::AtomicU64::new(0);
+        for i in 0..5 {
+            enqueue(&tx, i, &dropped);
+        }
+        assert_eq!(dropped.load(std::sync::atomic::Ordering::Relaxed), 3);
+        assert_eq!((rx.try_recv().ok(), rx.try_recv().ok(), rx.try_recv().ok()), (Some(0), Some(1), None));
+    }
 
     #[test]
     fn echo_decodes_known_keys_and_reports_garbage() {

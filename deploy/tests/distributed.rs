@@ -339,7 +339,7 @@ async fn mutual_tls_and_access_control_guard_the_arm_and_the_model() {
 
     let on = operator.node("test-operator").expect("node");
     let r = on.robot().clone();
-    let (w, _subs) = Watch::start(&on, &["wam", "interaction"]).await;
+    let (w, _subs) = Watch::start(&on, &["wam", "interaction", "speech"]).await;
     let joints: Shared<[f64; 7]> = shared();
     let j2 = joints.clone();
     let _js = on.subscribe_with(&keys::arm_state(&r), move |e| {
@@ -369,6 +369,16 @@ async fn mutual_tls_and_access_control_guard_the_arm_and_the_model() {
     let passed = wait_for(Duration::from_secs(10), || (w.counter("interaction", "learner/model").map_or(0, |c| c.decode_errors) >= 1).then_some(())).await;
     assert!(passed.is_some(), "the gpu-host's message on the model key did not arrive");
 
+    // The dialogue is no way round the ACL: "bring me the cup" put on speech/inject by the
+    // operator or the gpu-host never reaches the speech actor (it made the arm hand over the cup).
+    let inject = keys::utterance_inject(&r);
+    let bring = hri_protocol::Utterance { id: 1, text: "bring me the cup".into(), source: hri_protocol::UtteranceSource::Typed };
+    for (who, node) in [("operator", &on), ("gpu-host", &gn)] {
+        node.publisher(&inject).await.expect("publisher").publish(&bring).await.expect("put");
+        tokio::time::sleep(Duration::from_millis(1500)).await;
+        assert_eq!(w.delivered("speech", "speech/inject"), 0, "{who}'s utterance reached the speech actor");
+    }
+
     let still = lock(&joints).clone();
     let moved = still.iter().map(|j| j.iter().zip(&rest).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max)).fold(0.0, f64::max);
     assert!(moved < 1e-6, "the arm moved by {moved} rad");
@@ -385,6 +395,10 @@ async fn mutual_tls_and_access_control_guard_the_arm_and_the_model() {
     })
     .await;
     assert!(moving.is_some(), "the accepted command did not move the arm");
+    // ... and may speak for the person: the refusals of the injected utterance are the ACL's.
+    an.publisher(&inject).await.expect("publisher").publish(&hri_protocol::Utterance { id: 2, text: "help".into(), source: hri_protocol::UtteranceSource::Typed }).await.expect("put");
+    let heard = wait_for(Duration::from_secs(10), || (w.delivered("speech", "speech/inject") >= 1).then_some(())).await;
+    assert!(heard.is_some(), "the robot-pc identity's utterance did not arrive");
     for b in [&admin, &gpu, &operator] {
         let _ = b.close().await;
     }
@@ -467,7 +481,8 @@ async fn two_network_namespaces_play_the_first_exchanges() {
     std::fs::write(&scenario, short_dialogue(0.5)).expect("write");
     let sim = format!("[sim]\nscenario = \"{}\"\nseed = 7\nperson = true\nexit_when_done = true\n", scenario.display());
     let (rc, gc) = (dir.path().join("robot-pc.toml"), dir.path().join("gpu-host.toml"));
-    std::fs::write(&rc, robot_pc_toml(robot, &rz, &sim)).expect("write");
+    // A plain router on a real interface: refused unless the role file accepts the risk.
+    std::fs::write(&rc, format!("insecure_network = true\n{}", robot_pc_toml(robot, &rz, &sim))).expect("write");
     std::fs::write(&gc, gpu_host_toml(robot, &gz, &dir.path().join("learner"), "")).expect("write");
     let _ = negatives();
     let (a, b) = (ns.names[0].clone(), ns.names[1].clone());
@@ -852,4 +867,36 @@ async fn a_failing_tts_is_parked_and_the_arm_runs_on() {
     assert!(status_of(&w, "wam").is_some_and(|s| s.parked.is_none()), "{:?}", status_of(&w, "wam"));
     robot_pc.terminate(Duration::from_secs(10));
     let _ = bus.close().await;
+}
+
+/// A robot PC whose Zenoh config is a plain router on every interface refuses to start
+/// (anyone on the network could command the arm: a Python client moved it 2.90 rad) unless
+/// the role file accepts the risk, and then says so in its log.
+#[test]
+fn a_plain_router_beyond_loopback_needs_an_explicit_opt_in() {
+    let dir = tempfile::tempdir().expect("dir");
+    let rz = dir.path().join("router.json5");
+    let port = port();
+    std::fs::write(&rz, router_json5(&format!("tcp/0.0.0.0:{port}"))).expect("write");
+    let rc = dir.path().join("robot-pc.toml");
+    std::fs::write(&rc, robot_pc_toml("pl1", &rz, "")).expect("write");
+    let out = std::process::Command::new(HRI)
+        .args(["run", "--role", "robot-pc", "--config"])
+        .arg(&rc)
+        .env("RUST_LOG", "warn")
+        .output()
+        .expect("run");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "started on a plain router: {err}");
+    assert!(err.contains("without mutual TLS and access control") && err.contains("insecure_network"), "{err}");
+
+    std::fs::write(&rc, format!("insecure_network = true\n{}", robot_pc_toml("pl1", &rz, ""))).expect("write");
+    let mut p = Proc::spawn("robot-pc", dir.path(), "robot-pc", &rc, &[]);
+    let warned = (0..100).any(|_| {
+        std::thread::sleep(Duration::from_millis(100));
+        p.tail().contains("INSECURE")
+    });
+    assert!(warned, "no INSECURE line\n{}", p.tail());
+    assert!(p.running(), "{}", p.tail());
+    p.terminate(Duration::from_secs(10));
 }
