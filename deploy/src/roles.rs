@@ -175,8 +175,9 @@ pub fn children(role: Role, bus: &Bus, cfg: &ActorConfigs) -> Vec<ChildSpec> {
             "detector" => {
                 // Beside its learner the detector applies only updates signed with its key.
                 let mut d = cfg.detector.clone();
-                if d.model_key.is_none() && role.actors().contains(&"learner") {
-                    d.model_key = Some(cfg.learner.model_key_path());
+                if role.actors().contains(&"learner") {
+                    d.model_key.get_or_insert_with(|| cfg.learner.model_key_path());
+                    d.head_cache.get_or_insert_with(|| cfg.learner.data_dir.join("detector-head.bin"));
                 }
                 Some(hri_detector::child_spec(b, d))
             }

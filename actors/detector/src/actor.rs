@@ -104,7 +104,18 @@ impl Actor for DetectorActor {
         let DetectorArgs { bus, cfg } = args;
         cfg.validate()?;
         let load_cfg = cfg.clone();
-        let engine = tokio::task::spawn_blocking(move || Engine::load(&load_cfg)).await??;
+        let (engine, restored) = tokio::task::spawn_blocking(move || {
+            let mut e = Engine::load(&load_cfg)?;
+            let restored = e.restore_head();
+            Ok::<_, crate::DetectorError>((e, restored))
+        })
+        .await??;
+        match &restored {
+            Some(UpdateOutcome::Applied { to, classes, .. }) => info!(version = to, classes, "head restored from the head cache"),
+            Some(other) => warn!(outcome = ?other, "head cache not used; the checkpoint's head serves until the learner's update"),
+            None => {}
+        }
+        let start_version = engine.version();
         if !engine.authenticates() {
             warn!("no model key configured: model updates from any peer are applied (set actors.detector.model_key)");
         }
@@ -137,7 +148,7 @@ impl Actor for DetectorActor {
             node,
             worker,
             stats: Arc::new(Stats::default()),
-            version: 0,
+            version: start_version,
             detections,
             collection_status,
             collection: None,

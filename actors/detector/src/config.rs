@@ -110,6 +110,10 @@ pub struct DetectorConfig {
     /// Within one learner instance (epoch), an update more than this many versions ahead of
     /// the head in use is refused as implausible.
     pub max_version_jump: u64,
+    /// Every applied model update is kept here (atomically) and applied again at start, so a
+    /// restarted detector serves the taught classes before the learner republishes; `None`:
+    /// it starts from the checkpoint's head. `hri run` sets it beside the learner.
+    pub head_cache: Option<PathBuf>,
 }
 
 impl Default for DetectorConfig {
@@ -138,6 +142,7 @@ impl Default for DetectorConfig {
             status_period_ms: 1000,
             model_key: None,
             max_version_jump: 1000,
+            head_cache: None,
         }
     }
 }

@@ -51,6 +51,7 @@ pub struct Engine {
     /// Only updates signed with it are applied; `None`: any.
     key: Option<ModelKey>,
     max_version_jump: u64,
+    head_cache: Option<std::path::PathBuf>,
     /// Fingerprint of the checkpoint's weights file (its sidecar's); `None` for a bare network.
     trunk: Option<String>,
     centroid: CentroidConfig,
@@ -96,6 +97,7 @@ impl Engine {
             epoch: 0,
             key,
             max_version_jump: cfg.max_version_jump,
+            head_cache: cfg.head_cache.clone(),
             trunk,
             centroid: cfg.centroid.clone(),
             max_containment: cfg.max_containment,
@@ -152,6 +154,40 @@ impl Engine {
             return Err(format!("{} classes for {} head rows", u.classes.len(), u.head.rows));
         }
         Ok(())
+    }
+
+    /// Applies the head kept in the head cache, if any (checked like any update: a cache
+    /// from another trunk, key or a damaged file is reported and the checkpoint's head serves).
+    pub fn restore_head(&mut self) -> Option<UpdateOutcome> {
+        let path = self.head_cache.clone()?;
+        let bytes = match std::fs::read(&path) {
+            Ok(b) => b,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return None,
+            Err(e) => return Some(UpdateOutcome::Rejected { version: 0, reason: format!("head cache {}: {e}", path.display()) }),
+        };
+        match hri_protocol::decode::<ModelUpdate>(&bytes) {
+            Ok(env) => Some(self.apply_update(&env.body)),
+            Err(e) => Some(UpdateOutcome::Rejected { version: 0, reason: format!("head cache {}: {e}", path.display()) }),
+        }
+    }
+
+    /// Keeps `u` (just applied) in the head cache: written to a temporary file, synced, renamed.
+    pub fn keep_head(&self, u: &ModelUpdate) -> Result<(), DetectorError> {
+        let Some(path) = &self.head_cache else { return Ok(()) };
+        let io = |source| DetectorError::Io { path: path.clone(), source };
+        let env = hri_protocol::Envelope::new("detector", 0, hri_protocol::envelope::now_ns(), u.clone());
+        let bytes = hri_protocol::encode(&env).map_err(|e| DetectorError::Worker(format!("head cache: {e}")))?;
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).map_err(io)?;
+        }
+        let tmp = path.with_extension("tmp");
+        {
+            use std::io::Write;
+            let mut f = std::fs::File::create(&tmp).map_err(io)?;
+            f.write_all(&bytes).map_err(io)?;
+            f.sync_all().map_err(io)?;
+        }
+        std::fs::rename(&tmp, path).map_err(io)
     }
 
     /// Whether updates must carry the model key's signature.

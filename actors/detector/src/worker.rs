@@ -196,7 +196,13 @@ fn run<F: Fn(WorkerEvent)>(shared: &Shared, engine: &mut Engine, sink: &F) {
         };
         for u in updates {
             let _span = info_span!("model_update", version = u.version).entered();
-            sink(WorkerEvent::Update(engine.apply_update(&u)));
+            let outcome = engine.apply_update(&u);
+            if matches!(outcome, UpdateOutcome::Applied { .. }) {
+                if let Err(e) = engine.keep_head(&u) {
+                    tracing::warn!(error = %e, "applied head not kept for the next start");
+                }
+            }
+            sink(WorkerEvent::Update(outcome));
         }
         if let Some((frame, handed)) = frame {
             let frame_id = frame.frame_id;

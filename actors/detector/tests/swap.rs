@@ -135,3 +135,40 @@ async fn only_updates_signed_with_the_model_key_go_in_ordered_by_epoch_then_vers
     mock.publish(&topic, &signed(update(2, &["cup", "pliers"], 2, 32, t), 5)).await.expect("publish");
     wait_stats(&actor, |s| s.updates_stale == 1).await;
 }
+
+/// A restarted detector serves the last applied head at once from its head cache (it served
+/// the checkpoint's base classes for about 4 s until the learner republished); a damaged
+/// cache is reported and the checkpoint's head serves.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_restarted_detector_serves_the_last_applied_head_from_its_cache() {
+    use hri_detector::DetectorConfig;
+    let (dir, ckpt) = tiny_checkpoint();
+    let trunk = hri_models::checkpoint::read_sidecar(&ckpt).expect("sidecar").weights_fnv1a64;
+    let cache = dir.path().join("cache/detector-head.bin");
+    let cfg = DetectorConfig { head_cache: Some(cache.clone()), ..test_config(ckpt) };
+    let (bus, mock) = actor_side_and_mock("det-cache").await;
+    let r = bus.robot().clone();
+    let kinect = keys::camera_frame(&r, CameraId::Kinect);
+    let mut out = mock.expect(&keys::detections(&r)).await.expect("expect");
+    let actor = spawn(&bus, cfg.clone()).await;
+    mock.publish(&keys::model_update(&r), &update(3, &["cup", "cell phone", "multimeter"], 3, 32, &trunk)).await.expect("publish");
+    wait_stats(&actor, |s| s.updates_applied == 1).await;
+    assert!(cache.exists(), "the applied head is kept");
+    actor.stop(None);
+    tokio::time::sleep(std::time::Duration::from_millis(300)).await;
+
+    let again = spawn(&bus, cfg.clone()).await;
+    mock.publish(&kinect, &identity_frame(1)).await.expect("frame");
+    let d = out.next_matching(WAIT, |d| d.frame_id == 1).await.expect("detections").body;
+    assert_eq!(d.model_version, 3, "the restarted detector starts with the cached head");
+    assert!(d.detections.iter().all(|x| x.label == "multimeter"), "{:?}", d.detections);
+    again.stop(None);
+    tokio::time::sleep(std::time::Duration::from_millis(300)).await;
+
+    std::fs::write(&cache, b"damaged").expect("write");
+    let third = spawn(&bus, cfg).await;
+    mock.publish(&kinect, &identity_frame(2)).await.expect("frame");
+    let d = out.next_matching(WAIT, |d| d.frame_id == 2).await.expect("detections").body;
+    assert_eq!(d.model_version, 0, "a damaged cache: the checkpoint's head");
+    third.stop(None);
+}
