@@ -756,7 +756,6 @@ async fn fuzz_every_key_while_the_dialogue_runs() {
 /// the 5 s it takes Zenoh to close a slow link). Prints the largest gaps before and during.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_suspended_subscriber_does_not_hold_up_the_arm_state_stream() {
-    use hri_protocol::keys;
     let _g = serial();
     let dir = tempfile::tempdir().expect("dir");
     let robot = "ss1";
@@ -770,15 +769,7 @@ async fn a_suspended_subscriber_does_not_hold_up_the_arm_state_stream() {
     let mut robot_pc = Proc::spawn("robot-pc", dir.path(), "robot-pc", &rc, &[]);
     let bus = observer(&endpoint, robot).await;
     let node = bus.node("test-observer").expect("node");
-    let states: Shared<std::time::Instant> = shared();
-    let s2 = states.clone();
-    let _st = node
-        .subscribe_with(&keys::arm_state(node.robot()), move |_| {
-            lock(&s2).push(std::time::Instant::now());
-            true
-        })
-        .await
-        .expect("state sub");
+    let (states, _st) = arm_state_arrivals(&node).await;
     let streaming = wait_for(Duration::from_secs(60), || (lock(&states).len() > 200).then_some(())).await;
     assert!(streaming.is_some(), "no arm state\n{}", robot_pc.tail());
 
@@ -824,7 +815,6 @@ async fn a_suspended_subscriber_does_not_hold_up_the_arm_state_stream() {
 /// stream run on (the process exited after 4.9 s).
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_failing_tts_is_parked_and_the_arm_runs_on() {
-    use hri_protocol::keys;
     let _g = serial();
     let dir = tempfile::tempdir().expect("dir");
     let robot = "tp1";
@@ -846,15 +836,7 @@ async fn a_failing_tts_is_parked_and_the_arm_runs_on() {
     let bus = observer(&endpoint, robot).await;
     let node = bus.node("test-observer").expect("node");
     let (w, _subs) = Watch::start(&node, &["tts", "wam"]).await;
-    let states: Shared<std::time::Instant> = shared();
-    let s2 = states.clone();
-    let _st = node
-        .subscribe_with(&keys::arm_state(node.robot()), move |_| {
-            lock(&s2).push(std::time::Instant::now());
-            true
-        })
-        .await
-        .expect("state sub");
+    let (states, _st) = arm_state_arrivals(&node).await;
     let parked = wait_for(Duration::from_secs(60), || status_of(&w, "tts").and_then(|s| s.parked)).await;
     let Some(reason) = parked else { panic!("tts never reported parked: {:?}\n{}", status_of(&w, "tts"), robot_pc.tail()) };
     assert!(reason.contains("tts"), "the reason names the actor: {reason}");

@@ -1155,6 +1155,7 @@ impl Dialogue {
         if let LearnPhase::Resumed { .. } = l.phase {
             self.resumed.insert(l.request_id, l.label.clone());
         }
+        // Ours: the request being waited for (or, before its id is known, its label).
         let waited_on = match &self.state {
             State::Learning { request: Some(r), .. } => *r == l.request_id,
             State::Learning { request: None, teach, .. } => teach.label == l.label,
@@ -1167,13 +1168,6 @@ impl Dialogue {
         let State::Learning { teach, request, phase, done_version, deadline, announce, .. } = &mut self.state else {
             return;
         };
-        let ours = match request {
-            Some(r) => *r == l.request_id,
-            None => teach.label == l.label,
-        };
-        if !ours {
-            return;
-        }
         *request = Some(l.request_id);
         let label = teach.label.clone();
         match l.phase {

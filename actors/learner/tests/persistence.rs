@@ -151,16 +151,21 @@ fn names(l: &Learner) -> Vec<String> {
     l.model().classes.iter().map(|c| c.name.clone()).collect()
 }
 
-#[test]
-fn a_damaged_bank_is_rebuilt_without_losing_a_taught_class_and_nothing_is_pruned() -> Result<(), LearnerError> {
+/// A data directory that keeps one version, with the multimeter and the pliers taught; its
+/// config and newest version.
+fn two_lessons_keeping_one_version() -> Result<(tempfile::TempDir, hri_learner::LearnerConfig, u64), LearnerError> {
     let dir = tempfile::tempdir().map_err(|e| LearnerError::io("tmp", e))?;
     let mut cfg = config(dir.path());
     cfg.keep_versions = 1;
     let (mut l, _) = Learner::open(cfg.clone())?;
     l.teach(&teach(1, "multimeter", [220, 220, 20], 6), &mut |_| {})?;
     l.teach(&teach(2, "pliers", [20, 220, 220], 6), &mut |_| {})?;
-    let v = l.model().version;
-    drop(l);
+    Ok((dir, cfg, l.model().version))
+}
+
+#[test]
+fn a_damaged_bank_is_rebuilt_without_losing_a_taught_class_and_nothing_is_pruned() -> Result<(), LearnerError> {
+    let (dir, cfg, v) = two_lessons_keeping_one_version()?;
     let bank: Vec<_> = std::fs::read_dir(dir.path().join("bank")).map_err(|e| LearnerError::io("bank", e))?.flatten().map(|e| e.path()).collect();
     let background = bank.iter().find(|p| p.to_string_lossy().contains("background")).cloned();
     let Some(background) = background else { return Err(LearnerError::Config(format!("no background file in {bank:?}"))) };
@@ -189,14 +194,7 @@ fn a_damaged_bank_is_rebuilt_without_losing_a_taught_class_and_nothing_is_pruned
 
 #[test]
 fn a_damaged_registry_or_head_falls_back_and_holds_pruning() -> Result<(), LearnerError> {
-    let dir = tempfile::tempdir().map_err(|e| LearnerError::io("tmp", e))?;
-    let mut cfg = config(dir.path());
-    cfg.keep_versions = 1;
-    let (mut l, _) = Learner::open(cfg.clone())?;
-    l.teach(&teach(1, "multimeter", [220, 220, 20], 6), &mut |_| {})?;
-    l.teach(&teach(2, "pliers", [20, 220, 220], 6), &mut |_| {})?;
-    let v = l.model().version;
-    drop(l);
+    let (dir, cfg, v) = two_lessons_keeping_one_version()?;
     let reg_path = dir.path().join(hri_learner::store::registry_name(v));
     // A class renamed in place: the registry still parses, its own checksum catches it.
     let text = std::fs::read_to_string(&reg_path).map_err(|e| LearnerError::io(&reg_path, e))?;

@@ -236,6 +236,20 @@ pub async fn observer(connect: &str, robot: &str) -> Bus {
     }
 }
 
+/// When each arm state reached `node`; keep the subscription alive.
+pub async fn arm_state_arrivals(node: &hri_bus::Node) -> (Shared<Instant>, hri_bus::Subscription) {
+    let states: Shared<Instant> = shared();
+    let s2 = states.clone();
+    let sub = node
+        .subscribe_with(&hri_protocol::keys::arm_state(node.robot()), move |_| {
+            lock(&s2).push(Instant::now());
+            true
+        })
+        .await
+        .expect("state sub");
+    (states, sub)
+}
+
 /// Polls `f` every 50 ms until it returns `Some`, or `timeout` passes.
 pub async fn wait_for<T>(timeout: Duration, mut f: impl FnMut() -> Option<T>) -> Option<T> {
     let deadline = Instant::now() + timeout;
