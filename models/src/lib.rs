@@ -9,6 +9,7 @@ pub mod config;
 pub mod dataset;
 pub mod detector;
 pub mod error;
+pub mod files;
 pub mod image;
 pub mod layers;
 pub mod localization;

@@ -182,11 +182,12 @@ impl Supervisor {
                 error!(child = %child.spec.name, error = %err, "parking a non-critical actor; the rest runs on without it");
                 if let Some(bus) = &state.bus {
                     bus.note_parked(&child.spec.name, &err.to_string());
-                    match bus.node(&child.spec.name) {
-                        Ok(node) => match node.spawn_status(Duration::from_secs(1)).await {
-                            Ok(task) => child.parked_status = Some(task),
-                            Err(e) => warn!(child = %child.spec.name, error = %e, "parked status not published"),
-                        },
+                    let task = match bus.node(&child.spec.name) {
+                        Ok(node) => node.spawn_status(Duration::from_secs(1)).await,
+                        Err(e) => Err(e),
+                    };
+                    match task {
+                        Ok(task) => child.parked_status = Some(task),
                         Err(e) => warn!(child = %child.spec.name, error = %e, "parked status not published"),
                     }
                 }

@@ -131,14 +131,18 @@ async fn restart_intensity_limit_stops_the_supervisor() {
     }
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_non_critical_actor_that_keeps_failing_is_parked_and_the_rest_runs_on() {
-    let (arm_store, voice_store): (Store, Store) = (Arc::default(), Arc::default());
-    let (a, v) = (arm_store.clone(), voice_store.clone());
+/// A supervisor of a critical "arm" and a non-critical "voice", two restarts allowed.
+async fn arm_and_voice() -> SupervisorHandle {
+    let (a, v): (Store, Store) = (Arc::default(), Arc::default());
     let arm = ChildSpec::new("arm", move || (Learner, a.clone()));
     let voice = ChildSpec::new("voice", move || (Learner, v.clone())).non_critical();
     assert!(arm.is_critical() && !voice.is_critical());
-    let sup = SupervisorHandle::start(vec![arm, voice], fast_policy(2), None).await.expect("start");
+    SupervisorHandle::start(vec![arm, voice], fast_policy(2), None).await.expect("start")
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_non_critical_actor_that_keeps_failing_is_parked_and_the_rest_runs_on() {
+    let sup = arm_and_voice().await;
     fail(&sup, "voice", 3).await;
     let mut parked = Vec::new();
     for _ in 0..200 {
@@ -163,11 +167,7 @@ async fn a_non_critical_actor_that_keeps_failing_is_parked_and_the_rest_runs_on(
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_critical_actor_that_keeps_failing_still_stops_the_supervisor() {
-    let (arm_store, voice_store): (Store, Store) = (Arc::default(), Arc::default());
-    let (a, v) = (arm_store.clone(), voice_store.clone());
-    let arm = ChildSpec::new("arm", move || (Learner, a.clone()));
-    let voice = ChildSpec::new("voice", move || (Learner, v.clone())).non_critical();
-    let sup = SupervisorHandle::start(vec![arm, voice], fast_policy(2), None).await.expect("start");
+    let sup = arm_and_voice().await;
     fail(&sup, "arm", 3).await;
     let result = tokio::time::timeout(Duration::from_secs(5), sup.wait()).await.expect("supervisor stops");
     assert!(matches!(result, Err(SupervisorError::IntensityExceeded { ref child, .. }) if child == "arm"), "{result:?}");

@@ -171,23 +171,12 @@ impl Engine {
         }
     }
 
-    /// Keeps `u` (just applied) in the head cache: written to a temporary file, synced, renamed.
+    /// Keeps `u` (just applied) in the head cache, replaced atomically.
     pub fn keep_head(&self, u: &ModelUpdate) -> Result<(), DetectorError> {
         let Some(path) = &self.head_cache else { return Ok(()) };
-        let io = |source| DetectorError::Io { path: path.clone(), source };
         let env = hri_protocol::Envelope::new("detector", 0, hri_protocol::envelope::now_ns(), u.clone());
         let bytes = hri_protocol::encode(&env).map_err(|e| DetectorError::Worker(format!("head cache: {e}")))?;
-        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir).map_err(io)?;
-        }
-        let tmp = path.with_extension("tmp");
-        {
-            use std::io::Write;
-            let mut f = std::fs::File::create(&tmp).map_err(io)?;
-            f.write_all(&bytes).map_err(io)?;
-            f.sync_all().map_err(io)?;
-        }
-        std::fs::rename(&tmp, path).map_err(io)
+        hri_models::files::atomic_write(path, &bytes).map_err(|e| DetectorError::Io { path: e.path, source: e.source })
     }
 
     /// Whether updates must carry the model key's signature.

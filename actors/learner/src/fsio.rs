@@ -1,32 +1,21 @@
 //! Crash-safe files: atomic replace (temp, fsync, rename, fsync dir) and checksummed binary
 //! containers for feature matrices and heads.
 
-use std::io::Write;
 use std::path::Path;
 
 use hri_models::checkpoint::Fnv64;
 
 use crate::error::LearnerError;
 
-/// Writes `bytes` to `path` so that a crash leaves either the old file or the new one.
+/// Writes `bytes` to `path` so that a crash leaves either the old file or the new one
+/// ([`hri_models::files::atomic_write`]).
 pub fn atomic_write(path: &Path, bytes: &[u8]) -> Result<(), LearnerError> {
-    let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    std::fs::create_dir_all(dir).map_err(|e| LearnerError::io(dir, e))?;
-    let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("file");
-    let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
-    {
-        let mut f = std::fs::File::create(&tmp).map_err(|e| LearnerError::io(&tmp, e))?;
-        f.write_all(bytes).map_err(|e| LearnerError::io(&tmp, e))?;
-        f.sync_all().map_err(|e| LearnerError::io(&tmp, e))?;
-    }
-    std::fs::rename(&tmp, path).map_err(|e| LearnerError::io(path, e))?;
-    sync_dir(dir)
+    hri_models::files::atomic_write(path, bytes).map_err(|e| LearnerError::io(&e.path, e.source))
 }
 
 /// Makes a rename or unlink in `dir` durable.
 pub fn sync_dir(dir: &Path) -> Result<(), LearnerError> {
-    let d = std::fs::File::open(dir).map_err(|e| LearnerError::io(dir, e))?;
-    d.sync_all().map_err(|e| LearnerError::io(dir, e))
+    hri_models::files::sync_dir(dir).map_err(|e| LearnerError::io(&e.path, e.source))
 }
 
 /// FNV-1a 64 of `bytes`, hex.

@@ -115,10 +115,7 @@ impl Learner {
                 let rebuild_bank = l.bank_damaged();
                 if rebuild_bank {
                     // The bank is derived from the base dataset: rebuilt, every taught class kept.
-                    let base = match &cfg.base_dataset {
-                        Some(ds) => build_base_bank(&detector, ds, &cfg, false)?,
-                        None => BaseBank::empty(detector.feature_dim(), detector.num_classes()),
-                    };
+                    let base = base_bank(&detector, &cfg)?;
                     for (i, f) in base.classes.into_iter().enumerate() {
                         if let (Some(b), Some(c)) = (l.bank.get_mut(i), l.registry.classes.get_mut(i)) {
                             *b = f;
@@ -140,13 +137,7 @@ impl Learner {
                 };
                 (m, rebuild_bank)
             }
-            None => {
-                let bank = match &cfg.base_dataset {
-                    Some(ds) => build_base_bank(&detector, ds, &cfg, false)?,
-                    None => BaseBank::empty(detector.feature_dim(), detector.num_classes()),
-                };
-                (base_state(&detector, bank)?, true)
-            }
+            None => (base_state(&detector, base_bank(&detector, &cfg)?)?, true),
         };
         let mut learner = Learner { cfg, detector, trunk, store: Some(store), model, rng };
         if fresh || learner.model.version < report.max_seen_version {
@@ -415,6 +406,14 @@ pub fn teach_crop(c: &hri_protocol::ImageCrop) -> Result<TeachCrop, LearnerError
 fn trunk_of(det: &Detector) -> Result<String, LearnerError> {
     det.trunk_id()
         .ok_or_else(|| LearnerError::Config("the detector has no checkpoint sidecar (trunk fingerprint unknown)".into()))
+}
+
+/// The base part of the negative bank: from `cfg.base_dataset`, else empty.
+fn base_bank(det: &Detector, cfg: &LearnerConfig) -> Result<BaseBank, LearnerError> {
+    match &cfg.base_dataset {
+        Some(ds) => build_base_bank(det, ds, cfg, false),
+        None => Ok(BaseBank::empty(det.feature_dim(), det.num_classes())),
+    }
 }
 
 fn base_state(det: &Detector, bank: BaseBank) -> Result<ModelState, LearnerError> {
