@@ -98,19 +98,15 @@ impl Learner {
         let detector = Detector::load(&cfg.checkpoint, tch::Device::Cpu)?;
         let trunk = trunk_of(&detector)?;
         let mut store = Store::open(&cfg.data_dir)?;
-        let (loaded, mut report) = store.load_latest(&trunk)?;
+        let (loaded, report) = store.load_latest(&trunk)?;
         let rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ report.max_seen_version.wrapping_mul(0x9E37_79B9_7F4A_7C15));
         let (model, fresh) = match loaded {
             Some(mut l) => {
                 if l.head.cols != detector.feature_dim() {
                     return Err(LearnerError::corrupt(store.dir(), format!("head of {} columns, trunk gives {} features", l.head.cols, detector.feature_dim())));
                 }
-                for (file, why) in &l.damaged {
+                for (file, why) in &report.damaged {
                     tracing::error!(file = %store.dir().join(file).display(), reason = %why, "damaged file: loaded without it, kept on disk");
-                }
-                report.damaged.clone_from(&l.damaged);
-                if !l.damaged.is_empty() {
-                    store.hold_prune(format!("{} damaged file(s) in version {}", l.damaged.len(), l.registry.version));
                 }
                 let rebuild_bank = l.bank_damaged();
                 if rebuild_bank {

@@ -268,9 +268,15 @@ impl Store {
                 Ok(l) if l.registry.trunk != trunk => {
                     return Err(LearnerError::TrunkMismatch { dir: self.dir.clone(), stored: l.registry.trunk, current: trunk.to_owned() })
                 }
-                Ok(l) => return Ok((Some(l), report)),
+                Ok(l) => {
+                    if !l.damaged.is_empty() {
+                        self.hold_prune(format!("{} damaged file(s) in version {}", l.damaged.len(), l.registry.version));
+                        report.damaged.clone_from(&l.damaged);
+                    }
+                    return Ok((Some(l), report));
+                }
                 Err(e) => {
-                    self.hold_prune.get_or_insert_with(|| format!("{} failed to load", path.display()));
+                    self.hold_prune(format!("{} failed to load", path.display()));
                     tracing::warn!(registry = %path.display(), error = %e, "skipping unusable registry; trying the previous one");
                     report.skipped.push((path, e.to_string()));
                 }
@@ -280,7 +286,7 @@ impl Store {
     }
 
     /// Holds pruning for the rest of this store's life (something failed to load).
-    pub fn hold_prune(&mut self, why: String) {
+    fn hold_prune(&mut self, why: String) {
         self.hold_prune.get_or_insert(why);
     }
 
