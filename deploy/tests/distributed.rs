@@ -227,8 +227,13 @@ async fn gpu_host_killed_while_training_comes_back_with_its_classes() {
         })
         .await
         .unwrap_or_else(|| panic!("no detections from the restarted gpu-host\n{}", gpu.tail()));
-        let classes = common::models_since(&w, models_before);
-        assert!(classes.iter().any(|(v, names)| *v >= v1 && names.iter().any(|n| n == "widget")), "widget lost: {classes:?}");
+        // The restarted detector may serve v1 from its head cache before the learner republishes:
+        // wait for the learner's own update, which must still carry the widget.
+        let republished = wait_for(Duration::from_secs(60), || {
+            common::models_since(&w, models_before).iter().any(|(v, names)| *v >= v1 && names.iter().any(|n| n == "widget")).then_some(())
+        })
+        .await;
+        assert!(republished.is_some(), "widget lost: {:?}", common::models_since(&w, models_before));
         let recovered = wait_for(Duration::from_secs(150), || w.learned(&label)).await;
         assert!(recovered.is_some(), "{label} not re-run after the restart\n{}", gpu.tail());
         let back = wait_for(Duration::from_secs(20), || {
