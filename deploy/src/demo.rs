@@ -88,7 +88,7 @@ fn load_scenario(name: &str) -> Result<Scenario> {
 }
 
 /// A path relative to the repository when it does not exist relative to the working directory.
-fn repo_path(p: &Path) -> PathBuf {
+pub(crate) fn repo_path(p: &Path) -> PathBuf {
     if p.is_relative() && !p.exists() {
         let alt = Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join(p);
         if alt.exists() {

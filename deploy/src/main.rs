@@ -4,6 +4,8 @@
 mod annotate;
 #[cfg(feature = "torch")]
 mod bench;
+#[cfg(feature = "torch")]
+mod eval_table;
 mod certs;
 mod console;
 mod demo;
@@ -54,6 +56,13 @@ enum Cmd {
     Say(hri_tts::cli::SayArgs),
     /// Make a CA and host certificates for Zenoh mutual TLS (see deploy/DEPLOY.md).
     Certs(certs::CertsArgs),
+    /// Print the robot PC router's access control, generated from the key table (paste it
+    /// into your router-tls.json5), or check a config's against it.
+    Acl {
+        /// Compare this Zenoh config's access_control with the generated one; exit 1 if it differs.
+        #[arg(long)]
+        check: Option<PathBuf>,
+    },
     /// Train the detector on a COCO-format dataset (writes .safetensors + .json sidecar).
     #[cfg(feature = "torch")]
     Train(hri_models::cli::TrainArgs),
@@ -77,6 +86,9 @@ enum Cmd {
 enum EvalCmd {
     /// AP at IoU 0.5, top-1 recognition, total accuracy and inference time on a COCO dataset.
     Detect(hri_models::cli::EvalDetectArgs),
+    /// Teach K novel classes one after another on N random tables and score every object on
+    /// the table from the fixed camera after each lesson (precision, recall, duplicates).
+    Table(eval_table::TableEvalArgs),
     #[command(flatten)]
     Learner(hri_learner::cli::EvalCommand),
 }
@@ -142,6 +154,20 @@ fn main() -> Result<()> {
         Cmd::Listen(args) => return hri_speech::cli::run(hri_speech::cli::SpeechCommand::Listen(args)).context("hri listen"),
         Cmd::Say(args) => return hri_tts::cli::run(hri_tts::cli::TtsCommand::Say(args)).context("hri say"),
         Cmd::Certs(args) => return certs::run(&args).context("hri certs"),
+        Cmd::Acl { check: None } => {
+            print!("{}", hri_bus::acl::access_control_json5());
+            return Ok(());
+        }
+        Cmd::Acl { check: Some(path) } => {
+            let cfg = hri_bus::config::from_file(&path).context("hri acl --check")?;
+            return match hri_bus::acl::differs_from_generated(&cfg) {
+                None => {
+                    println!("{}: access control is the generated one", path.display());
+                    Ok(())
+                }
+                Some(why) => anyhow::bail!("{}: access control differs from `hri acl`: {why}", path.display()),
+            };
+        }
         #[cfg(feature = "torch")]
         Cmd::Train(args) => return hri_models::cli::run(hri_models::cli::Command::Train(args)).context("hri train"),
         #[cfg(feature = "torch")]
@@ -149,6 +175,8 @@ fn main() -> Result<()> {
             let what = hri_models::cli::EvalCommand::Detect(args);
             return hri_models::cli::run(hri_models::cli::Command::Eval { what }).context("hri eval detect");
         }
+        #[cfg(feature = "torch")]
+        Cmd::Eval(EvalCmd::Table(args)) => return eval_table::run(&args).context("hri eval table"),
         #[cfg(feature = "torch")]
         Cmd::Eval(EvalCmd::Learner(cmd)) => return hri_learner::cli::run(cmd).context("hri eval"),
         #[cfg(feature = "torch")]

@@ -403,6 +403,21 @@ mod tests {
         }
         let z = config::from_file(&root.join("zenoh/router-tls.json5")).expect("router-tls");
         assert_eq!(z.get_json("access_control/enabled").expect("acl"), "true");
+        let stale = hri_bus::acl::differs_from_generated(&z);
+        assert_eq!(stale, None, "router-tls.json5's access control is not the key table's: paste `hri acl` into it");
+    }
+
+    #[test]
+    fn every_actor_a_role_starts_is_in_the_key_table_on_its_host() {
+        use hri_protocol::keys::{Host, ACTORS};
+        for (role, host) in [(Role::RobotPc, Host::RobotPc), (Role::GpuHost, Host::GpuHost)] {
+            let supervisor = format!("supervisor-{}", role_name(role));
+            for name in role.actors().iter().copied().chain([supervisor.as_str()]) {
+                assert!(ACTORS.contains(&(name, host)), "{name} of {} is not in keys::ACTORS on {host:?}", role_name(role));
+            }
+        }
+        assert!(ACTORS.contains(&(hri_sim::world_actor::WORLD_ACTOR, Host::RobotPc)));
+        assert!(ACTORS.contains(&(hri_sim::person_actor::PERSON_ACTOR, Host::RobotPc)));
     }
 
     #[test]

@@ -758,7 +758,8 @@ async fn fuzz_every_key_while_the_dialogue_runs() {
 /// A tool subscribed to everything and then suspended (SIGSTOP, as a laptop lid closing on
 /// `hri echo`) does not hold up the arm's state stream for a healthy subscriber: the arm's
 /// state and events drop at the stalled link instead of waiting for it (they waited up to
-/// the 5 s it takes Zenoh to close a slow link). Prints the largest gaps before and during.
+/// the 5 s it takes Zenoh to close a slow link once another peer's reliable control traffic
+/// has filled the stalled link's queue). Prints the largest gaps before and during.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_suspended_subscriber_does_not_hold_up_the_arm_state_stream() {
     let _g = serial();
@@ -788,11 +789,33 @@ async fn a_suspended_subscriber_does_not_hold_up_the_arm_state_stream() {
         .spawn()
         .expect("spawn echo");
     tokio::time::sleep(Duration::from_secs(3)).await;
+    // Another peer's reliable traffic at the control priority (as a busy dialogue's sentences
+    // and requests are): it fills the stalled link's queue, where a waiting publisher would
+    // wait up to 5 s before Zenoh closes the link.
+    let chatter = observer(&endpoint, robot).await;
+    let stop_chatter = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let chatter_task = {
+        let (session, stop) = (chatter.session().clone(), stop_chatter.clone());
+        let key = format!("hri/{robot}/test/chatter");
+        tokio::spawn(async move {
+            while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                let put = session
+                    .put(&key, vec![7u8; 48 * 1024])
+                    .congestion_control(zenoh::qos::CongestionControl::Block)
+                    .priority(zenoh::qos::Priority::InteractiveHigh);
+                let _ = put.await;
+                tokio::time::sleep(Duration::from_millis(20)).await;
+            }
+        })
+    };
     let t_stop = std::time::Instant::now();
     // SAFETY: signalling our own child process by its pid.
     assert_eq!(unsafe { libc::kill(echo.id() as i32, libc::SIGSTOP) }, 0, "SIGSTOP");
     tokio::time::sleep(Duration::from_secs(8)).await;
     let t_end = std::time::Instant::now();
+    stop_chatter.store(true, std::sync::atomic::Ordering::Relaxed);
+    let _ = tokio::time::timeout(Duration::from_secs(10), chatter_task).await;
+    let _ = chatter.close().await;
     // SAFETY: as above.
     unsafe { libc::kill(echo.id() as i32, libc::SIGCONT) };
     let _ = echo.kill();
@@ -800,8 +823,11 @@ async fn a_suspended_subscriber_does_not_hold_up_the_arm_state_stream() {
 
     let gap = |from: std::time::Instant, to: std::time::Instant| {
         let st = lock(&states);
-        let ts: Vec<u64> = st.iter().filter(|t| **t >= from && **t <= to).map(|t| t.duration_since(from).as_nanos() as u64).collect();
-        (ts.len(), max_gap_ms(&ts))
+        let mut ts: Vec<u64> = st.iter().filter(|t| **t >= from && **t <= to).map(|t| t.duration_since(from).as_nanos() as u64).collect();
+        let n = ts.len();
+        // A stream that stops and stays stopped: the silence up to the window's end is a gap.
+        ts.push(to.duration_since(from).as_nanos() as u64);
+        (n, max_gap_ms(&ts))
     };
     let (n0, before) = gap(t_stop - Duration::from_secs(3), t_stop);
     let (n1, during) = gap(t_stop, t_end);

@@ -61,30 +61,11 @@ kinds! {
 
 /// The message type published on `key` (one built by [`crate::keys`]), if any.
 pub fn kind_of_key(key: &str) -> Option<MessageKind> {
-    let (_, actor, topic) = split(key)?;
-    Some(match (actor, topic) {
-        ("kinect" | "eye_in_hand", "frame") => MessageKind::CameraFrame,
-        ("detector", "detections") => MessageKind::Detections,
-        ("mic", "audio") => MessageKind::AudioChunk,
-        ("speech", "inject" | "utterance") => MessageKind::Utterance,
-        ("speech", "intent") => MessageKind::IntentMsg,
-        ("tts", "say") => MessageKind::Say,
-        ("tts", "spoken") => MessageKind::Spoken,
-        ("skeleton", "body") => MessageKind::Skeleton,
-        ("gesture", "point") => MessageKind::PointingRequest,
-        ("gesture", "target") => MessageKind::PointingTarget,
-        ("wam", "command") => MessageKind::ArmRequest,
-        ("wam", "state") => MessageKind::ArmState,
-        ("wam", "event") => MessageKind::ArmEvent,
-        ("detector", "collect") => MessageKind::CollectRequest,
-        ("detector", "collection") => MessageKind::CollectionStatus,
-        ("learner", "teach") => MessageKind::TeachRequest,
-        ("learner", "progress") => MessageKind::LearnerStatus,
-        ("learner", "model") => MessageKind::ModelUpdate,
-        ("interaction", "state") => MessageKind::InteractionState,
-        (_, "status") => MessageKind::ActorStatus,
-        _ => return None,
-    })
+    if let Some(spec) = crate::keys::spec_of_key(key) {
+        return Some(spec.kind);
+    }
+    let (_, _, topic) = split(key)?;
+    (topic == crate::keys::STATUS_TOPIC).then_some(MessageKind::ActorStatus)
 }
 
 /// Replaces arrays longer than `max` (pixel buffers, weights) by a short description, so a

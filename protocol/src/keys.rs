@@ -3,6 +3,7 @@
 
 use std::marker::PhantomData;
 
+use crate::any::MessageKind;
 use crate::messages::*;
 use crate::Message;
 
@@ -85,8 +86,9 @@ impl<M> Clone for Topic<M> {
 }
 
 impl<M: Message> Topic<M> {
-    fn new(robot: &RobotId, actor: &str, topic: &str) -> Self {
-        Self { key: format!("{PREFIX}/{robot}/{actor}/{topic}"), _m: PhantomData }
+    fn of(robot: &RobotId, spec: &KeySpec) -> Self {
+        debug_assert!(spec.kind.name() == M::NAME && spec.pattern == Pattern::PubSub, "{} is not a topic of {}", spec.path(), M::NAME);
+        Self { key: spec.key(robot), _m: PhantomData }
     }
 
     /// The full key expression.
@@ -109,8 +111,9 @@ impl<Q, R> Clone for Service<Q, R> {
 }
 
 impl<Q: Message, R: Message> Service<Q, R> {
-    fn new(robot: &RobotId, actor: &str, topic: &str) -> Self {
-        Self { key: format!("{PREFIX}/{robot}/{actor}/{topic}"), _m: PhantomData }
+    fn of(robot: &RobotId, spec: &KeySpec) -> Self {
+        debug_assert!(spec.kind.name() == Q::NAME && spec.pattern == Pattern::Query, "{} is not a service of {}", spec.path(), Q::NAME);
+        Self { key: spec.key(robot), _m: PhantomData }
     }
 
     pub fn key(&self) -> &str {
@@ -118,119 +121,247 @@ impl<Q: Message, R: Message> Service<Q, R> {
     }
 }
 
+/// The host whose processes write a key (publish on it, serve it, hold its liveliness token),
+/// as named by its certificate's common name in a mutual-TLS deployment.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Host {
+    /// The arm, the cameras, the microphone and everything that talks to the person.
+    RobotPc,
+    /// The detector and the learner.
+    GpuHost,
+}
+
+impl Host {
+    pub const ALL: [Host; 2] = [Host::RobotPc, Host::GpuHost];
+
+    /// The identity (certificate common name, role name) of the host.
+    pub fn identity(self) -> &'static str {
+        match self {
+            Host::RobotPc => "robot-pc",
+            Host::GpuHost => "gpu-host",
+        }
+    }
+}
+
+/// How a key is used.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Pattern {
+    /// Published by the writer, read by anyone.
+    PubSub,
+    /// Served by the writer, queried by the caller.
+    Query,
+}
+
+/// One row of the key table `hri/<robot>/<actor>/<topic>`: the message on it and who may
+/// write it. Key builders, decoding by key and the router's access control all read it.
+#[derive(Debug, Clone, Copy)]
+pub struct KeySpec {
+    pub actor: &'static str,
+    pub topic: &'static str,
+    /// The message published, or the query of a service.
+    pub kind: MessageKind,
+    pub pattern: Pattern,
+    /// Publishes it, or serves it.
+    pub writer: Host,
+    /// For a service: the host whose actors query it.
+    pub caller: Option<Host>,
+    pub about: &'static str,
+}
+
+impl KeySpec {
+    /// `<actor>/<topic>`, the key without `hri/<robot>/`.
+    pub fn path(&self) -> String {
+        format!("{}/{}", self.actor, self.topic)
+    }
+
+    /// The key for one robot.
+    pub fn key(&self, robot: &RobotId) -> String {
+        format!("{PREFIX}/{robot}/{}/{}", self.actor, self.topic)
+    }
+}
+
+const fn row(actor: &'static str, topic: &'static str, kind: MessageKind, writer: Host, about: &'static str) -> KeySpec {
+    KeySpec { actor, topic, kind, pattern: Pattern::PubSub, writer, caller: None, about }
+}
+
+const fn service(actor: &'static str, topic: &'static str, kind: MessageKind, writer: Host, caller: Host, about: &'static str) -> KeySpec {
+    KeySpec { actor, topic, kind, pattern: Pattern::Query, writer, caller: Some(caller), about }
+}
+
+use Host::{GpuHost, RobotPc};
+
+/// Every key of one robot but the per-actor status and liveliness keys ([`ACTORS`]).
+pub const KEYS: &[KeySpec] = &[
+    row("kinect", "frame", MessageKind::CameraFrame, RobotPc, "RGB-D frames of the workbench camera"),
+    row("eye_in_hand", "frame", MessageKind::CameraFrame, RobotPc, "RGB-D frames of the wrist camera"),
+    row("detector", "detections", MessageKind::Detections, GpuHost, "detections with 3D centroids"),
+    row("mic", "audio", MessageKind::AudioChunk, RobotPc, "microphone PCM for the speech actor"),
+    row("speech", "inject", MessageKind::Utterance, RobotPc, "typed or simulated text for the speech actor to parse"),
+    row("speech", "utterance", MessageKind::Utterance, RobotPc, "every utterance heard or given"),
+    row("speech", "intent", MessageKind::IntentMsg, RobotPc, "parsed intents"),
+    row("tts", "say", MessageKind::Say, RobotPc, "sentences for the robot to say"),
+    row("tts", "spoken", MessageKind::Spoken, RobotPc, "finished or failed sentences"),
+    row("skeleton", "body", MessageKind::Skeleton, RobotPc, "skeletons from the skeleton tracker"),
+    service("gesture", "point", MessageKind::PointingRequest, RobotPc, RobotPc, "what the person points at"),
+    row("gesture", "target", MessageKind::PointingTarget, RobotPc, "pointing targets, answered or from a steady pose"),
+    service("wam", "command", MessageKind::ArmRequest, RobotPc, RobotPc, "arm motions"),
+    row("wam", "state", MessageKind::ArmState, RobotPc, "arm state at the control rate"),
+    row("wam", "event", MessageKind::ArmEvent, RobotPc, "motion events"),
+    row("detector", "collect", MessageKind::CollectRequest, RobotPc, "start a collection of teaching crops"),
+    row("detector", "collection", MessageKind::CollectionStatus, GpuHost, "collection progress"),
+    service("learner", "teach", MessageKind::TeachRequest, GpuHost, GpuHost, "teach requests"),
+    row("learner", "progress", MessageKind::LearnerStatus, GpuHost, "learning progress"),
+    row("learner", "model", MessageKind::ModelUpdate, GpuHost, "new classification heads"),
+    row("interaction", "state", MessageKind::InteractionState, RobotPc, "dialogue state"),
+];
+
+/// The topic of every actor's bus health, `hri/<robot>/<actor>/status`.
+pub const STATUS_TOPIC: &str = "status";
+/// The liveliness token of every running actor, `hri/<robot>/<actor>/alive`.
+pub const ALIVE_TOPIC: &str = "alive";
+
+/// Every actor that `hri run` starts (in start order within a host), with the host it runs
+/// on in a two-host deployment; each writes its own status and liveliness keys.
+pub const ACTORS: &[(&str, Host)] = &[
+    ("wam", RobotPc),
+    ("gesture", RobotPc),
+    ("speech", RobotPc),
+    ("tts", RobotPc),
+    ("interaction", RobotPc),
+    ("sim-world", RobotPc),
+    ("sim-person", RobotPc),
+    ("supervisor-robot-pc", RobotPc),
+    ("detector", GpuHost),
+    ("learner", GpuHost),
+    ("supervisor-gpu-host", GpuHost),
+];
+
+fn spec(actor: &str, topic: &str) -> &'static KeySpec {
+    match KEYS.iter().find(|k| k.actor == actor && k.topic == topic) {
+        Some(k) => k,
+        None => unreachable!("{actor}/{topic} is not in KEYS"),
+    }
+}
+
+/// The table row of a key built for any robot, if it is one.
+pub fn spec_of_key(key: &str) -> Option<&'static KeySpec> {
+    let (_, actor, topic) = split(key)?;
+    KEYS.iter().find(|k| k.actor == actor && k.topic == topic)
+}
+
 /// RGB-D frames of one camera: `hri/<robot>/<kinect|eye_in_hand>/frame`.
 pub fn camera_frame(robot: &RobotId, camera: CameraId) -> Topic<CameraFrame> {
-    Topic::new(robot, camera.as_str(), "frame")
+    Topic::of(robot, spec(camera.as_str(), "frame"))
 }
 
 /// Detections with centroids: `hri/<robot>/detector/detections`.
 pub fn detections(robot: &RobotId) -> Topic<Detections> {
-    Topic::new(robot, "detector", "detections")
+    Topic::of(robot, spec("detector", "detections"))
 }
 
 /// Microphone PCM for the speech actor: `hri/<robot>/mic/audio`.
 pub fn audio(robot: &RobotId) -> Topic<AudioChunk> {
-    Topic::new(robot, "mic", "audio")
+    Topic::of(robot, spec("mic", "audio"))
 }
 
 /// Typed or simulated text for the speech actor to parse: `hri/<robot>/speech/inject`.
 pub fn utterance_inject(robot: &RobotId) -> Topic<Utterance> {
-    Topic::new(robot, "speech", "inject")
+    Topic::of(robot, spec("speech", "inject"))
 }
 
 /// Every utterance the speech actor heard or was given: `hri/<robot>/speech/utterance`.
 pub fn utterance(robot: &RobotId) -> Topic<Utterance> {
-    Topic::new(robot, "speech", "utterance")
+    Topic::of(robot, spec("speech", "utterance"))
 }
 
 /// Parsed intents: `hri/<robot>/speech/intent`.
 pub fn intent(robot: &RobotId) -> Topic<IntentMsg> {
-    Topic::new(robot, "speech", "intent")
+    Topic::of(robot, spec("speech", "intent"))
 }
 
 /// Sentences for the robot to say: `hri/<robot>/tts/say`.
 pub fn say(robot: &RobotId) -> Topic<Say> {
-    Topic::new(robot, "tts", "say")
+    Topic::of(robot, spec("tts", "say"))
 }
 
 /// Finished (or failed) sentences: `hri/<robot>/tts/spoken`.
 pub fn spoken(robot: &RobotId) -> Topic<Spoken> {
-    Topic::new(robot, "tts", "spoken")
+    Topic::of(robot, spec("tts", "spoken"))
 }
 
 /// Skeletons from any skeleton tracker: `hri/<robot>/skeleton/body`.
 pub fn skeleton(robot: &RobotId) -> Topic<Skeleton> {
-    Topic::new(robot, "skeleton", "body")
+    Topic::of(robot, spec("skeleton", "body"))
 }
 
 /// Ask what the person points at: `hri/<robot>/gesture/point`.
 pub fn pointing(robot: &RobotId) -> Service<PointingRequest, PointingTarget> {
-    Service::new(robot, "gesture", "point")
+    Service::of(robot, spec("gesture", "point"))
 }
 
 /// Pointing targets, answered or from a steady pose: `hri/<robot>/gesture/target`.
 pub fn pointing_target(robot: &RobotId) -> Topic<PointingTarget> {
-    Topic::new(robot, "gesture", "target")
+    Topic::of(robot, spec("gesture", "target"))
 }
 
 /// Arm motions: `hri/<robot>/wam/command`.
 pub fn arm_command(robot: &RobotId) -> Service<ArmRequest, ArmReply> {
-    Service::new(robot, "wam", "command")
+    Service::of(robot, spec("wam", "command"))
 }
 
 /// Arm state at the control rate: `hri/<robot>/wam/state`.
 pub fn arm_state(robot: &RobotId) -> Topic<ArmState> {
-    Topic::new(robot, "wam", "state")
+    Topic::of(robot, spec("wam", "state"))
 }
 
 /// Motion events: `hri/<robot>/wam/event`.
 pub fn arm_event(robot: &RobotId) -> Topic<ArmEvent> {
-    Topic::new(robot, "wam", "event")
+    Topic::of(robot, spec("wam", "event"))
 }
 
 /// Start a collection of teaching crops: `hri/<robot>/detector/collect`.
 pub fn collect(robot: &RobotId) -> Topic<CollectRequest> {
-    Topic::new(robot, "detector", "collect")
+    Topic::of(robot, spec("detector", "collect"))
 }
 
 /// Collection progress: `hri/<robot>/detector/collection`.
 pub fn collection_status(robot: &RobotId) -> Topic<CollectionStatus> {
-    Topic::new(robot, "detector", "collection")
+    Topic::of(robot, spec("detector", "collection"))
 }
 
 /// Teach requests: `hri/<robot>/learner/teach`.
 pub fn teach(robot: &RobotId) -> Service<TeachRequest, TeachReply> {
-    Service::new(robot, "learner", "teach")
+    Service::of(robot, spec("learner", "teach"))
 }
 
 /// Learning progress: `hri/<robot>/learner/progress`.
 pub fn learner_status(robot: &RobotId) -> Topic<LearnerStatus> {
-    Topic::new(robot, "learner", "progress")
+    Topic::of(robot, spec("learner", "progress"))
 }
 
 /// New classification heads: `hri/<robot>/learner/model`.
 pub fn model_update(robot: &RobotId) -> Topic<ModelUpdate> {
-    Topic::new(robot, "learner", "model")
+    Topic::of(robot, spec("learner", "model"))
 }
 
 /// Dialogue state: `hri/<robot>/interaction/state`.
 pub fn interaction_state(robot: &RobotId) -> Topic<InteractionState> {
-    Topic::new(robot, "interaction", "state")
+    Topic::of(robot, spec("interaction", "state"))
 }
 
 /// Bus health of one actor: `hri/<robot>/<actor>/status`.
 pub fn actor_status(robot: &RobotId, actor: &ActorName) -> Topic<ActorStatus> {
-    Topic::new(robot, actor.as_str(), "status")
+    Topic { key: format!("{PREFIX}/{robot}/{actor}/{STATUS_TOPIC}"), _m: PhantomData }
 }
 
 /// Liveliness token of one actor: `hri/<robot>/<actor>/alive`.
 pub fn liveliness(robot: &RobotId, actor: &ActorName) -> String {
-    format!("{PREFIX}/{robot}/{actor}/alive")
+    format!("{PREFIX}/{robot}/{actor}/{ALIVE_TOPIC}")
 }
 
 /// Every liveliness token of a robot, for `hri topics`.
 pub fn liveliness_all(robot: &RobotId) -> String {
-    format!("{PREFIX}/{robot}/*/alive")
+    format!("{PREFIX}/{robot}/*/{ALIVE_TOPIC}")
 }
 
 /// Everything a robot publishes.
@@ -262,6 +393,21 @@ mod tests {
         assert_eq!(split("ros/wam1/wam/state"), None);
         let a = ActorName::new("tts").expect("actor");
         assert_eq!(liveliness(&r, &a), "hri/wam1/tts/alive");
+    }
+
+    #[test]
+    fn every_table_key_is_unique_and_decodes_to_its_row() {
+        let r = RobotId::new("wam1").expect("robot");
+        for (i, k) in KEYS.iter().enumerate() {
+            assert!(KEYS[..i].iter().all(|o| o.path() != k.path()), "{} twice", k.path());
+            assert!(check_segment("actor", k.actor).is_ok() && check_segment("topic", k.topic).is_ok(), "{}", k.path());
+            assert_eq!(spec_of_key(&k.key(&r)).map(KeySpec::path), Some(k.path()));
+            assert_eq!(k.caller.is_some(), k.pattern == Pattern::Query, "{}", k.path());
+            assert!(k.topic != STATUS_TOPIC && k.topic != ALIVE_TOPIC, "{} is an actor's own key", k.path());
+        }
+        for (i, (a, _)) in ACTORS.iter().enumerate() {
+            assert!(ActorName::new(a).is_ok() && ACTORS[..i].iter().all(|(o, _)| o != a), "{a}");
+        }
     }
 
     #[test]

@@ -344,3 +344,14 @@ fn a_crop_object_box_outside_the_crop_is_refused() {
         assert!(err.to_string().contains("object"), "{err}");
     }
 }
+
+#[test]
+fn the_readme_key_table_lists_every_key_of_the_table() {
+    let readme = std::fs::read_to_string(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../README.md")).expect("README");
+    for k in keys::KEYS {
+        assert!(readme.contains(&format!("`hri/<r>/{}`", k.path())), "README's key table lacks hri/<r>/{}", k.path());
+    }
+    for topic in [keys::STATUS_TOPIC, keys::ALIVE_TOPIC] {
+        assert!(readme.contains(&format!("`hri/<r>/<actor>/{topic}`")), "README's key table lacks {topic}");
+    }
+}

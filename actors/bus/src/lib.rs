@@ -2,6 +2,7 @@
 //! validated messages into ractor actors, typed queries, liveliness tokens, per-key error
 //! counters, the process supervisor, and `MockPeer` for testing one actor alone.
 
+pub mod acl;
 mod bus;
 pub mod config;
 mod counters;

@@ -1,0 +1,553 @@
+//! `hri eval table`: the learner's quality where a person sees it. On N random tables (3-6
+//! base objects and K novel ones at seeded free spots) the K novel classes are taught one
+//! after another as the live system teaches them (helix crops of the object, its crop and the
+//! whole view from the fixed camera with the depth proposals, the negative bank), and before
+//! the first and after each lesson the robot's detector labels the fixed camera's view:
+//! precision and recall of labelled boxes against the simulator's ground truth (IoU 0.5, the
+//! detector's score threshold), duplicates per object, boxes on objects not yet taught, the
+//! taught objects' top-1; after the last lesson, other instances of the taught classes.
+
+use std::io::Write;
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{bail, Context, Result};
+use hri_detector::collect::{fixed_crop, proposals_in_window};
+use hri_detector::{DetectorConfig, Engine, UpdateOutcome};
+use hri_learner::learner::{build_base_bank, BaseBank};
+use hri_learner::plot::{box_plot, BoxSeries};
+use hri_learner::{Learner, LearnerConfig};
+use hri_protocol::{BBox, CameraFrame, CameraId, Detection, ImageCrop, TeachRequest, MAX_CROPS, MAX_CROP_SIDE, UNKNOWN_OBJECT};
+use hri_sim::camera::{helix_views, Camera, Intrinsics};
+use hri_sim::render_worker::to_camera_frame;
+use hri_sim::scene::{SceneObject, SceneSpec};
+use hri_sim::{catalog, Renderer, World};
+use rand::seq::SliceRandom;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+
+/// Options of `hri eval table`.
+#[derive(Debug, clap::Args)]
+pub struct TableEvalArgs {
+    /// Number of random tables.
+    #[arg(long, default_value_t = 10)]
+    pub n: usize,
+    /// Novel classes taught on each table, one after another (1 to 10).
+    #[arg(long, default_value_t = 3)]
+    pub k: usize,
+    /// Seed of the run: table i uses `hri_sim::tables::table_seed(seed, i)`.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Eye-in-hand views per collection (the live helix takes 10).
+    #[arg(long, default_value_t = 10)]
+    pub views: usize,
+    /// Output folder: table.csv, summary.json, summary.md, table.png, one annotated PNG per table.
+    #[arg(long, default_value = "results/eval-table")]
+    pub out: PathBuf,
+    /// Folder of the negative bank's base scenes, rendered once and reused (default: OUT).
+    #[arg(long)]
+    pub bank: Option<PathBuf>,
+}
+
+/// IoU at which a box counts as an object's.
+pub const MATCH_IOU: f32 = 0.5;
+/// Fewest and most base objects on a table.
+const BASE_OBJECTS: (usize, usize) = (3, 6);
+/// Most novel classes per table.
+pub const MAX_K: usize = 10;
+
+/// One object of the fixed camera's view, as the simulator knows it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Truth {
+    pub class: String,
+    pub bbox: BBox,
+    /// The model has the class (a base class, or one taught so far).
+    pub known: bool,
+    /// Taught on this table so far.
+    pub taught: bool,
+}
+
+/// How one view's labelled boxes compare with its objects.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct Score {
+    /// Boxes with a class label (depth blobs labelled "unknown object" are not counted).
+    pub labelled: usize,
+    /// Labelled boxes on an object of their class, one per object.
+    pub correct: usize,
+    /// Objects of a class the model has.
+    pub known: usize,
+    /// Of those, objects with a correct box.
+    pub found: usize,
+    /// Boxes beyond the first on one object, whatever their labels.
+    pub duplicates: usize,
+    /// Labelled boxes on objects of classes the model does not have (not yet taught).
+    pub on_untaught: usize,
+    /// Taught objects in view, and those whose best box carries their label.
+    pub taught: usize,
+    pub taught_top1: usize,
+}
+
+impl Score {
+    fn add(&mut self, o: &Score) {
+        self.labelled += o.labelled;
+        self.correct += o.correct;
+        self.known += o.known;
+        self.found += o.found;
+        self.duplicates += o.duplicates;
+        self.on_untaught += o.on_untaught;
+        self.taught += o.taught;
+        self.taught_top1 += o.taught_top1;
+    }
+
+    pub fn precision(&self) -> f64 {
+        ratio(self.correct, self.labelled)
+    }
+
+    pub fn recall(&self) -> f64 {
+        ratio(self.found, self.known)
+    }
+}
+
+fn ratio(a: usize, b: usize) -> f64 {
+    if b == 0 {
+        f64::NAN
+    } else {
+        a as f64 / b as f64
+    }
+}
+
+fn iou(a: &BBox, b: &BBox) -> f32 {
+    let w = (a.x + a.w).min(b.x + b.w) - a.x.max(b.x);
+    let h = (a.y + a.h).min(b.y + b.h) - a.y.max(b.y);
+    if w <= 0.0 || h <= 0.0 {
+        return 0.0;
+    }
+    let i = w * h;
+    i / (a.w * a.h + b.w * b.h - i)
+}
+
+/// Scores `dets` against `truth`: each box (best score first) belongs to the object it
+/// overlaps most at IoU >= [`MATCH_IOU`]; the first box of its object's class on an object
+/// is correct, any further box on that object a duplicate; a box on no object, or with
+/// another label, is wrong.
+pub fn score(dets: &[Detection], truth: &[Truth]) -> Score {
+    let mut order: Vec<&Detection> = dets.iter().collect();
+    order.sort_by(|a, b| b.score.total_cmp(&a.score));
+    let mut s = Score { known: truth.iter().filter(|t| t.known).count(), taught: truth.iter().filter(|t| t.taught).count(), ..Score::default() };
+    let mut boxes_on = vec![0usize; truth.len()];
+    let mut found = vec![false; truth.len()];
+    for d in order {
+        let labelled = d.label != UNKNOWN_OBJECT;
+        s.labelled += usize::from(labelled);
+        let best = truth.iter().enumerate().map(|(i, t)| (i, iou(&d.bbox, &t.bbox))).filter(|(_, v)| *v >= MATCH_IOU).max_by(|a, b| a.1.total_cmp(&b.1));
+        let Some((i, _)) = best else { continue };
+        let t = &truth[i];
+        boxes_on[i] += 1;
+        if boxes_on[i] > 1 {
+            s.duplicates += 1;
+        }
+        if !labelled {
+            continue;
+        }
+        if !t.known {
+            s.on_untaught += 1;
+        } else if d.label == t.class && !found[i] {
+            found[i] = true;
+            s.correct += 1;
+        }
+        if t.taught && boxes_on[i] == 1 && d.label == t.class {
+            s.taught_top1 += 1;
+        }
+    }
+    s.found = found.iter().filter(|f| **f).count();
+    s
+}
+
+/// One CSV row: a table before its first lesson (step 0) or after lesson `step`.
+#[derive(Debug, Clone, Serialize)]
+struct Row {
+    table: usize,
+    seed: u64,
+    step: usize,
+    taught: String,
+    #[serde(flatten)]
+    score: Score,
+    teach_ms: f64,
+    error: String,
+}
+
+/// A random table with `k` novel objects.
+struct EvalTable {
+    world: World,
+    /// The novel classes, in teaching order.
+    novel: Vec<String>,
+}
+
+fn random_table(seed: u64, k: usize) -> Result<EvalTable> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0xE7A1_7AB1_E000_0001);
+    let mut base = catalog::base_classes();
+    base.shuffle(&mut rng);
+    let mut novel = catalog::novel_classes();
+    novel.shuffle(&mut rng);
+    let novel: Vec<String> = novel.iter().take(k).map(|c| c.name.to_owned()).collect();
+    let mut n_base = rng.gen_range(BASE_OBJECTS.0..=BASE_OBJECTS.1);
+    loop {
+        let mut objects: Vec<SceneObject> = base.iter().take(n_base).map(|c| SceneObject { class: c.name.into(), name: None, at: None, yaw_deg: None }).collect();
+        for n in &novel {
+            let at = rng.gen_range(0..=objects.len());
+            objects.insert(at, SceneObject { class: n.clone(), name: None, at: None, yaw_deg: None });
+        }
+        match (SceneSpec { seed, robot_base: true, objects }).build(None) {
+            Ok(built) => return Ok(EvalTable { world: built.world, novel }),
+            // A crowded table: one base object fewer.
+            Err(e) if n_base > 0 && e.to_string().contains("no free spot") => n_base -= 1,
+            Err(e) => return Err(e).with_context(|| format!("table seed {seed}")),
+        }
+    }
+}
+
+fn protocol_box(b: &[f64; 4]) -> BBox {
+    BBox { x: b[0] as f32, y: b[1] as f32, w: b[2] as f32, h: b[3] as f32 }
+}
+
+/// The fixed camera's frame of `world` and its objects.
+fn kinect_view(renderer: &Renderer, world: &World, frame_id: u64) -> (CameraFrame, Vec<(u32, String, BBox)>) {
+    let cam = Camera::fixed(Intrinsics::square(400));
+    let f = renderer.render(world, &cam);
+    let objects = f.objects.iter().map(|o| (o.instance_id, o.class_name.clone(), protocol_box(&o.bbox))).collect();
+    (to_camera_frame(CameraId::Kinect, frame_id, 0, &cam, &f.image), objects)
+}
+
+/// The teach request the live detector would send for instance `id`: a crop per helix view
+/// the object is seen in, its crop in the fixed camera's view, and that view as the scene
+/// with the depth proposals in it. Boxes are the simulator's (the live collection tracks them).
+fn teach_request(renderer: &Renderer, world: &World, id: u32, label: &str, kinect: &CameraFrame, views: usize, dcfg: &DetectorConfig, request_id: u64) -> Result<TeachRequest> {
+    let Some(obj) = world.objects.iter().find(|o| o.instance_id == id) else { bail!("instance {id} is not on the table") };
+    let (r, pitch, turns) = hri_sim::dataset::HELIX;
+    let k = Intrinsics::square(400);
+    let mut crops: Vec<ImageCrop> = Vec::new();
+    for (j, pose) in helix_views(&obj.center(), r, pitch, turns, views).iter().enumerate() {
+        let cam = Camera { intrinsics: k, pose: *pose };
+        let f = renderer.render(world, &cam);
+        let Some(o) = f.objects.iter().find(|o| o.instance_id == id) else { continue };
+        let frame = to_camera_frame(CameraId::EyeInHand, j as u64 + 1, 0, &cam, &f.image);
+        if let Some(c) = fixed_crop(&frame, &hri_vision::Rect::from_bbox(&protocol_box(&o.bbox)), dcfg.crop_context, dcfg.crop_size) {
+            crops.push(c);
+        }
+    }
+    let (mut scene, mut scene_proposals) = (None, Vec::new());
+    let kobj = renderer.render(world, &Camera::fixed(Intrinsics::square(400))).objects.into_iter().find(|o| o.instance_id == id);
+    if let Some(o) = kobj {
+        let rect = hri_vision::Rect::from_bbox(&protocol_box(&o.bbox));
+        let side = (rect.width().max(rect.height()) * (1.0 + dcfg.crop_context)).round().clamp(8.0, f64::from(MAX_CROP_SIDE));
+        crops.extend(fixed_crop(kinect, &rect, dcfg.crop_context, side as u32));
+        let (w, h) = (f64::from(kinect.intrinsics.width), f64::from(kinect.intrinsics.height));
+        if let Some(mut window) = hri_vision::crop(kinect, &hri_vision::Rect::from_center(w / 2.0, h / 2.0, w, h)) {
+            let s = f64::from(window.width) / w;
+            window.object = Some(BBox { x: (rect.x0 * s) as f32, y: (rect.y0 * s) as f32, w: (rect.width() * s) as f32, h: (rect.height() * s) as f32 });
+            let dp = &dcfg.depth_proposals;
+            if dp.propose {
+                let blobs: Vec<hri_vision::Rect> = hri_vision::table_blobs(&kinect.intrinsics, &kinect.pose, &kinect.depth_mm, &dp.blobs).into_iter().map(|b| b.rect).collect();
+                scene_proposals = proposals_in_window(&blobs, &window);
+            }
+            scene = Some(window);
+        }
+    }
+    crops.truncate(MAX_CROPS);
+    if crops.is_empty() {
+        bail!("the {label} is seen in no view");
+    }
+    Ok(TeachRequest { request_id, label: label.to_owned(), correction_of: None, crops, scene, scene_proposals })
+}
+
+/// The fixed camera's objects as truths: `known` are the model's classes.
+fn truths(objects: &[(u32, String, BBox)], known: &[String], taught: &[String]) -> Vec<Truth> {
+    objects
+        .iter()
+        .map(|(_, class, bbox)| Truth { class: class.clone(), bbox: *bbox, known: known.contains(class), taught: taught.contains(class) })
+        .collect()
+}
+
+/// Teaches and scores one table; rows for steps 0..=k and the other-instances score.
+#[allow(clippy::too_many_arguments)]
+fn run_table(
+    i: usize,
+    seed: u64,
+    args: &TableEvalArgs,
+    dcfg: &DetectorConfig,
+    lcfg: &LearnerConfig,
+    bank: &BaseBank,
+    renderer: &Renderer,
+    bar: &indicatif::ProgressBar,
+) -> Result<(Vec<Row>, Option<Score>)> {
+    let table = random_table(seed, args.k)?;
+    let mut engine = Engine::load(dcfg).context("loading the detector")?;
+    let det = hri_models::Detector::load(&lcfg.checkpoint, hri_detector::engine::device(false)).context("loading the learner's detector")?;
+    let mut learner = Learner::in_memory(lcfg.clone(), det, bank.clone()).context("the learner")?;
+    let mut known: Vec<String> = engine.classes().iter().map(|c| c.name.clone()).collect();
+    let mut taught: Vec<String> = Vec::new();
+    let (kinect, objects) = kinect_view(renderer, &table.world, 1);
+    let detect = |engine: &Engine| -> Result<Vec<Detection>> { Ok(engine.detect(kinect.clone()).context("detecting")?.detections) };
+    let mut rows = vec![Row { table: i, seed, step: 0, taught: String::new(), score: score(&detect(&engine)?, &truths(&objects, &known, &taught)), teach_ms: 0.0, error: String::new() }];
+    let mut last = Vec::new();
+    for (step, label) in table.novel.iter().enumerate() {
+        bar.set_message(format!("table {i}: the {label}"));
+        let id = table.world.objects.iter().find(|o| o.class_name == *label).map(|o| o.instance_id);
+        let t = Instant::now();
+        let outcome = id
+            .context("not on the table")
+            .and_then(|id| teach_request(renderer, &table.world, id, label, &kinect, args.views, dcfg, step as u64 + 1))
+            .and_then(|req| learner.teach(&req, &mut |_| {}).map_err(anyhow::Error::from));
+        let teach_ms = t.elapsed().as_secs_f64() * 1e3;
+        let error = match outcome {
+            Ok(_) => match engine.apply_update(&learner.model_update()) {
+                UpdateOutcome::Applied { .. } => {
+                    known.push(label.clone());
+                    taught.push(label.clone());
+                    String::new()
+                }
+                other => format!("the detector did not apply the update: {other:?}"),
+            },
+            Err(e) => format!("{e:#}"),
+        };
+        last = detect(&engine)?;
+        rows.push(Row { table: i, seed, step: step + 1, taught: label.clone(), score: score(&last, &truths(&objects, &known, &taught)), teach_ms, error });
+        bar.inc(1);
+    }
+    let dir = args.out.join("tables");
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    let dets = hri_protocol::Detections { camera: CameraId::Kinect, frame_id: 1, stamp_ns: 0, model_version: engine.version(), detections: last };
+    crate::annotate::write(&dir.join(format!("table-{i:03}.png")), &kinect, &dets).context("writing the annotated view")?;
+    // Other instances of the taught classes, with two base objects, on a fresh table.
+    let others = if taught.is_empty() {
+        None
+    } else {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x07E5);
+        let mut base = catalog::base_classes();
+        base.shuffle(&mut rng);
+        let objects: Vec<SceneObject> = taught.iter().cloned().chain(base.iter().take(2).map(|c| c.name.to_owned())).map(|class| SceneObject { class, name: None, at: None, yaw_deg: None }).collect();
+        let world = (SceneSpec { seed: seed ^ 0x07E5, robot_base: true, objects }).build(None).context("the other-instances table")?.world;
+        let (frame, objs) = kinect_view(renderer, &world, 2);
+        Some(score(&engine.detect(frame).context("detecting")?.detections, &truths(&objs, &known, &taught)))
+    };
+    Ok((rows, others))
+}
+
+/// Figures over all tables at one step.
+#[derive(Debug, Clone, Serialize)]
+struct StepSummary {
+    step: usize,
+    tables: usize,
+    #[serde(flatten)]
+    pooled: Score,
+    precision: f64,
+    recall: f64,
+    duplicates_per_object: f64,
+    untaught_boxes_per_table: f64,
+    taught_top1: f64,
+    lessons_failed: usize,
+    teach_ms_median: Option<f64>,
+}
+
+#[derive(Debug, Serialize)]
+struct Summary {
+    n: usize,
+    k: usize,
+    seed: u64,
+    views: usize,
+    tables_failed: Vec<String>,
+    steps: Vec<StepSummary>,
+    /// Other instances of the taught classes on a fresh table, after the last lesson.
+    other_instances: Score,
+    other_instances_recall_of_taught: f64,
+    wall_s: f64,
+}
+
+fn median(mut v: Vec<f64>) -> Option<f64> {
+    v.sort_by(f64::total_cmp);
+    (!v.is_empty()).then(|| v[v.len() / 2])
+}
+
+pub fn run(args: &TableEvalArgs) -> Result<()> {
+    if args.n == 0 || args.k == 0 || args.k > MAX_K {
+        bail!("--n must be at least 1 and --k between 1 and {MAX_K}");
+    }
+    if args.views == 0 {
+        bail!("--views must be at least 1");
+    }
+    let started = Instant::now();
+    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+    let mut dcfg = DetectorConfig::default();
+    dcfg.checkpoint = crate::demo::repo_path(&dcfg.checkpoint);
+    let mut lcfg = LearnerConfig::default();
+    lcfg.checkpoint = crate::demo::repo_path(&lcfg.checkpoint);
+    hri_models::detector::init_threads(lcfg.threads);
+    let bank_dir = crate::demo::negative_bank_dataset(args.bank.as_deref().unwrap_or(&args.out), 0)?;
+    println!("building the negative bank from {}", bank_dir.display());
+    let det = hri_models::Detector::load(&lcfg.checkpoint, hri_detector::engine::device(false)).with_context(|| format!("loading {}", lcfg.checkpoint.display()))?;
+    let bank = build_base_bank(&det, &bank_dir, &lcfg, true).context("building the negative bank")?;
+    drop(det);
+    let renderer = Renderer::default();
+    let bar = indicatif::ProgressBar::new((args.n * args.k) as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} lessons, {elapsed} (eta {eta}) {msg}").unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let mut rows: Vec<Row> = Vec::new();
+    let mut others = Score::default();
+    let mut failed = Vec::new();
+    for i in 0..args.n {
+        let seed = hri_sim::tables::table_seed(args.seed, i);
+        match run_table(i, seed, args, &dcfg, &lcfg, &bank, &renderer, &bar) {
+            Ok((r, o)) => {
+                rows.extend(r);
+                if let Some(o) = o {
+                    others.add(&o);
+                }
+            }
+            Err(e) => {
+                bar.println(format!("table {i} (seed {seed}) failed: {e:#}"));
+                failed.push(format!("table {i} (seed {seed}): {e:#}"));
+            }
+        }
+    }
+    bar.finish_and_clear();
+
+    let csv_path = args.out.join("table.csv");
+    let mut csv = String::from("table,seed,step,taught,labelled,correct,precision,known,found,recall,duplicates,on_untaught,taught,taught_top1,teach_ms,error\n");
+    for r in &rows {
+        let s = &r.score;
+        csv.push_str(&format!(
+            "{},{},{},{},{},{},{:.4},{},{},{:.4},{},{},{},{},{:.0},\"{}\"\n",
+            r.table, r.seed, r.step, r.taught, s.labelled, s.correct, s.precision(), s.known, s.found, s.recall(), s.duplicates, s.on_untaught, s.taught, s.taught_top1, r.teach_ms, r.error.replace('"', "'")
+        ));
+    }
+    std::fs::write(&csv_path, csv).with_context(|| format!("writing {}", csv_path.display()))?;
+
+    let steps: Vec<StepSummary> = (0..=args.k)
+        .map(|step| {
+            let at: Vec<&Row> = rows.iter().filter(|r| r.step == step).collect();
+            let mut pooled = Score::default();
+            at.iter().for_each(|r| pooled.add(&r.score));
+            let objects: usize = pooled.known + pooled.on_untaught;
+            StepSummary {
+                step,
+                tables: at.len(),
+                pooled,
+                precision: pooled.precision(),
+                recall: pooled.recall(),
+                duplicates_per_object: ratio(pooled.duplicates, objects.max(1)),
+                untaught_boxes_per_table: ratio(pooled.on_untaught, at.len()),
+                taught_top1: ratio(pooled.taught_top1, pooled.taught),
+                lessons_failed: at.iter().filter(|r| !r.error.is_empty()).count(),
+                teach_ms_median: median(at.iter().filter(|r| r.step > 0).map(|r| r.teach_ms).collect()),
+            }
+        })
+        .collect();
+    let summary = Summary {
+        n: args.n,
+        k: args.k,
+        seed: args.seed,
+        views: args.views,
+        tables_failed: failed,
+        other_instances_recall_of_taught: ratio(others.taught_top1, others.taught),
+        other_instances: others,
+        steps,
+        wall_s: started.elapsed().as_secs_f64(),
+    };
+    let json_path = args.out.join("summary.json");
+    std::fs::write(&json_path, serde_json::to_string_pretty(&summary)?).with_context(|| format!("writing {}", json_path.display()))?;
+
+    let per_step = |f: &dyn Fn(&Score) -> f64| -> Vec<Vec<f64>> {
+        (1..=args.k).map(|step| rows.iter().filter(|r| r.step == step).map(|r| f(&r.score)).filter(|v| v.is_finite()).collect()).collect()
+    };
+    let line = |f: &dyn Fn(&StepSummary) -> f64| summary.steps.iter().skip(1).map(f).collect::<Vec<f64>>();
+    let series = [
+        BoxSeries { name: "precision".into(), color: [200, 40, 40], boxes: per_step(&Score::precision), line: line(&|s| s.precision) },
+        BoxSeries { name: "recall".into(), color: [40, 70, 200], boxes: per_step(&Score::recall), line: line(&|s| s.recall) },
+    ];
+    let png = args.out.join("table.png");
+    box_plot(&series, "labelled boxes on the table vs classes taught", 0.0, 1.0, &png).context("writing table.png")?;
+
+    let mut md = format!(
+        "# hri eval table --n {} --k {} --seed {} --views {}\n\n| classes taught | tables | precision | recall | duplicates / object | boxes on untaught objects / table | taught top-1 | lessons failed |\n|---|---|---|---|---|---|---|---|\n",
+        args.n, args.k, args.seed, args.views
+    );
+    for s in &summary.steps {
+        md.push_str(&format!(
+            "| {} | {} | {:.3} ({}/{}) | {:.3} ({}/{}) | {:.3} | {:.2} | {} | {} |\n",
+            s.step,
+            s.tables,
+            s.precision,
+            s.pooled.correct,
+            s.pooled.labelled,
+            s.recall,
+            s.pooled.found,
+            s.pooled.known,
+            s.duplicates_per_object,
+            s.untaught_boxes_per_table,
+            if s.taught_top1.is_finite() { format!("{:.3} ({}/{})", s.taught_top1, s.pooled.taught_top1, s.pooled.taught) } else { "-".into() },
+            s.lessons_failed
+        ));
+    }
+    md.push_str(&format!(
+        "\nOther instances of the taught classes (fresh table after the last lesson): {}/{} found with their label ({:.3}); precision there {:.3}.\n",
+        summary.other_instances.taught_top1,
+        summary.other_instances.taught,
+        summary.other_instances_recall_of_taught,
+        summary.other_instances.precision()
+    ));
+    if !summary.tables_failed.is_empty() {
+        md.push_str(&format!("\nTables that failed: {}\n", summary.tables_failed.join("; ")));
+    }
+    md.push_str(&format!("\nWall time {:.0} s.\n", summary.wall_s));
+    let md_path = args.out.join("summary.md");
+    std::fs::write(&md_path, &md).with_context(|| format!("writing {}", md_path.display()))?;
+    std::io::stdout().write_all(md.as_bytes())?;
+    println!("wrote {}, {}, {} and {}", csv_path.display(), json_path.display(), png.display(), md_path.display());
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn det(label: &str, score: f32, x: f32) -> Detection {
+        Detection { bbox: BBox { x, y: 10.0, w: 20.0, h: 20.0 }, label_id: 1, label: label.into(), score, objectness: 1.0, centroid: None }
+    }
+
+    fn truth(class: &str, x: f32, known: bool, taught: bool) -> Truth {
+        Truth { class: class.into(), bbox: BBox { x, y: 10.0, w: 20.0, h: 20.0 }, known, taught }
+    }
+
+    #[test]
+    fn one_correct_box_per_object_and_the_rest_counted_by_kind() {
+        let t = vec![truth("cup", 0.0, true, false), truth("multimeter", 100.0, true, true), truth("clock", 200.0, false, false), truth("book", 300.0, true, false)];
+        let d = vec![
+            det("cup", 0.9, 0.0),
+            det("cup", 0.6, 1.0),           // second box on the cup: duplicate, not correct
+            det("book", 0.5, 99.0),         // the multimeter's best box is wrong: taught top-1 missed
+            det("multimeter", 0.4, 101.0),  // a later right box still finds it
+            det("multimeter", 0.8, 201.0),  // on an object not taught
+            det("cup", 0.7, 500.0),         // on nothing
+            det(UNKNOWN_OBJECT, 0.3, 300.0), // a depth blob on the book: not labelled
+        ];
+        let s = score(&d, &t);
+        assert_eq!(s, Score { labelled: 6, correct: 2, known: 3, found: 2, duplicates: 2, on_untaught: 1, taught: 1, taught_top1: 0 });
+        assert!((s.precision() - 2.0 / 6.0).abs() < 1e-9 && (s.recall() - 2.0 / 3.0).abs() < 1e-9);
+        assert!(score(&[], &[]).precision().is_nan());
+    }
+
+    #[test]
+    fn tables_are_seeded_and_hold_k_distinct_novel_classes() -> Result<()> {
+        let a = random_table(5, 4)?;
+        let b = random_table(5, 4)?;
+        assert_eq!(a.novel, b.novel);
+        assert_eq!(a.world.objects.len(), b.world.objects.len());
+        let distinct: std::collections::BTreeSet<&String> = a.novel.iter().collect();
+        assert_eq!(distinct.len(), 4);
+        let names: Vec<&String> = a.world.objects.iter().map(|o| &o.class_name).collect();
+        assert!(a.novel.iter().all(|c| names.contains(&c)), "{names:?}");
+        Ok(())
+    }
+}
