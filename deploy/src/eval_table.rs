@@ -42,16 +42,28 @@ pub struct TableEvalArgs {
     /// Eye-in-hand views per collection (the live helix takes 10).
     #[arg(long, default_value_t = 10)]
     pub views: usize,
-    /// Output folder: table.csv, summary.json, summary.md, table.png, one annotated PNG per table.
+    /// Output folder: table.csv (a row per table and step), boxes.csv (each box's verdict),
+    /// summary.json, summary.md, table.png, and the last view of each table annotated.
     #[arg(long, default_value = "results/eval-table")]
     pub out: PathBuf,
     /// Folder of the negative bank's base scenes, rendered once and reused (default: OUT).
     #[arg(long)]
     pub bank: Option<PathBuf>,
+    /// The detector's score threshold (the demo's and the shipped roles').
+    #[arg(long, default_value_t = crate::demo::SCORE_THRESHOLD)]
+    pub score_threshold: f32,
+    /// The detector's one-box-per-object distance (`same_object_m`; 0 turns it off).
+    #[arg(long, default_value_t = DetectorConfig::default().same_object_m)]
+    pub same_object_m: f64,
+    /// The learner's second round against scene objects the new class wins on (`scene_round`).
+    #[arg(long, default_value_t = LearnerConfig::default().scene_round, action = clap::ArgAction::Set)]
+    pub scene_round: bool,
 }
 
 /// IoU at which a box counts as an object's.
 pub const MATCH_IOU: f32 = 0.5;
+/// Share of a box inside an object's box above which it lies on that object (a part of it).
+pub const PART_INSIDE: f32 = 0.7;
 /// Fewest and most base objects on a table.
 const BASE_OBJECTS: (usize, usize) = (3, 6);
 /// Most novel classes per table.
@@ -71,6 +83,8 @@ pub struct Truth {
 /// How one view's labelled boxes compare with its objects.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
 pub struct Score {
+    /// Objects in view.
+    pub objects: usize,
     /// Boxes with a class label (depth blobs labelled "unknown object" are not counted).
     pub labelled: usize,
     /// Labelled boxes on an object of their class, one per object.
@@ -83,6 +97,13 @@ pub struct Score {
     pub duplicates: usize,
     /// Labelled boxes on objects of classes the model does not have (not yet taught).
     pub on_untaught: usize,
+    /// The first box on an object the model knows, with another label.
+    pub mislabelled: usize,
+    /// Labelled boxes on no object (the table, the arm, the room).
+    pub on_nothing: usize,
+    /// Objects of the checkpoint's classes, and those found.
+    pub base: usize,
+    pub base_found: usize,
     /// Taught objects in view, and those whose best box carries their label.
     pub taught: usize,
     pub taught_top1: usize,
@@ -96,6 +117,11 @@ impl Score {
         self.found += o.found;
         self.duplicates += o.duplicates;
         self.on_untaught += o.on_untaught;
+        self.objects += o.objects;
+        self.mislabelled += o.mislabelled;
+        self.on_nothing += o.on_nothing;
+        self.base += o.base;
+        self.base_found += o.base_found;
         self.taught += o.taught;
         self.taught_top1 += o.taught_top1;
     }
@@ -117,6 +143,17 @@ fn ratio(a: usize, b: usize) -> f64 {
     }
 }
 
+/// Share of `a` inside `b`.
+fn inside(a: &BBox, b: &BBox) -> f32 {
+    let w = (a.x + a.w).min(b.x + b.w) - a.x.max(b.x);
+    let h = (a.y + a.h).min(b.y + b.h) - a.y.max(b.y);
+    if w <= 0.0 || h <= 0.0 || a.w * a.h <= 0.0 {
+        0.0
+    } else {
+        w * h / (a.w * a.h)
+    }
+}
+
 fn iou(a: &BBox, b: &BBox) -> f32 {
     let w = (a.x + a.w).min(b.x + b.w) - a.x.max(b.x);
     let h = (a.y + a.h).min(b.y + b.h) - a.y.max(b.y);
@@ -128,40 +165,84 @@ fn iou(a: &BBox, b: &BBox) -> f32 {
 }
 
 /// Scores `dets` against `truth`: each box (best score first) belongs to the object it
-/// overlaps most at IoU >= [`MATCH_IOU`]; the first box of its object's class on an object
-/// is correct, any further box on that object a duplicate; a box on no object, or with
-/// another label, is wrong.
+/// overlaps most at IoU >= [`MATCH_IOU`], else to the one it lies inside by [`PART_INSIDE`]
+/// (a part: on the object, finding nothing); the first matched box of its object's class is
+/// correct, any further box on that object a duplicate; a box on no object, or with another
+/// label, is wrong.
 pub fn score(dets: &[Detection], truth: &[Truth]) -> Score {
+    judge(dets, truth).0
+}
+
+/// What one box was judged: its label and score, the object it lies on, and the verdict.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Judged {
+    pub label: String,
+    pub score: f32,
+    pub object: Option<String>,
+    pub verdict: &'static str,
+}
+
+/// [`score`], with the verdict on each box (best score first).
+pub fn judge(dets: &[Detection], truth: &[Truth]) -> (Score, Vec<Judged>) {
+    let mut judged = Vec::new();
     let mut order: Vec<&Detection> = dets.iter().collect();
     order.sort_by(|a, b| b.score.total_cmp(&a.score));
-    let mut s = Score { known: truth.iter().filter(|t| t.known).count(), taught: truth.iter().filter(|t| t.taught).count(), ..Score::default() };
+    let mut s = Score {
+        objects: truth.len(),
+        known: truth.iter().filter(|t| t.known).count(),
+        taught: truth.iter().filter(|t| t.taught).count(),
+        base: truth.iter().filter(|t| t.known && !t.taught).count(),
+        ..Score::default()
+    };
     let mut boxes_on = vec![0usize; truth.len()];
     let mut found = vec![false; truth.len()];
     for d in order {
         let labelled = d.label != UNKNOWN_OBJECT;
         s.labelled += usize::from(labelled);
         let best = truth.iter().enumerate().map(|(i, t)| (i, iou(&d.bbox, &t.bbox))).filter(|(_, v)| *v >= MATCH_IOU).max_by(|a, b| a.1.total_cmp(&b.1));
-        let Some((i, _)) = best else { continue };
+        // A box mostly inside one object's (a part of it) is on that object, but finds nothing.
+        let part = || {
+            truth.iter().enumerate().map(|(i, t)| (i, inside(&d.bbox, &t.bbox))).filter(|(_, v)| *v >= PART_INSIDE).max_by(|a, b| a.1.total_cmp(&b.1))
+        };
+        let (i, matched) = match (best, part()) {
+            (Some((i, _)), _) => (i, true),
+            (None, Some((i, _))) => (i, false),
+            (None, None) => {
+                s.on_nothing += usize::from(labelled);
+                judged.push(Judged { label: d.label.clone(), score: d.score, object: None, verdict: if labelled { "on nothing" } else { "unknown object" } });
+                continue;
+            }
+        };
         let t = &truth[i];
         boxes_on[i] += 1;
+        let mut verdict = if boxes_on[i] > 1 { "duplicate" } else if matched { "" } else { "part" };
         if boxes_on[i] > 1 {
             s.duplicates += 1;
         }
         if !labelled {
+            judged.push(Judged { label: d.label.clone(), score: d.score, object: Some(t.class.clone()), verdict: "unknown object" });
             continue;
         }
         if !t.known {
             s.on_untaught += 1;
-        } else if d.label == t.class && !found[i] {
+            verdict = "on an untaught object";
+        } else if matched && d.label == t.class && !found[i] {
             found[i] = true;
             s.correct += 1;
+            verdict = "correct";
+        } else if boxes_on[i] == 1 && d.label != t.class {
+            s.mislabelled += 1;
+            verdict = "wrong label";
         }
-        if t.taught && boxes_on[i] == 1 && d.label == t.class {
+        if t.taught && boxes_on[i] == 1 && matched && d.label == t.class {
             s.taught_top1 += 1;
         }
+        let verdict = if verdict.is_empty() { "wrong label" } else { verdict };
+        judged.push(Judged { label: d.label.clone(), score: d.score, object: Some(t.class.clone()), verdict });
     }
     s.found = found.iter().filter(|f| **f).count();
-    s
+    s.base_found = truth.iter().zip(&found).filter(|(t, f)| **f && t.known && !t.taught).count();
+    (s, judged)
 }
 
 /// One CSV row: a table before its first lesson (step 0) or after lesson `step`.
@@ -175,6 +256,8 @@ struct Row {
     score: Score,
     teach_ms: f64,
     error: String,
+    #[serde(skip)]
+    boxes: Vec<Judged>,
 }
 
 /// A random table with `k` novel objects.
@@ -269,7 +352,8 @@ fn truths(objects: &[(u32, String, BBox)], known: &[String], taught: &[String]) 
         .collect()
 }
 
-/// Teaches and scores one table; rows for steps 0..=k and the other-instances score.
+/// Teaches and scores one table: rows for steps 0..=k, then the same objects moved to another
+/// table, and other instances of the taught classes.
 #[allow(clippy::too_many_arguments)]
 fn run_table(
     i: usize,
@@ -280,7 +364,7 @@ fn run_table(
     bank: &BaseBank,
     renderer: &Renderer,
     bar: &indicatif::ProgressBar,
-) -> Result<(Vec<Row>, Option<Score>)> {
+) -> Result<(Vec<Row>, Score, Option<Score>)> {
     let table = random_table(seed, args.k)?;
     let mut engine = Engine::load(dcfg).context("loading the detector")?;
     let det = hri_models::Detector::load(&lcfg.checkpoint, hri_detector::engine::device(false)).context("loading the learner's detector")?;
@@ -289,7 +373,8 @@ fn run_table(
     let mut taught: Vec<String> = Vec::new();
     let (kinect, objects) = kinect_view(renderer, &table.world, 1);
     let detect = |engine: &Engine| -> Result<Vec<Detection>> { Ok(engine.detect(kinect.clone()).context("detecting")?.detections) };
-    let mut rows = vec![Row { table: i, seed, step: 0, taught: String::new(), score: score(&detect(&engine)?, &truths(&objects, &known, &taught)), teach_ms: 0.0, error: String::new() }];
+    let (s0, b0) = judge(&detect(&engine)?, &truths(&objects, &known, &taught));
+    let mut rows = vec![Row { table: i, seed, step: 0, taught: String::new(), score: s0, teach_ms: 0.0, error: String::new(), boxes: b0 }];
     let mut last = Vec::new();
     for (step, label) in table.novel.iter().enumerate() {
         bar.set_message(format!("table {i}: the {label}"));
@@ -312,13 +397,24 @@ fn run_table(
             Err(e) => format!("{e:#}"),
         };
         last = detect(&engine)?;
-        rows.push(Row { table: i, seed, step: step + 1, taught: label.clone(), score: score(&last, &truths(&objects, &known, &taught)), teach_ms, error });
+        let (sc, boxes) = judge(&last, &truths(&objects, &known, &taught));
+        rows.push(Row { table: i, seed, step: step + 1, taught: label.clone(), score: sc, teach_ms, error, boxes });
         bar.inc(1);
     }
     let dir = args.out.join("tables");
     std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
     let dets = hri_protocol::Detections { camera: CameraId::Kinect, frame_id: 1, stamp_ns: 0, model_version: engine.version(), detections: last };
     crate::annotate::write(&dir.join(format!("table-{i:03}.png")), &kinect, &dets).context("writing the annotated view")?;
+    // The same objects moved to other free spots on another table (its light and surface).
+    let moved = {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x30FE);
+        let mut world = World::empty(seed ^ 0x30FE, true);
+        for o in &table.world.objects {
+            world.place_model_random(o.model.clone(), &mut rng).context("moving the objects")?;
+        }
+        let (frame, objs) = kinect_view(renderer, &world, 3);
+        score(&engine.detect(frame).context("detecting")?.detections, &truths(&objs, &known, &taught))
+    };
     // Other instances of the taught classes, with two base objects, on a fresh table.
     let others = if taught.is_empty() {
         None
@@ -331,7 +427,7 @@ fn run_table(
         let (frame, objs) = kinect_view(renderer, &world, 2);
         Some(score(&engine.detect(frame).context("detecting")?.detections, &truths(&objs, &known, &taught)))
     };
-    Ok((rows, others))
+    Ok((rows, moved, others))
 }
 
 /// Figures over all tables at one step.
@@ -344,6 +440,8 @@ struct StepSummary {
     precision: f64,
     recall: f64,
     duplicates_per_object: f64,
+    /// Recall of the checkpoint's classes alone: what teaching costs the rest of the table.
+    base_recall: f64,
     untaught_boxes_per_table: f64,
     taught_top1: f64,
     lessons_failed: usize,
@@ -358,6 +456,9 @@ struct Summary {
     views: usize,
     tables_failed: Vec<String>,
     steps: Vec<StepSummary>,
+    /// After the last lesson, the table's objects moved to other spots on another table.
+    moved: Score,
+    moved_taught_top1: f64,
     /// Other instances of the taught classes on a fresh table, after the last lesson.
     other_instances: Score,
     other_instances_recall_of_taught: f64,
@@ -378,9 +479,10 @@ pub fn run(args: &TableEvalArgs) -> Result<()> {
     }
     let started = Instant::now();
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
-    let mut dcfg = DetectorConfig::default();
+    let mut dcfg = DetectorConfig { score_threshold: args.score_threshold, same_object_m: args.same_object_m, ..DetectorConfig::default() };
     dcfg.checkpoint = crate::demo::repo_path(&dcfg.checkpoint);
-    let mut lcfg = LearnerConfig::default();
+    dcfg.validate().context("detector options")?;
+    let mut lcfg = LearnerConfig { scene_round: args.scene_round, ..LearnerConfig::default() };
     lcfg.checkpoint = crate::demo::repo_path(&lcfg.checkpoint);
     hri_models::detector::init_threads(lcfg.threads);
     let bank_dir = crate::demo::negative_bank_dataset(args.bank.as_deref().unwrap_or(&args.out), 0)?;
@@ -395,12 +497,14 @@ pub fn run(args: &TableEvalArgs) -> Result<()> {
     );
     let mut rows: Vec<Row> = Vec::new();
     let mut others = Score::default();
+    let mut moved = Score::default();
     let mut failed = Vec::new();
     for i in 0..args.n {
         let seed = hri_sim::tables::table_seed(args.seed, i);
         match run_table(i, seed, args, &dcfg, &lcfg, &bank, &renderer, &bar) {
-            Ok((r, o)) => {
+            Ok((r, m, o)) => {
                 rows.extend(r);
+                moved.add(&m);
                 if let Some(o) = o {
                     others.add(&o);
                 }
@@ -414,29 +518,37 @@ pub fn run(args: &TableEvalArgs) -> Result<()> {
     bar.finish_and_clear();
 
     let csv_path = args.out.join("table.csv");
-    let mut csv = String::from("table,seed,step,taught,labelled,correct,precision,known,found,recall,duplicates,on_untaught,taught,taught_top1,teach_ms,error\n");
+    let mut csv = String::from("table,seed,step,taught,objects,labelled,correct,precision,known,found,recall,base,base_found,duplicates,on_untaught,mislabelled,on_nothing,taught,taught_top1,teach_ms,error\n");
     for r in &rows {
         let s = &r.score;
         csv.push_str(&format!(
-            "{},{},{},{},{},{},{:.4},{},{},{:.4},{},{},{},{},{:.0},\"{}\"\n",
-            r.table, r.seed, r.step, r.taught, s.labelled, s.correct, s.precision(), s.known, s.found, s.recall(), s.duplicates, s.on_untaught, s.taught, s.taught_top1, r.teach_ms, r.error.replace('"', "'")
+            "{},{},{},{},{},{},{},{:.4},{},{},{:.4},{},{},{},{},{},{},{},{},{:.0},\"{}\"\n",
+            r.table, r.seed, r.step, r.taught, s.objects, s.labelled, s.correct, s.precision(), s.known, s.found, s.recall(), s.base, s.base_found, s.duplicates, s.on_untaught, s.mislabelled, s.on_nothing, s.taught, s.taught_top1, r.teach_ms, r.error.replace('"', "'")
         ));
     }
     std::fs::write(&csv_path, csv).with_context(|| format!("writing {}", csv_path.display()))?;
+    let boxes_path = args.out.join("boxes.csv");
+    let mut boxes = String::from("table,step,label,score,object,verdict\n");
+    for r in &rows {
+        for b in &r.boxes {
+            boxes.push_str(&format!("{},{},{},{:.3},{},{}\n", r.table, r.step, b.label, b.score, b.object.as_deref().unwrap_or(""), b.verdict));
+        }
+    }
+    std::fs::write(&boxes_path, boxes).with_context(|| format!("writing {}", boxes_path.display()))?;
 
     let steps: Vec<StepSummary> = (0..=args.k)
         .map(|step| {
             let at: Vec<&Row> = rows.iter().filter(|r| r.step == step).collect();
             let mut pooled = Score::default();
             at.iter().for_each(|r| pooled.add(&r.score));
-            let objects: usize = pooled.known + pooled.on_untaught;
             StepSummary {
                 step,
                 tables: at.len(),
                 pooled,
                 precision: pooled.precision(),
                 recall: pooled.recall(),
-                duplicates_per_object: ratio(pooled.duplicates, objects.max(1)),
+                duplicates_per_object: ratio(pooled.duplicates, pooled.objects),
+                base_recall: ratio(pooled.base_found, pooled.base),
                 untaught_boxes_per_table: ratio(pooled.on_untaught, at.len()),
                 taught_top1: ratio(pooled.taught_top1, pooled.taught),
                 lessons_failed: at.iter().filter(|r| !r.error.is_empty()).count(),
@@ -451,6 +563,8 @@ pub fn run(args: &TableEvalArgs) -> Result<()> {
         views: args.views,
         tables_failed: failed,
         other_instances_recall_of_taught: ratio(others.taught_top1, others.taught),
+        moved_taught_top1: ratio(moved.taught_top1, moved.taught),
+        moved,
         other_instances: others,
         steps,
         wall_s: started.elapsed().as_secs_f64(),
@@ -470,12 +584,12 @@ pub fn run(args: &TableEvalArgs) -> Result<()> {
     box_plot(&series, "labelled boxes on the table vs classes taught", 0.0, 1.0, &png).context("writing table.png")?;
 
     let mut md = format!(
-        "# hri eval table --n {} --k {} --seed {} --views {}\n\n| classes taught | tables | precision | recall | duplicates / object | boxes on untaught objects / table | taught top-1 | lessons failed |\n|---|---|---|---|---|---|---|---|\n",
-        args.n, args.k, args.seed, args.views
+        "# hri eval table --n {} --k {} --seed {} --views {} --score-threshold {} --same-object-m {} --scene-round {}\n\n| classes taught | tables | precision | recall | base-class recall | wrong label on a known object | labelled box on nothing | duplicates / object | boxes on untaught objects / table | taught top-1 | lessons failed |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
+        args.n, args.k, args.seed, args.views, args.score_threshold, args.same_object_m, args.scene_round
     );
     for s in &summary.steps {
         md.push_str(&format!(
-            "| {} | {} | {:.3} ({}/{}) | {:.3} ({}/{}) | {:.3} | {:.2} | {} | {} |\n",
+            "| {} | {} | {:.3} ({}/{}) | {:.3} ({}/{}) | {:.3} ({}/{}) | {} | {} | {:.3} | {:.2} | {} | {} |\n",
             s.step,
             s.tables,
             s.precision,
@@ -484,6 +598,11 @@ pub fn run(args: &TableEvalArgs) -> Result<()> {
             s.recall,
             s.pooled.found,
             s.pooled.known,
+            s.base_recall,
+            s.pooled.base_found,
+            s.pooled.base,
+            s.pooled.mislabelled,
+            s.pooled.on_nothing,
             s.duplicates_per_object,
             s.untaught_boxes_per_table,
             if s.taught_top1.is_finite() { format!("{:.3} ({}/{})", s.taught_top1, s.pooled.taught_top1, s.pooled.taught) } else { "-".into() },
@@ -491,7 +610,20 @@ pub fn run(args: &TableEvalArgs) -> Result<()> {
         ));
     }
     md.push_str(&format!(
-        "\nOther instances of the taught classes (fresh table after the last lesson): {}/{} found with their label ({:.3}); precision there {:.3}.\n",
+        "\nThe same objects moved to other spots on another table after the last lesson: precision {:.3} ({}/{}), recall {:.3} ({}/{}), base-class recall {:.3}, taught top-1 {:.3} ({}/{}).\n",
+        summary.moved.precision(),
+        summary.moved.correct,
+        summary.moved.labelled,
+        summary.moved.recall(),
+        summary.moved.found,
+        summary.moved.known,
+        ratio(summary.moved.base_found, summary.moved.base),
+        summary.moved_taught_top1,
+        summary.moved.taught_top1,
+        summary.moved.taught
+    ));
+    md.push_str(&format!(
+        "Other instances of the taught classes (fresh table after the last lesson): {}/{} found with their label ({:.3}); precision there {:.3}.\n",
         summary.other_instances.taught_top1,
         summary.other_instances.taught,
         summary.other_instances_recall_of_taught,
@@ -531,10 +663,14 @@ mod tests {
             det("multimeter", 0.8, 201.0),  // on an object not taught
             det("cup", 0.7, 500.0),         // on nothing
             det(UNKNOWN_OBJECT, 0.3, 300.0), // a depth blob on the book: not labelled
+            Detection { bbox: BBox { x: 2.0, y: 12.0, w: 8.0, h: 8.0 }, ..det("cup", 0.2, 0.0) }, // a part of the cup: a duplicate
         ];
         let s = score(&d, &t);
-        assert_eq!(s, Score { labelled: 6, correct: 2, known: 3, found: 2, duplicates: 2, on_untaught: 1, taught: 1, taught_top1: 0 });
-        assert!((s.precision() - 2.0 / 6.0).abs() < 1e-9 && (s.recall() - 2.0 / 3.0).abs() < 1e-9);
+        let want = Score { objects: 4, labelled: 7, correct: 2, known: 3, found: 2, duplicates: 3, on_untaught: 1, mislabelled: 1, on_nothing: 1, base: 2, base_found: 1, taught: 1, taught_top1: 0 };
+        assert_eq!(s, want);
+        assert!((s.precision() - 2.0 / 7.0).abs() < 1e-9 && (s.recall() - 2.0 / 3.0).abs() < 1e-9);
+        let lone_part = score(&[Detection { bbox: BBox { x: 2.0, y: 12.0, w: 8.0, h: 8.0 }, ..det("cup", 0.9, 0.0) }], &t[..1]);
+        assert_eq!((lone_part.labelled, lone_part.correct, lone_part.found), (1, 0, 0), "a part alone finds nothing");
         assert!(score(&[], &[]).precision().is_nan());
     }
 

@@ -73,6 +73,11 @@ pub struct DetectorConfig {
     /// the smaller box is the same object (a part of it, or a loose box around it) and is
     /// dropped; 1 keeps all.
     pub max_containment: f32,
+    /// A detection with at least half its box inside a higher-scoring one's, whatever its
+    /// label, whose 3D centroid lies within this distance (metres) of that one's, is the same
+    /// object seen as another class or a part of it, and is dropped: one box per object.
+    /// 0 turns this off (only `max_containment` of the same label applies).
+    pub same_object_m: f64,
     /// Robust-depth centroid parameters.
     pub centroid: CentroidConfig,
     /// Depth blobs on the table as extra proposals and `unknown object` detections.
@@ -125,6 +130,7 @@ impl Default for DetectorConfig {
             score_threshold: 0.5,
             max_detections: 50,
             max_containment: 0.7,
+            same_object_m: 0.05,
             centroid: CentroidConfig::default(),
             depth_proposals: DepthProposals::default(),
             tracker: TrackerConfig::default(),
@@ -159,6 +165,9 @@ impl DetectorConfig {
         }
         if self.max_detections == 0 || self.max_detections > hri_protocol::MAX_DETECTIONS {
             return bad("max_detections", format!("{} not in 1..={}", self.max_detections, hri_protocol::MAX_DETECTIONS));
+        }
+        if !(0.0..=1.0).contains(&self.same_object_m) {
+            return bad("same_object_m", format!("{} not in [0, 1] m", self.same_object_m));
         }
         if !(0.0..=1.0).contains(&self.max_containment) {
             return bad("max_containment", format!("{} not in [0, 1]", self.max_containment));

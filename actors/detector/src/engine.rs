@@ -56,6 +56,7 @@ pub struct Engine {
     trunk: Option<String>,
     centroid: CentroidConfig,
     max_containment: f32,
+    same_object_m: f64,
     depth: DepthProposals,
 }
 
@@ -101,6 +102,7 @@ impl Engine {
             trunk,
             centroid: cfg.centroid.clone(),
             max_containment: cfg.max_containment,
+            same_object_m: cfg.same_object_m,
             depth: cfg.depth_proposals.clone(),
         })
     }
@@ -242,7 +244,7 @@ impl Engine {
         };
         let (found, own) = if extra.is_empty() { (self.detector.detect(&image)?, Vec::new()) } else { self.detector.detect_with_extra_boxes(&image, &extra)? };
         let view = View { intrinsics: &k, pose: &frame.pose, depth_mm: &frame.depth_mm };
-        let mut detections = drop_parts(describe(&found, self.detector.classes(), &view, &self.centroid), self.max_containment);
+        let mut detections = one_box_per_object(describe(&found, self.detector.classes(), &view, &self.centroid), self.max_containment, self.same_object_m);
         if self.depth.report_unknown {
             let objectness: Vec<Option<f32>> = (0..blobs.len()).map(|i| own.get(i).map(|d| d.objectness)).collect();
             let unknown = unknown_objects(&blobs, &objectness, &detections, k.width, &self.depth);
@@ -314,27 +316,45 @@ pub fn describe(found: &[hri_models::Detection], classes: &[ClassEntry], view: &
     out
 }
 
-/// Drops each detection that overlaps a higher-scoring detection of the same label by at least
-/// `max_containment` of the smaller box: one box inside the other is one object (a part of it,
-/// or a loose box around it), which class-agnostic NMS keeps when their IoU is small.
-pub fn drop_parts(mut dets: Vec<Detection>, max_containment: f32) -> Vec<Detection> {
-    if max_containment >= 1.0 {
-        return dets;
-    }
+/// Share of the smaller box inside the other, above which two detections whose centroids lie
+/// within `same_object_m` are one object.
+pub const SAME_OBJECT_OVERLAP: f32 = 0.5;
+
+/// One box per object. Drops each detection that a higher-scoring one already covers: of the
+/// same label, with at least `max_containment` of the smaller box inside the other (a part,
+/// or a loose box around it, which class-agnostic NMS keeps when their IoU is small); of any
+/// label, with at least [`SAME_OBJECT_OVERLAP`] inside and the two 3D centroids within
+/// `same_object_m` (the object seen as a second class; 0 turns this off). Boxes of objects
+/// standing in front of others overlap too, but their centroids lie apart.
+pub fn one_box_per_object(mut dets: Vec<Detection>, max_containment: f32, same_object_m: f64) -> Vec<Detection> {
     dets.sort_by(|a, b| b.score.total_cmp(&a.score));
     let mut kept: Vec<Detection> = Vec::with_capacity(dets.len());
     for d in dets {
-        let inside = |k: &Detection| {
-            let w = (d.bbox.x + d.bbox.w).min(k.bbox.x + k.bbox.w) - d.bbox.x.max(k.bbox.x);
-            let h = (d.bbox.y + d.bbox.h).min(k.bbox.y + k.bbox.h) - d.bbox.y.max(k.bbox.y);
-            let area = (d.bbox.w * d.bbox.h).min(k.bbox.w * k.bbox.h);
-            area > 0.0 && w > 0.0 && h > 0.0 && w * h / area >= max_containment
+        let covered = |k: &Detection| {
+            let inside = containment(&d.bbox, &k.bbox);
+            let same_place = match (d.centroid, k.centroid) {
+                (Some(a), Some(b)) => same_object_m > 0.0 && (a - b).norm() <= same_object_m,
+                _ => false,
+            };
+            (k.label_id == d.label_id && max_containment < 1.0 && inside >= max_containment) || (same_place && inside >= SAME_OBJECT_OVERLAP)
         };
-        if !kept.iter().any(|k| k.label_id == d.label_id && inside(k)) {
+        if !kept.iter().any(covered) {
             kept.push(d);
         }
     }
     kept
+}
+
+/// Share of the smaller of two boxes that lies inside the other.
+fn containment(a: &BBox, b: &BBox) -> f32 {
+    let w = (a.x + a.w).min(b.x + b.w) - a.x.max(b.x);
+    let h = (a.y + a.h).min(b.y + b.h) - a.y.max(b.y);
+    let area = (a.w * a.h).min(b.w * b.h);
+    if area > 0.0 && w > 0.0 && h > 0.0 {
+        w * h / area
+    } else {
+        0.0
+    }
 }
 
 /// Model class entries for the update's classes (background excluded): a class the model
@@ -368,9 +388,24 @@ mod tests {
         let other_label = det(3, 0.6, 112.0, 106.0, 20.0, 20.0);
         let half_out = det(5, 0.4, 140.0, 100.0, 40.0, 40.0);
         let around = det(5, 0.3, 90.0, 90.0, 90.0, 60.0);
-        let got = drop_parts(vec![part.clone(), other_label.clone(), whole.clone(), half_out.clone(), around], 0.8);
-        assert_eq!(got, vec![whole.clone(), other_label.clone(), half_out.clone()]);
-        assert_eq!(drop_parts(vec![whole.clone(), part.clone()], 1.0).len(), 2, "1 keeps everything");
+        let got = one_box_per_object(vec![part.clone(), other_label.clone(), whole.clone(), half_out.clone(), around], 0.8, 0.05);
+        assert_eq!(got, vec![whole.clone(), other_label.clone(), half_out.clone()], "without centroids only the label rule applies");
+        assert_eq!(one_box_per_object(vec![whole.clone(), part.clone()], 1.0, 0.0).len(), 2, "1 and 0 keep everything");
+    }
+
+    #[test]
+    fn a_second_label_on_the_same_object_is_dropped_and_an_object_in_front_is_kept() {
+        let at = |d: Detection, x: f64| Detection { centroid: Some(nalgebra::Point3::new(x, 0.1, 0.05)), ..d };
+        let clock = at(det(5, 0.9, 100.0, 100.0, 60.0, 60.0), 0.60);
+        // The clock also seen as a tape measure: most of its box inside, centroid 2 cm away.
+        let tape = at(det(3, 0.6, 105.0, 110.0, 50.0, 40.0), 0.62);
+        // A cup standing in front of the clock: its box inside the clock's, 15 cm nearer.
+        let cup = at(det(7, 0.7, 110.0, 120.0, 20.0, 30.0), 0.45);
+        // A part of the clock with the clock's label, under max_containment but in one place.
+        let part = at(det(5, 0.55, 140.0, 100.0, 40.0, 40.0), 0.61);
+        let got = one_box_per_object(vec![tape, cup.clone(), clock.clone(), part], 0.8, 0.05);
+        assert_eq!(got, vec![clock.clone(), cup.clone()]);
+        assert_eq!(one_box_per_object(vec![clock.clone(), at(det(3, 0.6, 105.0, 110.0, 50.0, 40.0), 0.62)], 0.8, 0.0).len(), 2, "0 m turns it off");
     }
 
     #[test]

@@ -73,6 +73,9 @@ pub struct LearnerConfig {
     /// allows, wins on the pointed object (1.0: a two-way tie's 0.5 becomes at most 0.27, under
     /// the detector's 0.3 threshold).
     pub scene_gap: f32,
+    /// When the new class wins on another object of the scene as much as on its own, train it
+    /// once more against those objects (false: publish it as placed).
+    pub scene_round: bool,
     /// Smallest P_draw of any class in the bank (eq. (2) floor).
     pub draw_floor: f64,
     /// Seed of initialisation, sampling and SGD order.
@@ -130,6 +133,7 @@ impl Default for LearnerConfig {
             scene_negative_share: 0.2,
             scene_max_false_positive_rate: 0.02,
             scene_gap: 1.0,
+            scene_round: true,
             draw_floor: 0.01,
             seed: 0,
             min_crops: 5,

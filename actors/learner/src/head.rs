@@ -203,6 +203,9 @@ pub struct RowReport {
     pub hard_negatives: usize,
     /// The bias calibration applied after training (zero shift when none was).
     pub calibration: Option<Calibration>,
+    /// With a scene: whether the class wins on the object as the fixed camera saw it, losing
+    /// on the scene's other objects.
+    pub scene_won: Option<bool>,
 }
 
 fn softplus(x: f32) -> f32 {
@@ -303,7 +306,7 @@ pub fn train_row(
     let mut out = head.clone();
     out.weight[row * d..(row + 1) * d].copy_from_slice(&w);
     out.bias[row] = b;
-    Ok((out, RowReport { initial_loss, final_loss: loss, steps, hard_negatives: 0, calibration: None }))
+    Ok((out, RowReport { initial_loss, final_loss: loss, steps, hard_negatives: 0, calibration: None, scene_won: None }))
 }
 
 #[cfg(test)]

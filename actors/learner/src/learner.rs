@@ -321,8 +321,32 @@ impl Learner {
             report.calibration = Some(c);
         }
         if scene.rows() > 0 || scene_pos.rows() > 0 {
-            let p = head::place_bias(&mut trained, row, scene_pos, scene, &held_out, self.cfg.scene_max_false_positive_rate, self.cfg.scene_gap);
+            let before = trained.clone();
+            let mut p = head::place_bias(&mut trained, row, scene_pos, scene, &held_out, self.cfg.scene_max_false_positive_rate, self.cfg.scene_gap);
             tracing::debug!(label, positive = ?p.positive, negative = ?p.negative, shift = p.shift, bank_room = p.bank_room, won = p.won, scene = scene.rows(), "bias placed between the pointed object and the scene's other objects");
+            // The class wins on another object of the scene as much as on its own: train it again
+            // against those objects (and for the object as the fixed camera sees it), then place
+            // the bias again.
+            let rivals = head::hard_negatives(&before, row, &[scene], self.cfg.scene_gap);
+            if !p.won && rivals.rows() > 0 && scene_pos.rows() > 0 && self.cfg.scene_round {
+                let (mut pos2, mut neg2) = (positives.clone(), negatives.clone());
+                for _ in 0..self.cfg.hard_negative_copies.max(1) * SCENE_ROUND_COPIES {
+                    neg2.extend(&rivals);
+                    pos2.extend(scene_pos);
+                }
+                let (mut again, r) = head::train_row(&before, row, &pos2, &neg2, &self.cfg.sgd, &mut self.rng, &mut |_, _| {})?;
+                report.steps += r.steps;
+                if let Some(fpr) = self.cfg.max_false_positive_rate {
+                    head::calibrate_bias(&mut again, row, &held_out, fpr);
+                }
+                let p2 = head::place_bias(&mut again, row, scene_pos, scene, &held_out, self.cfg.scene_max_false_positive_rate, self.cfg.scene_gap);
+                tracing::debug!(label, rivals = rivals.rows(), positive = ?p2.positive, negative = ?p2.negative, shift = p2.shift, won = p2.won, "trained again against the scene objects it won on");
+                if p2.won || !p.won {
+                    trained = again;
+                    p = p2;
+                }
+            }
+            report.scene_won = Some(p.won);
         }
         let mut next = self.model.clone();
         next.head = trained;
@@ -595,7 +619,9 @@ pub const SCENE_POSITIVE_IOU: f32 = 0.6;
 /// and of up to [`SCENE_POSITIVES`] proposals the detector refines onto it (IoU >=
 /// [`SCENE_POSITIVE_IOU`]: what it scores when it looks for the object there), and those of up
 /// to `n` proposals whose refined boxes overlap it by at most [`SCENE_NEGATIVE_IOU`] (the other
-/// objects, their parts, the table), most objectness first. `extra` are the boxes the detector
+/// objects, their parts, the table) and, refined or not, lie on it by less than
+/// [`SCENE_PART_INSIDE`] of their area (its own parts are no negatives: a small box on it has
+/// a small IoU with it), most objectness first. `extra` are the boxes the detector
 /// proposes there beside the localization layer's (depth segments): each is a positive or a
 /// negative by the same IoU rules, so the class cannot win on a box only they bring.
 pub fn scene_samples(det: &Detector, img: &RgbImage, object: &BBox, extra: &[BBox], n: usize) -> Result<(Features, Features), LearnerError> {
@@ -607,8 +633,9 @@ pub fn scene_samples(det: &Detector, img: &RgbImage, object: &BBox, extra: &[BBo
             continue;
         }
         let o = raw.objectness.get(i).copied().unwrap_or(0.0);
-        let iou = hri_models::boxes::iou(&b.scale(sx, sy), object);
-        if iou <= SCENE_NEGATIVE_IOU {
+        let refined = b.scale(sx, sy);
+        let iou = hri_models::boxes::iou(&refined, object);
+        if iou <= SCENE_NEGATIVE_IOU && !on_object(&refined, object) && !on_object(&p, object) {
             away.push((o, p));
         } else if iou >= SCENE_POSITIVE_IOU {
             on.push((o, p));
@@ -620,7 +647,7 @@ pub fn scene_samples(det: &Detector, img: &RgbImage, object: &BBox, extra: &[BBo
     let mut away: Vec<BBox> = away.into_iter().take(n).map(|(_, b)| b).collect();
     for b in extra.iter().filter(|b| b.width() >= 4.0 && b.height() >= 4.0 && b.validate().is_ok()) {
         let iou = hri_models::boxes::iou(b, object);
-        if iou <= SCENE_NEGATIVE_IOU {
+        if iou <= SCENE_NEGATIVE_IOU && !on_object(b, object) {
             away.push(*b);
         } else if iou >= SCENE_POSITIVE_IOU {
             on.push(*b);
@@ -639,6 +666,22 @@ pub fn scene_samples(det: &Detector, img: &RgbImage, object: &BBox, extra: &[BBo
         }
     }
     Ok((pos, neg))
+}
+
+/// Copies (times `hard_negative_copies`) of the scene's rival objects and of the object's
+/// in-frame samples in the round that trains a class again when it won on a rival.
+const SCENE_ROUND_COPIES: usize = 4;
+
+/// Share of a proposal inside the taught object's box above which it is a part of the object
+/// (a small box on it has a small IoU with it) and no scene negative.
+pub const SCENE_PART_INSIDE: f32 = 0.5;
+
+/// Whether `b` lies on `object` by at least [`SCENE_PART_INSIDE`] of its own area.
+fn on_object(b: &BBox, object: &BBox) -> bool {
+    let w = b.x2.min(object.x2) - b.x1.max(object.x1);
+    let h = b.y2.min(object.y2) - b.y1.max(object.y1);
+    let area = b.width() * b.height();
+    area > 0.0 && w > 0.0 && h > 0.0 && w * h / area >= SCENE_PART_INSIDE
 }
 
 /// Background proposals taken per base image.

@@ -257,6 +257,12 @@ fn a_scene_with_the_request_keeps_the_new_column_off_everything_else_in_it() -> 
     for i in 0..neg.rows() {
         assert!(hri_learner::head::margin(head, out.row, neg.row(i)) <= 0.0, "the new column wins on scene proposal {i}");
     }
+    // The report says whether the column wins on the object as the fixed camera sees it (its
+    // middle in-frame positive), after the round against the scene objects it won on if any.
+    let mut ms = hri_learner::head::margins(head, out.row, &pos);
+    ms.sort_by(|a, b| b.total_cmp(a));
+    let middle = ms[ms.len().div_ceil(2) - 1];
+    assert_eq!(out.report.scene_won, Some(middle > 0.0), "middle margin {middle}");
     // The in-frame positives were taught with the crops: one copy per augmentation of a crop.
     let copies = l.config().augment.copies();
     assert_eq!(l.model().positives[out.row - 1].rows(), 6 * copies + pos.rows() * copies);
