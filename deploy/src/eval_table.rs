@@ -143,27 +143,6 @@ fn ratio(a: usize, b: usize) -> f64 {
     }
 }
 
-/// Share of `a` inside `b`.
-fn inside(a: &BBox, b: &BBox) -> f32 {
-    let w = (a.x + a.w).min(b.x + b.w) - a.x.max(b.x);
-    let h = (a.y + a.h).min(b.y + b.h) - a.y.max(b.y);
-    if w <= 0.0 || h <= 0.0 || a.w * a.h <= 0.0 {
-        0.0
-    } else {
-        w * h / (a.w * a.h)
-    }
-}
-
-fn iou(a: &BBox, b: &BBox) -> f32 {
-    let w = (a.x + a.w).min(b.x + b.w) - a.x.max(b.x);
-    let h = (a.y + a.h).min(b.y + b.h) - a.y.max(b.y);
-    if w <= 0.0 || h <= 0.0 {
-        return 0.0;
-    }
-    let i = w * h;
-    i / (a.w * a.h + b.w * b.h - i)
-}
-
 /// Scores `dets` against `truth`: each box (best score first) belongs to the object it
 /// overlaps most at IoU >= [`MATCH_IOU`], else to the one it lies inside by [`PART_INSIDE`]
 /// (a part: on the object, finding nothing); the first matched box of its object's class is
@@ -199,10 +178,10 @@ pub fn judge(dets: &[Detection], truth: &[Truth]) -> (Score, Vec<Judged>) {
     for d in order {
         let labelled = d.label != UNKNOWN_OBJECT;
         s.labelled += usize::from(labelled);
-        let best = truth.iter().enumerate().map(|(i, t)| (i, iou(&d.bbox, &t.bbox))).filter(|(_, v)| *v >= MATCH_IOU).max_by(|a, b| a.1.total_cmp(&b.1));
+        let best = truth.iter().enumerate().map(|(i, t)| (i, d.bbox.iou(&t.bbox))).filter(|(_, v)| *v >= MATCH_IOU).max_by(|a, b| a.1.total_cmp(&b.1));
         // A box mostly inside one object's (a part of it) is on that object, but finds nothing.
         let part = || {
-            truth.iter().enumerate().map(|(i, t)| (i, inside(&d.bbox, &t.bbox))).filter(|(_, v)| *v >= PART_INSIDE).max_by(|a, b| a.1.total_cmp(&b.1))
+            truth.iter().enumerate().map(|(i, t)| (i, d.bbox.share_inside(&t.bbox))).filter(|(_, v)| *v >= PART_INSIDE).max_by(|a, b| a.1.total_cmp(&b.1))
         };
         let (i, matched) = match (best, part()) {
             (Some((i, _)), _) => (i, true),

@@ -132,6 +132,44 @@ pub struct BBox {
     pub h: f32,
 }
 
+impl BBox {
+    pub fn area(&self) -> f32 {
+        self.w.max(0.0) * self.h.max(0.0)
+    }
+
+    /// Area of the overlap with `o` (0 when they do not overlap).
+    pub fn intersection(&self, o: &BBox) -> f32 {
+        let w = (self.x + self.w).min(o.x + o.w) - self.x.max(o.x);
+        let h = (self.y + self.h).min(o.y + o.h) - self.y.max(o.y);
+        if w > 0.0 && h > 0.0 {
+            w * h
+        } else {
+            0.0
+        }
+    }
+
+    /// Intersection over union (0 for two empty boxes).
+    pub fn iou(&self, o: &BBox) -> f32 {
+        let i = self.intersection(o);
+        let u = self.area() + o.area() - i;
+        if u > 0.0 {
+            i / u
+        } else {
+            0.0
+        }
+    }
+
+    /// Share of this box's area that lies inside `o` (0 for an empty box).
+    pub fn share_inside(&self, o: &BBox) -> f32 {
+        let a = self.area();
+        if a > 0.0 {
+            self.intersection(o) / a
+        } else {
+            0.0
+        }
+    }
+}
+
 impl Validate for BBox {
     fn validate(&self) -> Result<(), ValidationError> {
         for (f, v) in [("x", self.x), ("y", self.y), ("w", self.w), ("h", self.h)] {

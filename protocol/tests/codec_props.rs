@@ -355,3 +355,17 @@ fn the_readme_key_table_lists_every_key_of_the_table() {
         assert!(readme.contains(&format!("`hri/<r>/<actor>/{topic}`")), "README's key table lacks {topic}");
     }
 }
+
+#[test]
+fn box_overlaps_of_known_boxes() {
+    let a = BBox { x: 0.0, y: 0.0, w: 10.0, h: 10.0 };
+    let inner = BBox { x: 5.0, y: 5.0, w: 5.0, h: 4.0 };
+    let apart = BBox { x: 20.0, y: 0.0, w: 5.0, h: 5.0 };
+    assert_eq!(a.intersection(&inner), 20.0);
+    assert_eq!(inner.share_inside(&a), 1.0);
+    assert_eq!(a.share_inside(&inner), 0.2);
+    assert!((a.iou(&inner) - 0.2).abs() < 1e-6);
+    assert_eq!((a.iou(&apart), a.share_inside(&apart)), (0.0, 0.0));
+    let empty = BBox { x: 1.0, y: 1.0, w: 0.0, h: 0.0 };
+    assert_eq!((empty.iou(&empty), empty.share_inside(&a)), (0.0, 0.0));
+}

@@ -347,14 +347,7 @@ pub fn one_box_per_object(mut dets: Vec<Detection>, max_containment: f32, same_o
 
 /// Share of the smaller of two boxes that lies inside the other.
 fn containment(a: &BBox, b: &BBox) -> f32 {
-    let w = (a.x + a.w).min(b.x + b.w) - a.x.max(b.x);
-    let h = (a.y + a.h).min(b.y + b.h) - a.y.max(b.y);
-    let area = (a.w * a.h).min(b.w * b.h);
-    if area > 0.0 && w > 0.0 && h > 0.0 {
-        w * h / area
-    } else {
-        0.0
-    }
+    a.share_inside(b).max(b.share_inside(a))
 }
 
 /// Model class entries for the update's classes (background excluded): a class the model
