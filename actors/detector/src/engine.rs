@@ -325,9 +325,16 @@ pub const SAME_OBJECT_OVERLAP: f32 = 0.5;
 /// or a loose box around it, which class-agnostic NMS keeps when their IoU is small); of any
 /// label, with at least [`SAME_OBJECT_OVERLAP`] inside and the two 3D centroids within
 /// `same_object_m` (the object seen as a second class; 0 turns this off). Boxes of objects
-/// standing in front of others overlap too, but their centroids lie apart.
+/// standing in front of others overlap too, but their centroids lie apart. Of two boxes with
+/// the same score the smaller is kept.
 pub fn one_box_per_object(mut dets: Vec<Detection>, max_containment: f32, same_object_m: f64) -> Vec<Detection> {
-    dets.sort_by(|a, b| b.score.total_cmp(&a.score));
+    // Best score first (to 1e-3: saturated scores differ only by the float sums of the
+    // threads); of equal scores the tighter box, which a loose box around it would drop.
+    let key = |d: &Detection| ((d.score * 1000.0).round() as i64, d.bbox.area());
+    dets.sort_by(|a, b| {
+        let (ka, kb) = (key(a), key(b));
+        kb.0.cmp(&ka.0).then(ka.1.total_cmp(&kb.1))
+    });
     let mut kept: Vec<Detection> = Vec::with_capacity(dets.len());
     for d in dets {
         let covered = |k: &Detection| {
@@ -399,6 +406,10 @@ mod tests {
         let got = one_box_per_object(vec![tape, cup.clone(), clock.clone(), part], 0.8, 0.05);
         assert_eq!(got, vec![clock.clone(), cup.clone()]);
         assert_eq!(one_box_per_object(vec![clock.clone(), at(det(3, 0.6, 105.0, 110.0, 50.0, 40.0), 0.62)], 0.8, 0.0).len(), 2, "0 m turns it off");
+        // Saturated scores: the tight box on the object is kept, the loose one around it dropped.
+        let loose = det(5, 1.0, 90.0, 90.0, 80.0, 80.0);
+        let tight = det(5, 0.99999994, 100.0, 100.0, 60.0, 60.0);
+        assert_eq!(one_box_per_object(vec![loose, tight.clone()], 0.7, 0.05), vec![tight]);
     }
 
     #[test]
