@@ -283,8 +283,20 @@ fn kinect_view(renderer: &Renderer, world: &World, frame_id: u64) -> (CameraFram
 
 /// The teach request the live detector would send for instance `id`: a crop per helix view
 /// the object is seen in, its crop in the fixed camera's view, and that view as the scene
-/// with the depth proposals in it. Boxes are the simulator's (the live collection tracks them).
-fn teach_request(renderer: &Renderer, world: &World, id: u32, label: &str, kinect: &CameraFrame, views: usize, dcfg: &DetectorConfig, request_id: u64) -> Result<TeachRequest> {
+/// with the depth proposals in it (`kinect` and its `objects`). Boxes are the simulator's (the
+/// live collection tracks them).
+#[allow(clippy::too_many_arguments)]
+fn teach_request(
+    renderer: &Renderer,
+    world: &World,
+    id: u32,
+    label: &str,
+    kinect: &CameraFrame,
+    objects: &[(u32, String, BBox)],
+    views: usize,
+    dcfg: &DetectorConfig,
+    request_id: u64,
+) -> Result<TeachRequest> {
     let Some(obj) = world.objects.iter().find(|o| o.instance_id == id) else { bail!("instance {id} is not on the table") };
     let (r, pitch, turns) = hri_sim::dataset::HELIX;
     let k = Intrinsics::square(400);
@@ -299,9 +311,8 @@ fn teach_request(renderer: &Renderer, world: &World, id: u32, label: &str, kinec
         }
     }
     let (mut scene, mut scene_proposals) = (None, Vec::new());
-    let kobj = renderer.render(world, &Camera::fixed(Intrinsics::square(400))).objects.into_iter().find(|o| o.instance_id == id);
-    if let Some(o) = kobj {
-        let rect = hri_vision::Rect::from_bbox(&protocol_box(&o.bbox));
+    if let Some((_, _, bbox)) = objects.iter().find(|(i, _, _)| *i == id) {
+        let rect = hri_vision::Rect::from_bbox(bbox);
         let side = (rect.width().max(rect.height()) * (1.0 + dcfg.crop_context)).round().clamp(8.0, f64::from(MAX_CROP_SIDE));
         crops.extend(fixed_crop(kinect, &rect, dcfg.crop_context, side as u32));
         let (w, h) = (f64::from(kinect.intrinsics.width), f64::from(kinect.intrinsics.height));
@@ -361,7 +372,7 @@ fn run_table(
         let t = Instant::now();
         let outcome = id
             .context("not on the table")
-            .and_then(|id| teach_request(renderer, &table.world, id, label, &kinect, args.views, dcfg, step as u64 + 1))
+            .and_then(|id| teach_request(renderer, &table.world, id, label, &kinect, &objects, args.views, dcfg, step as u64 + 1))
             .and_then(|req| learner.teach(&req, &mut |_| {}).map_err(anyhow::Error::from));
         let teach_ms = t.elapsed().as_secs_f64() * 1e3;
         let error = match outcome {

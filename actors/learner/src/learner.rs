@@ -327,8 +327,8 @@ impl Learner {
             // The class wins on another object of the scene as much as on its own: train it again
             // against those objects (and for the object as the fixed camera sees it), then place
             // the bias again.
-            let rivals = head::hard_negatives(&before, row, &[scene], self.cfg.scene_gap);
-            if !p.won && rivals.rows() > 0 && scene_pos.rows() > 0 && self.cfg.scene_round {
+            let rivals = if !p.won && scene_pos.rows() > 0 && self.cfg.scene_round { head::hard_negatives(&before, row, &[scene], self.cfg.scene_gap) } else { Features::new(d) };
+            if rivals.rows() > 0 {
                 let (mut pos2, mut neg2) = (positives.clone(), negatives.clone());
                 for _ in 0..self.cfg.hard_negative_copies.max(1) * SCENE_ROUND_COPIES {
                     neg2.extend(&rivals);
@@ -341,10 +341,8 @@ impl Learner {
                 }
                 let p2 = head::place_bias(&mut again, row, scene_pos, scene, &held_out, self.cfg.scene_max_false_positive_rate, self.cfg.scene_gap);
                 tracing::debug!(label, rivals = rivals.rows(), positive = ?p2.positive, negative = ?p2.negative, shift = p2.shift, won = p2.won, "trained again against the scene objects it won on");
-                if p2.won || !p.won {
-                    trained = again;
-                    p = p2;
-                }
+                trained = again;
+                p = p2;
             }
             report.scene_won = Some(p.won);
         }
