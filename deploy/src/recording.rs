@@ -2,20 +2,31 @@
 
 use anyhow::{Context, Result};
 use hri_protocol::RobotId;
-use hri_record::cli::{RecordArgs, ReplayArgs};
+use hri_record::cli::{RecordAction, RecordArgs, ReplayArgs};
+use hri_record::SinkOptions;
 
-/// Records the robot's keys (or `--keys`) to an MCAP file until Ctrl-C or `--duration-s`.
+/// Records the robot's keys (or `--keys`) to an MCAP file until SIGINT, SIGTERM or
+/// `--duration-s`; or, with `recover`, rebuilds a recording cut short.
 pub async fn record(cfg: zenoh::Config, robot: RobotId, args: RecordArgs) -> Result<()> {
+    if let Some(RecordAction::Recover { input, output }) = &args.action {
+        let r = hri_record::recover(input, output, SinkOptions::default()).with_context(|| format!("recovering {} into {}", input.display(), output.display()))?;
+        match &r.truncated {
+            Some(why) => println!("recovered {} messages from {} into {}; the input ended early: {why}", r.messages, input.display(), output.display()),
+            None => println!("{} was whole: copied its {} messages into {}", input.display(), r.messages, output.display()),
+        }
+        return Ok(());
+    }
+    let out = args.out.clone().context("--out is required")?;
     let session = zenoh::open(cfg).await.map_err(|e| anyhow::anyhow!("cannot open a Zenoh session: {e}"))?;
-    let stats = hri_record::cli::record(&session, &robot, &args).await.with_context(|| format!("recording to {}", args.out.display()))?;
-    let size = std::fs::metadata(&args.out).map(|m| m.len()).unwrap_or(0);
+    let stats = hri_record::cli::record(&session, &robot, &args).await.with_context(|| format!("recording to {}", out.display()))?;
+    let size = std::fs::metadata(&out).map(|m| m.len()).unwrap_or(0);
     println!(
         "recorded {} messages ({:.1} MiB of envelopes, {:.1} MiB on disk, {} chunks) to {}; {} dropped, {} without a readable header",
         stats.sink.messages,
         stats.sink.bytes as f64 / 1048576.0,
         size as f64 / 1048576.0,
         stats.sink.chunks,
-        args.out.display(),
+        out.display(),
         stats.dropped,
         stats.sink.unstamped
     );

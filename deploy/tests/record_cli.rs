@@ -1,5 +1,6 @@
-//! `hri record` killed with SIGKILL leaves a file readable up to its last flushed chunk, and
-//! `hri replay` republishes it byte for byte.
+//! `hri record` stopped by SIGTERM closes a whole file; killed with SIGKILL it leaves a file
+//! readable up to its last flushed chunk, which `hri record recover` makes whole again (both
+//! read by the Python `mcap` reader); `hri replay` republishes it byte for byte.
 
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -33,6 +34,77 @@ async fn matched(s: &zenoh::Session, key: &str, timeout: Duration) -> bool {
         tokio::time::sleep(Duration::from_millis(20)).await;
     }
     false
+}
+
+/// The messages of `path` as the Python `mcap` package (the project venv's) reads them: key and
+/// hex bytes, in file order; `Err` with Python's error when it refuses the file; `None` when the
+/// venv has no `mcap` (scripts/test.sh installs it).
+fn python_reads(path: &std::path::Path) -> Option<Result<Vec<(String, String)>, String>> {
+    let py = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../.venv/bin/python");
+    if !Command::new(&py).args(["-c", "import mcap"]).output().is_ok_and(|o| o.status.success()) {
+        eprintln!("SKIPPED the Python check: no `mcap` in {}", py.display());
+        return None;
+    }
+    let script = r#"
+import sys, json
+from mcap.reader import make_reader
+with open(sys.argv[1], "rb") as f:
+    r = make_reader(f)
+    out = [[c.topic, m.data.hex()] for s, c, m in r.iter_messages(log_time_order=False)]
+    assert r.get_summary().statistics.message_count == len(out)
+print(json.dumps(out))
+"#;
+    let out = Command::new(&py).args(["-c", script]).arg(path).output().expect("python runs");
+    if !out.status.success() {
+        return Some(Err(String::from_utf8_lossy(&out.stderr).into_owned()));
+    }
+    let v: Vec<(String, String)> = serde_json::from_slice(&out.stdout).expect("json");
+    Some(Ok(v))
+}
+
+fn hex(b: &[u8]) -> String {
+    b.iter().map(|x| format!("{x:02x}")).collect()
+}
+
+fn as_hex(m: &[(String, Vec<u8>)]) -> Vec<(String, String)> {
+    m.iter().map(|(k, b)| (k.clone(), hex(b))).collect()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_recorder_stopped_by_sigterm_closes_a_whole_file() {
+    let dir = tempfile::tempdir().expect("dir");
+    let robot = RobotId::new("rt1").expect("robot");
+    let port = hri_bus::config::free_tcp_port().expect("port");
+    let client = dir.path().join("client.json5");
+    std::fs::write(&client, client_json5(&format!("tcp/127.0.0.1:{port}"))).expect("write");
+    let session = zenoh::open(hri_bus::config::loopback_peer(Some(port), &[]).expect("config")).await.expect("session");
+    let out = dir.path().join("term.mcap");
+    let mut rec = Command::new(HRI)
+        .args(["record", "--robot", robot.as_str(), "--out"])
+        .arg(&out)
+        .arg("--zenoh")
+        .arg(&client)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("spawn hri record");
+    assert!(matched(&session, keys::say(&robot).key(), Duration::from_secs(30)).await, "hri record never subscribed");
+    let sent = says(&robot, 0, 40);
+    for (k, b) in &sent {
+        session.put(k.clone(), b.clone()).congestion_control(CongestionControl::Block).await.expect("put");
+    }
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    let term = Command::new("kill").args(["-TERM", &rec.id().to_string()]).status().expect("kill -TERM");
+    assert!(term.success());
+    let status = rec.wait().expect("wait");
+    assert!(status.success(), "hri record exits cleanly on SIGTERM: {status:?}");
+    let got = hri_record::read_all(&out).expect("read");
+    assert_eq!(got.truncated, None, "the file is whole");
+    let got: Vec<(String, Vec<u8>)> = got.messages.into_iter().map(|m| (m.key, m.data)).collect();
+    assert_eq!(got, sent);
+    if let Some(py) = python_reads(&out) {
+        assert_eq!(py.expect("Python reads the SIGTERM'd file"), as_hex(&sent));
+    }
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -72,6 +144,19 @@ async fn a_killed_recorder_keeps_its_flushed_chunks_and_replay_sends_them_back()
     assert!(got.messages.len() >= before.len(), "{} of {} messages survived the kill", got.messages.len(), before.len());
     let first: Vec<(String, Vec<u8>)> = got.messages.iter().take(before.len()).map(|m| (m.key.clone(), m.data.clone())).collect();
     assert_eq!(first, before);
+
+    // The Python reader wants a summary and footer; `hri record recover` writes them.
+    let recovered = dir.path().join("recovered.mcap");
+    let r = Command::new(HRI).args(["record", "recover"]).arg(&out).arg(&recovered).output().expect("hri record recover");
+    assert!(r.status.success(), "hri record recover failed: {}", String::from_utf8_lossy(&r.stderr));
+    let whole = hri_record::read_all(&recovered).expect("read the recovered file");
+    assert_eq!((whole.truncated, whole.messages.len()), (None, got.messages.len()));
+    if let Some(py) = python_reads(&recovered) {
+        let all: Vec<(String, Vec<u8>)> = got.messages.iter().map(|m| (m.key.clone(), m.data.clone())).collect();
+        assert_eq!(py.expect("Python reads the recovered file"), as_hex(&all));
+    }
+    let bad = Command::new(HRI).args(["record", "recover"]).arg(&client).arg(dir.path().join("x.mcap")).output().expect("hri record recover");
+    assert!(!bad.status.success() && String::from_utf8_lossy(&bad.stderr).contains("not an MCAP file"), "{}", String::from_utf8_lossy(&bad.stderr));
 
     // `hri replay --fast` puts the same bytes back on the bus.
     let (tx, rx) = std::sync::mpsc::channel::<Vec<u8>>();

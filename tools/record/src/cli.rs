@@ -14,10 +14,13 @@ use crate::RecordError;
 
 /// Options of `hri record`.
 #[derive(Debug, Clone, clap::Args)]
+#[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
 pub struct RecordArgs {
+    #[command(subcommand)]
+    pub action: Option<RecordAction>,
     /// The MCAP file to write (replaced if it exists).
-    #[arg(long)]
-    pub out: PathBuf,
+    #[arg(long, required = true)]
+    pub out: Option<PathBuf>,
     /// Key expression to record; default every key of the robot (`hri/<robot>/**`).
     #[arg(long)]
     pub keys: Option<String>,
@@ -36,6 +39,19 @@ pub struct RecordArgs {
     /// Write chunks uncompressed (default zstd level 1).
     #[arg(long)]
     pub no_compress: bool,
+}
+
+/// `hri record <action>`.
+#[derive(Debug, Clone, clap::Subcommand)]
+pub enum RecordAction {
+    /// Rebuild a valid MCAP file from every complete chunk of a recording cut short (kill -9,
+    /// power loss); SIGINT and SIGTERM already close a recording properly.
+    Recover {
+        /// The recording cut short.
+        input: PathBuf,
+        /// The file to write (replaced if it exists; not the input).
+        output: PathBuf,
+    },
 }
 
 /// Options of `hri replay`.
@@ -67,8 +83,10 @@ fn progress(template: &str) -> ProgressBar {
     bar
 }
 
-/// Records until Ctrl-C or `--duration-s`; returns the final counters.
+/// Records to `--out` until SIGINT (Ctrl-C), SIGTERM (`timeout`, systemd, supervisors) or
+/// `--duration-s`, then closes the file (last chunk, summary, footer); returns the final counters.
 pub async fn record(session: &zenoh::Session, robot: &RobotId, args: &RecordArgs) -> Result<RecordStats, RecordError> {
+    let out = args.out.as_ref().ok_or_else(|| RecordError::Options("--out is required".into()))?;
     if args.chunk_mib == 0 || args.queue_mib == 0 || args.flush_ms == 0 {
         return Err(RecordError::Options("--chunk-mib, --queue-mib and --flush-ms must be positive".into()));
     }
@@ -83,7 +101,8 @@ pub async fn record(session: &zenoh::Session, robot: &RobotId, args: &RecordArgs
         queue_bytes: args.queue_mib << 20,
         sink: SinkOptions { chunk_bytes: args.chunk_mib << 20, flush_interval: Duration::from_millis(args.flush_ms), compress: !args.no_compress },
     };
-    let recorder = Recorder::start(session, &args.out, opts).await?;
+    let recorder = Recorder::start(session, out, opts).await?;
+    let mut stop = stop_signals()?;
     let bar = progress("{spinner} {elapsed} {msg}");
     let started = Instant::now();
     let mut tick = tokio::time::interval(Duration::from_millis(250));
@@ -92,14 +111,39 @@ pub async fn record(session: &zenoh::Session, robot: &RobotId, args: &RecordArgs
             _ = tick.tick() => {
                 let s = recorder.stats();
                 bar.set_message(format!("{key_expr} -> {}: {} messages, {:.1} MiB, {} chunks, {} dropped",
-                    args.out.display(), s.sink.messages, s.sink.bytes as f64 / 1048576.0, s.sink.chunks, s.dropped));
+                    out.display(), s.sink.messages, s.sink.bytes as f64 / 1048576.0, s.sink.chunks, s.dropped));
                 if duration.is_some_and(|d| started.elapsed() >= d) { break; }
             }
-            _ = tokio::signal::ctrl_c() => break,
+            _ = stop.recv() => break,
         }
     }
     bar.finish_and_clear();
     recorder.stop().await
+}
+
+/// A receiver that yields once SIGINT, SIGTERM or SIGHUP arrives (Ctrl-C alone off Unix).
+fn stop_signals() -> Result<tokio::sync::mpsc::Receiver<()>, RecordError> {
+    let (tx, rx) = tokio::sync::mpsc::channel(1);
+    #[cfg(unix)]
+    {
+        use tokio::signal::unix::{signal, SignalKind};
+        for kind in [SignalKind::interrupt(), SignalKind::terminate(), SignalKind::hangup()] {
+            let mut s = signal(kind).map_err(|e| RecordError::Options(format!("cannot listen for signal {kind:?}: {e}")))?;
+            let tx = tx.clone();
+            tokio::spawn(async move {
+                if s.recv().await.is_some() {
+                    let _ = tx.send(()).await;
+                }
+            });
+        }
+    }
+    #[cfg(not(unix))]
+    tokio::spawn(async move {
+        if tokio::signal::ctrl_c().await.is_ok() {
+            let _ = tx.send(()).await;
+        }
+    });
+    Ok(rx)
 }
 
 /// Replays a recording; returns what was published.

@@ -295,6 +295,49 @@ pub fn read_all(path: &Path) -> Result<ReadSummary, RecordError> {
     Ok(ReadSummary { messages, truncated: reader.truncated.take() })
 }
 
+/// What [`recover`] rebuilt.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Recovered {
+    /// Messages copied (every one of the input's complete chunks).
+    pub messages: u64,
+    /// Why the input ended early (`None`: it was a whole file).
+    pub truncated: Option<String>,
+}
+
+/// Rebuilds a valid MCAP file (summary, indexes, footer) at `output` from every message of
+/// `input` up to its last complete chunk, as a recorder killed by SIGKILL or a power loss
+/// leaves it. Written to a temporary file beside `output` and renamed, so `output` is whole or absent.
+pub fn recover(input: &Path, output: &Path, opts: SinkOptions) -> Result<Recovered, RecordError> {
+    let same = |a: &Path, b: &Path| a.canonicalize().ok().zip(b.canonicalize().ok()).is_some_and(|(a, b)| a == b);
+    if same(input, output) {
+        return Err(RecordError::Options(format!("{}: recover into another file, not the input", output.display())));
+    }
+    let mut reader = RecordingReader::open(input)?;
+    let name = output.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "recovered.mcap".into());
+    let tmp = output.with_file_name(format!(".{name}.partial"));
+    let result = (|| {
+        let mut sink = McapSink::create(&tmp, opts)?;
+        let mut messages = 0u64;
+        for m in reader.by_ref() {
+            // An unstamped message was logged at its receive time: keep that.
+            sink.write(&m.key, m.log_time_ns, &m.data)?;
+            messages += 1;
+        }
+        sink.finish()?;
+        let f = File::open(&tmp).map_err(|e| RecordError::io(&tmp, e))?;
+        f.sync_all().map_err(|e| RecordError::io(&tmp, e))?;
+        std::fs::rename(&tmp, output).map_err(|e| RecordError::io(output, e))?;
+        Ok(messages)
+    })();
+    match result {
+        Ok(messages) => Ok(Recovered { messages, truncated: reader.truncated.take() }),
+        Err(e) => {
+            let _ = std::fs::remove_file(&tmp);
+            Err(e)
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -371,6 +414,36 @@ mod tests {
         assert_eq!(got.messages.len(), 10);
         assert!(got.messages.iter().enumerate().all(|(i, m)| m.data == say(i as u64, i as u64, "before the flush")));
         assert!(got.truncated.is_some(), "the reader says it stopped early");
+    }
+
+    #[test]
+    fn recover_rebuilds_a_whole_file_from_a_crashed_one() {
+        let dir = tempfile::tempdir().expect("tmp");
+        let (path, out) = (dir.path().join("crash.mcap"), dir.path().join("fixed.mcap"));
+        let mut sink = McapSink::create(&path, SinkOptions { chunk_bytes: 200, ..Default::default() }).expect("create");
+        for i in 0..30 {
+            sink.write("hri/wam1/tts/say", 0, &say(i, 100 + i, "a sentence")).expect("write");
+        }
+        sink.write("hri/wam1/tts/say", 555, b"not an envelope").expect("write");
+        sink.flush().expect("flush");
+        sink.write("hri/wam1/tts/say", 0, &say(99, 99, "lost in the open chunk")).expect("write");
+        std::mem::forget(sink);
+        let before = read_all(&path).expect("read");
+        assert!(before.truncated.is_some());
+        assert!(mcap::Summary::read(&std::fs::read(&path).expect("bytes")).map_or(true, |s| s.is_none()), "no summary before");
+
+        let r = recover(&path, &out, SinkOptions::default()).expect("recover");
+        assert_eq!((r.messages, r.truncated.is_some()), (31, true));
+        let after = read_all(&out).expect("read");
+        assert_eq!((after.truncated, after.messages), (None, before.messages));
+        let summary = mcap::Summary::read(&std::fs::read(&out).expect("bytes")).expect("summary").expect("has one");
+        assert_eq!(summary.stats.expect("stats").message_count, 31);
+        assert!(!dir.path().join(".fixed.mcap.partial").exists());
+
+        assert!(matches!(recover(&out, &out, SinkOptions::default()), Err(RecordError::Options(_))), "not onto itself");
+        std::fs::write(&path, b"garbage").expect("write");
+        assert!(recover(&path, &dir.path().join("x.mcap"), SinkOptions::default()).is_err());
+        assert!(!dir.path().join("x.mcap").exists(), "nothing written for a file that is not MCAP");
     }
 
     #[test]

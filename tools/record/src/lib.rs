@@ -12,6 +12,6 @@ pub mod record;
 pub mod replay;
 
 pub use error::RecordError;
-pub use file::{read_all, McapSink, ReadSummary, RecordedMessage, RecordingReader, SinkOptions, SinkStats};
+pub use file::{read_all, recover, McapSink, ReadSummary, Recovered, RecordedMessage, RecordingReader, SinkOptions, SinkStats};
 pub use record::{RecordStats, Recorder, RecorderOptions};
 pub use replay::{replay, KeyFilter, Pace, ReplayOptions, ReplayStats};
