@@ -31,10 +31,10 @@ use serde::Serialize;
 #[derive(Debug, clap::Args)]
 pub struct TableEvalArgs {
     /// Number of random tables.
-    #[arg(long, default_value_t = 10)]
+    #[arg(long, visible_alias = "tables", default_value_t = 10)]
     pub n: usize,
     /// Novel classes taught on each table, one after another (1 to 10).
-    #[arg(long, default_value_t = 3)]
+    #[arg(long, visible_alias = "classes", default_value_t = 3)]
     pub k: usize,
     /// Seed of the run: table i uses `hri_sim::tables::table_seed(seed, i)`.
     #[arg(long, default_value_t = 1)]
@@ -58,6 +58,10 @@ pub struct TableEvalArgs {
     /// The learner's second round against scene objects the new class wins on (`scene_round`).
     #[arg(long, default_value_t = LearnerConfig::default().scene_round, action = clap::ArgAction::Set)]
     pub scene_round: bool,
+    /// The learner's settings: a TOML file of its fields, as `[actors.learner]` of a role file
+    /// (default: the built-in ones); `--scene-round` overrides the file.
+    #[arg(long)]
+    pub learner_config: Option<PathBuf>,
 }
 
 /// IoU at which a box counts as an object's.
@@ -161,8 +165,38 @@ pub struct Judged {
     pub verdict: &'static str,
 }
 
-/// [`score`], with the verdict on each box (best score first).
-pub fn judge(dets: &[Detection], truth: &[Truth]) -> (Score, Vec<Judged>) {
+/// A known object with no correct box: the box that overlaps it most (IoU), if any.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Miss {
+    pub class: String,
+    pub taught: bool,
+    /// The object's box in the view, pixels.
+    pub bbox: BBox,
+    /// Label, score and IoU of the box overlapping it most.
+    pub nearest: Option<(String, f32, f32)>,
+}
+
+/// The known objects `dets` did not find (see [`judge`]).
+pub fn misses(dets: &[Detection], truth: &[Truth]) -> Vec<Miss> {
+    let found = judge(dets, truth).2;
+    truth
+        .iter()
+        .zip(found)
+        .filter(|(t, f)| t.known && !f)
+        .map(|(t, _)| {
+            let nearest = dets
+                .iter()
+                .map(|d| (d, d.bbox.iou(&t.bbox)))
+                .filter(|(_, v)| *v > 0.0)
+                .max_by(|a, b| a.1.total_cmp(&b.1))
+                .map(|(d, v)| (d.label.clone(), d.score, v));
+            Miss { class: t.class.clone(), taught: t.taught, bbox: t.bbox, nearest }
+        })
+        .collect()
+}
+
+/// [`score`], with the verdict on each box (best score first) and whether each object was found.
+pub fn judge(dets: &[Detection], truth: &[Truth]) -> (Score, Vec<Judged>, Vec<bool>) {
     let mut judged = Vec::new();
     let mut order: Vec<&Detection> = dets.iter().collect();
     order.sort_by(|a, b| b.score.total_cmp(&a.score));
@@ -221,7 +255,7 @@ pub fn judge(dets: &[Detection], truth: &[Truth]) -> (Score, Vec<Judged>) {
     }
     s.found = found.iter().filter(|f| **f).count();
     s.base_found = truth.iter().zip(&found).filter(|(t, f)| **f && t.known && !t.taught).count();
-    (s, judged)
+    (s, judged, found)
 }
 
 /// One CSV row: a table before its first lesson (step 0) or after lesson `step`.
@@ -237,6 +271,17 @@ struct Row {
     error: String,
     #[serde(skip)]
     boxes: Vec<Judged>,
+    #[serde(skip)]
+    misses: Vec<Miss>,
+}
+
+/// What one table gave: its rows, the moved and other-instance scores, and the misses there.
+struct TableRun {
+    rows: Vec<Row>,
+    moved: Score,
+    others: Option<Score>,
+    /// Misses after the last lesson: ("moved" or "other instances", the miss).
+    later_misses: Vec<(&'static str, Miss)>,
 }
 
 /// A random table with `k` novel objects.
@@ -354,7 +399,7 @@ fn run_table(
     bank: &BaseBank,
     renderer: &Renderer,
     bar: &indicatif::ProgressBar,
-) -> Result<(Vec<Row>, Score, Option<Score>)> {
+) -> Result<TableRun> {
     let table = random_table(seed, args.k)?;
     let mut engine = Engine::load(dcfg).context("loading the detector")?;
     let det = hri_models::Detector::load(&lcfg.checkpoint, hri_detector::engine::device(false)).context("loading the learner's detector")?;
@@ -363,8 +408,10 @@ fn run_table(
     let mut taught: Vec<String> = Vec::new();
     let (kinect, objects) = kinect_view(renderer, &table.world, 1);
     let detect = |engine: &Engine| -> Result<Vec<Detection>> { Ok(engine.detect(kinect.clone()).context("detecting")?.detections) };
-    let (s0, b0) = judge(&detect(&engine)?, &truths(&objects, &known, &taught));
-    let mut rows = vec![Row { table: i, seed, step: 0, taught: String::new(), score: s0, teach_ms: 0.0, error: String::new(), boxes: b0 }];
+    let d0 = detect(&engine)?;
+    let t0 = truths(&objects, &known, &taught);
+    let (s0, b0, _) = judge(&d0, &t0);
+    let mut rows = vec![Row { table: i, seed, step: 0, taught: String::new(), score: s0, teach_ms: 0.0, error: String::new(), boxes: b0, misses: misses(&d0, &t0) }];
     let mut last = Vec::new();
     for (step, label) in table.novel.iter().enumerate() {
         bar.set_message(format!("table {i}: the {label}"));
@@ -387,8 +434,9 @@ fn run_table(
             Err(e) => format!("{e:#}"),
         };
         last = detect(&engine)?;
-        let (sc, boxes) = judge(&last, &truths(&objects, &known, &taught));
-        rows.push(Row { table: i, seed, step: step + 1, taught: label.clone(), score: sc, teach_ms, error, boxes });
+        let truth = truths(&objects, &known, &taught);
+        let (sc, boxes, _) = judge(&last, &truth);
+        rows.push(Row { table: i, seed, step: step + 1, taught: label.clone(), score: sc, teach_ms, error, boxes, misses: misses(&last, &truth) });
         bar.inc(1);
     }
     let dir = args.out.join("tables");
@@ -396,6 +444,7 @@ fn run_table(
     let dets = hri_protocol::Detections { camera: CameraId::Kinect, frame_id: 1, stamp_ns: 0, model_version: engine.version(), detections: last };
     crate::annotate::write(&dir.join(format!("table-{i:03}.png")), &kinect, &dets).context("writing the annotated view")?;
     // The same objects moved to other free spots on another table (its light and surface).
+    let mut later_misses = Vec::new();
     let moved = {
         let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x30FE);
         let mut world = World::empty(seed ^ 0x30FE, true);
@@ -403,7 +452,9 @@ fn run_table(
             world.place_model_random(o.model.clone(), &mut rng).context("moving the objects")?;
         }
         let (frame, objs) = kinect_view(renderer, &world, 3);
-        score(&engine.detect(frame).context("detecting")?.detections, &truths(&objs, &known, &taught))
+        let (dets, truth) = (engine.detect(frame).context("detecting")?.detections, truths(&objs, &known, &taught));
+        later_misses.extend(misses(&dets, &truth).into_iter().map(|m| ("moved", m)));
+        score(&dets, &truth)
     };
     // Other instances of the taught classes, with two base objects, on a fresh table.
     let others = if taught.is_empty() {
@@ -415,9 +466,11 @@ fn run_table(
         let objects: Vec<SceneObject> = taught.iter().cloned().chain(base.iter().take(2).map(|c| c.name.to_owned())).map(|class| SceneObject { class, name: None, at: None, yaw_deg: None }).collect();
         let world = (SceneSpec { seed: seed ^ 0x07E5, robot_base: true, objects }).build(None).context("the other-instances table")?.world;
         let (frame, objs) = kinect_view(renderer, &world, 2);
-        Some(score(&engine.detect(frame).context("detecting")?.detections, &truths(&objs, &known, &taught)))
+        let (dets, truth) = (engine.detect(frame).context("detecting")?.detections, truths(&objs, &known, &taught));
+        later_misses.extend(misses(&dets, &truth).into_iter().filter(|m| m.taught).map(|m| ("other instances", m)));
+        Some(score(&dets, &truth))
     };
-    Ok((rows, moved, others))
+    Ok(TableRun { rows, moved, others, later_misses })
 }
 
 /// Figures over all tables at one step.
@@ -472,8 +525,16 @@ pub fn run(args: &TableEvalArgs) -> Result<()> {
     let mut dcfg = DetectorConfig { score_threshold: args.score_threshold, same_object_m: args.same_object_m, ..DetectorConfig::default() };
     dcfg.checkpoint = crate::demo::repo_path(&dcfg.checkpoint);
     dcfg.validate().context("detector options")?;
-    let mut lcfg = LearnerConfig { scene_round: args.scene_round, ..LearnerConfig::default() };
+    let mut lcfg = match &args.learner_config {
+        Some(p) => {
+            let text = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+            toml::from_str::<LearnerConfig>(&text).with_context(|| format!("parsing {}", p.display()))?
+        }
+        None => LearnerConfig::default(),
+    };
+    lcfg.scene_round = args.scene_round;
     lcfg.checkpoint = crate::demo::repo_path(&lcfg.checkpoint);
+    lcfg.validate().context("learner options")?;
     hri_models::detector::init_threads(lcfg.threads);
     let bank_dir = crate::demo::negative_bank_dataset(args.bank.as_deref().unwrap_or(&args.out), 0)?;
     println!("building the negative bank from {}", bank_dir.display());
@@ -489,15 +550,17 @@ pub fn run(args: &TableEvalArgs) -> Result<()> {
     let mut others = Score::default();
     let mut moved = Score::default();
     let mut failed = Vec::new();
+    let mut later_misses: Vec<(usize, &'static str, Miss)> = Vec::new();
     for i in 0..args.n {
         let seed = hri_sim::tables::table_seed(args.seed, i);
         match run_table(i, seed, args, &dcfg, &lcfg, &bank, &renderer, &bar) {
-            Ok((r, m, o)) => {
-                rows.extend(r);
-                moved.add(&m);
-                if let Some(o) = o {
+            Ok(t) => {
+                rows.extend(t.rows);
+                moved.add(&t.moved);
+                if let Some(o) = t.others {
                     others.add(&o);
                 }
+                later_misses.extend(t.later_misses.into_iter().map(|(step, m)| (i, step, m)));
             }
             Err(e) => {
                 bar.println(format!("table {i} (seed {seed}) failed: {e:#}"));
@@ -525,6 +588,14 @@ pub fn run(args: &TableEvalArgs) -> Result<()> {
         }
     }
     std::fs::write(&boxes_path, boxes).with_context(|| format!("writing {}", boxes_path.display()))?;
+    let misses_path = args.out.join("misses.csv");
+    let mut miss_csv = String::from("table,step,class,taught,width_px,height_px,nearest_label,nearest_score,nearest_iou\n");
+    let step_misses = rows.iter().flat_map(|r| r.misses.iter().map(move |m| (r.table, r.step.to_string(), m)));
+    for (table, step, m) in step_misses.chain(later_misses.iter().map(|(t, s, m)| (*t, s.to_string(), m))) {
+        let (label, score, iou) = m.nearest.as_ref().map(|(l, s, v)| (l.as_str(), format!("{s:.3}"), format!("{v:.3}"))).unwrap_or(("", String::new(), String::new()));
+        miss_csv.push_str(&format!("{table},{step},{},{},{:.0},{:.0},{label},{score},{iou}\n", m.class, m.taught, m.bbox.w, m.bbox.h));
+    }
+    std::fs::write(&misses_path, miss_csv).with_context(|| format!("writing {}", misses_path.display()))?;
 
     let steps: Vec<StepSummary> = (0..=args.k)
         .map(|step| {
@@ -574,8 +645,15 @@ pub fn run(args: &TableEvalArgs) -> Result<()> {
     box_plot(&series, "labelled boxes on the table vs classes taught", 0.0, 1.0, &png).context("writing table.png")?;
 
     let mut md = format!(
-        "# hri eval table --n {} --k {} --seed {} --views {} --score-threshold {} --same-object-m {} --scene-round {}\n\n| classes taught | tables | precision | recall | base-class recall | wrong label on a known object | labelled box on nothing | duplicates / object | boxes on untaught objects / table | taught top-1 | lessons failed |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
-        args.n, args.k, args.seed, args.views, args.score_threshold, args.same_object_m, args.scene_round
+        "# hri eval table --n {} --k {} --seed {} --views {} --score-threshold {} --same-object-m {} --scene-round {}{}\n\n| classes taught | tables | precision | recall | base-class recall | wrong label on a known object | labelled box on nothing | duplicates / object | boxes on untaught objects / table | taught top-1 | lessons failed |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
+        args.n,
+        args.k,
+        args.seed,
+        args.views,
+        args.score_threshold,
+        args.same_object_m,
+        args.scene_round,
+        args.learner_config.as_ref().map(|p| format!(" --learner-config {}", p.display())).unwrap_or_default()
     );
     for s in &summary.steps {
         md.push_str(&format!(
@@ -626,7 +704,7 @@ pub fn run(args: &TableEvalArgs) -> Result<()> {
     let md_path = args.out.join("summary.md");
     std::fs::write(&md_path, &md).with_context(|| format!("writing {}", md_path.display()))?;
     std::io::stdout().write_all(md.as_bytes())?;
-    println!("wrote {}, {}, {} and {}", csv_path.display(), json_path.display(), png.display(), md_path.display());
+    println!("wrote {}, {}, {}, {}, {} and {}", csv_path.display(), boxes_path.display(), misses_path.display(), json_path.display(), png.display(), md_path.display());
     Ok(())
 }
 
@@ -662,6 +740,11 @@ mod tests {
         let lone_part = score(&[Detection { bbox: BBox { x: 2.0, y: 12.0, w: 8.0, h: 8.0 }, ..det("cup", 0.9, 0.0) }], &t[..1]);
         assert_eq!((lone_part.labelled, lone_part.correct, lone_part.found), (1, 0, 0), "a part alone finds nothing");
         assert!(score(&[], &[]).precision().is_nan());
+        // The book is found only by an unlabelled blob: missed, nearest box the blob.
+        let m = misses(&d, &t);
+        assert_eq!(m.len(), 1, "{m:?}");
+        assert_eq!((m[0].class.as_str(), m[0].nearest.as_ref().map(|n| n.0.as_str())), ("book", Some(UNKNOWN_OBJECT)));
+        assert!(misses(&[], &t[..1])[0].nearest.is_none(), "no box near it");
     }
 
     #[test]
