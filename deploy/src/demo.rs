@@ -10,7 +10,6 @@ use hri_bus::supervisor::{RestartPolicy, SupervisorHandle};
 use hri_bus::{config, Bus};
 use hri_protocol::{keys, CameraFrame, CameraId, CollectPhase, Detections, LearnPhase, RobotId, UtteranceSource};
 use hri_sim::person_actor::{Outcome, PersonConfig};
-use hri_sim::scenario::Scenario;
 use hri_sim::sim_world::SimWorld;
 use hri_sim::world_actor::WorldActorConfig;
 use serde::Serialize;
@@ -79,25 +78,6 @@ struct Report {
     frames: Vec<String>,
 }
 
-fn load_scenario(name: &str) -> Result<Scenario> {
-    let p = Path::new(name);
-    if p.exists() {
-        return Scenario::load(p).with_context(|| format!("scenario {}", p.display()));
-    }
-    Scenario::builtin(name).with_context(|| format!("scenario {name:?} (not a file, not a built-in)"))
-}
-
-/// A path relative to the repository when it does not exist relative to the working directory.
-pub(crate) fn repo_path(p: &Path) -> PathBuf {
-    if p.is_relative() && !p.exists() {
-        let alt = Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join(p);
-        if alt.exists() {
-            return alt;
-        }
-    }
-    p.to_path_buf()
-}
-
 /// Base-class images the learner builds its negative bank from: rendered once into
 /// `OUT/negatives` (about 2 s) and reused by later runs with the same seed.
 #[cfg(feature = "torch")]
@@ -146,7 +126,7 @@ struct Seen {
 
 pub async fn demo(robot: RobotId, args: DemoArgs) -> Result<()> {
     let started = Instant::now();
-    let scenario = load_scenario(&args.scenario)?;
+    let scenario = roles::load_scenario(&args.scenario)?;
     let viz: Option<Arc<Viz>> = match (&args.rrd, args.spawn) {
         (Some(p), _) => Some(Arc::new(Viz::save(p).with_context(|| format!("--rrd {}", p.display()))?)),
         (None, true) => Some(Arc::new(Viz::spawn().context("--spawn")?)),
@@ -172,17 +152,13 @@ pub async fn demo(robot: RobotId, args: DemoArgs) -> Result<()> {
     let mut cfg = ActorConfigs::default();
     #[cfg(feature = "torch")]
     {
-        cfg.detector.checkpoint = repo_path(&cfg.detector.checkpoint);
         cfg.detector.score_threshold = args.score_threshold;
-        cfg.learner.checkpoint = repo_path(&cfg.learner.checkpoint);
         cfg.learner.data_dir = learner_dir.clone();
         cfg.learner.seed = args.seed;
         let bank_seed = if args.bank.is_some() { 0 } else { args.seed };
         cfg.learner.base_dataset = Some(negative_bank_dataset(args.bank.as_deref().unwrap_or(&args.out), bank_seed)?);
-        if !cfg.detector.checkpoint.exists() {
-            bail!("no detector weights at {} (see README: Shipped weights)", cfg.detector.checkpoint.display());
-        }
     }
+    roles::find_shipped_files(&mut cfg)?;
     if args.voice {
         cfg.speech.teachable = hri_sim::catalog::novel_classes().iter().map(|c| c.name.to_owned()).collect();
         cfg.speech.bus_audio = true;

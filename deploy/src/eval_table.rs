@@ -14,7 +14,7 @@ use std::time::Instant;
 use anyhow::{bail, Context, Result};
 use hri_detector::collect::{fixed_crop, proposals_in_window};
 use hri_detector::{DetectorConfig, Engine, UpdateOutcome};
-use hri_learner::learner::{build_base_bank, BaseBank};
+use hri_learner::learner::{load_or_build_base_bank, BaseBank};
 use hri_learner::plot::{box_plot, BoxSeries};
 use hri_learner::{Learner, LearnerConfig};
 use hri_protocol::{BBox, CameraFrame, CameraId, Detection, ImageCrop, TeachRequest, MAX_CROPS, MAX_CROP_SIDE, UNKNOWN_OBJECT};
@@ -523,7 +523,7 @@ pub fn run(args: &TableEvalArgs) -> Result<()> {
     let started = Instant::now();
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     let mut dcfg = DetectorConfig { score_threshold: args.score_threshold, same_object_m: args.same_object_m, ..DetectorConfig::default() };
-    dcfg.checkpoint = crate::demo::repo_path(&dcfg.checkpoint);
+    dcfg.checkpoint = crate::home::resolve(&dcfg.checkpoint);
     dcfg.validate().context("detector options")?;
     let mut lcfg = match &args.learner_config {
         Some(p) => {
@@ -533,13 +533,13 @@ pub fn run(args: &TableEvalArgs) -> Result<()> {
         None => LearnerConfig::default(),
     };
     lcfg.scene_round = args.scene_round;
-    lcfg.checkpoint = crate::demo::repo_path(&lcfg.checkpoint);
+    lcfg.checkpoint = crate::home::resolve(&lcfg.checkpoint);
     lcfg.validate().context("learner options")?;
     hri_models::detector::init_threads(lcfg.threads);
     let bank_dir = crate::demo::negative_bank_dataset(args.bank.as_deref().unwrap_or(&args.out), 0)?;
     println!("building the negative bank from {}", bank_dir.display());
     let det = hri_models::Detector::load(&lcfg.checkpoint, hri_detector::engine::device(false)).with_context(|| format!("loading {}", lcfg.checkpoint.display()))?;
-    let bank = build_base_bank(&det, &bank_dir, &lcfg, true).context("building the negative bank")?;
+    let bank = load_or_build_base_bank(&det, &bank_dir, &lcfg, true).context("building the negative bank")?;
     drop(det);
     let renderer = Renderer::default();
     let bar = indicatif::ProgressBar::new((args.n * args.k) as u64);

@@ -9,6 +9,7 @@ mod eval_table;
 mod certs;
 mod console;
 mod demo;
+mod home;
 mod recording;
 mod roles;
 mod tools;
@@ -18,7 +19,7 @@ mod viz;
 #[path = "viz_off.rs"]
 mod viz;
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
@@ -151,7 +152,14 @@ fn main() -> Result<()> {
     let cmd = match cli.cmd {
         Cmd::Sim(cmd) => return hri_sim::cli::run(cmd).context("hri sim"),
         Cmd::Arm(cmd) => return hri_wam::cli::run(cmd).context("hri arm"),
-        Cmd::Listen(args) => return hri_speech::cli::run(hri_speech::cli::SpeechCommand::Listen(args)).context("hri listen"),
+        Cmd::Listen(mut args) => {
+            if args.labels.iter().all(|l| l.trim().is_empty()) {
+                let sidecar = home::find(Path::new(home::SHIPPED_SIDECAR), "the shipped checkpoint's sidecar").map_err(anyhow::Error::msg)?;
+                args.labels = home::sidecar_classes(&sidecar).map_err(anyhow::Error::msg).context("hri listen: no --labels given")?;
+                eprintln!("labels: the {} classes of {}", args.labels.len(), sidecar.display());
+            }
+            return hri_speech::cli::run(hri_speech::cli::SpeechCommand::Listen(args)).context("hri listen");
+        }
         Cmd::Say(args) => return hri_tts::cli::run(hri_tts::cli::TtsCommand::Say(args)).context("hri say"),
         Cmd::Certs(args) => return certs::run(&args).context("hri certs"),
         Cmd::Acl { check: None } => {

@@ -211,11 +211,24 @@ fn sim_children(sim: &SimConfig, bus: &Bus) -> Result<(Vec<ChildSpec>, Option<Pe
 
 /// A built-in scenario name or a scenario file.
 pub fn load_scenario(name: &str) -> Result<Scenario> {
-    let p = Path::new(name);
-    if p.exists() {
-        return Scenario::load(p).with_context(|| format!("scenario {}", p.display()));
+    let p = crate::home::resolve(Path::new(name));
+    if p.is_file() {
+        return Scenario::load(&p).with_context(|| format!("scenario {}", p.display()));
     }
-    Scenario::builtin(name).with_context(|| format!("scenario {name:?} (not a file, not a built-in)"))
+    Scenario::builtin(name).with_context(|| format!("scenario {name:?} (not a built-in, and no file of that name: {})", crate::home::candidates(Path::new(name)).iter().take(3).map(|c| c.display().to_string()).collect::<Vec<_>>().join(", ")))
+}
+
+/// Points the actors' relative paths to shipped files (the model checkpoints) at where they
+/// are found from this folder ([`crate::home`]); an error names every path tried.
+pub fn find_shipped_files(cfg: &mut ActorConfigs) -> Result<()> {
+    #[cfg(feature = "torch")]
+    {
+        cfg.detector.checkpoint = crate::home::find(&cfg.detector.checkpoint, "the detector's checkpoint").map_err(anyhow::Error::msg)?;
+        cfg.learner.checkpoint = crate::home::find(&cfg.learner.checkpoint, "the learner's checkpoint").map_err(anyhow::Error::msg)?;
+    }
+    #[cfg(not(feature = "torch"))]
+    let _ = cfg;
+    Ok(())
 }
 
 /// Ctrl-C or SIGTERM (systemd's stop).
@@ -239,7 +252,7 @@ async fn stop_signal() {
 /// ends); exits non-zero when the supervisor gives up or the script failed.
 pub async fn run(role: Role, config_path: Option<&Path>, zenoh_path: Option<&Path>, robot: RobotId, print_config: bool, console: bool) -> Result<()> {
     let mut cfg = match config_path {
-        Some(p) => load_role_config(p)?,
+        Some(p) => load_role_config(&crate::home::find(p, "role config").map_err(anyhow::Error::msg)?)?,
         None => RoleConfig::default(),
     };
     if console && role == Role::All {
@@ -260,6 +273,9 @@ pub async fn run(role: Role, config_path: Option<&Path>, zenoh_path: Option<&Pat
     if print_config {
         print!("{}", effective_config_toml(&cfg)?);
         return Ok(());
+    }
+    if role.actors().iter().any(|a| matches!(*a, "detector" | "learner")) {
+        find_shipped_files(&mut cfg.actors)?;
     }
     let robot = match &cfg.robot {
         Some(r) => RobotId::new(r).context("robot in role config")?,

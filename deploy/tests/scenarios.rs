@@ -23,6 +23,8 @@ fn demo_with(name: &str, extra: &[&str]) -> (serde_json::Value, String) {
         .args(extra)
         .arg("--out")
         .arg(&out)
+        // From another folder than the repository: the shipped weights are found anyway.
+        .current_dir(dir.path())
         .env("OMP_WAIT_POLICY", "PASSIVE")
         .stdin(Stdio::null())
         .output()

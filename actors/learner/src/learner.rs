@@ -15,7 +15,7 @@ use rand_chacha::ChaCha8Rng;
 use crate::config::{LearnerConfig, SamplerKind};
 use crate::crops::{augmented_features, context_crop, tensor_rows, TeachCrop};
 use crate::error::LearnerError;
-use crate::fsio::Features;
+use crate::fsio::{self, Features};
 use crate::head::{self, RowReport};
 use crate::sampler;
 use crate::crops::Augment;
@@ -429,7 +429,7 @@ fn trunk_of(det: &Detector) -> Result<String, LearnerError> {
 /// The base part of the negative bank: from `cfg.base_dataset`, else empty.
 fn base_bank(det: &Detector, cfg: &LearnerConfig) -> Result<BaseBank, LearnerError> {
     match &cfg.base_dataset {
-        Some(ds) => build_base_bank(det, ds, cfg, false),
+        Some(ds) => load_or_build_base_bank(det, ds, cfg, false),
         None => Ok(BaseBank::empty(det.feature_dim(), det.num_classes())),
     }
 }
@@ -724,9 +724,102 @@ pub fn build_base_bank(det: &Detector, dir: &Path, cfg: &LearnerConfig, progress
     Ok(bank)
 }
 
+/// Folder under a base dataset where its built banks are kept, one file per input hash.
+pub const BANK_CACHE_DIR: &str = ".bank-cache";
+const BANK_MAGIC: &[u8; 8] = b"HRIBANK1";
+
+/// Hash of everything a base bank is built from: the trunk, the dataset's annotations and
+/// image sizes, and the learner settings that cut and sample it.
+pub fn bank_key(det: &Detector, dir: &Path, cfg: &LearnerConfig) -> Result<String, LearnerError> {
+    let ann = dir.join("annotations.json");
+    let mut bytes = std::fs::read(&ann).map_err(|e| LearnerError::io(&ann, e))?;
+    let ds = Dataset::open(dir)?;
+    for s in &ds.samples {
+        bytes.extend_from_slice(&std::fs::metadata(&s.file).map(|m| m.len()).unwrap_or(0).to_le_bytes());
+    }
+    let settings = serde_json::json!({
+        "format": BANK_MAGIC.escape_ascii().to_string(), "trunk": trunk_of(det)?, "bank_per_class": cfg.bank_per_class, "seed": cfg.seed,
+        "augment": cfg.augment, "crop_context": cfg.crop_context, "crop_size": cfg.crop_size, "min_crop_side": cfg.min_crop_side,
+        "crop_scale": cfg.crop_scale, "background_per_image": BACKGROUND_PER_IMAGE,
+    });
+    bytes.extend_from_slice(settings.to_string().as_bytes());
+    Ok(fsio::fnv_hex(&bytes))
+}
+
+fn encode_bank(b: &BaseBank) -> Vec<u8> {
+    let mut out = BANK_MAGIC.to_vec();
+    out.extend_from_slice(&(b.classes.len() as u32).to_le_bytes());
+    for f in b.classes.iter().chain(std::iter::once(&b.background)) {
+        let e = fsio::encode_features(f);
+        out.extend_from_slice(&(e.len() as u64).to_le_bytes());
+        out.extend_from_slice(&e);
+    }
+    out
+}
+
+fn decode_bank(path: &Path, bytes: &[u8]) -> Result<BaseBank, LearnerError> {
+    let bad = |why: &str| LearnerError::corrupt(path, why.to_owned());
+    let rest = bytes.strip_prefix(BANK_MAGIC.as_slice()).ok_or_else(|| bad("not a bank file"))?;
+    let n = u32::from_le_bytes(rest.get(..4).ok_or_else(|| bad("truncated"))?.try_into().map_err(|_| bad("truncated"))?) as usize;
+    let mut at = 4;
+    let mut blobs = Vec::new();
+    for _ in 0..=n {
+        let len = u64::from_le_bytes(rest.get(at..at + 8).ok_or_else(|| bad("truncated"))?.try_into().map_err(|_| bad("truncated"))?) as usize;
+        at += 8;
+        let blob = rest.get(at..at.checked_add(len).ok_or_else(|| bad("size overflow"))?).ok_or_else(|| bad("truncated"))?;
+        blobs.push(fsio::decode_features(path, blob)?);
+        at += len;
+    }
+    if at != rest.len() {
+        return Err(bad("trailing bytes"));
+    }
+    let background = blobs.pop().ok_or_else(|| bad("no background"))?;
+    Ok(BaseBank { classes: blobs, background })
+}
+
+/// [`build_base_bank`], kept in `dir/.bank-cache/<bank_key>.bin` (atomic write) and read back
+/// on later starts with the same inputs; a damaged or unreadable cache file is rebuilt (and a
+/// dataset folder that cannot be written to only costs the rebuild next time).
+pub fn load_or_build_base_bank(det: &Detector, dir: &Path, cfg: &LearnerConfig, progress: bool) -> Result<BaseBank, LearnerError> {
+    let key = bank_key(det, dir, cfg)?;
+    let path = dir.join(BANK_CACHE_DIR).join(format!("{key}.bin"));
+    if let Ok(bytes) = std::fs::read(&path) {
+        match decode_bank(&path, &bytes) {
+            Ok(b) if b.classes.len() == det.num_classes() && b.background.dim == det.feature_dim() => {
+                tracing::info!(file = %path.display(), "negative bank read from its cache");
+                return Ok(b);
+            }
+            Ok(_) => tracing::warn!(file = %path.display(), "cached negative bank does not fit the checkpoint: rebuilding it"),
+            Err(e) => tracing::warn!(error = %e, "cached negative bank is damaged: rebuilding it"),
+        }
+    }
+    let bank = build_base_bank(det, dir, cfg, progress)?;
+    if let Err(e) = fsio::atomic_write(&path, &encode_bank(&bank)) {
+        tracing::warn!(error = %e, "cannot keep the negative bank's cache: it is built again next start");
+    }
+    Ok(bank)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_bank_file_round_trips_and_damage_is_refused() {
+        let mut a = Features::new(2);
+        a.push(&[1.0, 2.0]);
+        let bank = BaseBank { classes: vec![a.clone(), Features::new(2)], background: a };
+        let bytes = encode_bank(&bank);
+        let p = Path::new("bank.bin");
+        let back = decode_bank(p, &bytes).expect("decodes");
+        assert_eq!((back.classes, back.background), (bank.classes.clone(), bank.background.clone()));
+        assert!(decode_bank(p, &bytes[..bytes.len() - 1]).is_err(), "truncated");
+        let mut flipped = bytes.clone();
+        let last = flipped.len() - 9;
+        flipped[last] ^= 1;
+        assert!(decode_bank(p, &flipped).is_err(), "checksum");
+        assert!(decode_bank(p, b"HRIBANK1").is_err());
+    }
 
     #[test]
     fn the_held_out_split_keeps_each_object_whole_and_holds_out_every_fourth() {

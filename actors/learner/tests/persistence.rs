@@ -268,3 +268,29 @@ fn a_scene_with_the_request_keeps_the_new_column_off_everything_else_in_it() -> 
     assert_eq!(l.model().positives[out.row - 1].rows(), 6 * copies + pos.rows() * copies);
     Ok(())
 }
+
+#[test]
+fn the_base_bank_is_built_once_then_read_from_its_cache() -> Result<(), LearnerError> {
+    use hri_learner::learner::{bank_key, load_or_build_base_bank, BANK_CACHE_DIR};
+    let dir = tempfile::tempdir().expect("dir");
+    let ds = dir.path().join("base");
+    copy_dir(&fixture().dataset, &ds);
+    let cfg = config(&dir.path().join("data"));
+    let det = hri_models::Detector::load(&cfg.checkpoint, tch::Device::Cpu)?;
+    let built = load_or_build_base_bank(&det, &ds, &cfg, false)?;
+    let file = ds.join(BANK_CACHE_DIR).join(format!("{}.bin", bank_key(&det, &ds, &cfg)?));
+    assert!(file.exists(), "the bank is kept at {}", file.display());
+    let stamp = std::fs::metadata(&file).expect("meta").modified().expect("mtime");
+    let again = load_or_build_base_bank(&det, &ds, &cfg, false)?;
+    assert_eq!((&again.classes, &again.background), (&built.classes, &built.background));
+    assert_eq!(std::fs::metadata(&file).expect("meta").modified().expect("mtime"), stamp, "read, not rewritten");
+    // Other inputs, another key.
+    let other = hri_learner::LearnerConfig { bank_per_class: 2, ..cfg.clone() };
+    assert_ne!(bank_key(&det, &ds, &other)?, bank_key(&det, &ds, &cfg)?);
+    // A damaged cache is rebuilt, to the same bank.
+    std::fs::write(&file, b"HRIBANK1 damaged").expect("write");
+    let rebuilt = load_or_build_base_bank(&det, &ds, &cfg, false)?;
+    assert_eq!((&rebuilt.classes, &rebuilt.background), (&built.classes, &built.background));
+    assert_ne!(std::fs::read(&file).expect("read"), b"HRIBANK1 damaged", "rewritten");
+    Ok(())
+}

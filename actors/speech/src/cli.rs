@@ -17,7 +17,8 @@ pub struct ListenArgs {
     /// 16-bit PCM WAV file (any rate; resampled to the model's 16 kHz).
     #[arg(long)]
     pub wav: PathBuf,
-    /// Class labels for the grammar, comma-separated (e.g. "cup,cell phone,multimeter").
+    /// Class labels for the grammar, comma-separated (e.g. "cup,cell phone,multimeter");
+    /// `hri listen` without them takes the shipped checkpoint's classes.
     #[arg(long, value_delimiter = ',', default_value = "")]
     pub labels: Vec<String>,
     /// Acoustic model directory.

@@ -68,10 +68,10 @@ pub fn negatives() -> PathBuf {
     .clone()
 }
 
-/// TOML for the gpu-host role: detector and learner with the shipped weights, learner data in
-/// `data`, Zenoh config `zenoh`.
+/// TOML for the gpu-host role: detector and learner with the shipped weights (their default
+/// relative path: the process runs in the test's folder and finds them beside its binary),
+/// learner data in `data`, Zenoh config `zenoh`.
 pub fn gpu_host_toml(robot: &str, zenoh: &Path, data: &Path, extra: &str) -> String {
-    let ckpt = repo().join("models/weights/compact.safetensors");
     format!(
         r#"robot = "{robot}"
 zenoh = "{zenoh}"
@@ -81,11 +81,9 @@ within_s = 30
 backoff_ms = 100
 backoff_max_ms = 2000
 [actors.detector]
-checkpoint = "{ckpt}"
 score_threshold = 0.3
 threads = 1
 [actors.learner]
-checkpoint = "{ckpt}"
 data_dir = "{data}"
 base_dataset = "{neg}"
 seed = 7
@@ -93,7 +91,6 @@ threads = 1
 {extra}
 "#,
         zenoh = zenoh.display(),
-        ckpt = ckpt.display(),
         data = data.display(),
         neg = negatives().display(),
     )
@@ -127,7 +124,8 @@ pub struct Proc {
 }
 
 impl Proc {
-    /// `hri run --role ROLE --config CONFIG`, optionally wrapped (e.g. `ip netns exec NS`).
+    /// `hri run --role ROLE --config CONFIG` in folder `dir` (not the repository: shipped files
+    /// are found from anywhere), optionally wrapped (e.g. `ip netns exec NS`).
     pub fn spawn(name: &str, dir: &Path, role: &str, config: &Path, wrap: &[&str]) -> Self {
         let stdout = dir.join(format!("{name}.stdout"));
         let stderr = dir.join(format!("{name}.stderr"));
@@ -141,6 +139,7 @@ impl Proc {
         };
         cmd.args(["run", "--role", role, "--config"])
             .arg(config)
+            .current_dir(dir)
             .env("OMP_WAIT_POLICY", "PASSIVE")
             // An error exit prints its cause without a backtrace, so it stays in `tail()`.
             .env("RUST_LIB_BACKTRACE", "0")
