@@ -128,10 +128,15 @@ pub fn check_text(field: &str, text: &str) -> Result<(), ValidationError> {
     Ok(())
 }
 
-/// `text` made to pass [`check_text`]: control characters become spaces, and it is cut to
-/// `MAX_TEXT_LEN` characters (an error reason that must travel, whatever it contains).
+/// `text` made to pass [`check_text`]: control characters become spaces, and a text longer
+/// than `MAX_TEXT_LEN` characters is cut and ends in "..." (an error reason that must travel,
+/// whatever it contains; every actor's reasons go through it).
 pub fn fit_text(text: &str) -> String {
-    text.chars().take(MAX_TEXT_LEN).map(|c| if c.is_control() && c != '\n' && c != '\t' { ' ' } else { c }).collect()
+    let clean = |c: char| if c.is_control() && c != '\n' && c != '\t' { ' ' } else { c };
+    if text.chars().count() <= MAX_TEXT_LEN {
+        return text.chars().map(clean).collect();
+    }
+    text.chars().take(MAX_TEXT_LEN - 3).map(clean).chain("...".chars()).collect()
 }
 
 /// Validates every element of a slice, naming the failing index.
@@ -177,5 +182,7 @@ mod tests {
         assert!(check_text("t", "bell\u{7}").is_err());
         assert!(check_text("t", &fit_text("bell\u{7}\r")).is_ok());
         assert!(check_text("t", &fit_text(&"x".repeat(5000))).is_ok());
+        assert!(fit_text(&"x".repeat(5000)).ends_with("...") && fit_text("short\r").ends_with("short "));
+        assert_eq!(fit_text(&"y".repeat(MAX_TEXT_LEN)), "y".repeat(MAX_TEXT_LEN), "a text that fits is kept whole");
     }
 }

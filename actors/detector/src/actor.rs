@@ -8,7 +8,7 @@ use std::time::Duration;
 
 use hri_bus::supervisor::ChildSpec;
 use hri_bus::{Bus, Node, Publisher, StatusTask, Subscription};
-use hri_protocol::validate::MAX_TEXT_LEN;
+use hri_protocol::validate::fit_text;
 use hri_protocol::{
     keys, ArmEvent, BBox, CameraFrame, CameraId, CollectPhase, CollectRequest, CollectionStatus, Detections, ImageCrop, ModelUpdate,
     TeachReply, TeachRequest,
@@ -86,13 +86,6 @@ pub struct DetectorState {
 /// The supervisor's recipe for this actor.
 pub fn child_spec(bus: Bus, cfg: DetectorConfig) -> ChildSpec {
     ChildSpec::new(ACTOR_NAME, move || (DetectorActor, DetectorArgs { bus: bus.clone(), cfg: cfg.clone() }))
-}
-
-fn clip_reason(mut s: String) -> String {
-    if s.chars().count() > MAX_TEXT_LEN {
-        s = s.chars().take(MAX_TEXT_LEN - 3).collect::<String>() + "...";
-    }
-    s.chars().map(|c| if c.is_control() { ' ' } else { c }).collect()
 }
 
 impl Actor for DetectorActor {
@@ -356,7 +349,7 @@ async fn apply(myself: &ActorRef<DetectorMsg>, st: &mut DetectorState, out: Vec<
                 myself.send_after(st.cfg.view_frame_wait(), move || DetectorMsg::FramesOverdue { collection_id });
             }
             Output::Failed(reason) => {
-                let reason = clip_reason(reason);
+                let reason = fit_text(&reason);
                 warn!(collection = c.request().collection_id, tally = ?c.tally(), reason = %reason, "collection failed");
                 Stats::bump(&st.stats.collections_failed);
                 let status = c.status(CollectPhase::Failed { reason });
@@ -402,9 +395,9 @@ fn send_teach(st: &DetectorState, req: TeachRequest, status: CollectionStatus) {
                     info!(request_id, position, "learner accepted the teach request");
                     CollectPhase::Sent { request_id }
                 }
-                TeachReply::Rejected { reason, .. } => CollectPhase::Failed { reason: clip_reason(format!("the learner rejected it: {reason}")) },
+                TeachReply::Rejected { reason, .. } => CollectPhase::Failed { reason: fit_text(&format!("the learner rejected it: {reason}")) },
             },
-            Err(e) => CollectPhase::Failed { reason: clip_reason(format!("the learner did not take it: {e}")) },
+            Err(e) => CollectPhase::Failed { reason: fit_text(&format!("the learner did not take it: {e}")) },
         };
         match &phase {
             CollectPhase::Sent { .. } => {

@@ -432,7 +432,7 @@ impl Dialogue {
         if !self.perception_ok {
             detail.push_str("; perception lost");
         }
-        let detail: String = detail.chars().take(1000).collect();
+        let detail = hri_protocol::validate::fit_text(&detail);
         if self.published.as_ref().is_some_and(|(n, d)| *n == name && *d == detail) {
             return;
         }

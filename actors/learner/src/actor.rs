@@ -76,7 +76,13 @@ impl Drop for LearnerState {
     }
 }
 
+/// Publishes a request's phase; a failure's reason is fitted to the wire's text rules first (a
+/// reason with a control character or over the length limit would fail validation and be dropped).
 async fn status(p: &Publisher<LearnerStatus>, request_id: u64, label: &str, phase: LearnPhase) {
+    let phase = match phase {
+        LearnPhase::Failed { reason } => LearnPhase::Failed { reason: hri_protocol::validate::fit_text(&reason) },
+        other => other,
+    };
     if let Err(e) = p.publish(&LearnerStatus { request_id, label: label.to_owned(), phase }).await {
         warn!(error = %e, "cannot publish learner status");
     }
@@ -238,7 +244,7 @@ async fn handle(myself: ActorRef<LearnerMsg>, msg: LearnerMsg, st: &mut LearnerS
                 };
                 if let Err(reason) = verdict {
                     info!(%reason, "teach request rejected");
-                    let _ = reply.send(TeachReply::Rejected { request_id: id, reason });
+                    let _ = reply.send(TeachReply::Rejected { request_id: id, reason: hri_protocol::validate::fit_text(&reason) });
                     return Ok(());
                 }
                 st.seq += 1;
@@ -252,7 +258,7 @@ async fn handle(myself: ActorRef<LearnerMsg>, msg: LearnerMsg, st: &mut LearnerS
                         st.start_next(&myself)?;
                     }
                     Err(e) => {
-                        let _ = reply.send(TeachReply::Rejected { request_id: id, reason: format!("cannot store the request: {e}") });
+                        let _ = reply.send(TeachReply::Rejected { request_id: id, reason: hri_protocol::validate::fit_text(&format!("cannot store the request: {e}")) });
                     }
                 }
             }
@@ -270,7 +276,7 @@ async fn handle(myself: ActorRef<LearnerMsg>, msg: LearnerMsg, st: &mut LearnerS
                     }
                     Err(reason) => {
                         warn!(request_id = id, %reason, "teach request failed; the current model keeps serving");
-                        status(&st.status_pub, id, &job.request.label, LearnPhase::Failed { reason: reason.chars().take(400).collect() }).await;
+                        status(&st.status_pub, id, &job.request.label, LearnPhase::Failed { reason }).await;
                     }
                 }
                 if let Err(e) = st.requests.remove_request(&job.path) {

@@ -13,6 +13,7 @@ use std::time::Duration;
 
 use hri_bus::supervisor::ChildSpec;
 use hri_bus::{Bus, Node, Publisher, StatusTask, Subscription};
+use hri_protocol::validate::fit_text;
 use hri_protocol::{keys, Intent, IntentMsg, Say, Spoken, SpokenOutcome};
 use ractor::{Actor, ActorProcessingErr, ActorRef, RpcReplyPort};
 use serde::{Deserialize, Serialize};
@@ -143,22 +144,17 @@ impl TtsState {
                         match sink.play(say.id, &speech.audio, rx).await {
                             Ok(p) if p.interrupted => (SpokenOutcome::Interrupted, p.secs as f32, fell_back),
                             Ok(p) => (SpokenOutcome::Done, p.secs as f32, fell_back),
-                            Err(e) => (SpokenOutcome::Failed { reason: short(&e.to_string()) }, 0.0, fell_back),
+                            Err(e) => (SpokenOutcome::Failed { reason: fit_text(&e.to_string()) }, 0.0, fell_back),
                         }
                     }
-                    Ok(Err(e)) => (SpokenOutcome::Failed { reason: short(&e.to_string()) }, 0.0, false),
-                    Err(e) => (SpokenOutcome::Failed { reason: short(&format!("synthesis task: {e}")) }, 0.0, false),
+                    Ok(Err(e)) => (SpokenOutcome::Failed { reason: fit_text(&e.to_string()) }, 0.0, false),
+                    Err(e) => (SpokenOutcome::Failed { reason: fit_text(&format!("synthesis task: {e}")) }, 0.0, false),
                 };
                 let _ = me.cast(TtsMsg::Finished { generation, say, outcome, duration_s, fell_back });
             }
             .instrument(span),
         );
     }
-}
-
-/// A failure reason that fits the protocol's text limit and has no control characters.
-fn short(s: &str) -> String {
-    s.chars().map(|c| if c.is_control() { ' ' } else { c }).take(500).collect()
 }
 
 impl Actor for TtsActor {

@@ -34,6 +34,7 @@ use std::time::{Duration, Instant};
 use hri_bus::supervisor::ChildSpec;
 use hri_bus::{Bus, BusError, Publisher, StatusTask, Subscription};
 use hri_protocol::envelope::now_ns;
+use hri_protocol::validate::fit_text;
 use hri_protocol::{keys, ArmCommand, ArmReply, ArmRequest, Envelope};
 use nalgebra::{Matrix3, Point3, Rotation3, Vector3};
 use ractor::{Actor, ActorProcessingErr, ActorRef, RpcReplyPort};
@@ -48,9 +49,6 @@ use crate::motion::{HelixSpec, Motion, Planner, PlannerConfig};
 
 /// The actor's name: its key segment, status key and liveliness token.
 pub const ACTOR_NAME: &str = "wam";
-
-/// Longest reason text put on the bus (the protocol accepts 1024 characters).
-const MAX_REASON: usize = 1000;
 
 /// How a motion request meets one that is running.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -459,10 +457,10 @@ impl WamRuntime {
             }
             ArmEvent::MotionFailed { id, reason } => {
                 done(id);
-                (id, K::Failed { reason: clean(&reason) })
+                (id, K::Failed { reason: fit_text(&reason) })
             }
             ArmEvent::Fault { reason } => {
-                *lock(&self.fault) = Some(clean(&reason));
+                *lock(&self.fault) = Some(fit_text(&reason));
                 return None;
             }
         };
@@ -470,17 +468,8 @@ impl WamRuntime {
     }
 }
 
-/// Reason text safe for the bus: no control characters, bounded length.
-fn clean(reason: &str) -> String {
-    reason
-        .chars()
-        .map(|c| if c.is_control() { ' ' } else { c })
-        .take(MAX_REASON)
-        .collect()
-}
-
 fn rejected(reason: String) -> ArmReply {
-    ArmReply::Rejected { reason: clean(&reason) }
+    ArmReply::Rejected { reason: fit_text(&reason) }
 }
 
 /// The crate's motion for a protocol command; `None` for `Stop`.
@@ -819,10 +808,4 @@ mod tests {
         assert!(matches!(to_motion(&nan), Err(WamError::NonFinite { .. })));
     }
 
-    #[test]
-    fn reasons_are_safe_for_the_bus() {
-        let r = clean(&format!("bad\u{7}{}", "x".repeat(5000)));
-        assert_eq!(r.chars().count(), MAX_REASON);
-        assert!(!r.chars().any(char::is_control));
-    }
 }
