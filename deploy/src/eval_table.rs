@@ -15,7 +15,7 @@ use anyhow::{bail, Context, Result};
 use hri_detector::collect::{fixed_crop, proposals_in_window};
 use hri_detector::{DetectorConfig, Engine, UpdateOutcome};
 use hri_learner::learner::{load_or_build_base_bank, BaseBank};
-use hri_learner::plot::{box_plot, BoxSeries};
+use hri_eval::plot::{box_plot, BoxSeries};
 use hri_learner::{Learner, LearnerConfig};
 use hri_protocol::{BBox, CameraFrame, CameraId, Detection, ImageCrop, TeachRequest, MAX_CROPS, MAX_CROP_SIDE, UNKNOWN_OBJECT};
 use hri_sim::camera::{helix_views, Camera, Intrinsics};

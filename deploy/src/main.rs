@@ -91,7 +91,7 @@ enum EvalCmd {
     /// the table from the fixed camera after each lesson (precision, recall, duplicates).
     Table(eval_table::TableEvalArgs),
     #[command(flatten)]
-    Learner(hri_learner::cli::EvalCommand),
+    Learner(hri_eval::cli::EvalCommand),
 }
 
 /// Commands that open a Zenoh session.
@@ -186,7 +186,7 @@ fn main() -> Result<()> {
         #[cfg(feature = "torch")]
         Cmd::Eval(EvalCmd::Table(args)) => return eval_table::run(&args).context("hri eval table"),
         #[cfg(feature = "torch")]
-        Cmd::Eval(EvalCmd::Learner(cmd)) => return hri_learner::cli::run(cmd).context("hri eval"),
+        Cmd::Eval(EvalCmd::Learner(cmd)) => return hri_eval::cli::run(cmd).context("hri eval"),
         #[cfg(feature = "torch")]
         Cmd::Detector(cmd) => return hri_detector::cli::run(cmd).context("hri detector"),
         #[cfg(feature = "torch")]

@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-/// Errors from teaching, persistence, the actor and the experiments.
+/// Errors from teaching, persistence and the actor.
 #[derive(Debug, thiserror::Error)]
 pub enum LearnerError {
     /// The detection model failed (checkpoint, features, head).
@@ -29,9 +29,6 @@ pub enum LearnerError {
     /// A configuration value is out of range.
     #[error("invalid config: {0}")]
     Config(String),
-    /// The simulator failed while building experiment data.
-    #[error("simulator: {0}")]
-    Sim(#[from] hri_sim::SimError),
     /// The bus failed.
     #[error("bus: {0}")]
     Bus(#[from] hri_bus::BusError),

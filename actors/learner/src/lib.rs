@@ -5,15 +5,12 @@
 //! it): only the learner trains heads, and `hri-models` stays the network.
 
 pub mod actor;
-pub mod cli;
 pub mod config;
 pub mod crops;
 pub mod error;
-pub mod experiment;
 pub mod fsio;
 pub mod head;
 pub mod learner;
-pub mod plot;
 pub mod sampler;
 pub mod store;
 

@@ -21,12 +21,12 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
-use crate::config::{LearnerConfig, SamplerKind};
-use crate::crops::{augmented_features, context_crop, tensor_rows, TeachCrop};
-use crate::error::LearnerError;
-use crate::fsio::Features;
-use crate::head;
-use crate::learner::{background_samples, object_samples, scene_samples as scene_samples_of, BaseBank, Learner, BACKGROUND_PER_IMAGE, SCENE_NEGATIVES};
+use hri_learner::config::{LearnerConfig, SamplerKind};
+use hri_learner::crops::{augmented_features, context_crop, tensor_rows, TeachCrop};
+use crate::error::EvalError;
+use hri_learner::fsio::Features;
+use hri_learner::head;
+use hri_learner::learner::{background_samples, object_samples, scene_samples as scene_samples_of, BaseBank, Learner, BACKGROUND_PER_IMAGE, SCENE_NEGATIVES};
 use crate::plot::{box_plot, BoxSeries};
 
 /// Where the positives of a novel class come from.
@@ -136,10 +136,10 @@ fn random_view(k: Intrinsics, target: Point3<f64>, dist: (f64, f64), rng: &mut C
 }
 
 /// Runs the experiment, writes `incremental.csv` and `incremental.png` under `cfg.out`.
-pub fn run(cfg: &ExperimentConfig) -> Result<Vec<SamplerSummary>, LearnerError> {
+pub fn run(cfg: &ExperimentConfig) -> Result<Vec<SamplerSummary>, EvalError> {
     cfg.learner.validate()?;
     hri_models::detector::init_threads(cfg.learner.threads);
-    std::fs::create_dir_all(&cfg.out).map_err(|e| LearnerError::io(&cfg.out, e))?;
+    std::fs::create_dir_all(&cfg.out).map_err(|e| EvalError::io(&cfg.out, e))?;
     let det = Detector::load_with_descriptor(&cfg.checkpoint, tch::Device::Cpu, cfg.descriptor)?;
     let names: Vec<String> = det.classes().iter().map(|c| c.name.clone()).collect();
     let row_of = |name: &str| names.iter().position(|n| n == name).map(|i| i + 1);
@@ -218,11 +218,11 @@ pub fn run(cfg: &ExperimentConfig) -> Result<Vec<SamplerSummary>, LearnerError> 
     let mut novel = catalog::novel_classes();
     novel.shuffle(&mut ChaCha8Rng::seed_from_u64(cfg.seed));
     if cfg.added > novel.len() {
-        return Err(LearnerError::Config(format!("--added {} but the catalog has {} novel classes", cfg.added, novel.len())));
+        return Err(EvalError::Config(format!("--added {} but the catalog has {} novel classes", cfg.added, novel.len())));
     }
     let novel = &novel[..cfg.added];
     let mut positives: Vec<Features> = Vec::new();
-    let mut scenes: Vec<crate::learner::SceneSamples> = Vec::new();
+    let mut scenes: Vec<hri_learner::learner::SceneSamples> = Vec::new();
     let mut tests: Vec<Features> = Vec::new();
     let mut others: Vec<Features> = Vec::new();
     let mut workbench: Vec<Features> = Vec::new();
@@ -281,7 +281,7 @@ pub fn run(cfg: &ExperimentConfig) -> Result<Vec<SamplerSummary>, LearnerError> 
             }
             positives.push(p);
         }
-        scenes.push(crate::learner::SceneSamples { positive: scene_pos, negatives: scene_neg });
+        scenes.push(hri_learner::learner::SceneSamples { positive: scene_pos, negatives: scene_neg });
         // Test portion. Robot: as in the paper, part of the robot's own collection of the
         // object: a second helix collection of the taught instance (another table, light,
         // spot, yaw and clutter), its box in each eye-in-hand frame; beside it the same
@@ -306,8 +306,8 @@ pub fn run(cfg: &ExperimentConfig) -> Result<Vec<SamplerSummary>, LearnerError> 
     // Teach both learners and evaluate after each addition.
     let ratios = ratios();
     let csv_path = cfg.out.join("incremental.csv");
-    let mut csv = std::fs::File::create(&csv_path).map_err(|e| LearnerError::io(&csv_path, e))?;
-    let w = |csv: &mut std::fs::File, s: String| csv.write_all(s.as_bytes()).map_err(|e| LearnerError::io(&csv_path, e));
+    let mut csv = std::fs::File::create(&csv_path).map_err(|e| EvalError::io(&csv_path, e))?;
+    let w = |csv: &mut std::fs::File, s: String| csv.write_all(s.as_bytes()).map_err(|e| EvalError::io(&csv_path, e));
     w(&mut csv, "sampler,source,seed,added,ratio,accuracy,base_top1,added_top1,drawn_added_top1,workbench_top1,other_instances_top1,teach_ms\n".into())?;
     let mut summaries = Vec::new();
     for kind in [SamplerKind::Confusion, SamplerKind::Uniform] {
@@ -403,7 +403,7 @@ struct Collection {
 
 /// The robot's collection of `model`: the instance on a table drawn from `seed` (spot and yaw
 /// from `rng`, 0 to 4 base objects around it) and `views` eye-in-hand frames along the helix.
-fn helix_collection(renderer: &Renderer, k: Intrinsics, model: &hri_sim::catalog::ObjectModel, seed: u64, rng: &mut ChaCha8Rng, views: usize) -> Result<Collection, LearnerError> {
+fn helix_collection(renderer: &Renderer, k: Intrinsics, model: &hri_sim::catalog::ObjectModel, seed: u64, rng: &mut ChaCha8Rng, views: usize) -> Result<Collection, EvalError> {
     let mut world = World::empty(seed, true);
     let id = world.add_object(model.clone(), rng.gen_range(0.55..0.7), rng.gen_range(-0.15..0.15), rng.gen_range(-3.1..3.1))?;
     let base = catalog::base_classes();
@@ -434,14 +434,14 @@ enum Placed<'a> {
 
 /// In-frame features of `what` placed in `n` random base scenes, each seen from a random
 /// viewpoint `near`..`near + 0.65` m away (objects under 8 px are skipped).
-fn scene_samples(det: &Detector, renderer: &Renderer, k: Intrinsics, what: Placed, seed: u64, n: usize, near: f64) -> Result<(usize, Features), LearnerError> {
+fn scene_samples(det: &Detector, renderer: &Renderer, k: Intrinsics, what: Placed, seed: u64, n: usize, near: f64) -> Result<(usize, Features), EvalError> {
     let frames = scene_frames(renderer, k, what, seed, n, near);
     let boxes = frames.iter().filter_map(|(f, id)| f.objects.iter().find(|o| o.instance_id == *id).map(|o| (f, bbox_of(&o.bbox))));
     Ok((frames.len(), box_features(det, boxes)?))
 }
 
 /// In-frame features of one box per frame; boxes under 8 px on a side are skipped.
-fn box_features<'a>(det: &Detector, boxes: impl IntoIterator<Item = (&'a Frame, BBox)>) -> Result<Features, LearnerError> {
+fn box_features<'a>(det: &Detector, boxes: impl IntoIterator<Item = (&'a Frame, BBox)>) -> Result<Features, EvalError> {
     let mut t = Features::new(det.feature_dim());
     for (f, b) in boxes {
         if b.x2 - b.x1 >= 8.0 && b.y2 - b.y1 >= 8.0 {
@@ -472,7 +472,7 @@ fn scene_frames(renderer: &Renderer, k: Intrinsics, what: Placed, seed: u64, n: 
 }
 
 /// Writes, per added class, how its test samples were predicted (class, predicted, count).
-fn write_confusion(path: &Path, model: &crate::learner::ModelState, set: &Labelled) -> Result<(), LearnerError> {
+fn write_confusion(path: &Path, model: &hri_learner::learner::ModelState, set: &Labelled) -> Result<(), EvalError> {
     let name = |row: usize| model.classes.get(row.wrapping_sub(1)).map(|c| c.name.clone()).unwrap_or_else(|| format!("row{row}"));
     let mut counts: std::collections::BTreeMap<(usize, usize), usize> = Default::default();
     for i in 0..set.rows.len() {
@@ -482,7 +482,7 @@ fn write_confusion(path: &Path, model: &crate::learner::ModelState, set: &Labell
     for ((t, p), n) in counts {
         text.push_str(&format!("{},{},{n}\n", name(t), name(p)));
     }
-    std::fs::write(path, text).map_err(|e| LearnerError::io(path, e))
+    std::fs::write(path, text).map_err(|e| EvalError::io(path, e))
 }
 
 fn correct(h: &hri_models::HeadWeights, set: &Labelled) -> Vec<bool> {

@@ -3,7 +3,7 @@
 
 use std::path::Path;
 
-use crate::error::LearnerError;
+use crate::error::EvalError;
 
 /// An RGB canvas.
 #[derive(Debug, Clone)]
@@ -72,12 +72,12 @@ impl Canvas {
         }
     }
 
-    pub fn write_png(&self, path: &Path) -> Result<(), LearnerError> {
-        let file = std::fs::File::create(path).map_err(|e| LearnerError::io(path, e))?;
+    pub fn write_png(&self, path: &Path) -> Result<(), EvalError> {
+        let file = std::fs::File::create(path).map_err(|e| EvalError::io(path, e))?;
         let mut enc = png::Encoder::new(std::io::BufWriter::new(file), self.width, self.height);
         enc.set_color(png::ColorType::Rgb);
         enc.set_depth(png::BitDepth::Eight);
-        let bad = |e: png::EncodingError| LearnerError::io(path, std::io::Error::other(e.to_string()));
+        let bad = |e: png::EncodingError| EvalError::io(path, std::io::Error::other(e.to_string()));
         let mut w = enc.write_header().map_err(bad)?;
         w.write_image_data(&self.rgb).map_err(bad)?;
         w.finish().map_err(bad)
@@ -157,7 +157,7 @@ pub struct BoxSeries {
 }
 
 /// Draws side-by-side box plots of `series` over x = 1..=n with y in [y_lo, y_hi].
-pub fn box_plot(series: &[BoxSeries], title: &str, y_lo: f64, y_hi: f64, path: &Path) -> Result<(), LearnerError> {
+pub fn box_plot(series: &[BoxSeries], title: &str, y_lo: f64, y_hi: f64, path: &Path) -> Result<(), EvalError> {
     let n = series.iter().map(|s| s.boxes.len()).max().unwrap_or(0).max(1);
     let (w, h) = (120 + 70 * n as u32, 420u32);
     let mut c = Canvas::new(w, h);
@@ -219,12 +219,12 @@ mod tests {
     }
 
     #[test]
-    fn box_plot_writes_a_png() -> Result<(), LearnerError> {
-        let dir = tempfile::tempdir().map_err(|e| LearnerError::io("tmp", e))?;
+    fn box_plot_writes_a_png() -> Result<(), EvalError> {
+        let dir = tempfile::tempdir().map_err(|e| EvalError::io("tmp", e))?;
         let p = dir.path().join("b.png");
         let s = BoxSeries { name: "eq2".into(), color: [200, 0, 0], boxes: vec![vec![0.5, 0.6, 0.7]; 3], line: vec![0.6; 3] };
         box_plot(&[s], "top-1 vs added classes", 0.0, 1.0, &p)?;
-        let bytes = std::fs::read(&p).map_err(|e| LearnerError::io(&p, e))?;
+        let bytes = std::fs::read(&p).map_err(|e| EvalError::io(&p, e))?;
         assert_eq!(&bytes[1..4], b"PNG");
         Ok(())
     }

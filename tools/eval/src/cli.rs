@@ -4,8 +4,8 @@ use std::path::PathBuf;
 
 use clap::{Args, Subcommand};
 
-use crate::config::LearnerConfig;
-use crate::error::LearnerError;
+use hri_learner::config::LearnerConfig;
+use crate::error::EvalError;
 use crate::experiment::{self, ExperimentConfig, Source};
 
 /// Learner evaluations.
@@ -98,7 +98,7 @@ pub struct IncrementalArgs {
     pub quiet: bool,
 }
 
-pub fn run(cmd: EvalCommand) -> Result<(), LearnerError> {
+pub fn run(cmd: EvalCommand) -> Result<(), EvalError> {
     match cmd {
         EvalCommand::Incremental(a) => {
             let mut learner = LearnerConfig { negatives_per_positive: a.negatives_per_positive, bank_per_class: a.bank_per_class, threads: a.threads, seed: a.seed, ..LearnerConfig::default() };
@@ -108,7 +108,7 @@ pub fn run(cmd: EvalCommand) -> Result<(), LearnerError> {
             learner.crop_context = a.crop_context;
             learner.hard_negative_copies = a.hard_negative_copies;
             learner.hard_negative_margin = a.hard_negative_margin;
-            learner.augment = crate::crops::Augment { scales: a.scales, mirror: a.mirror, scene_cells: a.scene_cells };
+            learner.augment = hri_learner::crops::Augment { scales: a.scales, mirror: a.mirror, scene_cells: a.scene_cells };
             let cfg = ExperimentConfig {
                 checkpoint: a.checkpoint,
                 descriptor: a.descriptor_pool.map(|pool| hri_models::DescriptorConfig { source: a.descriptor_source, pool, scale: a.descriptor_scale }),

@@ -1,8 +1,8 @@
-//! Runs `hri eval incremental` without the `hri` binary: `cargo run -p hri-learner --example
+//! Runs `hri eval incremental` without the `hri` binary: `cargo run -p hri-eval --example
 //! eval_incremental -- --added 10 --source robot --checkpoint PATH`.
 
 use clap::Parser;
-use hri_learner::cli::{run, EvalCommand};
+use hri_eval::cli::{run, EvalCommand};
 
 #[derive(Debug, Parser)]
 struct Cli {
