@@ -41,7 +41,7 @@ use ractor::{Actor, ActorProcessingErr, ActorRef, RpcReplyPort};
 use serde::{Deserialize, Serialize};
 use tracing::{debug, info, info_span, warn, Instrument};
 
-use crate::backend::{SimArm, SimArmConfig};
+use crate::backend::{Backend, SimArm, SimArmConfig};
 use crate::control::{self, ArmEvent, ArmState, ArmStatus, ControlConfig, ControllerHandle, ControllerOutputs};
 use crate::error::WamError;
 use crate::kinematics::{Frame, Joints, WamModel, DOF, HOME, SHOULDER_HEIGHT};
@@ -102,10 +102,21 @@ impl Default for SimParams {
     }
 }
 
+/// Which arm the actor drives when none is passed in ([`SharedController::with_backend`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BackendKind {
+    /// The simulated arm of `[sim]` below (a real driver is passed in by the binary that links it).
+    #[default]
+    Sim,
+}
+
 /// Settings of the WamController actor (serde, every field defaulted).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct WamActorConfig {
+    /// The arm driven when the actor is given none (`sim`).
+    pub backend: BackendKind,
     pub base: BasePose,
     /// Joints the simulated arm starts at (rad); defaults to libbarrett's home.
     pub initial_joints: [f64; DOF],
@@ -128,6 +139,7 @@ pub struct WamActorConfig {
 impl Default for WamActorConfig {
     fn default() -> Self {
         Self {
+            backend: BackendKind::Sim,
             base: BasePose::default(),
             initial_joints: HOME,
             sim: SimParams::default(),
@@ -204,6 +216,13 @@ impl WamActorConfig {
         }
     }
 
+    /// The backend of [`Self::backend`].
+    pub fn build_backend(&self) -> Box<dyn Backend> {
+        match self.backend {
+            BackendKind::Sim => Box::new(SimArm::new(self.initial(), self.sim_config())),
+        }
+    }
+
     fn sim_config(&self) -> SimArmConfig {
         SimArmConfig {
             time_constant: self.sim.time_constant,
@@ -258,10 +277,9 @@ fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
 }
 
 impl WamRuntime {
-    fn start(cfg: &WamActorConfig) -> Result<Self, WamError> {
+    fn start(cfg: &WamActorConfig, arm: Box<dyn Backend>) -> Result<Self, WamError> {
         cfg.validate()?;
         let model = cfg.model();
-        let arm = SimArm::new(cfg.initial(), cfg.sim_config());
         let start_ns = now_ns();
         let (handle, outputs) = control::spawn(arm, model.clone(), cfg.control())?;
         Ok(Self {
@@ -503,7 +521,18 @@ pub fn to_motion(command: &ArmCommand) -> Result<Option<Motion>, WamError> {
 
 /// The control loop shared by every incarnation of one actor (see the module doc).
 #[derive(Clone, Default)]
-pub struct SharedController(Arc<Mutex<Option<Arc<WamRuntime>>>>);
+pub struct SharedController(Arc<Mutex<Option<Arc<WamRuntime>>>>, Arc<Mutex<Given>>);
+
+/// The backend a [`SharedController`] was given, if any.
+#[derive(Default)]
+enum Given {
+    /// None: the configured one is built.
+    #[default]
+    Nothing,
+    Backend(Box<dyn Backend>),
+    /// Taken by a loop that failed to start: later starts fail rather than drive another arm.
+    Spent,
+}
 
 impl std::fmt::Debug for SharedController {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -513,18 +542,37 @@ impl std::fmt::Debug for SharedController {
 }
 
 impl SharedController {
-    /// An empty slot; the first actor start fills it.
+    /// An empty slot; the first actor start fills it with the configured backend's loop.
     pub fn new() -> Self {
         Self::default()
     }
 
-    /// The running loop, starting it from `cfg` if none runs yet.
+    /// An empty slot whose loop, when the first actor start fills it, drives `backend` (a real
+    /// arm's driver, a recording wrapper) instead of the configured one.
+    pub fn with_backend(backend: Box<dyn Backend>) -> Self {
+        let c = Self::default();
+        *lock(&c.1) = Given::Backend(backend);
+        c
+    }
+
+    /// The running loop, starting it if none runs yet: over the backend passed in, else the
+    /// one `cfg` names.
     pub fn get_or_start(&self, cfg: &WamActorConfig) -> Result<(Arc<WamRuntime>, bool), WamError> {
         let mut slot = lock(&self.0);
         if let Some(rt) = slot.as_ref() {
             return Ok((Arc::clone(rt), false));
         }
-        let rt = Arc::new(WamRuntime::start(cfg)?);
+        let mut given = lock(&self.1);
+        let arm = match std::mem::replace(&mut *given, Given::Spent) {
+            Given::Nothing => {
+                *given = Given::Nothing;
+                cfg.build_backend()
+            }
+            Given::Backend(b) => b,
+            Given::Spent => return Err(invalid("backend", "the arm backend passed in failed to start and cannot be started again")),
+        };
+        drop(given);
+        let rt = Arc::new(WamRuntime::start(cfg, arm)?);
         *slot = Some(Arc::clone(&rt));
         Ok((rt, true))
     }
@@ -758,6 +806,31 @@ pub fn child_spec_with(bus: Bus, cfg: WamActorConfig, controller: SharedControll
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A driver whose arm never answers.
+    struct Dead;
+    impl Backend for Dead {
+        fn read_joints(&mut self) -> Result<Joints, crate::BackendError> {
+            Err(crate::BackendError::Fault("no CAN heartbeat".into()))
+        }
+        fn command_joints(&mut self, _: &Joints, _: &Joints, _: f64) -> Result<(), crate::BackendError> {
+            Ok(())
+        }
+        fn set_hand(&mut self, _: bool) -> Result<(), crate::BackendError> {
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn a_backend_passed_in_that_fails_is_never_replaced_by_the_simulated_arm() {
+        let cfg = WamActorConfig { realtime_priority: None, ..WamActorConfig::default() };
+        let c = SharedController::with_backend(Box::new(Dead));
+        let first = c.get_or_start(&cfg).err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(first.contains("no CAN heartbeat"), "{first}");
+        let again = c.get_or_start(&cfg).err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(again.contains("cannot be started again"), "{again}");
+        assert!(c.runtime().is_none());
+    }
 
     #[test]
     fn config_defaults_round_trip_and_unknown_fields_are_refused() {

@@ -34,6 +34,20 @@ pub trait Backend: Send {
     fn set_hand(&mut self, closed: bool) -> Result<(), BackendError>;
 }
 
+/// A boxed backend is a backend: the actor takes one through its arguments
+/// ([`crate::actor::SharedController::with_backend`]).
+impl<B: Backend + ?Sized> Backend for Box<B> {
+    fn read_joints(&mut self) -> Result<Joints, BackendError> {
+        (**self).read_joints()
+    }
+    fn command_joints(&mut self, q: &Joints, qd: &Joints, dt: f64) -> Result<(), BackendError> {
+        (**self).command_joints(q, qd, dt)
+    }
+    fn set_hand(&mut self, closed: bool) -> Result<(), BackendError> {
+        (**self).set_hand(closed)
+    }
+}
+
 /// Parameters of the simulated arm.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SimArmConfig {

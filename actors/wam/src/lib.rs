@@ -14,7 +14,7 @@ pub mod kinematics;
 pub mod motion;
 pub mod trajectory;
 
-pub use actor::{child_spec, QueueRule, WamActorConfig, WamController, ACTOR_NAME};
+pub use actor::{child_spec, BackendKind, QueueRule, WamActorConfig, WamController, ACTOR_NAME};
 pub use backend::{Backend, BackendError, SimArm, SimArmConfig};
 pub use control::{
     spawn, ArmEvent, ArmState, ArmStatus, ControlConfig, ControlCore, ControllerHandle,

@@ -338,3 +338,57 @@ async fn a_restarted_actor_reattaches_to_the_running_loop_without_a_jump() {
     assert_eq!(names(&events_of(&mut ev, next, WAIT).await), ["Started", "Finished"]);
     sup.shutdown().await;
 }
+
+
+/// What the control loop asked of a [`Recording`] backend.
+#[derive(Debug, Default)]
+struct Log {
+    reads: u64,
+    commands: u64,
+    hand: Vec<bool>,
+}
+
+/// A backend that records every call and passes it to the simulated arm: the seam a real WAM
+/// driver plugs into (`SharedController::with_backend`).
+struct Recording {
+    arm: hri_wam::SimArm,
+    log: std::sync::Arc<std::sync::Mutex<Log>>,
+}
+
+impl hri_wam::Backend for Recording {
+    fn read_joints(&mut self) -> Result<hri_wam::kinematics::Joints, hri_wam::BackendError> {
+        self.log.lock().expect("log").reads += 1;
+        self.arm.read_joints()
+    }
+    fn command_joints(&mut self, q: &hri_wam::kinematics::Joints, qd: &hri_wam::kinematics::Joints, dt: f64) -> Result<(), hri_wam::BackendError> {
+        self.log.lock().expect("log").commands += 1;
+        self.arm.command_joints(q, qd, dt)
+    }
+    fn set_hand(&mut self, closed: bool) -> Result<(), hri_wam::BackendError> {
+        self.log.lock().expect("log").hand.push(closed);
+        self.arm.set_hand(closed)
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_actor_drives_the_backend_it_is_given() {
+    let (bus, mock) = sessions("wam-backend").await;
+    let r = mock.robot().clone();
+    let c = cfg(HOME);
+    let log = std::sync::Arc::new(std::sync::Mutex::new(Log::default()));
+    let arm = hri_wam::SimArm::new(c.initial(), hri_wam::SimArmConfig { time_constant: 0.005, noise_std: 0.0, seed: 1 });
+    let controller = SharedController::with_backend(Box::new(Recording { arm, log: log.clone() }));
+    let (actor, _) = Actor::spawn(None, WamController, WamArgs { bus: bus.clone(), cfg: c, controller }).await.expect("spawn wam");
+    let mut ev = mock.expect(&keys::arm_event(&r)).await.expect("events");
+    let pick = accepted(&mock, 1, ArmCommand::Pick { target: Point3::new(0.5, -0.1, 0.04) }).await;
+    assert_eq!(names(&events_of(&mut ev, pick, Duration::from_secs(20)).await), ["Started", "Grasped", "Finished"]);
+    let give = accepted(&mock, 2, ArmCommand::HandOver { to: Point3::new(1.3, 0.3, 0.5) }).await;
+    assert_eq!(names(&events_of(&mut ev, give, Duration::from_secs(20)).await), ["Started", "Released", "Finished"]);
+    let l = log.lock().expect("log");
+    // The loop runs at 500 Hz: a pick and a hand-over are thousands of ticks of the given backend.
+    assert!(l.reads > 500 && l.commands > 500, "{l:?}");
+    assert_eq!(l.hand.first(), Some(&true), "the grasp closed the given backend's hand: {l:?}");
+    assert_eq!(l.hand.last(), Some(&false), "the hand-over opened it: {l:?}");
+    drop(l);
+    actor.stop(None);
+}
