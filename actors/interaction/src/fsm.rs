@@ -147,7 +147,7 @@ pub enum State {
         done_version: Option<u64>,
         /// The model carrying the label arrived; waiting for detections made with it.
         model_version: Option<u64>,
-        phase: String,
+        phase: LearnStep,
         /// When to say the learning line if learning has not ended by then (said once).
         announce: Option<u64>,
         /// The learning line while it is being spoken: "I learned X" cuts it short.
@@ -156,6 +156,39 @@ pub enum State {
     },
     /// Pick, then hand over.
     Fetching { label: String, step: FetchStep, deadline: u64 },
+}
+
+/// Where a lesson is, as the learner and the detector report it (the Learning state's detail).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum LearnStep {
+    /// The crops went to the learner; nothing heard back yet.
+    CropsSent,
+    Queued { position: u32 },
+    Extracting,
+    Training { progress: f32, loss: f32 },
+    /// Trained; the model of this version is awaited.
+    Trained { version: u64 },
+    /// The model arrived; detections made with it are awaited.
+    ModelArrived { version: u64 },
+    /// Run again after the learner restarted.
+    Resumed { attempt: u32 },
+    /// The model came but no detection with it did in time.
+    NoDetections,
+}
+
+impl std::fmt::Display for LearnStep {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            LearnStep::CropsSent => write!(f, "crops sent"),
+            LearnStep::Queued { position } => write!(f, "queued at {position}"),
+            LearnStep::Extracting => write!(f, "extracting features"),
+            LearnStep::Training { progress, loss } => write!(f, "training {:.0}%, loss {loss:.3}", f64::from(*progress) * 100.0),
+            LearnStep::Trained { version } => write!(f, "trained, waiting for model {version}"),
+            LearnStep::ModelArrived { version } => write!(f, "model {version} arrived, waiting for the detector to use it"),
+            LearnStep::Resumed { attempt } => write!(f, "learning again after a restart (attempt {attempt})"),
+            LearnStep::NoDetections => Ok(()),
+        }
+    }
 }
 
 impl State {
@@ -586,7 +619,7 @@ impl Dialogue {
         if let State::Learning { model_version, phase, deadline, .. } = &mut self.state {
             if model_version.is_none() {
                 *model_version = Some(version);
-                *phase = format!("model {version} arrived, waiting for the detector to use it");
+                *phase = LearnStep::ModelArrived { version };
                 *deadline = now + wait;
             }
         }
@@ -1139,7 +1172,7 @@ impl Dialogue {
             since_version: self.model_version,
             done_version: None,
             model_version: None,
-            phase: "crops sent".into(),
+            phase: LearnStep::CropsSent,
             announce: Some(self.now + self.cfg.timeouts.learning_line_ms),
             announcing: None,
             deadline,
@@ -1171,13 +1204,11 @@ impl Dialogue {
         *request = Some(l.request_id);
         let label = teach.label.clone();
         match l.phase {
-            LearnPhase::Queued { position } => *phase = format!("queued at {position}"),
-            LearnPhase::Extracting => *phase = "extracting features".into(),
-            LearnPhase::Training { progress, loss } => {
-                *phase = format!("training {:.0}%, loss {loss:.3}", f64::from(progress) * 100.0)
-            }
+            LearnPhase::Queued { position } => *phase = LearnStep::Queued { position },
+            LearnPhase::Extracting => *phase = LearnStep::Extracting,
+            LearnPhase::Training { progress, loss } => *phase = LearnStep::Training { progress, loss },
             LearnPhase::Done { model_version: v } => {
-                *phase = format!("trained, waiting for model {v}");
+                *phase = LearnStep::Trained { version: v };
                 *done_version = Some(v);
                 // Trained: "Learning." would only delay "I learned X" behind it.
                 *announce = None;
@@ -1191,7 +1222,7 @@ impl Dialogue {
                 let s = self.sentences().clone();
                 self.speak(&s.learn_failed, &[("label", &label), ("reason", &short(&reason)), ("next", &s.next_teach)]);
             }
-            LearnPhase::Resumed { attempt } => *phase = format!("learning again after a restart (attempt {attempt})"),
+            LearnPhase::Resumed { attempt } => *phase = LearnStep::Resumed { attempt },
         }
     }
 
@@ -1275,7 +1306,7 @@ impl Dialogue {
                     since_version: v,
                     done_version: None,
                     model_version: Some(v),
-                    phase: String::new(),
+                    phase: LearnStep::NoDetections,
                     announce: None,
                     announcing: None,
                     deadline: self.now,
