@@ -4,5 +4,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
-cargo build -p hri --bin hri
+# The same build as scripts/test.sh's `cargo test --workspace` (test targets and examples too):
+# building only `-p hri --bin hri` unifies the dependencies' features without the tests'
+# dev-dependencies, and test.sh then recompiled 65 crates (zenoh among them) after demo.sh.
+cargo build --workspace --bins --tests --examples
 exec ./target/debug/hri demo "$@"
