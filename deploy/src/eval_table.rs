@@ -147,15 +147,6 @@ fn ratio(a: usize, b: usize) -> f64 {
     }
 }
 
-/// Scores `dets` against `truth`: each box (best score first) belongs to the object it
-/// overlaps most at IoU >= [`MATCH_IOU`], else to the one it lies inside by [`PART_INSIDE`]
-/// (a part: on the object, finding nothing); the first matched box of its object's class is
-/// correct, any further box on that object a duplicate; a box on no object, or with another
-/// label, is wrong.
-pub fn score(dets: &[Detection], truth: &[Truth]) -> Score {
-    judge(dets, truth).0
-}
-
 /// What one box was judged: its label and score, the object it lies on, and the verdict.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Judged {
@@ -176,13 +167,12 @@ pub struct Miss {
     pub nearest: Option<(String, f32, f32)>,
 }
 
-/// The known objects `dets` did not find (see [`judge`]).
-pub fn misses(dets: &[Detection], truth: &[Truth]) -> Vec<Miss> {
-    let found = judge(dets, truth).2;
+/// The known objects not found (`found` from [`judge`] of the same `dets` and `truth`).
+pub fn misses(dets: &[Detection], truth: &[Truth], found: &[bool]) -> Vec<Miss> {
     truth
         .iter()
         .zip(found)
-        .filter(|(t, f)| t.known && !f)
+        .filter(|(t, f)| t.known && !**f)
         .map(|(t, _)| {
             let nearest = dets
                 .iter()
@@ -195,7 +185,12 @@ pub fn misses(dets: &[Detection], truth: &[Truth]) -> Vec<Miss> {
         .collect()
 }
 
-/// [`score`], with the verdict on each box (best score first) and whether each object was found.
+/// Scores `dets` against `truth`: each box (best score first) belongs to the object it
+/// overlaps most at IoU >= [`MATCH_IOU`], else to the one it lies inside by [`PART_INSIDE`]
+/// (a part: on the object, finding nothing); the first matched box of its object's class is
+/// correct, any further box on that object a duplicate; a box on no object, or with another
+/// label, is wrong. Also the verdict on each box (best score first) and whether each object
+/// was found.
 pub fn judge(dets: &[Detection], truth: &[Truth]) -> (Score, Vec<Judged>, Vec<bool>) {
     let mut judged = Vec::new();
     let mut order: Vec<&Detection> = dets.iter().collect();
@@ -410,8 +405,8 @@ fn run_table(
     let detect = |engine: &Engine| -> Result<Vec<Detection>> { Ok(engine.detect(kinect.clone()).context("detecting")?.detections) };
     let d0 = detect(&engine)?;
     let t0 = truths(&objects, &known, &taught);
-    let (s0, b0, _) = judge(&d0, &t0);
-    let mut rows = vec![Row { table: i, seed, step: 0, taught: String::new(), score: s0, teach_ms: 0.0, error: String::new(), boxes: b0, misses: misses(&d0, &t0) }];
+    let (s0, b0, f0) = judge(&d0, &t0);
+    let mut rows = vec![Row { table: i, seed, step: 0, taught: String::new(), score: s0, teach_ms: 0.0, error: String::new(), boxes: b0, misses: misses(&d0, &t0, &f0) }];
     let mut last = Vec::new();
     for (step, label) in table.novel.iter().enumerate() {
         bar.set_message(format!("table {i}: the {label}"));
@@ -435,8 +430,8 @@ fn run_table(
         };
         last = detect(&engine)?;
         let truth = truths(&objects, &known, &taught);
-        let (sc, boxes, _) = judge(&last, &truth);
-        rows.push(Row { table: i, seed, step: step + 1, taught: label.clone(), score: sc, teach_ms, error, boxes, misses: misses(&last, &truth) });
+        let (sc, boxes, found) = judge(&last, &truth);
+        rows.push(Row { table: i, seed, step: step + 1, taught: label.clone(), score: sc, teach_ms, error, boxes, misses: misses(&last, &truth, &found) });
         bar.inc(1);
     }
     let dir = args.out.join("tables");
@@ -453,8 +448,9 @@ fn run_table(
         }
         let (frame, objs) = kinect_view(renderer, &world, 3);
         let (dets, truth) = (engine.detect(frame).context("detecting")?.detections, truths(&objs, &known, &taught));
-        later_misses.extend(misses(&dets, &truth).into_iter().map(|m| ("moved", m)));
-        score(&dets, &truth)
+        let (sc, _, found) = judge(&dets, &truth);
+        later_misses.extend(misses(&dets, &truth, &found).into_iter().map(|m| ("moved", m)));
+        sc
     };
     // Other instances of the taught classes, with two base objects, on a fresh table.
     let others = if taught.is_empty() {
@@ -467,8 +463,9 @@ fn run_table(
         let world = (SceneSpec { seed: seed ^ 0x07E5, robot_base: true, objects }).build(None).context("the other-instances table")?.world;
         let (frame, objs) = kinect_view(renderer, &world, 2);
         let (dets, truth) = (engine.detect(frame).context("detecting")?.detections, truths(&objs, &known, &taught));
-        later_misses.extend(misses(&dets, &truth).into_iter().filter(|m| m.taught).map(|m| ("other instances", m)));
-        Some(score(&dets, &truth))
+        let (sc, _, found) = judge(&dets, &truth);
+        later_misses.extend(misses(&dets, &truth, &found).into_iter().filter(|m| m.taught).map(|m| ("other instances", m)));
+        Some(sc)
     };
     Ok(TableRun { rows, moved, others, later_misses })
 }
@@ -712,6 +709,10 @@ pub fn run(args: &TableEvalArgs) -> Result<()> {
 mod tests {
     use super::*;
 
+    fn score(dets: &[Detection], truth: &[Truth]) -> Score {
+        judge(dets, truth).0
+    }
+
     fn det(label: &str, score: f32, x: f32) -> Detection {
         Detection { bbox: BBox { x, y: 10.0, w: 20.0, h: 20.0 }, label_id: 1, label: label.into(), score, objectness: 1.0, centroid: None }
     }
@@ -741,10 +742,10 @@ mod tests {
         assert_eq!((lone_part.labelled, lone_part.correct, lone_part.found), (1, 0, 0), "a part alone finds nothing");
         assert!(score(&[], &[]).precision().is_nan());
         // The book is found only by an unlabelled blob: missed, nearest box the blob.
-        let m = misses(&d, &t);
+        let m = misses(&d, &t, &judge(&d, &t).2);
         assert_eq!(m.len(), 1, "{m:?}");
         assert_eq!((m[0].class.as_str(), m[0].nearest.as_ref().map(|n| n.0.as_str())), ("book", Some(UNKNOWN_OBJECT)));
-        assert!(misses(&[], &t[..1])[0].nearest.is_none(), "no box near it");
+        assert!(misses(&[], &t[..1], &judge(&[], &t[..1]).2)[0].nearest.is_none(), "no box near it");
     }
 
     #[test]
