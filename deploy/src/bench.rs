@@ -9,7 +9,7 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
-use hri_sim::person_actor::{Entry, Outcome};
+use hri_sim::{Entry, Outcome};
 use hri_sim::tables::{dialogue_metrics, failure_cause, random_table, table_seed, DialogueMetrics};
 use serde::{Deserialize, Serialize};
 

@@ -1,7 +1,7 @@
 //! `hri demo`: the dialogue of Fig. 1 in the simulator, every actor live on one in-process
 //! Zenoh session, the simulated person playing a scenario script against the robot.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -9,17 +9,11 @@ use anyhow::{bail, Context, Result};
 use hri_bus::supervisor::{RestartPolicy, SupervisorHandle};
 use hri_bus::{config, Bus};
 use hri_protocol::{keys, CameraFrame, CameraId, CollectPhase, Detections, LearnPhase, RobotId, UtteranceSource};
-use hri_sim::person_actor::{Outcome, PersonConfig};
-use hri_sim::sim_world::SimWorld;
-use hri_sim::world_actor::WorldActorConfig;
+use hri_sim::Outcome;
 use serde::Serialize;
 
 use crate::roles::{self, ActorConfigs, Role};
 use crate::viz::Viz;
-
-/// The demo's (and the laptop console's) detector score threshold.
-#[cfg(feature = "torch")]
-pub(crate) const SCORE_THRESHOLD: f32 = 0.3;
 
 /// Options of `hri demo`.
 #[derive(Debug, clap::Args)]
@@ -54,7 +48,7 @@ pub struct DemoArgs {
     /// Smallest class probability the detector reports (0.3: the shipped compact model is
     /// unsure of small objects at the Kinect's distance; 0.5 misses the cup of fig1).
     #[cfg(feature = "torch")]
-    #[arg(long, default_value_t = SCORE_THRESHOLD)]
+    #[arg(long, default_value_t = roles::SCORE_THRESHOLD)]
     pub score_threshold: f32,
     /// Where the learner's negative-bank scenes are rendered and reused (default: OUT), so
     /// several runs (e.g. `hri bench tables`) share one.
@@ -74,30 +68,10 @@ struct Report {
     elapsed_s: f64,
     expected_final_object: Option<String>,
     handed_over: Vec<hri_sim::sim_world::HandedOver>,
-    transcript: Vec<hri_sim::person_actor::Entry>,
+    transcript: Vec<hri_sim::Entry>,
     frames: Vec<String>,
 }
 
-/// Base-class images the learner builds its negative bank from: rendered once into
-/// `OUT/negatives` (about 2 s) and reused by later runs with the same seed.
-#[cfg(feature = "torch")]
-pub(crate) fn negative_bank_dataset(out: &Path, seed: u64) -> Result<PathBuf> {
-    let dir = out.join(format!("negatives-seed{seed}"));
-    if dir.join("annotations.json").exists() {
-        return Ok(dir);
-    }
-    println!("rendering 60 base-class scenes for the learner's negative bank into {}", dir.display());
-    let cfg = hri_sim::dataset::DatasetConfig {
-        out: dir.clone(),
-        images: 60,
-        seed: seed.wrapping_add(1_000_003),
-        classes: hri_sim::world::ClassSet::Base,
-        size: 400,
-        views: hri_sim::dataset::Views::Scene,
-    };
-    hri_sim::dataset::generate(&cfg, None).context("rendering the negative-bank dataset")?;
-    Ok(dir)
-}
 
 /// The simulated person's voice for `--voice`: espeak-ng's `en-us` (Festival when it is
 /// missing), at the recogniser's 16 kHz.
@@ -109,7 +83,7 @@ impl Default for PersonVoice {
     }
 }
 
-impl hri_sim::Voice for PersonVoice {
+impl hri_sim_actors::Voice for PersonVoice {
     fn render(&self, text: &str) -> Result<(u32, Vec<i16>), String> {
         let s = hri_tts::synthesize(&self.0, text).map_err(|e| e.to_string())?;
         Ok((s.audio.sample_rate, s.audio.samples))
@@ -126,7 +100,6 @@ struct Seen {
 
 pub async fn demo(robot: RobotId, args: DemoArgs) -> Result<()> {
     let started = Instant::now();
-    let scenario = roles::load_scenario(&args.scenario)?;
     let viz: Option<Arc<Viz>> = match (&args.rrd, args.spawn) {
         (Some(p), _) => Some(Arc::new(Viz::save(p).with_context(|| format!("--rrd {}", p.display()))?)),
         (None, true) => Some(Arc::new(Viz::spawn().context("--spawn")?)),
@@ -137,11 +110,16 @@ pub async fn demo(robot: RobotId, args: DemoArgs) -> Result<()> {
     if learner_dir.exists() {
         std::fs::remove_dir_all(&learner_dir).with_context(|| format!("clearing {}", learner_dir.display()))?;
     }
-    let world = SimWorld::from_scene(&scenario.scene, Some(args.seed)).context("building the sim world")?;
 
     // Listen on 7447 when free, so `hri topics` / `hri echo` can watch from another terminal.
     let listen = std::net::TcpListener::bind("127.0.0.1:7447").is_ok().then_some(7447);
     let bus = Bus::open(config::loopback_peer(listen, &[])?, robot.clone()).await?;
+    // The laptop preset of `hri run --role all` with the scenario's person, plus observers
+    // (console lines, annotated frames, the report, Rerun).
+    let sim = roles::SimConfig { scenario: args.scenario.clone(), seed: args.seed, person: true, ..Default::default() };
+    let voice: Option<Arc<dyn hri_sim_actors::Voice>> = args.voice.then(|| Arc::new(PersonVoice::default()) as Arc<dyn hri_sim_actors::Voice>);
+    let roles::SimParts { scenario, world, specs: mut sim_specs, person } = roles::sim_children(&sim, &bus, voice)?;
+    let person = person.context("the demo's scenario has no person")?;
     println!(
         "hri demo: scenario {:?}, seed {}, robot {robot}{}",
         scenario.name,
@@ -156,18 +134,17 @@ pub async fn demo(robot: RobotId, args: DemoArgs) -> Result<()> {
         cfg.learner.data_dir = learner_dir.clone();
         cfg.learner.seed = args.seed;
         let bank_seed = if args.bank.is_some() { 0 } else { args.seed };
-        cfg.learner.base_dataset = Some(negative_bank_dataset(args.bank.as_deref().unwrap_or(&args.out), bank_seed)?);
+        cfg.learner.base_dataset = Some(roles::negative_bank_dataset(args.bank.as_deref().unwrap_or(&args.out), bank_seed)?);
     }
     roles::find_shipped_files(&mut cfg)?;
     if args.voice {
         cfg.speech.teachable = hri_sim::catalog::novel_classes().iter().map(|c| c.name.to_owned()).collect();
         cfg.speech.bus_audio = true;
     }
-    let mut specs = vec![hri_sim::world_actor::world_child_spec(bus.clone(), WorldActorConfig::default(), world.clone())?];
+    // World first, then the robot's actors, then the person, so the robot is up when it speaks.
+    let person_spec = sim_specs.pop().context("the person actor's spec")?;
+    let mut specs = sim_specs;
     specs.extend(roles::children(Role::All, &bus, &cfg));
-    let person_cfg = PersonConfig { seed: args.seed, ..PersonConfig::default() };
-    let voice: Option<Arc<dyn hri_sim::Voice>> = args.voice.then(|| Arc::new(PersonVoice::default()) as Arc<dyn hri_sim::Voice>);
-    let (person_spec, person) = hri_sim::person_child_spec_with_voice(bus.clone(), person_cfg, scenario.clone(), world.clone(), voice);
     specs.push(person_spec);
 
     // Dialogue time: the simulated person's clock, so every printed line shares one.

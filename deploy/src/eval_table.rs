@@ -19,7 +19,7 @@ use hri_eval::plot::{box_plot, BoxSeries};
 use hri_learner::{Learner, LearnerConfig};
 use hri_protocol::{BBox, CameraFrame, CameraId, Detection, ImageCrop, TeachRequest, MAX_CROPS, MAX_CROP_SIDE, UNKNOWN_OBJECT};
 use hri_sim::camera::{helix_views, Camera, Intrinsics};
-use hri_sim::render_worker::to_camera_frame;
+use hri_sim::wire::to_camera_frame;
 use hri_sim::scene::{SceneObject, SceneSpec};
 use hri_sim::{catalog, Renderer, World};
 use rand::seq::SliceRandom;
@@ -50,7 +50,7 @@ pub struct TableEvalArgs {
     #[arg(long)]
     pub bank: Option<PathBuf>,
     /// The detector's score threshold (the demo's and the shipped roles').
-    #[arg(long, default_value_t = crate::demo::SCORE_THRESHOLD)]
+    #[arg(long, default_value_t = crate::roles::SCORE_THRESHOLD)]
     pub score_threshold: f32,
     /// The detector's one-box-per-object distance (`same_object_m`; 0 turns it off).
     #[arg(long, default_value_t = DetectorConfig::default().same_object_m)]
@@ -533,7 +533,7 @@ pub fn run(args: &TableEvalArgs) -> Result<()> {
     lcfg.checkpoint = crate::home::resolve(&lcfg.checkpoint);
     lcfg.validate().context("learner options")?;
     hri_models::detector::init_threads(lcfg.threads);
-    let bank_dir = crate::demo::negative_bank_dataset(args.bank.as_deref().unwrap_or(&args.out), 0)?;
+    let bank_dir = crate::roles::negative_bank_dataset(args.bank.as_deref().unwrap_or(&args.out), 0)?;
     println!("building the negative bank from {}", bank_dir.display());
     let det = hri_models::Detector::load(&lcfg.checkpoint, hri_detector::engine::device(false)).with_context(|| format!("loading {}", lcfg.checkpoint.display()))?;
     let bank = load_or_build_base_bank(&det, &bank_dir, &lcfg, true).context("building the negative bank")?;

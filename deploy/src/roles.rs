@@ -1,15 +1,17 @@
 //! Roles (which actors a process runs), their config files, and `hri demo`.
 
 use std::path::Path;
+use std::sync::Arc;
 use std::time::Duration;
 
 use anyhow::{bail, Context, Result};
 use hri_bus::supervisor::{ChildSpec, RestartPolicy, SupervisorHandle};
 use hri_bus::{config, Bus};
 use hri_protocol::RobotId;
-use hri_sim::person_actor::{Outcome, PersonConfig, PersonHandle};
 use hri_sim::scenario::Scenario;
 use hri_sim::sim_world::SimWorld;
+use hri_sim::Outcome;
+use hri_sim_actors::{PersonConfig, PersonHandle, Voice};
 use serde::{Deserialize, Serialize};
 use tracing::{error, info, warn};
 
@@ -28,13 +30,53 @@ pub enum Role {
 }
 
 impl Role {
-    /// The actors of the role, by name.
-    pub fn actors(self) -> &'static [&'static str] {
+    /// The actors of the role, in start order.
+    pub fn actors(self) -> &'static [Actor] {
+        use Actor::*;
         match self {
-            Role::RobotPc => &["wam", "gesture", "speech", "tts", "interaction"],
-            Role::GpuHost => &["detector", "learner"],
-            Role::All => &["wam", "gesture", "speech", "tts", "interaction", "detector", "learner"],
+            Role::RobotPc => &[Wam, Gesture, Speech, Tts, Interaction],
+            Role::GpuHost => &[Detector, Learner],
+            Role::All => &[Wam, Gesture, Speech, Tts, Interaction, Detector, Learner],
         }
+    }
+
+    /// Whether the role runs `actor`.
+    pub fn runs(self, actor: Actor) -> bool {
+        self.actors().contains(&actor)
+    }
+}
+
+/// An actor that `hri run` starts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Actor {
+    Wam,
+    Gesture,
+    Speech,
+    Tts,
+    Interaction,
+    Detector,
+    Learner,
+}
+
+impl Actor {
+    /// Its name on the bus: key segment, status key, liveliness token, supervisor child.
+    pub fn name(self) -> &'static str {
+        match self {
+            Actor::Wam => hri_wam::ACTOR_NAME,
+            Actor::Gesture => hri_gesture::ACTOR_NAME,
+            Actor::Speech => hri_speech::ACTOR_NAME,
+            Actor::Tts => hri_tts::ACTOR_NAME,
+            Actor::Interaction => hri_interaction::ACTOR_NAME,
+            // The crates are left out of builds without the `torch` feature; the names are
+            // checked against theirs in the tests.
+            Actor::Detector => "detector",
+            Actor::Learner => "learner",
+        }
+    }
+
+    /// Whether this build has it (the detector and the learner need the `torch` feature).
+    pub fn in_build(self) -> bool {
+        cfg!(feature = "torch") || !matches!(self, Actor::Detector | Actor::Learner)
     }
 }
 
@@ -90,9 +132,9 @@ pub struct SimConfig {
     /// With `person`: exit when the script ends, 0 when it passed, non-zero when it failed.
     pub exit_when_done: bool,
     /// The world actor: camera sizes and rates, rendering, grasp distances.
-    pub world: hri_sim::world_actor::WorldActorConfig,
+    pub world: hri_sim_actors::WorldActorConfig,
     /// The person actor (its `seed` is replaced by `seed` above).
-    pub person_settings: hri_sim::person_actor::PersonConfig,
+    pub person_settings: hri_sim_actors::PersonConfig,
 }
 
 impl Default for SimConfig {
@@ -155,58 +197,64 @@ pub fn load_role_config(path: &Path) -> Result<RoleConfig> {
     Ok(cfg)
 }
 
-/// Whether this build has actor `name` (detector and learner need the `torch` feature).
-pub fn provided_by_build(name: &str) -> bool {
-    cfg!(feature = "torch") || !matches!(name, "detector" | "learner")
-}
-
 /// The supervised actors of `role` that this build provides, in start order.
 pub fn children(role: Role, bus: &Bus, cfg: &ActorConfigs) -> Vec<ChildSpec> {
     let mut specs = Vec::new();
-    for name in role.actors() {
+    for &actor in role.actors() {
         let b = bus.clone();
-        let spec = match *name {
-            "wam" => Some(hri_wam::child_spec(b, cfg.wam.clone())),
-            "gesture" => Some(hri_gesture::child_spec(b, cfg.gesture.clone())),
-            "speech" => Some(hri_speech::child_spec(b, cfg.speech.clone())),
-            "tts" => Some(hri_tts::child_spec(b, cfg.tts.clone())),
-            "interaction" => Some(hri_interaction::child_spec(b, cfg.interaction.clone())),
+        let spec = match actor {
+            Actor::Wam => Some(hri_wam::child_spec(b, cfg.wam.clone())),
+            Actor::Gesture => Some(hri_gesture::child_spec(b, cfg.gesture.clone())),
+            Actor::Speech => Some(hri_speech::child_spec(b, cfg.speech.clone())),
+            Actor::Tts => Some(hri_tts::child_spec(b, cfg.tts.clone())),
+            Actor::Interaction => Some(hri_interaction::child_spec(b, cfg.interaction.clone())),
             #[cfg(feature = "torch")]
-            "detector" => {
+            Actor::Detector => {
                 // Beside its learner the detector applies only updates signed with its key.
                 let mut d = cfg.detector.clone();
-                if role.actors().contains(&"learner") {
+                if role.runs(Actor::Learner) {
                     d.model_key.get_or_insert_with(|| cfg.learner.model_key_path());
                     d.head_cache.get_or_insert_with(|| cfg.learner.data_dir.join("detector-head.bin"));
                 }
                 Some(hri_detector::child_spec(b, d))
             }
             #[cfg(feature = "torch")]
-            "learner" => Some(hri_learner::actor::child_spec(b, cfg.learner.clone())),
-            _ => None,
+            Actor::Learner => Some(hri_learner::actor::child_spec(b, cfg.learner.clone())),
+            #[cfg(not(feature = "torch"))]
+            Actor::Detector | Actor::Learner => None,
         };
         // Beside the arm only the arm's own failure may stop the process (the arm then holds
         // its position): losing the voice, the ears or the detector parks that actor and the
         // arm runs on. The GPU host has no arm: it exits for systemd to restart it.
-        let critical = *name == "wam" || !role.actors().contains(&"wam");
+        let critical = actor == Actor::Wam || !role.runs(Actor::Wam);
         specs.extend(spec.map(|s| if critical { s } else { s.non_critical() }));
     }
     specs
 }
 
-/// The sim world and person of a `[sim]` table: their child specs and the person's handle.
-fn sim_children(sim: &SimConfig, bus: &Bus) -> Result<(Vec<ChildSpec>, Option<PersonHandle>)> {
+/// The simulated workbench of a `[sim]` table, as started next to the role's actors.
+pub struct SimParts {
+    pub scenario: Scenario,
+    /// Ground truth: object poses, what was grasped and handed over.
+    pub world: SimWorld,
+    /// The world actor and, with `person`, the person actor.
+    pub specs: Vec<ChildSpec>,
+    pub person: Option<PersonHandle>,
+}
+
+/// The sim world and person of a `[sim]` table; `voice` renders the person's lines as audio.
+pub fn sim_children(sim: &SimConfig, bus: &Bus, voice: Option<Arc<dyn Voice>>) -> Result<SimParts> {
     let scenario = load_scenario(&sim.scenario)?;
     let world = SimWorld::from_scene(&scenario.scene, Some(sim.seed)).context("building the sim world")?;
-    let mut specs = vec![hri_sim::world_actor::world_child_spec(bus.clone(), sim.world.clone(), world.clone())?];
-    let mut handle = None;
+    let mut specs = vec![hri_sim_actors::world_child_spec(bus.clone(), sim.world.clone(), world.clone())?];
+    let mut person = None;
     if sim.person {
         let cfg = PersonConfig { seed: sim.seed, ..sim.person_settings.clone() };
-        let (spec, h) = hri_sim::person_actor::person_child_spec(bus.clone(), cfg, scenario, world);
+        let (spec, h) = hri_sim_actors::person_child_spec_with_voice(bus.clone(), cfg, scenario.clone(), world.clone(), voice);
         specs.push(spec);
-        handle = Some(h);
+        person = Some(h);
     }
-    Ok((specs, handle))
+    Ok(SimParts { scenario, world, specs, person })
 }
 
 /// A built-in scenario name or a scenario file.
@@ -262,32 +310,32 @@ pub async fn run(role: Role, config_path: Option<&Path>, zenoh_path: Option<&Pat
         sim.person = false;
         #[cfg(feature = "torch")]
         if cfg.actors.learner.base_dataset.is_none() {
-            cfg.actors.learner.base_dataset = Some(crate::demo::negative_bank_dataset(Path::new("data"), sim.seed)?);
+            cfg.actors.learner.base_dataset = Some(negative_bank_dataset(Path::new("data"), sim.seed)?);
         }
         // As in the demo: the compact model is unsure of small objects at the Kinect's distance.
         #[cfg(feature = "torch")]
         if config_path.is_none() {
-            cfg.actors.detector.score_threshold = crate::demo::SCORE_THRESHOLD;
+            cfg.actors.detector.score_threshold = SCORE_THRESHOLD;
         }
     }
     if print_config {
         print!("{}", effective_config_toml(&cfg)?);
         return Ok(());
     }
-    if role.actors().iter().any(|a| matches!(*a, "detector" | "learner")) {
+    if role.runs(Actor::Detector) || role.runs(Actor::Learner) {
         find_shipped_files(&mut cfg.actors)?;
     }
     let robot = match &cfg.robot {
         Some(r) => RobotId::new(r).context("robot in role config")?,
         None => robot,
     };
-    if console && !role.actors().contains(&"speech") {
+    if console && !role.runs(Actor::Speech) {
         bail!("--console types what the person says: it needs the speech actor (role all or robot-pc)");
     }
     if cfg.sim.is_some() && role == Role::GpuHost {
         bail!("[sim] runs the world next to the arm: give it to the robot-pc or all role, not gpu-host");
     }
-    let absent: Vec<&str> = role.actors().iter().copied().filter(|a| !provided_by_build(a)).collect();
+    let absent: Vec<&str> = role.actors().iter().filter(|a| !a.in_build()).map(|a| a.name()).collect();
     if !absent.is_empty() {
         bail!("role {} needs {absent:?}, which this build leaves out (built without the `torch` feature?)", role_name(role));
     }
@@ -310,12 +358,15 @@ pub async fn run(role: Role, config_path: Option<&Path>, zenoh_path: Option<&Pat
     let _alive = node.alive().await?;
     let _status = node.spawn_status(Duration::from_secs(1)).await?;
     let (mut specs, person) = match &cfg.sim {
-        Some(sim) => sim_children(sim, &bus)?,
+        Some(sim) => {
+            let parts = sim_children(sim, &bus, None)?;
+            (parts.specs, parts.person)
+        }
         None => (Vec::new(), None),
     };
     let role_specs = children(role, &bus, &cfg.actors);
     let provided: Vec<&str> = role_specs.iter().map(|s| s.name()).collect();
-    let missing: Vec<&str> = role.actors().iter().copied().filter(|a| !provided.contains(a)).collect();
+    let missing: Vec<&str> = role.actors().iter().map(|a| a.name()).filter(|a| !provided.contains(a)).collect();
     info!(robot = %robot, role = role_name(role), actors = ?provided, sim = cfg.sim.is_some(), "starting");
     if !missing.is_empty() {
         bail!("role {} needs {missing:?}, which this build leaves out (built without the `torch` feature?)", role_name(role));
@@ -385,6 +436,31 @@ pub fn role_name(role: Role) -> &'static str {
     }
 }
 
+/// The demo's (and the laptop console's) detector score threshold.
+#[cfg(feature = "torch")]
+pub(crate) const SCORE_THRESHOLD: f32 = 0.3;
+
+/// Base-class images the learner builds its negative bank from: rendered once into
+/// `OUT/negatives` (about 2 s) and reused by later runs with the same seed.
+#[cfg(feature = "torch")]
+pub(crate) fn negative_bank_dataset(out: &Path, seed: u64) -> Result<std::path::PathBuf> {
+    let dir = out.join(format!("negatives-seed{seed}"));
+    if dir.join("annotations.json").exists() {
+        return Ok(dir);
+    }
+    println!("rendering 60 base-class scenes for the learner's negative bank into {}", dir.display());
+    let cfg = hri_sim::dataset::DatasetConfig {
+        out: dir.clone(),
+        images: 60,
+        seed: seed.wrapping_add(1_000_003),
+        classes: hri_sim::world::ClassSet::Base,
+        size: 400,
+        views: hri_sim::dataset::Views::Scene,
+    };
+    hri_sim::dataset::generate(&cfg, None).context("rendering the negative-bank dataset")?;
+    Ok(dir)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -423,17 +499,24 @@ mod tests {
         assert_eq!(stale, None, "router-tls.json5's access control is not the key table's: paste `hri acl` into it");
     }
 
+    #[cfg(feature = "torch")]
+    #[test]
+    fn the_torch_actors_names_are_their_crates() {
+        assert_eq!(Actor::Detector.name(), hri_detector::ACTOR_NAME);
+        assert_eq!(Actor::Learner.name(), hri_learner::ACTOR_NAME);
+    }
+
     #[test]
     fn every_actor_a_role_starts_is_in_the_key_table_on_its_host() {
         use hri_protocol::keys::{Host, ACTORS};
         for (role, host) in [(Role::RobotPc, Host::RobotPc), (Role::GpuHost, Host::GpuHost)] {
             let supervisor = format!("supervisor-{}", role_name(role));
-            for name in role.actors().iter().copied().chain([supervisor.as_str()]) {
+            for name in role.actors().iter().map(|a| a.name()).chain([supervisor.as_str()]) {
                 assert!(ACTORS.contains(&(name, host)), "{name} of {} is not in keys::ACTORS on {host:?}", role_name(role));
             }
         }
-        assert!(ACTORS.contains(&(hri_sim::world_actor::WORLD_ACTOR, Host::RobotPc)));
-        assert!(ACTORS.contains(&(hri_sim::person_actor::PERSON_ACTOR, Host::RobotPc)));
+        assert!(ACTORS.contains(&(hri_sim_actors::WORLD_ACTOR, Host::RobotPc)));
+        assert!(ACTORS.contains(&(hri_sim_actors::PERSON_ACTOR, Host::RobotPc)));
     }
 
     #[test]

@@ -7,7 +7,8 @@ use std::time::Duration;
 
 use anyhow::{Context, Result};
 use hri_bus::{config, Bus};
-use hri_protocol::any::{abbreviate, kind_of_key};
+use hri_protocol::any::abbreviate;
+use hri_protocol::keys::kind_of_key;
 use hri_protocol::{codec, ActorStatus, RobotId};
 use tokio::sync::mpsc;
 

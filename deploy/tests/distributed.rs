@@ -509,7 +509,8 @@ async fn two_network_namespaces_play_the_first_exchanges() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn speech_and_interaction_restarted_mid_dialogue() {
     use hri_bus::supervisor::{RestartPolicy, SupervisorHandle};
-    use hri_sim::person_actor::{Outcome, PersonConfig};
+    use hri_sim::Outcome;
+    use hri_sim_actors::PersonConfig;
     let _g = serial();
     let dir = tempfile::tempdir().expect("dir");
     let robot = "sr1";
@@ -525,9 +526,9 @@ async fn speech_and_interaction_restarted_mid_dialogue() {
     let bus = hri_bus::Bus::open(cfg, hri_protocol::RobotId::new(robot).expect("robot")).await.expect("bus");
     let scenario = hri_sim::scenario::Scenario::parse(&short_dialogue(4.0), "short").expect("scenario");
     let world = hri_sim::sim_world::SimWorld::from_scene(&scenario.scene, Some(7)).expect("world");
-    let mut specs = vec![hri_sim::world_actor::world_child_spec(bus.clone(), Default::default(), world.clone()).expect("world spec")];
+    let mut specs = vec![hri_sim_actors::world_child_spec(bus.clone(), Default::default(), world.clone()).expect("world spec")];
     let (person_spec, person) =
-        hri_sim::person_actor::person_child_spec(bus.clone(), PersonConfig { seed: 7, ..Default::default() }, scenario, world);
+        hri_sim_actors::person_child_spec(bus.clone(), PersonConfig { seed: 7, ..Default::default() }, scenario, world);
     specs.push(person_spec);
     specs.push(hri_wam::child_spec(bus.clone(), Default::default()));
     specs.push(hri_gesture::child_spec(bus.clone(), Default::default()));
@@ -579,7 +580,7 @@ fn class_of(e: &hri_protocol::CodecError) -> Class {
 /// Each is checked with the protocol's own decoder and kept only if it is rejected.
 fn bad_payloads(key: &str, real: Option<&[u8]>, rng: &mut rand_chacha::ChaCha8Rng, flood: usize) -> Vec<(Vec<u8>, Class, &'static str)> {
     use rand::Rng;
-    let Some(kind) = hri_protocol::any::kind_of_key(key) else { return Vec::new() };
+    let Some(kind) = hri_protocol::keys::kind_of_key(key) else { return Vec::new() };
     let mut out = Vec::new();
     let keep = |bytes: Vec<u8>, what: &'static str, out: &mut Vec<(Vec<u8>, Class, &'static str)>| {
         if let Err(e) = kind.decode_json(&bytes) {

@@ -1,8 +1,7 @@
-//! Decoding by key, for tools that see every message (`hri echo`, recording): maps a key to
-//! its message type and turns the bytes into JSON.
+//! Decoding by message type, for tools that see every message (`hri echo`, recording): turns
+//! the bytes of a key's type (`keys::kind_of_key`) into JSON.
 
 use crate::codec::{decode, CodecError};
-use crate::keys::split;
 use crate::messages::*;
 use crate::Message;
 
@@ -57,15 +56,6 @@ kinds! {
     ModelUpdate => ModelUpdate,
     InteractionState => InteractionState,
     ActorStatus => ActorStatus,
-}
-
-/// The message type published on `key` (one built by [`crate::keys`]), if any.
-pub fn kind_of_key(key: &str) -> Option<MessageKind> {
-    if let Some(spec) = crate::keys::spec_of_key(key) {
-        return Some(spec.kind);
-    }
-    let (_, _, topic) = split(key)?;
-    (topic == crate::keys::STATUS_TOPIC).then_some(MessageKind::ActorStatus)
 }
 
 /// Replaces arrays longer than `max` (pixel buffers, weights) by a short description, so a

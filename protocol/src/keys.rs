@@ -379,6 +379,15 @@ pub fn split(key: &str) -> Option<(&str, &str, &str)> {
     Some((robot, actor, topic))
 }
 
+/// The message type published on `key` (one built here), if any.
+pub fn kind_of_key(key: &str) -> Option<MessageKind> {
+    if let Some(spec) = spec_of_key(key) {
+        return Some(spec.kind);
+    }
+    let (_, _, topic) = split(key)?;
+    (topic == STATUS_TOPIC).then_some(MessageKind::ActorStatus)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

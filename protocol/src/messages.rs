@@ -67,9 +67,38 @@ impl Intrinsics {
     /// Kinect v1 colour camera: 640x480, f = 525 px.
     pub const KINECT_V1: Intrinsics = Intrinsics { width: 640, height: 480, fx: 525.0, fy: 525.0, cx: 319.5, cy: 239.5 };
 
+    /// A `width` x `height` image with the Kinect's horizontal field of view (about 62
+    /// degrees: 525 px focal length at 640 wide), principal point in the middle.
+    pub fn with_kinect_fov(width: u32, height: u32) -> Self {
+        let f = 525.0 * width as f64 / 640.0;
+        Intrinsics { width, height, fx: f, fy: f, cx: width as f64 / 2.0, cy: height as f64 / 2.0 }
+    }
+
+    /// A `size` x `size` image with the Kinect's horizontal field of view.
+    pub fn square(size: u32) -> Self {
+        Self::with_kinect_fov(size, size)
+    }
+
     /// Pixel count.
     pub fn pixels(&self) -> usize {
         self.width as usize * self.height as usize
+    }
+
+    /// Projects a camera-frame point (optical convention: +z forward, +x right, +y down) to
+    /// continuous pixel coordinates, pixel centres at `i + 0.5`; `None` behind the camera.
+    pub fn project(&self, p: &Point3<f64>) -> Option<(f64, f64)> {
+        (p.z > 1e-6).then(|| (self.fx * p.x / p.z + self.cx, self.fy * p.y / p.z + self.cy))
+    }
+
+    /// Back-projects pixel coordinates `(u, v)` with z-depth `z` to the camera frame.
+    pub fn back_project(&self, u: f64, v: f64, z: f64) -> Point3<f64> {
+        Point3::new((u - self.cx) / self.fx * z, (v - self.cy) / self.fy * z, z)
+    }
+
+    /// Projects a world point through a camera-to-world `pose`: pixel coordinates and depth.
+    pub fn project_world(&self, pose: &Isometry3<f64>, p: &Point3<f64>) -> Option<(f64, f64, f64)> {
+        let pc = pose.inverse_transform_point(p);
+        self.project(&pc).map(|(u, v)| (u, v, pc.z))
     }
 }
 
@@ -1045,5 +1074,23 @@ mod serde_bytes_compat {
             }
         }
         d.deserialize_byte_buf(V)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn projection_inverts_back_projection_and_sees_nothing_behind() {
+        for k in [Intrinsics::KINECT_V1, Intrinsics::square(48), Intrinsics::with_kinect_fov(320, 240)] {
+            let p = k.back_project(3.25, 27.5, 1.7);
+            let (u, v) = k.project(&p).expect("in front");
+            assert!((u - 3.25).abs() < 1e-9 && (v - 27.5).abs() < 1e-9, "{k:?}");
+            assert_eq!(k.project(&Point3::new(0.0, 0.0, -1.0)), None);
+        }
+        let pose = Isometry3::translation(0.0, 0.0, -2.0);
+        let (u, v, z) = Intrinsics::square(100).project_world(&pose, &Point3::origin()).expect("in front");
+        assert_eq!((u, v, z), (50.0, 50.0, 2.0));
     }
 }

@@ -1,7 +1,8 @@
 //! Every message type survives encode/decode unchanged; random and truncated bytes fed to
 //! every decoder give an error, never a panic, and never allocate past the size limit.
 
-use hri_protocol::any::{kind_of_key, MessageKind};
+use hri_protocol::any::MessageKind;
+use hri_protocol::keys::kind_of_key;
 use hri_protocol::codec::{decode, encode, CodecError};
 use hri_protocol::*;
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion};

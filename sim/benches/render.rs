@@ -17,7 +17,7 @@ fn scene() -> World {
 
 fn bench_render(c: &mut Criterion) {
     let world = scene();
-    let cam = Camera::fixed(Intrinsics::detector());
+    let cam = Camera::fixed(Intrinsics::square(400));
     let r = Renderer::default();
     c.bench_function("render_400x400_12_objects", |b| b.iter(|| r.render(&world, &cam)));
     let kin = Camera::kinect();
@@ -55,7 +55,7 @@ fn main() {
 
     let world = scene();
     let r = Renderer::default();
-    let cam = Camera::fixed(Intrinsics::detector());
+    let cam = Camera::fixed(Intrinsics::square(400));
     let c0 = cpu_ms();
     let render_400 = median_ms(&mut || drop(r.render(&world, &cam)), 60);
     let cpu_400 = c0.zip(cpu_ms()).map(|(a, b)| (b - a) / 60.0);

@@ -20,7 +20,7 @@ fn cases() -> Vec<(String, World, Camera)> {
     let cfg = WorldConfig { classes: ClassSet::All, min_objects: 1, max_objects: 12, robot_base: true };
     for seed in 0..12u64 {
         if let Ok(w) = World::random(seed, &cfg) {
-            let k = if seed % 3 == 0 { Intrinsics::kinect() } else { Intrinsics::detector() };
+            let k = if seed % 3 == 0 { Intrinsics::KINECT_V1 } else { Intrinsics::square(400) };
             out.push((format!("scene{seed}"), w, Camera::fixed(k)));
         }
     }
@@ -46,7 +46,7 @@ fn main() {
         Some("loop") => {
             let n: usize = args.get(1).and_then(|s| s.parse().ok()).unwrap_or(10);
             let Some(w) = bench_scene() else { return eprintln!("no 12-object scene") };
-            let cam = Camera::fixed(Intrinsics::detector());
+            let cam = Camera::fixed(Intrinsics::square(400));
             let mut sum = 0u64;
             for _ in 0..n {
                 let f = r.render(&w, &cam);

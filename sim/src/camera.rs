@@ -5,69 +5,13 @@ use crate::SimError;
 use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
-/// Pinhole intrinsics in pixels; pixel (u, v) has its centre at (u + 0.5, v + 0.5).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Intrinsics {
-    /// Image width in pixels.
-    pub width: u32,
-    /// Image height in pixels.
-    pub height: u32,
-    /// Focal length along x, pixels.
-    pub fx: f64,
-    /// Focal length along y, pixels.
-    pub fy: f64,
-    /// Principal point x, pixels.
-    pub cx: f64,
-    /// Principal point y, pixels.
-    pub cy: f64,
-}
+/// The protocol's pinhole intrinsics (one definition for the bus, the simulator and the
+/// detector).
+pub use hri_protocol::Intrinsics;
 
-impl Intrinsics {
-    /// Kinect v1 depth/RGB camera: 640x480, fx = fy = 525.
-    pub fn kinect() -> Self {
-        Intrinsics { width: 640, height: 480, fx: 525.0, fy: 525.0, cx: 319.5, cy: 239.5 }
-    }
-
-    /// Square `size` x `size` image with the Kinect's horizontal field of view (about 62 degrees).
-    pub fn square(size: u32) -> Self {
-        let f = 525.0 * size as f64 / 640.0;
-        let c = size as f64 / 2.0;
-        Intrinsics { width: size, height: size, fx: f, fy: f, cx: c, cy: c }
-    }
-
-    /// The detector's default input: 400x400.
-    pub fn detector() -> Self {
-        Self::square(400)
-    }
-
-    /// Checks sizes and focal lengths.
-    pub fn validate(&self) -> Result<(), SimError> {
-        let ok = self.width > 0
-            && self.height > 0
-            && self.width <= 8192
-            && self.height <= 8192
-            && self.fx.is_finite()
-            && self.fy.is_finite()
-            && self.fx > 0.0
-            && self.fy > 0.0
-            && self.cx.is_finite()
-            && self.cy.is_finite();
-        if ok {
-            Ok(())
-        } else {
-            Err(SimError::InvalidConfig(format!("bad intrinsics {self:?}")))
-        }
-    }
-
-    /// Projects a camera-frame point to pixel coordinates (None behind the camera).
-    pub fn project(&self, p: &Point3<f64>) -> Option<(f64, f64)> {
-        (p.z > 1e-9).then(|| (self.fx * p.x / p.z + self.cx, self.fy * p.y / p.z + self.cy))
-    }
-
-    /// Back-projects pixel coordinates with z-depth `depth` to a camera-frame point.
-    pub fn back_project(&self, u: f64, v: f64, depth: f64) -> Point3<f64> {
-        Point3::new((u - self.cx) / self.fx * depth, (v - self.cy) / self.fy * depth, depth)
-    }
+/// Checks an intrinsics configuration value.
+pub fn check_intrinsics(k: &Intrinsics) -> Result<(), SimError> {
+    hri_protocol::Validate::validate(k).map_err(|e| SimError::InvalidConfig(format!("bad intrinsics {k:?}: {e}")))
 }
 
 /// A posed pinhole camera.
@@ -89,7 +33,7 @@ pub const KINECT_TARGET: [f64; 3] = [0.65, 0.0, 0.0];
 impl Camera {
     /// The fixed person-facing Kinect (640x480, fx = fy = 525).
     pub fn kinect() -> Self {
-        Self::fixed(Intrinsics::kinect())
+        Self::fixed(Intrinsics::KINECT_V1)
     }
 
     /// The fixed camera's pose with other intrinsics (e.g. the 400x400 detector size).
@@ -106,8 +50,7 @@ impl Camera {
 
     /// Projects a world point to pixel coordinates and z-depth.
     pub fn project_world(&self, p: &Point3<f64>) -> Option<(f64, f64, f64)> {
-        let pc = self.pose.inverse_transform_point(p);
-        self.intrinsics.project(&pc).map(|(u, v)| (u, v, pc.z))
+        self.intrinsics.project_world(&self.pose, p)
     }
 }
 
@@ -153,14 +96,6 @@ mod tests {
         assert!((u - 50.0).abs() < 1e-9 && (v - 50.0).abs() < 1e-9 && z > 0.0);
         let below = cam.project_world(&Point3::new(0.2, -0.1, -0.1)).expect("in front");
         assert!(below.1 > 50.0);
-    }
-
-    #[test]
-    fn project_and_back_project_are_inverse() {
-        let k = Intrinsics::kinect();
-        let p = k.back_project(100.25, 333.5, 1.7);
-        let (u, v) = k.project(&p).expect("in front");
-        assert!((u - 100.25).abs() < 1e-9 && (v - 333.5).abs() < 1e-9);
     }
 
     #[test]

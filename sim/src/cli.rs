@@ -87,8 +87,8 @@ pub fn run(cmd: SimCommand) -> Result<(), SimError> {
             Ok(())
         }
         SimCommand::Render { seed, out, classes, size } => {
-            let k = if size == 0 { Intrinsics::kinect() } else { Intrinsics::square(size) };
-            k.validate()?;
+            let k = if size == 0 { Intrinsics::KINECT_V1 } else { Intrinsics::square(size) };
+            crate::camera::check_intrinsics(&k)?;
             let world = World::random(seed, &WorldConfig { classes, ..Default::default() })?;
             let frame = Renderer::default().render(&world, &Camera::fixed(k));
             crate::image_io::write_preview(&out, &frame)?;

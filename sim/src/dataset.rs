@@ -90,7 +90,7 @@ fn random_view(k: Intrinsics, rng: &mut ChaCha8Rng) -> Camera {
 /// World and camera of image `i` (deterministic in the seed and `i`).
 pub fn view(cfg: &DatasetConfig, i: usize) -> Result<(World, Camera), SimError> {
     let k = Intrinsics::square(cfg.size);
-    k.validate()?;
+    crate::camera::check_intrinsics(&k)?;
     match cfg.views {
         Views::Scene => {
             let s = mix_seed(cfg.seed, i as u64);

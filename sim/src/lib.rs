@@ -1,7 +1,6 @@
 //! Workbench simulator: object catalog, world, RGB-D renderer, simulated person, and
-//! COCO-format dataset generation; everything is seeded. On the bus (for `hri demo`): the
-//! world actor ([`world_actor`]) publishes camera frames and plays the physics of fetching, the
-//! person actor ([`person_actor`]) plays a [`scenario`] script.
+//! COCO-format dataset generation; everything is seeded. Plain code with no bus: the actors that
+//! put the world and the person on the bus (for `hri demo`) are in `hri-sim-actors`.
 //!
 //! Frames: the world has z up with the table top at z = 0 and the arm's base at the origin;
 //! cameras use the optical convention (+z along the optical axis, +x right, +y down) and a
@@ -16,26 +15,24 @@ pub mod geometry;
 pub mod image_io;
 pub mod material;
 pub mod person;
-pub mod person_actor;
 pub mod render;
-pub mod render_worker;
 pub mod scenario;
 pub mod scene;
-pub mod tables;
 pub mod sim_world;
+pub mod tables;
+pub mod transcript;
+pub mod wire;
 pub mod world;
-pub mod world_actor;
 
 pub use camera::{helix_views, look_at, Camera, Intrinsics};
 pub use catalog::{base_classes, novel_classes, ClassInfo, CLASSES, CONFUSABLE_PAIRS};
 pub use person::{Person, Skeleton};
 pub use render::{Frame, GtObject, RenderConfig, Renderer, RgbdImage};
 pub use world::{ClassSet, World, WorldConfig};
-pub use person_actor::{person_child_spec, person_child_spec_with_voice, Entry, Outcome, PersonConfig, PersonHandle, Voice, Who, PERSON_ACTOR};
 pub use scenario::{Scenario, ScenarioError, Step, BUILTIN, DEFAULT_SCENARIO};
 pub use scene::{SceneObject, SceneSpec};
 pub use sim_world::{GroundTruth, HandedOver, ObjectTruth, Place, SimWorld};
-pub use world_actor::{world_child_spec, CameraStream, WorldActorConfig, WORLD_ACTOR};
+pub use transcript::{Entry, Outcome, Who};
 
 /// Errors of the simulator.
 #[derive(Debug, thiserror::Error)]

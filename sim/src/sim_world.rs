@@ -3,7 +3,6 @@
 //! and frame counters. This is ground truth for tests and reports, never bus traffic.
 
 use std::sync::{Arc, Mutex, MutexGuard};
-use std::time::Duration;
 
 use nalgebra::{Isometry3, Point3, Translation3, Vector3};
 use serde::{Deserialize, Serialize};
@@ -317,20 +316,9 @@ impl SimWorld {
         self.inner.events.subscribe()
     }
 
-    /// Waits until the person has been handed something new (more entries than
-    /// `already`), up to `timeout`; returns that entry.
-    pub async fn wait_handed_over(&self, already: usize, timeout: Duration) -> Option<HandedOver> {
-        let mut rx = self.events();
-        let deadline = tokio::time::Instant::now() + timeout;
-        loop {
-            if let Some(h) = self.lock().handed_over.get(already) {
-                return Some(h.clone());
-            }
-            match tokio::time::timeout_at(deadline, rx.changed()).await {
-                Ok(Ok(())) => continue,
-                _ => return self.lock().handed_over.get(already).cloned(),
-            }
-        }
+    /// The `i`-th object handed over (0-based), once it has been.
+    pub fn handed_over(&self, i: usize) -> Option<HandedOver> {
+        self.lock().handed_over.get(i).cloned()
     }
 
     /// New arm state: the held object follows the tool.
@@ -405,7 +393,7 @@ impl SimWorld {
     }
 
     /// Records frame counters (called by the render thread).
-    pub(crate) fn update_frames(&self, f: impl FnOnce(&mut FrameStats)) {
+    pub fn update_frames(&self, f: impl FnOnce(&mut FrameStats)) {
         f(&mut self.lock().frames);
     }
 }
@@ -476,20 +464,5 @@ mod tests {
         assert!(matches!(w.on_grasped(0.15, 0.04), GraspOutcome::Missed { nearest: Some(d) } if d > 0.04));
         assert_eq!(w.truth().grasps_missed, 1);
         assert_eq!(w.truth().held, None);
-    }
-
-    #[tokio::test]
-    async fn waiting_for_a_handover_sees_it() {
-        let w = world();
-        let book = w.center_of("book").expect("book");
-        w.on_arm_state(tool_over(book), tool_over(book));
-        assert!(matches!(w.on_grasped(0.15, 0.04), GraspOutcome::Attached { .. }));
-        let w2 = w.clone();
-        let waiter = tokio::spawn(async move { w2.wait_handed_over(0, Duration::from_secs(5)).await });
-        tokio::time::sleep(Duration::from_millis(20)).await;
-        w.on_released(3, 4);
-        let got = waiter.await.expect("join").expect("handed over");
-        assert_eq!(got.class_name, "book");
-        assert!(w.wait_handed_over(1, Duration::from_millis(10)).await.is_none());
     }
 }

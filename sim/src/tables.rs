@@ -9,7 +9,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
 use crate::catalog;
-use crate::person_actor::{Entry, Outcome, Who};
+use crate::transcript::{Entry, Outcome, Who};
 use crate::scenario::{contains_phrase, words, Scenario};
 use crate::scene::{footprint, SceneObject, SceneSpec};
 use crate::SimError;

@@ -10,7 +10,7 @@ use std::time::Duration;
 use hri_bus::{config, Bus, MockPeer};
 use hri_detector::{DetectorActor, DetectorArgs, DetectorConfig, Engine};
 use hri_learner::{LearnerActor, LearnerArgs, LearnerConfig};
-use hri_protocol::{keys, ArmEvent, ArmEventKind, BBox, CameraFrame, CameraId, CollectPhase, CollectRequest, Intrinsics, ModelUpdate, RobotId};
+use hri_protocol::{keys, ArmEvent, ArmEventKind, BBox, CameraFrame, CameraId, CollectPhase, CollectRequest, ModelUpdate, RobotId};
 use hri_record::{read_all, replay, KeyFilter, Pace, Recorder, RecorderOptions, ReplayOptions};
 use hri_sim::dataset::{helix_world, HELIX};
 use hri_sim::{helix_views, Camera, ClassSet, Renderer, World};
@@ -26,17 +26,8 @@ fn repo() -> PathBuf {
 
 fn frame(world: &World, cam: &Camera, id: u64) -> (CameraFrame, Option<BBox>) {
     let f = Renderer::default().render(world, cam);
-    let k = cam.intrinsics;
     let gt = f.all_visible.iter().find(|o| o.instance_id == 1).map(|o| BBox { x: o.bbox[0] as f32, y: o.bbox[1] as f32, w: o.bbox[2] as f32, h: o.bbox[3] as f32 });
-    let frame = CameraFrame {
-        camera: CameraId::EyeInHand,
-        frame_id: id,
-        stamp_ns: id,
-        intrinsics: Intrinsics { width: k.width, height: k.height, fx: k.fx, fy: k.fy, cx: k.cx, cy: k.cy },
-        pose: cam.pose,
-        rgb: f.image.rgb.clone(),
-        depth_mm: f.image.depth_mm(),
-    };
+    let frame = hri_sim::wire::to_camera_frame(CameraId::EyeInHand, id, id, cam, &f.image);
     (frame, gt)
 }
 

@@ -11,7 +11,7 @@ use criterion::{criterion_group, criterion_main, Criterion};
 use hri_bus::mock::Expect;
 use hri_bus::{config, Bus, MockPeer, Publisher};
 use hri_detector::{fixtures, DetectorActor, DetectorArgs, DetectorConfig, DetectorMsg};
-use hri_protocol::{keys, CameraFrame, CameraId, Detections, Intrinsics, RobotId};
+use hri_protocol::{keys, CameraFrame, CameraId, Detections, RobotId};
 use hri_sim::{Renderer, World, WorldConfig};
 use ractor::{Actor, ActorRef};
 use tokio::runtime::Runtime;
@@ -60,16 +60,7 @@ fn kinect_frame() -> CameraFrame {
     let world = World::random(1, &WorldConfig { min_objects: 6, max_objects: 6, ..Default::default() }).expect("world");
     let cam = hri_sim::Camera::kinect();
     let f = Renderer::default().render(&world, &cam);
-    let k = cam.intrinsics;
-    CameraFrame {
-        camera: CameraId::Kinect,
-        frame_id: 0,
-        stamp_ns: 0,
-        intrinsics: Intrinsics { width: k.width, height: k.height, fx: k.fx, fy: k.fy, cx: k.cx, cy: k.cy },
-        pose: cam.pose,
-        rgb: f.image.rgb.clone(),
-        depth_mm: f.image.depth_mm(),
-    }
+    hri_sim::wire::to_camera_frame(CameraId::Kinect, 0, 0, &cam, &f.image)
 }
 
 fn quantiles(mut v: Vec<Duration>) -> (f64, f64) {

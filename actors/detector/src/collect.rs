@@ -8,7 +8,7 @@ use std::collections::VecDeque;
 use hri_protocol::{
     ArmEventKind, CameraFrame, CollectPhase, CollectRequest, CollectionStatus, Detections, ImageCrop, TeachRequest, MAX_CROPS,
 };
-use hri_vision::centroid::project_world;
+use hri_vision::image::resize_rgb;
 use hri_vision::{centroid_raw, CentroidConfig, CollectionTracker, Rect, TrackState, TrackerConfig};
 use nalgebra::Isometry3;
 
@@ -370,7 +370,7 @@ impl Collection {
         let target = Some(self.req.target);
         if self.params.init == TrackerInit::ProjectedTarget {
             let k = frame.intrinsics;
-            if let Some((u, v, z)) = project_world(&k, &frame.pose, &self.req.target) {
+            if let Some((u, v, z)) = k.project_world(&frame.pose, &self.req.target) {
                 let side = 2.0 * self.params.tracker.default_radius * k.fx.min(k.fy) / z.max(1e-3);
                 let inside = u >= 0.0 && v >= 0.0 && u < f64::from(k.width) && v < f64::from(k.height);
                 if inside {
@@ -492,32 +492,6 @@ fn object_in_crop(rect: &Rect, region: &hri_protocol::BBox, w: u32, h: u32) -> O
     (x1 - x0 >= 1.0 && y1 - y0 >= 1.0).then_some(hri_protocol::BBox { x: x0 as f32, y: y0 as f32, w: (x1 - x0) as f32, h: (y1 - y0) as f32 })
 }
 
-/// Bilinear resize of a row-major RGB buffer (pixel centres at `i + 0.5`, edges clamped).
-pub fn resize_rgb(src: &[u8], sw: usize, sh: usize, dw: usize, dh: usize) -> Option<Vec<u8>> {
-    if sw == 0 || sh == 0 || dw == 0 || dh == 0 || src.len() != sw * sh * 3 {
-        return None;
-    }
-    let axis = |d: usize, s: usize, n: usize| -> (usize, usize, f32) {
-        let x = ((d as f32 + 0.5) * s as f32 / n as f32 - 0.5).clamp(0.0, (s - 1) as f32);
-        let i = x.floor() as usize;
-        (i, (i + 1).min(s - 1), x - i as f32)
-    };
-    let mut out = Vec::with_capacity(dw * dh * 3);
-    for y in 0..dh {
-        let (y0, y1, fy) = axis(y, sh, dh);
-        for x in 0..dw {
-            let (x0, x1, fx) = axis(x, sw, dw);
-            for c in 0..3 {
-                let p = |xx: usize, yy: usize| f32::from(src[(yy * sw + xx) * 3 + c]);
-                let top = p(x0, y0) * (1.0 - fx) + p(x1, y0) * fx;
-                let bottom = p(x0, y1) * (1.0 - fx) + p(x1, y1) * fx;
-                out.push((top * (1.0 - fy) + bottom * fy).round().clamp(0.0, 255.0) as u8);
-            }
-        }
-    }
-    Some(out)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -626,15 +600,6 @@ mod tests {
         assert!(!same_view(&a, &b, 0.01, 0.01));
         let c = Isometry3::from_parts(a.translation, a.rotation * UnitQuaternion::from_euler_angles(0.0, 0.05, 0.0));
         assert!(!same_view(&a, &c, 0.01, 0.01));
-    }
-
-    #[test]
-    fn bilinear_resize_averages_and_keeps_flat_images_flat() {
-        let src = [0u8, 0, 0, 100, 100, 100, 200, 200, 200, 100, 100, 100];
-        assert_eq!(resize_rgb(&src, 2, 2, 1, 1), Some(vec![100, 100, 100]));
-        let flat = vec![77u8; 5 * 3 * 3];
-        assert_eq!(resize_rgb(&flat, 5, 3, 8, 8), Some(vec![77u8; 8 * 8 * 3]));
-        assert_eq!(resize_rgb(&flat, 5, 4, 8, 8), None);
     }
 
     #[test]

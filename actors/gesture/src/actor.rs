@@ -58,11 +58,11 @@ pub struct GestureState {
 }
 
 /// Actor name on the bus and in the supervisor.
-pub const NAME: &str = "gesture";
+pub const ACTOR_NAME: &str = "gesture";
 
 /// The supervisor's recipe for the GestureTracker.
 pub fn child_spec(bus: Bus, cfg: GestureConfig) -> ChildSpec {
-    ChildSpec::new(NAME, move || (GestureTracker, GestureArgs { bus: bus.clone(), cfg: cfg.clone() }))
+    ChildSpec::new(ACTOR_NAME, move || (GestureTracker, GestureArgs { bus: bus.clone(), cfg: cfg.clone() }))
 }
 
 impl GestureState {
@@ -87,7 +87,7 @@ impl Actor for GestureTracker {
     type Arguments = GestureArgs;
 
     async fn pre_start(&self, myself: ActorRef<Self::Msg>, args: GestureArgs) -> Result<Self::State, ActorProcessingErr> {
-        let node = args.bus.node(NAME)?;
+        let node = args.bus.node(ACTOR_NAME)?;
         let robot = args.bus.robot().clone();
         let timeout = Duration::from_millis(args.cfg.reply_timeout_ms.max(1));
         let subs = vec![

@@ -30,5 +30,5 @@
 pub mod actor;
 pub mod pointing;
 
-pub use actor::{child_spec, GestureArgs, GestureConfig, GestureMsg, GestureTracker};
+pub use actor::{child_spec, GestureArgs, ACTOR_NAME, GestureConfig, GestureMsg, GestureTracker};
 pub use pointing::{resolve, PointingConfig, Ray, SkeletonIssue, SkeletonWindow, SteadyPose};

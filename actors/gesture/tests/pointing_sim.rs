@@ -3,7 +3,7 @@
 //! with centroids computed from the rendered depth.
 
 use hri_gesture::{resolve, PointingConfig, SkeletonWindow};
-use hri_protocol::{BBox, CameraFrame, CameraId, Detection, Intrinsics, PointingOutcome, Skeleton};
+use hri_protocol::{BBox, CameraId, Detection, PointingOutcome, Skeleton};
 use hri_sim::{Camera, ClassSet, Person, Renderer, World, WorldConfig};
 use hri_vision::{centroid, CentroidConfig};
 use nalgebra::Point3;
@@ -16,16 +16,7 @@ const JITTER_DEG: f64 = 0.5;
 
 fn detections_of(world: &World, cam: &Camera) -> Vec<Detection> {
     let f = Renderer::default().render(world, cam);
-    let k = cam.intrinsics;
-    let frame = CameraFrame {
-        camera: CameraId::Kinect,
-        frame_id: 0,
-        stamp_ns: 0,
-        intrinsics: Intrinsics { width: k.width, height: k.height, fx: k.fx, fy: k.fy, cx: k.cx, cy: k.cy },
-        pose: cam.pose,
-        rgb: f.image.rgb.clone(),
-        depth_mm: f.image.depth_mm(),
-    };
+    let frame = hri_sim::wire::to_camera_frame(CameraId::Kinect, 0, 0, cam, &f.image);
     let cfg = CentroidConfig::default();
     f.objects
         .iter()

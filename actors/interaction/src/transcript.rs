@@ -2,7 +2,8 @@
 //! (`hri demo`, `hri echo`) can print the dialogue of Fig. 1 from it; arm queries are not
 //! published, so what the robot points at comes from the `InteractionState` detail.
 
-use hri_protocol::any::{kind_of_key, MessageKind};
+use hri_protocol::any::MessageKind;
+use hri_protocol::keys::kind_of_key;
 use hri_protocol::{
     decode, ArmEvent, ArmEventKind, CodecError, CollectPhase, CollectRequest, CollectionStatus, Intent, IntentMsg,
     InteractionState, LearnPhase, LearnerStatus, ModelUpdate, PointingOutcome, PointingTarget, Say, Spoken,

@@ -20,7 +20,7 @@ use crate::learner::{check_request, Learner, ModelState, TeachOutcome};
 use crate::store::{Store, StoredRequest};
 
 /// Name of the actor on the bus and in the supervisor.
-pub const ACTOR: &str = "learner";
+pub const ACTOR_NAME: &str = "learner";
 /// How long the bus waits for the actor to answer a teach query.
 pub const REPLY_TIMEOUT: Duration = Duration::from_secs(5);
 /// Period of the model republication.
@@ -28,7 +28,7 @@ pub const REPUBLISH_EVERY: Duration = Duration::from_secs(10);
 
 /// The supervisor's recipe for the learner.
 pub fn child_spec(bus: Bus, cfg: LearnerConfig) -> ChildSpec {
-    ChildSpec::new(ACTOR, move || (LearnerActor, LearnerArgs { bus: bus.clone(), cfg: cfg.clone() }))
+    ChildSpec::new(ACTOR_NAME, move || (LearnerActor, LearnerArgs { bus: bus.clone(), cfg: cfg.clone() }))
 }
 
 #[derive(Debug)]
@@ -174,7 +174,7 @@ impl Actor for LearnerActor {
 }
 
 async fn start(myself: ActorRef<LearnerMsg>, args: LearnerArgs) -> Result<LearnerState, ActorProcessingErr> {
-        let node = args.bus.node(ACTOR)?;
+        let node = args.bus.node(ACTOR_NAME)?;
         let cfg = args.cfg.clone();
         let (core, report) = tokio::task::spawn_blocking(move || Learner::open(cfg)).await??;
         for (path, why) in &report.skipped {

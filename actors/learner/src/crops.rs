@@ -5,6 +5,7 @@
 //! around the box, at one trunk pass per mosaic instead of one per crop.
 
 use hri_models::{BBox, Detector, RgbImage};
+use hri_vision::image::resize_rgb;
 use serde::{Deserialize, Serialize};
 use tch::Kind;
 
@@ -98,34 +99,16 @@ impl Augment {
     }
 }
 
-/// Bilinear resize of an RGB image to `w` x `h`.
+/// Bilinear resize of an RGB image to `w` x `h` (`hri_vision::image::resize_rgb`).
 pub fn resize(img: &RgbImage, w: u32, h: u32) -> RgbImage {
     let (w, h) = (w.max(1), h.max(1));
     if img.width == w && img.height == h {
         return img.clone();
     }
-    let mut out = RgbImage::filled(w, h, [0, 0, 0]);
-    let sx = img.width as f32 / w as f32;
-    let sy = img.height as f32 / h as f32;
-    let px = |x: u32, y: u32, c: usize| img.data[(y as usize * img.width as usize + x as usize) * 3 + c] as f32;
-    for y in 0..h {
-        let fy = ((y as f32 + 0.5) * sy - 0.5).clamp(0.0, (img.height - 1) as f32);
-        let (y0, ty) = (fy.floor() as u32, fy.fract());
-        let y1 = (y0 + 1).min(img.height - 1);
-        for x in 0..w {
-            let fx = ((x as f32 + 0.5) * sx - 0.5).clamp(0.0, (img.width - 1) as f32);
-            let (x0, tx) = (fx.floor() as u32, fx.fract());
-            let x1 = (x0 + 1).min(img.width - 1);
-            let mut rgb = [0u8; 3];
-            for (c, v) in rgb.iter_mut().enumerate() {
-                let a = px(x0, y0, c) * (1.0 - tx) + px(x1, y0, c) * tx;
-                let b = px(x0, y1, c) * (1.0 - tx) + px(x1, y1, c) * tx;
-                *v = (a * (1.0 - ty) + b * ty).round().clamp(0.0, 255.0) as u8;
-            }
-            out.put(x, y, rgb);
-        }
+    match resize_rgb(&img.data, img.width as usize, img.height as usize, w as usize, h as usize) {
+        Some(data) => RgbImage { width: w, height: h, data },
+        None => RgbImage::filled(w, h, [0, 0, 0]),
     }
-    out
 }
 
 /// One mosaic and the object boxes of the crops placed in it (in the order given).

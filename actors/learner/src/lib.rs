@@ -14,7 +14,7 @@ pub mod learner;
 pub mod sampler;
 pub mod store;
 
-pub use actor::{child_spec, LearnerActor, LearnerArgs, LearnerMsg};
+pub use actor::{child_spec, LearnerActor, ACTOR_NAME, LearnerArgs, LearnerMsg};
 pub use config::{LearnerConfig, SamplerKind, SgdConfig};
 pub use error::LearnerError;
 pub use learner::{Learner, ModelState, Plan, TeachOutcome};

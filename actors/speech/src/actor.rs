@@ -17,6 +17,7 @@ use tracing::{info, info_span, warn, Instrument};
 
 use crate::audio::{Endpointer, Pcm, VadConfig};
 use crate::intent::{clean_text, parse};
+use crate::mic::MicConfig;
 use crate::recognizer::{Recognition, Recognizer, RecognizerConfig};
 
 /// Configuration of the Speech actor (the `[speech]` table of a role file).
@@ -49,21 +50,6 @@ impl Default for SpeechConfig {
             mic: None,
             status_period_ms: 1000,
         }
-    }
-}
-
-/// A local ALSA capture device.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct MicConfig {
-    /// ALSA device name, e.g. `default` or `plughw:1`.
-    pub device: String,
-    pub sample_rate: u32,
-}
-
-impl Default for MicConfig {
-    fn default() -> Self {
-        Self { device: "default".into(), sample_rate: 16_000 }
     }
 }
 
@@ -133,9 +119,12 @@ pub struct SpeechState {
 /// The Speech actor.
 pub struct SpeechActor;
 
+/// The actor's name: its key segment, status key and liveliness token.
+pub const ACTOR_NAME: &str = "speech";
+
 /// Supervisor entry for the Speech actor.
 pub fn child_spec(bus: Bus, cfg: SpeechConfig) -> ChildSpec {
-    ChildSpec::new("speech", move || (SpeechActor, SpeechArgs { bus: bus.clone(), cfg: cfg.clone() }))
+    ChildSpec::new(ACTOR_NAME, move || (SpeechActor, SpeechArgs { bus: bus.clone(), cfg: cfg.clone() }))
 }
 
 /// Stream id of the local microphone in logs.
@@ -237,7 +226,7 @@ impl Actor for SpeechActor {
         let (rc, labels) = (cfg.recognizer.clone(), with_teachable(cfg.labels.clone(), &cfg.teachable));
         let recognizer = tokio::task::spawn_blocking(move || Recognizer::new(&rc, &labels)).await??;
         info!(labels = recognizer.labels().len(), "speech starting");
-        let node = args.bus.node("speech")?;
+        let node = args.bus.node(ACTOR_NAME)?;
         let robot = node.robot().clone();
         let utterances = node.publisher(&keys::utterance(&robot)).await?;
         let intents = node.publisher(&keys::intent(&robot)).await?;
@@ -249,7 +238,10 @@ impl Actor for SpeechActor {
             subs.push(node.subscribe(&keys::audio(&robot), myself.clone(), |env| SpeechMsg::Chunk(env.body)).await?);
         }
         let mic = match &cfg.mic {
-            Some(m) => Some(crate::mic::Mic::start(m, myself.clone())?),
+            Some(m) => {
+                let me = myself.clone();
+                Some(crate::mic::Mic::start(m, move |pcm| me.cast(SpeechMsg::Mic(pcm)).is_ok())?)
+            }
             None => None,
         };
         let mic_ep = cfg.mic.as_ref().map(|m| Endpointer::new(cfg.vad.clone(), m.sample_rate));

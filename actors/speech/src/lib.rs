@@ -13,9 +13,10 @@ pub mod lexicon;
 mod mic;
 pub mod recognizer;
 
-pub use actor::{child_spec, MicConfig, SpeechActor, SpeechArgs, SpeechConfig, SpeechMsg, SpeechStats};
+pub use actor::{child_spec, SpeechActor, ACTOR_NAME, SpeechArgs, SpeechConfig, SpeechMsg, SpeechStats};
 pub use audio::{read_wav, Pcm};
 pub use decoder::{Decoder, DecoderConfig, Hypothesis};
 pub use error::SpeechError;
 pub use intent::parse;
+pub use mic::MicConfig;
 pub use recognizer::{Recognition, Recognizer, RecognizerConfig};

@@ -1,10 +1,26 @@
 //! The local microphone: `arecord` (alsa-utils) capturing raw 16-bit mono PCM, read on a
-//! thread and sent to the actor in 100 ms blocks. Only with the `alsa` cargo feature.
+//! thread and handed on in 100 ms blocks. Only with the `alsa` cargo feature.
 
-use ractor::ActorRef;
+use serde::{Deserialize, Serialize};
 
-use crate::actor::{MicConfig, SpeechMsg};
+use crate::audio::Pcm;
 use crate::SpeechError;
+
+/// A local ALSA capture device.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MicConfig {
+    /// ALSA device name, e.g. `default` or `plughw:1`.
+    pub device: String,
+    pub sample_rate: u32,
+}
+
+impl Default for MicConfig {
+    fn default() -> Self {
+        Self { device: "default".into(), sample_rate: 16_000 }
+    }
+}
+
 
 /// A running capture; stops `arecord` when dropped.
 #[derive(Debug)]
@@ -15,16 +31,15 @@ pub struct Mic {
 
 impl Mic {
     #[cfg(not(feature = "alsa"))]
-    pub fn start(_cfg: &MicConfig, _to: ActorRef<SpeechMsg>) -> Result<Self, SpeechError> {
+    pub fn start(_cfg: &MicConfig, _on_block: impl FnMut(Pcm) -> bool + Send + 'static) -> Result<Self, SpeechError> {
         Err(SpeechError::Audio("this build has no microphone support: enable the `alsa` feature".into()))
     }
 
     #[cfg(feature = "alsa")]
-    pub fn start(cfg: &MicConfig, to: ActorRef<SpeechMsg>) -> Result<Self, SpeechError> {
+    /// Starts `arecord`; `on_block` gets every 100 ms of audio and returns false to stop reading.
+    pub fn start(cfg: &MicConfig, mut on_block: impl FnMut(Pcm) -> bool + Send + 'static) -> Result<Self, SpeechError> {
         use std::io::Read;
         use std::process::{Command, Stdio};
-
-        use crate::audio::Pcm;
 
         if cfg.device.is_empty() || cfg.device.chars().any(|c| c.is_whitespace() || c.is_control()) {
             return Err(SpeechError::Audio(format!("ALSA device {:?}", cfg.device)));
@@ -44,7 +59,7 @@ impl Mic {
             let mut buf = vec![0u8; (rate / 10) as usize * 2];
             while out.read_exact(&mut buf).is_ok() {
                 let samples = buf.chunks_exact(2).map(|b| i16::from_le_bytes([b[0], b[1]])).collect();
-                if to.cast(SpeechMsg::Mic(Pcm { sample_rate: rate, samples })).is_err() {
+                if !on_block(Pcm { sample_rate: rate, samples }) {
                     break;
                 }
             }

@@ -88,9 +88,12 @@ pub struct TtsState {
 /// The Tts actor.
 pub struct TtsActor;
 
+/// The actor's name: its key segment, status key and liveliness token.
+pub const ACTOR_NAME: &str = "tts";
+
 /// Supervisor entry for the Tts actor.
 pub fn child_spec(bus: Bus, cfg: TtsConfig) -> ChildSpec {
-    ChildSpec::new("tts", move || (TtsActor, TtsArgs { bus: bus.clone(), cfg: cfg.clone() }))
+    ChildSpec::new(ACTOR_NAME, move || (TtsActor, TtsArgs { bus: bus.clone(), cfg: cfg.clone() }))
 }
 
 impl TtsState {
@@ -165,7 +168,7 @@ impl Actor for TtsActor {
     async fn pre_start(&self, myself: ActorRef<TtsMsg>, args: TtsArgs) -> Result<TtsState, ActorProcessingErr> {
         let sink = Sink::from_config(&args.cfg.sink)?;
         info!(sink = sink.name(), engine = args.cfg.voice.engine.name(), "tts starting");
-        let node = args.bus.node("tts")?;
+        let node = args.bus.node(ACTOR_NAME)?;
         let robot = node.robot().clone();
         let spoken = node.publisher(&keys::spoken(&robot)).await?;
         let mut subs = vec![node.subscribe(&keys::say(&robot), myself.clone(), |env| TtsMsg::Say(env.body)).await?];

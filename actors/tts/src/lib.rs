@@ -9,7 +9,7 @@ pub mod wav;
 
 use std::path::PathBuf;
 
-pub use actor::{child_spec, TtsActor, TtsArgs, TtsConfig, TtsMsg, TtsStats};
+pub use actor::{child_spec, TtsActor, ACTOR_NAME, TtsArgs, TtsConfig, TtsMsg, TtsStats};
 pub use sink::{Sink, SinkConfig};
 pub use synth::{synthesize, synthesize_with, Engine, Speech, VoiceConfig};
 pub use wav::Audio;

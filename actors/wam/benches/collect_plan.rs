@@ -7,7 +7,7 @@
 use criterion::{criterion_group, criterion_main, Criterion};
 use hri_wam::kinematics::WamModel;
 use hri_wam::motion::{HelixSpec, Planner};
-use hri_wam::WamError;
+use hri_wam::PlanError;
 use nalgebra::Point3;
 use std::fmt::Write as _;
 use std::hint::black_box;
@@ -84,7 +84,7 @@ fn survey(planner: &Planner) -> String {
                     c.candidates
                 )
             }
-            Err(e @ WamError::CollectionInfeasible { .. }) => {
+            Err(e @ PlanError::CollectionInfeasible { .. }) => {
                 refused += 1;
                 format!("refused: {e}")
             }

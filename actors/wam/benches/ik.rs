@@ -2,7 +2,7 @@
 //! a fixed seed configuration. Criterion writes the figures under target/criterion.
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use hri_wam::cli::IK_SEED;
+use hri_wam::kinematics::IK_SEED;
 use hri_wam::kinematics::{EndFrame, IkGoal, IkOptions, Joints, Orientation, WamModel, DOF};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;

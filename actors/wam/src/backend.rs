@@ -3,7 +3,7 @@
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use crate::kinematics::{Joints, DOF};
+use hri_kinematics::kinematics::{Joints, DOF};
 
 /// A backend failure (bus fault, safety-board fault, lost heartbeat).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -35,7 +35,7 @@ pub trait Backend: Send {
 }
 
 /// A boxed backend is a backend: the actor takes one through its arguments
-/// ([`crate::actor::SharedController::with_backend`]).
+/// ([`crate::runtime::SharedController::with_backend`]).
 impl<B: Backend + ?Sized> Backend for Box<B> {
     fn read_joints(&mut self) -> Result<Joints, BackendError> {
         (**self).read_joints()

@@ -3,13 +3,9 @@
 use clap::Subcommand;
 use nalgebra::{Point3, UnitQuaternion};
 use std::fmt::Write as _;
-
-use crate::error::{ensure_finite, WamError};
-use crate::kinematics::{EndFrame, IkGoal, IkOptions, Joints, Orientation, WamModel, DOF};
-use crate::motion::{HelixSpec, Planner};
-
-/// Seed configuration of `hri arm ik`: elbow bent, wrist mid-range, away from every limit.
-pub const IK_SEED: [f64; DOF] = [0.0, 0.4, 0.0, 1.6, -1.6, 0.5, 0.0];
+use hri_kinematics::error::{ensure_finite, PlanError};
+use hri_kinematics::kinematics::{EndFrame, IkGoal, IkOptions, Joints, Orientation, WamModel, IK_SEED};
+use hri_kinematics::motion::{HelixSpec, Planner};
 
 /// Arm tools.
 #[derive(Debug, Clone, PartialEq, Subcommand)]
@@ -76,13 +72,13 @@ pub enum ArmCommand {
 }
 
 /// Runs an arm tool, printing its result to stdout.
-pub fn run(cmd: ArmCommand) -> Result<(), WamError> {
+pub fn run(cmd: ArmCommand) -> Result<(), PlanError> {
     print!("{}", render(&cmd)?);
     Ok(())
 }
 
 /// The text `run` prints.
-pub fn render(cmd: &ArmCommand) -> Result<String, WamError> {
+pub fn render(cmd: &ArmCommand) -> Result<String, PlanError> {
     let model = WamModel::wam7();
     let mut out = String::new();
     match cmd {
@@ -113,7 +109,7 @@ pub fn render(cmd: &ArmCommand) -> Result<String, WamError> {
                 }
                 (None, None, None) => Orientation::Free,
                 _ => {
-                    return Err(WamError::InvalidArgument {
+                    return Err(PlanError::InvalidArgument {
                         name: "orientation".into(),
                         reason: "give all of ROLL PITCH YAW or none".into(),
                     })

@@ -18,11 +18,12 @@ use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
+use hri_kinematics::kinematics::{EndFrame, Joints, WamModel, DOF};
+use hri_kinematics::motion::{MarkerKind, Plan};
+use hri_kinematics::trajectory::Limits;
+
 use crate::backend::Backend;
 use crate::error::WamError;
-use crate::kinematics::{EndFrame, Joints, WamModel, DOF};
-use crate::motion::{MarkerKind, Plan};
-use crate::trajectory::Limits;
 
 /// Settings of the control loop.
 #[derive(Debug, Clone, Copy, PartialEq)]

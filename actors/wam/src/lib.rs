@@ -1,29 +1,37 @@
-//! WamController: Barrett WAM 7-DOF kinematics (DH parameters), time-parameterised motions
-//! (point at, helix collection, pick, hand over) and a fixed-rate control loop over a backend.
+//! WamController: the fixed-rate control loop over a backend and the arm actor; the planning it
+//! runs (kinematics, trajectories, motions) is `hri-kinematics`, re-exported here.
 //!
-//! [`kinematics`], [`trajectory`], [`motion`] plan; [`control`] runs the 500 Hz loop on its
-//! own OS thread over a [`backend::Backend`]; [`actor`] puts it on the bus (the thin ractor
-//! shell, [`actor::child_spec`]); [`cli`] is `hri arm ...`.
+//! [`control`] runs the 500 Hz loop on its own OS thread over a [`backend::Backend`];
+//! [`runtime`] owns it across actor restarts and applies the queue and stop rules; [`actor`]
+//! puts it on the bus (the thin ractor shell, [`actor::child_spec`]) through [`wire`];
+//! [`config`] is its settings; [`cli`] is `hri arm ...`.
 
 pub mod actor;
 pub mod backend;
 pub mod cli;
+pub mod config;
 pub mod control;
 pub mod error;
-pub mod kinematics;
-pub mod motion;
-pub mod trajectory;
+/// Compiled for the crate's own tests too, so CI checks that the skeleton still builds.
+#[cfg(any(test, feature = "libbarrett-skeleton"))]
+pub mod libbarrett;
+pub mod runtime;
+pub mod wire;
 
-pub use actor::{child_spec, BackendKind, QueueRule, WamActorConfig, WamController, ACTOR_NAME};
+pub use hri_kinematics::{kinematics, motion, trajectory, PlanError};
+
+pub use actor::{child_spec, child_spec_with, WamArgs, WamController, WamMsg, ACTOR_NAME};
+pub use config::{BackendKind, BasePose, QueueRule, SimParams, WamActorConfig};
+pub use runtime::{SharedController, WamRuntime};
 pub use backend::{Backend, BackendError, SimArm, SimArmConfig};
 pub use control::{
     spawn, ArmEvent, ArmState, ArmStatus, ControlConfig, ControlCore, ControllerHandle,
     ControllerOutputs, LoopStats,
 };
 pub use error::WamError;
-pub use kinematics::{EndFrame, IkGoal, IkOptions, Joints, Orientation, WamModel, DOF};
-pub use motion::{
+pub use hri_kinematics::kinematics::{EndFrame, IkGoal, IkOptions, Joints, Orientation, WamModel, DOF};
+pub use hri_kinematics::motion::{
     CollectSearch, HelixChoice, HelixSpec, Marker, MarkerKind, Motion, Plan, Planner,
     PlannerConfig, ViewPose,
 };
-pub use trajectory::{time_parameterize, Limits, Trajectory, Waypoint};
+pub use hri_kinematics::trajectory::{time_parameterize, Limits, Trajectory, Waypoint};

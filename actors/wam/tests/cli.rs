@@ -2,7 +2,7 @@
 
 use clap::Parser;
 use hri_wam::cli::{render, ArmCommand};
-use hri_wam::WamError;
+use hri_wam::PlanError;
 
 #[derive(Debug, Parser)]
 struct Arm {
@@ -32,9 +32,9 @@ fn fk_rejects_bad_joint_vectors() {
     let e = render(&ArmCommand::Fk {
         q: vec![0.0, 0.0, 0.0, 3.5, 0.0, 0.0, 0.0],
     });
-    assert!(matches!(e, Err(WamError::OutOfLimits { joint: 4, .. })));
+    assert!(matches!(e, Err(PlanError::OutOfLimits { joint: 4, .. })));
     let e = render(&ArmCommand::Fk { q: vec![0.0; 8] });
-    assert!(matches!(e, Err(WamError::WrongDof { got: 8, .. })));
+    assert!(matches!(e, Err(PlanError::WrongDof { got: 8, .. })));
 }
 
 #[test]
@@ -55,11 +55,11 @@ fn ik_prints_a_solution_that_reaches_the_point() {
 #[test]
 fn ik_says_why_there_is_no_solution() {
     let e = render(&parse(&["ik", "2.0", "0", "0"])).expect_err("too far");
-    assert!(matches!(e, WamError::Unreachable { .. }));
+    assert!(matches!(e, PlanError::Unreachable { .. }));
     assert!(e.to_string().contains("unreachable"));
     assert!(matches!(
         render(&parse(&["ik", "NaN", "0", "0"])),
-        Err(WamError::NonFinite { .. })
+        Err(PlanError::NonFinite { .. })
     ));
     assert!(Arm::try_parse_from(["arm", "ik", "0.5", "0", "0", "0.1"]).is_err());
 }
@@ -73,5 +73,5 @@ fn helix_prints_every_view() {
         "{out}"
     );
     let e = render(&parse(&["helix", "--radius", "2.0"])).expect_err("radius");
-    assert!(matches!(e, WamError::InvalidArgument { .. }));
+    assert!(matches!(e, PlanError::InvalidArgument { .. }));
 }

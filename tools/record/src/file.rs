@@ -8,7 +8,7 @@ use std::io::{BufReader, BufWriter, Read, Seek, Write};
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use hri_protocol::any::kind_of_key;
+use hri_protocol::keys::kind_of_key;
 use hri_protocol::codec::decode_header;
 use mcap::records::MessageHeader;
 use mcap::sans_io::LinearReaderOptions;

@@ -153,7 +153,7 @@ print(json.dumps({"messages": out, "count": stats.message_count}))
     let msgs = v["messages"].as_array().expect("list");
     assert_eq!(msgs.len(), want.len());
     for (p, w) in msgs.iter().zip(want) {
-        let kind = hri_protocol::any::kind_of_key(&w.key).map(|k| k.name()).unwrap_or("");
+        let kind = hri_protocol::keys::kind_of_key(&w.key).map(|k| k.name()).unwrap_or("");
         let schema = if hri_protocol::codec::decode_header(&w.data).is_ok() { kind } else { "" };
         assert_eq!(p[0], w.key.as_str());
         assert_eq!(p[1], schema);

@@ -57,21 +57,9 @@ pub async fn wait_stats(actor: &ActorRef<DetectorMsg>, pred: impl Fn(&StatsSnaps
     }
 }
 
-pub fn intrinsics(k: &hri_sim::Intrinsics) -> Intrinsics {
-    Intrinsics { width: k.width, height: k.height, fx: k.fx, fy: k.fy, cx: k.cx, cy: k.cy }
-}
-
 /// A rendered simulator frame as the camera actor would publish it.
 pub fn to_frame(f: &hri_sim::Frame, cam: &hri_sim::Camera, camera: CameraId, frame_id: u64) -> CameraFrame {
-    CameraFrame {
-        camera,
-        frame_id,
-        stamp_ns: 1_000 + frame_id,
-        intrinsics: intrinsics(&cam.intrinsics),
-        pose: cam.pose,
-        rgb: f.image.rgb.clone(),
-        depth_mm: f.image.depth_mm(),
-    }
+    hri_sim::wire::to_camera_frame(camera, frame_id, 1_000 + frame_id, cam, &f.image)
 }
 
 /// The fixed Kinect at a reduced resolution (same field of view), so tests render quickly.

@@ -1,0 +1,528 @@
+//! The dialogue of Fig. 1 as a finite-state machine without the bus: [`Dialogue::handle`]
+//! takes the time and one [`Event`] and returns the [`Action`]s to carry out, so every
+//! interaction (verbal, ground-truth world representation, correct, collection, learning,
+//! fetch) is unit-tested as a transition table.
+//!
+//! Every wait has a deadline in its [`State`]; the clock arrives as [`Event::Tick`]. Arm
+//! queries and pointing queries are answered by [`Event::ArmReply`] and [`Event::Pointing`]
+//! with the request id the machine chose; arm events that arrive before the reply that names
+//! their motion are kept and replayed.
+
+use std::collections::{BTreeMap, BTreeSet, VecDeque};
+
+use hri_protocol::{
+    ArmCommand, ArmEvent, ArmEventKind, ArmReply, ArmRequest, CameraId, CollectPhase, CollectRequest,
+    CollectionStatus, Detection, Detections, Intent, LearnPhase, LearnerStatus, ModelUpdate, PointedObject,
+    PointingOutcome, PointingRequest, PointingTarget, Say, Spoken, SpokenOutcome,
+};
+use nalgebra::Point3;
+
+use crate::config::{render, with_article, InteractionConfig};
+
+mod arm;
+mod fetch;
+mod perception;
+mod show;
+mod speech;
+mod teach;
+mod timeouts;
+
+/// Arm events kept while their motion's reply is on its way.
+const EARLY_ARM_EVENTS: usize = 32;
+/// Longest reason quoted in a sentence.
+const MAX_REASON: usize = 160;
+
+/// The class list of a [`ModelUpdate`] without its weights.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ModelInfo {
+    pub version: u64,
+    /// Class names, background excluded.
+    pub classes: Vec<String>,
+}
+
+impl From<&ModelUpdate> for ModelInfo {
+    fn from(m: &ModelUpdate) -> Self {
+        Self { version: m.version, classes: m.classes.iter().filter(|c| c.id != 0).map(|c| c.name.clone()).collect() }
+    }
+}
+
+/// What the machine reacts to.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Event {
+    /// The clock: deadlines and perception freshness are checked.
+    Tick,
+    Intent(Intent),
+    Detections(Detections),
+    Model(ModelInfo),
+    /// The person's pointing hand, from the latest skeleton.
+    Hand(Point3<f64>),
+    Spoken(Spoken),
+    /// The answer to [`Action::Arm`] `request_id`; `Err` when the query itself failed.
+    ArmReply { request_id: u64, result: Result<ArmReply, String> },
+    Arm(ArmEvent),
+    /// The answer to [`Action::Point`] `request_id`.
+    Pointing { request_id: u64, result: Result<PointingTarget, String> },
+    Collection(CollectionStatus),
+    Learner(LearnerStatus),
+}
+
+/// What the shell does for the machine.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Action {
+    /// Publish on `keys::say`.
+    Say(Say),
+    /// Query `keys::arm_command`; the reply comes back as [`Event::ArmReply`].
+    Arm(ArmRequest),
+    /// Query `keys::pointing`; the reply comes back as [`Event::Pointing`].
+    Point(PointingRequest),
+    /// Publish on `keys::collect`.
+    Collect(CollectRequest),
+    /// Publish `InteractionState` on `keys::interaction_state`.
+    State { name: &'static str, detail: String },
+}
+
+/// A detected object as the dialogue refers to it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Object {
+    pub label: String,
+    pub centroid: Option<Point3<f64>>,
+}
+
+impl From<&Detection> for Object {
+    fn from(d: &Detection) -> Self {
+        Self { label: d.label.clone(), centroid: d.centroid }
+    }
+}
+
+/// What is being taught: the label the person gave, the label the model gave, where it is.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Teach {
+    pub label: String,
+    /// Set when `label` is a class the model knows (a relabelling of a wrong detection).
+    pub correction_of: Option<String>,
+    pub seen_as: String,
+    pub target: Point3<f64>,
+    /// Collections of this lesson started so far (a failed one is retried `helix.retries` times).
+    pub attempt: u32,
+}
+
+/// One step of "what do you see".
+#[derive(Debug, Clone, PartialEq)]
+pub enum ShowStep {
+    /// Point-at request sent.
+    Requested { request: u64 },
+    /// Point-at motion running.
+    Moving { motion: u64 },
+    /// Saying the label while pointing.
+    Saying { say: u64 },
+}
+
+/// One step of a fetch.
+#[derive(Debug, Clone, PartialEq)]
+pub enum FetchStep {
+    PickRequested { request: u64 },
+    Picking { motion: u64, grasped: bool },
+    HandOverRequested { request: u64 },
+    HandingOver { motion: u64 },
+}
+
+/// The dialogue's state; every waiting state has the deadline (ms) of its wait.
+#[derive(Debug, Clone, PartialEq)]
+pub enum State {
+    Idle,
+    /// Saying a sentence, then idle.
+    Speaking { say: u64, text: String, deadline: u64 },
+    /// A request that needs perception, held until detections arrive again.
+    WaitingForPerception { pending: Intent, deadline: u64 },
+    /// Pointing at each detected object in turn and saying its label.
+    Showing { objects: Vec<Object>, index: usize, step: ShowStep, deadline: u64 },
+    /// Asking the gesture tracker what the person points at.
+    AwaitingPointing { request: u64, label: String, deadline: u64 },
+    /// Pointing was ambiguous: pointing at `first` and asking whether it was meant; `second` is
+    /// the other candidate while it has not been asked about.
+    Confirming { label: String, first: Object, second: Option<Object>, asking: Option<u64>, deadline: u64 },
+    /// Helix request sent.
+    StartingCollection { request: u64, teach: Teach, deadline: u64 },
+    /// The arm runs the helix while the detector crops the object.
+    Collecting { teach: Teach, motion: u64, collection: u64, arm_done: bool, views: u32, of: u32, crops: u32, deadline: u64 },
+    /// The learner trains on the crops.
+    Learning {
+        teach: Teach,
+        request: Option<u64>,
+        /// Helix motion still running, if its `Finished` has not arrived.
+        helix: Option<u64>,
+        since_version: u64,
+        done_version: Option<u64>,
+        /// The model carrying the label arrived; waiting for detections made with it.
+        model_version: Option<u64>,
+        phase: LearnStep,
+        /// When to say the learning line if learning has not ended by then (said once).
+        announce: Option<u64>,
+        /// The learning line while it is being spoken: "I learned X" cuts it short.
+        announcing: Option<u64>,
+        deadline: u64,
+    },
+    /// Pick, then hand over.
+    Fetching { label: String, step: FetchStep, deadline: u64 },
+}
+
+/// Where a lesson is, as the learner and the detector report it (the Learning state's detail).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum LearnStep {
+    /// The crops went to the learner; nothing heard back yet.
+    CropsSent,
+    Queued { position: u32 },
+    Extracting,
+    Training { progress: f32, loss: f32 },
+    /// Trained; the model of this version is awaited.
+    Trained { version: u64 },
+    /// The model arrived; detections made with it are awaited.
+    ModelArrived { version: u64 },
+    /// Run again after the learner restarted.
+    Resumed { attempt: u32 },
+    /// The model came but no detection with it did in time.
+    NoDetections,
+}
+
+impl std::fmt::Display for LearnStep {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            LearnStep::CropsSent => write!(f, "crops sent"),
+            LearnStep::Queued { position } => write!(f, "queued at {position}"),
+            LearnStep::Extracting => write!(f, "extracting features"),
+            LearnStep::Training { progress, loss } => write!(f, "training {:.0}%, loss {loss:.3}", f64::from(*progress) * 100.0),
+            LearnStep::Trained { version } => write!(f, "trained, waiting for model {version}"),
+            LearnStep::ModelArrived { version } => write!(f, "model {version} arrived, waiting for the detector to use it"),
+            LearnStep::Resumed { attempt } => write!(f, "learning again after a restart (attempt {attempt})"),
+            LearnStep::NoDetections => Ok(()),
+        }
+    }
+}
+
+impl State {
+    /// The state's name as published in `InteractionState`.
+    pub fn name(&self) -> &'static str {
+        match self {
+            State::Idle => "Idle",
+            State::Speaking { .. } => "Speaking",
+            State::WaitingForPerception { .. } => "WaitingForPerception",
+            State::Showing { .. } => "Showing",
+            State::AwaitingPointing { .. } => "AwaitingPointing",
+            State::Confirming { .. } => "Confirming",
+            State::StartingCollection { .. } => "StartingCollection",
+            State::Collecting { .. } => "Collecting",
+            State::Learning { .. } => "Learning",
+            State::Fetching { .. } => "Fetching",
+        }
+    }
+
+    fn deadline(&self) -> Option<u64> {
+        match self {
+            State::Idle => None,
+            State::Speaking { deadline, .. }
+            | State::WaitingForPerception { deadline, .. }
+            | State::Showing { deadline, .. }
+            | State::AwaitingPointing { deadline, .. }
+            | State::Confirming { deadline, .. }
+            | State::StartingCollection { deadline, .. }
+            | State::Collecting { deadline, .. }
+            | State::Learning { deadline, .. }
+            | State::Fetching { deadline, .. } => Some(*deadline),
+        }
+    }
+
+    /// Human-readable detail: what the state is doing or waiting for.
+    pub fn detail(&self) -> String {
+        match self {
+            State::Idle => "waiting for a request".into(),
+            State::Speaking { text, .. } => format!("saying \"{text}\""),
+            State::WaitingForPerception { pending, .. } => format!("waiting for perception to {}", describe(pending)),
+            State::Showing { objects, index, step, .. } => {
+                let Some(o) = objects.get(*index) else { return "done showing".into() };
+                let at = o.centroid.map(|c| format!(" at {}", fmt_point(&c))).unwrap_or_default();
+                let what = match step {
+                    ShowStep::Requested { .. } | ShowStep::Moving { .. } => "pointing at",
+                    ShowStep::Saying { .. } => "naming",
+                };
+                format!("{what} {}{at} ({} of {})", with_article(&o.label), index + 1, objects.len())
+            }
+            State::AwaitingPointing { label, .. } => format!("asking the gesture tracker which object is the {label}"),
+            State::Confirming { first, second: Some(second), .. } => {
+                format!("asking: this {} (or the {})", first.label, second.label)
+            }
+            State::Confirming { first, second: None, .. } => format!("asking: this {}", first.label),
+            State::StartingCollection { teach, .. } => {
+                format!("starting the helix around the {} at {}", teach.label, fmt_point(&teach.target))
+            }
+            State::Collecting { teach, views, of, crops, .. } => {
+                format!("collecting the {}: view {views} of {of}, {crops} crops", teach.label)
+            }
+            State::Learning { teach, phase, .. } => match &teach.correction_of {
+                Some(c) => format!("learning the {} (was {c}): {phase}", teach.label),
+                None => format!("learning the {}: {phase}", teach.label),
+            },
+            State::Fetching { label, step, .. } => match step {
+                FetchStep::PickRequested { .. } | FetchStep::Picking { grasped: false, .. } => format!("picking the {label}"),
+                FetchStep::Picking { grasped: true, .. } => format!("lifting the {label}"),
+                FetchStep::HandOverRequested { .. } | FetchStep::HandingOver { .. } => format!("handing over the {label}"),
+            },
+        }
+    }
+
+    /// A long wait during which the person waits for the robot (the silence watchdog's states).
+    fn person_waits(&self) -> bool {
+        matches!(
+            self,
+            State::WaitingForPerception { .. }
+                | State::StartingCollection { .. }
+                | State::Collecting { .. }
+                | State::Learning { .. }
+                | State::Fetching { .. }
+        )
+    }
+
+    /// Waiting on this arm motion's events.
+    fn motion(&self) -> Option<u64> {
+        match self {
+            State::Showing { step: ShowStep::Moving { motion }, .. }
+            | State::Collecting { motion, .. }
+            | State::Learning { helix: Some(motion), .. }
+            | State::Fetching { step: FetchStep::Picking { motion, .. } | FetchStep::HandingOver { motion }, .. } => {
+                Some(*motion)
+            }
+            _ => None,
+        }
+    }
+}
+
+fn describe(i: &Intent) -> String {
+    match i {
+        Intent::Bring { label } => format!("bring the {label}"),
+        Intent::WhatDoYouSee => "say what it sees".into(),
+        Intent::ThisIs { label } => format!("learn the {label}"),
+        other => format!("{other:?}"),
+    }
+}
+
+/// `(0.60, 0.10, 0.05)`.
+pub fn fmt_point(p: &Point3<f64>) -> String {
+    format!("({:.2}, {:.2}, {:.2})", p.x, p.y, p.z)
+}
+
+fn short(reason: &str) -> String {
+    let r: String = reason.chars().filter(|c| !c.is_control()).take(MAX_REASON).collect();
+    r.trim_end_matches('.').to_owned()
+}
+
+/// What the dialogue has done, for status and tests.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Counters {
+    pub intents: u64,
+    /// Requests started (bring, what do you see, this is).
+    pub requests: u64,
+    pub not_understood: u64,
+    pub busy_refusals: u64,
+    pub says: u64,
+    pub spoken_failed: u64,
+    pub arm_requests: u64,
+    pub arm_rejected: u64,
+    pub arm_failed: u64,
+    pub pointing_queries: u64,
+    pub confirmations: u64,
+    pub collections: u64,
+    pub learned: u64,
+    pub fetched: u64,
+    /// Waits that ran out (speech waits included).
+    pub timeouts: u64,
+    pub perception_lost: u64,
+    pub stops: u64,
+    /// Progress lines said by the silence watchdog.
+    pub progress_lines: u64,
+    /// Collections run again after a failure.
+    pub collection_retries: u64,
+    /// Fetches of a taught object found where it was taught, not by its label.
+    pub fetched_by_memory: u64,
+}
+
+/// The interaction controller: state plus what it knows of the world.
+#[derive(Debug, Clone)]
+pub struct Dialogue {
+    cfg: InteractionConfig,
+    state: State,
+    now: u64,
+    next_id: u64,
+    /// Classes of the latest model, background excluded.
+    known: BTreeSet<String>,
+    model_version: u64,
+    detections: Vec<Detection>,
+    last_detections: Option<u64>,
+    perception_ok: bool,
+    told_lost: bool,
+    hand: Option<(u64, Point3<f64>)>,
+    early_arm: VecDeque<ArmEvent>,
+    /// When the robot last said or finished saying something (ms), for the silence watchdog.
+    last_said: u64,
+    /// Where each class taught in this dialogue was when it was taught (latest lesson last).
+    taught: Vec<(String, Point3<f64>)>,
+    /// Pointing answers in a row that found nothing there.
+    nothing_there: u32,
+    /// Noes in a row to the only object near the pointing ray.
+    denied: u32,
+    /// Requests the learner resumed after its restart, with their labels.
+    resumed: BTreeMap<u64, String>,
+    published: Option<(&'static str, String)>,
+    request: u64,
+    counters: Counters,
+    out: Vec<Action>,
+}
+
+impl Dialogue {
+    /// A dialogue in `Idle`; ids it gives to sentences and requests start at `first_id`.
+    pub fn new(cfg: InteractionConfig, first_id: u64) -> Self {
+        Self {
+            cfg,
+            state: State::Idle,
+            now: 0,
+            next_id: first_id,
+            known: BTreeSet::new(),
+            model_version: 0,
+            detections: Vec::new(),
+            last_detections: None,
+            perception_ok: false,
+            told_lost: false,
+            hand: None,
+            early_arm: VecDeque::new(),
+            last_said: 0,
+            taught: Vec::new(),
+            nothing_there: 0,
+            denied: 0,
+            resumed: BTreeMap::new(),
+            published: None,
+            request: 0,
+            counters: Counters::default(),
+            out: Vec::new(),
+        }
+    }
+
+    pub fn state(&self) -> &State {
+        &self.state
+    }
+
+    pub fn counters(&self) -> &Counters {
+        &self.counters
+    }
+
+    /// Number of the request being served (0 before the first).
+    pub fn request(&self) -> u64 {
+        self.request
+    }
+
+    /// Classes the robot can name: the model's and any it sees now.
+    pub fn known(&self) -> BTreeSet<String> {
+        let mut k = self.known.clone();
+        k.extend(self.detections.iter().map(|d| d.label.clone()));
+        k
+    }
+
+    pub fn perception_ok(&self) -> bool {
+        self.perception_ok
+    }
+
+    /// The state to publish at start.
+    pub fn start(&mut self) -> Vec<Action> {
+        self.publish_state();
+        std::mem::take(&mut self.out)
+    }
+
+    /// Advances the machine to `now_ms` (a monotonic clock) with one event.
+    pub fn handle(&mut self, now_ms: u64, event: Event) -> Vec<Action> {
+        self.now = self.now.max(now_ms);
+        match event {
+            Event::Tick => self.on_tick(),
+            Event::Intent(i) => self.on_intent(i),
+            Event::Detections(d) => self.on_detections(d),
+            Event::Model(m) => self.on_model(m),
+            Event::Hand(h) => self.hand = Some((self.now, h)),
+            Event::Spoken(s) => self.on_spoken(s),
+            Event::ArmReply { request_id, result } => self.on_arm_reply(request_id, result),
+            Event::Arm(e) => self.on_arm_event(e),
+            Event::Pointing { request_id, result } => self.on_pointing(request_id, result),
+            Event::Collection(c) => self.on_collection(c),
+            Event::Learner(l) => self.on_learner(l),
+        }
+        self.publish_state();
+        std::mem::take(&mut self.out)
+    }
+
+    // ---- plumbing -------------------------------------------------------------------------
+
+    fn id(&mut self) -> u64 {
+        let id = self.next_id;
+        self.next_id = self.next_id.wrapping_add(1);
+        id
+    }
+
+    fn go(&mut self, s: State) {
+        self.state = s;
+        self.publish_state();
+    }
+
+    fn publish_state(&mut self) {
+        let name = self.state.name();
+        let mut detail = self.state.detail();
+        if !self.perception_ok {
+            detail.push_str("; perception lost");
+        }
+        let detail = hri_protocol::validate::fit_text(&detail);
+        if self.published.as_ref().is_some_and(|(n, d)| *n == name && *d == detail) {
+            return;
+        }
+        self.published = Some((name, detail.clone()));
+        self.out.push(Action::State { name, detail });
+    }
+
+    fn say_text(&mut self, text: String, interrupt: bool) -> u64 {
+        let id = self.id();
+        self.counters.says += 1;
+        self.last_said = self.now;
+        self.out.push(Action::Say(Say { id, text, interrupt }));
+        id
+    }
+
+    /// Renders sentence `template` with `vars` and says it without waiting.
+    fn say(&mut self, template: &str, vars: &[(&str, &str)]) -> u64 {
+        self.say_text(render(template, vars), false)
+    }
+
+    /// Says it and waits for it to be spoken, then idles.
+    fn speak(&mut self, template: &str, vars: &[(&str, &str)]) {
+        self.speak_over(template, vars, false);
+    }
+
+    /// [`Self::speak`], cutting short what is being said when `interrupt`.
+    fn speak_over(&mut self, template: &str, vars: &[(&str, &str)], interrupt: bool) {
+        let text = render(template, vars);
+        let say = self.say_text(text.clone(), interrupt);
+        let deadline = self.now + self.cfg.timeouts.speak_ms;
+        self.go(State::Speaking { say, text, deadline });
+    }
+
+    fn arm(&mut self, command: ArmCommand) -> u64 {
+        let request_id = self.id();
+        self.counters.arm_requests += 1;
+        self.out.push(Action::Arm(ArmRequest { request_id, command }));
+        request_id
+    }
+
+    fn home(&mut self) {
+        self.arm(ArmCommand::Home);
+    }
+
+    fn sentences(&self) -> &crate::config::Sentences {
+        &self.cfg.sentences
+    }
+
+    fn is_known(&self, label: &str) -> bool {
+        self.known.contains(label) || self.detections.iter().any(|d| d.label == label)
+    }
+}

@@ -1,0 +1,124 @@
+//! Speech in and out: what the robot finished saying and what the person asked for.
+
+use super::*;
+
+impl Dialogue {
+    pub(super) fn on_spoken(&mut self, s: Spoken) {
+        self.last_said = self.now;
+        if matches!(s.outcome, SpokenOutcome::Failed { .. }) {
+            self.counters.spoken_failed += 1;
+        }
+        match &mut self.state {
+            State::Speaking { say, .. } if *say == s.id => self.go(State::Idle),
+            State::Showing { step: ShowStep::Saying { say }, objects, index, .. } if *say == s.id => {
+                let (objects, next) = (std::mem::take(objects), *index + 1);
+                self.show_step(objects, next);
+            }
+            State::Confirming { asking, deadline, .. } if *asking == Some(s.id) => {
+                *asking = None;
+                *deadline = self.now + self.cfg.timeouts.confirm_ms;
+            }
+            State::Learning { announcing, .. } if *announcing == Some(s.id) => *announcing = None,
+            _ => {}
+        }
+    }
+
+    pub(super) fn on_intent(&mut self, intent: Intent) {
+        self.counters.intents += 1;
+        let s = self.sentences().clone();
+        let idle_like = matches!(self.state, State::Idle | State::Speaking { .. });
+        let interruptible =
+            matches!(self.state, State::Showing { .. } | State::AwaitingPointing { .. } | State::Confirming { .. });
+        let arm_out = matches!(self.state, State::Showing { .. } | State::Confirming { .. });
+        match intent {
+            Intent::Stop => {
+                self.counters.stops += 1;
+                self.arm(ArmCommand::Stop);
+                let text = render(&s.stopped, &[]);
+                let say = self.say_text(text.clone(), true);
+                let deadline = self.now + self.cfg.timeouts.speak_ms;
+                self.go(State::Speaking { say, text, deadline });
+            }
+            Intent::Help => {
+                if idle_like {
+                    self.speak(&s.help, &[]);
+                } else {
+                    self.say(&s.help, &[]);
+                }
+            }
+            Intent::NotUnderstood { .. } => {
+                self.counters.not_understood += 1;
+                if idle_like {
+                    self.speak(&s.not_understood, &[]);
+                } else {
+                    self.say(&s.not_understood, &[]);
+                }
+            }
+            Intent::Yes | Intent::No if matches!(self.state, State::Confirming { .. }) => {
+                self.confirm(intent == Intent::Yes);
+            }
+            Intent::Yes => {
+                if idle_like {
+                    self.speak(&s.nothing_to_confirm, &[]);
+                } else {
+                    self.say(&s.nothing_to_confirm, &[]);
+                }
+            }
+            Intent::Wrong | Intent::No => {
+                if idle_like || matches!(self.state, State::WaitingForPerception { .. }) {
+                    self.speak(&s.sorry_correct, &[]);
+                } else if interruptible {
+                    if arm_out {
+                        self.home();
+                    }
+                    self.speak(&s.sorry_correct, &[]);
+                } else {
+                    self.home();
+                    self.speak(&s.sorry_abort, &[]);
+                }
+            }
+            request @ (Intent::Bring { .. } | Intent::WhatDoYouSee | Intent::ThisIs { .. }) => {
+                if idle_like {
+                    self.start_request(request);
+                } else if interruptible {
+                    if arm_out {
+                        self.home();
+                    }
+                    self.state = State::Idle;
+                    self.start_request(request);
+                } else if let State::WaitingForPerception { pending, .. } = &mut self.state {
+                    *pending = request;
+                } else {
+                    self.counters.busy_refusals += 1;
+                    let what = self.state.detail();
+                    self.say(&s.busy, &[("what", &what)]);
+                }
+            }
+        }
+    }
+
+    pub(super) fn start_request(&mut self, request: Intent) {
+        self.request += 1;
+        self.counters.requests += 1;
+        if !self.perception_ok {
+            self.told_lost = true;
+            let t = self.sentences().perception_wait.clone();
+            self.say(&t, &[]);
+            let deadline = self.now + self.cfg.timeouts.perception_wait_ms;
+            self.go(State::WaitingForPerception { pending: request, deadline });
+            return;
+        }
+        match request {
+            Intent::Bring { label } => self.bring(label),
+            Intent::WhatDoYouSee => self.show(),
+            Intent::ThisIs { label } => {
+                let request = self.id();
+                self.counters.pointing_queries += 1;
+                self.out.push(Action::Point(PointingRequest { id: request }));
+                let deadline = self.now + self.cfg.timeouts.pointing_ms + self.cfg.tick_ms;
+                self.go(State::AwaitingPointing { request, label, deadline });
+            }
+            other => self.on_intent(other),
+        }
+    }
+}
