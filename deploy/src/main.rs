@@ -7,6 +7,7 @@ mod bench;
 #[cfg(feature = "torch")]
 mod eval_table;
 mod certs;
+mod classes;
 mod console;
 mod demo;
 mod home;
@@ -136,6 +137,9 @@ enum BusCmd {
     Record(hri_record::cli::RecordArgs),
     /// Republish an MCAP recording with its original timing (or --rate, --fast).
     Replay(hri_record::cli::ReplayArgs),
+    /// What the robot knows: the learner's classes and versions; forget a class, roll back.
+    #[command(subcommand)]
+    Classes(classes::ClassesCmd),
 }
 
 fn main() -> Result<()> {
@@ -207,6 +211,7 @@ fn main() -> Result<()> {
             BusCmd::Demo(args) => demo::demo(robot, args).await,
             BusCmd::Record(args) => recording::record(tools::tool_config(cli.zenoh.as_deref())?, robot, args).await,
             BusCmd::Replay(args) => recording::replay(tools::tool_config(cli.zenoh.as_deref())?, args).await,
+            BusCmd::Classes(cmd) => classes::run(tools::tool_config(cli.zenoh.as_deref())?, robot, cmd).await,
         }
     })
 }

@@ -690,7 +690,8 @@ async fn fuzz_every_key_while_the_dialogue_runs() {
     .await;
     assert!(ready.is_some(), "not ready: said {:?}, statuses {:?}\n{}\n{}", w.says(), common::status_names(&w), robot_pc.tail(), gpu.tail());
     let before = common::status_map(&w);
-    let services = ["wam/command", "gesture/point", "learner/teach"];
+    // Served keys take their bad input as queries: every service of the key table.
+    let services: Vec<String> = hri_protocol::keys::KEYS.iter().filter(|k| k.caller.is_some()).map(|k| format!("/{}", k.path())).collect();
     let mut keys: Vec<String> = before.values().flat_map(|s| s.counters.iter().map(|c| c.key.clone())).collect();
     keys.sort();
     keys.dedup();

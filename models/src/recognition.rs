@@ -56,6 +56,21 @@ impl HeadWeights {
         Ok(())
     }
 
+    /// Removes the row of class `index` (1-based; background stays): the classes after it move
+    /// up one row.
+    pub fn remove_class(&mut self, index: usize) -> Result<(), ModelError> {
+        if index == 0 || index >= self.rows {
+            return Err(ModelError::InvalidHead(format!("no class row {index} in a head of {} rows", self.rows)));
+        }
+        if self.rows <= 2 {
+            return Err(ModelError::InvalidHead("the last class cannot be removed: a head keeps background plus one class".into()));
+        }
+        self.weight.drain(index * self.cols..(index + 1) * self.cols);
+        self.bias.remove(index);
+        self.rows -= 1;
+        Ok(())
+    }
+
     /// The row of class `index` (0 = background).
     pub fn row(&self, index: usize) -> Option<&[f32]> {
         (index < self.rows).then(|| &self.weight[index * self.cols..(index + 1) * self.cols])
@@ -234,5 +249,22 @@ impl RecognitionNet {
             self.head_bias = b;
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn removing_a_class_row_moves_the_later_rows_up_and_keeps_background() {
+        let mut h = HeadWeights { rows: 4, cols: 2, weight: vec![0.0, 0.0, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5], bias: vec![0.0, 1.0, 2.0, 3.0] };
+        h.remove_class(2).expect("remove");
+        assert_eq!((h.rows, h.weight.clone(), h.bias.clone()), (3, vec![0.0, 0.0, 1.0, 1.5, 3.0, 3.5], vec![0.0, 1.0, 3.0]));
+        assert!(h.validate().is_ok());
+        assert!(h.remove_class(0).is_err(), "background stays");
+        assert!(h.remove_class(3).is_err(), "no such row");
+        h.remove_class(1).expect("remove");
+        assert!(h.remove_class(1).is_err(), "the last class stays");
     }
 }

@@ -52,6 +52,8 @@ kinds! {
     CollectionStatus => CollectionStatus,
     TeachRequest => TeachRequest,
     TeachReply => TeachReply,
+    ClassesRequest => ClassesRequest,
+    ClassesReply => ClassesReply,
     LearnerStatus => LearnerStatus,
     ModelUpdate => ModelUpdate,
     InteractionState => InteractionState,

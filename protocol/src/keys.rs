@@ -210,6 +210,7 @@ pub const KEYS: &[KeySpec] = &[
     row("detector", "collect", MessageKind::CollectRequest, RobotPc, "start a collection of teaching crops"),
     row("detector", "collection", MessageKind::CollectionStatus, GpuHost, "collection progress"),
     service("learner", "teach", MessageKind::TeachRequest, GpuHost, GpuHost, "teach requests"),
+    service("learner", "classes", MessageKind::ClassesRequest, GpuHost, RobotPc, "the class registry: list, show, forget, roll back"),
     row("learner", "progress", MessageKind::LearnerStatus, GpuHost, "learning progress"),
     row("learner", "model", MessageKind::ModelUpdate, GpuHost, "new classification heads"),
     row("interaction", "state", MessageKind::InteractionState, RobotPc, "dialogue state"),
@@ -332,6 +333,11 @@ pub fn collection_status(robot: &RobotId) -> Topic<CollectionStatus> {
 /// Teach requests: `hri/<robot>/learner/teach`.
 pub fn teach(robot: &RobotId) -> Service<TeachRequest, TeachReply> {
     Service::of(robot, spec("learner", "teach"))
+}
+
+/// The class registry (`hri classes`, "forget the X"): `hri/<robot>/learner/classes`.
+pub fn classes(robot: &RobotId) -> Service<ClassesRequest, ClassesReply> {
+    Service::of(robot, spec("learner", "classes"))
 }
 
 /// Learning progress: `hri/<robot>/learner/progress`.

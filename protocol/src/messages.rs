@@ -787,6 +787,124 @@ impl Validate for TeachReply {
     }
 }
 
+/// A question to, or a change of, the learner's versioned class registry (`hri classes`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ClassesRequest {
+    pub request_id: u64,
+    pub command: ClassesCommand,
+}
+message!(ClassesRequest, "ClassesRequest", SizeClass::Control);
+
+/// What `hri classes` asks.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum ClassesCommand {
+    /// The current version's classes and every version kept.
+    List,
+    /// One class with its lessons and their thumbnails.
+    Show { label: String },
+    /// A new version without the taught class `label`.
+    Forget { label: String },
+    /// A new version with the classes of `version`.
+    Rollback { version: u64 },
+}
+
+impl Validate for ClassesRequest {
+    fn validate(&self) -> Result<(), ValidationError> {
+        match &self.command {
+            ClassesCommand::Show { label } | ClassesCommand::Forget { label } => check_label("command.label", label),
+            ClassesCommand::List | ClassesCommand::Rollback { .. } => Ok(()),
+        }
+    }
+}
+
+/// One class of the current version.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ClassSummary {
+    pub label: String,
+    /// Part of the shipped checkpoint (else taught).
+    pub base: bool,
+    pub lessons: u32,
+}
+
+/// One version kept by the learner.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct VersionSummary {
+    pub version: u64,
+    pub parent: Option<u64>,
+    /// What made it ("taught pliers (request 2)", "forgot multimeter", ...).
+    pub change: String,
+}
+
+/// One lesson of a class: who taught it, when, from what.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LessonSummary {
+    /// The version it produced.
+    pub version: u64,
+    pub request_id: u64,
+    pub robot: String,
+    pub stamp_ns: u64,
+    pub correction_of: Option<String>,
+    pub crops: u32,
+    /// PNG files: the first crops, then the fixed camera's scene when the request had one.
+    pub thumbnails: Vec<Vec<u8>>,
+}
+
+/// Most entries of each list in a [`ClassesReply`].
+pub const MAX_REGISTRY_ENTRIES: usize = 1024;
+/// Most thumbnails of one lesson, and the largest one.
+pub const MAX_THUMBNAILS: usize = 8;
+pub const MAX_THUMBNAIL_BYTES: usize = 1 << 20;
+
+/// The learner's answer to a [`ClassesRequest`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum ClassesReply {
+    Registry { version: u64, classes: Vec<ClassSummary>, versions: Vec<VersionSummary> },
+    Class { label: String, base: bool, lessons: Vec<LessonSummary> },
+    /// A new version was made and published as a `ModelUpdate`.
+    Changed { version: u64, change: String },
+    /// Nothing changed, and why.
+    Refused { reason: String },
+}
+message!(ClassesReply, "ClassesReply", SizeClass::Bulk);
+
+impl Validate for ClassesReply {
+    fn validate(&self) -> Result<(), ValidationError> {
+        let long = |field: &str, n: usize| {
+            if n > MAX_REGISTRY_ENTRIES {
+                Err(ValidationError::new(field, format!("{n} entries, at most {MAX_REGISTRY_ENTRIES}")))
+            } else {
+                Ok(())
+            }
+        };
+        match self {
+            ClassesReply::Registry { classes, versions, .. } => {
+                long("classes", classes.len())?;
+                long("versions", versions.len())?;
+                for c in classes {
+                    check_label("classes.label", &c.label)?;
+                }
+                versions.iter().try_for_each(|v| check_text("versions.change", &v.change))
+            }
+            ClassesReply::Class { label, lessons, .. } => {
+                check_label("label", label)?;
+                long("lessons", lessons.len())?;
+                for l in lessons {
+                    check_text("lessons.robot", &l.robot)?;
+                    if let Some(c) = &l.correction_of {
+                        check_label("lessons.correction_of", c)?;
+                    }
+                    if l.thumbnails.len() > MAX_THUMBNAILS || l.thumbnails.iter().any(|t| t.len() > MAX_THUMBNAIL_BYTES) {
+                        return Err(ValidationError::new("lessons.thumbnails", format!("{} thumbnails, at most {MAX_THUMBNAILS} of {MAX_THUMBNAIL_BYTES} bytes", l.thumbnails.len())));
+                    }
+                }
+                Ok(())
+            }
+            ClassesReply::Changed { change, .. } => check_text("change", change),
+            ClassesReply::Refused { reason } => check_text("reason", reason),
+        }
+    }
+}
+
 /// Where a teach request is.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum LearnPhase {

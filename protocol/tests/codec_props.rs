@@ -240,6 +240,20 @@ proptest! {
         round_trip(ActorStatus { actor: "wam".into(), counters, restarts: 1, parked: Some("tts sink: permission denied".into()) })?;
     }
 
+    #[test]
+    fn class_registry_requests_and_replies(label in "[a-z]{1,12}( [a-z]{1,8})?", v in any::<u64>(), png in proptest::collection::vec(any::<u8>(), 0..64)) {
+        for command in [ClassesCommand::List, ClassesCommand::Show { label: label.clone() }, ClassesCommand::Forget { label: label.clone() }, ClassesCommand::Rollback { version: v }] {
+            round_trip(ClassesRequest { request_id: v, command })?;
+        }
+        let lesson = LessonSummary { version: v, request_id: 3, robot: "wam1".into(), stamp_ns: v, correction_of: Some("cup".into()), crops: 12, thumbnails: vec![png.clone(), png] };
+        round_trip(ClassesReply::Class { label: label.clone(), base: false, lessons: vec![lesson] })?;
+        let classes = vec![ClassSummary { label: label.clone(), base: false, lessons: 1 }];
+        let versions = vec![VersionSummary { version: v, parent: v.checked_sub(1), change: format!("taught {label} (request 3)") }];
+        round_trip(ClassesReply::Registry { version: v, classes, versions })?;
+        round_trip(ClassesReply::Changed { version: v, change: format!("forgot {label}") })?;
+        round_trip(ClassesReply::Refused { reason: format!("there is no class {label:?} to forget") })?;
+    }
+
     /// Random bytes: every decoder answers with an error or a valid message, never a panic.
     #[test]
     fn random_bytes_never_panic(bytes in proptest::collection::vec(any::<u8>(), 0..512)) {

@@ -10,7 +10,7 @@ use std::time::Duration;
 use hri_bus::supervisor::ChildSpec;
 use hri_bus::{Bus, Publisher, StatusTask, Subscription};
 use hri_protocol::signing::ModelKey;
-use hri_protocol::{keys, LearnPhase, LearnerStatus, ModelUpdate, TeachReply, TeachRequest};
+use hri_protocol::{keys, ClassesReply, ClassesRequest, LearnPhase, LearnerStatus, ModelUpdate, TeachReply, TeachRequest};
 use ractor::{Actor, ActorProcessingErr, ActorRef, RpcReplyPort};
 use tracing::{info, info_span, warn, Instrument};
 
@@ -43,6 +43,8 @@ pub struct LearnerArgs {
 /// Messages of the learner actor.
 pub enum LearnerMsg {
     Teach(TeachRequest, RpcReplyPort<TeachReply>),
+    /// `hri classes`: answered between lessons (a lesson in progress holds the learner).
+    Classes(ClassesRequest, RpcReplyPort<ClassesReply>),
     Progress(u64, String, LearnPhase),
     Finished(Box<Learner>, Box<StoredRequest>, Result<Box<TeachOutcome>, String>),
     /// The training thread died; the actor restarts and reloads from disk.
@@ -176,7 +178,8 @@ impl Actor for LearnerActor {
 async fn start(myself: ActorRef<LearnerMsg>, args: LearnerArgs) -> Result<LearnerState, ActorProcessingErr> {
         let node = args.bus.node(ACTOR_NAME)?;
         let cfg = args.cfg.clone();
-        let (core, report) = tokio::task::spawn_blocking(move || Learner::open(cfg)).await??;
+        let (mut core, report) = tokio::task::spawn_blocking(move || Learner::open(cfg)).await??;
+        core.set_robot(node.robot().as_str());
         for (path, why) in &report.skipped {
             warn!(registry = %path.display(), reason = %why, "fell back to an older registry");
         }
@@ -186,6 +189,7 @@ async fn start(myself: ActorRef<LearnerMsg>, args: LearnerArgs) -> Result<Learne
         let status_pub = node.publisher(&keys::learner_status(&robot)).await?;
         let model_pub = node.publisher(&keys::model_update(&robot)).await?;
         let teach = node.serve(&keys::teach(&robot), myself.clone(), |env, reply| LearnerMsg::Teach(env.body, reply), REPLY_TIMEOUT).await?;
+        let classes = node.serve(&keys::classes(&robot), myself.clone(), |env, reply| LearnerMsg::Classes(env.body, reply), REPLY_TIMEOUT).await?;
         let alive = node.alive().await?;
         let status_task = node.spawn_status(Duration::from_secs(1)).await?;
         let me = myself.clone();
@@ -217,7 +221,7 @@ async fn start(myself: ActorRef<LearnerMsg>, args: LearnerArgs) -> Result<Learne
             epoch,
             status_pub,
             model_pub,
-            _subs: vec![teach],
+            _subs: vec![teach, classes],
             _alive: alive,
             _status: status_task,
             _republish: republish,
@@ -261,6 +265,28 @@ async fn handle(myself: ActorRef<LearnerMsg>, msg: LearnerMsg, st: &mut LearnerS
                         let _ = reply.send(TeachReply::Rejected { request_id: id, reason: hri_protocol::validate::fit_text(&format!("cannot store the request: {e}")) });
                     }
                 }
+            }
+            LearnerMsg::Classes(req, reply) => {
+                let span = info_span!("classes", request_id = req.request_id, command = ?req.command);
+                let answer = match st.core.as_mut() {
+                    Some(core) => {
+                        let _g = span.enter();
+                        crate::classes::answer(core, &req.command)
+                    }
+                    None => {
+                        let reason = format!("the learner is in a lesson (request {}); ask again when it is done", st.running.unwrap_or(0));
+                        (ClassesReply::Refused { reason }, None)
+                    }
+                };
+                if let Some(update) = answer.1 {
+                    span.in_scope(|| info!(version = update.version, "class registry changed"));
+                    if let Some(core) = st.core.as_ref() {
+                        st.snapshot = core.model().clone();
+                    }
+                    st.last_update = signed(&st.key, st.epoch, update);
+                    publish_model(&st.model_pub, &st.last_update).await;
+                }
+                let _ = reply.send(answer.0);
             }
             LearnerMsg::Progress(id, label, phase) => status(&st.status_pub, id, &label, phase).await,
             LearnerMsg::Finished(core, job, result) => {

@@ -102,7 +102,9 @@ pub struct LearnerConfig {
     pub max_attempts: u32,
     /// libtorch intra-op threads.
     pub threads: usize,
-    /// Registries kept on disk (older ones and their files are deleted).
+    /// Registries kept on disk, so many versions back a rollback can reach (older ones and the
+    /// files only they name are deleted; a version's own files are a head of about 0.4 MB and
+    /// the positives of the class it changed).
     pub keep_versions: usize,
     /// The installation's model key, which signs every model update (created when absent);
     /// `None`: `model.key` in `data_dir`. The detector must be given the same file.
@@ -146,7 +148,7 @@ impl Default for LearnerConfig {
             queue_capacity: 8,
             max_attempts: 2,
             threads: 2,
-            keep_versions: 3,
+            keep_versions: 32,
             model_key: None,
         }
     }

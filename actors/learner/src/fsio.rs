@@ -25,6 +25,21 @@ pub fn fnv_hex(bytes: &[u8]) -> String {
     h.hex()
 }
 
+/// An RGB image as PNG bytes (a lesson's thumbnail); the reason when the buffer does not fit.
+pub fn encode_png(width: u32, height: u32, rgb: &[u8]) -> Result<Vec<u8>, String> {
+    if width == 0 || height == 0 || rgb.len() != width as usize * height as usize * 3 {
+        return Err(format!("{}-byte buffer for a {width}x{height} RGB image", rgb.len()));
+    }
+    let mut out = Vec::new();
+    let mut enc = png::Encoder::new(&mut out, width, height);
+    enc.set_color(png::ColorType::Rgb);
+    enc.set_depth(png::BitDepth::Eight);
+    let mut w = enc.write_header().map_err(|e| e.to_string())?;
+    w.write_image_data(rgb).map_err(|e| e.to_string())?;
+    w.finish().map_err(|e| e.to_string())?;
+    Ok(out)
+}
+
 const FEAT_MAGIC: &[u8; 8] = b"HRIFEAT1";
 const HEAD_MAGIC: &[u8; 8] = b"HRIHEAD1";
 

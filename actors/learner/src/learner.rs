@@ -19,7 +19,7 @@ use crate::fsio::{self, Features};
 use crate::head::{self, RowReport};
 use crate::sampler;
 use crate::crops::Augment;
-use crate::store::{ClassRecord, FileRef, LoadReport, Registry, Store, COMPLETED_KEPT, REGISTRY_FORMAT};
+use crate::store::{registry_name, Change, ClassRecord, FileRef, Lesson, LoadReport, Registry, Store, COMPLETED_KEPT, REGISTRY_FORMAT};
 
 /// Name of head row 0 in model updates.
 pub const BACKGROUND: &str = "background";
@@ -86,6 +86,22 @@ pub struct Learner {
     store: Option<Store>,
     model: ModelState,
     rng: ChaCha8Rng,
+    /// The robot whose lessons this learner takes (provenance).
+    robot: String,
+    /// Thumbnails written for the teach request in progress, for its lesson record.
+    thumbnails: Vec<String>,
+}
+
+/// Crops of a lesson kept as PNG thumbnails.
+pub const LESSON_THUMBNAILS: usize = 4;
+
+/// One version on disk, for `hri classes` and the history of a class.
+#[derive(Debug, Clone, PartialEq)]
+pub struct VersionInfo {
+    pub version: u64,
+    pub parent: Option<u64>,
+    pub change: Option<Change>,
+    pub classes: Vec<String>,
 }
 
 impl Learner {
@@ -135,11 +151,11 @@ impl Learner {
             }
             None => (base_state(&detector, base_bank(&detector, &cfg)?)?, true),
         };
-        let mut learner = Learner { cfg, detector, trunk, store: Some(store), model, rng };
+        let mut learner = Learner { cfg, detector, trunk, store: Some(store), model, rng, robot: String::new(), thumbnails: Vec::new() };
         if fresh || learner.model.version < report.max_seen_version {
             let mut m = learner.model.clone();
             m.version = report.max_seen_version + 1;
-            learner.commit(&mut m, None, fresh)?;
+            learner.commit(&mut m, None, fresh, Change::Start)?;
             learner.model = m;
         }
         Ok((learner, report))
@@ -152,11 +168,16 @@ impl Learner {
         let mut model = base_state(&detector, bank)?;
         model.version = 1;
         let rng = ChaCha8Rng::seed_from_u64(cfg.seed);
-        Ok(Learner { cfg, detector, trunk, store: None, model, rng })
+        Ok(Learner { cfg, detector, trunk, store: None, model, rng, robot: String::new(), thumbnails: Vec::new() })
     }
 
     pub fn config(&self) -> &LearnerConfig {
         &self.cfg
+    }
+
+    /// Names the robot whose lessons follow, for their provenance.
+    pub fn set_robot(&mut self, robot: &str) {
+        robot.clone_into(&mut self.robot);
     }
     pub fn detector(&self) -> &Detector {
         &self.detector
@@ -190,6 +211,7 @@ impl Learner {
     pub fn teach(&mut self, req: &TeachRequest, progress: &mut dyn FnMut(LearnPhase)) -> Result<TeachOutcome, LearnerError> {
         self.check(req)?;
         progress(LearnPhase::Extracting);
+        self.thumbnails = self.write_thumbnails(req)?;
         let crops: Vec<TeachCrop> = req.crops.iter().map(teach_crop).collect::<Result<_, _>>()?;
         let mut feats = augmented_features(&self.detector, &crops, self.cfg.crop_scale, &self.cfg.augment, &[])?;
         let mut scene = SceneSamples::empty(feats.dim);
@@ -352,24 +374,127 @@ impl Learner {
         match plan {
             Plan::NewClass => {
                 let id = next.classes.iter().map(|c| c.id).max().unwrap_or(0) + 1;
-                next.classes.push(ClassRecord { id, name: label.to_owned(), base: false, bank: None, positives: None });
+                next.classes.push(ClassRecord { id, name: label.to_owned(), base: false, bank: None, positives: None, lessons: Vec::new() });
                 next.bank.push(Features::new(d));
                 next.positives.push(feats.clone());
             }
             Plan::Refine { row } => next.positives[row - 1].extend(feats),
         }
+        next.classes[row - 1].lessons.push(Lesson {
+            version: next.version,
+            request_id,
+            robot: self.robot.clone(),
+            stamp_ns: hri_protocol::envelope::now_ns(),
+            correction_of: correction_of.map(str::to_owned),
+            crops: feats.rows() / self.cfg.augment.copies().max(1),
+            thumbnails: std::mem::take(&mut self.thumbnails),
+        });
         next.completed.push(request_id);
         if next.completed.len() > COMPLETED_KEPT {
             next.completed.remove(0);
         }
-        self.commit(&mut next, Some(row), false)?;
+        let change = Change::Taught { label: label.to_owned(), request_id, correction_of: correction_of.map(str::to_owned) };
+        self.commit(&mut next, Some(row), false, change)?;
         self.model = next;
         Ok(TeachOutcome { update: self.model_update(), row, plan, report, p_draw, drawn_rows, negatives: negatives.rows() })
     }
 
+    /// PNGs of the request's first crops and its scene under `lessons/`, written before the
+    /// registry that names them; none without a data directory.
+    fn write_thumbnails(&mut self, req: &TeachRequest) -> Result<Vec<String>, LearnerError> {
+        let Some(store) = self.store.as_mut() else { return Ok(Vec::new()) };
+        let dir = format!("lessons/r{:010}", req.request_id);
+        let mut out = Vec::new();
+        let named = req.crops.iter().take(LESSON_THUMBNAILS).enumerate().map(|(i, c)| (format!("{dir}/crop-{i}.png"), c));
+        for (rel, c) in named.chain(req.scene.iter().map(|c| (format!("{dir}/scene.png"), c))) {
+            let bytes = fsio::encode_png(c.width, c.height, &c.rgb).map_err(|e| LearnerError::corrupt(store.dir().join(&rel), e))?;
+            store.write_file(&rel, &bytes)?;
+            out.push(rel);
+        }
+        Ok(out)
+    }
+
+    /// Forgets a taught class: a new version without its row. Older versions keep it, so a
+    /// rollback brings it back until they are pruned. Base classes of the checkpoint stay.
+    pub fn forget(&mut self, label: &str) -> Result<ModelUpdate, LearnerError> {
+        let Some(row) = self.model.row_of(label) else {
+            return Err(LearnerError::rejected(format!("there is no class {label:?} to forget")));
+        };
+        if self.model.classes[row - 1].base {
+            return Err(LearnerError::rejected(format!("{label:?} is a class of the shipped model; only taught classes can be forgotten")));
+        }
+        let mut next = self.model.clone();
+        next.version += 1;
+        next.head.remove_class(row)?;
+        next.classes.remove(row - 1);
+        next.bank.remove(row - 1);
+        next.positives.remove(row - 1);
+        self.commit(&mut next, None, false, Change::Forgot { label: label.to_owned() })?;
+        self.model = next;
+        Ok(self.model_update())
+    }
+
+    /// Restores `version` (one still on disk): a new version with its classes, head and
+    /// samples, so the versions in between stay in the history.
+    pub fn rollback(&mut self, version: u64) -> Result<ModelUpdate, LearnerError> {
+        let Some(store) = self.store.as_ref() else {
+            return Err(LearnerError::rejected("this learner keeps no versions (no data directory)"));
+        };
+        let on_disk: Vec<u64> = store.registries()?.into_iter().map(|(v, _)| v).collect();
+        if version == self.model.version {
+            return Err(LearnerError::rejected(format!("version {version} is the current one")));
+        }
+        if !on_disk.contains(&version) {
+            let mut kept = on_disk;
+            kept.sort_unstable();
+            return Err(LearnerError::rejected(format!("version {version} does not exist; the versions kept are {kept:?}")));
+        }
+        let l = store.load_registry(&store.dir().join(registry_name(version)))?;
+        if let Some((file, why)) = l.damaged.first() {
+            return Err(LearnerError::corrupt(store.dir().join(file), format!("version {version} cannot be restored whole: {why}")));
+        }
+        if l.registry.trunk != self.trunk || l.head.cols != self.model.head.cols {
+            return Err(LearnerError::rejected(format!("version {version} belongs to another trunk")));
+        }
+        let mut next = ModelState {
+            version: self.model.version + 1,
+            classes: l.registry.classes,
+            head: l.head,
+            bank: l.bank,
+            positives: l.positives,
+            background: l.background,
+            background_ref: l.registry.background,
+            // Lessons done since stay done: a restarted request is not taught again.
+            completed: self.model.completed.clone(),
+        };
+        self.commit(&mut next, None, false, Change::RolledBack { to: version })?;
+        self.model = next;
+        Ok(self.model_update())
+    }
+
+    /// Every version on disk, newest first (unreadable ones left out).
+    pub fn versions(&self) -> Result<Vec<VersionInfo>, LearnerError> {
+        let Some(store) = self.store.as_ref() else { return Ok(Vec::new()) };
+        let mut out = Vec::new();
+        for (_, path) in store.registries()? {
+            match store.read_registry(&path) {
+                Ok(r) => out.push(VersionInfo {
+                    version: r.version,
+                    parent: r.parent,
+                    change: r.change,
+                    classes: r.classes.into_iter().map(|c| c.name).collect(),
+                }),
+                Err(e) => tracing::warn!(registry = %path.display(), error = %e, "unreadable version left out of the history"),
+            }
+        }
+        Ok(out)
+    }
+
     /// Writes `m`: the changed class's positives (or, with `all`, every bank and positives
-    /// file), then the head, then the registry; then prunes old versions.
-    fn commit(&mut self, m: &mut ModelState, changed: Option<usize>, all: bool) -> Result<(), LearnerError> {
+    /// file), then the head, then the registry (naming its parent, the current version, and
+    /// `change`); then prunes old versions.
+    fn commit(&mut self, m: &mut ModelState, changed: Option<usize>, all: bool, change: Change) -> Result<(), LearnerError> {
+        let parent = (self.model.version != m.version && self.model.version > 0).then_some(self.model.version);
         let Some(store) = self.store.as_mut() else { return Ok(()) };
         let v = m.version;
         for (i, c) in m.classes.iter_mut().enumerate() {
@@ -397,6 +522,8 @@ impl Learner {
             head,
             completed: m.completed.clone(),
             background: m.background_ref.clone(),
+            parent,
+            change: Some(change),
             checksum: None,
         };
         store.write_registry(&reg)?;
@@ -444,7 +571,7 @@ fn base_state(det: &Detector, bank: BaseBank) -> Result<ModelState, LearnerError
     let classes = det
         .classes()
         .iter()
-        .map(|c: &ClassEntry| ClassRecord { id: c.id, name: c.name.clone(), base: true, bank: None, positives: None })
+        .map(|c: &ClassEntry| ClassRecord { id: c.id, name: c.name.clone(), base: true, bank: None, positives: None, lessons: Vec::new() })
         .collect();
     Ok(ModelState {
         version: 0,

@@ -5,6 +5,7 @@
 //! it): only the learner trains heads, and `hri-models` stays the network.
 
 pub mod actor;
+pub mod classes;
 pub mod config;
 pub mod crops;
 pub mod error;
@@ -14,7 +15,8 @@ pub mod learner;
 pub mod sampler;
 pub mod store;
 
-pub use actor::{child_spec, LearnerActor, ACTOR_NAME, LearnerArgs, LearnerMsg};
+pub use actor::{child_spec, LearnerActor, LearnerArgs, LearnerMsg, ACTOR_NAME};
 pub use config::{LearnerConfig, SamplerKind, SgdConfig};
 pub use error::LearnerError;
-pub use learner::{Learner, ModelState, Plan, TeachOutcome};
+pub use learner::{Learner, ModelState, Plan, TeachOutcome, VersionInfo};
+pub use store::{Change, Lesson};

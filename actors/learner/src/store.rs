@@ -30,6 +30,53 @@ pub struct FileRef {
     pub rows: usize,
 }
 
+/// What made a version from its parent.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum Change {
+    /// The checkpoint's classes, or the last good version committed again after a restart.
+    Start,
+    /// A lesson: a new class, or more positives for a known one (a correction names the label
+    /// the model gave the object).
+    Taught { label: String, request_id: u64, correction_of: Option<String> },
+    /// A taught class removed.
+    Forgot { label: String },
+    /// The classes, head and samples of an older version, restored.
+    RolledBack { to: u64 },
+}
+
+impl std::fmt::Display for Change {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Change::Start => write!(f, "start"),
+            Change::Taught { label, request_id, correction_of: None } => write!(f, "taught {label} (request {request_id})"),
+            Change::Taught { label, request_id, correction_of: Some(c) } => {
+                write!(f, "taught {label}, correcting {c} (request {request_id})")
+            }
+            Change::Forgot { label } => write!(f, "forgot {label}"),
+            Change::RolledBack { to } => write!(f, "rolled back to version {to}"),
+        }
+    }
+}
+
+/// One lesson of a class: who taught it, when, from what (provenance).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Lesson {
+    /// The version the lesson produced.
+    pub version: u64,
+    pub request_id: u64,
+    /// The robot whose person taught it.
+    pub robot: String,
+    /// When the lesson was committed, ns since the Unix epoch.
+    pub stamp_ns: u64,
+    /// Set for a correction: the label the model gave the object.
+    pub correction_of: Option<String>,
+    /// Crops in the teach request.
+    pub crops: usize,
+    /// PNGs of the first crops and of the fixed camera's scene, relative to the data directory.
+    pub thumbnails: Vec<String>,
+}
+
 /// One class of the head (row `index + 1`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ClassRecord {
@@ -42,6 +89,9 @@ pub struct ClassRecord {
     pub bank: Option<FileRef>,
     /// Every positive taught for the class.
     pub positives: Option<FileRef>,
+    /// Every lesson of a taught class, oldest first (absent in older registries).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub lessons: Vec<Lesson>,
 }
 
 /// The manifest of one model version.
@@ -59,6 +109,12 @@ pub struct Registry {
     /// Background proposals of base images in the negative bank (absent in older registries).
     #[serde(default)]
     pub background: Option<FileRef>,
+    /// The version this one was made from (absent in older registries and the first).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub parent: Option<u64>,
+    /// What made it (absent in older registries).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub change: Option<Change>,
     /// FNV-1a 64 of this registry's JSON written with `checksum: null` (absent in older ones).
     #[serde(default)]
     pub checksum: Option<String>,
@@ -129,7 +185,7 @@ pub struct Store {
 
 impl Store {
     pub fn open(dir: &Path) -> Result<Self, LearnerError> {
-        for sub in ["", "heads", "features", "bank", "requests"] {
+        for sub in ["", "heads", "features", "bank", "requests", "lessons"] {
             let d = dir.join(sub);
             std::fs::create_dir_all(&d).map_err(|e| LearnerError::io(&d, e))?;
         }
@@ -155,6 +211,11 @@ impl Store {
         }
         atomic_write(&self.dir.join(rel), bytes)?;
         Ok(FileRef { file: rel.to_owned(), fnv: fsio::fnv_hex(bytes), rows: 0 })
+    }
+
+    /// Writes a file of the data directory (a lesson's thumbnail) atomically.
+    pub fn write_file(&mut self, rel: &str, bytes: &[u8]) -> Result<(), LearnerError> {
+        self.write(rel, bytes).map(|_| ())
     }
 
     /// Writes a feature matrix under `rel` (e.g. `features/c024-v00000002.feat`).
@@ -201,10 +262,10 @@ impl Store {
         Ok(f)
     }
 
-    /// Reads one registry and everything it names.
-    pub fn load_registry(&self, path: &Path) -> Result<Loaded, LearnerError> {
+    /// Reads one registry file and checks its format and checksum (not the files it names).
+    pub fn read_registry(&self, path: &Path) -> Result<Registry, LearnerError> {
         let bytes = std::fs::read(path).map_err(|e| LearnerError::io(path, e))?;
-        let mut registry: Registry =
+        let registry: Registry =
             serde_json::from_slice(&bytes).map_err(|e| LearnerError::corrupt(path, format!("not a registry: {e}")))?;
         if registry.format != REGISTRY_FORMAT {
             return Err(LearnerError::corrupt(path, format!("format {:?}, expected {REGISTRY_FORMAT:?}", registry.format)));
@@ -215,6 +276,12 @@ impl Store {
                 return Err(LearnerError::corrupt(path, format!("checksum {got} differs from the registry's own {want}")));
             }
         }
+        Ok(registry)
+    }
+
+    /// Reads one registry and everything it names.
+    pub fn load_registry(&self, path: &Path) -> Result<Loaded, LearnerError> {
+        let mut registry = self.read_registry(path)?;
         let (hp, hb) = self.read_checked(&registry.head)?;
         let head = fsio::decode_head(&hp, &hb)?;
         if head.rows != registry.classes.len() + 1 || head.cols != registry.feature_dim {

@@ -1,6 +1,7 @@
 //! The learner actor alone over real Zenoh: a MockPeer sends teach requests and, standing in
 //! for the detector, expects the model updates; bad input is rejected and nothing is lost;
-//! a restart republishes the model with every class learned before.
+//! a restart republishes the model with every class learned before; `hri classes` lists,
+//! shows, forgets and rolls back over the same bus.
 
 mod common;
 
@@ -9,7 +10,7 @@ use std::time::Duration;
 use common::*;
 use hri_bus::{config as buscfg, Bus, MockPeer};
 use hri_learner::{LearnerActor, LearnerArgs};
-use hri_protocol::{keys, LearnPhase, RobotId, TeachReply};
+use hri_protocol::{keys, ClassesCommand, ClassesReply, ClassesRequest, LearnPhase, RobotId, TeachReply};
 use ractor::Actor;
 
 async fn sides() -> (Bus, MockPeer) {
@@ -86,4 +87,56 @@ async fn a_request_interrupted_by_a_kill_is_rerun_after_restart() {
     handle.await.expect("stopped");
     let left = std::fs::read_dir(dir.path().join("requests")).expect("dir").count();
     assert_eq!(left, 0, "finished request removed");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_class_registry_answers_and_forget_and_rollback_publish_new_models() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let (bus, mock) = sides().await;
+    let r = bus.robot().clone();
+    let mut models = mock.expect(&keys::model_update(&r)).await.expect("expect models");
+    let (actor, handle) = Actor::spawn(None, LearnerActor, LearnerArgs { bus: bus.clone(), cfg: config(dir.path()) }).await.expect("spawn");
+    models.next(Duration::from_secs(20)).await.expect("first model");
+    mock.node().wait_for_service(&keys::classes(&r), Duration::from_secs(5)).await.expect("classes served");
+    let ask = |id: u64, command: ClassesCommand| ClassesRequest { request_id: id, command };
+    let wait = Duration::from_secs(10);
+
+    let reply = mock.query(&keys::teach(&r), &teach(2, "multimeter", [200, 200, 0], 8), wait).await.expect("reply");
+    assert!(matches!(reply, TeachReply::Accepted { .. }), "{reply:?}");
+    let taught = models.next_matching(Duration::from_secs(30), |m| m.classes.iter().any(|c| c.name == "multimeter")).await.expect("taught").body;
+
+    match mock.query(&keys::classes(&r), &ask(1, ClassesCommand::List), wait).await.expect("list") {
+        ClassesReply::Registry { version, classes, versions } => {
+            assert_eq!(version, taught.version);
+            assert!(classes.iter().any(|c| c.label == "multimeter" && !c.base && c.lessons == 1), "{classes:?}");
+            assert_eq!(versions.first().map(|v| v.change.as_str()), Some("taught multimeter (request 2)"));
+        }
+        other => panic!("list gave {other:?}"),
+    }
+    match mock.query(&keys::classes(&r), &ask(2, ClassesCommand::Show { label: "multimeter".into() }), wait).await.expect("show") {
+        ClassesReply::Class { lessons, .. } => {
+            let l = lessons.first().expect("a lesson");
+            assert_eq!((l.robot.as_str(), l.request_id, l.crops), ("r1", 2, 8));
+            assert!(!l.thumbnails.is_empty() && l.thumbnails.iter().all(|t| t.starts_with(b"\x89PNG")), "thumbnails are PNG files");
+        }
+        other => panic!("show gave {other:?}"),
+    }
+
+    // Bad input: a clear refusal, nothing changes.
+    for bad in [ClassesCommand::Forget { label: "unicorn".into() }, ClassesCommand::Forget { label: "cup".into() }, ClassesCommand::Rollback { version: 999 }] {
+        let reply = mock.query(&keys::classes(&r), &ask(3, bad.clone()), wait).await.expect("reply");
+        assert!(matches!(reply, ClassesReply::Refused { .. }), "{bad:?} gave {reply:?}");
+    }
+
+    let reply = mock.query(&keys::classes(&r), &ask(4, ClassesCommand::Forget { label: "multimeter".into() }), wait).await.expect("forget");
+    assert!(matches!(reply, ClassesReply::Changed { version, .. } if version == taught.version + 1), "{reply:?}");
+    let forgotten = models.next_matching(wait, |m| m.version == taught.version + 1).await.expect("forgotten model").body;
+    assert!(!forgotten.classes.iter().any(|c| c.name == "multimeter"));
+
+    let reply = mock.query(&keys::classes(&r), &ask(5, ClassesCommand::Rollback { version: taught.version }), wait).await.expect("rollback");
+    assert!(matches!(reply, ClassesReply::Changed { version, .. } if version == taught.version + 2), "{reply:?}");
+    let back = models.next_matching(wait, |m| m.version == taught.version + 2).await.expect("restored model").body;
+    assert_eq!((back.classes, back.head), (taught.classes, taught.head));
+    actor.stop(None);
+    handle.await.expect("stopped");
 }

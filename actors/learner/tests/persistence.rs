@@ -68,8 +68,8 @@ fn bad_requests_are_rejected_and_change_nothing() -> Result<(), LearnerError> {
     Ok(())
 }
 
-/// Writes of one teach: positives, head, registry.
-const TEACH_WRITES: usize = 3;
+/// Writes of one teach of six crops without a scene: four thumbnails, positives, head, registry.
+const TEACH_WRITES: usize = hri_learner::learner::LESSON_THUMBNAILS + 3;
 
 #[test]
 fn a_stop_after_any_write_step_restarts_with_a_complete_version() -> Result<(), LearnerError> {

@@ -1,0 +1,116 @@
+//! Versions of the class registry: forgetting and rolling back make new versions, each with its
+//! parent and change on disk, every lesson keeps its provenance, bad requests change nothing,
+//! and a stop at any write of a forget or a rollback restarts with a complete version.
+
+mod common;
+
+use common::*;
+use hri_learner::{Change, Learner, LearnerError};
+
+fn names(l: &Learner) -> Vec<String> {
+    l.model().classes.iter().map(|c| c.name.clone()).collect()
+}
+
+fn bits(v: &[f32]) -> Vec<u32> {
+    v.iter().map(|x| x.to_bits()).collect()
+}
+
+#[test]
+fn forgetting_and_rolling_back_make_new_versions_and_keep_the_history() -> Result<(), LearnerError> {
+    let dir = tempfile::tempdir().map_err(|e| LearnerError::io("tmp", e))?;
+    let (mut l, _) = Learner::open(config(dir.path()))?;
+    l.set_robot("wam1");
+    l.teach(&teach(1, "multimeter", [220, 220, 20], 6), &mut |_| {})?;
+    l.teach(&teach(2, "pliers", [20, 220, 220], 6), &mut |_| {})?;
+    let taught = l.model().version;
+    let (taught_names, taught_head) = (names(&l), l.model().head.clone());
+
+    let m = l.model().classes.iter().find(|c| c.name == "multimeter").expect("taught");
+    let lesson = m.lessons.first().expect("provenance");
+    assert_eq!((m.lessons.len(), lesson.robot.as_str(), lesson.request_id, lesson.crops), (1, "wam1", 1, 6));
+    assert_eq!(lesson.thumbnails.len(), hri_learner::learner::LESSON_THUMBNAILS);
+    for t in &lesson.thumbnails {
+        let png = std::fs::read(dir.path().join(t)).map_err(|e| LearnerError::io(t, e))?;
+        assert_eq!(&png[1..4], b"PNG", "{t}");
+    }
+
+    let pliers = l.model().row_of("pliers").expect("pliers");
+    let u = l.forget("multimeter")?;
+    assert_eq!(u.version, taught + 1);
+    assert!(!names(&l).contains(&"multimeter".to_owned()) && names(&l).contains(&"pliers".to_owned()));
+    assert_eq!(l.model().head.rows, taught_head.rows - 1);
+    let moved = l.model().row_of("pliers").expect("pliers");
+    assert_eq!(moved, pliers - 1, "the rows after the forgotten one move up");
+    assert_eq!(bits(l.model().head.row(moved).expect("row")), bits(taught_head.row(pliers).expect("row")), "and keep their weights");
+
+    let forgotten = l.model().version;
+    for (what, r) in [
+        ("forgotten twice", l.forget("multimeter")),
+        ("a base class", l.forget("cup")),
+        ("an unknown label", l.forget("unicorn")),
+        ("a version that does not exist", l.rollback(999)),
+        ("the current version", l.rollback(forgotten)),
+    ] {
+        assert!(matches!(r, Err(LearnerError::Rejected(_))), "{what}: {r:?}");
+    }
+    assert!(matches!(l.rollback(999), Err(LearnerError::Rejected(ref why)) if why.contains("does not exist")));
+    assert_eq!(l.model().version, forgotten, "refused requests make no version");
+
+    let u = l.rollback(taught)?;
+    assert_eq!(u.version, forgotten + 1);
+    assert_eq!(names(&l), taught_names);
+    assert_eq!(bits(&l.model().head.weight), bits(&taught_head.weight));
+
+    let history = l.versions()?;
+    let recent: Vec<(u64, Option<u64>, Option<Change>)> = history.iter().take(4).map(|v| (v.version, v.parent, v.change.clone())).collect();
+    assert_eq!(
+        recent,
+        vec![
+            (forgotten + 1, Some(forgotten), Some(Change::RolledBack { to: taught })),
+            (forgotten, Some(taught), Some(Change::Forgot { label: "multimeter".into() })),
+            (taught, Some(taught - 1), Some(Change::Taught { label: "pliers".into(), request_id: 2, correction_of: None })),
+            (taught - 1, Some(taught - 2), Some(Change::Taught { label: "multimeter".into(), request_id: 1, correction_of: None })),
+        ]
+    );
+    assert_eq!(history.last().and_then(|v| v.change.clone()), Some(Change::Start));
+
+    drop(l);
+    let (l, report) = Learner::open(config(dir.path()))?;
+    assert!(report.skipped.is_empty(), "{:?}", report.skipped);
+    assert_eq!((l.model().version, names(&l)), (forgotten + 1, taught_names));
+    Ok(())
+}
+
+/// Writes of a forget or a rollback: head, registry.
+const CHANGE_WRITES: usize = 2;
+
+#[test]
+fn a_stop_during_a_forget_or_a_rollback_restarts_with_a_complete_version() -> Result<(), LearnerError> {
+    let seed_dir = tempfile::tempdir().map_err(|e| LearnerError::io("tmp", e))?;
+    let first = {
+        let (mut l, _) = Learner::open(config(seed_dir.path()))?;
+        let first = l.model().version;
+        l.teach(&teach(1, "multimeter", [220, 220, 20], 6), &mut |_| {})?;
+        first
+    };
+    for rollback in [false, true] {
+        for k in 0..=CHANGE_WRITES {
+            let dir = tempfile::tempdir().map_err(|e| LearnerError::io("tmp", e))?;
+            copy_dir(seed_dir.path(), dir.path());
+            let (mut l, _) = Learner::open(config(dir.path()))?;
+            let v = l.model().version;
+            if let Some(s) = l.store_mut() {
+                s.stop_after_writes(Some(k));
+            }
+            let r = if rollback { l.rollback(first) } else { l.forget("multimeter") };
+            assert_eq!(r.is_ok(), k >= CHANGE_WRITES, "rollback {rollback}, stop after {k} writes: {r:?}");
+            drop(l);
+            let (l, report) = Learner::open(config(dir.path()))?;
+            assert!(report.skipped.is_empty(), "{:?}", report.skipped);
+            let done = k >= CHANGE_WRITES;
+            assert_eq!(l.model().version, if done { v + 1 } else { v }, "rollback {rollback}, stop after {k}");
+            assert_eq!(names(&l).contains(&"multimeter".to_owned()), !done, "rollback {rollback}, stop after {k}");
+        }
+    }
+    Ok(())
+}
