@@ -19,7 +19,7 @@ use crate::fsio::{self, Features};
 use crate::head::{self, RowReport};
 use crate::sampler;
 use crate::crops::Augment;
-use crate::store::{registry_name, Change, ClassRecord, FileRef, Lesson, LoadReport, Registry, Store, COMPLETED_KEPT, REGISTRY_FORMAT};
+use crate::store::{registry_name, Change, ClassRecord, FileRef, Lesson, LoadReport, Loaded, Registry, Store, COMPLETED_KEPT, REGISTRY_FORMAT};
 
 /// Name of head row 0 in model updates.
 pub const BACKGROUND: &str = "background";
@@ -42,6 +42,20 @@ pub struct ModelState {
 }
 
 impl ModelState {
+    /// The model of a registry read from disk, with `completed` as its done requests.
+    fn from_loaded(l: Loaded, completed: Vec<u64>) -> Self {
+        ModelState {
+            version: l.registry.version,
+            classes: l.registry.classes,
+            head: l.head,
+            bank: l.bank,
+            positives: l.positives,
+            background: l.background,
+            background_ref: l.registry.background,
+            completed,
+        }
+    }
+
     /// Head row of `label`, if known.
     pub fn row_of(&self, label: &str) -> Option<usize> {
         self.classes.iter().position(|c| c.name == label).map(|i| i + 1)
@@ -137,17 +151,8 @@ impl Learner {
                     l.background = base.background;
                     l.registry.background = None;
                 }
-                let m = ModelState {
-                    version: l.registry.version,
-                    classes: l.registry.classes,
-                    head: l.head,
-                    bank: l.bank,
-                    positives: l.positives,
-                    background: l.background,
-                    background_ref: l.registry.background,
-                    completed: l.registry.completed,
-                };
-                (m, rebuild_bank)
+                let completed = std::mem::take(&mut l.registry.completed);
+                (ModelState::from_loaded(l, completed), rebuild_bank)
             }
             None => (base_state(&detector, base_bank(&detector, &cfg)?)?, true),
         };
@@ -456,17 +461,9 @@ impl Learner {
         if l.registry.trunk != self.trunk || l.head.cols != self.model.head.cols {
             return Err(LearnerError::rejected(format!("version {version} belongs to another trunk")));
         }
-        let mut next = ModelState {
-            version: self.model.version + 1,
-            classes: l.registry.classes,
-            head: l.head,
-            bank: l.bank,
-            positives: l.positives,
-            background: l.background,
-            background_ref: l.registry.background,
-            // Lessons done since stay done: a restarted request is not taught again.
-            completed: self.model.completed.clone(),
-        };
+        // Lessons done since stay done: a restarted request is not taught again.
+        let mut next = ModelState::from_loaded(l, self.model.completed.clone());
+        next.version = self.model.version + 1;
         self.commit(&mut next, None, false, Change::RolledBack { to: version })?;
         self.model = next;
         Ok(self.model_update())

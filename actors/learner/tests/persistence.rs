@@ -8,10 +8,6 @@ use common::*;
 use hri_learner::{Learner, LearnerError, Plan};
 use hri_protocol::LearnPhase;
 
-fn bits(v: &[f32]) -> Vec<u32> {
-    v.iter().map(|x| x.to_bits()).collect()
-}
-
 #[test]
 fn teaching_appends_a_row_and_leaves_every_other_weight_bit_identical() -> Result<(), LearnerError> {
     let dir = tempfile::tempdir().map_err(|e| LearnerError::io("tmp", e))?;
@@ -147,10 +143,6 @@ fn corrupt_files_fall_back_to_the_previous_good_version() -> Result<(), LearnerE
 }
 
 /// Names of the classes of the model.
-fn names(l: &Learner) -> Vec<String> {
-    l.model().classes.iter().map(|c| c.name.clone()).collect()
-}
-
 /// A data directory that keeps one version, with the multimeter and the pliers taught; its
 /// config and newest version.
 fn two_lessons_keeping_one_version() -> Result<(tempfile::TempDir, hri_learner::LearnerConfig, u64), LearnerError> {

@@ -7,14 +7,6 @@ mod common;
 use common::*;
 use hri_learner::{Change, Learner, LearnerError};
 
-fn names(l: &Learner) -> Vec<String> {
-    l.model().classes.iter().map(|c| c.name.clone()).collect()
-}
-
-fn bits(v: &[f32]) -> Vec<u32> {
-    v.iter().map(|x| x.to_bits()).collect()
-}
-
 #[test]
 fn forgetting_and_rolling_back_make_new_versions_and_keep_the_history() -> Result<(), LearnerError> {
     let dir = tempfile::tempdir().map_err(|e| LearnerError::io("tmp", e))?;

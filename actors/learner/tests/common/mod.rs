@@ -101,3 +101,13 @@ pub fn copy_dir(from: &Path, to: &Path) {
         }
     }
 }
+
+/// The learner's class names in row order.
+pub fn names(l: &hri_learner::Learner) -> Vec<String> {
+    l.model().classes.iter().map(|c| c.name.clone()).collect()
+}
+
+/// Weights as bit patterns, to compare them exactly.
+pub fn bits(v: &[f32]) -> Vec<u32> {
+    v.iter().map(|x| x.to_bits()).collect()
+}
