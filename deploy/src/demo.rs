@@ -118,8 +118,8 @@ pub async fn demo(robot: RobotId, args: DemoArgs) -> Result<()> {
     // (console lines, annotated frames, the report, Rerun).
     let sim = roles::SimConfig { scenario: args.scenario.clone(), seed: args.seed, person: true, ..Default::default() };
     let voice: Option<Arc<dyn hri_sim_actors::Voice>> = args.voice.then(|| Arc::new(PersonVoice::default()) as Arc<dyn hri_sim_actors::Voice>);
-    let roles::SimParts { scenario, world, specs: mut sim_specs, person } = roles::sim_children(&sim, &bus, voice)?;
-    let person = person.context("the demo's scenario has no person")?;
+    let roles::SimParts { scenario, world, world_spec, person } = roles::sim_children(&sim, &bus, voice)?;
+    let (person_spec, person) = person.context("the demo's scenario has no person")?;
     println!(
         "hri demo: scenario {:?}, seed {}, robot {robot}{}",
         scenario.name,
@@ -142,8 +142,7 @@ pub async fn demo(robot: RobotId, args: DemoArgs) -> Result<()> {
         cfg.speech.bus_audio = true;
     }
     // World first, then the robot's actors, then the person, so the robot is up when it speaks.
-    let person_spec = sim_specs.pop().context("the person actor's spec")?;
-    let mut specs = sim_specs;
+    let mut specs = vec![world_spec];
     specs.extend(roles::children(Role::All, &bus, &cfg));
     specs.push(person_spec);
 

@@ -237,24 +237,22 @@ pub struct SimParts {
     pub scenario: Scenario,
     /// Ground truth: object poses, what was grasped and handed over.
     pub world: SimWorld,
-    /// The world actor and, with `person`, the person actor.
-    pub specs: Vec<ChildSpec>,
-    pub person: Option<PersonHandle>,
+    /// The world actor.
+    pub world_spec: ChildSpec,
+    /// With `person`: the person actor and its handle (transcript, outcome).
+    pub person: Option<(ChildSpec, PersonHandle)>,
 }
 
 /// The sim world and person of a `[sim]` table; `voice` renders the person's lines as audio.
 pub fn sim_children(sim: &SimConfig, bus: &Bus, voice: Option<Arc<dyn Voice>>) -> Result<SimParts> {
     let scenario = load_scenario(&sim.scenario)?;
     let world = SimWorld::from_scene(&scenario.scene, Some(sim.seed)).context("building the sim world")?;
-    let mut specs = vec![hri_sim_actors::world_child_spec(bus.clone(), sim.world.clone(), world.clone())?];
-    let mut person = None;
-    if sim.person {
+    let world_spec = hri_sim_actors::world_child_spec(bus.clone(), sim.world.clone(), world.clone())?;
+    let person = sim.person.then(|| {
         let cfg = PersonConfig { seed: sim.seed, ..sim.person_settings.clone() };
-        let (spec, h) = hri_sim_actors::person_child_spec_with_voice(bus.clone(), cfg, scenario.clone(), world.clone(), voice);
-        specs.push(spec);
-        person = Some(h);
-    }
-    Ok(SimParts { scenario, world, specs, person })
+        hri_sim_actors::person_child_spec_with_voice(bus.clone(), cfg, scenario.clone(), world.clone(), voice)
+    });
+    Ok(SimParts { scenario, world, world_spec, person })
 }
 
 /// A built-in scenario name or a scenario file.
@@ -360,17 +358,18 @@ pub async fn run(role: Role, config_path: Option<&Path>, zenoh_path: Option<&Pat
     let (mut specs, person) = match &cfg.sim {
         Some(sim) => {
             let parts = sim_children(sim, &bus, None)?;
-            (parts.specs, parts.person)
+            let mut specs = vec![parts.world_spec];
+            let person = parts.person.map(|(spec, h)| {
+                specs.push(spec);
+                h
+            });
+            (specs, person)
         }
         None => (Vec::new(), None),
     };
     let role_specs = children(role, &bus, &cfg.actors);
     let provided: Vec<&str> = role_specs.iter().map(|s| s.name()).collect();
-    let missing: Vec<&str> = role.actors().iter().map(|a| a.name()).filter(|a| !provided.contains(a)).collect();
     info!(robot = %robot, role = role_name(role), actors = ?provided, sim = cfg.sim.is_some(), "starting");
-    if !missing.is_empty() {
-        bail!("role {} needs {missing:?}, which this build leaves out (built without the `torch` feature?)", role_name(role));
-    }
     specs.extend(role_specs);
     let exit_when_done = cfg.sim.as_ref().is_some_and(|s| s.exit_when_done);
     let printer = person.as_ref().map(|p| {

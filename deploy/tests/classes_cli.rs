@@ -31,10 +31,7 @@ fn the_classes_verbs_answer_from_a_live_learner_and_refuse_bad_requests() {
     let _g = serial();
     let dir = tempfile::tempdir().expect("dir");
     let robot = "cl1";
-    let endpoint = format!("tcp/127.0.0.1:{}", port());
-    let (rz, cz) = (dir.path().join("router.json5"), dir.path().join("client.json5"));
-    std::fs::write(&rz, router_json5(&endpoint)).expect("write");
-    std::fs::write(&cz, client_json5(&endpoint)).expect("write");
+    let (_, rz, cz) = router_and_client(dir.path());
     let gc = dir.path().join("gpu-host.toml");
     std::fs::write(&gc, gpu_host_toml(robot, &rz, &dir.path().join("learner"), "")).expect("write");
     let mut gpu = Proc::spawn("gpu-host", dir.path(), "gpu-host", &gc, &[]);

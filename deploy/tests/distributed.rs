@@ -126,10 +126,7 @@ async fn gpu_host_killed_while_training_comes_back_with_its_classes() {
     let cycles: usize = std::env::var("HRI_RESTART_CYCLES").ok().and_then(|s| s.parse().ok()).unwrap_or(1);
     let dir = tempfile::tempdir().expect("dir");
     let robot = "hr1";
-    let endpoint = format!("tcp/127.0.0.1:{}", port());
-    let (rz, gz) = (dir.path().join("router.json5"), dir.path().join("client.json5"));
-    std::fs::write(&rz, router_json5(&endpoint)).expect("write");
-    std::fs::write(&gz, client_json5(&endpoint)).expect("write");
+    let (endpoint, rz, gz) = router_and_client(dir.path());
     let (rc, gc) = (dir.path().join("robot-pc.toml"), dir.path().join("gpu-host.toml"));
     let extra = "[actors.interaction]\nperception_stale_ms = 3000\n[sim]\nscenario = \"fig1\"\nseed = 7\n";
     std::fs::write(&rc, robot_pc_toml(robot, &rz, extra)).expect("write");
@@ -653,10 +650,7 @@ async fn fuzz_every_key_while_the_dialogue_runs() {
     let _g = serial();
     let dir = tempfile::tempdir().expect("dir");
     let robot = "fz1";
-    let endpoint = format!("tcp/127.0.0.1:{}", port());
-    let (rz, gz) = (dir.path().join("router.json5"), dir.path().join("client.json5"));
-    std::fs::write(&rz, router_json5(&endpoint)).expect("write");
-    std::fs::write(&gz, client_json5(&endpoint)).expect("write");
+    let (endpoint, rz, gz) = router_and_client(dir.path());
     let scenario = dir.path().join("short.toml");
     std::fs::write(&scenario, short_dialogue(8.0)).expect("write");
     let sim = format!("[sim]\nscenario = \"{}\"\nseed = 7\nperson = true\nexit_when_done = true\n", scenario.display());
@@ -767,10 +761,7 @@ async fn a_suspended_subscriber_does_not_hold_up_the_arm_state_stream() {
     let _g = serial();
     let dir = tempfile::tempdir().expect("dir");
     let robot = "ss1";
-    let endpoint = format!("tcp/127.0.0.1:{}", port());
-    let (rz, cz) = (dir.path().join("router.json5"), dir.path().join("client.json5"));
-    std::fs::write(&rz, router_json5(&endpoint)).expect("write");
-    std::fs::write(&cz, client_json5(&endpoint)).expect("write");
+    let (endpoint, rz, cz) = router_and_client(dir.path());
     let rc = dir.path().join("robot-pc.toml");
     // The world renders both cameras' frames: enough traffic to fill a stalled link quickly.
     std::fs::write(&rc, robot_pc_toml(robot, &rz, "[sim]\nscenario = \"fig1\"\nseed = 7\n")).expect("write");

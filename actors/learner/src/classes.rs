@@ -6,6 +6,7 @@ use hri_protocol::validate::fit_text;
 use hri_protocol::{ClassSummary, ClassesCommand, ClassesReply, LessonSummary, ModelUpdate, VersionSummary, MAX_REGISTRY_ENTRIES, MAX_THUMBNAILS, MAX_THUMBNAIL_BYTES};
 
 use crate::learner::Learner;
+use crate::store::Change;
 
 /// The answer to `command`, and the new model when it made a version.
 pub fn answer(core: &mut Learner, command: &ClassesCommand) -> (ClassesReply, Option<ModelUpdate>) {
@@ -66,14 +67,14 @@ pub fn answer(core: &mut Learner, command: &ClassesCommand) -> (ClassesReply, Op
                 .collect();
             (ClassesReply::Class { label: c.name.clone(), base: c.base, lessons }, None)
         }
-        ClassesCommand::Forget { label } => changed(core.forget(label), format!("forgot {label}")),
-        ClassesCommand::Rollback { version } => changed(core.rollback(*version), format!("rolled back to version {version}")),
+        ClassesCommand::Forget { label } => changed(core.forget(label), Change::Forgot { label: label.clone() }),
+        ClassesCommand::Rollback { version } => changed(core.rollback(*version), Change::RolledBack { to: *version }),
     }
 }
 
-fn changed(r: Result<ModelUpdate, crate::LearnerError>, what: String) -> (ClassesReply, Option<ModelUpdate>) {
+fn changed(r: Result<ModelUpdate, crate::LearnerError>, change: Change) -> (ClassesReply, Option<ModelUpdate>) {
     match r {
-        Ok(u) => (ClassesReply::Changed { version: u.version, change: fit_text(&what) }, Some(u)),
+        Ok(u) => (ClassesReply::Changed { version: u.version, change: fit_text(&change.to_string()) }, Some(u)),
         Err(e) => (ClassesReply::Refused { reason: fit_text(&e.to_string()) }, None),
     }
 }

@@ -102,7 +102,12 @@ pub struct Learner {
     rng: ChaCha8Rng,
     /// The robot whose lessons this learner takes (provenance).
     robot: String,
-    /// Thumbnails written for the teach request in progress, for its lesson record.
+}
+
+/// Where a lesson's positives came from, for its record: the crops sent and their thumbnails.
+#[derive(Debug, Clone)]
+struct Origin {
+    crops: usize,
     thumbnails: Vec<String>,
 }
 
@@ -115,7 +120,6 @@ pub struct VersionInfo {
     pub version: u64,
     pub parent: Option<u64>,
     pub change: Option<Change>,
-    pub classes: Vec<String>,
 }
 
 impl Learner {
@@ -156,7 +160,7 @@ impl Learner {
             }
             None => (base_state(&detector, base_bank(&detector, &cfg)?)?, true),
         };
-        let mut learner = Learner { cfg, detector, trunk, store: Some(store), model, rng, robot: String::new(), thumbnails: Vec::new() };
+        let mut learner = Learner { cfg, detector, trunk, store: Some(store), model, rng, robot: String::new() };
         if fresh || learner.model.version < report.max_seen_version {
             let mut m = learner.model.clone();
             m.version = report.max_seen_version + 1;
@@ -173,7 +177,7 @@ impl Learner {
         let mut model = base_state(&detector, bank)?;
         model.version = 1;
         let rng = ChaCha8Rng::seed_from_u64(cfg.seed);
-        Ok(Learner { cfg, detector, trunk, store: None, model, rng, robot: String::new(), thumbnails: Vec::new() })
+        Ok(Learner { cfg, detector, trunk, store: None, model, rng, robot: String::new() })
     }
 
     pub fn config(&self) -> &LearnerConfig {
@@ -216,7 +220,7 @@ impl Learner {
     pub fn teach(&mut self, req: &TeachRequest, progress: &mut dyn FnMut(LearnPhase)) -> Result<TeachOutcome, LearnerError> {
         self.check(req)?;
         progress(LearnPhase::Extracting);
-        self.thumbnails = self.write_thumbnails(req)?;
+        let origin = Origin { crops: req.crops.len(), thumbnails: self.write_thumbnails(req)? };
         let crops: Vec<TeachCrop> = req.crops.iter().map(teach_crop).collect::<Result<_, _>>()?;
         let mut feats = augmented_features(&self.detector, &crops, self.cfg.crop_scale, &self.cfg.augment, &[])?;
         let mut scene = SceneSamples::empty(feats.dim);
@@ -229,7 +233,7 @@ impl Learner {
             }
             scene = SceneSamples { positive: pos, negatives: neg };
         }
-        self.teach_features(req.request_id, &req.label, req.correction_of.as_deref(), &feats, &scene, progress)
+        self.train(req.request_id, &req.label, req.correction_of.as_deref(), &feats, &scene, origin, progress)
     }
 
     /// Teaches `label` from the features of its positives (one row each). `scene` is what the
@@ -243,6 +247,22 @@ impl Learner {
         correction_of: Option<&str>,
         feats: &Features,
         scene: &SceneSamples,
+        progress: &mut dyn FnMut(LearnPhase),
+    ) -> Result<TeachOutcome, LearnerError> {
+        let origin = Origin { crops: feats.rows() / self.cfg.augment.copies().max(1), thumbnails: Vec::new() };
+        self.train(request_id, label, correction_of, feats, scene, origin, progress)
+    }
+
+    /// [`Learner::teach_features`], recording `origin` in the lesson.
+    #[allow(clippy::too_many_arguments)]
+    fn train(
+        &mut self,
+        request_id: u64,
+        label: &str,
+        correction_of: Option<&str>,
+        feats: &Features,
+        scene: &SceneSamples,
+        origin: Origin,
         progress: &mut dyn FnMut(LearnPhase),
     ) -> Result<TeachOutcome, LearnerError> {
         let plan = check_plan(&self.model, label, correction_of)?;
@@ -391,8 +411,8 @@ impl Learner {
             robot: self.robot.clone(),
             stamp_ns: hri_protocol::envelope::now_ns(),
             correction_of: correction_of.map(str::to_owned),
-            crops: feats.rows() / self.cfg.augment.copies().max(1),
-            thumbnails: std::mem::take(&mut self.thumbnails),
+            crops: origin.crops,
+            thumbnails: origin.thumbnails,
         });
         next.completed.push(request_id);
         if next.completed.len() > COMPLETED_KEPT {
@@ -475,12 +495,7 @@ impl Learner {
         let mut out = Vec::new();
         for (_, path) in store.registries()? {
             match store.read_registry(&path) {
-                Ok(r) => out.push(VersionInfo {
-                    version: r.version,
-                    parent: r.parent,
-                    change: r.change,
-                    classes: r.classes.into_iter().map(|c| c.name).collect(),
-                }),
+                Ok(r) => out.push(VersionInfo { version: r.version, parent: r.parent, change: r.change }),
                 Err(e) => tracing::warn!(registry = %path.display(), error = %e, "unreadable version left out of the history"),
             }
         }

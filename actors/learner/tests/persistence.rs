@@ -75,13 +75,8 @@ fn a_stop_after_any_write_step_restarts_with_a_complete_version() -> Result<(), 
         l.teach(&teach(1, "multimeter", [220, 220, 20], 6), &mut |_| {})?;
     }
     for k in 0..=TEACH_WRITES {
-        let dir = tempfile::tempdir().map_err(|e| LearnerError::io("tmp", e))?;
-        copy_dir(seed_dir.path(), dir.path());
-        let (mut l, _) = Learner::open(config(dir.path()))?;
+        let (dir, mut l) = copy_stopping_after(seed_dir.path(), k)?;
         let v = l.model().version;
-        if let Some(s) = l.store_mut() {
-            s.stop_after_writes(Some(k));
-        }
         let r = l.teach(&teach(2, "pliers", [20, 220, 220], 6), &mut |_| {});
         assert_eq!(r.is_ok(), k >= TEACH_WRITES, "stop after {k} writes");
         drop(l);

@@ -87,13 +87,8 @@ fn a_stop_during_a_forget_or_a_rollback_restarts_with_a_complete_version() -> Re
     };
     for rollback in [false, true] {
         for k in 0..=CHANGE_WRITES {
-            let dir = tempfile::tempdir().map_err(|e| LearnerError::io("tmp", e))?;
-            copy_dir(seed_dir.path(), dir.path());
-            let (mut l, _) = Learner::open(config(dir.path()))?;
+            let (dir, mut l) = copy_stopping_after(seed_dir.path(), k)?;
             let v = l.model().version;
-            if let Some(s) = l.store_mut() {
-                s.stop_after_writes(Some(k));
-            }
             let r = if rollback { l.rollback(first) } else { l.forget("multimeter") };
             assert_eq!(r.is_ok(), k >= CHANGE_WRITES, "rollback {rollback}, stop after {k} writes: {r:?}");
             drop(l);

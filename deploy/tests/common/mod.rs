@@ -39,6 +39,16 @@ pub fn router_json5(listen: &str) -> String {
     )
 }
 
+/// A loopback endpoint on a free port, with a router config listening on it and a client config
+/// connecting to it written into `dir`: `(endpoint, router.json5, client.json5)`.
+pub fn router_and_client(dir: &Path) -> (String, PathBuf, PathBuf) {
+    let endpoint = format!("tcp/127.0.0.1:{}", port());
+    let (rz, cz) = (dir.join("router.json5"), dir.join("client.json5"));
+    std::fs::write(&rz, router_json5(&endpoint)).expect("write router.json5");
+    std::fs::write(&cz, client_json5(&endpoint)).expect("write client.json5");
+    (endpoint, rz, cz)
+}
+
 /// A Zenoh client config connecting to `connect`.
 pub fn client_json5(connect: &str) -> String {
     format!(

@@ -111,3 +111,15 @@ pub fn names(l: &hri_learner::Learner) -> Vec<String> {
 pub fn bits(v: &[f32]) -> Vec<u32> {
     v.iter().map(|x| x.to_bits()).collect()
 }
+
+/// A copy of the data directory `seed` and a learner opened on it that may write `writes` more
+/// files before every write fails as a killed process's would.
+pub fn copy_stopping_after(seed: &Path, writes: usize) -> Result<(tempfile::TempDir, hri_learner::Learner), hri_learner::LearnerError> {
+    let dir = tempfile::tempdir().map_err(|e| hri_learner::LearnerError::io("tmp", e))?;
+    copy_dir(seed, dir.path());
+    let (mut l, _) = hri_learner::Learner::open(config(dir.path()))?;
+    if let Some(s) = l.store_mut() {
+        s.stop_after_writes(Some(writes));
+    }
+    Ok((dir, l))
+}
