@@ -13,6 +13,8 @@ use hri_sim::{Entry, Outcome};
 use hri_sim::tables::{dialogue_metrics, failure_cause, random_table, table_seed, DialogueMetrics};
 use serde::{Deserialize, Serialize};
 
+use crate::scoring::{ratio, Score};
+
 /// Options of `hri bench tables`.
 #[derive(Debug, clap::Args)]
 pub struct TablesArgs {
@@ -48,6 +50,15 @@ struct DemoReport {
     passed: bool,
     outcome: Outcome,
     transcript: Vec<Entry>,
+    /// Absent in reports of older builds.
+    #[serde(default)]
+    final_frame: Option<Result<FinalScore, String>>,
+}
+
+/// The part of the demo's final-frame judgement the bench reads.
+#[derive(Debug, Deserialize)]
+struct FinalScore {
+    score: Score,
 }
 
 /// One CSV row.
@@ -67,6 +78,13 @@ struct Row {
     moved: bool,
     partial_collection: bool,
     fetched_by_memory: bool,
+    /// The demo's final frame (see `hri demo`'s report): objects in view, labelled boxes,
+    /// correct ones, duplicates, wrong (a known object mislabelled, or a box on nothing).
+    final_objects: Option<usize>,
+    final_labelled: Option<usize>,
+    final_correct: Option<usize>,
+    final_duplicates: Option<usize>,
+    final_wrong: Option<usize>,
     wall_s: f64,
 }
 
@@ -85,6 +103,15 @@ struct Summary {
     time_to_learn_median_s: Option<f64>,
     time_to_learn_max_s: Option<f64>,
     person_turns_mean: f64,
+    /// The final frames of all tables pooled: boxes judged as `hri eval table` does.
+    final_frame: Score,
+    final_precision: f64,
+    final_recall: f64,
+    final_duplicates_per_object: f64,
+    /// Tables whose final frame has an object with two boxes.
+    tables_with_duplicates: usize,
+    /// Tables whose final frame could not be scored.
+    final_unscored: usize,
     wall_s_total: f64,
     machine: String,
 }
@@ -120,12 +147,14 @@ fn csv_field(s: &str) -> String {
 
 fn write_csv(path: &Path, rows: &[Row]) -> Result<()> {
     let mut t = String::from(
-        "table,seed,novel,novel_x,novel_y,base_objects,passed,cause,time_to_learn_s,person_turns,robot_lines,moved,partial_collection,fetched_by_memory,wall_s\n",
+        "table,seed,novel,novel_x,novel_y,base_objects,passed,cause,time_to_learn_s,person_turns,robot_lines,moved,partial_collection,fetched_by_memory,final_objects,final_labelled,final_correct,final_duplicates,final_wrong,wall_s\n",
     );
     for r in rows {
         let ttl = r.time_to_learn_s.map(|v| format!("{v:.2}")).unwrap_or_default();
+        let n = |v: Option<usize>| v.map(|v| v.to_string()).unwrap_or_default();
+        let fin = [r.final_objects, r.final_labelled, r.final_correct, r.final_duplicates, r.final_wrong].map(n).join(",");
         t.push_str(&format!(
-            "{},{},{},{:.3},{:.3},{},{},{},{ttl},{},{},{},{},{},{:.1}\n",
+            "{},{},{},{:.3},{:.3},{},{},{},{ttl},{},{},{},{},{},{fin},{:.1}\n",
             r.table,
             r.seed,
             csv_field(&r.novel),
@@ -201,6 +230,7 @@ fn tables(args: &TablesArgs) -> Result<()> {
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
     let mut rows = Vec::new();
+    let mut finals: Vec<Score> = Vec::new();
     let run_started = Instant::now();
     for i in args.from..args.from + args.n {
         let seed = table_seed(args.seed, i);
@@ -215,6 +245,7 @@ fn tables(args: &TablesArgs) -> Result<()> {
         bar.set_message(format!("table {i}: teaching the {}", table.novel));
         let (report, wall_s) = run_table(&exe, &dir, &bank, seed, args.timeout_s)?;
         let base: Vec<&str> = table.scene.objects.iter().map(|o| o.class.as_str()).filter(|c| *c != table.novel).collect();
+        let fin: Option<Score> = report.as_ref().and_then(|r| r.final_frame.as_ref()).and_then(|f| f.as_ref().ok()).map(|f| f.score);
         let (passed, cause, m) = match &report {
             Some(r) => {
                 let m = dialogue_metrics(&r.transcript, &table.novel);
@@ -238,6 +269,11 @@ fn tables(args: &TablesArgs) -> Result<()> {
             moved: m.moved,
             partial_collection: m.partial_collection,
             fetched_by_memory: m.fetched_by_memory,
+            final_objects: fin.map(|s| s.objects),
+            final_labelled: fin.map(|s| s.labelled),
+            final_correct: fin.map(|s| s.correct),
+            final_duplicates: fin.map(|s| s.duplicates),
+            final_wrong: fin.map(|s| s.mislabelled + s.on_nothing),
             wall_s,
         };
         bar.println(format!(
@@ -250,6 +286,7 @@ fn tables(args: &TablesArgs) -> Result<()> {
             if passed { String::new() } else { format!(": {cause}") }
         ));
         rows.push(row);
+        finals.extend(fin);
         write_csv(&args.out.join("tables.csv"), &rows)?;
         bar.inc(1);
     }
@@ -260,6 +297,10 @@ fn tables(args: &TablesArgs) -> Result<()> {
         *causes.entry(cause_kind(&r.cause)).or_insert(0) += 1;
     }
     let ttl: Vec<f64> = rows.iter().filter_map(|r| r.time_to_learn_s).collect();
+    let mut pooled = Score::default();
+    for s in &finals {
+        pooled.add(s);
+    }
     let summary = Summary {
         seed: args.seed,
         tables: rows.len(),
@@ -270,6 +311,12 @@ fn tables(args: &TablesArgs) -> Result<()> {
         time_to_learn_median_s: median(ttl.clone()),
         time_to_learn_max_s: ttl.iter().copied().reduce(f64::max),
         person_turns_mean: rows.iter().map(|r| r.person_turns as f64).sum::<f64>() / rows.len().max(1) as f64,
+        final_frame: pooled,
+        final_precision: pooled.precision(),
+        final_recall: pooled.recall(),
+        final_duplicates_per_object: ratio(pooled.duplicates, pooled.objects),
+        tables_with_duplicates: finals.iter().filter(|s| s.duplicates > 0).count(),
+        final_unscored: rows.len() - finals.len(),
         wall_s_total: run_started.elapsed().as_secs_f64(),
         machine: format!("{} cores", std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)),
     };
@@ -288,6 +335,17 @@ fn tables(args: &TablesArgs) -> Result<()> {
         summary.person_turns_mean,
         summary.wall_s_total
     );
+    md.push_str(&format!(
+        "Final frames (all tables pooled, IoU {}): precision {:.3}, recall {:.3}, duplicates {:.3} an object ({} tables with one), {} wrong labels, {} labelled boxes on nothing; {} tables unscored.\n\n",
+        crate::scoring::MATCH_IOU,
+        summary.final_precision,
+        summary.final_recall,
+        summary.final_duplicates_per_object,
+        summary.tables_with_duplicates,
+        pooled.mislabelled,
+        pooled.on_nothing,
+        summary.final_unscored
+    ));
     if !summary.causes.is_empty() {
         md.push_str("| failure cause | tables |\n|---|---|\n");
         for (c, n) in &summary.causes {

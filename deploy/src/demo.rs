@@ -1,24 +1,25 @@
 //! `hri demo`: the dialogue of Fig. 1 in the simulator, every actor live on one in-process
 //! Zenoh session, the simulated person playing a scenario script against the robot.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
 use hri_bus::supervisor::{RestartPolicy, SupervisorHandle};
 use hri_bus::{config, Bus};
-use hri_protocol::{keys, CameraFrame, CameraId, CollectPhase, Detections, LearnPhase, RobotId, UtteranceSource};
+use hri_protocol::{keys, BBox, CameraFrame, CameraId, CollectPhase, Detections, LearnPhase, RobotId, UtteranceSource};
 use hri_sim::Outcome;
 use serde::Serialize;
 
 use crate::roles::{self, ActorConfigs, Role};
+use crate::scoring::{judge, Judged, Score, Truth};
 use crate::viz::Viz;
 
 /// Options of `hri demo`.
 #[derive(Debug, clap::Args)]
 pub struct DemoArgs {
-    /// Scenario: a TOML file, or the name of one under sim/scenarios/ (fig1, correct_existing,
+    /// Scenario: a TOML file, or the name of one under sim/scenarios/ (fig1, correct_existing, forget_undo,
     /// ambiguous, not_on_table).
     #[arg(long, default_value = "fig1")]
     pub scenario: String,
@@ -70,6 +71,57 @@ struct Report {
     handed_over: Vec<hri_sim::sim_world::HandedOver>,
     transcript: Vec<hri_sim::Entry>,
     frames: Vec<String>,
+    /// The last detections against the simulator's objects in view (why not, if they could
+    /// not be scored).
+    final_frame: Result<FinalFrame, String>,
+}
+
+/// The final frame's labelled boxes judged as `hri eval table` judges them (IoU 0.5 with the
+/// simulator's boxes of the objects on the table; the model's classes from the learner's
+/// latest registry).
+#[derive(Debug, Serialize)]
+pub struct FinalFrame {
+    pub score: Score,
+    pub precision: f64,
+    pub recall: f64,
+    /// Each box's verdict, best score first.
+    pub boxes: Vec<Judged>,
+}
+
+/// Class names of the learner's latest registry in `dir`: (all, taught).
+fn registry_classes(dir: &Path) -> Result<(Vec<String>, Vec<String>), String> {
+    let latest = std::fs::read_dir(dir)
+        .map_err(|e| format!("{}: {e}", dir.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.file_name().and_then(|n| n.to_str()).is_some_and(|n| n.starts_with("registry-v") && n.ends_with(".json")))
+        .max()
+        .ok_or_else(|| format!("no registry in {}", dir.display()))?;
+    let text = std::fs::read_to_string(&latest).map_err(|e| format!("{}: {e}", latest.display()))?;
+    let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| format!("{}: {e}", latest.display()))?;
+    let classes = v["classes"].as_array().ok_or_else(|| format!("{}: no classes", latest.display()))?;
+    let name = |c: &serde_json::Value| c["name"].as_str().map(str::to_owned);
+    let all = classes.iter().filter_map(name).collect();
+    let taught = classes.iter().filter(|c| c["base"].as_bool() == Some(false)).filter_map(name).collect();
+    Ok((all, taught))
+}
+
+/// Scores `dets` against what `world` shows the camera of `frame` now.
+fn score_final(world: &hri_sim::SimWorld, frame: &CameraFrame, dets: &Detections, learner_dir: &Path) -> Result<FinalFrame, String> {
+    let (known, taught) = registry_classes(learner_dir)?;
+    let cam = hri_sim::Camera { intrinsics: frame.intrinsics, pose: frame.pose };
+    let rendered = hri_sim::Renderer::default().render(&world.render_world(), &cam);
+    let truth: Vec<Truth> = rendered
+        .objects
+        .iter()
+        .map(|o| Truth {
+            class: o.class_name.clone(),
+            bbox: BBox { x: o.bbox[0] as f32, y: o.bbox[1] as f32, w: o.bbox[2] as f32, h: o.bbox[3] as f32 },
+            known: known.contains(&o.class_name),
+            taught: taught.contains(&o.class_name),
+        })
+        .collect();
+    let (score, boxes, _) = judge(&dets.detections, &truth);
+    Ok(FinalFrame { precision: score.precision(), recall: score.recall(), score, boxes })
 }
 
 
@@ -94,6 +146,8 @@ impl hri_sim_actors::Voice for PersonVoice {
 #[derive(Default)]
 struct Seen {
     frame: Option<CameraFrame>,
+    /// The latest few Kinect frames, to pair detections with their own frame.
+    recent: std::collections::VecDeque<CameraFrame>,
     detections: Option<Detections>,
     last_written_version: Option<u64>,
 }
@@ -162,7 +216,15 @@ pub async fn demo(robot: RobotId, args: DemoArgs) -> Result<()> {
             if let Some(v) = &viz {
                 v.frame(t(), &env.body);
             }
-            seen.lock().map(|mut s| s.frame = Some(env.body)).is_ok()
+            seen.lock()
+                .map(|mut s| {
+                    if s.recent.len() == 8 {
+                        s.recent.pop_front();
+                    }
+                    s.recent.push_back(env.body.clone());
+                    s.frame = Some(env.body);
+                })
+                .is_ok()
         }).await?);
     }
     if let Some(v) = &viz {
@@ -275,9 +337,28 @@ pub async fn demo(robot: RobotId, args: DemoArgs) -> Result<()> {
     let got = truth.last_handed_over().map(|h| h.class_name.clone());
     let passed = matches!(outcome, Outcome::Passed { .. }) && (expected.is_none() || expected == got);
 
-    if let Ok(s) = seen.lock() {
-        if let (Some(f), Some(d)) = (&s.frame, &s.detections) {
-            let _ = crate::annotate::write(&args.out.join("frames/final.png"), f, d);
+    // The table as it is at the end: detections of a frame captured after the dialogue ended
+    // (an object handed over is gone), waited for up to 5 s, else the last ones seen.
+    let ended_ns = hri_protocol::envelope::now_ns();
+    let until = Instant::now() + Duration::from_secs(5);
+    let last = loop {
+        let pair = seen.lock().ok().and_then(|s| {
+            let d = s.detections.clone()?;
+            let f = s.recent.iter().find(|f| f.frame_id == d.frame_id).or(s.frame.as_ref())?.clone();
+            Some((f, d))
+        });
+        if pair.as_ref().is_some_and(|(_, d)| d.stamp_ns >= ended_ns) || Instant::now() > until {
+            break pair;
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    };
+    let mut final_frame = Err("no frame with detections was seen".to_owned());
+    if let Some((f, d)) = &last {
+        final_frame = score_final(&world, f, d, &learner_dir);
+        let _ = crate::annotate::write(&args.out.join("frames/final.png"), f, d);
+        // The same detections as data (boxes, scores, 3D centroids), for scripts.
+        if let Ok(json) = serde_json::to_string_pretty(d) {
+            let _ = std::fs::write(args.out.join("frames/final.json"), json);
         }
     }
     let mut frames: Vec<String> = std::fs::read_dir(args.out.join("frames"))
@@ -295,6 +376,7 @@ pub async fn demo(robot: RobotId, args: DemoArgs) -> Result<()> {
         handed_over: truth.handed_over.clone(),
         transcript: person.transcript(),
         frames,
+        final_frame,
     };
     let report_path = args.out.join("report.json");
     std::fs::write(&report_path, serde_json::to_string_pretty(&report)?).with_context(|| format!("writing {}", report_path.display()))?;
@@ -308,6 +390,16 @@ pub async fn demo(robot: RobotId, args: DemoArgs) -> Result<()> {
             Some(p) => println!("rerun recording {} ({} log errors): open it with `rerun {}`", p.display(), v.errors(), p.display()),
             None => println!("streamed to the Rerun viewer ({} log errors)", v.errors()),
         }
+    }
+    match &report.final_frame {
+        Ok(f) => {
+            let s = &f.score;
+            println!(
+                "final frame: {} objects, {} labelled boxes: {} correct, {} wrong label, {} duplicates, {} on nothing, {} on untaught objects",
+                s.objects, s.labelled, s.correct, s.mislabelled, s.duplicates, s.on_nothing, s.on_untaught
+            );
+        }
+        Err(why) => println!("final frame not scored: {why}"),
     }
     println!(
         "{} in {:.1} s: {:?}; handed over {:?} (expected {:?}); report {}",

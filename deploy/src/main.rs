@@ -13,6 +13,7 @@ mod demo;
 mod home;
 mod recording;
 mod roles;
+mod scoring;
 mod tools;
 #[cfg(feature = "viz")]
 mod viz;

@@ -123,7 +123,7 @@ pub struct ActorConfigs {
 #[serde(default, deny_unknown_fields)]
 pub struct SimConfig {
     /// Scenario whose scene is the workbench (and whose script the person plays): a built-in
-    /// name (fig1, correct_existing, ambiguous, not_on_table) or a TOML file.
+    /// name (fig1, correct_existing, ambiguous, not_on_table, forget_undo) or a TOML file.
     pub scenario: String,
     /// Seeds the world's appearance and the person's pointing noise.
     pub seed: u64,

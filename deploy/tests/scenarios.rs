@@ -101,3 +101,22 @@ fn fig1_with_the_person_speaking() {
     let heard = stdout.lines().filter(|l| l.contains("speech: heard")).count();
     assert!(heard >= spoken.len(), "{heard} recognitions for {} spoken lines\n{stdout}", spoken.len());
 }
+
+/// "No, that's wrong" right after "I learned multimeter" takes the lesson back; taught again,
+/// "forget the multimeter" is asked first and, after a yes, the robot no longer knows it: it
+/// says so when asked for it, and its detector no longer names it.
+#[test]
+fn a_lesson_is_taken_back_and_a_class_forgotten_by_voice() {
+    let _g = serial();
+    let r = demo("forget_undo");
+    assert_eq!(r["passed"], serde_json::Value::Bool(true), "{r}");
+    assert!(handed_over(&r).is_empty(), "{r}");
+    let robot = lines_of(&r, "robot");
+    let at = |p: &str| robot.iter().position(|l| l.contains(p)).unwrap_or_else(|| panic!("no {p:?} in {robot:?}"));
+    assert!(at("took back what i just learned about the multimeter") < at("shall i forget the multimeter"));
+    assert!(at("shall i forget the multimeter") < at("i forgot the multimeter"));
+    assert!(robot.last().is_some_and(|l| l.contains("don't know what a multimeter is")), "{robot:?}");
+    let boxes = r["final_frame"]["Ok"]["boxes"].as_array().cloned().unwrap_or_default();
+    assert!(!boxes.is_empty(), "the final frame was scored: {}", r["final_frame"]);
+    assert!(boxes.iter().all(|b| b["label"] != "multimeter"), "the forgotten class is still detected: {boxes:?}");
+}

@@ -309,6 +309,10 @@ pub enum Intent {
     No,
     Stop,
     Help,
+    /// "forget the X": drop a taught class from the registry (the robot asks first).
+    Forget { label: String },
+    /// "undo", "undo that": take back the lesson just learned.
+    Undo,
     /// Anything else, kept so the robot can say it did not understand.
     NotUnderstood { text: String },
 }
@@ -316,7 +320,7 @@ pub enum Intent {
 impl Validate for Intent {
     fn validate(&self) -> Result<(), ValidationError> {
         match self {
-            Intent::Bring { label } | Intent::ThisIs { label } => check_label("label", label),
+            Intent::Bring { label } | Intent::ThisIs { label } | Intent::Forget { label } => check_label("label", label),
             Intent::NotUnderstood { text } => check_text("text", text),
             _ => Ok(()),
         }

@@ -83,6 +83,7 @@ pub const BUILTIN: &[(&str, &str)] = &[
     ("correct_existing", include_str!("../scenarios/correct_existing.toml")),
     ("ambiguous", include_str!("../scenarios/ambiguous.toml")),
     ("not_on_table", include_str!("../scenarios/not_on_table.toml")),
+    ("forget_undo", include_str!("../scenarios/forget_undo.toml")),
 ];
 
 /// Name of the default scenario (Fig. 1 of the paper).

@@ -3,7 +3,7 @@
 //! `TeachRequest` to the learner.
 
 use std::collections::VecDeque;
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use hri_bus::supervisor::ChildSpec;
@@ -19,6 +19,7 @@ use tracing::{debug, info, info_span, warn, Instrument};
 use crate::collect::{proposals_in_window, scene_crop, scene_window, CollectParams, Collection, Output};
 use crate::config::DetectorConfig;
 use crate::engine::{Engine, UpdateOutcome};
+use crate::held::Gripper;
 use crate::worker::{Stats, StatsSnapshot, Worker, WorkerEvent};
 
 /// Name of the actor on the bus and in the supervisor.
@@ -43,7 +44,8 @@ pub enum DetectorMsg {
     EyeInHand(CameraFrame),
     Update(ModelUpdate),
     Collect(CollectRequest),
-    Arm(ArmEvent),
+    /// An arm event with the time the arm sent it.
+    Arm(ArmEvent, u64),
     Worker(WorkerEvent),
     /// No arm event since generation `generation` of collection `collection_id`.
     CollectionTimeout { collection_id: u64, generation: u64 },
@@ -78,6 +80,9 @@ pub struct DetectorState {
     /// from the fixed camera's view.
     recent_kinect: VecDeque<CameraFrame>,
     last_detections: Option<Detections>,
+    /// Hand open or closed and the tool pose, from the arm's state (its own subscription, at
+    /// the control rate) and events.
+    gripper: Arc<Mutex<Gripper>>,
     _subs: Vec<Subscription>,
     _alive: zenoh::liveliness::LivelinessToken,
     _status: StatusTask,
@@ -126,13 +131,16 @@ impl Actor for DetectorActor {
         let robot = node.robot().clone();
         let detections = node.publisher(&keys::detections(&robot)).await?;
         let collection_status = Arc::new(node.publisher(&keys::collection_status(&robot)).await?);
+        let gripper = Arc::new(Mutex::new(Gripper::default()));
+        let g = gripper.clone();
         let subs = vec![
+            node.subscribe_with(&keys::arm_state(&robot), move |e| g.lock().map(|mut g| g.on_state(&e.body)).is_ok()).await?,
             node.subscribe(&keys::camera_frame(&robot, CameraId::Kinect), myself.clone(), |e| DetectorMsg::Kinect(e.body)).await?,
             node.subscribe(&keys::camera_frame(&robot, CameraId::EyeInHand), myself.clone(), |e| DetectorMsg::EyeInHand(e.body))
                 .await?,
             node.subscribe(&keys::model_update(&robot), myself.clone(), |e| DetectorMsg::Update(e.body)).await?,
             node.subscribe(&keys::collect(&robot), myself.clone(), |e| DetectorMsg::Collect(e.body)).await?,
-            node.subscribe(&keys::arm_event(&robot), myself.clone(), |e| DetectorMsg::Arm(e.body)).await?,
+            node.subscribe(&keys::arm_event(&robot), myself.clone(), |e| DetectorMsg::Arm(e.body, e.stamp_ns)).await?,
         ];
         let alive = node.alive().await?;
         let status = node.spawn_status(Duration::from_millis(cfg.status_period_ms)).await?;
@@ -150,6 +158,7 @@ impl Actor for DetectorActor {
             early_frames: VecDeque::new(),
             recent_kinect: VecDeque::new(),
             last_detections: None,
+            gripper,
             _subs: subs,
             _alive: alive,
             _status: status,
@@ -174,7 +183,10 @@ impl Actor for DetectorActor {
                 let span = info_span!("collection", id = req.collection_id, motion = req.motion_id, label = %req.label);
                 on_collect(&myself, st, req).instrument(span).await
             }
-            DetectorMsg::Arm(ev) => {
+            DetectorMsg::Arm(ev, sent_ns) => {
+                if let Ok(mut g) = st.gripper.lock() {
+                    g.on_event(&ev.kind, sent_ns);
+                }
                 let span = info_span!("arm_event", motion = ev.motion_id);
                 on_arm(&myself, st, ev).instrument(span).await
             }
@@ -221,7 +233,7 @@ impl Actor for DetectorActor {
 
 async fn on_worker(st: &mut DetectorState, ev: WorkerEvent) -> Result<(), ActorProcessingErr> {
     match ev {
-        WorkerEvent::Detections { detections, waited, inference } => {
+        WorkerEvent::Detections { mut detections, waited, inference } => {
             Stats::bump(&st.stats.frames_processed);
             let us = u64::try_from(inference.as_micros()).unwrap_or(u64::MAX);
             st.stats.inference_us.fetch_add(us, std::sync::atomic::Ordering::Relaxed);
@@ -232,6 +244,17 @@ async fn on_worker(st: &mut DetectorState, ev: WorkerEvent) -> Result<(), ActorP
                 inference_ms = inference.as_secs_f64() * 1e3,
                 "detections"
             );
+            let held = match st.gripper.lock() {
+                Ok(g) => Some(g.filter(&st.cfg.held, detections.stamp_ns, std::mem::take(&mut detections.detections))),
+                Err(_) => None,
+            };
+            if let Some((kept, dropped)) = held {
+                detections.detections = kept;
+                if dropped > 0 {
+                    st.stats.held_dropped.fetch_add(dropped as u64, std::sync::atomic::Ordering::Relaxed);
+                    debug!(dropped, "detections at the grasp centre dropped: the object in hand");
+                }
+            }
             if let Err(e) = st.detections.publish(&detections).await {
                 warn!(error = %e, frame_id = detections.frame_id, "detections not published");
             }

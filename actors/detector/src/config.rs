@@ -9,6 +9,7 @@ use hri_vision::{BlobConfig, CentroidConfig, TrackerConfig};
 use serde::{Deserialize, Serialize};
 
 use crate::error::DetectorError;
+use crate::held::HeldFilter;
 
 /// The checkpoint the project ships (trained by `hri train --config compact`).
 pub const DEFAULT_CHECKPOINT: &str = "models/weights/compact.safetensors";
@@ -78,6 +79,8 @@ pub struct DetectorConfig {
     /// object seen as another class or a part of it, and is dropped: one box per object.
     /// 0 turns this off (only `max_containment` of the same label applies).
     pub same_object_m: f64,
+    /// The object in the robot's hand is not reported as on the table.
+    pub held: HeldFilter,
     /// Robust-depth centroid parameters.
     pub centroid: CentroidConfig,
     /// Depth blobs on the table as extra proposals and `unknown object` detections.
@@ -131,6 +134,7 @@ impl Default for DetectorConfig {
             max_detections: 50,
             max_containment: 0.7,
             same_object_m: 0.05,
+            held: HeldFilter::default(),
             centroid: CentroidConfig::default(),
             depth_proposals: DepthProposals::default(),
             tracker: TrackerConfig::default(),
@@ -171,6 +175,9 @@ impl DetectorConfig {
         }
         if !(0.0..=1.0).contains(&self.max_containment) {
             return bad("max_containment", format!("{} not in [0, 1]", self.max_containment));
+        }
+        if !(0.0..=1.0).contains(&self.held.radius_m) || !(-1.0..=1.0).contains(&self.held.offset_m) {
+            return bad("held", format!("radius {} m not in [0, 1] or offset {} m not in [-1, 1]", self.held.radius_m, self.held.offset_m));
         }
         let dp = &self.depth_proposals;
         if !(0.0..=1.0).contains(&dp.covered_fraction) {

@@ -4,7 +4,7 @@
 //!
 //! The model, centroid and tracker live in `hri-models` and `hri-vision`; this crate wires them:
 //! [`engine`] (model + head swap), [`worker`] (the inference thread), [`collect`] (one helix
-//! collection as a plain state machine), [`actor`] (the thin bus shell).
+//! collection as a plain state machine), [`held`] (the self-filter for the object in hand), [`actor`] (the thin bus shell).
 
 pub mod actor;
 pub mod cli;
@@ -13,6 +13,7 @@ pub mod config;
 pub mod engine;
 pub mod error;
 pub mod fixtures;
+pub mod held;
 pub mod worker;
 
 pub use actor::{child_spec, DetectorActor, DetectorArgs, DetectorMsg, ACTOR_NAME};

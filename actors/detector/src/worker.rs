@@ -46,6 +46,8 @@ pub struct Stats {
     pub crops_kept: AtomicU64,
     /// Helix views whose tracked box lay too far from the collection's target (no crop).
     pub crops_rejected: AtomicU64,
+    /// Detections dropped because they lay at the grasp centre while the hand held an object.
+    pub held_dropped: AtomicU64,
     /// Time spent in the network and centroids, microseconds, over all processed frames.
     pub inference_us: AtomicU64,
 }
@@ -65,6 +67,7 @@ pub struct StatsSnapshot {
     pub collections_failed: u64,
     pub crops_kept: u64,
     pub crops_rejected: u64,
+    pub held_dropped: u64,
     pub inference_us: u64,
     /// Head version serving now.
     pub model_version: u64,
@@ -90,6 +93,7 @@ impl Stats {
             collections_failed: g(&self.collections_failed),
             crops_kept: g(&self.crops_kept),
             crops_rejected: g(&self.crops_rejected),
+            held_dropped: g(&self.held_dropped),
             inference_us: g(&self.inference_us),
             model_version,
         }

@@ -50,6 +50,56 @@ async fn a_kinect_frame_gives_detections_with_the_centroids_of_their_boxes() {
     actor.stop(None);
 }
 
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn while_the_hand_holds_an_object_boxes_at_the_grasp_centre_are_not_reported() {
+    let (_dir, ckpt) = tiny_checkpoint();
+    let (bus, mock) = actor_side_and_mock("det-held").await;
+    let actor = spawn(&bus, test_config(ckpt)).await;
+    let r = bus.robot().clone();
+    let world = World::random(5, &WorldConfig { min_objects: 4, max_objects: 6, ..Default::default() }).expect("world");
+    let cam = small_kinect(160, 120);
+    let frame = to_frame(&Renderer::default().render(&world, &cam), &cam, CameraId::Kinect, 1);
+    let mut out = mock.expect(&keys::detections(&r)).await.expect("expect");
+    let send = |id: u64| {
+        let f = hri_protocol::CameraFrame { frame_id: id, stamp_ns: hri_protocol::envelope::now_ns(), ..frame.clone() };
+        let (mock, r) = (&mock, &r);
+        async move { mock.publish(&keys::camera_frame(r, CameraId::Kinect), &f).await.expect("publish") }
+    };
+    send(1).await;
+    let open = out.next(WAIT).await.expect("detections").body.detections;
+    let at = open.iter().find_map(|d| d.centroid).expect("a box with a centroid");
+    let near = |ds: &[hri_protocol::Detection]| ds.iter().filter(|d| d.centroid.is_some_and(|c| (c - at).norm() <= 0.15)).count();
+    assert!(near(&open) > 0);
+
+    // The arm at rest with its hand closed, the grasp centre 0.15 m below the tool, at `at`.
+    let down = nalgebra::UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0);
+    let state = |status| hri_protocol::ArmState {
+        stamp_ns: hri_protocol::envelope::now_ns(),
+        joints: [0.0; 7],
+        velocities: [0.0; 7],
+        tool_pose: nalgebra::Isometry3::from_parts(nalgebra::Translation3::new(at.x, at.y, at.z + 0.15), down),
+        camera_pose: nalgebra::Isometry3::identity(),
+        motion_id: None,
+        status,
+        overruns: 0,
+    };
+    mock.publish(&keys::arm_state(&r), &state(hri_protocol::ArmStatus::Holding)).await.expect("state");
+    tokio::time::sleep(std::time::Duration::from_millis(300)).await;
+    send(2).await;
+    let holding = out.next(WAIT).await.expect("detections").body;
+    assert_eq!(holding.frame_id, 2);
+    assert_eq!(near(&holding.detections), 0, "nothing reported at the grasp centre: {:?}", holding.detections);
+    assert_eq!(holding.detections.len(), open.len() - near(&open), "the rest is reported as before");
+    assert_eq!(stats(&actor).await.held_dropped, near(&open) as u64);
+
+    // The person took it: the hand is open again and the same place is reported.
+    mock.publish(&keys::arm_event(&r), &hri_protocol::ArmEvent { motion_id: 3, kind: hri_protocol::ArmEventKind::Released }).await.expect("event");
+    tokio::time::sleep(std::time::Duration::from_millis(300)).await;
+    send(3).await;
+    assert_eq!(out.next(WAIT).await.expect("detections").body.detections, open);
+    actor.stop(None);
+}
+
 #[test]
 fn centroids_of_ground_truth_boxes_lie_near_the_object_centres() {
     let (_dir, ckpt) = tiny_checkpoint();

@@ -175,6 +175,21 @@ async fn execute(myself: &ActorRef<InteractionMsg>, st: &mut InteractionActorSta
                     .in_current_span(),
                 );
             }
+            Action::Classes(req) => {
+                info!(request_id = req.request_id, command = ?req.command, "class registry");
+                let (node, me, timeout) = (st.node.clone(), myself.clone(), Duration::from_millis(st.cfg.timeouts.classes_ms));
+                let svc = keys::classes(&r);
+                tokio::spawn(
+                    async move {
+                        let result = node.query(&svc, &req, timeout).await.map(|e| e.body).map_err(|e| e.to_string());
+                        if let Err(e) = &result {
+                            warn!(request_id = req.request_id, error = %e, "class registry query failed");
+                        }
+                        let _ = me.cast(ev(Event::Classes { request_id: req.request_id, result }));
+                    }
+                    .in_current_span(),
+                );
+            }
             Action::Point(req) => {
                 debug!(id = req.id, "pointing query");
                 let (node, me, timeout) = (st.node.clone(), myself.clone(), Duration::from_millis(st.cfg.timeouts.pointing_ms));

@@ -39,6 +39,10 @@ pub struct Timeouts {
     /// past it the robot says what it is doing (9.5 s: a sentence takes about 0.5 s to
     /// synthesise, so the person never waits 10 s in silence).
     pub silence_ms: u64,
+    /// "undo" or "no, that's wrong" within this long after "I learned X" takes the lesson back.
+    pub undo_window_ms: u64,
+    /// A query to the learner's class registry (forget, undo): from the request to its answer.
+    pub classes_ms: u64,
 }
 
 impl Default for Timeouts {
@@ -57,6 +61,8 @@ impl Default for Timeouts {
             model_update_ms: 15_000,
             perception_wait_ms: 60_000,
             silence_ms: 9_500,
+            undo_window_ms: 30_000,
+            classes_ms: 10_000,
         }
     }
 }
@@ -182,6 +188,19 @@ pub struct Sentences {
     pub nothing_there_move: String,
     /// The person said no to the only object near the pointing ray.
     pub not_that: String,
+    /// "forget the X": asked before the class is dropped.
+    pub forget_confirm: String,
+    pub forgot: String,
+    /// The person said no to `forget_confirm`.
+    pub forget_kept: String,
+    /// "forget the X" of a class the robot does not know.
+    pub forget_unknown: String,
+    /// "undo" right after a lesson: the lesson was taken back.
+    pub undone: String,
+    /// "undo" with no lesson just learned (or a newer one since).
+    pub nothing_to_undo: String,
+    /// The learner refused or did not answer a forget or an undo (`{reason}`).
+    pub classes_failed: String,
 }
 
 impl Default for Sentences {
@@ -222,7 +241,7 @@ impl Default for Sentences {
             sorry_correct: s("Sorry. Point at the object and tell me what it is."),
             nothing_to_confirm: s("I did not ask a question."),
             help: s("You can ask me what I see, point at an object and tell me what it is, \
-                     or ask me to bring you something. Say stop to stop me."),
+                     ask me to bring you something, or to forget an object. Say stop to stop me."),
             not_understood: s("I didn't understand."),
             perception_wait: s("Wait, I can't see the table right now."),
             perception_lost: s("I can't see the table; I am waiting for my perception."),
@@ -242,12 +261,19 @@ impl Default for Sentences {
             bring_from_memory: s("I will bring you the {label} from where you showed it to me."),
             nothing_there_move: s("I still don't see anything where you are pointing. Please move it closer to me and tell me what it is."),
             not_that: s("Then I don't see the {label} where you are pointing. Please point at it again and tell me what it is."),
+            forget_confirm: s("Shall I forget the {label}?"),
+            forgot: s("I forgot the {label}."),
+            forget_kept: s("I will keep the {label}."),
+            forget_unknown: s("I don't know {a_label}, so there is nothing to forget."),
+            undone: s("All right, I took back what I just learned about the {label}."),
+            nothing_to_undo: s("I have not just learned anything, so there is nothing to undo. You can ask me to forget an object."),
+            classes_failed: s("I could not change what I know: {reason}. {next}"),
         }
     }
 }
 
 impl Sentences {
-    fn all(&self) -> [(&'static str, &str); 53] {
+    fn all(&self) -> [(&'static str, &str); 60] {
         [
             ("dont_know", &self.dont_know),
             ("cannot_see", &self.cannot_see),
@@ -302,6 +328,13 @@ impl Sentences {
             ("bring_from_memory", &self.bring_from_memory),
             ("nothing_there_move", &self.nothing_there_move),
             ("not_that", &self.not_that),
+            ("forget_confirm", &self.forget_confirm),
+            ("forgot", &self.forgot),
+            ("forget_kept", &self.forget_kept),
+            ("forget_unknown", &self.forget_unknown),
+            ("undone", &self.undone),
+            ("nothing_to_undo", &self.nothing_to_undo),
+            ("classes_failed", &self.classes_failed),
         ]
     }
 }

@@ -70,6 +70,8 @@ pub fn intent_line(m: &IntentMsg) -> Line {
         Intent::No => "no".into(),
         Intent::Stop => "stop".into(),
         Intent::Help => "help".into(),
+        Intent::Forget { label } => format!("forget {label}"),
+        Intent::Undo => "undo".into(),
         Intent::NotUnderstood { .. } => "not understood".into(),
     };
     line(Who::Person, format!("\"{}\"  [{parsed}]", m.text))

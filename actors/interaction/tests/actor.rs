@@ -58,6 +58,8 @@ fn test_config() -> InteractionConfig {
         model_update_ms: 3_000,
         perception_wait_ms: 3_000,
         silence_ms: 8_000,
+        undo_window_ms: 30_000,
+        classes_ms: 3_000,
     };
     let helix = HelixParams { views: VIEWS, ..HelixParams::default() };
     InteractionConfig { timeouts, helix, tick_ms: 20, perception_stale_ms: 1_500, ..InteractionConfig::default() }
@@ -302,6 +304,22 @@ async fn fig1_dialogue_over_zenoh() {
     for want in ["Learning: learning the multimeter", "Fetching: handing over the multimeter"] {
         assert!(details.iter().any(|d| d.starts_with(want)), "{want} not in {details:#?}");
     }
+
+    // "forget the multimeter": asked first, then the learner's registry is asked over the bus.
+    let (asked_tx, mut asked) = mpsc::unbounded_channel();
+    let _classes = mock
+        .serve(&keys::classes(&r), move |q: ClassesRequest| {
+            let _ = asked_tx.send(q.command.clone());
+            Ok(ClassesReply::Changed { version: 3, change: "forgot multimeter".into() })
+        })
+        .await
+        .expect("serve classes");
+    person(&mock, 5, "forget the multimeter", Intent::Forget { label: "multimeter".into() }).await;
+    until(&mut log, &mut all, said("Shall I forget the multimeter?")).await;
+    assert!(asked.try_recv().is_err(), "not before the yes");
+    person(&mock, 6, "yes", Intent::Yes).await;
+    until(&mut log, &mut all, said("I forgot the multimeter.")).await;
+    assert_eq!(asked.try_recv().ok(), Some(ClassesCommand::Forget { label: "multimeter".into() }));
 
     actor.stop(None);
     handle.await.expect("actor stopped");

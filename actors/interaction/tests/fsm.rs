@@ -111,6 +111,7 @@ impl Rig {
                 Action::Arm(r) => r.validate(),
                 Action::Point(q) => q.validate(),
                 Action::Collect(c) => c.validate(),
+                Action::Classes(q) => q.validate(),
                 Action::State { name, detail } => {
                     InteractionState { state: (*name).into(), detail: detail.clone(), since_ns: 0 }.validate()
                 }
@@ -1032,4 +1033,150 @@ fn nothing_seen_twice_where_the_person_points_asks_for_the_object_closer() {
         ]
     );
     assert_eq!(r.name(), "Idle");
+}
+
+fn classes(a: &[Action]) -> Vec<ClassesRequest> {
+    a.iter().filter_map(|a| if let Action::Classes(q) = a { Some(q.clone()) } else { None }).collect()
+}
+
+fn changed(request_id: u64, version: u64) -> Event {
+    Event::Classes { request_id, result: Ok(ClassesReply::Changed { version, change: "forgot cup".into() }) }
+}
+
+/// Says "Shall I forget the cup?" and lets it be spoken.
+fn asked_to_forget_the_cup() -> Rig {
+    let mut r = Rig::fig1();
+    let out = r.send(intent(Intent::Forget { label: "cup".into() }));
+    assert_eq!(says(&out), ["Shall I forget the cup?"]);
+    assert!(classes(&out).is_empty(), "nothing is forgotten before the person says yes");
+    assert_eq!(r.name(), "ConfirmingForget");
+    r.send(said(say_ids(&out)[0]));
+    r
+}
+
+#[test]
+fn forget_asks_first_and_only_a_yes_reaches_the_learner() {
+    let mut r = asked_to_forget_the_cup();
+    let out = r.send(intent(Intent::Yes));
+    let q = classes(&out);
+    assert_eq!(q.len(), 1);
+    assert_eq!(q[0].command, ClassesCommand::Forget { label: "cup".into() });
+    assert_eq!(r.name(), "ChangingClasses");
+    assert!(says(&r.send(changed(q[0].request_id + 1, 2))).is_empty(), "another request's answer");
+    let out = r.send(changed(q[0].request_id, 2));
+    assert_eq!(says(&out), ["I forgot the cup."]);
+    assert!(!r.d.known().contains("cup"), "the cup is no longer among the classes it can name");
+    assert_eq!(r.d.counters().forgotten, 1);
+
+    let mut r = asked_to_forget_the_cup();
+    let out = r.send(intent(Intent::No));
+    assert_eq!(says(&out), ["I will keep the cup."]);
+    assert!(classes(&out).is_empty());
+    assert_eq!(r.d.counters().forgotten, 0);
+
+    // No answer at all keeps it too, and says so.
+    let mut r = asked_to_forget_the_cup();
+    let out = r.wait(r.cfg.timeouts.confirm_ms + 2 * r.cfg.tick_ms);
+    assert_eq!(says(&out), ["Sorry, waiting for your answer about the cup took too long. I will keep the cup."]);
+    assert!(classes(&out).is_empty());
+
+    let mut r = Rig::fig1();
+    let out = r.send(intent(Intent::Forget { label: "stapler".into() }));
+    assert_eq!(says(&out), ["I don't know a stapler, so there is nothing to forget."]);
+    assert!(classes(&out).is_empty());
+}
+
+#[test]
+fn a_refused_or_unanswered_forget_is_spoken() {
+    let mut r = asked_to_forget_the_cup();
+    let q = classes(&r.send(intent(Intent::Yes)))[0].clone();
+    let refused = Event::Classes { request_id: q.request_id, result: Ok(ClassesReply::Refused { reason: "cup is a base class".into() }) };
+    assert_eq!(says(&r.send(refused)), ["I could not change what I know: cup is a base class. Please ask me again."]);
+    let mut r = asked_to_forget_the_cup();
+    let q = classes(&r.send(intent(Intent::Yes)))[0].clone();
+    let lost = Event::Classes { request_id: q.request_id, result: Err("no answer from learner/classes".into()) };
+    assert_eq!(says(&r.send(lost)), ["I could not change what I know: no answer from learner/classes. Please ask me again."]);
+    let mut r = asked_to_forget_the_cup();
+    r.send(intent(Intent::Yes));
+    let out = r.wait(r.cfg.timeouts.classes_ms + 2 * r.cfg.tick_ms);
+    assert_eq!(says(&out), ["I could not change what I know: the learner did not answer. Please ask me again."]);
+    assert_eq!(r.d.counters().classes_failed, 1);
+}
+
+/// Teaches the multimeter to "I learned multimeter." (model 1 before, 2 after) and lets it be spoken.
+fn just_learned_the_multimeter() -> Rig {
+    let mut r = into("model update");
+    r.send(model(2, &["cell phone", "mouse", "cup", "multimeter"]));
+    let out = r.send(seen_v(2, vec![det("multimeter", 100.0, Some(METER))]));
+    assert_eq!(says(&out), ["I learned multimeter."]);
+    r.finish_speaking();
+    r
+}
+
+#[test]
+fn undo_or_no_right_after_a_lesson_rolls_it_back() {
+    for words in [Intent::Undo, Intent::Wrong, Intent::No] {
+        let mut r = just_learned_the_multimeter();
+        let out = r.send(intent(words.clone()));
+        let q = classes(&out);
+        assert_eq!(q.len(), 1, "{words:?}");
+        assert_eq!(q[0].command, ClassesCommand::Rollback { version: 1 }, "back to the model before the lesson");
+        let out = r.send(changed(q[0].request_id, 3));
+        assert_eq!(says(&out), ["All right, I took back what I just learned about the multimeter."]);
+        assert_eq!(r.d.counters().undone, 1);
+        r.finish_speaking();
+        // Taken back once: a second undo has nothing to take back.
+        let out = r.send(intent(Intent::Undo));
+        assert!(classes(&out).is_empty());
+        assert_eq!(says(&out), ["I have not just learned anything, so there is nothing to undo. You can ask me to forget an object."]);
+    }
+}
+
+#[test]
+fn undo_is_only_for_the_lesson_just_learned() {
+    // Too late.
+    let mut r = just_learned_the_multimeter();
+    r.wait(r.cfg.timeouts.undo_window_ms + r.cfg.tick_ms);
+    let out = r.send(intent(Intent::Undo));
+    assert!(classes(&out).is_empty());
+    assert_eq!(r.name(), "Speaking");
+    // "no" long after is the old apology, not an undo.
+    let mut r = just_learned_the_multimeter();
+    r.wait(r.cfg.timeouts.undo_window_ms + r.cfg.tick_ms);
+    assert_eq!(says(&r.send(intent(Intent::No))), ["Sorry. Point at the object and tell me what it is."]);
+    // Another request came in between.
+    let mut r = just_learned_the_multimeter();
+    r.send(bring("cell phone"));
+    r.send(intent(Intent::Stop));
+    r.finish_speaking();
+    assert!(classes(&r.send(intent(Intent::Undo))).is_empty());
+    // A newer model (a lesson elsewhere) since: undoing would take that back too.
+    let mut r = just_learned_the_multimeter();
+    r.send(model(3, &["cell phone", "mouse", "cup", "multimeter", "pliers"]));
+    assert!(classes(&r.send(intent(Intent::Undo))).is_empty());
+    // Nothing learned at all.
+    let mut r = Rig::fig1();
+    assert!(classes(&r.send(intent(Intent::Undo))).is_empty());
+}
+
+#[test]
+fn forget_and_undo_wait_while_the_robot_is_busy() {
+    let mut r = into("collection");
+    let out = r.send(intent(Intent::Forget { label: "cup".into() }));
+    assert!(classes(&out).is_empty());
+    assert!(says(&out)[0].starts_with("I am busy collecting the multimeter"), "{:?}", says(&out));
+    assert_eq!(r.name(), "Collecting");
+    let out = r.send(intent(Intent::Undo));
+    assert!(classes(&out).is_empty() && says(&out)[0].starts_with("I am busy"));
+}
+
+#[test]
+fn a_forgotten_label_in_detections_of_the_older_model_is_not_named() {
+    let mut r = just_learned_the_multimeter();
+    r.send(model(3, &["cell phone", "mouse", "cup"]));
+    // The detector still runs model 2 for a moment.
+    r.send(seen_v(2, vec![det("multimeter", 100.0, Some(METER)), det("mouse", 300.0, Some(MOUSE))]));
+    assert!(!r.d.known().contains("multimeter"));
+    assert!(r.d.known().contains("mouse"));
+    assert_eq!(says(&r.send(bring("multimeter"))), ["I don't know what a multimeter is."]);
 }

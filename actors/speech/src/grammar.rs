@@ -13,7 +13,7 @@ const COMMANDS: &str = r#"
 <spoken> = [<wake>] [<polite>] <command> [<polite>];
 <wake> = robot | hey robot | okay robot;
 <polite> = please | could you | can you | would you | could you please | can you please | thank you;
-<command> = <bring> | <see> | <this> | <wrong> | <yes> | <no> | <stop> | <help>;
+<command> = <bring> | <see> | <this> | <wrong> | <yes> | <no> | <stop> | <help> | <forget> | <undo>;
 <bring> = (bring | give | fetch | get | hand) [me] [<det>] <label> [here | to me]
         | pick up [<det>] <label>;
 <see> = what do you see | what can you see | what is on the table | tell me what you see;
@@ -23,6 +23,8 @@ const COMMANDS: &str = r#"
 <no> = no | nope | no thanks;
 <stop> = stop | stop moving | halt | stop it;
 <help> = help | help me | what can you do;
+<forget> = forget [about] [<det>] <label>;
+<undo> = undo | undo that | undo the last lesson | take that back;
 <det> = the | a | an | my | this | that;
 "#;
 

@@ -114,6 +114,10 @@ fn label_of(toks: &[String]) -> Option<String> {
             break;
         }
     }
+    // A determiner alone ("bring me the", "forget the") names nothing.
+    if toks.len() == 1 && DETERMINERS.contains(&toks[0].as_str()) {
+        return None;
+    }
     let label = toks.join(" ");
     check_label("label", &label).ok().map(|()| label)
 }
@@ -129,6 +133,13 @@ fn parse_core(t: &[String]) -> Option<Intent> {
     }
     if words(&["help"]) || words(&["help", "me"]) || words(&["what", "can", "you", "do"]) || words(&["how", "does", "this", "work"]) {
         return Some(Intent::Help);
+    }
+    if starts(t, &["forget"]) {
+        let rest = strip_prefix(&t[1..], &[&["about"]]).unwrap_or(&t[1..]);
+        return label_of(rest).map(|label| Intent::Forget { label });
+    }
+    if words(&["undo"]) || words(&["undo", "that"]) || words(&["undo", "it"]) || words(&["undo", "the", "last", "lesson"]) || words(&["take", "that", "back"]) {
+        return Some(Intent::Undo);
     }
     let see = [
         &["what", "do", "you", "see"][..],
@@ -249,6 +260,11 @@ mod tests {
             ("please stop moving", Intent::Stop),
             ("help", Intent::Help),
             ("what can you do", Intent::Help),
+            ("forget the multimeter", Intent::Forget { label: "multimeter".into() }),
+            ("robot, please forget about the rubik's cube", Intent::Forget { label: "rubik's cube".into() }),
+            ("undo", Intent::Undo),
+            ("undo that, please", Intent::Undo),
+            ("take that back", Intent::Undo),
         ];
         for (text, want) in cases {
             assert_eq!(parse(text), want, "{text:?}");
@@ -257,7 +273,7 @@ mod tests {
 
     #[test]
     fn everything_else_is_not_understood_with_its_text() {
-        for text in ["", "   ", "the weather is nice", "bring me", "this is", "bring me the 99", "blorp fnargle", "$$$ !!!"] {
+        for text in ["", "   ", "the weather is nice", "bring me", "this is", "forget", "forget the", "bring me the", "this is a", "bring me the 99", "blorp fnargle", "$$$ !!!"] {
             let got = parse(text);
             assert!(matches!(&got, Intent::NotUnderstood { .. }), "{text:?} -> {got:?}");
             assert!(got.validate().is_ok(), "{text:?}");

@@ -15,11 +15,13 @@ use hri_protocol::{
     CollectionStatus, Detection, Detections, Intent, LearnPhase, LearnerStatus, ModelUpdate, PointedObject,
     PointingOutcome, PointingRequest, PointingTarget, Say, Spoken, SpokenOutcome,
 };
+pub use hri_protocol::{ClassesReply, ClassesRequest};
 use nalgebra::Point3;
 
 use crate::config::{render, with_article, InteractionConfig};
 
 mod arm;
+mod classes;
 mod fetch;
 mod perception;
 mod show;
@@ -64,6 +66,8 @@ pub enum Event {
     Pointing { request_id: u64, result: Result<PointingTarget, String> },
     Collection(CollectionStatus),
     Learner(LearnerStatus),
+    /// The answer to [`Action::Classes`] `request_id`.
+    Classes { request_id: u64, result: Result<ClassesReply, String> },
 }
 
 /// What the shell does for the machine.
@@ -77,6 +81,8 @@ pub enum Action {
     Point(PointingRequest),
     /// Publish on `keys::collect`.
     Collect(CollectRequest),
+    /// Query `keys::classes` (the learner's registry); the reply comes back as [`Event::Classes`].
+    Classes(ClassesRequest),
     /// Publish `InteractionState` on `keys::interaction_state`.
     State { name: &'static str, detail: String },
 }
@@ -126,6 +132,33 @@ pub enum FetchStep {
     HandingOver { motion: u64 },
 }
 
+/// A change of what the robot knows, asked of the learner's registry.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ClassChange {
+    Forget { label: String },
+    /// Back to registry version `to`, the one before the lesson of `label`.
+    Undo { label: String, to: u64 },
+}
+
+impl ClassChange {
+    pub fn label(&self) -> &str {
+        match self {
+            ClassChange::Forget { label } | ClassChange::Undo { label, .. } => label,
+        }
+    }
+}
+
+/// The last lesson, while "undo" can take it back.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LastLesson {
+    pub label: String,
+    /// Model (registry) versions before and after it.
+    pub before: u64,
+    pub after: u64,
+    /// When "I learned X" was said (ms).
+    pub at: u64,
+}
+
 /// The dialogue's state; every waiting state has the deadline (ms) of its wait.
 #[derive(Debug, Clone, PartialEq)]
 pub enum State {
@@ -164,6 +197,10 @@ pub enum State {
     },
     /// Pick, then hand over.
     Fetching { label: String, step: FetchStep, deadline: u64 },
+    /// "Shall I forget the X?" asked (`asking` until it has been spoken).
+    ConfirmingForget { label: String, asking: Option<u64>, deadline: u64 },
+    /// A forget or an undo sent to the learner's registry.
+    ChangingClasses { request: u64, change: ClassChange, deadline: u64 },
 }
 
 /// Where a lesson is, as the learner and the detector report it (the Learning state's detail).
@@ -213,6 +250,8 @@ impl State {
             State::Collecting { .. } => "Collecting",
             State::Learning { .. } => "Learning",
             State::Fetching { .. } => "Fetching",
+            State::ConfirmingForget { .. } => "ConfirmingForget",
+            State::ChangingClasses { .. } => "ChangingClasses",
         }
     }
 
@@ -227,7 +266,9 @@ impl State {
             | State::StartingCollection { deadline, .. }
             | State::Collecting { deadline, .. }
             | State::Learning { deadline, .. }
-            | State::Fetching { deadline, .. } => Some(*deadline),
+            | State::Fetching { deadline, .. }
+            | State::ConfirmingForget { deadline, .. }
+            | State::ChangingClasses { deadline, .. } => Some(*deadline),
         }
     }
 
@@ -266,6 +307,11 @@ impl State {
                 FetchStep::Picking { grasped: true, .. } => format!("lifting the {label}"),
                 FetchStep::HandOverRequested { .. } | FetchStep::HandingOver { .. } => format!("handing over the {label}"),
             },
+            State::ConfirmingForget { label, .. } => format!("asking whether to forget the {label}"),
+            State::ChangingClasses { change: ClassChange::Forget { label }, .. } => format!("forgetting the {label}"),
+            State::ChangingClasses { change: ClassChange::Undo { label, to }, .. } => {
+                format!("taking back the lesson about the {label} (back to model {to})")
+            }
         }
     }
 
@@ -342,6 +388,10 @@ pub struct Counters {
     pub collection_retries: u64,
     /// Fetches of a taught object found where it was taught, not by its label.
     pub fetched_by_memory: u64,
+    /// Classes forgotten and lessons taken back by voice, and such changes that failed.
+    pub forgotten: u64,
+    pub undone: u64,
+    pub classes_failed: u64,
 }
 
 /// The interaction controller: state plus what it knows of the world.
@@ -370,6 +420,8 @@ pub struct Dialogue {
     denied: u32,
     /// Requests the learner resumed after its restart, with their labels.
     resumed: BTreeMap<u64, String>,
+    /// The last lesson, for "undo".
+    last_lesson: Option<LastLesson>,
     published: Option<(&'static str, String)>,
     request: u64,
     counters: Counters,
@@ -397,6 +449,7 @@ impl Dialogue {
             nothing_there: 0,
             denied: 0,
             resumed: BTreeMap::new(),
+            last_lesson: None,
             published: None,
             request: 0,
             counters: Counters::default(),
@@ -449,6 +502,7 @@ impl Dialogue {
             Event::Pointing { request_id, result } => self.on_pointing(request_id, result),
             Event::Collection(c) => self.on_collection(c),
             Event::Learner(l) => self.on_learner(l),
+            Event::Classes { request_id, result } => self.on_classes_reply(request_id, result),
         }
         self.publish_state();
         std::mem::take(&mut self.out)

@@ -54,7 +54,15 @@ impl Dialogue {
             return;
         }
         let table = &self.cfg.table;
-        self.detections = d.detections.into_iter().filter(|x| x.centroid.is_none_or(|c| table.contains(&c))).collect();
+        // Made with a model older than the latest one: a label that model no longer has (a
+        // class just forgotten or taken back) is not named until the detector swaps heads.
+        let (stale, known) = (d.model_version < self.model_version, &self.known);
+        self.detections = d
+            .detections
+            .into_iter()
+            .filter(|x| x.centroid.is_none_or(|c| table.contains(&c)))
+            .filter(|x| !stale || x.label == hri_protocol::UNKNOWN_OBJECT || known.contains(&x.label))
+            .collect();
         self.last_detections = Some(self.now);
         if let State::Learning { model_version: Some(v), .. } = &self.state {
             if d.model_version >= *v {

@@ -19,6 +19,10 @@ impl Dialogue {
                 *deadline = self.now + self.cfg.timeouts.confirm_ms;
             }
             State::Learning { announcing, .. } if *announcing == Some(s.id) => *announcing = None,
+            State::ConfirmingForget { asking, deadline, .. } if *asking == Some(s.id) => {
+                *asking = None;
+                *deadline = self.now + self.cfg.timeouts.confirm_ms;
+            }
             _ => {}
         }
     }
@@ -56,6 +60,26 @@ impl Dialogue {
             }
             Intent::Yes | Intent::No if matches!(self.state, State::Confirming { .. }) => {
                 self.confirm(intent == Intent::Yes);
+            }
+            Intent::Yes | Intent::No | Intent::Wrong if matches!(self.state, State::ConfirmingForget { .. }) => {
+                self.forget_answer(intent == Intent::Yes);
+            }
+            // "no, that's wrong" right after "I learned X": the lesson is taken back.
+            Intent::Wrong | Intent::No if idle_like && self.undoable().is_some() => self.undo(),
+            Intent::Undo | Intent::Forget { .. } if !idle_like => {
+                self.counters.busy_refusals += 1;
+                let what = self.state.detail();
+                self.say(&s.busy, &[("what", &what)]);
+            }
+            Intent::Undo => {
+                self.counters.requests += 1;
+                self.undo();
+            }
+            Intent::Forget { label } => {
+                self.request += 1;
+                self.counters.requests += 1;
+                self.last_lesson = None;
+                self.forget(label);
             }
             Intent::Yes => {
                 if idle_like {
@@ -100,6 +124,8 @@ impl Dialogue {
     pub(super) fn start_request(&mut self, request: Intent) {
         self.request += 1;
         self.counters.requests += 1;
+        // "undo" is about the lesson just learned, not one before another request.
+        self.last_lesson = None;
         if !self.perception_ok {
             self.told_lost = true;
             let t = self.sentences().perception_wait.clone();

@@ -231,8 +231,10 @@ impl Dialogue {
     }
 
     pub(super) fn learned(&mut self) {
-        let State::Learning { teach, helix, announcing, request, .. } = &self.state else { return };
+        let State::Learning { teach, helix, announcing, request, since_version, done_version, model_version, .. } = &self.state else { return };
         let (label, helix_running, cut) = (teach.label.clone(), helix.is_some(), announcing.is_some());
+        let after = model_version.or(*done_version).unwrap_or(self.model_version);
+        self.last_lesson = (*since_version < after).then(|| LastLesson { label: label.clone(), before: *since_version, after, at: self.now });
         let resumed = request.is_some_and(|r| self.resumed.remove(&r).is_some());
         self.taught.retain(|(l, _)| *l != label);
         self.taught.push((label.clone(), teach.target));

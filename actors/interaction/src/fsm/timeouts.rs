@@ -63,6 +63,15 @@ impl Dialogue {
                 let what = format!("fetching the {label}");
                 self.speak(&s.timeout, &[("what", &what), ("next", next)]);
             }
+            State::ConfirmingForget { label, .. } => {
+                let what = format!("waiting for your answer about the {label}");
+                self.speak(&s.timeout, &[("what", &what), ("next", &render(&s.forget_kept, &[("label", &label)]))]);
+            }
+            State::ChangingClasses { change, .. } => {
+                self.counters.classes_failed += 1;
+                let label = change.label().to_owned();
+                self.speak(&s.classes_failed, &[("label", &label), ("reason", "the learner did not answer"), ("next", &s.next_ask)]);
+            }
         }
     }
 }
