@@ -1,5 +1,6 @@
-//! `hri classes`: what the robot knows, asked of the live learner over the bus; forget and
-//! roll back make new versions that the detector takes at once.
+//! `hri classes`: what the robot knows, asked of the live learner over the bus; forget, roll
+//! back and import make new versions that the detector takes at once; export writes a class
+//! to a file another installation imports.
 
 use std::path::PathBuf;
 use std::time::Duration;
@@ -24,10 +25,18 @@ pub enum ClassesCmd {
     Forget { label: String },
     /// A new version with the classes of VERSION (one `list` shows).
     Rollback { version: u64 },
+    /// The versions that taught, forgot or imported LABEL, or rolled it in or out.
+    History { label: String },
+    /// Writes the taught class LABEL (its features and lessons) to FILE, for `import` on
+    /// another installation with the same detector checkpoint.
+    Export { label: String, file: PathBuf },
+    /// A new version with the class in FILE (made by `export`), trained here.
+    Import { file: PathBuf },
 }
 
-/// How long the learner may take to answer (a forget or rollback writes the head).
-const TIMEOUT: Duration = Duration::from_secs(10);
+/// How long the learner may take to answer (a forget or rollback writes the head; an import
+/// trains the class).
+const TIMEOUT: Duration = Duration::from_secs(30);
 
 pub async fn run(cfg: zenoh::Config, robot: RobotId, cmd: ClassesCmd) -> Result<()> {
     let command = match &cmd {
@@ -35,6 +44,15 @@ pub async fn run(cfg: zenoh::Config, robot: RobotId, cmd: ClassesCmd) -> Result<
         ClassesCmd::Show { label, .. } => ClassesCommand::Show { label: label.clone() },
         ClassesCmd::Forget { label } => ClassesCommand::Forget { label: label.clone() },
         ClassesCmd::Rollback { version } => ClassesCommand::Rollback { version: *version },
+        ClassesCmd::History { label } => ClassesCommand::History { label: label.clone() },
+        ClassesCmd::Export { label, .. } => ClassesCommand::Export { label: label.clone() },
+        ClassesCmd::Import { file } => {
+            let bytes = std::fs::read(file).with_context(|| format!("reading {}", file.display()))?;
+            if bytes.is_empty() || bytes.len() > hri_protocol::MAX_EXPORT_BYTES {
+                bail!("{}: {} bytes; an export file has 1 to {}", file.display(), bytes.len(), hri_protocol::MAX_EXPORT_BYTES);
+            }
+            ClassesCommand::Import { file: bytes }
+        }
     };
     let bus = Bus::open(cfg, robot.clone()).await.context("cannot open a Zenoh session (is `hri run` or `hri demo` running?)")?;
     let node = bus.node("classes-tool")?;
@@ -57,6 +75,13 @@ pub async fn run(cfg: zenoh::Config, robot: RobotId, cmd: ClassesCmd) -> Result<
                     println!("wrote {}", p.display());
                 }
             }
+            Ok(())
+        }
+        (ClassesReply::Exported { file: bytes, .. }, ClassesCmd::Export { file, .. }) => {
+            let tmp = file.with_extension("part");
+            std::fs::write(&tmp, &bytes).with_context(|| format!("writing {}", tmp.display()))?;
+            std::fs::rename(&tmp, &file).with_context(|| format!("renaming {} to {}", tmp.display(), file.display()))?;
+            println!("wrote {} ({} bytes)", file.display(), bytes.len());
             Ok(())
         }
         _ => Ok(()),
@@ -96,6 +121,14 @@ pub fn render(reply: &ClassesReply) -> String {
         }
         ClassesReply::Changed { version, change } => s += &format!("{change}: now version {version}\n"),
         ClassesReply::Refused { reason } => s += &format!("refused: {reason}\n"),
+        ClassesReply::History { label, versions } => {
+            s += &format!("{label}: {} version(s) changed it (newest first)\n", versions.len());
+            for v in versions {
+                let parent = v.parent.map_or_else(String::new, |p| format!(" (from {p})"));
+                s += &format!("  {:>6}{parent}: {}\n", v.version, v.change);
+            }
+        }
+        ClassesReply::Exported { label, file } => s += &format!("{label}: export of {} bytes\n", file.len()),
     }
     s
 }

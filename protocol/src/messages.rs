@@ -797,7 +797,10 @@ pub struct ClassesRequest {
     pub request_id: u64,
     pub command: ClassesCommand,
 }
-message!(ClassesRequest, "ClassesRequest", SizeClass::Control);
+message!(ClassesRequest, "ClassesRequest", SizeClass::Bulk);
+
+/// Largest class export file (`hri classes export` / `import`).
+pub const MAX_EXPORT_BYTES: usize = 16 * 1024 * 1024;
 
 /// What `hri classes` asks.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -810,13 +813,27 @@ pub enum ClassesCommand {
     Forget { label: String },
     /// A new version with the classes of `version`.
     Rollback { version: u64 },
+    /// The versions that changed whether or how `label` is known, newest first.
+    History { label: String },
+    /// A self-contained file of the taught class `label` (its positives and lessons) that
+    /// another installation with the same trunk imports.
+    Export { label: String },
+    /// A new version with the class of an export file, trained here against this
+    /// installation's negatives.
+    Import { file: Vec<u8> },
 }
 
 impl Validate for ClassesRequest {
     fn validate(&self) -> Result<(), ValidationError> {
         match &self.command {
-            ClassesCommand::Show { label } | ClassesCommand::Forget { label } => check_label("command.label", label),
-            ClassesCommand::List | ClassesCommand::Rollback { .. } => Ok(()),
+            ClassesCommand::Show { label }
+            | ClassesCommand::Forget { label }
+            | ClassesCommand::History { label }
+            | ClassesCommand::Export { label } => check_label("command.label", label),
+            ClassesCommand::Import { file } if file.is_empty() || file.len() > MAX_EXPORT_BYTES => {
+                Err(ValidationError::new("command.file", format!("{} bytes, 1 to {MAX_EXPORT_BYTES}", file.len())))
+            }
+            ClassesCommand::List | ClassesCommand::Rollback { .. } | ClassesCommand::Import { .. } => Ok(()),
         }
     }
 }
@@ -868,6 +885,10 @@ pub enum ClassesReply {
     Changed { version: u64, change: String },
     /// Nothing changed, and why.
     Refused { reason: String },
+    /// The versions of [`ClassesCommand::History`].
+    History { label: String, versions: Vec<VersionSummary> },
+    /// The file of [`ClassesCommand::Export`].
+    Exported { label: String, file: Vec<u8> },
 }
 message!(ClassesReply, "ClassesReply", SizeClass::Bulk);
 
@@ -905,6 +926,18 @@ impl Validate for ClassesReply {
             }
             ClassesReply::Changed { change, .. } => check_text("change", change),
             ClassesReply::Refused { reason } => check_text("reason", reason),
+            ClassesReply::History { label, versions } => {
+                check_label("label", label)?;
+                long("versions", versions.len())?;
+                versions.iter().try_for_each(|v| check_text("versions.change", &v.change))
+            }
+            ClassesReply::Exported { label, file } => {
+                check_label("label", label)?;
+                if file.is_empty() || file.len() > MAX_EXPORT_BYTES {
+                    return Err(ValidationError::new("file", format!("{} bytes, 1 to {MAX_EXPORT_BYTES}", file.len())));
+                }
+                Ok(())
+            }
         }
     }
 }

@@ -21,15 +21,7 @@ pub fn answer(core: &mut Learner, command: &ClassesCommand) -> (ClassesReply, Op
                     .map(|c| ClassSummary { label: c.name.clone(), base: c.base, lessons: c.lessons.len() as u32 })
                     .take(MAX_REGISTRY_ENTRIES)
                     .collect();
-                let versions = versions
-                    .into_iter()
-                    .take(MAX_REGISTRY_ENTRIES)
-                    .map(|v| VersionSummary {
-                        version: v.version,
-                        parent: v.parent,
-                        change: fit_text(&v.change.map_or_else(|| "(before version history)".to_owned(), |c| c.to_string())),
-                    })
-                    .collect();
+                let versions = versions.into_iter().take(MAX_REGISTRY_ENTRIES).map(summary).collect();
                 (ClassesReply::Registry { version: m.version, classes, versions }, None)
             }
             Err(e) => (refused(&e), None),
@@ -69,6 +61,31 @@ pub fn answer(core: &mut Learner, command: &ClassesCommand) -> (ClassesReply, Op
         }
         ClassesCommand::Forget { label } => changed(core.forget(label), Change::Forgot { label: label.clone() }),
         ClassesCommand::Rollback { version } => changed(core.rollback(*version), Change::RolledBack { to: *version }),
+        ClassesCommand::History { label } => match core.history(label) {
+            Ok(v) if v.is_empty() => (refused(&format!("no version kept taught, forgot or imported {label:?}")), None),
+            Ok(v) => (ClassesReply::History { label: label.clone(), versions: v.into_iter().take(MAX_REGISTRY_ENTRIES).map(summary).collect() }, None),
+            Err(e) => (refused(&e), None),
+        },
+        ClassesCommand::Export { label } => match core.export(label) {
+            Ok(file) => (ClassesReply::Exported { label: label.clone(), file }, None),
+            Err(e) => (refused(&e), None),
+        },
+        ClassesCommand::Import { file } => match core.import(file, &mut |_| {}) {
+            Ok(out) => {
+                let change = core.versions().ok().and_then(|v| v.into_iter().find(|v| v.version == out.update.version)).and_then(|v| v.change);
+                let text = change.map_or_else(|| "imported".to_owned(), |c| c.to_string());
+                (ClassesReply::Changed { version: out.update.version, change: fit_text(&text) }, Some(out.update))
+            }
+            Err(e) => (refused(&e), None),
+        },
+    }
+}
+
+fn summary(v: crate::learner::VersionInfo) -> VersionSummary {
+    VersionSummary {
+        version: v.version,
+        parent: v.parent,
+        change: fit_text(&v.change.map_or_else(|| "(before version history)".to_owned(), |c| c.to_string())),
     }
 }
 

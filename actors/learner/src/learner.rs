@@ -19,6 +19,7 @@ use crate::fsio::{self, Features};
 use crate::head::{self, RowReport};
 use crate::sampler;
 use crate::crops::Augment;
+use crate::export::{ClassExport, ExportedLesson, EXPORT_FORMAT};
 use crate::store::{registry_name, Change, ClassRecord, FileRef, Lesson, LoadReport, Loaded, Registry, Store, COMPLETED_KEPT, REGISTRY_FORMAT};
 
 /// Name of head row 0 in model updates.
@@ -109,6 +110,8 @@ pub struct Learner {
 struct Origin {
     crops: usize,
     thumbnails: Vec<String>,
+    /// An imported class: the robots that taught it in the exporting installation.
+    imported_from: Option<String>,
 }
 
 /// Crops of a lesson kept as PNG thumbnails.
@@ -220,7 +223,7 @@ impl Learner {
     pub fn teach(&mut self, req: &TeachRequest, progress: &mut dyn FnMut(LearnPhase)) -> Result<TeachOutcome, LearnerError> {
         self.check(req)?;
         progress(LearnPhase::Extracting);
-        let origin = Origin { crops: req.crops.len(), thumbnails: self.write_thumbnails(req)? };
+        let origin = Origin { crops: req.crops.len(), thumbnails: self.write_thumbnails(req)?, imported_from: None };
         let crops: Vec<TeachCrop> = req.crops.iter().map(teach_crop).collect::<Result<_, _>>()?;
         let mut feats = augmented_features(&self.detector, &crops, self.cfg.crop_scale, &self.cfg.augment, &[])?;
         let mut scene = SceneSamples::empty(feats.dim);
@@ -249,7 +252,7 @@ impl Learner {
         scene: &SceneSamples,
         progress: &mut dyn FnMut(LearnPhase),
     ) -> Result<TeachOutcome, LearnerError> {
-        let origin = Origin { crops: feats.rows() / self.cfg.augment.copies().max(1), thumbnails: Vec::new() };
+        let origin = Origin { crops: feats.rows() / self.cfg.augment.copies().max(1), thumbnails: Vec::new(), imported_from: None };
         self.train(request_id, label, correction_of, feats, scene, origin, progress)
     }
 
@@ -408,7 +411,10 @@ impl Learner {
         next.classes[row - 1].lessons.push(Lesson {
             version: next.version,
             request_id,
-            robot: self.robot.clone(),
+            robot: match &origin.imported_from {
+                Some(from) => format!("{} (import of {from})", self.robot),
+                None => self.robot.clone(),
+            },
             stamp_ns: hri_protocol::envelope::now_ns(),
             correction_of: correction_of.map(str::to_owned),
             crops: origin.crops,
@@ -418,7 +424,10 @@ impl Learner {
         if next.completed.len() > COMPLETED_KEPT {
             next.completed.remove(0);
         }
-        let change = Change::Taught { label: label.to_owned(), request_id, correction_of: correction_of.map(str::to_owned) };
+        let change = match origin.imported_from {
+            Some(from) => Change::Imported { label: label.to_owned(), from },
+            None => Change::Taught { label: label.to_owned(), request_id, correction_of: correction_of.map(str::to_owned) },
+        };
         self.commit(&mut next, Some(row), false, change)?;
         self.model = next;
         Ok(TeachOutcome { update: self.model_update(), row, plan, report, p_draw, drawn_rows, negatives: negatives.rows() })
@@ -500,6 +509,93 @@ impl Learner {
             }
         }
         Ok(out)
+    }
+
+    /// The versions that taught, forgot or imported `label`, or (a rollback, a restart) made it
+    /// appear or disappear, newest first.
+    pub fn history(&self, label: &str) -> Result<Vec<VersionInfo>, LearnerError> {
+        let Some(store) = self.store.as_ref() else { return Ok(Vec::new()) };
+        let mut all = Vec::new();
+        for (_, path) in store.registries()? {
+            match store.read_registry(&path) {
+                Ok(r) => {
+                    let has = r.classes.iter().any(|c| c.name == label);
+                    all.push((VersionInfo { version: r.version, parent: r.parent, change: r.change }, has));
+                }
+                Err(e) => tracing::warn!(registry = %path.display(), error = %e, "unreadable version left out of the history"),
+            }
+        }
+        let had = |v: Option<u64>| v.and_then(|v| all.iter().find(|(i, _)| i.version == v)).map(|(_, has)| *has);
+        let names = |c: &Option<Change>| match c {
+            Some(Change::Taught { label: l, .. } | Change::Forgot { label: l } | Change::Imported { label: l, .. }) => l == label,
+            _ => false,
+        };
+        Ok(all
+            .iter()
+            .filter(|(i, has)| names(&i.change) || had(i.parent).is_some_and(|before| before != *has))
+            .map(|(i, _)| i.clone())
+            .collect())
+    }
+
+    /// The export file of the taught class `label`: its positives and lessons with thumbnails.
+    pub fn export(&self, label: &str) -> Result<Vec<u8>, LearnerError> {
+        let Some(row) = self.model.row_of(label) else {
+            return Err(LearnerError::rejected(format!("there is no class {label:?} to export")));
+        };
+        let c = &self.model.classes[row - 1];
+        if c.base {
+            return Err(LearnerError::rejected(format!("{label:?} is a class of the shipped model, which every installation has")));
+        }
+        let dir = self.cfg.data_dir.clone();
+        let lessons = c
+            .lessons
+            .iter()
+            .map(|l| ExportedLesson {
+                version: l.version,
+                request_id: l.request_id,
+                robot: l.robot.clone(),
+                stamp_ns: l.stamp_ns,
+                correction_of: l.correction_of.clone(),
+                crops: l.crops,
+                thumbnails: l.thumbnails.iter().filter_map(|t| std::fs::read(dir.join(t)).ok()).collect(),
+            })
+            .collect();
+        let positives = &self.model.positives[row - 1];
+        ClassExport {
+            format: EXPORT_FORMAT.into(),
+            protocol: hri_protocol::PROTOCOL_VERSION,
+            trunk: self.trunk.clone(),
+            feature_dim: positives.dim,
+            label: label.to_owned(),
+            positives: positives.data.clone(),
+            lessons,
+        }
+        .encode()
+    }
+
+    /// A new version with the class of export `file`, trained against this installation's
+    /// negatives (a known label gets the file's positives added, as a lesson would).
+    pub fn import(&mut self, file: &[u8], progress: &mut dyn FnMut(LearnPhase)) -> Result<TeachOutcome, LearnerError> {
+        let e = ClassExport::decode(file, &self.trunk, self.model.head.cols)?;
+        let feats = e.features()?;
+        let request_id = hri_protocol::envelope::now_ns();
+        let thumbnails = match self.store.as_mut() {
+            Some(store) => {
+                let mut out = Vec::new();
+                let pngs = e.lessons.iter().flat_map(|l| l.thumbnails.iter()).take(LESSON_THUMBNAILS);
+                for (i, png) in pngs.enumerate() {
+                    let rel = format!("lessons/import-{request_id:020}/crop-{i}.png");
+                    store.write_file(&rel, png)?;
+                    out.push(rel);
+                }
+                out
+            }
+            None => Vec::new(),
+        };
+        let crops = e.lessons.iter().map(|l| l.crops).sum();
+        let origin = Origin { crops, thumbnails, imported_from: Some(e.robots()) };
+        let scene = SceneSamples::empty(feats.dim);
+        self.train(request_id, &e.label, None, &feats, &scene, origin, progress)
     }
 
     /// Writes `m`: the changed class's positives (or, with `all`, every bank and positives
@@ -790,6 +886,7 @@ pub fn scene_samples(det: &Detector, img: &RgbImage, object: &BBox, extra: &[BBo
             on.push(*b);
         }
     }
+    away.extend(table_boxes(object, img.width as f32, img.height as f32, SCENE_TABLE_BOXES));
     let n_on = on.len();
     // The object and its proposals first, then the negatives: one trunk pass for all of them.
     let boxes: Vec<BBox> = std::iter::once(*object).chain(on).chain(away).collect();
@@ -803,6 +900,35 @@ pub fn scene_samples(det: &Detector, img: &RgbImage, object: &BBox, extra: &[BBo
         }
     }
     Ok((pos, neg))
+}
+
+/// Boxes of the object's size elsewhere in the scene, as negatives.
+pub const SCENE_TABLE_BOXES: usize = 24;
+
+/// Up to `n` copies of `object`'s box moved by whole box sizes to where they do not touch it,
+/// nearest first: mostly bare table at the object's scale. The localization layer proposes
+/// objects, rarely bare table, so without them a class learned from crops with their table
+/// around wins on the empty table where the object stood once it has been taken away.
+pub fn table_boxes(object: &BBox, width: f32, height: f32, n: usize) -> Vec<BBox> {
+    let (w, h) = (object.width(), object.height());
+    if w < 4.0 || h < 4.0 || n == 0 {
+        return Vec::new();
+    }
+    let reach = 6i32;
+    let mut out: Vec<(i32, BBox)> = Vec::new();
+    for j in -reach..=reach {
+        for i in -reach..=reach {
+            let (x1, y1) = (object.x1 + i as f32 * w, object.y1 + j as f32 * h);
+            let b = BBox { x1, y1, x2: x1 + w, y2: y1 + h };
+            let inside = x1 >= 0.0 && y1 >= 0.0 && b.x2 <= width && b.y2 <= height;
+            let apart = b.x1 >= object.x2 || b.x2 <= object.x1 || b.y1 >= object.y2 || b.y2 <= object.y1;
+            if inside && apart {
+                out.push((i * i + j * j, b));
+            }
+        }
+    }
+    out.sort_by_key(|(d, _)| *d);
+    out.into_iter().take(n).map(|(_, b)| b).collect()
 }
 
 /// Copies (times `hard_negative_copies`) of the scene's rival objects and of the object's
@@ -942,6 +1068,22 @@ pub fn load_or_build_base_bank(det: &Detector, dir: &Path, cfg: &LearnerConfig, 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn table_boxes_are_the_objects_size_apart_from_it_inside_the_image_nearest_first() {
+        let object = BBox { x1: 100.0, y1: 50.0, x2: 120.0, y2: 60.0 };
+        let boxes = table_boxes(&object, 200.0, 100.0, 24);
+        assert_eq!(boxes.len(), 24);
+        for b in &boxes {
+            assert!((b.width() - 20.0).abs() < 1e-4 && (b.height() - 10.0).abs() < 1e-4, "{b:?}");
+            assert!(b.x1 >= 0.0 && b.y1 >= 0.0 && b.x2 <= 200.0 && b.y2 <= 100.0, "{b:?}");
+            assert_eq!(hri_models::boxes::iou(b, &object), 0.0, "{b:?}");
+        }
+        // The eight neighbours come first.
+        assert!(boxes[..8].iter().all(|b| (b.x1 - 100.0).abs() <= 20.0 && (b.y1 - 50.0).abs() <= 10.0), "{boxes:?}");
+        assert!(table_boxes(&BBox { x1: 0.0, y1: 0.0, x2: 200.0, y2: 100.0 }, 200.0, 100.0, 24).is_empty(), "no room");
+        assert!(table_boxes(&object, 200.0, 100.0, 0).is_empty());
+    }
 
     #[test]
     fn a_bank_file_round_trips_and_damage_is_refused() {

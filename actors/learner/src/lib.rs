@@ -9,6 +9,7 @@ pub mod classes;
 pub mod config;
 pub mod crops;
 pub mod error;
+pub mod export;
 pub mod fsio;
 pub mod head;
 pub mod learner;

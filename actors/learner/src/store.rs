@@ -43,6 +43,8 @@ pub enum Change {
     Forgot { label: String },
     /// The classes, head and samples of an older version, restored.
     RolledBack { to: u64 },
+    /// A class from an export file (`from`: the robots that taught it there).
+    Imported { label: String, from: String },
 }
 
 impl std::fmt::Display for Change {
@@ -55,6 +57,7 @@ impl std::fmt::Display for Change {
             }
             Change::Forgot { label } => write!(f, "forgot {label}"),
             Change::RolledBack { to } => write!(f, "rolled back to version {to}"),
+            Change::Imported { label, from } => write!(f, "imported {label} (taught on {from})"),
         }
     }
 }

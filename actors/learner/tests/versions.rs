@@ -73,6 +73,63 @@ fn forgetting_and_rolling_back_make_new_versions_and_keep_the_history() -> Resul
     Ok(())
 }
 
+/// A class's history names the versions that taught, forgot or rolled it in or out; its export
+/// file makes another installation know it (trained there, provenance kept); a damaged file, a
+/// shipped class or an unknown one changes nothing.
+#[test]
+fn a_class_has_a_history_and_moves_to_another_installation_by_its_export_file() -> Result<(), LearnerError> {
+    let dir = tempfile::tempdir().map_err(|e| LearnerError::io("tmp", e))?;
+    let (mut a, _) = Learner::open(config(dir.path()))?;
+    a.set_robot("wam1");
+    a.teach(&teach(1, "multimeter", [220, 220, 20], 6), &mut |_| {})?;
+    let taught = a.model().version;
+    a.teach(&teach(2, "pliers", [20, 220, 220], 6), &mut |_| {})?;
+    a.forget("multimeter")?;
+    a.rollback(taught + 1)?;
+    let history: Vec<u64> = a.history("multimeter")?.iter().map(|v| v.version).collect();
+    assert_eq!(history, [taught + 3, taught + 2, taught], "rolled back in, forgotten, taught; not the pliers' lesson");
+    assert!(a.history("unicorn")?.is_empty());
+
+    let file = a.export("multimeter")?;
+    for (what, r) in [("a shipped class", a.export("cup")), ("an unknown one", a.export("unicorn"))] {
+        assert!(matches!(r, Err(LearnerError::Rejected(_))), "{what}: {r:?}");
+    }
+
+    let other = tempfile::tempdir().map_err(|e| LearnerError::io("tmp", e))?;
+    let (mut b, _) = Learner::open(config(other.path()))?;
+    b.set_robot("wam2");
+    let before = b.model().version;
+    let mut damaged = file.clone();
+    let at = damaged.len() / 2;
+    damaged[at] ^= 0x55;
+    for (what, bytes) in [("damaged", damaged.as_slice()), ("truncated", &file[..file.len() - 9]), ("not an export", b"hello".as_slice())] {
+        let r = b.import(bytes, &mut |_| {});
+        assert!(matches!(&r, Err(LearnerError::Rejected(why)) if why.contains("not a usable class export")), "{what}: {r:?}");
+    }
+    assert_eq!(b.model().version, before, "refused imports make no version");
+
+    let out = b.import(&file, &mut |_| {})?;
+    assert_eq!(out.update.version, before + 1);
+    assert!(names(&b).contains(&"multimeter".to_owned()));
+    let row = b.model().row_of("multimeter").expect("imported");
+    let m = &b.model().classes[row - 1];
+    assert_eq!(m.lessons.len(), 1);
+    assert_eq!(m.lessons[0].robot, "wam2 (import of wam1)");
+    assert_eq!(m.lessons[0].thumbnails.len(), hri_learner::learner::LESSON_THUMBNAILS, "the exported thumbnails came along");
+    let from_a = a.model().positives[a.model().row_of("multimeter").expect("a") - 1].rows();
+    assert_eq!(b.model().positives[row - 1].rows(), from_a, "every positive came along");
+    assert_eq!(
+        b.history("multimeter")?.first().and_then(|v| v.change.clone()),
+        Some(Change::Imported { label: "multimeter".into(), from: "wam1".into() })
+    );
+    // The imported class survives a restart like a taught one.
+    drop(b);
+    let (b, report) = Learner::open(config(other.path()))?;
+    assert!(report.skipped.is_empty(), "{:?}", report.skipped);
+    assert!(names(&b).contains(&"multimeter".to_owned()));
+    Ok(())
+}
+
 /// Writes of a forget or a rollback: head, registry.
 const CHANGE_WRITES: usize = 2;
 

@@ -96,5 +96,7 @@ fn reply_kind(r: &ClassesReply) -> &'static str {
         ClassesReply::Class { .. } => "with a class",
         ClassesReply::Changed { .. } => "changed",
         ClassesReply::Refused { .. } => "refused",
+        ClassesReply::History { .. } => "with a history",
+        ClassesReply::Exported { .. } => "with an export",
     }
 }
