@@ -42,6 +42,9 @@ pub enum BenchCmd {
     /// Teach-and-fetch on N random tables (3-6 base objects, one novel object of any novel
     /// class, random free spots and yaws, random appearance): success rate and failure causes.
     Tables(TablesArgs),
+    /// The commands spoken by voices the tests do not use, at several rates and noise levels,
+    /// recognised as the speech actor does: intent accuracy and confident wrong intents.
+    Speech(crate::bench_speech::SpeechArgs),
 }
 
 /// The part of the demo's report.json the bench reads.
@@ -119,6 +122,7 @@ struct Summary {
 pub fn run(cmd: BenchCmd) -> Result<()> {
     match cmd {
         BenchCmd::Tables(args) => tables(&args),
+        BenchCmd::Speech(args) => crate::bench_speech::run(&args),
     }
 }
 
@@ -137,7 +141,8 @@ fn cause_kind(cause: &str) -> String {
     first.chars().filter(|c| !c.is_ascii_digit()).collect::<String>().trim().to_owned()
 }
 
-fn csv_field(s: &str) -> String {
+/// `s` as one CSV field (quoted when it holds a comma, a quote or a newline).
+pub fn csv_field(s: &str) -> String {
     if s.contains([',', '"', '\n']) {
         format!("\"{}\"", s.replace('"', "\"\"").replace('\n', " "))
     } else {

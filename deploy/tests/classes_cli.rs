@@ -1,6 +1,6 @@
 //! `hri classes` against a live `hri run --role gpu-host` over real Zenoh, each verb a process
 //! as a user runs it: the shipped classes and the version history, and a clear refusal that
-//! changes nothing for every bad request.
+//! changes nothing for every bad request (a damaged or missing export file among them).
 
 mod common;
 
@@ -51,16 +51,24 @@ fn the_classes_verbs_answer_from_a_live_learner_and_refuse_bad_requests() {
     assert!(out.contains("version 1: 23 classes") && out.contains("shipped"), "{out}");
     assert!(out.contains("versions kept") && out.contains("start"), "{out}");
 
+    let garbage = dir.path().join("garbage.hricls");
+    std::fs::write(&garbage, b"HRICLS01 this is not an export file at all").expect("write");
+    let (garbage, missing) = (garbage.to_string_lossy().into_owned(), dir.path().join("missing.hricls").to_string_lossy().into_owned());
     for (args, why) in [
         (&["forget", "cup"][..], "shipped model"),
         (&["forget", "unicorn"][..], "no class"),
         (&["show", "unicorn"][..], "no class"),
         (&["rollback", "999"][..], "does not exist"),
+        (&["history", "unicorn"][..], "no version kept"),
+        (&["export", "cup", "cup.hricls"][..], "shipped model"),
+        (&["import", garbage.as_str()][..], "not a usable class export"),
+        (&["import", missing.as_str()][..], "missing.hricls"),
     ] {
         let o = classes(dir.path(), &cz, robot, args);
         assert!(!o.status.success(), "{args:?} succeeded: {}", text(&o));
         assert!(text(&o).contains(why), "{args:?}: {}", text(&o));
     }
+    assert!(!dir.path().join("cup.hricls").exists(), "a refused export writes no file");
     let show = classes(dir.path(), &cz, robot, &["show", "cup"]);
     assert!(show.status.success() && text(&show).contains("cup: a class of the shipped model"), "{}", text(&show));
     let again = classes(dir.path(), &cz, robot, &["list"]);

@@ -162,46 +162,42 @@ async fn execute(myself: &ActorRef<InteractionMsg>, st: &mut InteractionActorSta
             }
             Action::Arm(req) => {
                 info!(request_id = req.request_id, command = ?req.command, "arm");
-                let (node, me, timeout) = (st.node.clone(), myself.clone(), Duration::from_millis(st.cfg.timeouts.arm_reply_ms));
-                let svc = keys::arm_command(&r);
-                tokio::spawn(
-                    async move {
-                        let result = node.query(&svc, &req, timeout).await.map(|e| e.body).map_err(|e| e.to_string());
-                        if let Err(e) = &result {
-                            warn!(request_id = req.request_id, error = %e, "arm query failed");
-                        }
-                        let _ = me.cast(ev(Event::ArmReply { request_id: req.request_id, result }));
-                    }
-                    .in_current_span(),
-                );
+                let (id, timeout) = (req.request_id, st.cfg.timeouts.arm_reply_ms);
+                query(st, myself, keys::arm_command(&r), req, timeout, "arm", move |result| Event::ArmReply { request_id: id, result });
             }
             Action::Classes(req) => {
                 info!(request_id = req.request_id, command = ?req.command, "class registry");
-                let (node, me, timeout) = (st.node.clone(), myself.clone(), Duration::from_millis(st.cfg.timeouts.classes_ms));
-                let svc = keys::classes(&r);
-                tokio::spawn(
-                    async move {
-                        let result = node.query(&svc, &req, timeout).await.map(|e| e.body).map_err(|e| e.to_string());
-                        if let Err(e) = &result {
-                            warn!(request_id = req.request_id, error = %e, "class registry query failed");
-                        }
-                        let _ = me.cast(ev(Event::Classes { request_id: req.request_id, result }));
-                    }
-                    .in_current_span(),
-                );
+                let (id, timeout) = (req.request_id, st.cfg.timeouts.classes_ms);
+                query(st, myself, keys::classes(&r), req, timeout, "class registry", move |result| Event::Classes { request_id: id, result });
             }
             Action::Point(req) => {
                 debug!(id = req.id, "pointing query");
-                let (node, me, timeout) = (st.node.clone(), myself.clone(), Duration::from_millis(st.cfg.timeouts.pointing_ms));
-                let svc = keys::pointing(&r);
-                tokio::spawn(
-                    async move {
-                        let result = node.query(&svc, &req, timeout).await.map(|e| e.body).map_err(|e| e.to_string());
-                        let _ = me.cast(ev(Event::Pointing { request_id: req.id, result }));
-                    }
-                    .in_current_span(),
-                );
+                let (id, timeout) = (req.id, st.cfg.timeouts.pointing_ms);
+                query(st, myself, keys::pointing(&r), req, timeout, "pointing", move |result| Event::Pointing { request_id: id, result });
             }
         }
     }
+}
+
+/// Queries `svc` in a task; the answer (or why there is none) comes back as the event `to` makes.
+fn query<Q: hri_protocol::Message, R: hri_protocol::Message>(
+    st: &InteractionActorState,
+    myself: &ActorRef<InteractionMsg>,
+    svc: hri_protocol::keys::Service<Q, R>,
+    req: Q,
+    timeout_ms: u64,
+    what: &'static str,
+    to: impl FnOnce(Result<R, String>) -> Event + Send + 'static,
+) {
+    let (node, me, timeout) = (st.node.clone(), myself.clone(), Duration::from_millis(timeout_ms));
+    tokio::spawn(
+        async move {
+            let result = node.query(&svc, &req, timeout).await.map(|e| e.body).map_err(|e| e.to_string());
+            if let Err(e) = &result {
+                warn!(error = %e, "{what} query failed");
+            }
+            let _ = me.cast(ev(to(result)));
+        }
+        .in_current_span(),
+    );
 }

@@ -1,0 +1,358 @@
+//! `hri bench speech`: the dialogue's commands spoken by voices the tests do not use, at several
+//! speaking rates and room-noise levels, recognised as the speech actor recognises them:
+//! intent accuracy, confident wrong intents (a wrong intent the robot would act on) and what
+//! a confidence threshold would change, per voice, rate and noise level.
+
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{bail, Context, Result};
+use hri_protocol::Intent;
+use hri_speech::audio::Pcm;
+use hri_speech::recognizer::{Recognition, Recognizer, RecognizerConfig};
+use rand::seq::SliceRandom;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+
+use crate::bench::csv_field;
+
+/// Options of `hri bench speech`.
+#[derive(Debug, clap::Args)]
+pub struct SpeechArgs {
+    /// Distinct sentences (each spoken in every condition).
+    #[arg(long, default_value_t = 100)]
+    pub n: usize,
+    /// Seed of the sentences and the noise.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Voices: `festival:NAME` (a Festival voice, e.g. cmu_us_slt_arctic_hts from Debian's
+    /// festvox-us-slt-hts, ked_diphone from festvox-kdlpc16k) or `espeak:NAME`. The defaults
+    /// are voices no test uses (the tests speak with espeak-ng en-us and Festival kal_diphone).
+    #[arg(long, value_delimiter = ',', default_value = "festival:cmu_us_slt_arctic_hts,festival:ked_diphone")]
+    pub voices: Vec<String>,
+    /// Speaking rates relative to each voice's normal one.
+    #[arg(long, value_delimiter = ',', default_value = "0.85,1.15")]
+    pub rates: Vec<f32>,
+    /// Signal-to-noise ratios of the added room noise, dB (`inf`: none).
+    #[arg(long, value_delimiter = ',', default_value = "inf,15,5")]
+    pub snr_db: Vec<f64>,
+    /// Output folder: utterances.csv (one row a recognition), summary.json, summary.md.
+    #[arg(long, default_value = "results/bench-speech")]
+    pub out: PathBuf,
+}
+
+/// Templates of the command grammar; `{l}` is a label.
+const TEMPLATES: &[&str] = &[
+    "bring me the {l}",
+    "robot, bring me the {l}",
+    "could you bring me the {l}, please",
+    "give me the {l}",
+    "fetch the {l}",
+    "pick up the {l}",
+    "hand me the {l}",
+    "this is a {l}",
+    "this is the {l}",
+    "that is a {l}",
+    "it's a {l}",
+    "forget the {l}",
+    "what do you see",
+    "what can you see",
+    "tell me what you see",
+    "that is wrong",
+    "no, that's wrong",
+    "yes",
+    "yes please",
+    "no",
+    "stop",
+    "stop moving",
+    "help",
+    "what can you do",
+    "undo that",
+];
+
+/// `n` sentences drawn from the templates and `labels` (seeded), each with the intent its text means.
+pub fn sentences(n: usize, labels: &[String], seed: u64) -> Vec<(String, Intent)> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5EEC_4BE7);
+    let mut out = Vec::with_capacity(n);
+    while out.len() < n && !labels.is_empty() {
+        let t = TEMPLATES.choose(&mut rng).copied().unwrap_or(TEMPLATES[0]);
+        let l = labels.choose(&mut rng).map(String::as_str).unwrap_or("cup");
+        let text = t.replace("{l}", l);
+        let intent = hri_speech::intent::parse(&text);
+        if !matches!(intent, Intent::NotUnderstood { .. }) {
+            out.push((text, intent));
+        }
+    }
+    out
+}
+
+/// `speech` with 0.3 s of room noise before and after and throughout, at `snr_db` below the
+/// speech's power (none when infinite). Room noise: white noise low-passed (one pole at about
+/// 400 Hz) plus a faint 100 Hz hum, seeded.
+pub fn with_noise(speech: &Pcm, snr_db: f64, rng: &mut ChaCha8Rng) -> Pcm {
+    let pad = (speech.sample_rate as f64 * 0.3) as usize;
+    let mut x: Vec<f64> = std::iter::repeat_n(0.0, pad).chain(speech.samples.iter().map(|&s| f64::from(s))).chain(std::iter::repeat_n(0.0, pad)).collect();
+    if snr_db.is_finite() {
+        let power = speech.samples.iter().map(|&s| f64::from(s).powi(2)).sum::<f64>() / speech.samples.len().max(1) as f64;
+        let a = (-2.0 * std::f64::consts::PI * 400.0 / f64::from(speech.sample_rate)).exp();
+        let mut lp = 0.0;
+        let noise: Vec<f64> = (0..x.len())
+            .map(|i| {
+                lp = a * lp + (1.0 - a) * rng.gen_range(-1.0..1.0);
+                let hum = 0.05 * (2.0 * std::f64::consts::PI * 100.0 * i as f64 / f64::from(speech.sample_rate)).sin();
+                lp + hum
+            })
+            .collect();
+        let np = noise.iter().map(|v| v * v).sum::<f64>() / noise.len().max(1) as f64;
+        let gain = if np > 0.0 { (power / 10f64.powf(snr_db / 10.0) / np).sqrt() } else { 0.0 };
+        for (v, n) in x.iter_mut().zip(&noise) {
+            *v += gain * n;
+        }
+    }
+    Pcm { sample_rate: speech.sample_rate, samples: x.into_iter().map(|v| v.round().clamp(-32768.0, 32767.0) as i16).collect() }
+}
+
+/// One recognition.
+#[derive(Debug, Clone, Serialize)]
+struct Row {
+    sentence: usize,
+    voice: String,
+    rate: f32,
+    snr_db: f64,
+    text: String,
+    expected: String,
+    heard: String,
+    intent: String,
+    confidence: f32,
+    /// correct, wrong (acted on), not understood.
+    verdict: &'static str,
+}
+
+/// Counts of one condition or of all.
+#[derive(Debug, Clone, Default, Serialize)]
+struct Counts {
+    n: usize,
+    correct: usize,
+    wrong: usize,
+    not_understood: usize,
+}
+
+impl Counts {
+    fn add(&mut self, verdict: &str) {
+        self.n += 1;
+        match verdict {
+            "correct" => self.correct += 1,
+            "wrong" => self.wrong += 1,
+            _ => self.not_understood += 1,
+        }
+    }
+}
+
+/// With every intent under `threshold` confirmed first: how many wrong ones would still be
+/// acted on, and how many questions it costs.
+#[derive(Debug, Clone, Serialize)]
+struct Sweep {
+    threshold: f32,
+    confident_wrong: usize,
+    confirmations: usize,
+    correct_unconfirmed: usize,
+}
+
+#[derive(Debug, Serialize)]
+struct Summary {
+    seed: u64,
+    sentences: usize,
+    recognitions: usize,
+    all: Counts,
+    accuracy: f64,
+    confident_wrong_rate: f64,
+    by_condition: BTreeMap<String, Counts>,
+    sweep: Vec<Sweep>,
+    wall_s: f64,
+}
+
+fn name(i: &Intent) -> String {
+    match i {
+        Intent::Bring { label } => format!("bring {label}"),
+        Intent::ThisIs { label } => format!("this is {label}"),
+        Intent::Forget { label } => format!("forget {label}"),
+        Intent::NotUnderstood { .. } => "not understood".into(),
+        other => format!("{other:?}").to_lowercase(),
+    }
+}
+
+fn voice_config(voice: &str, rate: f32) -> Result<hri_tts::VoiceConfig> {
+    let mut v = hri_tts::VoiceConfig { fallback: false, rate, sample_rate: 16_000, ..Default::default() };
+    match voice.split_once(':') {
+        Some(("festival", n)) => {
+            v.engine = hri_tts::Engine::Festival;
+            v.festival_voice = Some(n.to_owned());
+        }
+        Some(("espeak", n)) => {
+            v.engine = hri_tts::Engine::EspeakNg;
+            v.espeak_voice = n.to_owned();
+        }
+        _ => bail!("voice {voice:?}: write festival:NAME or espeak:NAME"),
+    }
+    Ok(v)
+}
+
+pub fn run(args: &SpeechArgs) -> Result<()> {
+    if args.n == 0 || args.voices.is_empty() || args.rates.is_empty() || args.snr_db.is_empty() {
+        bail!("--n, --voices, --rates and --snr-db need at least one value each");
+    }
+    let started = Instant::now();
+    // The grammar of the demo's voice mode: the shipped model's classes and the novel names.
+    let sidecar = crate::home::find(std::path::Path::new(crate::home::SHIPPED_SIDECAR), "the shipped checkpoint's sidecar").map_err(anyhow::Error::msg)?;
+    let mut labels = crate::home::sidecar_classes(&sidecar).map_err(anyhow::Error::msg)?;
+    labels.extend(hri_sim::catalog::novel_classes().iter().map(|c| c.name.to_owned()));
+    labels.sort();
+    labels.dedup();
+    let mut rec = Recognizer::new(&RecognizerConfig::default(), &labels).context("starting PocketSphinx")?;
+    let said = sentences(args.n, &labels, args.seed);
+    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+    let total = said.len() * args.voices.len() * args.rates.len() * args.snr_db.len();
+    let bar = indicatif::ProgressBar::new(total as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} recognitions, {elapsed} (eta {eta}) {msg}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let mut rows = Vec::with_capacity(total);
+    let mut rng = ChaCha8Rng::seed_from_u64(args.seed ^ 0x0015_E5EE);
+    for voice in &args.voices {
+        for &rate in &args.rates {
+            let cfg = voice_config(voice, rate)?;
+            bar.set_message(format!("{voice} at {rate}"));
+            for (i, (text, expected)) in said.iter().enumerate() {
+                let s = hri_tts::synthesize(&cfg, text).with_context(|| format!("{voice} saying {text:?} (is the voice installed?)"))?;
+                let clean = Pcm { sample_rate: s.audio.sample_rate, samples: s.audio.samples };
+                for &snr in &args.snr_db {
+                    let pcm = with_noise(&clean, snr, &mut rng);
+                    let r = rec.recognize(&pcm).with_context(|| format!("recognising {text:?}"))?;
+                    let (heard, confidence) = match &r {
+                        Recognition::Heard { text, confidence, .. } | Recognition::Rejected { text, confidence } => (text.clone(), *confidence),
+                        Recognition::NoMatch => (String::new(), 0.0),
+                    };
+                    let got = r.intent();
+                    let verdict = if got == *expected {
+                        "correct"
+                    } else if matches!(got, Intent::NotUnderstood { .. }) {
+                        "not understood"
+                    } else {
+                        "wrong"
+                    };
+                    rows.push(Row { sentence: i, voice: voice.clone(), rate, snr_db: snr, text: text.clone(), expected: name(expected), heard, intent: name(&got), confidence, verdict });
+                    bar.inc(1);
+                }
+            }
+        }
+    }
+    bar.finish_and_clear();
+
+    let mut csv = String::from("sentence,voice,rate,snr_db,text,expected,heard,intent,confidence,verdict\n");
+    for r in &rows {
+        csv.push_str(&format!(
+            "{},{},{},{},{},{},{},{},{:.3},{}\n",
+            r.sentence,
+            csv_field(&r.voice),
+            r.rate,
+            r.snr_db,
+            csv_field(&r.text),
+            csv_field(&r.expected),
+            csv_field(&r.heard),
+            csv_field(&r.intent),
+            r.confidence,
+            r.verdict
+        ));
+    }
+    std::fs::write(args.out.join("utterances.csv"), csv).context("writing utterances.csv")?;
+    let mut all = Counts::default();
+    let mut by_condition: BTreeMap<String, Counts> = BTreeMap::new();
+    for r in &rows {
+        all.add(r.verdict);
+        by_condition.entry(format!("{} rate {} snr {} dB", r.voice, r.rate, r.snr_db)).or_default().add(r.verdict);
+    }
+    let sweep = [0.0f32, 0.5, 0.6, 0.7, 0.8, 0.9, 0.95, 0.99]
+        .iter()
+        .map(|&t| {
+            let acted = |r: &&Row| r.verdict != "not understood" && r.confidence >= t;
+            Sweep {
+                threshold: t,
+                confident_wrong: rows.iter().filter(acted).filter(|r| r.verdict == "wrong").count(),
+                confirmations: rows.iter().filter(|r| r.verdict != "not understood" && r.confidence < t).count(),
+                correct_unconfirmed: rows.iter().filter(acted).filter(|r| r.verdict == "correct").count(),
+            }
+        })
+        .collect();
+    let n = rows.len().max(1) as f64;
+    let summary = Summary {
+        seed: args.seed,
+        sentences: said.len(),
+        recognitions: rows.len(),
+        accuracy: all.correct as f64 / n,
+        confident_wrong_rate: all.wrong as f64 / n,
+        all,
+        by_condition,
+        sweep,
+        wall_s: started.elapsed().as_secs_f64(),
+    };
+    std::fs::write(args.out.join("summary.json"), serde_json::to_string_pretty(&summary)?).context("writing summary.json")?;
+    let mut md = format!(
+        "# hri bench speech --n {} --seed {}\n\n{} recognitions of {} sentences: {} correct ({:.1}%), {} wrong intents acted on ({:.1}%), {} not understood. Wall time {:.0} s.\n\n| condition | n | correct | wrong | not understood |\n|---|---|---|---|---|\n",
+        args.n,
+        args.seed,
+        summary.recognitions,
+        summary.sentences,
+        summary.all.correct,
+        100.0 * summary.accuracy,
+        summary.all.wrong,
+        100.0 * summary.confident_wrong_rate,
+        summary.all.not_understood,
+        summary.wall_s
+    );
+    for (c, k) in &summary.by_condition {
+        md.push_str(&format!("| {c} | {} | {} | {} | {} |\n", k.n, k.correct, k.wrong, k.not_understood));
+    }
+    md.push_str("\nIf every intent under a confidence threshold were confirmed first:\n\n| threshold | wrong intents still acted on | confirmations asked | correct ones acted on at once |\n|---|---|---|---|\n");
+    for s in &summary.sweep {
+        md.push_str(&format!("| {:.2} | {} | {} | {} |\n", s.threshold, s.confident_wrong, s.confirmations, s.correct_unconfirmed));
+    }
+    std::fs::write(args.out.join("summary.md"), &md).context("writing summary.md")?;
+    let mut out = std::io::stdout().lock();
+    writeln!(out, "{md}")?;
+    writeln!(out, "CSV {}, summary {}", args.out.join("utterances.csv").display(), args.out.join("summary.json").display())?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sentences_are_seeded_and_each_means_its_intent() {
+        let labels = vec!["cup".to_owned(), "multimeter".to_owned(), "rubik's cube".to_owned()];
+        let a = sentences(40, &labels, 3);
+        assert_eq!(a, sentences(40, &labels, 3));
+        assert_ne!(a, sentences(40, &labels, 4));
+        assert_eq!(a.len(), 40);
+        assert!(a.iter().all(|(_, i)| !matches!(i, Intent::NotUnderstood { .. })));
+        assert!(sentences(5, &[], 3).is_empty());
+    }
+
+    #[test]
+    fn noise_is_added_at_the_asked_ratio_with_padding() {
+        let speech = Pcm { sample_rate: 16_000, samples: (0..16_000).map(|i| ((i as f64 * 0.05).sin() * 8000.0) as i16).collect() };
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let clean = with_noise(&speech, f64::INFINITY, &mut rng);
+        assert_eq!(clean.samples.len(), 16_000 + 2 * 4_800);
+        assert!(clean.samples[..4_800].iter().all(|&s| s == 0));
+        let noisy = with_noise(&speech, 10.0, &mut rng);
+        let lead: f64 = noisy.samples[..4_800].iter().map(|&s| f64::from(s).powi(2)).sum::<f64>() / 4_800.0;
+        let power: f64 = speech.samples.iter().map(|&s| f64::from(s).powi(2)).sum::<f64>() / 16_000.0;
+        let snr = 10.0 * (power / lead).log10();
+        assert!((snr - 10.0).abs() < 1.5, "{snr} dB");
+    }
+}
