@@ -1180,3 +1180,12 @@ fn a_forgotten_label_in_detections_of_the_older_model_is_not_named() {
     assert!(r.d.known().contains("mouse"));
     assert_eq!(says(&r.send(bring("multimeter"))), ["I don't know what a multimeter is."]);
 }
+
+#[test]
+fn a_request_while_asking_whether_to_forget_keeps_the_class_and_is_served() {
+    let mut r = asked_to_forget_the_cup();
+    let out = r.send(bring("cell phone"));
+    assert!(classes(&out).is_empty(), "nothing forgotten");
+    assert_eq!(says(&out), ["I will bring you the cell phone."]);
+    assert_eq!(r.name(), "Fetching");
+}

@@ -31,8 +31,10 @@ impl Dialogue {
         self.counters.intents += 1;
         let s = self.sentences().clone();
         let idle_like = matches!(self.state, State::Idle | State::Speaking { .. });
-        let interruptible =
-            matches!(self.state, State::Showing { .. } | State::AwaitingPointing { .. } | State::Confirming { .. });
+        let interruptible = matches!(
+            self.state,
+            State::Showing { .. } | State::AwaitingPointing { .. } | State::Confirming { .. } | State::ConfirmingForget { .. }
+        );
         let arm_out = matches!(self.state, State::Showing { .. } | State::Confirming { .. });
         match intent {
             Intent::Stop => {
