@@ -77,8 +77,8 @@ struct Report {
 }
 
 /// The final frame's labelled boxes judged as `hri eval table` judges them (IoU 0.5 with the
-/// simulator's boxes of the objects on the table; the model's classes from the learner's
-/// latest registry).
+/// simulator's boxes of the objects on the table; the model's classes from the latest model
+/// update, those beyond the shipped checkpoint's taught).
 #[derive(Debug, Serialize)]
 pub struct FinalFrame {
     pub score: Score,
@@ -88,26 +88,11 @@ pub struct FinalFrame {
     pub boxes: Vec<Judged>,
 }
 
-/// Class names of the learner's latest registry in `dir`: (all, taught).
-fn registry_classes(dir: &Path) -> Result<(Vec<String>, Vec<String>), String> {
-    let latest = std::fs::read_dir(dir)
-        .map_err(|e| format!("{}: {e}", dir.display()))?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.file_name().and_then(|n| n.to_str()).is_some_and(|n| n.starts_with("registry-v") && n.ends_with(".json")))
-        .max()
-        .ok_or_else(|| format!("no registry in {}", dir.display()))?;
-    let text = std::fs::read_to_string(&latest).map_err(|e| format!("{}: {e}", latest.display()))?;
-    let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| format!("{}: {e}", latest.display()))?;
-    let classes = v["classes"].as_array().ok_or_else(|| format!("{}: no classes", latest.display()))?;
-    let name = |c: &serde_json::Value| c["name"].as_str().map(str::to_owned);
-    let all = classes.iter().filter_map(name).collect();
-    let taught = classes.iter().filter(|c| c["base"].as_bool() == Some(false)).filter_map(name).collect();
-    Ok((all, taught))
-}
-
-/// Scores `dets` against what `world` shows the camera of `frame` now.
-fn score_final(world: &hri_sim::SimWorld, frame: &CameraFrame, dets: &Detections, learner_dir: &Path) -> Result<FinalFrame, String> {
-    let (known, taught) = registry_classes(learner_dir)?;
+/// Scores `dets` against what `world` shows the camera of `frame` now: `known` are the
+/// classes of the model the detector runs, those not among the shipped checkpoint's are taught.
+fn score_final(world: &hri_sim::SimWorld, frame: &CameraFrame, dets: &Detections, known: &[String]) -> Result<FinalFrame, String> {
+    let sidecar = crate::home::find(Path::new(crate::home::SHIPPED_SIDECAR), "the shipped checkpoint's sidecar")?;
+    let shipped = crate::home::sidecar_classes(&sidecar)?;
     let cam = hri_sim::Camera { intrinsics: frame.intrinsics, pose: frame.pose };
     let rendered = hri_sim::Renderer::default().render(&world.render_world(), &cam);
     let truth: Vec<Truth> = rendered
@@ -117,7 +102,7 @@ fn score_final(world: &hri_sim::SimWorld, frame: &CameraFrame, dets: &Detections
             class: o.class_name.clone(),
             bbox: BBox { x: o.bbox[0] as f32, y: o.bbox[1] as f32, w: o.bbox[2] as f32, h: o.bbox[3] as f32 },
             known: known.contains(&o.class_name),
-            taught: taught.contains(&o.class_name),
+            taught: known.contains(&o.class_name) && !shipped.contains(&o.class_name),
         })
         .collect();
     let (score, boxes, _) = judge(&dets.detections, &truth);
@@ -145,11 +130,21 @@ impl hri_sim_actors::Voice for PersonVoice {
 /// Latest Kinect frame and detections, for the annotated PNGs.
 #[derive(Default)]
 struct Seen {
-    frame: Option<CameraFrame>,
     /// The latest few Kinect frames, to pair detections with their own frame.
     recent: std::collections::VecDeque<CameraFrame>,
     detections: Option<Detections>,
     last_written_version: Option<u64>,
+    /// Class names of the latest model update (background excluded).
+    classes: Vec<String>,
+}
+
+impl Seen {
+    /// The latest detections with the frame they were made from (else the latest frame).
+    fn pair(&self) -> Option<(&CameraFrame, &Detections)> {
+        let d = self.detections.as_ref()?;
+        let f = self.recent.iter().rev().find(|f| f.frame_id == d.frame_id).or(self.recent.back())?;
+        Some((f, d))
+    }
 }
 
 pub async fn demo(robot: RobotId, args: DemoArgs) -> Result<()> {
@@ -221,8 +216,7 @@ pub async fn demo(robot: RobotId, args: DemoArgs) -> Result<()> {
                     if s.recent.len() == 8 {
                         s.recent.pop_front();
                     }
-                    s.recent.push_back(env.body.clone());
-                    s.frame = Some(env.body);
+                    s.recent.push_back(env.body);
                 })
                 .is_ok()
         }).await?);
@@ -265,7 +259,7 @@ pub async fn demo(robot: RobotId, args: DemoArgs) -> Result<()> {
                         .collect();
                     println!("[{:6.1} s] detector: model v{version} sees {}", since_det(), seen.join("; "));
                 }
-                if let (Some(f), Some(d)) = (&s.frame, &s.detections) {
+                if let Some((f, d)) = s.pair() {
                     let path = dir.join(format!("model-v{version}.png"));
                     match crate::annotate::write(&path, f, d) {
                         Ok(()) => s.last_written_version = Some(version),
@@ -274,6 +268,13 @@ pub async fn demo(robot: RobotId, args: DemoArgs) -> Result<()> {
                 }
             }
             true
+        }).await?);
+    }
+    {
+        let seen = seen.clone();
+        subs.push(monitor.subscribe_with(&keys::model_update(&robot), move |env| {
+            let names = env.body.classes.iter().filter(|c| c.id != 0).map(|c| c.name.clone()).collect();
+            seen.lock().map(|mut s| s.classes = names).is_ok()
         }).await?);
     }
     let t0 = since.clone();
@@ -342,19 +343,15 @@ pub async fn demo(robot: RobotId, args: DemoArgs) -> Result<()> {
     let ended_ns = hri_protocol::envelope::now_ns();
     let until = Instant::now() + Duration::from_secs(5);
     let last = loop {
-        let pair = seen.lock().ok().and_then(|s| {
-            let d = s.detections.clone()?;
-            let f = s.recent.iter().find(|f| f.frame_id == d.frame_id).or(s.frame.as_ref())?.clone();
-            Some((f, d))
-        });
-        if pair.as_ref().is_some_and(|(_, d)| d.stamp_ns >= ended_ns) || Instant::now() > until {
+        let pair = seen.lock().ok().and_then(|s| s.pair().map(|(f, d)| (f.clone(), d.clone(), s.classes.clone())));
+        if pair.as_ref().is_some_and(|(_, d, _)| d.stamp_ns >= ended_ns) || Instant::now() > until {
             break pair;
         }
         tokio::time::sleep(Duration::from_millis(50)).await;
     };
     let mut final_frame = Err("no frame with detections was seen".to_owned());
-    if let Some((f, d)) = &last {
-        final_frame = score_final(&world, f, d, &learner_dir);
+    if let Some((f, d, known)) = &last {
+        final_frame = score_final(&world, f, d, known);
         let _ = crate::annotate::write(&args.out.join("frames/final.png"), f, d);
         // The same detections as data (boxes, scores, 3D centroids), for scripts.
         if let Ok(json) = serde_json::to_string_pretty(d) {

@@ -30,7 +30,6 @@ pub fn answer(core: &mut Learner, command: &ClassesCommand) -> (ClassesReply, Op
             let Some(c) = core.model().classes.iter().find(|c| &c.name == label) else {
                 return (refused(&format!("there is no class {label:?} in version {}", core.model().version)), None);
             };
-            let dir = core.config().data_dir.clone();
             let lessons = c
                 .lessons
                 .iter()
@@ -42,19 +41,7 @@ pub fn answer(core: &mut Learner, command: &ClassesCommand) -> (ClassesReply, Op
                     stamp_ns: l.stamp_ns,
                     correction_of: l.correction_of.clone(),
                     crops: l.crops as u32,
-                    thumbnails: l
-                        .thumbnails
-                        .iter()
-                        .take(MAX_THUMBNAILS)
-                        .filter_map(|t| match std::fs::read(dir.join(t)) {
-                            Ok(b) if b.len() <= MAX_THUMBNAIL_BYTES => Some(b),
-                            Ok(_) => None,
-                            Err(e) => {
-                                tracing::warn!(file = %dir.join(t).display(), error = %e, "lesson thumbnail unreadable");
-                                None
-                            }
-                        })
-                        .collect(),
+                    thumbnails: core.thumbnails(l).take(MAX_THUMBNAILS).filter(|b| b.len() <= MAX_THUMBNAIL_BYTES).collect(),
                 })
                 .collect();
             (ClassesReply::Class { label: c.name.clone(), base: c.base, lessons }, None)
@@ -71,11 +58,7 @@ pub fn answer(core: &mut Learner, command: &ClassesCommand) -> (ClassesReply, Op
             Err(e) => (refused(&e), None),
         },
         ClassesCommand::Import { file } => match core.import(file, &mut |_| {}) {
-            Ok(out) => {
-                let change = core.versions().ok().and_then(|v| v.into_iter().find(|v| v.version == out.update.version)).and_then(|v| v.change);
-                let text = change.map_or_else(|| "imported".to_owned(), |c| c.to_string());
-                (ClassesReply::Changed { version: out.update.version, change: fit_text(&text) }, Some(out.update))
-            }
+            Ok(out) => (ClassesReply::Changed { version: out.update.version, change: fit_text(&out.change.to_string()) }, Some(out.update)),
             Err(e) => (refused(&e), None),
         },
     }

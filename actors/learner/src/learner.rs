@@ -90,6 +90,8 @@ pub struct TeachOutcome {
     pub p_draw: Vec<f64>,
     pub drawn_rows: Vec<usize>,
     pub negatives: usize,
+    /// What made the new version (a lesson, or an import).
+    pub change: Change,
 }
 
 /// The learner: detector (trunk, frozen), current model, store.
@@ -428,9 +430,9 @@ impl Learner {
             Some(from) => Change::Imported { label: label.to_owned(), from },
             None => Change::Taught { label: label.to_owned(), request_id, correction_of: correction_of.map(str::to_owned) },
         };
-        self.commit(&mut next, Some(row), false, change)?;
+        self.commit(&mut next, Some(row), false, change.clone())?;
         self.model = next;
-        Ok(TeachOutcome { update: self.model_update(), row, plan, report, p_draw, drawn_rows, negatives: negatives.rows() })
+        Ok(TeachOutcome { update: self.model_update(), row, plan, report, p_draw, drawn_rows, negatives: negatives.rows(), change })
     }
 
     /// PNGs of the request's first crops and its scene under `lessons/`, written before the
@@ -498,33 +500,35 @@ impl Learner {
         Ok(self.model_update())
     }
 
-    /// Every version on disk, newest first (unreadable ones left out).
-    pub fn versions(&self) -> Result<Vec<VersionInfo>, LearnerError> {
+    /// Every registry on disk, newest first (unreadable ones left out, with a warning).
+    fn registries(&self) -> Result<Vec<Registry>, LearnerError> {
         let Some(store) = self.store.as_ref() else { return Ok(Vec::new()) };
         let mut out = Vec::new();
         for (_, path) in store.registries()? {
             match store.read_registry(&path) {
-                Ok(r) => out.push(VersionInfo { version: r.version, parent: r.parent, change: r.change }),
+                Ok(r) => out.push(r),
                 Err(e) => tracing::warn!(registry = %path.display(), error = %e, "unreadable version left out of the history"),
             }
         }
         Ok(out)
     }
 
+    /// Every version on disk, newest first (unreadable ones left out).
+    pub fn versions(&self) -> Result<Vec<VersionInfo>, LearnerError> {
+        Ok(self.registries()?.into_iter().map(|r| VersionInfo { version: r.version, parent: r.parent, change: r.change }).collect())
+    }
+
     /// The versions that taught, forgot or imported `label`, or (a rollback, a restart) made it
     /// appear or disappear, newest first.
     pub fn history(&self, label: &str) -> Result<Vec<VersionInfo>, LearnerError> {
-        let Some(store) = self.store.as_ref() else { return Ok(Vec::new()) };
-        let mut all = Vec::new();
-        for (_, path) in store.registries()? {
-            match store.read_registry(&path) {
-                Ok(r) => {
-                    let has = r.classes.iter().any(|c| c.name == label);
-                    all.push((VersionInfo { version: r.version, parent: r.parent, change: r.change }, has));
-                }
-                Err(e) => tracing::warn!(registry = %path.display(), error = %e, "unreadable version left out of the history"),
-            }
-        }
+        let all: Vec<(VersionInfo, bool)> = self
+            .registries()?
+            .into_iter()
+            .map(|r| {
+                let has = r.classes.iter().any(|c| c.name == label);
+                (VersionInfo { version: r.version, parent: r.parent, change: r.change }, has)
+            })
+            .collect();
         let had = |v: Option<u64>| v.and_then(|v| all.iter().find(|(i, _)| i.version == v)).map(|(_, has)| *has);
         let names = |c: &Option<Change>| match c {
             Some(Change::Taught { label: l, .. } | Change::Forgot { label: l } | Change::Imported { label: l, .. }) => l == label,
@@ -537,6 +541,14 @@ impl Learner {
             .collect())
     }
 
+    /// The PNG bytes of a lesson's thumbnails; an unreadable one is left out, with a warning.
+    pub fn thumbnails<'a>(&'a self, lesson: &'a Lesson) -> impl Iterator<Item = Vec<u8>> + 'a {
+        lesson.thumbnails.iter().filter_map(move |t| {
+            let path = self.cfg.data_dir.join(t);
+            std::fs::read(&path).map_err(|e| tracing::warn!(file = %path.display(), error = %e, "lesson thumbnail unreadable")).ok()
+        })
+    }
+
     /// The export file of the taught class `label`: its positives and lessons with thumbnails.
     pub fn export(&self, label: &str) -> Result<Vec<u8>, LearnerError> {
         let Some(row) = self.model.row_of(label) else {
@@ -546,7 +558,6 @@ impl Learner {
         if c.base {
             return Err(LearnerError::rejected(format!("{label:?} is a class of the shipped model, which every installation has")));
         }
-        let dir = self.cfg.data_dir.clone();
         let lessons = c
             .lessons
             .iter()
@@ -557,7 +568,7 @@ impl Learner {
                 stamp_ns: l.stamp_ns,
                 correction_of: l.correction_of.clone(),
                 crops: l.crops,
-                thumbnails: l.thumbnails.iter().filter_map(|t| std::fs::read(dir.join(t)).ok()).collect(),
+                thumbnails: self.thumbnails(l).collect(),
             })
             .collect();
         let positives = &self.model.positives[row - 1];
