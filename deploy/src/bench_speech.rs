@@ -1,7 +1,8 @@
 //! `hri bench speech`: the dialogue's commands spoken by voices the tests do not use, at several
-//! speaking rates and room-noise levels, recognised as the speech actor recognises them:
-//! intent accuracy, confident wrong intents (a wrong intent the robot would act on) and what
-//! a confidence threshold would change, per voice, rate and noise level.
+//! speaking rates and room-noise levels, recognised as the speech actor recognises them and
+//! judged by the interaction's confirmation policy: intents acted on at once (right or wrong),
+//! confirmed first, or not understood, per voice, rate and noise level, and what other
+//! confidence and margin thresholds would change.
 
 use std::collections::BTreeMap;
 use std::io::Write;
@@ -9,7 +10,8 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
-use hri_protocol::Intent;
+use hri_interaction::config::{ConfirmPolicy, Heard};
+use hri_protocol::{Intent, UtteranceSource};
 use hri_speech::audio::Pcm;
 use hri_speech::recognizer::{Recognition, Recognizer, RecognizerConfig};
 use rand::seq::SliceRandom;
@@ -39,6 +41,14 @@ pub struct SpeechArgs {
     /// Signal-to-noise ratios of the added room noise, dB (`inf`: none).
     #[arg(long, value_delimiter = ',', default_value = "inf,15,5")]
     pub snr_db: Vec<f64>,
+    /// Recognitions below this confidence are confirmed first (the interaction's
+    /// `confirm.min_confidence`).
+    #[arg(long, default_value_t = ConfirmPolicy::default().min_confidence)]
+    pub min_confidence: f32,
+    /// Recognitions whose margin over another intent is below this are confirmed first
+    /// (`confirm.min_margin`; a negative value far below any margin turns it off).
+    #[arg(long, default_value_t = ConfirmPolicy::default().min_margin.unwrap_or(f32::MIN), allow_hyphen_values = true)]
+    pub min_margin: f32,
     /// Output folder: utterances.csv (one row a recognition), summary.json, summary.md.
     #[arg(long, default_value = "results/bench-speech")]
     pub out: PathBuf,
@@ -58,6 +68,7 @@ const TEMPLATES: &[&str] = &[
     "that is a {l}",
     "it's a {l}",
     "forget the {l}",
+    "no, the {l}",
     "what do you see",
     "what can you see",
     "tell me what you see",
@@ -127,8 +138,31 @@ struct Row {
     heard: String,
     intent: String,
     confidence: f32,
-    /// correct, wrong (acted on), not understood.
+    /// Margin over the best sentence of another intent (score per frame).
+    margin: Option<f32>,
+    /// The recogniser alone: correct, wrong, not understood.
     verdict: &'static str,
+    /// With the confirmation policy: see [`outcome`].
+    outcome: &'static str,
+    #[serde(skip)]
+    got: Intent,
+}
+
+/// What the robot does with one recognition under `policy`: `correct` or `wrong` (acted on at
+/// once), `confirmed` (a right intent asked about first), `caught` (a wrong one asked about:
+/// the person's "no" stops it), `not understood` (by the recogniser, or too unsure to ask).
+fn outcome(policy: &ConfirmPolicy, got: &Intent, verdict: &str, confidence: f32, margin: Option<f32>) -> &'static str {
+    if matches!(got, Intent::NotUnderstood { .. }) {
+        return "not understood";
+    }
+    let right = verdict == "correct";
+    match policy.judge(&UtteranceSource::Speech { confidence, margin }, got) {
+        Heard::Sure if right => "correct",
+        Heard::Sure => "wrong",
+        Heard::Confirm if right => "confirmed",
+        Heard::Confirm => "caught",
+        Heard::NotSure => "not understood",
+    }
 }
 
 /// Counts of one condition or of all.
@@ -136,29 +170,47 @@ struct Row {
 struct Counts {
     n: usize,
     correct: usize,
+    confirmed: usize,
+    caught: usize,
     wrong: usize,
     not_understood: usize,
 }
 
 impl Counts {
-    fn add(&mut self, verdict: &str) {
+    fn add(&mut self, outcome: &str) {
         self.n += 1;
-        match verdict {
+        match outcome {
             "correct" => self.correct += 1,
+            "confirmed" => self.confirmed += 1,
+            "caught" => self.caught += 1,
             "wrong" => self.wrong += 1,
             _ => self.not_understood += 1,
         }
     }
+
+    /// Share of recognitions that end in the right intent, at once or after a "yes".
+    fn accuracy_after_confirmation(&self) -> f64 {
+        (self.correct + self.confirmed) as f64 / self.n.max(1) as f64
+    }
+
+    /// Of the intents the robot acts on (at once or after a "yes"), the share that are right.
+    fn acted_precision(&self) -> f64 {
+        let acted = self.correct + self.confirmed + self.wrong;
+        if acted == 0 {
+            1.0
+        } else {
+            (self.correct + self.confirmed) as f64 / acted as f64
+        }
+    }
 }
 
-/// With every intent under `threshold` confirmed first: how many wrong ones would still be
-/// acted on, and how many questions it costs.
+/// The policy's outcomes with other thresholds.
 #[derive(Debug, Clone, Serialize)]
 struct Sweep {
-    threshold: f32,
-    confident_wrong: usize,
-    confirmations: usize,
-    correct_unconfirmed: usize,
+    min_confidence: f32,
+    /// `None`: the margin is not checked.
+    min_margin: Option<f32>,
+    counts: Counts,
 }
 
 #[derive(Debug, Serialize)]
@@ -166,8 +218,13 @@ struct Summary {
     seed: u64,
     sentences: usize,
     recognitions: usize,
+    policy: ConfirmPolicy,
+    /// The recogniser alone (correct, wrong, not understood; nothing confirmed).
+    recogniser: Counts,
+    /// With the confirmation policy.
     all: Counts,
-    accuracy: f64,
+    accuracy_after_confirmation: f64,
+    acted_precision: f64,
     confident_wrong_rate: f64,
     by_condition: BTreeMap<String, Counts>,
     sweep: Vec<Sweep>,
@@ -179,6 +236,7 @@ fn name(i: &Intent) -> String {
         Intent::Bring { label } => format!("bring {label}"),
         Intent::ThisIs { label } => format!("this is {label}"),
         Intent::Forget { label } => format!("forget {label}"),
+        Intent::Instead { label } => format!("instead {label}"),
         Intent::NotUnderstood { .. } => "not understood".into(),
         other => format!("{other:?}").to_lowercase(),
     }
@@ -205,6 +263,7 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
         bail!("--n, --voices, --rates and --snr-db need at least one value each");
     }
     let started = Instant::now();
+    let policy = ConfirmPolicy { min_confidence: args.min_confidence, min_margin: (args.min_margin > -1e4).then_some(args.min_margin) };
     // The grammar of the demo's voice mode: the shipped model's classes and the novel names.
     let sidecar = crate::home::find(std::path::Path::new(crate::home::SHIPPED_SIDECAR), "the shipped checkpoint's sidecar").map_err(anyhow::Error::msg)?;
     let mut labels = crate::home::sidecar_classes(&sidecar).map_err(anyhow::Error::msg)?;
@@ -232,9 +291,10 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
                 for &snr in &args.snr_db {
                     let pcm = with_noise(&clean, snr, &mut rng);
                     let r = rec.recognize(&pcm).with_context(|| format!("recognising {text:?}"))?;
-                    let (heard, confidence) = match &r {
-                        Recognition::Heard { text, confidence, .. } | Recognition::Rejected { text, confidence } => (text.clone(), *confidence),
-                        Recognition::NoMatch => (String::new(), 0.0),
+                    let (heard, confidence, margin) = match &r {
+                        Recognition::Heard { text, confidence, margin, .. } => (text.clone(), *confidence, *margin),
+                        Recognition::Rejected { text, confidence } => (text.clone(), *confidence, None),
+                        Recognition::NoMatch => (String::new(), 0.0, None),
                     };
                     let got = r.intent();
                     let verdict = if got == *expected {
@@ -244,7 +304,8 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
                     } else {
                         "wrong"
                     };
-                    rows.push(Row { sentence: i, voice: voice.clone(), rate, snr_db: snr, text: text.clone(), expected: name(expected), heard, intent: name(&got), confidence, verdict });
+                    let outcome = outcome(&policy, &got, verdict, confidence, margin);
+                    rows.push(Row { sentence: i, voice: voice.clone(), rate, snr_db: snr, text: text.clone(), expected: name(expected), heard, intent: name(&got), confidence, margin, verdict, outcome, got });
                     bar.inc(1);
                 }
             }
@@ -252,10 +313,10 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
     }
     bar.finish_and_clear();
 
-    let mut csv = String::from("sentence,voice,rate,snr_db,text,expected,heard,intent,confidence,verdict\n");
+    let mut csv = String::from("sentence,voice,rate,snr_db,text,expected,heard,intent,confidence,margin,verdict,outcome\n");
     for r in &rows {
         csv.push_str(&format!(
-            "{},{},{},{},{},{},{},{},{:.3},{}\n",
+            "{},{},{},{},{},{},{},{},{:.3},{},{},{}\n",
             r.sentence,
             csv_field(&r.voice),
             r.rate,
@@ -265,60 +326,91 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
             csv_field(&r.heard),
             csv_field(&r.intent),
             r.confidence,
-            r.verdict
+            r.margin.map(|m| format!("{m:.3}")).unwrap_or_default(),
+            r.verdict,
+            r.outcome
         ));
     }
     std::fs::write(args.out.join("utterances.csv"), csv).context("writing utterances.csv")?;
     let mut all = Counts::default();
+    let mut recogniser = Counts::default();
     let mut by_condition: BTreeMap<String, Counts> = BTreeMap::new();
     for r in &rows {
-        all.add(r.verdict);
-        by_condition.entry(format!("{} rate {} snr {} dB", r.voice, r.rate, r.snr_db)).or_default().add(r.verdict);
+        all.add(r.outcome);
+        recogniser.add(r.verdict);
+        by_condition.entry(format!("{} rate {} snr {} dB", r.voice, r.rate, r.snr_db)).or_default().add(r.outcome);
     }
-    let sweep = [0.0f32, 0.5, 0.6, 0.7, 0.8, 0.9, 0.95, 0.99]
-        .iter()
-        .map(|&t| {
-            let acted = |r: &&Row| r.verdict != "not understood" && r.confidence >= t;
-            Sweep {
-                threshold: t,
-                confident_wrong: rows.iter().filter(acted).filter(|r| r.verdict == "wrong").count(),
-                confirmations: rows.iter().filter(|r| r.verdict != "not understood" && r.confidence < t).count(),
-                correct_unconfirmed: rows.iter().filter(acted).filter(|r| r.verdict == "correct").count(),
+    let mut sweep = Vec::new();
+    for min_confidence in [0.0f32, 0.3, 0.5, 0.7, 0.9] {
+        for min_margin in [None, Some(0.0f32), Some(0.5), Some(1.0), Some(2.0), Some(3.0), Some(5.0)] {
+            let p = ConfirmPolicy { min_confidence, min_margin };
+            let mut counts = Counts::default();
+            for r in &rows {
+                counts.add(outcome(&p, &r.got, r.verdict, r.confidence, r.margin));
             }
-        })
-        .collect();
+            sweep.push(Sweep { min_confidence, min_margin, counts });
+        }
+    }
     let n = rows.len().max(1) as f64;
     let summary = Summary {
         seed: args.seed,
         sentences: said.len(),
         recognitions: rows.len(),
-        accuracy: all.correct as f64 / n,
+        policy,
+        accuracy_after_confirmation: all.accuracy_after_confirmation(),
+        acted_precision: all.acted_precision(),
         confident_wrong_rate: all.wrong as f64 / n,
+        recogniser,
         all,
         by_condition,
         sweep,
         wall_s: started.elapsed().as_secs_f64(),
     };
     std::fs::write(args.out.join("summary.json"), serde_json::to_string_pretty(&summary)?).context("writing summary.json")?;
+    let margin = policy.min_margin.map_or("off".to_owned(), |m| format!("{m}"));
     let mut md = format!(
-        "# hri bench speech --n {} --seed {}\n\n{} recognitions of {} sentences: {} correct ({:.1}%), {} wrong intents acted on ({:.1}%), {} not understood. Wall time {:.0} s.\n\n| condition | n | correct | wrong | not understood |\n|---|---|---|---|---|\n",
+        "# hri bench speech --n {} --seed {}\n\n{} recognitions of {} sentences. The recogniser alone: {} right, {} wrong, {} not understood.\n\n\
+         Confirming recognitions under confidence {} or margin {} first: {} acted on at once and right, {} wrong intents acted on at once ({:.1}%), \
+         {} confirmed and right, {} wrong ones caught by the question, {} not understood. Right intent after confirmation {:.1}%; \
+         of the intents acted on, {:.1}% right. Wall time {:.0} s.\n\n\
+         | condition | n | right at once | wrong at once | confirmed | caught | not understood |\n|---|---|---|---|---|---|---|\n",
         args.n,
         args.seed,
         summary.recognitions,
         summary.sentences,
+        summary.recogniser.correct,
+        summary.recogniser.wrong,
+        summary.recogniser.not_understood,
+        policy.min_confidence,
+        margin,
         summary.all.correct,
-        100.0 * summary.accuracy,
         summary.all.wrong,
         100.0 * summary.confident_wrong_rate,
+        summary.all.confirmed,
+        summary.all.caught,
         summary.all.not_understood,
+        100.0 * summary.accuracy_after_confirmation,
+        100.0 * summary.acted_precision,
         summary.wall_s
     );
     for (c, k) in &summary.by_condition {
-        md.push_str(&format!("| {c} | {} | {} | {} | {} |\n", k.n, k.correct, k.wrong, k.not_understood));
+        md.push_str(&format!("| {c} | {} | {} | {} | {} | {} | {} |\n", k.n, k.correct, k.wrong, k.confirmed, k.caught, k.not_understood));
     }
-    md.push_str("\nIf every intent under a confidence threshold were confirmed first:\n\n| threshold | wrong intents still acted on | confirmations asked | correct ones acted on at once |\n|---|---|---|---|\n");
+    md.push_str(
+        "\nOther thresholds on the same recognitions:\n\n| min confidence | min margin | wrong at once | questions asked | right at once | right after confirmation | acted on right |\n|---|---|---|---|---|---|---|\n",
+    );
     for s in &summary.sweep {
-        md.push_str(&format!("| {:.2} | {} | {} | {} |\n", s.threshold, s.confident_wrong, s.confirmations, s.correct_unconfirmed));
+        let k = &s.counts;
+        md.push_str(&format!(
+            "| {:.2} | {} | {} | {} | {} | {:.1}% | {:.1}% |\n",
+            s.min_confidence,
+            s.min_margin.map_or("off".to_owned(), |m| format!("{m:.1}")),
+            k.wrong,
+            k.confirmed + k.caught,
+            k.correct,
+            100.0 * k.accuracy_after_confirmation(),
+            100.0 * k.acted_precision()
+        ));
     }
     std::fs::write(args.out.join("summary.md"), &md).context("writing summary.md")?;
     let mut out = std::io::stdout().lock();
@@ -340,6 +432,25 @@ mod tests {
         assert_eq!(a.len(), 40);
         assert!(a.iter().all(|(_, i)| !matches!(i, Intent::NotUnderstood { .. })));
         assert!(sentences(5, &[], 3).is_empty());
+    }
+
+    #[test]
+    fn the_policy_sorts_recognitions_into_what_the_robot_does() {
+        let p = ConfirmPolicy { min_confidence: 0.7, min_margin: Some(1.0) };
+        let bring = Intent::Bring { label: "cup".into() };
+        assert_eq!(outcome(&p, &bring, "correct", 0.9, Some(3.0)), "correct");
+        assert_eq!(outcome(&p, &bring, "wrong", 0.9, Some(3.0)), "wrong");
+        assert_eq!(outcome(&p, &bring, "correct", 0.9, Some(0.5)), "confirmed");
+        assert_eq!(outcome(&p, &bring, "wrong", 0.5, None), "caught");
+        assert_eq!(outcome(&p, &Intent::Help, "wrong", 0.5, Some(3.0)), "not understood", "an unsure help is not understood");
+        assert_eq!(outcome(&p, &Intent::Stop, "wrong", 0.1, Some(0.0)), "wrong", "stop always acts");
+        let nu = Intent::NotUnderstood { text: String::new() };
+        assert_eq!(outcome(&p, &nu, "not understood", 0.0, None), "not understood");
+        let mut k = Counts::default();
+        for o in ["correct", "confirmed", "caught", "wrong", "not understood"] {
+            k.add(o);
+        }
+        assert_eq!((k.n, k.accuracy_after_confirmation(), k.acted_precision()), (5, 0.4, 2.0 / 3.0));
     }
 
     #[test]

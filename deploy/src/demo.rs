@@ -74,6 +74,8 @@ struct Report {
     /// The last detections against the simulator's objects in view (why not, if they could
     /// not be scored).
     final_frame: Result<FinalFrame, String>,
+    /// What the dialogue cost the person (turns, questions, confirmations, time to learn).
+    cost: crate::cost::Cost,
 }
 
 /// The final frame's labelled boxes judged as `hri eval table` judges them (IoU 0.5 with the
@@ -313,9 +315,10 @@ pub async fn demo(robot: RobotId, args: DemoArgs) -> Result<()> {
         let t = since_speech;
         subs.push(monitor.subscribe_with(&keys::utterance(&robot), move |env| {
             let u = env.body;
-            if let UtteranceSource::Speech { confidence } = u.source {
+            if let UtteranceSource::Speech { confidence, margin } = u.source {
                 let text = if u.text.is_empty() { "nothing".to_owned() } else { format!("{:?}", u.text) };
-                println!("[{:6.1} s] speech: heard {text} (confidence {confidence:.2})", t());
+                let margin = margin.map(|m| format!(", margin {m:.1}")).unwrap_or_default();
+                println!("[{:6.1} s] speech: heard {text} (confidence {confidence:.2}{margin})", t());
             }
             true
         }).await?);
@@ -371,6 +374,7 @@ pub async fn demo(robot: RobotId, args: DemoArgs) -> Result<()> {
         elapsed_s: started.elapsed().as_secs_f64(),
         expected_final_object: expected.clone(),
         handed_over: truth.handed_over.clone(),
+        cost: crate::cost::cost(&person.transcript()),
         transcript: person.transcript(),
         frames,
         final_frame,

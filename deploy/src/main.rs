@@ -11,6 +11,7 @@ mod eval_table;
 mod certs;
 mod classes;
 mod console;
+mod cost;
 mod demo;
 mod home;
 mod recording;

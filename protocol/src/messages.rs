@@ -267,8 +267,10 @@ impl Validate for Detections {
 /// Where an utterance came from.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub enum UtteranceSource {
-    /// Recognised from audio, with the recogniser's confidence in [0, 1].
-    Speech { confidence: f32 },
+    /// Recognised from audio, with the recogniser's confidence in [0, 1] and the margin of the
+    /// best sentence over the best one with another intent (score per 10 ms frame; `None` when
+    /// no other sentence could be said). Low values of either are confirmed before acting.
+    Speech { confidence: f32, margin: Option<f32> },
     /// Typed on a console.
     Typed,
     /// Sent by the simulated person.
@@ -287,8 +289,17 @@ message!(Utterance, "Utterance", SizeClass::Control);
 impl Validate for Utterance {
     fn validate(&self) -> Result<(), ValidationError> {
         check_text("text", &self.text)?;
-        if let UtteranceSource::Speech { confidence } = self.source {
-            check_range("source.confidence", f64::from(confidence), 0.0, 1.0)?;
+        self.source.validate().map_err(|e| e.within("source"))
+    }
+}
+
+impl Validate for UtteranceSource {
+    fn validate(&self) -> Result<(), ValidationError> {
+        if let UtteranceSource::Speech { confidence, margin } = *self {
+            check_range("confidence", f64::from(confidence), 0.0, 1.0)?;
+            if let Some(m) = margin {
+                check_range("margin", f64::from(m), -1e4, 1e4)?;
+            }
         }
         Ok(())
     }
@@ -313,6 +324,8 @@ pub enum Intent {
     Forget { label: String },
     /// "undo", "undo that": take back the lesson just learned.
     Undo,
+    /// "no, the X", "I said the X": the object meant instead of the one the robot named.
+    Instead { label: String },
     /// Anything else, kept so the robot can say it did not understand.
     NotUnderstood { text: String },
 }
@@ -320,7 +333,9 @@ pub enum Intent {
 impl Validate for Intent {
     fn validate(&self) -> Result<(), ValidationError> {
         match self {
-            Intent::Bring { label } | Intent::ThisIs { label } | Intent::Forget { label } => check_label("label", label),
+            Intent::Bring { label } | Intent::ThisIs { label } | Intent::Forget { label } | Intent::Instead { label } => {
+                check_label("label", label)
+            }
             Intent::NotUnderstood { text } => check_text("text", text),
             _ => Ok(()),
         }
@@ -333,12 +348,16 @@ pub struct IntentMsg {
     pub utterance_id: u64,
     pub text: String,
     pub intent: Intent,
+    /// How the words were heard: a recognition's confidence and margin decide whether the
+    /// robot confirms before acting.
+    pub source: UtteranceSource,
 }
 message!(IntentMsg, "IntentMsg", SizeClass::Control);
 
 impl Validate for IntentMsg {
     fn validate(&self) -> Result<(), ValidationError> {
         check_text("text", &self.text)?;
+        self.source.validate().map_err(|e| e.within("source"))?;
         self.intent.validate().map_err(|e| e.within("intent"))
     }
 }

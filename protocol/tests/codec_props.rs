@@ -70,7 +70,18 @@ fn intent() -> impl Strategy<Value = Intent> {
         Just(Intent::No),
         Just(Intent::Stop),
         Just(Intent::Help),
+        label().prop_map(|label| Intent::Forget { label }),
+        Just(Intent::Undo),
+        label().prop_map(|label| Intent::Instead { label }),
         text().prop_map(|text| Intent::NotUnderstood { text }),
+    ]
+}
+
+fn source() -> impl Strategy<Value = UtteranceSource> {
+    prop_oneof![
+        (unit(), proptest::option::of(-50.0f32..50.0)).prop_map(|(confidence, margin)| UtteranceSource::Speech { confidence, margin }),
+        Just(UtteranceSource::Typed),
+        Just(UtteranceSource::Simulated),
     ]
 }
 
@@ -144,14 +155,13 @@ proptest! {
     }
 
     #[test]
-    fn utterance(id in any::<u64>(), t in text(), c in unit(), which in 0u8..3) {
-        let source = match which { 0 => UtteranceSource::Speech { confidence: c }, 1 => UtteranceSource::Typed, _ => UtteranceSource::Simulated };
-        round_trip(Utterance { id, text: t, source })?;
+    fn utterance(id in any::<u64>(), t in text(), s in source()) {
+        round_trip(Utterance { id, text: t, source: s })?;
     }
 
     #[test]
-    fn intent_msg(id in any::<u64>(), t in text(), i in intent()) {
-        round_trip(IntentMsg { utterance_id: id, text: t, intent: i })?;
+    fn intent_msg(id in any::<u64>(), t in text(), i in intent(), s in source()) {
+        round_trip(IntentMsg { utterance_id: id, text: t, intent: i, source: s })?;
     }
 
     #[test]

@@ -74,7 +74,7 @@ impl Actor for InteractionActor {
         let r = bus.robot().clone();
         let me = myself.clone();
         let subs = vec![
-            node.subscribe(&keys::intent(&r), me.clone(), |e| ev(Event::Intent(e.body.intent))).await?,
+            node.subscribe(&keys::intent(&r), me.clone(), |e| ev(Event::Heard { intent: e.body.intent, source: e.body.source })).await?,
             node.subscribe(&keys::detections(&r), me.clone(), |e| ev(Event::Detections(e.body))).await?,
             node.subscribe(&keys::model_update(&r), me.clone(), |e| ev(Event::Model(ModelInfo::from(&e.body)))).await?,
             node.subscribe(&keys::skeleton(&r), me.clone(), |e| ev(Event::Hand(e.body.hand))).await?,
@@ -115,8 +115,10 @@ impl Actor for InteractionActor {
     async fn handle(&self, myself: ActorRef<Self::Msg>, msg: Self::Msg, st: &mut Self::State) -> Result<(), ActorProcessingErr> {
         let now = u64::try_from(st.started.elapsed().as_millis()).unwrap_or(u64::MAX);
         let InteractionMsg::Event(event) = msg;
-        if let Event::Intent(i) = &event {
-            info!(intent = ?i, state = st.dialogue.state().name(), "heard");
+        match &event {
+            Event::Intent(i) => info!(intent = ?i, state = st.dialogue.state().name(), "heard"),
+            Event::Heard { intent, source } => info!(intent = ?intent, source = ?source, state = st.dialogue.state().name(), "heard"),
+            _ => {}
         }
         let before = st.dialogue.request();
         let actions = st.dialogue.handle(now, event);

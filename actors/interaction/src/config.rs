@@ -2,6 +2,7 @@
 //! standoff and every sentence the robot says (serde, every field defaulted).
 
 use hri_protocol::validate::check_text;
+use hri_protocol::{Intent, UtteranceSource};
 use serde::{Deserialize, Serialize};
 
 use crate::InteractionError;
@@ -201,6 +202,18 @@ pub struct Sentences {
     pub nothing_to_undo: String,
     /// The learner refused or did not answer a forget or an undo (`{reason}`).
     pub classes_failed: String,
+    /// An unsure "bring me the X", asked before acting.
+    pub heard_bring: String,
+    /// An unsure "this is a X".
+    pub heard_this_is: String,
+    /// An unsure "what do you see".
+    pub heard_see: String,
+    /// An unsure "undo".
+    pub heard_undo: String,
+    /// The person said no to a `heard_*` question.
+    pub heard_no: String,
+    /// No answer to a `heard_*` question.
+    pub heard_timeout: String,
 }
 
 impl Default for Sentences {
@@ -268,12 +281,18 @@ impl Default for Sentences {
             undone: s("All right, I took back what I just learned about the {label}."),
             nothing_to_undo: s("I have not just learned anything, so there is nothing to undo. You can ask me to forget an object."),
             classes_failed: s("I could not change what I know: {reason}. {next}"),
+            heard_bring: s("Did you say the {label}?"),
+            heard_this_is: s("Did you say this is {a_label}?"),
+            heard_see: s("Did you ask what I see?"),
+            heard_undo: s("Did you say undo?"),
+            heard_no: s("Sorry, I misheard. Please say it again."),
+            heard_timeout: s("I did not hear an answer, so I did nothing. Please ask me again."),
         }
     }
 }
 
 impl Sentences {
-    fn all(&self) -> [(&'static str, &str); 60] {
+    fn all(&self) -> [(&'static str, &str); 66] {
         [
             ("dont_know", &self.dont_know),
             ("cannot_see", &self.cannot_see),
@@ -335,8 +354,74 @@ impl Sentences {
             ("undone", &self.undone),
             ("nothing_to_undo", &self.nothing_to_undo),
             ("classes_failed", &self.classes_failed),
+            ("heard_bring", &self.heard_bring),
+            ("heard_this_is", &self.heard_this_is),
+            ("heard_see", &self.heard_see),
+            ("heard_undo", &self.heard_undo),
+            ("heard_no", &self.heard_no),
+            ("heard_timeout", &self.heard_timeout),
         ]
     }
+}
+
+/// When a recognised command is confirmed before the robot acts on it ("Did you say the
+/// cup?"): its confidence or its margin over the best sentence of another intent is low.
+/// Typed and simulated words are always sure.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ConfirmPolicy {
+    /// Recognitions below this confidence are unsure (0 turns the check off).
+    pub min_confidence: f32,
+    /// Recognitions whose margin (score per 10 ms frame) is below this are unsure; `None`
+    /// turns the check off.
+    pub min_margin: Option<f32>,
+}
+
+impl Default for ConfirmPolicy {
+    fn default() -> Self {
+        Self { min_confidence: 0.7, min_margin: Some(1.0) }
+    }
+}
+
+/// What to do with a recognised intent.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Heard {
+    /// Act on it.
+    Sure,
+    /// Ask "Did you say ...?" first.
+    Confirm,
+    /// Too unsure for an intent that cannot be confirmed: "I didn't understand".
+    NotSure,
+}
+
+impl ConfirmPolicy {
+    /// Whether words from `source` are sure enough to act on.
+    pub fn is_sure(&self, source: &UtteranceSource) -> bool {
+        match *source {
+            UtteranceSource::Speech { confidence, margin } => {
+                confidence >= self.min_confidence && self.min_margin.zip(margin).is_none_or(|(min, m)| m >= min)
+            }
+            UtteranceSource::Typed | UtteranceSource::Simulated => true,
+        }
+    }
+
+    /// Sure intents are acted on; unsure commands are confirmed first (forgetting always is);
+    /// "stop" always acts; any other unsure intent (an answer, "help") is not understood.
+    pub fn judge(&self, source: &UtteranceSource, intent: &Intent) -> Heard {
+        if self.is_sure(source) || matches!(intent, Intent::Stop | Intent::NotUnderstood { .. }) {
+            Heard::Sure
+        } else if confirmable(intent) {
+            Heard::Confirm
+        } else {
+            Heard::NotSure
+        }
+    }
+}
+
+/// Intents the robot can confirm before acting: the commands that move the arm or change what
+/// it knows.
+pub fn confirmable(intent: &Intent) -> bool {
+    matches!(intent, Intent::Bring { .. } | Intent::ThisIs { .. } | Intent::WhatDoYouSee | Intent::Undo | Intent::Forget { .. })
 }
 
 /// Settings of the Interaction actor.
@@ -369,6 +454,7 @@ pub struct InteractionConfig {
     pub tick_ms: u64,
     /// Period of the bus-health status (ms).
     pub status_period_ms: u64,
+    pub confirm: ConfirmPolicy,
     pub sentences: Sentences,
 }
 
@@ -388,6 +474,7 @@ impl Default for InteractionConfig {
             max_shown: 10,
             tick_ms: 100,
             status_period_ms: 1_000,
+            confirm: ConfirmPolicy::default(),
             sentences: Sentences::default(),
         }
     }
@@ -466,6 +553,10 @@ impl InteractionConfig {
         range("table.max_height", t.max_height, 0.01, 3.0)?;
         range("memory_radius", self.memory_radius, 0.0, 1.0)?;
         range("confirm_angle_deg", self.confirm_angle_deg, 0.0, 180.0)?;
+        range("confirm.min_confidence", f64::from(self.confirm.min_confidence), 0.0, 1.0)?;
+        if let Some(m) = self.confirm.min_margin {
+            range("confirm.min_margin", f64::from(m), -1e4, 1e4)?;
+        }
         if self.max_shown == 0 {
             return Err(bad("max_shown", "must show at least one object"));
         }

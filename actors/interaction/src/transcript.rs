@@ -72,6 +72,7 @@ pub fn intent_line(m: &IntentMsg) -> Line {
         Intent::Help => "help".into(),
         Intent::Forget { label } => format!("forget {label}"),
         Intent::Undo => "undo".into(),
+        Intent::Instead { label } => format!("instead {label}"),
         Intent::NotUnderstood { .. } => "not understood".into(),
     };
     line(Who::Person, format!("\"{}\"  [{parsed}]", m.text))
@@ -177,7 +178,7 @@ pub fn line_from_key(key: &str, payload: &[u8]) -> Result<Option<Line>, CodecErr
 
 #[cfg(test)]
 mod tests {
-    use hri_protocol::{encode_parts, keys, RobotId};
+    use hri_protocol::{encode_parts, keys, RobotId, UtteranceSource};
 
     use super::*;
 
@@ -193,6 +194,7 @@ mod tests {
             utterance_id: 3,
             text: "bring me the multimeter".into(),
             intent: Intent::Bring { label: "multimeter".into() },
+            source: UtteranceSource::Simulated,
         };
         let bytes = encode_parts("speech", 0, 1, &intent).expect("encode");
         let got = line_from_key(keys::intent(&r).key(), &bytes).expect("decodes").expect("a line");

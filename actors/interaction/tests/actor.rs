@@ -204,7 +204,11 @@ fn said(text: &str) -> impl Fn(&Seen) -> bool + '_ {
 }
 
 async fn person(mock: &MockPeer, id: u64, text: &str, intent: Intent) {
-    let msg = IntentMsg { utterance_id: id, text: text.into(), intent };
+    heard(mock, id, text, intent, UtteranceSource::Typed).await;
+}
+
+async fn heard(mock: &MockPeer, id: u64, text: &str, intent: Intent, source: UtteranceSource) {
+    let msg = IntentMsg { utterance_id: id, text: text.into(), intent, source };
     mock.publish(&keys::intent(mock.robot()), &msg).await.expect("intent");
 }
 
@@ -368,6 +372,12 @@ async fn under_the_supervisor_a_missing_arm_and_lost_perception_are_spoken() {
     until(&mut log, &mut all, said("I can't see the table; I am waiting for my perception.")).await;
     person(&mock, 2, "huh", Intent::NotUnderstood { text: "huh".into() }).await;
     until(&mut log, &mut all, said("I didn't understand.")).await;
+    // A recognition the recogniser was unsure of is asked about; "no" does nothing.
+    let unsure = UtteranceSource::Speech { confidence: 0.35, margin: Some(4.0) };
+    heard(&mock, 3, "bring me the cup", Intent::Bring { label: "cup".into() }, unsure).await;
+    until(&mut log, &mut all, said("Did you say the cup?")).await;
+    heard(&mock, 4, "no", Intent::No, UtteranceSource::Speech { confidence: 0.9, margin: Some(5.0) }).await;
+    until(&mut log, &mut all, said("Sorry, I misheard. Please say it again.")).await;
     assert!(sup.child::<hri_interaction::InteractionMsg>("interaction").await.is_some());
     sup.shutdown().await;
 }

@@ -145,6 +145,13 @@ impl Rig {
         let id = *say;
         self.send(said(id))
     }
+
+    /// Finishes saying the "Did you say ...?" question.
+    fn finish_asking(&mut self) -> Vec<Action> {
+        let State::ConfirmingHeard { asking: Some(id), .. } = self.d.state() else { panic!("not asking: {:?}", self.d.state()) };
+        let id = *id;
+        self.send(said(id))
+    }
 }
 
 fn says(a: &[Action]) -> Vec<String> {
@@ -1188,4 +1195,110 @@ fn a_request_while_asking_whether_to_forget_keeps_the_class_and_is_served() {
     assert!(classes(&out).is_empty(), "nothing forgotten");
     assert_eq!(says(&out), ["I will bring you the cell phone."]);
     assert_eq!(r.name(), "Fetching");
+}
+
+fn unsure(i: Intent) -> Event {
+    Event::Heard { intent: i, source: UtteranceSource::Speech { confidence: 0.4, margin: Some(5.0) } }
+}
+
+fn close_call(i: Intent) -> Event {
+    Event::Heard { intent: i, source: UtteranceSource::Speech { confidence: 0.95, margin: Some(0.2) } }
+}
+
+fn sure(i: Intent) -> Event {
+    Event::Heard { intent: i, source: UtteranceSource::Speech { confidence: 0.95, margin: Some(6.0) } }
+}
+
+#[test]
+fn an_unsure_command_is_confirmed_before_acting() {
+    // Low confidence or a runner-up of another intent close behind: asked, nothing moves.
+    for ev in [unsure(Intent::Bring { label: "cell phone".into() }), close_call(Intent::Bring { label: "cell phone".into() })] {
+        let mut r = Rig::fig1();
+        let out = r.send(ev);
+        assert_eq!(says(&out), ["Did you say the cell phone?"]);
+        assert!(arms(&out).is_empty(), "nothing moves before the answer");
+        assert_eq!(r.name(), "ConfirmingHeard");
+        assert_eq!(r.d.counters().heard_confirmations, 1);
+        r.finish_asking();
+        let out = r.send(intent(Intent::Yes));
+        assert_eq!(says(&out), ["I will bring you the cell phone."]);
+        assert!(matches!(only_arm(&out).command, ArmCommand::Pick { .. }));
+    }
+    // A sure recognition is acted on at once.
+    let mut r = Rig::fig1();
+    let out = r.send(sure(Intent::Bring { label: "cell phone".into() }));
+    assert_eq!(says(&out), ["I will bring you the cell phone."]);
+    // "this is", "what do you see" and "undo" are asked about too.
+    let mut r = Rig::fig1();
+    assert_eq!(says(&r.send(unsure(Intent::ThisIs { label: "multimeter".into() }))), ["Did you say this is a multimeter?"]);
+    r.finish_asking();
+    assert_eq!(points(&r.send(intent(Intent::Yes))).len(), 1, "yes asks the gesture tracker");
+    let mut r = Rig::fig1();
+    assert_eq!(says(&r.send(unsure(Intent::WhatDoYouSee))), ["Did you ask what I see?"]);
+    let mut r = just_learned_the_multimeter();
+    assert_eq!(says(&r.send(unsure(Intent::Undo))), ["Did you say undo?"]);
+    assert!(classes(&r.send(intent(Intent::No))).is_empty());
+}
+
+#[test]
+fn no_or_no_the_x_answers_a_confirmation() {
+    let mut r = Rig::fig1();
+    r.send(unsure(Intent::Bring { label: "cup".into() }));
+    r.finish_asking();
+    let out = r.send(intent(Intent::No));
+    assert_eq!(says(&out), ["Sorry, I misheard. Please say it again."]);
+    assert!(arms(&out).is_empty());
+    assert_eq!(r.d.counters().heard_denied, 1);
+
+    // "no, the mouse": the object meant is fetched at once.
+    let mut r = Rig::fig1();
+    r.send(unsure(Intent::Bring { label: "cup".into() }));
+    r.finish_asking();
+    let out = r.send(intent(Intent::Instead { label: "mouse".into() }));
+    assert_eq!(says(&out), ["I will bring you the mouse."]);
+    assert_eq!(only_arm(&out).command, ArmCommand::Pick { target: p(MOUSE) });
+    assert_eq!(r.d.counters().heard_corrected, 1);
+
+    // No answer: said, nothing done.
+    let mut r = Rig::fig1();
+    r.send(unsure(Intent::Bring { label: "cup".into() }));
+    r.finish_asking();
+    let out = r.wait(r.cfg.timeouts.confirm_ms + 2 * r.cfg.tick_ms);
+    assert_eq!(says(&out), ["I did not hear an answer, so I did nothing. Please ask me again."]);
+    assert!(arms(&out).is_empty());
+
+    // "stop" during the question stops; a new sure request replaces the question.
+    let mut r = Rig::fig1();
+    r.send(unsure(Intent::Bring { label: "cup".into() }));
+    assert_eq!(says(&r.send(intent(Intent::Stop))), ["OK, I stopped."]);
+    let mut r = Rig::fig1();
+    r.send(unsure(Intent::Bring { label: "cup".into() }));
+    assert_eq!(says(&r.send(bring("mouse"))), ["I will bring you the mouse."]);
+    // "no, the X" outside a question is a "no".
+    let mut r = Rig::fig1();
+    assert_eq!(says(&r.send(intent(Intent::Instead { label: "mouse".into() }))), ["Sorry. Point at the object and tell me what it is."]);
+}
+
+#[test]
+fn unsure_words_that_cannot_be_confirmed_are_not_understood_but_stop_always_stops() {
+    let mut r = Rig::fig1();
+    r.send(unsure(Intent::Bring { label: "mouse".into() }));
+    r.finish_asking();
+    // An unsure "yes" to the question is not taken: asked again by the not-understood line.
+    let out = r.send(unsure(Intent::Yes));
+    assert_eq!(says(&out), ["I didn't understand."]);
+    assert_eq!(r.name(), "ConfirmingHeard");
+    assert_eq!(r.d.counters().unsure_dropped, 1);
+    assert_eq!(says(&r.send(sure(Intent::Yes))), ["I will bring you the mouse."]);
+
+    let mut r = Rig::fig1();
+    let out = r.send(unsure(Intent::Stop));
+    assert_eq!(says(&out), ["OK, I stopped."]);
+    assert_eq!(only_arm(&out).command, ArmCommand::Stop);
+    // Typed words are never confirmed; unsure ones while busy are refused as sure ones are.
+    let mut r = Rig::fig1();
+    let typed = Event::Heard { intent: Intent::Bring { label: "cell phone".into() }, source: UtteranceSource::Typed };
+    assert_eq!(says(&r.send(typed)), ["I will bring you the cell phone."]);
+    let out = r.send(unsure(Intent::Bring { label: "mouse".into() }));
+    assert!(says(&out)[0].starts_with("I am busy"), "{out:?}");
 }

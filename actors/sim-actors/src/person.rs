@@ -247,6 +247,8 @@ struct Runner {
     speaking: VecDeque<(u64, String, Instant)>,
     last_activity: Instant,
     rule_counts: Vec<u32>,
+    /// The person's last line, to answer "Did you say ...?" about it.
+    last_line: Option<String>,
     /// Replies to give (after moving and pointing at the objects, when given).
     replies: VecDeque<(Reply, Option<(String, [f64; 2])>, Option<String>)>,
 }
@@ -291,6 +293,21 @@ impl Runner {
             None => self.handle.record(Who::Robot, text),
         }
         self.log.push(text);
+        // "Did you say the cup?" about the last line: yes when it named those words, otherwise
+        // no and the line again, as a misheard person does.
+        if let Some(asked) = text.strip_prefix("Did you say ").or_else(|| text.strip_prefix("Did you ask ")) {
+            let last = self.last_line.clone().unwrap_or_default().to_lowercase();
+            let words: Vec<String> = asked.trim_end_matches('?').split_whitespace().map(str::to_lowercase).collect();
+            let said = |w: &String| ["the", "a", "an", "this", "is", "i"].contains(&w.as_str()) || last.split(|c: char| !c.is_alphanumeric() && c != '\'').any(|t| t == w.as_str());
+            if words.iter().all(said) {
+                self.replies.push_back((Reply::Say("yes".into()), None, None));
+            } else {
+                self.replies.push_back((Reply::Say("no".into()), None, None));
+                if !last.is_empty() {
+                    self.replies.push_back((Reply::Say(last), None, None));
+                }
+            }
+        }
         let rules: Vec<(usize, Rule)> = self.scenario.rules.iter().cloned().enumerate().collect();
         for (i, r) in rules {
             if r.max.is_some_and(|m| self.rule_counts[i] >= m) || !r.when.matches(text) {
@@ -379,6 +396,9 @@ impl Runner {
     }
 
     async fn speak(&mut self, text: &str, from_rule: bool) {
+        if !matches!(text, "yes" | "no") {
+            self.last_line = Some(text.to_owned());
+        }
         let line = if from_rule { format!("{text} (reply)") } else { text.to_owned() };
         if let Some((voice, _)) = &self.voice {
             let (voice, t) = (voice.clone(), text.to_owned());
@@ -640,6 +660,7 @@ impl Actor for PersonActor {
 
         let runner = Runner {
             rule_counts: vec![0; scenario.rules.len()],
+            last_line: None,
             scenario,
             cfg,
             world,

@@ -140,7 +140,7 @@ impl SpeechState {
         if let Err(e) = self.utterances.publish(&utt).await {
             warn!(id, error = %e, "Utterance not published");
         }
-        if let Err(e) = self.intents.publish(&IntentMsg { utterance_id: id, text, intent }).await {
+        if let Err(e) = self.intents.publish(&IntentMsg { utterance_id: id, text, intent, source }).await {
             warn!(id, error = %e, "IntentMsg not published");
         }
     }
@@ -171,19 +171,20 @@ impl SpeechState {
                 return;
             }
         };
-        let (text, confidence) = match &recognition {
-            Recognition::Heard { text, confidence, .. } => (text.clone(), *confidence),
+        let (text, confidence, margin) = match &recognition {
+            Recognition::Heard { text, confidence, margin, .. } => (text.clone(), *confidence, *margin),
             Recognition::Rejected { text, confidence } => {
                 self.stats.rejected += 1;
-                (text.clone(), *confidence)
+                (text.clone(), *confidence, None)
             }
             Recognition::NoMatch => {
                 self.stats.no_match += 1;
-                (String::new(), 0.0)
+                (String::new(), 0.0, None)
             }
         };
         let intent = recognition.intent();
-        self.publish(id, text, UtteranceSource::Speech { confidence: confidence.clamp(0.0, 1.0) }, intent).await;
+        let margin = margin.filter(|m| m.is_finite()).map(|m| m.clamp(-1e4, 1e4));
+        self.publish(id, text, UtteranceSource::Speech { confidence: confidence.clamp(0.0, 1.0), margin }, intent).await;
     }
 
     async fn chunk(&mut self, c: AudioChunk) {

@@ -35,7 +35,7 @@ pub struct ListenArgs {
 /// Commands of the speech crate, for the `hri` binary.
 #[derive(Debug, Clone, clap::Subcommand)]
 pub enum SpeechCommand {
-    /// Recognise a WAV file; prints {"text", "intent", "confidence", "audio_s", "decode_s"}.
+    /// Recognise a WAV file; prints {"text", "intent", "confidence", "margin", "audio_s", "decode_s"}.
     Listen(ListenArgs),
 }
 
@@ -56,14 +56,16 @@ pub fn run(cmd: SpeechCommand) -> Result<(), SpeechError> {
     let t0 = Instant::now();
     let r = rec.recognize(&pcm)?;
     let decode_s = t0.elapsed().as_secs_f64();
-    let (text, confidence) = match &r {
-        Recognition::Heard { text, confidence, .. } | Recognition::Rejected { text, confidence } => (text.clone(), *confidence),
-        Recognition::NoMatch => (String::new(), 0.0),
+    let (text, confidence, margin) = match &r {
+        Recognition::Heard { text, confidence, margin, .. } => (text.clone(), *confidence, *margin),
+        Recognition::Rejected { text, confidence } => (text.clone(), *confidence, None),
+        Recognition::NoMatch => (String::new(), 0.0, None),
     };
     let line = serde_json::json!({
         "text": text,
         "intent": r.intent(),
         "confidence": confidence,
+        "margin": margin,
         "audio_s": pcm.duration_s(),
         "decode_s": decode_s,
     });

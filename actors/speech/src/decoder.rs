@@ -18,6 +18,7 @@ pub const DEBIAN_MODEL_DIR: &str = "/usr/share/pocketsphinx/model/en-us";
 const GRAMMAR_SEARCH: &CStr = c"grammar";
 const PHONE_SEARCH: &CStr = c"phones";
 const REFERENCE_SEARCH: &CStr = c"reference";
+const RUNNER_UP_SEARCH: &CStr = c"runner_up";
 
 /// Paths and knobs of the recogniser.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -35,6 +36,10 @@ pub struct DecoderConfig {
     pub sample_rate: u32,
     /// Where PocketSphinx writes its log; `None` silences it.
     pub log_file: Option<PathBuf>,
+    /// PocketSphinx's own silence removal (`-remove_silence`). Off: its noise estimate adapts
+    /// from one decode to the next, so a second pass over the same audio (the confidence and
+    /// runner-up passes) would score other frames; the speech actor endpoints utterances itself.
+    pub remove_silence: bool,
 }
 
 impl Default for DecoderConfig {
@@ -46,6 +51,7 @@ impl Default for DecoderConfig {
             phone_lm: None,
             sample_rate: 16_000,
             log_file: None,
+            remove_silence: false,
         }
     }
 }
@@ -133,6 +139,7 @@ impl Decoder {
             ("-hmm".into(), path_str(&cfg.hmm)?),
             ("-dict".into(), path_str(&cfg.dict)?),
             ("-samprate".into(), cfg.sample_rate.to_string()),
+            ("-remove_silence".into(), if cfg.remove_silence { "yes" } else { "no" }.into()),
         ];
         if let Some(log) = &cfg.log_file {
             pairs.push(("-logfn".into(), path_str(log)?));
@@ -272,6 +279,23 @@ impl Decoder {
         };
         let confidence = confidence(score, phone_loop_score, frames);
         Ok(Some(Hypothesis { text, words, score, phone_loop_score, frames, confidence }))
+    }
+
+    /// The best path of `jsgf` over `samples` (its words and path score), `None` when that
+    /// grammar has no complete path; the command grammar stays selected.
+    pub fn best_path(&mut self, jsgf: &str, samples: &[i16]) -> Result<Option<(String, i32)>, SpeechError> {
+        let text = CString::new(jsgf).map_err(|_| SpeechError::Grammar("grammar contains NUL".into()))?;
+        // SAFETY: valid decoder and NUL-terminated strings; PocketSphinx copies the grammar and
+        // frees the search it replaces under the same name.
+        let rc = unsafe { ffi::ps_set_jsgf_string(self.ps.as_ptr(), RUNNER_UP_SEARCH.as_ptr(), text.as_ptr()) };
+        if rc < 0 {
+            return Err(SpeechError::Grammar("runner-up grammar refused".into()));
+        }
+        self.select(RUNNER_UP_SEARCH)?;
+        let r = self.run(samples);
+        self.select(GRAMMAR_SEARCH)?;
+        let (hyp, score, _) = r?;
+        Ok(hyp.map(|h| (h, score)))
     }
 
     fn run(&mut self, samples: &[i16]) -> Result<(Option<String>, i32, u32), SpeechError> {

@@ -185,9 +185,15 @@ fn parse_core(t: &[String]) -> Option<Intent> {
     if words(&["no"]) || words(&["nope"]) || words(&["no", "thanks"]) || words(&["no", "thank", "you"]) {
         return Some(Intent::No);
     }
-    // "no, this is a multimeter": the correction after the "no" counts.
+    // "no, this is a multimeter": the correction after the "no" counts; "no, the scissors"
+    // names the object meant instead.
     if t[0] == "no" && t.len() > 1 {
-        return parse_core(core(&t[1..]));
+        let rest = core(&t[1..]);
+        let rest = strip_prefix(rest, &[&["i", "said"], &["i", "meant"]]).unwrap_or(rest);
+        return parse_core(rest).or_else(|| instead(rest));
+    }
+    if let Some(rest) = strip_prefix(t, &[&["i", "said"], &["i", "meant"]]) {
+        return instead(rest);
     }
     for lead in [&["this", "is", "called"][..], &["this", "is"], &["that", "is"], &["it", "is"], &["this", "one", "is"], &["that", "one", "is"], &["here", "is"], &["this", "object", "is"], &["call", "it"], &["it", "is", "called"]] {
         if starts(t, lead) {
@@ -207,6 +213,15 @@ fn parse_core(t: &[String]) -> Option<Intent> {
         return label_of(rest).map(|label| Intent::Bring { label });
     }
     None
+}
+
+/// "the scissors" after "no" or "I said": a label with a determiner, or of at most two words.
+fn instead(rest: &[String]) -> Option<Intent> {
+    let named = rest.first().is_some_and(|w| DETERMINERS.contains(&w.as_str())) || (1..=2).contains(&rest.len());
+    if !named {
+        return None;
+    }
+    label_of(rest).map(|label| Intent::Instead { label })
 }
 
 /// The intent of `text`; `NotUnderstood` keeps the text (trimmed to the protocol's limit).
@@ -265,6 +280,10 @@ mod tests {
             ("undo", Intent::Undo),
             ("undo that, please", Intent::Undo),
             ("take that back", Intent::Undo),
+            ("no, the scissors", Intent::Instead { label: "scissors".into() }),
+            ("No, I said the cell phone", Intent::Instead { label: "cell phone".into() }),
+            ("I meant the cup", Intent::Instead { label: "cup".into() }),
+            ("no scissors", Intent::Instead { label: "scissors".into() }),
         ];
         for (text, want) in cases {
             assert_eq!(parse(text), want, "{text:?}");
@@ -273,7 +292,7 @@ mod tests {
 
     #[test]
     fn everything_else_is_not_understood_with_its_text() {
-        for text in ["", "   ", "the weather is nice", "bring me", "this is", "forget", "forget the", "bring me the", "this is a", "bring me the 99", "blorp fnargle", "$$$ !!!"] {
+        for text in ["", "   ", "the weather is nice", "bring me", "this is", "forget", "forget the", "bring me the", "this is a", "bring me the 99", "blorp fnargle", "$$$ !!!", "no the", "i said", "no I am not sure about it"] {
             let got = parse(text);
             assert!(matches!(&got, Intent::NotUnderstood { .. }), "{text:?} -> {got:?}");
             assert!(got.validate().is_ok(), "{text:?}");

@@ -9,7 +9,7 @@ use tracing::{info, warn};
 
 use crate::audio::{resample, Pcm};
 use crate::decoder::{Decoder, DecoderConfig, Hypothesis};
-use crate::grammar::{command_words, garbage_jsgf, garbage_word, jsgf, label_words, usable_labels};
+use crate::grammar::{command_words, garbage_jsgf, garbage_word, jsgf, label_words, runner_up_jsgf, usable_labels};
 use crate::intent::parse;
 use crate::lexicon::{espeak_phones, pronounce, G2pConfig, G2pSource, CMU_PHONES};
 use crate::SpeechError;
@@ -28,6 +28,9 @@ pub struct RecognizerConfig {
     /// Also add espeak-ng's pronunciation of an added word as an alternate when it differs
     /// from Festival's, so both voices' renderings match.
     pub alternate_pronunciations: bool,
+    /// Decode the audio a second time with every sentence of another intent, so that the
+    /// margin of the best sentence over that runner-up says how sure the intent is.
+    pub runner_up: bool,
     /// Least share of the voiced frames that recognised words must cover; below it the
     /// decoder has let silence swallow speech it could not match, and the result is rejected.
     pub min_coverage: f32,
@@ -41,6 +44,7 @@ impl Default for RecognizerConfig {
             min_confidence: 0.3,
             garbage_loop: true,
             alternate_pronunciations: true,
+            runner_up: true,
             min_coverage: 0.35,
         }
     }
@@ -60,8 +64,9 @@ pub struct LabelReport {
 /// The outcome of one utterance.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Recognition {
-    /// The grammar explains the audio: the words, their intent and the confidence.
-    Heard { text: String, intent: Intent, confidence: f32 },
+    /// The grammar explains the audio: the words, their intent, the confidence and the margin
+    /// over the best sentence of another intent (score per frame; `None` when none fits).
+    Heard { text: String, intent: Intent, confidence: f32, margin: Option<f32> },
     /// The best grammar path is too unlikely against free phones (gibberish, other speech).
     Rejected { text: String, confidence: f32 },
     /// No complete path through the grammar (silence, noise, cut-off speech).
@@ -180,26 +185,44 @@ impl Recognizer {
         Ok(LabelReport { labels: kept, added_words, dropped })
     }
 
+    fn at_rate<'a>(&self, pcm: &'a Pcm) -> std::borrow::Cow<'a, Pcm> {
+        let rate = self.cfg.decoder.sample_rate;
+        if pcm.sample_rate == rate {
+            std::borrow::Cow::Borrowed(pcm)
+        } else {
+            std::borrow::Cow::Owned(resample(pcm, rate))
+        }
+    }
+
     /// The raw best path for `pcm` (resampled to the model's rate).
     pub fn hypothesis(&mut self, pcm: &Pcm) -> Result<Option<Hypothesis>, SpeechError> {
-        let rate = self.cfg.decoder.sample_rate;
-        let pcm = if pcm.sample_rate == rate { std::borrow::Cow::Borrowed(pcm) } else { std::borrow::Cow::Owned(resample(pcm, rate)) };
+        let pcm = self.at_rate(pcm);
         self.decoder.decode(&pcm.samples)
     }
 
     /// Recognises one utterance.
     pub fn recognize(&mut self, pcm: &Pcm) -> Result<Recognition, SpeechError> {
-        let rate = self.cfg.decoder.sample_rate;
-        let Some(h) = self.hypothesis(pcm)? else { return Ok(Recognition::NoMatch) };
-        let voiced = voiced_frames(&resample(pcm, rate).samples, rate);
+        let pcm = self.at_rate(pcm);
+        let Some(h) = self.decoder.decode(&pcm.samples)? else { return Ok(Recognition::NoMatch) };
+        let voiced = voiced_frames(&pcm.samples, pcm.sample_rate);
         let coverage = word_coverage(&voiced, &h);
         let confidence = h.confidence.min(if coverage < self.cfg.min_coverage { coverage } else { 1.0 });
-        Ok(if confidence < self.cfg.min_confidence || coverage < self.cfg.min_coverage {
-            Recognition::Rejected { text: h.text, confidence }
-        } else {
-            Recognition::Heard { intent: parse(&h.text), text: h.text, confidence }
-        })
+        if confidence < self.cfg.min_confidence || coverage < self.cfg.min_coverage {
+            return Ok(Recognition::Rejected { text: h.text, confidence });
+        }
+        let intent = parse(&h.text);
+        let margin = match runner_up_jsgf(&self.labels, &intent).filter(|_| self.cfg.runner_up) {
+            Some(g) => self.decoder.best_path(&g, &pcm.samples)?.map(|(_, score)| margin(h.score, score, h.frames)),
+            None => None,
+        };
+        Ok(Recognition::Heard { intent, text: h.text, confidence, margin })
     }
+}
+
+/// Per-frame score gap of the best path over the runner-up; negative when the smaller grammar's
+/// beam search found a better path than the full one did (an unsure recognition).
+pub fn margin(best: i32, runner_up: i32, frames: u32) -> f32 {
+    ((f64::from(best) - f64::from(runner_up)) / f64::from(frames.max(1))) as f32
 }
 
 /// Which 10 ms frames carry speech energy: within 30 dB of the loudest frame and above

@@ -4,7 +4,7 @@
 use std::time::{Duration, Instant};
 
 use hri_bus::{config, Bus, MockPeer};
-use hri_protocol::{keys, Intent, IntentMsg, RobotId, Say, SpokenOutcome};
+use hri_protocol::{keys, Intent, IntentMsg, RobotId, Say, SpokenOutcome, UtteranceSource};
 use hri_tts::{Engine, SinkConfig, TtsActor, TtsArgs, TtsConfig, TtsMsg, VoiceConfig};
 use ractor::{Actor, ActorRef};
 
@@ -80,7 +80,7 @@ async fn stop_intent_silences_and_failures_are_reported() {
     let mut spoken = mock.expect(&keys::spoken(&r)).await.expect("expect");
     mock.publish(&keys::say(&r), &say(5, "this sentence is long enough to be stopped in the middle of it", false)).await.expect("say");
     tokio::time::sleep(Duration::from_millis(500)).await;
-    mock.publish(&keys::intent(&r), &IntentMsg { utterance_id: 1, text: "stop".into(), intent: Intent::Stop }).await.expect("stop");
+    mock.publish(&keys::intent(&r), &IntentMsg { utterance_id: 1, text: "stop".into(), intent: Intent::Stop, source: UtteranceSource::Typed }).await.expect("stop");
     let s = spoken.next(WAIT).await.expect("spoken").body;
     assert_eq!((s.id, &s.outcome), (5, &SpokenOutcome::Interrupted));
 

@@ -23,6 +23,7 @@ use crate::config::{render, with_article, InteractionConfig};
 mod arm;
 mod classes;
 mod fetch;
+mod heard;
 mod perception;
 mod show;
 mod speech;
@@ -53,7 +54,11 @@ impl From<&ModelUpdate> for ModelInfo {
 pub enum Event {
     /// The clock: deadlines and perception freshness are checked.
     Tick,
+    /// An intent to act on as it is (typed, simulated, or already confirmed).
     Intent(Intent),
+    /// An intent with how it was heard: an unsure recognition is confirmed first
+    /// (`InteractionConfig::confirm`).
+    Heard { intent: Intent, source: hri_protocol::UtteranceSource },
     Detections(Detections),
     Model(ModelInfo),
     /// The person's pointing hand, from the latest skeleton.
@@ -201,6 +206,8 @@ pub enum State {
     ConfirmingForget { label: String, asking: Option<u64>, deadline: u64 },
     /// A forget or an undo sent to the learner's registry.
     ChangingClasses { request: u64, change: ClassChange, deadline: u64 },
+    /// "Did you say the X?" asked about an unsure recognition (`asking` until spoken).
+    ConfirmingHeard { intent: Intent, asking: Option<u64>, deadline: u64 },
 }
 
 /// Where a lesson is, as the learner and the detector report it (the Learning state's detail).
@@ -252,6 +259,7 @@ impl State {
             State::Fetching { .. } => "Fetching",
             State::ConfirmingForget { .. } => "ConfirmingForget",
             State::ChangingClasses { .. } => "ChangingClasses",
+            State::ConfirmingHeard { .. } => "ConfirmingHeard",
         }
     }
 
@@ -268,7 +276,8 @@ impl State {
             | State::Learning { deadline, .. }
             | State::Fetching { deadline, .. }
             | State::ConfirmingForget { deadline, .. }
-            | State::ChangingClasses { deadline, .. } => Some(*deadline),
+            | State::ChangingClasses { deadline, .. }
+            | State::ConfirmingHeard { deadline, .. } => Some(*deadline),
         }
     }
 
@@ -312,6 +321,7 @@ impl State {
             State::ChangingClasses { change: ClassChange::Undo { label, to }, .. } => {
                 format!("taking back the lesson about the {label} (back to model {to})")
             }
+            State::ConfirmingHeard { intent, .. } => format!("asking whether you said to {}", describe(intent)),
         }
     }
 
@@ -346,6 +356,7 @@ fn describe(i: &Intent) -> String {
         Intent::Bring { label } => format!("bring the {label}"),
         Intent::WhatDoYouSee => "say what it sees".into(),
         Intent::ThisIs { label } => format!("learn the {label}"),
+        Intent::Undo => "undo the last lesson".into(),
         other => format!("{other:?}"),
     }
 }
@@ -392,6 +403,12 @@ pub struct Counters {
     pub forgotten: u64,
     pub undone: u64,
     pub classes_failed: u64,
+    /// "Did you say ...?" asked about unsure recognitions; of them, answered "no" and
+    /// corrected ("no, the X"); unsure words that could not be confirmed (not understood).
+    pub heard_confirmations: u64,
+    pub heard_denied: u64,
+    pub heard_corrected: u64,
+    pub unsure_dropped: u64,
 }
 
 /// The interaction controller: state plus what it knows of the world.
@@ -493,6 +510,7 @@ impl Dialogue {
         match event {
             Event::Tick => self.on_tick(),
             Event::Intent(i) => self.on_intent(i),
+            Event::Heard { intent, source } => self.on_heard(intent, source),
             Event::Detections(d) => self.on_detections(d),
             Event::Model(m) => self.on_model(m),
             Event::Hand(h) => self.hand = Some((self.now, h)),

@@ -19,7 +19,9 @@ impl Dialogue {
                 *deadline = self.now + self.cfg.timeouts.confirm_ms;
             }
             State::Learning { announcing, .. } if *announcing == Some(s.id) => *announcing = None,
-            State::ConfirmingForget { asking, deadline, .. } if *asking == Some(s.id) => {
+            State::ConfirmingForget { asking, deadline, .. } | State::ConfirmingHeard { asking, deadline, .. }
+                if *asking == Some(s.id) =>
+            {
                 *asking = None;
                 *deadline = self.now + self.cfg.timeouts.confirm_ms;
             }
@@ -33,8 +35,17 @@ impl Dialogue {
         let idle_like = matches!(self.state, State::Idle | State::Speaking { .. });
         let interruptible = matches!(
             self.state,
-            State::Showing { .. } | State::AwaitingPointing { .. } | State::Confirming { .. } | State::ConfirmingForget { .. }
+            State::Showing { .. }
+                | State::AwaitingPointing { .. }
+                | State::Confirming { .. }
+                | State::ConfirmingForget { .. }
+                | State::ConfirmingHeard { .. }
         );
+        // "no, the X" answers "Did you say ...?"; anywhere else it is a "no".
+        let intent = match intent {
+            Intent::Instead { .. } if !matches!(self.state, State::ConfirmingHeard { .. }) => Intent::No,
+            other => other,
+        };
         let arm_out = matches!(self.state, State::Showing { .. } | State::Confirming { .. });
         match intent {
             Intent::Stop => {
@@ -66,6 +77,11 @@ impl Dialogue {
             Intent::Yes | Intent::No | Intent::Wrong if matches!(self.state, State::ConfirmingForget { .. }) => {
                 self.forget_answer(intent == Intent::Yes);
             }
+            Intent::Yes | Intent::No | Intent::Wrong | Intent::Instead { .. } if matches!(self.state, State::ConfirmingHeard { .. }) => {
+                self.heard_answer(intent);
+            }
+            // Only reached inside a "Did you say ...?" question (mapped to No above otherwise).
+            Intent::Instead { .. } => {}
             // "no, that's wrong" right after "I learned X": the lesson is taken back.
             Intent::Wrong | Intent::No if idle_like && self.undoable().is_some() => self.undo(),
             Intent::Undo | Intent::Forget { .. } if !idle_like => {

@@ -67,6 +67,7 @@ impl Dialogue {
                 let what = format!("waiting for your answer about the {label}");
                 self.speak(&s.timeout, &[("what", &what), ("next", &render(&s.forget_kept, &[("label", &label)]))]);
             }
+            State::ConfirmingHeard { .. } => self.speak(&s.heard_timeout, &[]),
             State::ChangingClasses { change, .. } => {
                 self.counters.classes_failed += 1;
                 let label = change.label().to_owned();
