@@ -341,8 +341,8 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
         by_condition.entry(format!("{} rate {} snr {} dB", r.voice, r.rate, r.snr_db)).or_default().add(r.outcome);
     }
     let mut sweep = Vec::new();
-    for min_confidence in [0.0f32, 0.3, 0.5, 0.7, 0.9] {
-        for min_margin in [None, Some(0.0f32), Some(0.5), Some(1.0), Some(2.0), Some(3.0), Some(5.0)] {
+    for min_confidence in [0.0f32, 0.5, 0.7, 0.8, 0.9, 0.95] {
+        for min_margin in [None, Some(0.0f32), Some(1.0), Some(2.0), Some(3.0), Some(4.0), Some(5.0)] {
             let p = ConfirmPolicy { min_confidence, min_margin };
             let mut counts = Counts::default();
             for r in &rows {

@@ -379,7 +379,9 @@ pub struct ConfirmPolicy {
 
 impl Default for ConfirmPolicy {
     fn default() -> Self {
-        Self { min_confidence: 0.7, min_margin: Some(1.0) }
+        // Chosen on `hri bench speech --seed 1` (1200 recognitions): the fewest questions with
+        // no wrong intent acted on at once; see the README for the figures on fresh seeds.
+        Self { min_confidence: 0.95, min_margin: Some(4.0) }
     }
 }
 

@@ -376,7 +376,7 @@ async fn under_the_supervisor_a_missing_arm_and_lost_perception_are_spoken() {
     let unsure = UtteranceSource::Speech { confidence: 0.35, margin: Some(4.0) };
     heard(&mock, 3, "bring me the cup", Intent::Bring { label: "cup".into() }, unsure).await;
     until(&mut log, &mut all, said("Did you say the cup?")).await;
-    heard(&mock, 4, "no", Intent::No, UtteranceSource::Speech { confidence: 0.9, margin: Some(5.0) }).await;
+    heard(&mock, 4, "no", Intent::No, UtteranceSource::Speech { confidence: 1.0, margin: Some(6.0) }).await;
     until(&mut log, &mut all, said("Sorry, I misheard. Please say it again.")).await;
     assert!(sup.child::<hri_interaction::InteractionMsg>("interaction").await.is_some());
     sup.shutdown().await;

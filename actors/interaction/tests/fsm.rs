@@ -1206,7 +1206,7 @@ fn close_call(i: Intent) -> Event {
 }
 
 fn sure(i: Intent) -> Event {
-    Event::Heard { intent: i, source: UtteranceSource::Speech { confidence: 0.95, margin: Some(6.0) } }
+    Event::Heard { intent: i, source: UtteranceSource::Speech { confidence: 0.99, margin: Some(8.0) } }
 }
 
 #[test]
