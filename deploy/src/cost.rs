@@ -7,7 +7,8 @@ use serde::Serialize;
 
 /// Robot lines that ask the person to confirm something.
 const CONFIRMATIONS: &[&str] = &["Did you say", "Did you ask", "Did you mean", "Or this", "Shall I forget"];
-/// Robot lines that report a failure (the default sentences' openings).
+/// Robot lines that report a failure (the default sentences' openings; "Sorry, I thought it
+/// was a X" counts: the robot had named it wrong).
 const FAILURES: &[&str] = &[
     "Sorry",
     "I could not",
@@ -104,6 +105,11 @@ pub fn cost(transcript: &[Entry]) -> Cost {
                     }
                 }
             }
+            // The person taking the fetched object ends that request well.
+            Who::Gesture if e.text.starts_with("receives the") => {
+                c.failures_recovered += pending_failures;
+                pending_failures = 0;
+            }
             Who::Gesture | Who::Script => {}
         }
     }
@@ -139,8 +145,11 @@ mod tests {
         assert_eq!((c.failures, c.failures_recovered), (1, 1));
         assert_eq!(c.lessons, [Lesson { label: "multimeter".into(), time_to_learn_s: 16.5, person_turns: 2 }]);
         // A failure nothing succeeded after is not recovered.
-        let c = cost(&[e(1.0, Who::Robot, "My arm stopped: e-stop. Ask me again to bring you the cup.")]);
+        let stopped = e(1.0, Who::Robot, "My arm stopped: e-stop. Ask me again to bring you the cup.");
+        let c = cost(std::slice::from_ref(&stopped));
         assert_eq!((c.failures, c.failures_recovered), (1, 0));
+        let c = cost(&[stopped, e(9.0, Who::Gesture, "receives the book (book)")]);
+        assert_eq!((c.failures, c.failures_recovered), (1, 1));
         assert_eq!(taught_label("that's a rubik's cube (reply)").as_deref(), Some("rubik's cube"));
         assert_eq!(taught_label("bring me the cup"), None);
     }
