@@ -156,7 +156,8 @@ fn outcome(policy: &ConfirmPolicy, got: &Intent, verdict: &str, confidence: f32,
         return "not understood";
     }
     let right = verdict == "correct";
-    match policy.judge(&UtteranceSource::Speech { confidence, margin }, got) {
+    // A yes, no or wrong is judged as the answer to a question (its looser thresholds).
+    match policy.judge(&UtteranceSource::Speech { confidence, margin }, got, true) {
         Heard::Sure if right => "correct",
         Heard::Sure => "wrong",
         Heard::Confirm if right => "confirmed",
@@ -263,7 +264,11 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
         bail!("--n, --voices, --rates and --snr-db need at least one value each");
     }
     let started = Instant::now();
-    let policy = ConfirmPolicy { min_confidence: args.min_confidence, min_margin: (args.min_margin > -1e4).then_some(args.min_margin) };
+    let policy = ConfirmPolicy {
+        min_confidence: args.min_confidence,
+        min_margin: (args.min_margin > -1e4).then_some(args.min_margin),
+        ..ConfirmPolicy::default()
+    };
     // The grammar of the demo's voice mode: the shipped model's classes and the novel names.
     let sidecar = crate::home::find(std::path::Path::new(crate::home::SHIPPED_SIDECAR), "the shipped checkpoint's sidecar").map_err(anyhow::Error::msg)?;
     let mut labels = crate::home::sidecar_classes(&sidecar).map_err(anyhow::Error::msg)?;
@@ -343,7 +348,7 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
     let mut sweep = Vec::new();
     for min_confidence in [0.0f32, 0.5, 0.7, 0.8, 0.9, 0.95] {
         for min_margin in [None, Some(0.0f32), Some(1.0), Some(2.0), Some(3.0), Some(4.0), Some(5.0)] {
-            let p = ConfirmPolicy { min_confidence, min_margin };
+            let p = ConfirmPolicy { min_confidence, min_margin, ..policy };
             let mut counts = Counts::default();
             for r in &rows {
                 counts.add(outcome(&p, &r.got, r.verdict, r.confidence, r.margin));
@@ -436,13 +441,14 @@ mod tests {
 
     #[test]
     fn the_policy_sorts_recognitions_into_what_the_robot_does() {
-        let p = ConfirmPolicy { min_confidence: 0.7, min_margin: Some(1.0) };
+        let p = ConfirmPolicy { min_confidence: 0.7, min_margin: Some(1.0), ..ConfirmPolicy::default() };
         let bring = Intent::Bring { label: "cup".into() };
         assert_eq!(outcome(&p, &bring, "correct", 0.9, Some(3.0)), "correct");
         assert_eq!(outcome(&p, &bring, "wrong", 0.9, Some(3.0)), "wrong");
         assert_eq!(outcome(&p, &bring, "correct", 0.9, Some(0.5)), "confirmed");
         assert_eq!(outcome(&p, &bring, "wrong", 0.5, None), "caught");
         assert_eq!(outcome(&p, &Intent::Help, "wrong", 0.5, Some(3.0)), "not understood", "an unsure help is not understood");
+        assert_eq!(outcome(&p, &Intent::Yes, "correct", 0.75, Some(1.5)), "correct", "answers have looser thresholds");
         assert_eq!(outcome(&p, &Intent::Stop, "wrong", 0.1, Some(0.0)), "wrong", "stop always acts");
         let nu = Intent::NotUnderstood { text: String::new() };
         assert_eq!(outcome(&p, &nu, "not understood", 0.0, None), "not understood");

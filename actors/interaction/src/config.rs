@@ -375,13 +375,18 @@ pub struct ConfirmPolicy {
     /// Recognitions whose margin (score per 10 ms frame) is below this are unsure; `None`
     /// turns the check off.
     pub min_margin: Option<f32>,
+    /// The same for a yes, a no or a "that's wrong" answering a question the robot asked:
+    /// looser, since such an answer cannot itself be confirmed and a misheard "no" only makes
+    /// the robot ask again.
+    pub answer_min_confidence: f32,
+    pub answer_min_margin: Option<f32>,
 }
 
 impl Default for ConfirmPolicy {
     fn default() -> Self {
         // Chosen on `hri bench speech --seed 1` (1200 recognitions): the fewest questions with
         // no wrong intent acted on at once; see the README for the figures on fresh seeds.
-        Self { min_confidence: 0.95, min_margin: Some(4.0) }
+        Self { min_confidence: 0.95, min_margin: Some(4.0), answer_min_confidence: 0.7, answer_min_margin: Some(1.0) }
     }
 }
 
@@ -397,11 +402,14 @@ pub enum Heard {
 }
 
 impl ConfirmPolicy {
-    /// Whether words from `source` are sure enough to act on.
-    pub fn is_sure(&self, source: &UtteranceSource) -> bool {
+    /// Whether words from `source` are sure enough to act on; `answering`: a yes, no or wrong
+    /// while the robot waits for the answer to its question.
+    pub fn is_sure(&self, source: &UtteranceSource, answering: bool) -> bool {
+        let (min_confidence, min_margin) =
+            if answering { (self.answer_min_confidence, self.answer_min_margin) } else { (self.min_confidence, self.min_margin) };
         match *source {
             UtteranceSource::Speech { confidence, margin } => {
-                confidence >= self.min_confidence && self.min_margin.zip(margin).is_none_or(|(min, m)| m >= min)
+                confidence >= min_confidence && min_margin.zip(margin).is_none_or(|(min, m)| m >= min)
             }
             UtteranceSource::Typed | UtteranceSource::Simulated => true,
         }
@@ -409,8 +417,10 @@ impl ConfirmPolicy {
 
     /// Sure intents are acted on; unsure commands are confirmed first (forgetting always is);
     /// "stop" always acts; any other unsure intent (an answer, "help") is not understood.
-    pub fn judge(&self, source: &UtteranceSource, intent: &Intent) -> Heard {
-        if self.is_sure(source) || matches!(intent, Intent::Stop | Intent::NotUnderstood { .. }) {
+    /// `asked`: the robot has asked a question, so a yes, no or wrong is judged as an answer.
+    pub fn judge(&self, source: &UtteranceSource, intent: &Intent, asked: bool) -> Heard {
+        let answering = asked && matches!(intent, Intent::Yes | Intent::No | Intent::Wrong);
+        if self.is_sure(source, answering) || matches!(intent, Intent::Stop | Intent::NotUnderstood { .. }) {
             Heard::Sure
         } else if confirmable(intent) {
             Heard::Confirm
@@ -556,8 +566,11 @@ impl InteractionConfig {
         range("memory_radius", self.memory_radius, 0.0, 1.0)?;
         range("confirm_angle_deg", self.confirm_angle_deg, 0.0, 180.0)?;
         range("confirm.min_confidence", f64::from(self.confirm.min_confidence), 0.0, 1.0)?;
-        if let Some(m) = self.confirm.min_margin {
-            range("confirm.min_margin", f64::from(m), -1e4, 1e4)?;
+        range("confirm.answer_min_confidence", f64::from(self.confirm.answer_min_confidence), 0.0, 1.0)?;
+        for (f, m) in [("confirm.min_margin", self.confirm.min_margin), ("confirm.answer_min_margin", self.confirm.answer_min_margin)] {
+            if let Some(m) = m {
+                range(f, f64::from(m), -1e4, 1e4)?;
+            }
         }
         if self.max_shown == 0 {
             return Err(bad("max_shown", "must show at least one object"));

@@ -1289,6 +1289,15 @@ fn unsure_words_that_cannot_be_confirmed_are_not_understood_but_stop_always_stop
     assert_eq!(says(&out), ["I didn't understand."]);
     assert_eq!(r.name(), "ConfirmingHeard");
     assert_eq!(r.d.counters().unsure_dropped, 1);
+    // A yes or no answering a question needs less (`answer_min_confidence`): a "no" heard at
+    // 0.8 is taken there, and not understood when nothing was asked.
+    let fair = |i: Intent| Event::Heard { intent: i, source: UtteranceSource::Speech { confidence: 0.8, margin: Some(2.0) } };
+    assert_eq!(says(&r.send(fair(Intent::No))), ["Sorry, I misheard. Please say it again."]);
+    r.finish_speaking();
+    assert_eq!(says(&r.send(fair(Intent::No))), ["I didn't understand."]);
+    r.finish_speaking();
+    r.send(unsure(Intent::Bring { label: "mouse".into() }));
+    r.finish_asking();
     assert_eq!(says(&r.send(sure(Intent::Yes))), ["I will bring you the mouse."]);
 
     let mut r = Rig::fig1();

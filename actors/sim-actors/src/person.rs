@@ -249,6 +249,9 @@ struct Runner {
     rule_counts: Vec<u32>,
     /// The person's last line, to answer "Did you say ...?" about it.
     last_line: Option<String>,
+    /// The last thing said (answers too), and whether it was already said again after "I
+    /// didn't understand" (once only, so a line the robot never understands cannot loop).
+    last_said: Option<(String, bool)>,
     /// Replies to give (after moving and pointing at the objects, when given).
     replies: VecDeque<(Reply, Option<(String, [f64; 2])>, Option<String>)>,
 }
@@ -306,6 +309,14 @@ impl Runner {
                 if !last.is_empty() {
                     self.replies.push_back((Reply::Say(last), None, None));
                 }
+            }
+        }
+        // "I didn't understand": said again once, as a person would.
+        if text.starts_with("I didn't understand") {
+            if let Some((line, repeated @ false)) = &mut self.last_said {
+                *repeated = true;
+                let line = line.clone();
+                self.replies.push_back((Reply::Say(line), None, None));
             }
         }
         let rules: Vec<(usize, Rule)> = self.scenario.rules.iter().cloned().enumerate().collect();
@@ -399,6 +410,8 @@ impl Runner {
         if !matches!(text, "yes" | "no") {
             self.last_line = Some(text.to_owned());
         }
+        let again = self.last_said.as_ref().is_some_and(|(l, repeated)| l == text && *repeated);
+        self.last_said = Some((text.to_owned(), again));
         let line = if from_rule { format!("{text} (reply)") } else { text.to_owned() };
         if let Some((voice, _)) = &self.voice {
             let (voice, t) = (voice.clone(), text.to_owned());
@@ -661,6 +674,7 @@ impl Actor for PersonActor {
         let runner = Runner {
             rule_counts: vec![0; scenario.rules.len()],
             last_line: None,
+            last_said: None,
             scenario,
             cfg,
             world,

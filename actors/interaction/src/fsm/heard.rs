@@ -11,7 +11,8 @@ impl Dialogue {
     /// An intent with how it was heard: sure ones are acted on, unsure commands confirmed,
     /// other unsure words not understood.
     pub(super) fn on_heard(&mut self, intent: Intent, source: UtteranceSource) {
-        match self.cfg.confirm.judge(&source, &intent) {
+        let asked = matches!(self.state, State::Confirming { .. } | State::ConfirmingForget { .. } | State::ConfirmingHeard { .. });
+        match self.cfg.confirm.judge(&source, &intent, asked) {
             Heard::Sure => self.on_intent(intent),
             Heard::NotSure => {
                 self.counters.unsure_dropped += 1;
