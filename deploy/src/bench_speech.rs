@@ -19,7 +19,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
-use crate::bench::csv_field;
+use crate::bench::{csv_field, write_atomic};
 
 /// Options of `hri bench speech`.
 #[derive(Debug, clap::Args)]
@@ -336,7 +336,7 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
             r.outcome
         ));
     }
-    std::fs::write(args.out.join("utterances.csv"), csv).context("writing utterances.csv")?;
+    write_atomic(&args.out.join("utterances.csv"), csv.as_bytes())?;
     let mut all = Counts::default();
     let mut recogniser = Counts::default();
     let mut by_condition: BTreeMap<String, Counts> = BTreeMap::new();
@@ -371,7 +371,7 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
         sweep,
         wall_s: started.elapsed().as_secs_f64(),
     };
-    std::fs::write(args.out.join("summary.json"), serde_json::to_string_pretty(&summary)?).context("writing summary.json")?;
+    write_atomic(&args.out.join("summary.json"), serde_json::to_string_pretty(&summary)?.as_bytes())?;
     let margin = policy.min_margin.map_or("off".to_owned(), |m| format!("{m}"));
     let mut md = format!(
         "# hri bench speech --n {} --seed {}\n\n{} recognitions of {} sentences. The recogniser alone: {} right, {} wrong, {} not understood.\n\n\
@@ -417,7 +417,7 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
             100.0 * k.acted_precision()
         ));
     }
-    std::fs::write(args.out.join("summary.md"), &md).context("writing summary.md")?;
+    write_atomic(&args.out.join("summary.md"), md.as_bytes())?;
     let mut out = std::io::stdout().lock();
     writeln!(out, "{md}")?;
     writeln!(out, "CSV {}, summary {}", args.out.join("utterances.csv").display(), args.out.join("summary.json").display())?;

@@ -48,13 +48,14 @@ pub struct Cost {
     pub lessons: Vec<Lesson>,
 }
 
-fn robot_text(e: &Entry) -> &str {
-    e.text.split(" [").next().unwrap_or(&e.text)
+/// A transcript line without its notes (" [voice, 1.2 s]", " [interrupted]").
+fn words(line: &str) -> &str {
+    line.split(" [").next().unwrap_or(line)
 }
 
 /// The label of "this is a X" / "that's the X" (the person's line, annotations dropped).
 fn taught_label(line: &str) -> Option<String> {
-    let l = line.split(" [").next().unwrap_or(line).trim().trim_end_matches("(reply)").trim().to_lowercase();
+    let l = words(line).trim().trim_end_matches("(reply)").trim().to_lowercase();
     let l = l.trim_end_matches(['.', '!']).replace("that's", "that is").replace("it's", "it is");
     for lead in ["this is a ", "this is an ", "this is the ", "that is a ", "that is an ", "that is the ", "it is a ", "it is an "] {
         if let Some(i) = l.find(lead) {
@@ -81,7 +82,7 @@ pub fn cost(transcript: &[Entry]) -> Cost {
                 }
             }
             Who::Robot => {
-                let t = robot_text(e);
+                let t = words(&e.text);
                 c.robot_lines += 1;
                 if t.trim_end().ends_with('?') {
                     c.robot_questions += 1;
