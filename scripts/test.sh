@@ -20,4 +20,39 @@ fi
 .venv/bin/python -c 'import mcap' >/dev/null 2>&1 || .venv/bin/python -m pip -q --disable-pip-version-check install mcap==1.6.0
 # libgomp's spinning worker threads collapse under CPU contention (measured 12x slower).
 export OMP_WAIT_POLICY=PASSIVE
-cargo test --workspace --no-fail-fast "$@"
+if [ $# -gt 0 ]; then
+  exec cargo test --workspace --no-fail-fast "$@"
+fi
+
+# The scenario dialogues (deploy/tests/scenarios.rs, each a whole `hri demo` that mostly waits
+# on the simulated person and the arm, about one core) run beside the rest of the suite: built
+# first, then that binary alone in the background while cargo runs everything else with those
+# tests skipped. This halves the test phase on 2 cores.
+cargo test --workspace --no-run --message-format=json-render-diagnostics > target/test-targets.json
+SCENARIOS=$(python3 - target/test-targets.json <<'PY'
+import json, sys
+for line in open(sys.argv[1]):
+    try:
+        m = json.loads(line)
+    except ValueError:
+        continue
+    if m.get("reason") == "compiler-artifact" and m.get("executable") and m["profile"]["test"] and m["target"]["name"] == "scenarios":
+        print(m["executable"])
+PY
+)
+[ -x "$SCENARIOS" ] || { echo "[test] the scenarios test binary was not built" >&2; exit 1; }
+SCEN_LOG=target/scenarios-test.log
+( cd deploy && exec "$SCENARIOS" ) > "$SCEN_LOG" 2>&1 &
+SCEN_PID=$!
+trap 'kill "$SCEN_PID" 2>/dev/null || true' EXIT
+rc=0
+cargo test --workspace --no-fail-fast -- --skip scenario_dialogues:: || rc=$?
+scen_rc=0
+wait "$SCEN_PID" || scen_rc=$?
+echo "[test] scenario dialogues (deploy/tests/scenarios.rs, run beside the rest):" >&2
+cat "$SCEN_LOG"
+if [ "$scen_rc" -ne 0 ]; then
+  echo "[test] scenario dialogues FAILED (exit $scen_rc)" >&2
+  rc=1
+fi
+exit "$rc"

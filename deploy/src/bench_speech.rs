@@ -238,6 +238,8 @@ fn name(i: &Intent) -> String {
         Intent::ThisIs { label } => format!("this is {label}"),
         Intent::Forget { label } => format!("forget {label}"),
         Intent::Instead { label } => format!("instead {label}"),
+        Intent::Name { label } => format!("name {label}"),
+        Intent::DontKnow => "don't know".into(),
         Intent::NotUnderstood { .. } => "not understood".into(),
         other => format!("{other:?}").to_lowercase(),
     }

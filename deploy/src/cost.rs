@@ -29,10 +29,12 @@ const SUCCESSES: &[&str] = &["Here is the", "I learned", "I forgot the", "All ri
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Lesson {
     pub label: String,
-    /// From the person's "this is a X" to the robot's "I learned X".
+    /// From the person's "this is a X" (or the robot's "What is this?") to "I learned X".
     pub time_to_learn_s: f64,
     /// The person's turns in between (the "this is" included).
     pub person_turns: usize,
+    /// The robot started it by asking "What is this?".
+    pub asked_by_robot: bool,
 }
 
 /// The interaction cost of one dialogue.
@@ -68,22 +70,27 @@ fn taught_label(line: &str) -> Option<String> {
 /// Counts `transcript`.
 pub fn cost(transcript: &[Entry]) -> Cost {
     let mut c = Cost::default();
-    let mut open: Option<(String, f64, usize)> = None;
+    let mut open: Option<(String, f64, usize, bool)> = None;
     let mut pending_failures = 0;
     for e in transcript {
         match e.who {
             Who::Person => {
                 c.person_turns += 1;
                 if let Some(label) = taught_label(&e.text) {
-                    open = Some((label, e.t_s, 0));
+                    if !open.as_ref().is_some_and(|o| o.3) {
+                        open = Some((label, e.t_s, 0, false));
+                    }
                 }
-                if let Some((_, _, turns)) = &mut open {
+                if let Some((_, _, turns, _)) = &mut open {
                     *turns += 1;
                 }
             }
             Who::Robot => {
                 let t = words(&e.text);
                 c.robot_lines += 1;
+                if t.starts_with("What is this") {
+                    open = Some((String::new(), e.t_s, 0, true));
+                }
                 if t.trim_end().ends_with('?') {
                     c.robot_questions += 1;
                 }
@@ -99,10 +106,10 @@ pub fn cost(transcript: &[Entry]) -> Cost {
                     pending_failures = 0;
                 }
                 if let Some(rest) = t.strip_prefix("I learned ") {
-                    if let Some((label, since, turns)) = open.take() {
+                    if let Some((label, since, turns, asked_by_robot)) = open.take() {
                         let learned = rest.trim_end_matches('.').to_lowercase();
                         let label = if learned.is_empty() { label } else { learned };
-                        c.lessons.push(Lesson { label, time_to_learn_s: e.t_s - since, person_turns: turns });
+                        c.lessons.push(Lesson { label, time_to_learn_s: e.t_s - since, person_turns: turns, asked_by_robot });
                     }
                 }
             }
@@ -144,7 +151,17 @@ mod tests {
         let c = cost(&t);
         assert_eq!((c.person_turns, c.robot_lines, c.robot_questions, c.confirmations), (5, 6, 2, 2));
         assert_eq!((c.failures, c.failures_recovered), (1, 1));
-        assert_eq!(c.lessons, [Lesson { label: "multimeter".into(), time_to_learn_s: 16.5, person_turns: 2 }]);
+        assert_eq!(c.lessons, [Lesson { label: "multimeter".into(), time_to_learn_s: 16.5, person_turns: 2, asked_by_robot: false }]);
+        // A lesson the robot started by asking runs from its question.
+        let asked = [
+            e(1.0, Who::Robot, "What is this?"),
+            e(3.0, Who::Person, "a rubik's cube (reply)"),
+            e(4.0, Who::Robot, "So this is a rubik's cube."),
+            e(31.0, Who::Robot, "I learned rubik's cube."),
+        ];
+        let c = cost(&asked);
+        assert_eq!(c.robot_questions, 1);
+        assert_eq!(c.lessons, [Lesson { label: "rubik's cube".into(), time_to_learn_s: 30.0, person_turns: 1, asked_by_robot: true }]);
         // A failure nothing succeeded after is not recovered.
         let stopped = e(1.0, Who::Robot, "My arm stopped: e-stop. Ask me again to bring you the cup.");
         let c = cost(std::slice::from_ref(&stopped));

@@ -188,6 +188,7 @@ pub async fn demo(robot: RobotId, args: DemoArgs) -> Result<()> {
         cfg.learner.base_dataset = Some(roles::negative_bank_dataset(args.bank.as_deref().unwrap_or(&args.out), bank_seed)?);
     }
     roles::find_shipped_files(&mut cfg)?;
+    roles::apply_scenario(&mut cfg, &scenario);
     if args.voice {
         cfg.speech.teachable = hri_sim::catalog::novel_classes().iter().map(|c| c.name.to_owned()).collect();
         cfg.speech.bus_audio = true;

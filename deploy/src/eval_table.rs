@@ -98,13 +98,13 @@ struct TableRun {
 }
 
 /// A random table with `k` novel objects.
-struct EvalTable {
-    world: World,
+pub(crate) struct EvalTable {
+    pub world: World,
     /// The novel classes, in teaching order.
-    novel: Vec<String>,
+    pub novel: Vec<String>,
 }
 
-fn random_table(seed: u64, k: usize) -> Result<EvalTable> {
+pub(crate) fn random_table(seed: u64, k: usize) -> Result<EvalTable> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0xE7A1_7AB1_E000_0001);
     let mut base = catalog::base_classes();
     base.shuffle(&mut rng);
@@ -132,7 +132,7 @@ fn protocol_box(b: &[f64; 4]) -> BBox {
 }
 
 /// The fixed camera's frame of `world` and its objects.
-fn kinect_view(renderer: &Renderer, world: &World, frame_id: u64) -> (CameraFrame, Vec<(u32, String, BBox)>) {
+pub(crate) fn kinect_view(renderer: &Renderer, world: &World, frame_id: u64) -> (CameraFrame, Vec<(u32, String, BBox)>) {
     let cam = Camera::fixed(Intrinsics::square(400));
     let f = renderer.render(world, &cam);
     let objects = f.objects.iter().map(|o| (o.instance_id, o.class_name.clone(), protocol_box(&o.bbox))).collect();
@@ -193,7 +193,7 @@ fn teach_request(
 }
 
 /// The fixed camera's objects as truths: `known` are the model's classes.
-fn truths(objects: &[(u32, String, BBox)], known: &[String], taught: &[String]) -> Vec<Truth> {
+pub(crate) fn truths(objects: &[(u32, String, BBox)], known: &[String], taught: &[String]) -> Vec<Truth> {
     objects
         .iter()
         .map(|(_, class, bbox)| Truth { class: class.clone(), bbox: *bbox, known: known.contains(class), taught: taught.contains(class) })

@@ -7,6 +7,8 @@ mod bench;
 #[cfg(feature = "torch")]
 mod bench_speech;
 #[cfg(feature = "torch")]
+mod eval_asking;
+#[cfg(feature = "torch")]
 mod eval_table;
 mod certs;
 mod classes;
@@ -95,6 +97,9 @@ enum EvalCmd {
     /// Teach K novel classes one after another on N random tables and score every object on
     /// the table from the fixed camera after each lesson (precision, recall, duplicates).
     Table(eval_table::TableEvalArgs),
+    /// Which objects on N random tables the idle robot would ask "What is this?" about, per
+    /// `[actors.interaction.ask] max_score`: novel objects asked about, base ones needlessly.
+    Asking(eval_asking::AskingEvalArgs),
     #[command(flatten)]
     Learner(hri_eval::cli::EvalCommand),
 }
@@ -193,6 +198,8 @@ fn main() -> Result<()> {
         }
         #[cfg(feature = "torch")]
         Cmd::Eval(EvalCmd::Table(args)) => return eval_table::run(&args).context("hri eval table"),
+        #[cfg(feature = "torch")]
+        Cmd::Eval(EvalCmd::Asking(args)) => return eval_asking::run(&args).context("hri eval asking"),
         #[cfg(feature = "torch")]
         Cmd::Eval(EvalCmd::Learner(cmd)) => return hri_eval::cli::run(cmd).context("hri eval"),
         #[cfg(feature = "torch")]

@@ -255,6 +255,13 @@ pub fn sim_children(sim: &SimConfig, bus: &Bus, voice: Option<Arc<dyn Voice>>) -
     Ok(SimParts { scenario, world, world_spec, person })
 }
 
+/// What the scenario asks of the robot's actors (`[robot]`): asking about unnamed objects.
+pub fn apply_scenario(actors: &mut ActorConfigs, scenario: &Scenario) {
+    if scenario.robot.ask {
+        actors.interaction.ask.enabled = true;
+    }
+}
+
 /// A built-in scenario name or a scenario file.
 pub fn load_scenario(name: &str) -> Result<Scenario> {
     let p = crate::home::resolve(Path::new(name));
@@ -355,9 +362,11 @@ pub async fn run(role: Role, config_path: Option<&Path>, zenoh_path: Option<&Pat
     let node = bus.node(&format!("supervisor-{}", role_name(role)))?;
     let _alive = node.alive().await?;
     let _status = node.spawn_status(Duration::from_secs(1)).await?;
+    let mut actors = cfg.actors.clone();
     let (mut specs, person) = match &cfg.sim {
         Some(sim) => {
             let parts = sim_children(sim, &bus, None)?;
+            apply_scenario(&mut actors, &parts.scenario);
             let mut specs = vec![parts.world_spec];
             let person = parts.person.map(|(spec, h)| {
                 specs.push(spec);
@@ -367,7 +376,7 @@ pub async fn run(role: Role, config_path: Option<&Path>, zenoh_path: Option<&Pat
         }
         None => (Vec::new(), None),
     };
-    let role_specs = children(role, &bus, &cfg.actors);
+    let role_specs = children(role, &bus, &actors);
     let provided: Vec<&str> = role_specs.iter().map(|s| s.name()).collect();
     info!(robot = %robot, role = role_name(role), actors = ?provided, sim = cfg.sim.is_some(), "starting");
     specs.extend(role_specs);

@@ -326,6 +326,10 @@ pub enum Intent {
     Undo,
     /// "no, the X", "I said the X": the object meant instead of the one the robot named.
     Instead { label: String },
+    /// A bare object name ("a multimeter", "the cup"): the answer to "What is this?".
+    Name { label: String },
+    /// "I don't know", "no idea": the person cannot name what the robot asked about.
+    DontKnow,
     /// Anything else, kept so the robot can say it did not understand.
     NotUnderstood { text: String },
 }
@@ -333,7 +337,8 @@ pub enum Intent {
 impl Validate for Intent {
     fn validate(&self) -> Result<(), ValidationError> {
         match self {
-            Intent::Bring { label } | Intent::ThisIs { label } | Intent::Forget { label } | Intent::Instead { label } => {
+            Intent::Bring { label } | Intent::ThisIs { label } | Intent::Forget { label } | Intent::Instead { label }
+            | Intent::Name { label } => {
                 check_label("label", label)
             }
             Intent::NotUnderstood { text } => check_text("text", text),

@@ -73,6 +73,8 @@ fn intent() -> impl Strategy<Value = Intent> {
         label().prop_map(|label| Intent::Forget { label }),
         Just(Intent::Undo),
         label().prop_map(|label| Intent::Instead { label }),
+        label().prop_map(|label| Intent::Name { label }),
+        Just(Intent::DontKnow),
         text().prop_map(|text| Intent::NotUnderstood { text }),
     ]
 }

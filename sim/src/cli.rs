@@ -112,6 +112,9 @@ pub fn run(cmd: SimCommand) -> Result<(), SimError> {
                 match &r.reply {
                     crate::scenario::Reply::Say(t) => println!("  rule: on a line with {:?} say {:?}", r.when.all, t),
                     crate::scenario::Reply::Confirm(o) => println!("  rule: on a line with {:?} answer whether the arm points at the {o}", r.when.all),
+                    crate::scenario::Reply::Name { dont_know } => {
+                        println!("  rule: on a line with {:?} name what the arm points at (not: {dont_know:?})", r.when.all)
+                    }
                 }
             }
             for (i, st) in sc.steps.iter().enumerate() {

@@ -34,6 +34,15 @@
 //! confirm = "multimeter"              # instead of say: once the arm holds still, "yes" if it
 //!                                     # points at this object, "no" otherwise
 //!
+//! [[rule]]
+//! when = ["what is this"]
+//! name = true                         # instead of say: once the arm holds still, the name of
+//! dont_know = ["clock"]               # what it points at ("a multimeter"); "I don't know"
+//!                                     # for these objects and when it points at nothing
+//!
+//! [robot]                             # optional: what the robot does unprompted
+//! ask = true                          # asks "What is this?" about objects it cannot name
+//!
 //! [[step]]                            # each step has exactly one action key:
 //! say = "bring me the multimeter"     # speak (after the robot falls silent)
 //! [[step]]
@@ -84,6 +93,7 @@ pub const BUILTIN: &[(&str, &str)] = &[
     ("ambiguous", include_str!("../scenarios/ambiguous.toml")),
     ("not_on_table", include_str!("../scenarios/not_on_table.toml")),
     ("forget_undo", include_str!("../scenarios/forget_undo.toml")),
+    ("ask", include_str!("../scenarios/ask.toml")),
 ];
 
 /// Name of the default scenario (Fig. 1 of the paper).
@@ -240,6 +250,7 @@ pub struct Scenario {
     pub person: PersonSpec,
     pub quiet: Duration,
     pub scene: SceneSpec,
+    pub robot: RobotSpec,
     pub rules: Vec<Rule>,
     pub steps: Vec<Step>,
 }
@@ -268,6 +279,17 @@ pub enum Reply {
     /// "yes" when the arm points at this object (scene name), "no" otherwise: the person
     /// looks at what the robot points at while it asks.
     Confirm(String),
+    /// The class of the object the arm points at ("a multimeter"); "I don't know" for these
+    /// objects (scene names) or when it points at nothing.
+    Name { dont_know: Vec<String> },
+}
+
+/// What the robot does unprompted in this scenario.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RobotSpec {
+    /// Ask "What is this?" about objects it cannot name (the interaction's `ask.enabled`).
+    pub ask: bool,
 }
 
 #[derive(Deserialize)]
@@ -280,6 +302,10 @@ struct RawRule {
     say: Option<String>,
     #[serde(default)]
     confirm: Option<String>,
+    #[serde(default)]
+    name: bool,
+    #[serde(default)]
+    dont_know: Vec<String>,
     #[serde(default)]
     point: Option<String>,
     #[serde(default, rename = "move")]
@@ -321,6 +347,8 @@ struct RawScenario {
     defaults: Defaults,
     #[serde(default)]
     scene: Option<SceneSpec>,
+    #[serde(default)]
+    robot: RobotSpec,
     #[serde(default, rename = "rule")]
     rules: Vec<RawRule>,
     #[serde(default, rename = "step")]
@@ -435,13 +463,19 @@ impl Scenario {
         let mut rules = Vec::new();
         for (i, r) in raw.rules.into_iter().enumerate() {
             let what = format!("rule {}", i + 1);
-            let reply = match (r.say, r.confirm) {
-                (Some(text), None) => {
+            if !r.name && !r.dont_know.is_empty() {
+                return Err(invalid(format!("{what}: dont_know goes with name = true")));
+            }
+            let reply = match (r.say, r.confirm, r.name) {
+                (Some(text), None, false) => {
                     check_say(origin, &what, &text)?;
                     Reply::Say(text)
                 }
-                (None, Some(o)) => Reply::Confirm(known(&format!("{what}.confirm"), &o)?),
-                _ => return Err(invalid(format!("{what}: needs exactly one of say, confirm"))),
+                (None, Some(o), false) => Reply::Confirm(known(&format!("{what}.confirm"), &o)?),
+                (None, None, true) => Reply::Name {
+                    dont_know: r.dont_know.iter().map(|o| known(&format!("{what}.dont_know"), o)).collect::<Result<_, _>>()?,
+                },
+                _ => return Err(invalid(format!("{what}: needs exactly one of say, confirm, name"))),
             };
             let all = phrases(origin, &format!("{what}.when"), r.when)?;
             let any = r.any.map(|a| phrases(origin, &format!("{what}.any"), a)).transpose()?.unwrap_or_default();
@@ -532,7 +566,7 @@ impl Scenario {
             };
             steps.push(step);
         }
-        Ok(Scenario { name: raw.name, description: raw.description, person: raw.person, quiet, scene, rules, steps })
+        Ok(Scenario { name: raw.name, description: raw.description, person: raw.person, quiet, scene, robot: raw.robot, rules, steps })
     }
 
     /// The object the last `receive` step expects, for the demo's verdict.
@@ -688,11 +722,17 @@ point = "cup"
         );
         assert!(e.contains("2 objects") && e.contains("cup 1"), "{e}");
         let e = err("name = \"x\"\n[[rule]]\nwhen = \"mean\"\n[[step]]\nrest = true\n");
-        assert!(e.contains("rule 1") && e.contains("say, confirm"), "{e}");
+        assert!(e.contains("rule 1") && e.contains("say, confirm, name"), "{e}");
         let e = err("name = \"x\"\n[[rule]]\nwhen = \"mean\"\nsay = \"yes\"\nconfirm = \"cup\"\n[scene]\n[[scene.objects]]\nclass = \"cup\"\n[[step]]\nrest = true\n");
-        assert!(e.contains("exactly one of say, confirm"), "{e}");
+        assert!(e.contains("exactly one of say, confirm, name"), "{e}");
         let e = err("name = \"x\"\n[[rule]]\nwhen = \"mean\"\nconfirm = \"unicorn\"\n[[step]]\nrest = true\n");
         assert!(e.contains("rule 1.confirm") && e.contains("unicorn"), "{e}");
+        let e = err("name = \"x\"\n[[rule]]\nwhen = \"what\"\nname = true\ndont_know = [\"unicorn\"]\n[[step]]\nrest = true\n");
+        assert!(e.contains("rule 1.dont_know") && e.contains("unicorn"), "{e}");
+        let e = err("name = \"x\"\n[[rule]]\nwhen = \"what\"\nsay = \"yes\"\ndont_know = [\"cup\"]\n[[step]]\nrest = true\n");
+        assert!(e.contains("dont_know goes with name"), "{e}");
+        let e = err("name = \"x\"\n[robot]\nasks = true\n[[step]]\nrest = true\n");
+        assert!(e.contains("asks"), "{e}");
     }
 
     #[test]

@@ -214,6 +214,14 @@ pub struct Sentences {
     pub heard_no: String,
     /// No answer to a `heard_*` question.
     pub heard_timeout: String,
+    /// Asked, while pointing, about an object the robot cannot name (`AskPolicy`).
+    pub ask_what: String,
+    /// "Yes" to `ask_what`: the name is asked for again.
+    pub ask_name_please: String,
+    /// "I don't know" (or "no") to `ask_what`.
+    pub ask_skip: String,
+    /// No answer to `ask_what`.
+    pub ask_no_answer: String,
 }
 
 impl Default for Sentences {
@@ -287,12 +295,16 @@ impl Default for Sentences {
             heard_undo: s("Did you say undo?"),
             heard_no: s("Sorry, I misheard. Please say it again."),
             heard_timeout: s("I did not hear an answer, so I did nothing. Please ask me again."),
+            ask_what: s("What is this?"),
+            ask_name_please: s("What is it called?"),
+            ask_skip: s("All right, I will not ask about it again."),
+            ask_no_answer: s("I did not hear an answer. I will not ask about it again."),
         }
     }
 }
 
 impl Sentences {
-    fn all(&self) -> [(&'static str, &str); 66] {
+    fn all(&self) -> [(&'static str, &str); 70] {
         [
             ("dont_know", &self.dont_know),
             ("cannot_see", &self.cannot_see),
@@ -360,6 +372,10 @@ impl Sentences {
             ("heard_undo", &self.heard_undo),
             ("heard_no", &self.heard_no),
             ("heard_timeout", &self.heard_timeout),
+            ("ask_what", &self.ask_what),
+            ("ask_name_please", &self.ask_name_please),
+            ("ask_skip", &self.ask_skip),
+            ("ask_no_answer", &self.ask_no_answer),
         ]
     }
 }
@@ -419,7 +435,7 @@ impl ConfirmPolicy {
     /// "stop" always acts; any other unsure intent (an answer, "help") is not understood.
     /// `asked`: the robot has asked a question, so a yes, no or wrong is judged as an answer.
     pub fn judge(&self, source: &UtteranceSource, intent: &Intent, asked: bool) -> Heard {
-        let answering = asked && matches!(intent, Intent::Yes | Intent::No | Intent::Wrong);
+        let answering = asked && matches!(intent, Intent::Yes | Intent::No | Intent::Wrong | Intent::DontKnow);
         if self.is_sure(source, answering) || matches!(intent, Intent::Stop | Intent::NotUnderstood { .. }) {
             Heard::Sure
         } else if confirmable(intent) {
@@ -434,6 +450,34 @@ impl ConfirmPolicy {
 /// it knows.
 pub fn confirmable(intent: &Intent) -> bool {
     matches!(intent, Intent::Bring { .. } | Intent::ThisIs { .. } | Intent::WhatDoYouSee | Intent::Undo | Intent::Forget { .. })
+}
+
+/// When the idle robot points at an object it cannot name and asks "What is this?"; the
+/// answer teaches it, corrects it or marks it as not to be asked about again.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct AskPolicy {
+    /// Off by default: asking unprompted suits some deployments and scripted tests only.
+    pub enabled: bool,
+    /// A box scored below this names nothing the robot is sure of; a depth segment with no
+    /// box (`unknown object`) never names anything.
+    pub max_score: f32,
+    /// The object must be seen so, at one place, this long (ms) ...
+    pub stable_ms: u64,
+    /// ... while the robot and the person have been silent this long (ms).
+    pub quiet_ms: u64,
+    /// Detections this close (m) are one object: one question per place.
+    pub same_object_m: f64,
+    /// Questions per dialogue at most (0: no limit).
+    pub max_questions: u32,
+}
+
+impl Default for AskPolicy {
+    fn default() -> Self {
+        // max_score chosen on `hri eval asking --seed 1` (60 tables): 38% of novel objects asked
+        // about, 10% of base ones (a confirmation); 34% and 11% on seed 2 (README).
+        Self { enabled: false, max_score: 0.8, stable_ms: 3_000, quiet_ms: 4_000, same_object_m: 0.06, max_questions: 0 }
+    }
 }
 
 /// Settings of the Interaction actor.
@@ -467,6 +511,7 @@ pub struct InteractionConfig {
     /// Period of the bus-health status (ms).
     pub status_period_ms: u64,
     pub confirm: ConfirmPolicy,
+    pub ask: AskPolicy,
     pub sentences: Sentences,
 }
 
@@ -487,6 +532,7 @@ impl Default for InteractionConfig {
             tick_ms: 100,
             status_period_ms: 1_000,
             confirm: ConfirmPolicy::default(),
+            ask: AskPolicy::default(),
             sentences: Sentences::default(),
         }
     }
@@ -570,6 +616,13 @@ impl InteractionConfig {
         for (f, m) in [("confirm.min_margin", self.confirm.min_margin), ("confirm.answer_min_margin", self.confirm.answer_min_margin)] {
             if let Some(m) = m {
                 range(f, f64::from(m), -1e4, 1e4)?;
+            }
+        }
+        range("ask.max_score", f64::from(self.ask.max_score), 0.0, 1.0)?;
+        range("ask.same_object_m", self.ask.same_object_m, 0.001, 1.0)?;
+        for (f, v) in [("ask.stable_ms", self.ask.stable_ms), ("ask.quiet_ms", self.ask.quiet_ms)] {
+            if v > 3_600_000 {
+                return Err(bad(f, format!("{v} ms is not in 0..=3600000")));
             }
         }
         if self.max_shown == 0 {

@@ -73,6 +73,8 @@ pub fn intent_line(m: &IntentMsg) -> Line {
         Intent::Forget { label } => format!("forget {label}"),
         Intent::Undo => "undo".into(),
         Intent::Instead { label } => format!("instead {label}"),
+        Intent::Name { label } => format!("name {label}"),
+        Intent::DontKnow => "don't know".into(),
         Intent::NotUnderstood { .. } => "not understood".into(),
     };
     line(Who::Person, format!("\"{}\"  [{parsed}]", m.text))

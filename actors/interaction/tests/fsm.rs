@@ -1311,3 +1311,127 @@ fn unsure_words_that_cannot_be_confirmed_are_not_understood_but_stop_always_stop
     let out = r.send(unsure(Intent::Bring { label: "mouse".into() }));
     assert!(says(&out)[0].starts_with("I am busy"), "{out:?}");
 }
+
+// ---- asking "What is this?" ------------------------------------------------------------------
+
+/// Knows cell phone, mouse and cup, with asking on.
+fn asking_rig() -> Rig {
+    let mut cfg = InteractionConfig { perception_stale_ms: 3_600_000, ..InteractionConfig::default() };
+    cfg.ask.enabled = true;
+    let mut r = Rig::with(cfg);
+    r.send(model(1, &["cell phone", "mouse", "cup"]));
+    r.log.clear();
+    r
+}
+
+fn weak(label: &str, score: f32, at: [f64; 3]) -> Detection {
+    Detection { score, ..det(label, 200.0, Some(at)) }
+}
+
+/// The Kinect sees `ds` every 200 ms for `ms`, the clock ticking between frames.
+fn frames(r: &mut Rig, ms: u64, ds: &[Detection]) -> Vec<Action> {
+    let mut out = Vec::new();
+    let end = r.now + ms;
+    while r.now < end {
+        out.extend(r.send(seen(ds.to_vec())));
+        out.extend(r.wait(200));
+    }
+    out
+}
+
+/// Finishes saying "What is this?".
+fn finish_question(r: &mut Rig) {
+    let State::Asking { asking: Some(id), .. } = r.d.state() else { panic!("not asking: {:?}", r.d.state()) };
+    let id = *id;
+    r.send(said(id));
+}
+
+#[test]
+fn the_idle_robot_asks_about_an_object_it_cannot_name_and_learns_its_name() {
+    let table = [det("mouse", 300.0, Some(MOUSE)), weak(UNKNOWN_OBJECT, 0.3, METER)];
+    // Off by default.
+    let mut off = Rig::fig1();
+    assert!(says(&frames(&mut off, 10_000, &table)).is_empty());
+
+    let mut r = asking_rig();
+    // Not before it has been there `stable_ms` with the robot and the person quiet.
+    assert!(says(&frames(&mut r, 2_800, &table)).is_empty());
+    let out = frames(&mut r, 2_000, &table);
+    assert_eq!(says(&out), ["What is this?"]);
+    assert_eq!(arms(&out).iter().map(|a| a.command.clone()).collect::<Vec<_>>(), [ArmCommand::PointAt { target: p(METER), standoff: 0.25 }]);
+    assert_eq!(r.name(), "Asking");
+    assert!(r.d.state().detail().contains("unknown object at (0.70, 0.30, 0.04)"), "{}", r.d.state().detail());
+    finish_question(&mut r);
+    // Not understood: the question stays open.
+    assert_eq!(says(&r.send(intent(Intent::NotUnderstood { text: "mmh".into() }))), ["I didn't understand."]);
+    assert_eq!(r.name(), "Asking");
+    let out = r.send(intent(Intent::Name { label: "multimeter".into() }));
+    assert_eq!(says(&out), ["So this is a multimeter."]);
+    let ArmCommand::CollectHelix { center, .. } = only_arm(&out).command else { panic!("no helix: {out:?}") };
+    assert_eq!(center, p(METER));
+    assert_eq!(r.name(), "StartingCollection");
+    let c = r.d.counters();
+    assert_eq!((c.questions_asked, c.answers_named, c.answers_unknown), (1, 1, 0));
+}
+
+#[test]
+fn what_is_this_is_asked_once_per_object_and_never_over_a_command() {
+    let mut r = asking_rig();
+    let table = [det("mouse", 300.0, Some(MOUSE)), weak(UNKNOWN_OBJECT, 0.3, METER), weak("cell phone", 0.35, PHONE)];
+    let out = frames(&mut r, 5_000, &table);
+    assert_eq!(says(&out), ["What is this?"]);
+    finish_question(&mut r);
+    // "I don't know": home, and never asked again about it.
+    let out = r.send(intent(Intent::DontKnow));
+    assert_eq!(says(&out), ["All right, I will not ask about it again."]);
+    assert_eq!(only_arm(&out).command, ArmCommand::Home);
+    r.finish_speaking();
+    // The weak cell phone is next; no answer at all leaves it too.
+    let out = frames(&mut r, 5_000, &table);
+    assert_eq!(says(&out), ["What is this?"]);
+    let asked_at = arms(&out).iter().find_map(|a| if let ArmCommand::PointAt { target, .. } = a.command { Some(target) } else { None });
+    assert_eq!(asked_at, Some(p(PHONE)));
+    finish_question(&mut r);
+    let out = r.wait(r.cfg.timeouts.confirm_ms + 200);
+    assert_eq!(says(&out), ["I did not hear an answer. I will not ask about it again."]);
+    r.finish_speaking();
+    assert!(says(&frames(&mut r, 20_000, &table)).is_empty(), "asked twice about one object");
+    assert_eq!(r.d.counters().answers_unknown, 2);
+
+    // A command while asking wins: the question is dropped, the request served.
+    let mut r = asking_rig();
+    frames(&mut r, 5_000, &table);
+    assert_eq!(r.name(), "Asking");
+    let out = r.send(bring("mouse"));
+    assert_eq!(says(&out), ["I will bring you the mouse."]);
+    assert_eq!(r.name(), "Fetching");
+    // Busy: nothing is asked, however long the weak cell phone stays.
+    assert!(says(&frames(&mut r, 3_000, &table)).iter().all(|l| l != "What is this?"));
+    // "undo" while asking drops the question as well.
+    let mut r = asking_rig();
+    frames(&mut r, 5_000, &table);
+    let out = r.send(intent(Intent::Undo));
+    assert!(says(&out)[0].starts_with("I have not just learned anything"), "{out:?}");
+    assert!(arms(&out).iter().any(|a| a.command == ArmCommand::Home), "{out:?}");
+    assert_eq!(r.d.counters().intents, 1);
+    // A bare name or "I don't know" outside a question is not understood.
+    let mut r = asking_rig();
+    assert_eq!(says(&r.send(intent(Intent::Name { label: "cup".into() }))), ["I didn't understand."]);
+}
+
+#[test]
+fn a_yes_asks_for_the_name_and_a_known_name_corrects_the_weak_label() {
+    let mut r = asking_rig();
+    let table = [weak("cell phone", 0.3, PHONE)];
+    frames(&mut r, 5_000, &table);
+    finish_question(&mut r);
+    assert_eq!(says(&r.send(intent(Intent::Yes))), ["What is it called?"]);
+    finish_question(&mut r);
+    // An unsure name is not acted on: said again.
+    let unsure = Event::Heard { intent: Intent::Name { label: "mouse".into() }, source: UtteranceSource::Speech { confidence: 0.6, margin: Some(1.0) } };
+    assert_eq!(says(&r.send(unsure)), ["I didn't understand."]);
+    assert_eq!(r.name(), "Asking");
+    let out = r.send(this_is("mouse"));
+    assert_eq!(says(&out), ["Sorry, I thought it was a cell phone."]);
+    assert_eq!(r.name(), "StartingCollection");
+}

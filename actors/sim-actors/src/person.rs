@@ -219,6 +219,8 @@ pub const VOICE_STREAM_BASE: u32 = 1000;
 const CONFIRM_STILL_MS: u64 = 300;
 /// Longest wait for the arm to hold still, s.
 const CONFIRM_SETTLE_CAP_S: f64 = 8.0;
+/// Farther off the arm's axis than this (deg), the person cannot tell what it points at.
+const NAME_MAX_ANGLE_DEG: f64 = 15.0;
 
 enum Heard {
     Say(Say),
@@ -354,6 +356,7 @@ impl Runner {
                     let text = match reply {
                         Reply::Say(text) => text,
                         Reply::Confirm(object) => self.confirm(&object).await,
+                        Reply::Name { dont_know } => self.name_pointed(&dont_know).await,
                     };
                     self.speak(&text, true).await;
                 }
@@ -376,8 +379,9 @@ impl Runner {
         }
     }
 
-    /// "yes" when the arm, once it holds still, points at `object`; "no" otherwise.
-    async fn confirm(&mut self, object: &str) -> String {
+    /// Waits until the arm holds still (at most `CONFIRM_SETTLE_CAP_S`), as a person waits to
+    /// see what the robot points at.
+    async fn arm_still(&mut self) {
         let cap = Instant::now() + Duration::from_secs_f64(CONFIRM_SETTLE_CAP_S);
         let mut last = self.world.tool_pose();
         let mut still_since = Instant::now();
@@ -393,6 +397,11 @@ impl Runner {
             }
             last = now;
         }
+    }
+
+    /// "yes" when the arm, once it holds still, points at `object`; "no" otherwise.
+    async fn confirm(&mut self, object: &str) -> String {
+        self.arm_still().await;
         match self.world.pointed_at() {
             Some((name, angle)) => {
                 let yes = name == object;
@@ -403,6 +412,26 @@ impl Runner {
                 self.handle.record(Who::Gesture, format!("cannot tell what the arm points at, meant the {object}"));
                 "no".to_owned()
             }
+        }
+    }
+
+    /// The class of what the arm, once it holds still, points at ("a multimeter"); "I don't
+    /// know" for the objects in `dont_know` and when it points at nothing near.
+    async fn name_pointed(&mut self, dont_know: &[String]) -> String {
+        self.arm_still().await;
+        let pointed = self.world.pointed_at().filter(|(_, angle)| *angle <= NAME_MAX_ANGLE_DEG);
+        let Some((name, angle)) = pointed else {
+            self.handle.record(Who::Gesture, "cannot tell what the arm points at");
+            return "I don't know".to_owned();
+        };
+        let class = self.world.truth().objects.into_iter().find(|o| o.name == name).map(|o| o.class_name);
+        self.handle.record(Who::Gesture, format!("sees the arm point at the {name} ({angle:.1} deg)"));
+        match class {
+            Some(class) if !dont_know.contains(&name) => {
+                let article = if class.starts_with(['a', 'e', 'i', 'o', 'u']) { "an" } else { "a" };
+                format!("{article} {class}")
+            }
+            _ => "I don't know".to_owned(),
         }
     }
 

@@ -34,6 +34,8 @@ const RULES: &[(&str, &str)] = &[
     ("help", "help | help me | what can you do"),
     ("forget", "forget [about] [<det>] <label>"),
     ("undo", "undo | undo that | undo the last lesson | take that back"),
+    ("name", "(a | an | the) <label>"),
+    ("dontknow", "i don't know | i do not know | no idea | i have no idea | (i'm | i am) not sure"),
 ];
 
 /// The grammar rule whose sentences parse to `intent`, with the label they carry; `None` for
@@ -51,6 +53,8 @@ pub fn rule_of(intent: &Intent) -> Option<(&'static str, Option<&str>)> {
         Intent::Help => ("help", None),
         Intent::Forget { label } => ("forget", Some(label.as_str())),
         Intent::Undo => ("undo", None),
+        Intent::Name { label } => ("name", Some(label.as_str())),
+        Intent::DontKnow => ("dontknow", None),
         Intent::NotUnderstood { .. } => return None,
     })
 }

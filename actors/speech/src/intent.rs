@@ -134,6 +134,20 @@ fn parse_core(t: &[String]) -> Option<Intent> {
     if words(&["help"]) || words(&["help", "me"]) || words(&["what", "can", "you", "do"]) || words(&["how", "does", "this", "work"]) {
         return Some(Intent::Help);
     }
+    // Before the "no ..." corrections: "no idea" is no object's name.
+    let dont_know = [
+        &["i", "do", "not", "know"][..],
+        &["do", "not", "know"],
+        &["i", "do", "not", "know", "what", "it", "is"],
+        &["no", "idea"],
+        &["i", "have", "no", "idea"],
+        &["i", "am", "not", "sure"],
+        &["not", "sure"],
+        &["dunno"],
+    ];
+    if dont_know.iter().any(|d| words(d)) {
+        return Some(Intent::DontKnow);
+    }
     if starts(t, &["forget"]) {
         let rest = strip_prefix(&t[1..], &[&["about"]]).unwrap_or(&t[1..]);
         return label_of(rest).map(|label| Intent::Forget { label });
@@ -190,7 +204,11 @@ fn parse_core(t: &[String]) -> Option<Intent> {
     if t[0] == "no" && t.len() > 1 {
         let rest = core(&t[1..]);
         let rest = strip_prefix(rest, &[&["i", "said"], &["i", "meant"]]).unwrap_or(rest);
-        return parse_core(rest).or_else(|| instead(rest));
+        return match parse_core(rest) {
+            Some(Intent::Name { label }) => Some(Intent::Instead { label }),
+            Some(i) => Some(i),
+            None => instead(rest),
+        };
     }
     if let Some(rest) = strip_prefix(t, &[&["i", "said"], &["i", "meant"]]) {
         return instead(rest);
@@ -212,7 +230,17 @@ fn parse_core(t: &[String]) -> Option<Intent> {
         let rest = strip_suffix(rest, BRING_TAIL).unwrap_or(rest);
         return label_of(rest).map(|label| Intent::Bring { label });
     }
-    None
+    name(t)
+}
+
+/// "a multimeter", "the rubik's cube": an article and a name of at most two words (a longer
+/// phrase after an article is a sentence, not a name).
+fn name(t: &[String]) -> Option<Intent> {
+    let (first, rest) = t.split_first()?;
+    if !matches!(first.as_str(), "a" | "an" | "the") || !(1..=2).contains(&rest.len()) {
+        return None;
+    }
+    label_of(rest).map(|label| Intent::Name { label })
 }
 
 /// "the scissors" after "no" or "I said": a label with a determiner, or of at most two words.
@@ -284,6 +312,12 @@ mod tests {
             ("No, I said the cell phone", Intent::Instead { label: "cell phone".into() }),
             ("I meant the cup", Intent::Instead { label: "cup".into() }),
             ("no scissors", Intent::Instead { label: "scissors".into() }),
+            ("a multimeter", Intent::Name { label: "multimeter".into() }),
+            ("The rubik's cube.", Intent::Name { label: "rubik's cube".into() }),
+            ("an apple, robot", Intent::Name { label: "apple".into() }),
+            ("I don't know", Intent::DontKnow),
+            ("no idea", Intent::DontKnow),
+            ("I'm not sure", Intent::DontKnow),
         ];
         for (text, want) in cases {
             assert_eq!(parse(text), want, "{text:?}");
@@ -292,7 +326,7 @@ mod tests {
 
     #[test]
     fn everything_else_is_not_understood_with_its_text() {
-        for text in ["", "   ", "the weather is nice", "bring me", "this is", "forget", "forget the", "bring me the", "this is a", "bring me the 99", "blorp fnargle", "$$$ !!!", "no the", "i said", "no I am not sure about it"] {
+        for text in ["", "   ", "the weather is nice", "bring me", "this is", "forget", "forget the", "bring me the", "this is a", "bring me the 99", "blorp fnargle", "$$$ !!!", "no the", "i said", "no I am not sure about it", "the weather is nice today", "a", "the the"] {
             let got = parse(text);
             assert!(matches!(&got, Intent::NotUnderstood { .. }), "{text:?} -> {got:?}");
             assert!(got.validate().is_ok(), "{text:?}");

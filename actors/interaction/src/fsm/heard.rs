@@ -11,9 +11,19 @@ impl Dialogue {
     /// An intent with how it was heard: sure ones are acted on, unsure commands confirmed,
     /// other unsure words not understood.
     pub(super) fn on_heard(&mut self, intent: Intent, source: UtteranceSource) {
-        let asked = matches!(self.state, State::Confirming { .. } | State::ConfirmingForget { .. } | State::ConfirmingHeard { .. });
+        let asked = matches!(
+            self.state,
+            State::Confirming { .. } | State::ConfirmingForget { .. } | State::ConfirmingHeard { .. } | State::Asking { .. }
+        );
+        // An unsure name answering "What is this?" is not asked about in turn: the question
+        // stays open and the person says it again.
+        let naming = matches!(self.state, State::Asking { .. }) && matches!(intent, Intent::ThisIs { .. } | Intent::Name { .. });
         match self.cfg.confirm.judge(&source, &intent, asked) {
             Heard::Sure => self.on_intent(intent),
+            Heard::NotSure | Heard::Confirm if naming => {
+                self.counters.unsure_dropped += 1;
+                self.on_intent(Intent::NotUnderstood { text: String::new() })
+            }
             Heard::NotSure => {
                 self.counters.unsure_dropped += 1;
                 self.on_intent(Intent::NotUnderstood { text: String::new() })

@@ -15,12 +15,14 @@ use hri_protocol::{
     CollectionStatus, Detection, Detections, Intent, LearnPhase, LearnerStatus, ModelUpdate, PointedObject,
     PointingOutcome, PointingRequest, PointingTarget, Say, Spoken, SpokenOutcome,
 };
+pub use ask::Curiosity;
 pub use hri_protocol::{ClassesReply, ClassesRequest};
 use nalgebra::Point3;
 
 use crate::config::{render, with_article, InteractionConfig};
 
 mod arm;
+mod ask;
 mod classes;
 mod fetch;
 mod heard;
@@ -208,6 +210,8 @@ pub enum State {
     ChangingClasses { request: u64, change: ClassChange, deadline: u64 },
     /// "Did you say the X?" asked about an unsure recognition (`asking` until spoken).
     ConfirmingHeard { intent: Intent, asking: Option<u64>, deadline: u64 },
+    /// Pointing at an object it cannot name and asking "What is this?" (`asking` until spoken).
+    Asking { object: Object, asking: Option<u64>, deadline: u64 },
 }
 
 /// Where a lesson is, as the learner and the detector report it (the Learning state's detail).
@@ -260,6 +264,7 @@ impl State {
             State::ConfirmingForget { .. } => "ConfirmingForget",
             State::ChangingClasses { .. } => "ChangingClasses",
             State::ConfirmingHeard { .. } => "ConfirmingHeard",
+            State::Asking { .. } => "Asking",
         }
     }
 
@@ -277,7 +282,8 @@ impl State {
             | State::Fetching { deadline, .. }
             | State::ConfirmingForget { deadline, .. }
             | State::ChangingClasses { deadline, .. }
-            | State::ConfirmingHeard { deadline, .. } => Some(*deadline),
+            | State::ConfirmingHeard { deadline, .. }
+            | State::Asking { deadline, .. } => Some(*deadline),
         }
     }
 
@@ -322,6 +328,10 @@ impl State {
                 format!("taking back the lesson about the {label} (back to model {to})")
             }
             State::ConfirmingHeard { intent, .. } => format!("asking whether you said to {}", describe(intent)),
+            State::Asking { object, .. } => {
+                let at = object.centroid.map(|c| format!(" at {}", fmt_point(&c))).unwrap_or_default();
+                format!("asking what the {}{at} is", object.label)
+            }
         }
     }
 
@@ -409,6 +419,11 @@ pub struct Counters {
     pub heard_denied: u64,
     pub heard_corrected: u64,
     pub unsure_dropped: u64,
+    /// "What is this?" asked about objects the robot could not name; answers that named the
+    /// object; answers "I don't know", "no", or none.
+    pub questions_asked: u64,
+    pub answers_named: u64,
+    pub answers_unknown: u64,
 }
 
 /// The interaction controller: state plus what it knows of the world.
@@ -439,6 +454,10 @@ pub struct Dialogue {
     resumed: BTreeMap<u64, String>,
     /// The last lesson, for "undo".
     last_lesson: Option<LastLesson>,
+    /// Objects the robot cannot name, for asking (`InteractionConfig::ask`).
+    curiosity: Curiosity,
+    /// When the person last said something (ms), so the robot does not ask over them.
+    last_heard: u64,
     published: Option<(&'static str, String)>,
     request: u64,
     counters: Counters,
@@ -467,6 +486,8 @@ impl Dialogue {
             denied: 0,
             resumed: BTreeMap::new(),
             last_lesson: None,
+            curiosity: Curiosity::default(),
+            last_heard: 0,
             published: None,
             request: 0,
             counters: Counters::default(),
@@ -509,8 +530,14 @@ impl Dialogue {
         self.now = self.now.max(now_ms);
         match event {
             Event::Tick => self.on_tick(),
-            Event::Intent(i) => self.on_intent(i),
-            Event::Heard { intent, source } => self.on_heard(intent, source),
+            Event::Intent(i) => {
+                self.last_heard = self.now;
+                self.on_intent(i)
+            }
+            Event::Heard { intent, source } => {
+                self.last_heard = self.now;
+                self.on_heard(intent, source)
+            }
             Event::Detections(d) => self.on_detections(d),
             Event::Model(m) => self.on_model(m),
             Event::Hand(h) => self.hand = Some((self.now, h)),

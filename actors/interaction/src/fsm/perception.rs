@@ -32,6 +32,8 @@ impl Dialogue {
             self.counters.progress_lines += 1;
             let (t, what) = (self.sentences().progress.clone(), self.state.detail());
             self.say(&t, &[("what", &what)]);
+        } else {
+            self.maybe_ask();
         }
     }
 
@@ -64,6 +66,9 @@ impl Dialogue {
             .filter(|x| !stale || x.label == hri_protocol::UNKNOWN_OBJECT || known.contains(&x.label))
             .collect();
         self.last_detections = Some(self.now);
+        if self.cfg.ask.enabled {
+            self.curiosity.observe(self.now, &self.detections, &self.cfg.ask);
+        }
         if let State::Learning { model_version: Some(v), .. } = &self.state {
             if d.model_version >= *v {
                 self.learned();

@@ -19,7 +19,9 @@ impl Dialogue {
                 *deadline = self.now + self.cfg.timeouts.confirm_ms;
             }
             State::Learning { announcing, .. } if *announcing == Some(s.id) => *announcing = None,
-            State::ConfirmingForget { asking, deadline, .. } | State::ConfirmingHeard { asking, deadline, .. }
+            State::ConfirmingForget { asking, deadline, .. }
+            | State::ConfirmingHeard { asking, deadline, .. }
+            | State::Asking { asking, deadline, .. }
                 if *asking == Some(s.id) =>
             {
                 *asking = None;
@@ -31,6 +33,11 @@ impl Dialogue {
 
     pub(super) fn on_intent(&mut self, intent: Intent) {
         self.counters.intents += 1;
+        // "forget the X" or "undo" drops a question the robot asked unprompted.
+        if matches!(self.state, State::Asking { .. }) && matches!(intent, Intent::Undo | Intent::Forget { .. }) {
+            self.home();
+            self.state = State::Idle;
+        }
         let s = self.sentences().clone();
         let idle_like = matches!(self.state, State::Idle | State::Speaking { .. });
         let interruptible = matches!(
@@ -40,13 +47,19 @@ impl Dialogue {
                 | State::Confirming { .. }
                 | State::ConfirmingForget { .. }
                 | State::ConfirmingHeard { .. }
+                | State::Asking { .. }
         );
-        // "no, the X" answers "Did you say ...?"; anywhere else it is a "no".
+        let asking = matches!(self.state, State::Asking { .. });
+        let heard = matches!(self.state, State::ConfirmingHeard { .. });
+        // "no, the X" answers "Did you say ...?"; anywhere else it is a "no". A bare name
+        // answers "What is this?" or corrects "Did you say ...?"; elsewhere it says nothing.
         let intent = match intent {
-            Intent::Instead { .. } if !matches!(self.state, State::ConfirmingHeard { .. }) => Intent::No,
+            Intent::Instead { .. } if !heard => Intent::No,
+            Intent::Name { label } if heard => Intent::Instead { label },
+            Intent::Name { .. } | Intent::DontKnow if !asking => Intent::NotUnderstood { text: String::new() },
             other => other,
         };
-        let arm_out = matches!(self.state, State::Showing { .. } | State::Confirming { .. });
+        let arm_out = matches!(self.state, State::Showing { .. } | State::Confirming { .. } | State::Asking { .. });
         match intent {
             Intent::Stop => {
                 self.counters.stops += 1;
@@ -71,6 +84,11 @@ impl Dialogue {
                     self.say(&s.not_understood, &[]);
                 }
             }
+            Intent::Name { .. } | Intent::ThisIs { .. } | Intent::DontKnow | Intent::Yes | Intent::No | Intent::Wrong if asking => {
+                self.ask_answer(intent);
+            }
+            // Only reached inside "What is this?" (mapped to NotUnderstood above otherwise).
+            Intent::Name { .. } | Intent::DontKnow => {}
             Intent::Yes | Intent::No if matches!(self.state, State::Confirming { .. }) => {
                 self.confirm(intent == Intent::Yes);
             }

@@ -68,6 +68,11 @@ impl Dialogue {
                 self.speak(&s.timeout, &[("what", &what), ("next", &render(&s.forget_kept, &[("label", &label)]))]);
             }
             State::ConfirmingHeard { .. } => self.speak(&s.heard_timeout, &[]),
+            State::Asking { .. } => {
+                self.counters.answers_unknown += 1;
+                self.home();
+                self.speak(&s.ask_no_answer, &[]);
+            }
             State::ChangingClasses { change, .. } => {
                 self.counters.classes_failed += 1;
                 let label = change.label().to_owned();
