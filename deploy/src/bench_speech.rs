@@ -82,6 +82,10 @@ const TEMPLATES: &[&str] = &[
     "help",
     "what can you do",
     "undo that",
+    "a {l}",
+    "the {l}",
+    "i don't know",
+    "no idea",
 ];
 
 /// `n` sentences drawn from the templates and `labels` (seeded), each with the intent its text means.

@@ -1434,4 +1434,14 @@ fn a_yes_asks_for_the_name_and_a_known_name_corrects_the_weak_label() {
     let out = r.send(this_is("mouse"));
     assert_eq!(says(&out), ["Sorry, I thought it was a cell phone."]);
     assert_eq!(r.name(), "StartingCollection");
+
+    // An unsure command while asking is asked about in turn, the arm sent home first.
+    let mut r = asking_rig();
+    frames(&mut r, 5_000, &table);
+    finish_question(&mut r);
+    let bring = Event::Heard { intent: Intent::Bring { label: "mouse".into() }, source: UtteranceSource::Speech { confidence: 0.6, margin: Some(1.0) } };
+    let out = r.send(bring);
+    assert_eq!(says(&out), ["Did you say the mouse?"]);
+    assert!(arms(&out).iter().any(|a| a.command == ArmCommand::Home), "{out:?}");
+    assert_eq!(r.name(), "ConfirmingHeard");
 }

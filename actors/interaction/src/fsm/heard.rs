@@ -11,10 +11,7 @@ impl Dialogue {
     /// An intent with how it was heard: sure ones are acted on, unsure commands confirmed,
     /// other unsure words not understood.
     pub(super) fn on_heard(&mut self, intent: Intent, source: UtteranceSource) {
-        let asked = matches!(
-            self.state,
-            State::Confirming { .. } | State::ConfirmingForget { .. } | State::ConfirmingHeard { .. } | State::Asking { .. }
-        );
+        let asked = self.state.asks();
         // An unsure name answering "What is this?" is not asked about in turn: the question
         // stays open and the person says it again.
         let naming = matches!(self.state, State::Asking { .. }) && matches!(intent, Intent::ThisIs { .. } | Intent::Name { .. });
@@ -35,17 +32,7 @@ impl Dialogue {
     fn ask_heard(&mut self, intent: Intent) {
         let s = self.sentences().clone();
         // Where a sure request would be served (busy states refuse it as they would a sure one).
-        let askable = matches!(
-            self.state,
-            State::Idle
-                | State::Speaking { .. }
-                | State::WaitingForPerception { .. }
-                | State::Showing { .. }
-                | State::AwaitingPointing { .. }
-                | State::Confirming { .. }
-                | State::ConfirmingForget { .. }
-                | State::ConfirmingHeard { .. }
-        );
+        let askable = self.state.idle_like() || self.state.interruptible() || matches!(self.state, State::WaitingForPerception { .. });
         let question = match &intent {
             Intent::Bring { label } => render(&s.heard_bring, &[("label", label), ("a_label", &with_article(label))]),
             Intent::ThisIs { label } => render(&s.heard_this_is, &[("label", label), ("a_label", &with_article(label))]),
@@ -58,7 +45,7 @@ impl Dialogue {
         if !askable {
             return self.on_intent(intent);
         }
-        if matches!(self.state, State::Showing { .. } | State::Confirming { .. }) {
+        if self.state.arm_out() {
             self.home();
         }
         self.counters.heard_confirmations += 1;

@@ -335,6 +335,27 @@ impl State {
         }
     }
 
+    /// Waiting for the person's answer to a question the robot asked: a yes, no or wrong is an
+    /// answer there (judged with `confirm.answer_*`).
+    pub fn asks(&self) -> bool {
+        matches!(self, State::Confirming { .. } | State::ConfirmingForget { .. } | State::ConfirmingHeard { .. } | State::Asking { .. })
+    }
+
+    /// Idle, or saying something with nothing after it.
+    pub fn idle_like(&self) -> bool {
+        matches!(self, State::Idle | State::Speaking { .. })
+    }
+
+    /// A new request cuts it short: "what do you see", waiting for the pointing, a question.
+    pub fn interruptible(&self) -> bool {
+        matches!(self, State::Showing { .. } | State::AwaitingPointing { .. }) || self.asks()
+    }
+
+    /// The arm points at something (sent home when the state is cut short).
+    fn arm_out(&self) -> bool {
+        matches!(self, State::Showing { .. } | State::Confirming { .. } | State::Asking { .. })
+    }
+
     /// A long wait during which the person waits for the robot (the silence watchdog's states).
     fn person_waits(&self) -> bool {
         matches!(

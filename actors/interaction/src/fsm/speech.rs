@@ -39,16 +39,7 @@ impl Dialogue {
             self.state = State::Idle;
         }
         let s = self.sentences().clone();
-        let idle_like = matches!(self.state, State::Idle | State::Speaking { .. });
-        let interruptible = matches!(
-            self.state,
-            State::Showing { .. }
-                | State::AwaitingPointing { .. }
-                | State::Confirming { .. }
-                | State::ConfirmingForget { .. }
-                | State::ConfirmingHeard { .. }
-                | State::Asking { .. }
-        );
+        let (idle_like, interruptible, arm_out) = (self.state.idle_like(), self.state.interruptible(), self.state.arm_out());
         let asking = matches!(self.state, State::Asking { .. });
         let heard = matches!(self.state, State::ConfirmingHeard { .. });
         // "no, the X" answers "Did you say ...?"; anywhere else it is a "no". A bare name
@@ -59,7 +50,6 @@ impl Dialogue {
             Intent::Name { .. } | Intent::DontKnow if !asking => Intent::NotUnderstood { text: String::new() },
             other => other,
         };
-        let arm_out = matches!(self.state, State::Showing { .. } | State::Confirming { .. } | State::Asking { .. });
         match intent {
             Intent::Stop => {
                 self.counters.stops += 1;
