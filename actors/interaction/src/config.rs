@@ -449,7 +449,10 @@ impl ConfirmPolicy {
 /// Intents the robot can confirm before acting: the commands that move the arm or change what
 /// it knows.
 pub fn confirmable(intent: &Intent) -> bool {
-    matches!(intent, Intent::Bring { .. } | Intent::ThisIs { .. } | Intent::WhatDoYouSee | Intent::Undo | Intent::Forget { .. })
+    matches!(
+        intent,
+        Intent::Bring { .. } | Intent::ThisIs { .. } | Intent::Name { .. } | Intent::WhatDoYouSee | Intent::Undo | Intent::Forget { .. }
+    )
 }
 
 /// When the idle robot points at an object it cannot name and asks "What is this?"; the

@@ -105,14 +105,7 @@ impl Dialogue {
         let object = object.clone();
         let s = self.sentences().clone();
         match answer {
-            Intent::Name { label } | Intent::ThisIs { label } => {
-                self.request += 1;
-                self.counters.requests += 1;
-                self.counters.answers_named += 1;
-                self.last_lesson = None;
-                self.state = State::Idle;
-                self.teach(label, object);
-            }
+            Intent::Name { label } | Intent::ThisIs { label } => self.teach_answer(label, object),
             Intent::Yes => {
                 let asking = self.say(&s.ask_name_please, &[]);
                 let deadline = self.now + self.cfg.timeouts.speak_ms + self.cfg.timeouts.confirm_ms;
@@ -124,6 +117,18 @@ impl Dialogue {
                 self.speak(&s.ask_skip, &[]);
             }
         }
+    }
+}
+
+impl Dialogue {
+    /// The object asked about is named `label`: taught (or corrected, or confirmed) as a lesson.
+    pub(super) fn teach_answer(&mut self, label: String, object: Object) {
+        self.request += 1;
+        self.counters.requests += 1;
+        self.counters.answers_named += 1;
+        self.last_lesson = None;
+        self.state = State::Idle;
+        self.teach(label, object);
     }
 }
 

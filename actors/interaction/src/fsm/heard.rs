@@ -12,15 +12,22 @@ impl Dialogue {
     /// other unsure words not understood.
     pub(super) fn on_heard(&mut self, intent: Intent, source: UtteranceSource) {
         let asked = self.state.asks();
-        // An unsure name answering "What is this?" is not asked about in turn: the question
-        // stays open and the person says it again.
-        let naming = matches!(self.state, State::Asking { .. }) && matches!(intent, Intent::ThisIs { .. } | Intent::Name { .. });
-        match self.cfg.confirm.judge(&source, &intent, asked) {
+        let verdict = self.cfg.confirm.judge(&source, &intent, asked);
+        // Unsure words while "What is this?" waits are most likely its answer: an unsure name is
+        // asked about ("Did you say this is a X?", the object kept), anything else is not
+        // understood and the question stays open (an "a tape measure" heard as "undo" at 0.54
+        // dropped the question).
+        if matches!(self.state, State::Asking { .. }) && verdict != Heard::Sure {
+            return match intent {
+                Intent::ThisIs { label } | Intent::Name { label } if verdict == Heard::Confirm => self.ask_name_heard(label),
+                _ => {
+                    self.counters.unsure_dropped += 1;
+                    self.on_intent(Intent::NotUnderstood { text: String::new() })
+                }
+            };
+        }
+        match verdict {
             Heard::Sure => self.on_intent(intent),
-            Heard::NotSure | Heard::Confirm if naming => {
-                self.counters.unsure_dropped += 1;
-                self.on_intent(Intent::NotUnderstood { text: String::new() })
-            }
             Heard::NotSure => {
                 self.counters.unsure_dropped += 1;
                 self.on_intent(Intent::NotUnderstood { text: String::new() })
@@ -51,12 +58,26 @@ impl Dialogue {
         self.counters.heard_confirmations += 1;
         let asking = self.say_text(question, false);
         let deadline = self.now + self.cfg.timeouts.speak_ms + self.cfg.timeouts.confirm_ms;
-        self.go(State::ConfirmingHeard { intent, asking: Some(asking), deadline });
+        self.go(State::ConfirmingHeard { intent, about: None, asking: Some(asking), deadline });
+    }
+
+    /// "Did you say this is a X?" about an unsure answer to "What is this?", still pointing.
+    fn ask_name_heard(&mut self, label: String) {
+        let State::Asking { object, .. } = &self.state else { return };
+        let object = object.clone();
+        self.counters.heard_confirmations += 1;
+        let t = self.sentences().heard_this_is.clone();
+        let asking = self.say(&t, &[("label", &label), ("a_label", &with_article(&label))]);
+        let deadline = self.now + self.cfg.timeouts.speak_ms + self.cfg.timeouts.confirm_ms;
+        self.go(State::ConfirmingHeard { intent: Intent::ThisIs { label }, about: Some(object), asking: Some(asking), deadline });
     }
 
     /// The answer to "Did you say ...?": `Yes`, `No` / `Wrong`, or `Instead` naming the object.
     pub(super) fn heard_answer(&mut self, answer: Intent) {
-        let State::ConfirmingHeard { intent, .. } = std::mem::replace(&mut self.state, State::Idle) else { return };
+        let State::ConfirmingHeard { intent, about, .. } = std::mem::replace(&mut self.state, State::Idle) else { return };
+        if let Some(object) = about {
+            return self.name_heard_answer(intent, object, answer);
+        }
         match answer {
             Intent::Yes => self.on_intent(intent),
             Intent::Instead { label } => {
@@ -76,6 +97,25 @@ impl Dialogue {
                 self.counters.heard_denied += 1;
                 let t = self.sentences().heard_no.clone();
                 self.speak(&t, &[]);
+            }
+        }
+    }
+
+    /// The answer to "Did you say this is a X?" about the object asked about: yes teaches X,
+    /// "no, the Y" teaches Y, no asks for the name again, still pointing.
+    fn name_heard_answer(&mut self, heard: Intent, object: Object, answer: Intent) {
+        match (heard, answer) {
+            (Intent::ThisIs { label }, Intent::Yes) => self.teach_answer(label, object),
+            (_, Intent::Instead { label }) => {
+                self.counters.heard_corrected += 1;
+                self.teach_answer(label, object)
+            }
+            _ => {
+                self.counters.heard_denied += 1;
+                let t = self.sentences().heard_no.clone();
+                let asking = self.say(&t, &[]);
+                let deadline = self.now + self.cfg.timeouts.speak_ms + self.cfg.timeouts.confirm_ms;
+                self.go(State::Asking { object, asking: Some(asking), deadline });
             }
         }
     }

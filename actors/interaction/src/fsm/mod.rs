@@ -208,8 +208,9 @@ pub enum State {
     ConfirmingForget { label: String, asking: Option<u64>, deadline: u64 },
     /// A forget or an undo sent to the learner's registry.
     ChangingClasses { request: u64, change: ClassChange, deadline: u64 },
-    /// "Did you say the X?" asked about an unsure recognition (`asking` until spoken).
-    ConfirmingHeard { intent: Intent, asking: Option<u64>, deadline: u64 },
+    /// "Did you say the X?" asked about an unsure recognition (`asking` until spoken); `about`:
+    /// the object "What is this?" asked about, when the unsure words were its name.
+    ConfirmingHeard { intent: Intent, about: Option<Object>, asking: Option<u64>, deadline: u64 },
     /// Pointing at an object it cannot name and asking "What is this?" (`asking` until spoken).
     Asking { object: Object, asking: Option<u64>, deadline: u64 },
 }
@@ -353,7 +354,10 @@ impl State {
 
     /// The arm points at something (sent home when the state is cut short).
     fn arm_out(&self) -> bool {
-        matches!(self, State::Showing { .. } | State::Confirming { .. } | State::Asking { .. })
+        matches!(
+            self,
+            State::Showing { .. } | State::Confirming { .. } | State::Asking { .. } | State::ConfirmingHeard { about: Some(_), .. }
+        )
     }
 
     /// A long wait during which the person waits for the robot (the silence watchdog's states).

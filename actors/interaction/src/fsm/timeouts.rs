@@ -67,6 +67,11 @@ impl Dialogue {
                 let what = format!("waiting for your answer about the {label}");
                 self.speak(&s.timeout, &[("what", &what), ("next", &render(&s.forget_kept, &[("label", &label)]))]);
             }
+            State::ConfirmingHeard { about: Some(_), .. } => {
+                self.counters.answers_unknown += 1;
+                self.home();
+                self.speak(&s.ask_no_answer, &[]);
+            }
             State::ConfirmingHeard { .. } => self.speak(&s.heard_timeout, &[]),
             State::Asking { .. } => {
                 self.counters.answers_unknown += 1;

@@ -2,7 +2,7 @@
 //! as a user runs it: the shipped classes and the version history, and a clear refusal that
 //! changes nothing for every bad request (a damaged or missing export file among them).
 
-mod common;
+use crate::common;
 
 use std::path::Path;
 use std::process::{Command, Output};

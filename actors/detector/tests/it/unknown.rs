@@ -3,7 +3,7 @@
 //! the arm and a person over the table are not, and a taught flat object is boxed through the
 //! blob's proposal.
 
-mod common;
+use crate::common;
 
 use common::*;
 use hri_detector::engine::{unknown_objects, UNKNOWN_LABEL_ID};

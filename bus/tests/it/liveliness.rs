@@ -1,6 +1,6 @@
 //! An actor's liveliness token is seen by another session and disappears when dropped.
 
-mod common;
+use crate::common;
 
 use std::time::Duration;
 

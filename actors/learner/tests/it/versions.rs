@@ -2,7 +2,7 @@
 //! parent and change on disk, every lesson keeps its provenance, bad requests change nothing,
 //! and a stop at any write of a forget or a rollback restarts with a complete version.
 
-mod common;
+use crate::common;
 
 use common::*;
 use hri_learner::{Change, Learner, LearnerError};

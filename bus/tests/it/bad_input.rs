@@ -1,7 +1,7 @@
 //! Garbage, invalid and oversized payloads are counted per key and dropped; the next valid
 //! message is still delivered; the counters are published on the actor's status key.
 
-mod common;
+use crate::common;
 
 use std::time::Duration;
 

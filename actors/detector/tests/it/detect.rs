@@ -1,7 +1,7 @@
 //! Kinect frames in, `Detections` out, over real Zenoh: the plumbing with a tiny random model,
 //! centroids of ground-truth boxes against the simulator, and the shipped model on a scene.
 
-mod common;
+use crate::common;
 
 use std::path::PathBuf;
 

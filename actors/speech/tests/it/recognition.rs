@@ -1,7 +1,7 @@
 //! Real PocketSphinx on real TTS audio: the command set from two voices at two rates each,
 //! a label missing from cmudict added at run time, gibberish and silence rejected.
 
-mod common;
+use crate::common;
 
 use std::sync::{Mutex, OnceLock};
 

@@ -2,7 +2,7 @@
 //! camera (frames rendered by hri-sim along `helix_views` at each view) and the learner
 //! (serves the teach key); the detector tracks the object and sends its crops.
 
-mod common;
+use crate::common;
 
 use std::collections::HashMap;
 

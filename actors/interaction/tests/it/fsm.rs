@@ -1427,21 +1427,40 @@ fn a_yes_asks_for_the_name_and_a_known_name_corrects_the_weak_label() {
     finish_question(&mut r);
     assert_eq!(says(&r.send(intent(Intent::Yes))), ["What is it called?"]);
     finish_question(&mut r);
-    // An unsure name is not acted on: said again.
-    let unsure = Event::Heard { intent: Intent::Name { label: "mouse".into() }, source: UtteranceSource::Speech { confidence: 0.6, margin: Some(1.0) } };
-    assert_eq!(says(&r.send(unsure)), ["I didn't understand."]);
+    // An unsure name is asked about, still pointing; a no asks for the name again.
+    let unsure = |label: &str| Event::Heard { intent: Intent::Name { label: label.into() }, source: UtteranceSource::Speech { confidence: 0.6, margin: Some(1.0) } };
+    let out = r.send(unsure("mouse"));
+    assert_eq!(says(&out), ["Did you say this is a mouse?"]);
+    assert!(arms(&out).is_empty(), "the arm keeps pointing: {out:?}");
+    r.finish_asking();
+    assert_eq!(says(&r.send(intent(Intent::No))), ["Sorry, I misheard. Please say it again."]);
     assert_eq!(r.name(), "Asking");
+    finish_question(&mut r);
     let out = r.send(this_is("mouse"));
     assert_eq!(says(&out), ["Sorry, I thought it was a cell phone."]);
     assert_eq!(r.name(), "StartingCollection");
 
-    // An unsure command while asking is asked about in turn, the arm sent home first.
+    // A yes to "Did you say this is a X?" teaches the object asked about.
     let mut r = asking_rig();
     frames(&mut r, 5_000, &table);
     finish_question(&mut r);
-    let bring = Event::Heard { intent: Intent::Bring { label: "mouse".into() }, source: UtteranceSource::Speech { confidence: 0.6, margin: Some(1.0) } };
-    let out = r.send(bring);
-    assert_eq!(says(&out), ["Did you say the mouse?"]);
-    assert!(arms(&out).iter().any(|a| a.command == ArmCommand::Home), "{out:?}");
-    assert_eq!(r.name(), "ConfirmingHeard");
+    r.send(unsure("multimeter"));
+    r.finish_asking();
+    let out = r.send(intent(Intent::Yes));
+    assert_eq!(says(&out), ["So this is a multimeter."]);
+    let ArmCommand::CollectHelix { center, .. } = only_arm(&out).command else { panic!("no helix: {out:?}") };
+    assert_eq!(center, p(PHONE));
+
+    // Other unsure words while asking are most likely the answer misheard: not understood, the
+    // question open ("a tape measure" was heard as "undo" at 0.54); a sure command still wins.
+    let mut r = asking_rig();
+    frames(&mut r, 5_000, &table);
+    finish_question(&mut r);
+    for i in [Intent::Undo, Intent::Bring { label: "mouse".into() }] {
+        let out = r.send(Event::Heard { intent: i, source: UtteranceSource::Speech { confidence: 0.54, margin: Some(0.8) } });
+        assert_eq!(says(&out), ["I didn't understand."]);
+        assert_eq!(r.name(), "Asking");
+    }
+    let out = r.send(Event::Heard { intent: Intent::Bring { label: "cell phone".into() }, source: UtteranceSource::Speech { confidence: 0.99, margin: Some(9.0) } });
+    assert_eq!(says(&out), ["I will bring you the cell phone."]);
 }

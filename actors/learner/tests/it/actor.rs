@@ -3,7 +3,7 @@
 //! a restart republishes the model with every class learned before; `hri classes` lists,
 //! shows, forgets and rolls back over the same bus.
 
-mod common;
+use crate::common;
 
 use std::time::Duration;
 

@@ -8,7 +8,7 @@
 // `serial()`'s guard is held across awaits on purpose: it keeps these tests one at a time.
 #![allow(clippy::await_holding_lock)]
 
-mod common;
+use crate::common;
 
 use std::sync::Arc;
 use std::time::Duration;

@@ -2,7 +2,7 @@
 //! restarts after a stop at every write step, corrupt files falling back to the last good
 //! version.
 
-mod common;
+use crate::common;
 
 use common::*;
 use hri_learner::{Learner, LearnerError, Plan};

@@ -2,7 +2,7 @@
 //! ModelUpdate that adds a label missing from cmudict, then real audio chunks naming it,
 //! endpointed by the actor; gibberish gives NotUnderstood; garbage is counted, not fatal.
 
-mod common;
+use crate::common;
 
 use std::time::Duration;
 

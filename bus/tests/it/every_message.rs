@@ -1,7 +1,7 @@
 //! A MockPeer and subscriber actors exchange every message kind over Zenoh, and every
 //! service answers a query through an actor.
 
-mod common;
+use crate::common;
 
 use std::time::Duration;
 

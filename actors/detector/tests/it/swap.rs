@@ -2,7 +2,7 @@
 //! labels and the version detections carry; a misshapen one is rejected and counted; an older
 //! or equal one is ignored and counted; so is a head for another trunk fingerprint.
 
-mod common;
+use crate::common;
 
 use common::*;
 use hri_protocol::{keys, CameraId, ClassInfo, Detections, HeadWeights, ModelUpdate};
