@@ -28,6 +28,7 @@ fi
 # on the simulated person and the arm, about one core) run beside the rest of the suite: built
 # first, then that binary alone in the background while cargo runs everything else with those
 # tests skipped. This halves the test phase on 2 cores.
+mkdir -p target  # a fresh clone has none yet, and the redirection comes before cargo
 cargo test --workspace --no-run --message-format=json-render-diagnostics > target/test-targets.json
 SCENARIOS=$(python3 - target/test-targets.json <<'PY'
 import json, sys
