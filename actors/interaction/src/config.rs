@@ -222,6 +222,8 @@ pub struct Sentences {
     pub ask_skip: String,
     /// No answer to `ask_what`.
     pub ask_no_answer: String,
+    /// Answers to `ask_what` came but none was understood.
+    pub ask_misheard: String,
 }
 
 impl Default for Sentences {
@@ -299,12 +301,13 @@ impl Default for Sentences {
             ask_name_please: s("What is it called?"),
             ask_skip: s("All right, I will not ask about it again."),
             ask_no_answer: s("I did not hear an answer. I will not ask about it again."),
+            ask_misheard: s("I could not understand the name. I will not ask about it again."),
         }
     }
 }
 
 impl Sentences {
-    fn all(&self) -> [(&'static str, &str); 70] {
+    fn all(&self) -> [(&'static str, &str); 71] {
         [
             ("dont_know", &self.dont_know),
             ("cannot_see", &self.cannot_see),
@@ -376,6 +379,7 @@ impl Sentences {
             ("ask_name_please", &self.ask_name_please),
             ("ask_skip", &self.ask_skip),
             ("ask_no_answer", &self.ask_no_answer),
+            ("ask_misheard", &self.ask_misheard),
         ]
     }
 }

@@ -95,7 +95,7 @@ impl Dialogue {
         let t = self.sentences().ask_what.clone();
         let asking = self.say(&t, &[("label", &object.label)]);
         let deadline = self.now + self.cfg.timeouts.speak_ms + self.cfg.timeouts.confirm_ms;
-        self.go(State::Asking { object, asking: Some(asking), deadline });
+        self.go(State::Asking { object, asking: Some(asking), misheard: false, deadline });
     }
 
     /// The person's answer to "What is this?": a name teaches (or corrects, or confirms) the
@@ -109,7 +109,7 @@ impl Dialogue {
             Intent::Yes => {
                 let asking = self.say(&s.ask_name_please, &[]);
                 let deadline = self.now + self.cfg.timeouts.speak_ms + self.cfg.timeouts.confirm_ms;
-                self.go(State::Asking { object, asking: Some(asking), deadline });
+                self.go(State::Asking { object, asking: Some(asking), misheard: false, deadline });
             }
             _ => {
                 self.counters.answers_unknown += 1;

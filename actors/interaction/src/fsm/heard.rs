@@ -115,7 +115,7 @@ impl Dialogue {
                 let t = self.sentences().heard_no.clone();
                 let asking = self.say(&t, &[]);
                 let deadline = self.now + self.cfg.timeouts.speak_ms + self.cfg.timeouts.confirm_ms;
-                self.go(State::Asking { object, asking: Some(asking), deadline });
+                self.go(State::Asking { object, asking: Some(asking), misheard: false, deadline });
             }
         }
     }

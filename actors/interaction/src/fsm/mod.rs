@@ -211,8 +211,9 @@ pub enum State {
     /// "Did you say the X?" asked about an unsure recognition (`asking` until spoken); `about`:
     /// the object "What is this?" asked about, when the unsure words were its name.
     ConfirmingHeard { intent: Intent, about: Option<Object>, asking: Option<u64>, deadline: u64 },
-    /// Pointing at an object it cannot name and asking "What is this?" (`asking` until spoken).
-    Asking { object: Object, asking: Option<u64>, deadline: u64 },
+    /// Pointing at an object it cannot name and asking "What is this?" (`asking` until spoken;
+    /// `misheard`: an answer came that was not understood).
+    Asking { object: Object, asking: Option<u64>, misheard: bool, deadline: u64 },
 }
 
 /// Where a lesson is, as the learner and the detector report it (the Learning state's detail).

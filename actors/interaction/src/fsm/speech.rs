@@ -68,6 +68,9 @@ impl Dialogue {
             }
             Intent::NotUnderstood { .. } => {
                 self.counters.not_understood += 1;
+                if let State::Asking { misheard, .. } = &mut self.state {
+                    *misheard = true;
+                }
                 if idle_like {
                     self.speak(&s.not_understood, &[]);
                 } else {

@@ -73,10 +73,10 @@ impl Dialogue {
                 self.speak(&s.ask_no_answer, &[]);
             }
             State::ConfirmingHeard { .. } => self.speak(&s.heard_timeout, &[]),
-            State::Asking { .. } => {
+            State::Asking { misheard, .. } => {
                 self.counters.answers_unknown += 1;
                 self.home();
-                self.speak(&s.ask_no_answer, &[]);
+                self.speak(if misheard { &s.ask_misheard } else { &s.ask_no_answer }, &[]);
             }
             State::ChangingClasses { change, .. } => {
                 self.counters.classes_failed += 1;

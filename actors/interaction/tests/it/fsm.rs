@@ -1365,6 +1365,10 @@ fn the_idle_robot_asks_about_an_object_it_cannot_name_and_learns_its_name() {
     // Not understood: the question stays open.
     assert_eq!(says(&r.send(intent(Intent::NotUnderstood { text: "mmh".into() }))), ["I didn't understand."]);
     assert_eq!(r.name(), "Asking");
+    // Had it run out now, the robot would say it heard but did not understand.
+    let mut late = r.d.clone();
+    let out = late.handle(r.now + r.cfg.timeouts.confirm_ms + r.cfg.timeouts.speak_ms + 1_000, Event::Tick);
+    assert_eq!(says(&out), ["I could not understand the name. I will not ask about it again."]);
     let out = r.send(intent(Intent::Name { label: "multimeter".into() }));
     assert_eq!(says(&out), ["So this is a multimeter."]);
     let ArmCommand::CollectHelix { center, .. } = only_arm(&out).command else { panic!("no helix: {out:?}") };
