@@ -93,9 +93,21 @@ impl Dialogue {
         self.counters.questions_asked += 1;
         self.arm(ArmCommand::PointAt { target, standoff: self.cfg.point_standoff });
         let t = self.sentences().ask_what.clone();
-        let asking = self.say(&t, &[("label", &object.label)]);
-        let deadline = self.now + self.cfg.timeouts.speak_ms + self.cfg.timeouts.confirm_ms;
+        self.ask_object(object, &t);
+    }
+
+    /// Says `question` about `object` (pointed at already) and waits for the answer.
+    pub(super) fn ask_object(&mut self, object: Object, question: &str) {
+        let asking = self.say(question, &[("label", &object.label)]);
+        let deadline = self.question_deadline();
         self.go(State::Asking { object, asking: Some(asking), misheard: false, deadline });
+    }
+
+    /// No name for the object asked about: the arm goes home and `sentence` says so.
+    pub(super) fn leave_unnamed(&mut self, sentence: &str) {
+        self.counters.answers_unknown += 1;
+        self.home();
+        self.speak(sentence, &[]);
     }
 
     /// The person's answer to "What is this?": a name teaches (or corrects, or confirms) the
@@ -106,16 +118,8 @@ impl Dialogue {
         let s = self.sentences().clone();
         match answer {
             Intent::Name { label } | Intent::ThisIs { label } => self.teach_answer(label, object),
-            Intent::Yes => {
-                let asking = self.say(&s.ask_name_please, &[]);
-                let deadline = self.now + self.cfg.timeouts.speak_ms + self.cfg.timeouts.confirm_ms;
-                self.go(State::Asking { object, asking: Some(asking), misheard: false, deadline });
-            }
-            _ => {
-                self.counters.answers_unknown += 1;
-                self.home();
-                self.speak(&s.ask_skip, &[]);
-            }
+            Intent::Yes => self.ask_object(object, &s.ask_name_please),
+            _ => self.leave_unnamed(&s.ask_skip),
         }
     }
 }

@@ -14,7 +14,7 @@ impl Dialogue {
         }
         self.counters.confirmations += 1;
         let asking = self.say(&s.forget_confirm, &[("label", &label)]);
-        let deadline = self.now + self.cfg.timeouts.speak_ms + self.cfg.timeouts.confirm_ms;
+        let deadline = self.question_deadline();
         self.go(State::ConfirmingForget { label, asking: Some(asking), deadline });
     }
 

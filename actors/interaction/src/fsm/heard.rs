@@ -57,7 +57,7 @@ impl Dialogue {
         }
         self.counters.heard_confirmations += 1;
         let asking = self.say_text(question, false);
-        let deadline = self.now + self.cfg.timeouts.speak_ms + self.cfg.timeouts.confirm_ms;
+        let deadline = self.question_deadline();
         self.go(State::ConfirmingHeard { intent, about: None, asking: Some(asking), deadline });
     }
 
@@ -68,7 +68,7 @@ impl Dialogue {
         self.counters.heard_confirmations += 1;
         let t = self.sentences().heard_this_is.clone();
         let asking = self.say(&t, &[("label", &label), ("a_label", &with_article(&label))]);
-        let deadline = self.now + self.cfg.timeouts.speak_ms + self.cfg.timeouts.confirm_ms;
+        let deadline = self.question_deadline();
         self.go(State::ConfirmingHeard { intent: Intent::ThisIs { label }, about: Some(object), asking: Some(asking), deadline });
     }
 
@@ -113,9 +113,7 @@ impl Dialogue {
             _ => {
                 self.counters.heard_denied += 1;
                 let t = self.sentences().heard_no.clone();
-                let asking = self.say(&t, &[]);
-                let deadline = self.now + self.cfg.timeouts.speak_ms + self.cfg.timeouts.confirm_ms;
-                self.go(State::Asking { object, asking: Some(asking), misheard: false, deadline });
+                self.ask_object(object, &t);
             }
         }
     }

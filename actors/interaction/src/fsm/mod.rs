@@ -632,6 +632,11 @@ impl Dialogue {
         self.go(State::Speaking { say, text, deadline });
     }
 
+    /// When a question just asked runs out: its saying, then the wait for the answer.
+    fn question_deadline(&self) -> u64 {
+        self.now + self.cfg.timeouts.speak_ms + self.cfg.timeouts.confirm_ms
+    }
+
     fn arm(&mut self, command: ArmCommand) -> u64 {
         let request_id = self.id();
         self.counters.arm_requests += 1;

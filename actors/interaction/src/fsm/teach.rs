@@ -70,7 +70,7 @@ impl Dialogue {
         }
         let second = other.as_ref().map_or(asked.label.as_str(), |o| o.label.as_str()).to_owned();
         let asking = self.say(template, &[("first", &asked.label), ("second", &second)]);
-        let deadline = self.now + self.cfg.timeouts.speak_ms + self.cfg.timeouts.confirm_ms;
+        let deadline = self.question_deadline();
         self.go(State::Confirming { label, first: asked, second: other, asking: Some(asking), deadline });
     }
 

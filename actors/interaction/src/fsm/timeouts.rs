@@ -67,17 +67,9 @@ impl Dialogue {
                 let what = format!("waiting for your answer about the {label}");
                 self.speak(&s.timeout, &[("what", &what), ("next", &render(&s.forget_kept, &[("label", &label)]))]);
             }
-            State::ConfirmingHeard { about: Some(_), .. } => {
-                self.counters.answers_unknown += 1;
-                self.home();
-                self.speak(&s.ask_no_answer, &[]);
-            }
+            State::ConfirmingHeard { about: Some(_), .. } => self.leave_unnamed(&s.ask_no_answer),
             State::ConfirmingHeard { .. } => self.speak(&s.heard_timeout, &[]),
-            State::Asking { misheard, .. } => {
-                self.counters.answers_unknown += 1;
-                self.home();
-                self.speak(if misheard { &s.ask_misheard } else { &s.ask_no_answer }, &[]);
-            }
+            State::Asking { misheard, .. } => self.leave_unnamed(if misheard { &s.ask_misheard } else { &s.ask_no_answer }),
             State::ChangingClasses { change, .. } => {
                 self.counters.classes_failed += 1;
                 let label = change.label().to_owned();
