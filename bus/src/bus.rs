@@ -54,6 +54,16 @@ impl Bus {
         &self.inner.robot
     }
 
+    /// The same Zenoh session speaking for another robot (a GPU host serving a fleet): its
+    /// own keys `hri/<robot>/...` and its own actor counters.
+    pub fn for_robot(&self, robot: RobotId) -> Self {
+        if robot == self.inner.robot {
+            return self.clone();
+        }
+        let inner = Inner { session: self.inner.session.clone(), robot, registry: Mutex::new(BTreeMap::new()) };
+        Self { inner: Arc::new(inner) }
+    }
+
     /// The underlying session, for tools and benchmarks that need raw Zenoh.
     pub fn session(&self) -> &zenoh::Session {
         &self.inner.session

@@ -56,6 +56,9 @@ pub struct ChildSpec {
     name: String,
     start: StartFn,
     critical: bool,
+    /// The bus its restarts and parking are reported on, when not the supervisor's (an actor
+    /// serving another robot of a fleet).
+    bus: Option<Bus>,
 }
 
 impl std::fmt::Debug for ChildSpec {
@@ -77,7 +80,13 @@ impl ChildSpec {
                 Ok(r.get_cell())
             })
         });
-        Self { name: name.to_owned(), start, critical: true }
+        Self { name: name.to_owned(), start, critical: true, bus: None }
+    }
+
+    /// Reports its restarts and parking on `bus` (its robot's keys) instead of the supervisor's.
+    pub fn on_bus(mut self, bus: Bus) -> Self {
+        self.bus = Some(bus);
+        self
     }
 
     /// A child the process can run without (speech, tts, gesture, ...): after too many
@@ -180,7 +189,7 @@ impl Supervisor {
             };
             if !child.spec.critical {
                 error!(child = %child.spec.name, error = %err, "parking a non-critical actor; the rest runs on without it");
-                if let Some(bus) = &state.bus {
+                if let Some(bus) = child.spec.bus.as_ref().or(state.bus.as_ref()) {
                     bus.note_parked(&child.spec.name, &err.to_string());
                     let task = match bus.node(&child.spec.name) {
                         Ok(node) => node.spawn_status(Duration::from_secs(1)).await,
@@ -201,7 +210,7 @@ impl Supervisor {
         }
         let delay = policy.backoff(n);
         warn!(child = %child.spec.name, reason = %reason, restart_in_ms = delay.as_millis() as u64, "actor down; restarting");
-        if let Some(bus) = &state.bus {
+        if let Some(bus) = child.spec.bus.as_ref().or(state.bus.as_ref()) {
             bus.note_restart(&child.spec.name);
         }
         myself.send_after(delay, move || SupervisorMsg::Restart(idx));

@@ -195,7 +195,7 @@ pub async fn demo(robot: RobotId, args: DemoArgs) -> Result<()> {
     }
     // World first, then the robot's actors, then the person, so the robot is up when it speaks.
     let mut specs = vec![world_spec];
-    specs.extend(roles::children(Role::All, &bus, &cfg));
+    specs.extend(roles::children(Role::All, &bus, &roles::Fleet::default(), &cfg));
     specs.push(person_spec);
 
     // Dialogue time: the simulated person's clock, so every printed line shares one.

@@ -101,6 +101,61 @@ pub struct RoleConfig {
     /// control (anyone who reaches the port could command the arm); logged at every start.
     #[serde(default)]
     pub insecure_network: bool,
+    /// The robots a gpu-host serves; absent: the one robot of `robot` / `--robot`.
+    pub fleet: Option<FleetConfig>,
+}
+
+/// `[fleet]` of a gpu-host role file: one GPU host serving the detector and the learner of
+/// several robots on one Zenoh network.
+#[derive(Debug, Clone, Default, Deserialize, Serialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FleetConfig {
+    /// Every robot served, the role's own `robot` among them.
+    pub robots: Vec<String>,
+    pub classes: ClassSharing,
+}
+
+/// Whether a class taught to one robot of a fleet is known to the others.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ClassSharing {
+    /// One registry for the fleet: a lesson, forget or rollback on any robot reaches all of them,
+    /// with the teaching robot in the lesson's provenance.
+    #[default]
+    Shared,
+    /// A registry per robot: the role's own robot keeps `[actors.learner] data_dir`, each other
+    /// robot has `<data_dir>/fleet/<robot>`.
+    PerRobot,
+}
+
+/// The robots of a process beside its own (`[fleet]`), on the same session.
+#[derive(Debug, Clone, Default)]
+pub struct Fleet {
+    pub others: Vec<Bus>,
+    pub classes: ClassSharing,
+}
+
+impl Fleet {
+    /// The fleet of `cfg` for a process whose own bus is `bus`; checks the ids and the role.
+    pub fn of(cfg: Option<&FleetConfig>, role: Role, bus: &Bus) -> Result<Self> {
+        let Some(f) = cfg.filter(|f| !f.robots.is_empty()) else { return Ok(Self::default()) };
+        if role != Role::GpuHost {
+            bail!("[fleet] is for a gpu-host serving several robots; robot-pc and all run one robot's arm (drop [fleet] or use --role gpu-host)");
+        }
+        let mut ids = Vec::new();
+        for r in &f.robots {
+            let id = RobotId::new(r).with_context(|| format!("[fleet] robots: {r:?}"))?;
+            if ids.contains(&id) {
+                bail!("[fleet] robots names {r} twice");
+            }
+            ids.push(id);
+        }
+        if !ids.contains(bus.robot()) {
+            bail!("[fleet] robots {:?} does not name this host's own robot {} (`robot` in the role file or --robot)", f.robots, bus.robot());
+        }
+        let others = ids.into_iter().filter(|r| r != bus.robot()).map(|r| bus.for_robot(r)).collect();
+        Ok(Self { others, classes: f.classes })
+    }
 }
 
 /// `[actors.<name>]` tables of a role file; a missing table takes the actor's defaults.
@@ -197,37 +252,67 @@ pub fn load_role_config(path: &Path) -> Result<RoleConfig> {
     Ok(cfg)
 }
 
-/// The supervised actors of `role` that this build provides, in start order.
-pub fn children(role: Role, bus: &Bus, cfg: &ActorConfigs) -> Vec<ChildSpec> {
+/// The learner settings for robot `robot` of a fleet (`own`: the process's own robot).
+#[cfg(feature = "torch")]
+fn learner_for(cfg: &hri_learner::config::LearnerConfig, fleet: &Fleet, robot: &RobotId, own: bool) -> hri_learner::config::LearnerConfig {
+    let mut l = cfg.clone();
+    if !own && fleet.classes == ClassSharing::PerRobot {
+        l.data_dir = cfg.data_dir.join("fleet").join(robot.as_str());
+    }
+    l
+}
+
+/// The supervised actors of `role` that this build provides, in start order; a gpu-host
+/// serving a `fleet` runs a detector per robot and one learner (shared classes) or one per robot.
+pub fn children(role: Role, bus: &Bus, fleet: &Fleet, cfg: &ActorConfigs) -> Vec<ChildSpec> {
     let mut specs = Vec::new();
+    let robots: Vec<(&Bus, bool)> = std::iter::once((bus, true)).chain(fleet.others.iter().map(|b| (b, false))).collect();
     for &actor in role.actors() {
         let b = bus.clone();
-        let spec = match actor {
-            Actor::Wam => Some(hri_wam::child_spec(b, cfg.wam.clone())),
-            Actor::Gesture => Some(hri_gesture::child_spec(b, cfg.gesture.clone())),
-            Actor::Speech => Some(hri_speech::child_spec(b, cfg.speech.clone())),
-            Actor::Tts => Some(hri_tts::child_spec(b, cfg.tts.clone())),
-            Actor::Interaction => Some(hri_interaction::child_spec(b, cfg.interaction.clone())),
+        let spec: Vec<ChildSpec> = match actor {
+            Actor::Wam => vec![hri_wam::child_spec(b, cfg.wam.clone())],
+            Actor::Gesture => vec![hri_gesture::child_spec(b, cfg.gesture.clone())],
+            Actor::Speech => vec![hri_speech::child_spec(b, cfg.speech.clone())],
+            Actor::Tts => vec![hri_tts::child_spec(b, cfg.tts.clone())],
+            Actor::Interaction => vec![hri_interaction::child_spec(b, cfg.interaction.clone())],
             #[cfg(feature = "torch")]
-            Actor::Detector => {
-                // Beside its learner the detector applies only updates signed with its key.
-                let mut d = cfg.detector.clone();
-                if role.runs(Actor::Learner) {
-                    d.model_key.get_or_insert_with(|| cfg.learner.model_key_path());
-                    d.head_cache.get_or_insert_with(|| cfg.learner.data_dir.join("detector-head.bin"));
-                }
-                Some(hri_detector::child_spec(b, d))
-            }
+            Actor::Detector => robots
+                .iter()
+                .map(|&(rb, own)| {
+                    // Beside its learner the detector applies only updates signed with its key.
+                    let mut d = cfg.detector.clone();
+                    if role.runs(Actor::Learner) {
+                        let l = learner_for(&cfg.learner, fleet, rb.robot(), own);
+                        d.model_key.get_or_insert_with(|| l.model_key_path());
+                        let cache = if own || fleet.classes == ClassSharing::PerRobot {
+                            "detector-head.bin".to_owned()
+                        } else {
+                            format!("detector-head-{}.bin", rb.robot())
+                        };
+                        d.head_cache.get_or_insert_with(|| l.data_dir.join(cache));
+                    }
+                    hri_detector::child_spec(rb.clone(), d).on_bus(rb.clone())
+                })
+                .collect(),
             #[cfg(feature = "torch")]
-            Actor::Learner => Some(hri_learner::actor::child_spec(b, cfg.learner.clone())),
+            Actor::Learner => match fleet.classes {
+                ClassSharing::Shared => vec![hri_learner::actor::child_spec(b, fleet.others.clone(), cfg.learner.clone())],
+                ClassSharing::PerRobot => robots
+                    .iter()
+                    .map(|&(rb, own)| {
+                        let l = learner_for(&cfg.learner, fleet, rb.robot(), own);
+                        hri_learner::actor::child_spec(rb.clone(), Vec::new(), l).on_bus(rb.clone())
+                    })
+                    .collect(),
+            },
             #[cfg(not(feature = "torch"))]
-            Actor::Detector | Actor::Learner => None,
+            Actor::Detector | Actor::Learner => Vec::new(),
         };
         // Beside the arm only the arm's own failure may stop the process (the arm then holds
         // its position): losing the voice, the ears or the detector parks that actor and the
         // arm runs on. The GPU host has no arm: it exits for systemd to restart it.
         let critical = actor == Actor::Wam || !role.runs(Actor::Wam);
-        specs.extend(spec.map(|s| if critical { s } else { s.non_critical() }));
+        specs.extend(spec.into_iter().map(|s| if critical { s } else { s.non_critical() }));
     }
     specs
 }
@@ -359,9 +444,13 @@ pub async fn run(role: Role, config_path: Option<&Path>, zenoh_path: Option<&Pat
         warn!(%endpoint, "INSECURE: listening without mutual TLS and access control (insecure_network = true); anyone who reaches it can command the arm");
     }
     let bus = Bus::open(zcfg, robot.clone()).await.context("opening the Zenoh session (is port 7447 taken? pass --zenoh)")?;
-    let node = bus.node(&format!("supervisor-{}", role_name(role)))?;
-    let _alive = node.alive().await?;
-    let _status = node.spawn_status(Duration::from_secs(1)).await?;
+    let fleet = Fleet::of(cfg.fleet.as_ref(), role, &bus)?;
+    // The supervisor is alive (and reports its restarts) on every robot it serves.
+    let mut _alive = Vec::new();
+    for b in std::iter::once(&bus).chain(&fleet.others) {
+        let node = b.node(&format!("supervisor-{}", role_name(role)))?;
+        _alive.push((node.alive().await?, node.spawn_status(Duration::from_secs(1)).await?));
+    }
     let mut actors = cfg.actors.clone();
     let (mut specs, person) = match &cfg.sim {
         Some(sim) => {
@@ -376,9 +465,10 @@ pub async fn run(role: Role, config_path: Option<&Path>, zenoh_path: Option<&Pat
         }
         None => (Vec::new(), None),
     };
-    let role_specs = children(role, &bus, &actors);
+    let role_specs = children(role, &bus, &fleet, &actors);
     let provided: Vec<&str> = role_specs.iter().map(|s| s.name()).collect();
-    info!(robot = %robot, role = role_name(role), actors = ?provided, sim = cfg.sim.is_some(), "starting");
+    let served: Vec<String> = fleet.others.iter().map(|b| b.robot().to_string()).collect();
+    info!(robot = %robot, fleet = ?served, classes = ?fleet.classes, role = role_name(role), actors = ?provided, sim = cfg.sim.is_some(), "starting");
     specs.extend(role_specs);
     let exit_when_done = cfg.sim.as_ref().is_some_and(|s| s.exit_when_done);
     let printer = person.as_ref().map(|p| {

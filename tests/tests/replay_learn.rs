@@ -62,7 +62,7 @@ fn learner_config(data: &Path, bank: &Path) -> LearnerConfig {
 async fn robot_side(robot: &RobotId, data: &Path, bank: &Path) -> (Bus, u16, Vec<ractor::ActorCell>) {
     let port = config::free_tcp_port().expect("port");
     let bus = Bus::open(config::loopback_peer(Some(port), &[]).expect("config"), robot.clone()).await.expect("bus");
-    let (l, _) = Actor::spawn(None, LearnerActor, LearnerArgs { bus: bus.clone(), cfg: learner_config(data, bank) }).await.expect("learner");
+    let (l, _) = Actor::spawn(None, LearnerActor, LearnerArgs::new(bus.clone(), learner_config(data, bank))).await.expect("learner");
     let (d, _) = Actor::spawn(None, DetectorActor, DetectorArgs { bus: bus.clone(), cfg: detector_config() }).await.expect("detector");
     (bus, port, vec![l.get_cell(), d.get_cell()])
 }

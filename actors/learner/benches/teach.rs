@@ -51,7 +51,7 @@ fn bench(c: &mut Criterion) {
         let port = buscfg::free_tcp_port().expect("port");
         let bus = Bus::open(buscfg::loopback_peer(Some(port), &[]).expect("config"), robot.clone()).await.expect("bus");
         let mock = MockPeer::connect_loopback(port, robot).await.expect("mock");
-        let (actor, _) = Actor::spawn(None, LearnerActor, LearnerArgs { bus: bus.clone(), cfg }).await.expect("spawn learner");
+        let (actor, _) = Actor::spawn(None, LearnerActor, LearnerArgs::new(bus.clone(), cfg)).await.expect("spawn learner");
         mock.node().wait_for_service(&keys::teach(bus.robot()), Duration::from_secs(120)).await.expect("teach served");
         (bus, mock, actor)
     });

@@ -20,7 +20,7 @@ use crate::head::{self, RowReport};
 use crate::sampler;
 use crate::crops::Augment;
 use crate::export::{ClassExport, ExportedLesson, EXPORT_FORMAT};
-use crate::store::{registry_name, Change, ClassRecord, FileRef, Lesson, LoadReport, Loaded, Registry, Store, COMPLETED_KEPT, REGISTRY_FORMAT};
+use crate::store::{registry_name, Change, ClassRecord, Done, FileRef, Lesson, LoadReport, Loaded, Registry, Store, COMPLETED_KEPT, REGISTRY_FORMAT};
 
 /// Name of head row 0 in model updates.
 pub const BACKGROUND: &str = "background";
@@ -39,12 +39,12 @@ pub struct ModelState {
     pub background: Features,
     /// Where `background` is stored, once written.
     pub background_ref: Option<FileRef>,
-    pub completed: Vec<u64>,
+    pub completed: Vec<Done>,
 }
 
 impl ModelState {
     /// The model of a registry read from disk, with `completed` as its done requests.
-    fn from_loaded(l: Loaded, completed: Vec<u64>) -> Self {
+    fn from_loaded(l: Loaded, completed: Vec<Done>) -> Self {
         ModelState {
             version: l.registry.version,
             classes: l.registry.classes,
@@ -422,7 +422,7 @@ impl Learner {
             crops: origin.crops,
             thumbnails: origin.thumbnails,
         });
-        next.completed.push(request_id);
+        next.completed.push(Done::Request { robot: self.robot.clone(), request_id });
         if next.completed.len() > COMPLETED_KEPT {
             next.completed.remove(0);
         }
@@ -439,7 +439,11 @@ impl Learner {
     /// registry that names them; none without a data directory.
     fn write_thumbnails(&mut self, req: &TeachRequest) -> Result<Vec<String>, LearnerError> {
         let Some(store) = self.store.as_mut() else { return Ok(Vec::new()) };
-        let dir = format!("lessons/r{:010}", req.request_id);
+        // Request ids are unique per robot: a fleet's learner keeps each robot's lessons apart.
+        let dir = match self.robot.as_str() {
+            "" => format!("lessons/r{:010}", req.request_id),
+            r => format!("lessons/{r}/r{:010}", req.request_id),
+        };
         let mut out = Vec::new();
         let named = req.crops.iter().take(LESSON_THUMBNAILS).enumerate().map(|(i, c)| (format!("{dir}/crop-{i}.png"), c));
         for (rel, c) in named.chain(req.scene.iter().map(|c| (format!("{dir}/scene.png"), c))) {
@@ -652,9 +656,14 @@ impl Learner {
         Ok(())
     }
 
-    /// Whether a request id is already part of the current model.
-    pub fn is_completed(&self, request_id: u64) -> bool {
-        self.model.completed.contains(&request_id)
+    /// Whether request `request_id` of `robot` is already part of the current model.
+    pub fn is_completed(&self, robot: &str, request_id: u64) -> bool {
+        self.model.completed.iter().any(|d| d.is(robot, request_id))
+    }
+
+    /// The robot whose lessons follow.
+    pub fn robot(&self) -> &str {
+        &self.robot
     }
 }
 

@@ -107,8 +107,8 @@ pub struct Registry {
     pub feature_dim: usize,
     pub classes: Vec<ClassRecord>,
     pub head: FileRef,
-    /// Ids of the latest teach requests this registry includes (most recent last).
-    pub completed: Vec<u64>,
+    /// The latest teach requests this registry includes (most recent last).
+    pub completed: Vec<Done>,
     /// Background proposals of base images in the negative bank (absent in older registries).
     #[serde(default)]
     pub background: Option<FileRef>,
@@ -128,6 +128,25 @@ impl Registry {
     fn content_checksum(&self) -> Result<String, serde_json::Error> {
         let bare = Registry { checksum: None, ..self.clone() };
         Ok(fsio::fnv_hex(&serde_json::to_vec_pretty(&bare)?))
+    }
+}
+
+/// A teach request a registry includes: the robot that sent it and its id (ids are unique
+/// per robot only, and one learner may serve a fleet).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum Done {
+    Request { robot: String, request_id: u64 },
+    /// A registry written before requests named their robot: matches that id from any robot.
+    Legacy(u64),
+}
+
+impl Done {
+    pub fn is(&self, robot: &str, id: u64) -> bool {
+        match self {
+            Done::Request { robot: r, request_id } => r == robot && *request_id == id,
+            Done::Legacy(i) => *i == id,
+        }
     }
 }
 
@@ -171,10 +190,15 @@ pub struct LoadReport {
 pub struct StoredRequest {
     pub path: PathBuf,
     pub attempts: u32,
+    /// The robot that sent it; `None` in a file written before requests named their robot.
+    pub robot: Option<String>,
     pub request: TeachRequest,
 }
 
-const REQ_MAGIC: &[u8; 8] = b"HRIREQ01";
+/// Request file before robots were named (magic, attempts, envelope, checksum).
+const REQ_MAGIC_V1: &[u8; 8] = b"HRIREQ01";
+/// Magic, attempts, robot id length (u8) and bytes, envelope, checksum.
+const REQ_MAGIC: &[u8; 8] = b"HRIREQ02";
 
 /// The data directory.
 #[derive(Debug)]
@@ -408,18 +432,22 @@ impl Store {
         Ok(())
     }
 
-    /// Persists an accepted request (before it is acknowledged) and returns its file.
-    pub fn save_request(&mut self, seq: u64, req: &TeachRequest, attempts: u32) -> Result<PathBuf, LearnerError> {
+    /// Persists an accepted request of `robot` (before it is acknowledged) and returns its file.
+    pub fn save_request(&mut self, seq: u64, robot: &str, req: &TeachRequest, attempts: u32) -> Result<PathBuf, LearnerError> {
         let rel = format!("requests/req-{seq:012}-{}.bin", req.request_id);
-        self.write_request(&rel, req, attempts)?;
+        self.write_request(&rel, Some(robot), req, attempts)?;
         Ok(self.dir.join(rel))
     }
 
-    fn write_request(&mut self, rel: &str, req: &TeachRequest, attempts: u32) -> Result<(), LearnerError> {
+    fn write_request(&mut self, rel: &str, robot: Option<&str>, req: &TeachRequest, attempts: u32) -> Result<(), LearnerError> {
         let body = hri_protocol::encode_parts("learner", 0, 0, req)?;
-        let mut b = Vec::with_capacity(body.len() + 12);
+        let robot = robot.unwrap_or("").as_bytes();
+        let n = u8::try_from(robot.len()).map_err(|_| LearnerError::rejected(format!("robot id of {} bytes", robot.len())))?;
+        let mut b = Vec::with_capacity(body.len() + 21 + robot.len());
         b.extend_from_slice(REQ_MAGIC);
         b.extend_from_slice(&attempts.to_le_bytes());
+        b.push(n);
+        b.extend_from_slice(robot);
         b.extend_from_slice(&body);
         let sum = u64::from_str_radix(&fsio::fnv_hex(&b), 16).unwrap_or(0);
         b.extend_from_slice(&sum.to_le_bytes());
@@ -430,7 +458,7 @@ impl Store {
     pub fn bump_attempts(&mut self, r: &mut StoredRequest) -> Result<(), LearnerError> {
         r.attempts += 1;
         let rel = r.path.strip_prefix(&self.dir).map(|p| p.to_string_lossy().into_owned()).unwrap_or_default();
-        self.write_request(&rel, &r.request, r.attempts)
+        self.write_request(&rel, r.robot.as_deref(), &r.request, r.attempts)
     }
 
     /// Accepted requests not yet done, in acceptance order; unreadable ones are returned as
@@ -474,7 +502,8 @@ impl Store {
 
 fn read_request(path: &Path) -> Result<StoredRequest, LearnerError> {
     let b = std::fs::read(path).map_err(|e| LearnerError::io(path, e))?;
-    if b.len() < 20 || &b[..8] != REQ_MAGIC {
+    let v2 = b.get(..8) == Some(REQ_MAGIC.as_slice());
+    if b.len() < 20 || !(v2 || &b[..8] == REQ_MAGIC_V1) {
         return Err(LearnerError::corrupt(path, "not a stored teach request"));
     }
     let (body, tail) = b.split_at(b.len() - 8);
@@ -483,10 +512,69 @@ fn read_request(path: &Path) -> Result<StoredRequest, LearnerError> {
         return Err(LearnerError::corrupt(path, "checksum mismatch (truncated or damaged file)"));
     }
     let attempts = u32::from_le_bytes([body[8], body[9], body[10], body[11]]);
-    let env = hri_protocol::decode::<TeachRequest>(&body[12..])?;
-    Ok(StoredRequest { path: path.to_path_buf(), attempts, request: env.body })
+    let (robot, rest) = if v2 {
+        let n = usize::from(body[12]);
+        let name = body.get(13..13 + n).ok_or_else(|| LearnerError::corrupt(path, "robot id past the end"))?;
+        let name = std::str::from_utf8(name).map_err(|_| LearnerError::corrupt(path, "robot id is not UTF-8"))?;
+        (Some(name.to_owned()).filter(|n| !n.is_empty()), &body[13 + n..])
+    } else {
+        (None, &body[12..])
+    };
+    let env = hri_protocol::decode::<TeachRequest>(rest)?;
+    Ok(StoredRequest { path: path.to_path_buf(), attempts, robot, request: env.body })
 }
 
 pub fn registry_name(version: u64) -> String {
     format!("registry-v{version:010}.json")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn request(id: u64) -> TeachRequest {
+        TeachRequest { request_id: id, label: "widget".into(), correction_of: None, crops: Vec::new(), scene: None, scene_proposals: Vec::new() }
+    }
+
+    #[test]
+    fn stored_requests_keep_their_robot_and_old_files_still_load() {
+        let dir = tempfile::tempdir().expect("tmp");
+        let mut store = Store::open(dir.path()).expect("store");
+        let path = store.save_request(3, "wam2", &request(9), 1).expect("save");
+        let r = read_request(&path).expect("read");
+        assert_eq!((r.robot.as_deref(), r.attempts, r.request.request_id), (Some("wam2"), 1, 9));
+        let mut r = r;
+        store.bump_attempts(&mut r).expect("bump");
+        assert_eq!(read_request(&path).expect("read").robot.as_deref(), Some("wam2"), "the robot survives a bump");
+
+        // A file from before requests named their robot.
+        let body = hri_protocol::encode_parts("learner", 0, 0, &request(4)).expect("encode");
+        let mut b = REQ_MAGIC_V1.to_vec();
+        b.extend_from_slice(&2u32.to_le_bytes());
+        b.extend_from_slice(&body);
+        let sum = u64::from_str_radix(&fsio::fnv_hex(&b), 16).expect("hex");
+        b.extend_from_slice(&sum.to_le_bytes());
+        let old = dir.path().join("requests/req-000000000001-4.bin");
+        std::fs::write(&old, &b).expect("write");
+        let r = read_request(&old).expect("old format");
+        assert_eq!((r.robot, r.attempts, r.request.request_id), (None, 2, 4));
+
+        // A robot id longer than its length byte says is reported, not read past.
+        let mut bad = std::fs::read(&path).expect("read");
+        bad[12] = 200;
+        let n = bad.len() - 8;
+        let sum = u64::from_str_radix(&fsio::fnv_hex(&bad[..n]), 16).expect("hex");
+        bad[n..].copy_from_slice(&sum.to_le_bytes());
+        std::fs::write(&path, &bad).expect("write");
+        assert!(read_request(&path).is_err());
+    }
+
+    #[test]
+    fn done_requests_are_told_apart_by_robot_and_old_registries_parse() {
+        let list: Vec<Done> = serde_json::from_str(r#"[7, {"robot": "wam1", "request_id": 8}]"#).expect("parse");
+        assert!(list[0].is("wam2", 7), "an old registry's id matches any robot");
+        assert!(list[1].is("wam1", 8));
+        assert!(!list[1].is("wam2", 8), "the same id from another robot is another request");
+        assert_eq!(serde_json::to_string(&list[0]).expect("json"), "7", "old ids are written back unchanged (checksums hold)");
+    }
 }

@@ -428,3 +428,69 @@ pub fn status_names(w: &Watch) -> Vec<String> {
 pub fn status_map(w: &Watch) -> std::collections::BTreeMap<String, hri_protocol::ActorStatus> {
     l(&w.statuses).clone()
 }
+
+/// Network namespaces joined by veth pairs; removed when dropped.
+pub struct Netns {
+    pub names: Vec<String>,
+    /// A veth end left in this process's namespace (`one_beside_root`), removed when dropped.
+    root_link: Option<String>,
+}
+
+impl Netns {
+    fn ip(args: &[&str]) -> Result<(), String> {
+        let out = std::process::Command::new("ip").args(args).output().map_err(|e| format!("ip: {e}"))?;
+        if out.status.success() {
+            Ok(())
+        } else {
+            Err(format!("ip {}: {}", args.join(" "), String::from_utf8_lossy(&out.stderr).trim()))
+        }
+    }
+
+    /// `a` gets 10.77.0.1/24, `b` 10.77.0.2/24.
+    pub fn create() -> Result<Self, String> {
+        let id = std::process::id() % 100_000;
+        let n = Self { names: vec![format!("hri-a-{id}"), format!("hri-b-{id}")], root_link: None };
+        let (a, b) = (n.names[0].as_str(), n.names[1].as_str());
+        let (va, vb) = (format!("hva{id}"), format!("hvb{id}"));
+        Self::ip(&["netns", "add", a])?;
+        Self::ip(&["netns", "add", b])?;
+        Self::ip(&["link", "add", &va, "type", "veth", "peer", "name", &vb])?;
+        Self::ip(&["link", "set", &va, "netns", a])?;
+        Self::ip(&["link", "set", &vb, "netns", b])?;
+        for (ns, dev, addr) in [(a, &va, "10.77.0.1/24"), (b, &vb, "10.77.0.2/24")] {
+            Self::ip(&["-n", ns, "addr", "add", addr, "dev", dev])?;
+            Self::ip(&["-n", ns, "link", "set", dev, "up"])?;
+            Self::ip(&["-n", ns, "link", "set", "lo", "up"])?;
+        }
+        Ok(n)
+    }
+
+    /// One namespace joined to this process's by a veth pair: here 10.78.0.1/24, there
+    /// 10.78.0.2/24 (a host beside the test's own processes).
+    pub fn one_beside_root() -> Result<Self, String> {
+        let id = std::process::id() % 100_000;
+        let n = Self { names: vec![format!("hri-c-{id}")], root_link: Some(format!("hvr{id}")) };
+        let (ns, vr, vn) = (n.names[0].as_str(), format!("hvr{id}"), format!("hvn{id}"));
+        Self::ip(&["netns", "add", ns])?;
+        Self::ip(&["link", "add", &vr, "type", "veth", "peer", "name", &vn])?;
+        Self::ip(&["link", "set", &vn, "netns", ns])?;
+        Self::ip(&["addr", "add", "10.78.0.1/24", "dev", &vr])?;
+        Self::ip(&["link", "set", &vr, "up"])?;
+        Self::ip(&["-n", ns, "addr", "add", "10.78.0.2/24", "dev", &vn])?;
+        Self::ip(&["-n", ns, "link", "set", &vn, "up"])?;
+        Self::ip(&["-n", ns, "link", "set", "lo", "up"])?;
+        Ok(n)
+    }
+}
+
+impl Drop for Netns {
+    fn drop(&mut self) {
+        if let Some(l) = &self.root_link {
+            let _ = Self::ip(&["link", "del", l]);
+        }
+        for n in &self.names {
+            let _ = Self::ip(&["netns", "del", n]);
+        }
+    }
+}
+

@@ -85,7 +85,7 @@ async fn fig1_across_robot_pc_and_gpu_host_processes() {
 }
 
 /// Crops of box `b` from each frame: the teach request the detector would send.
-fn crops_of(frames: &[hri_protocol::CameraFrame], b: &hri_protocol::BBox) -> Vec<hri_protocol::ImageCrop> {
+pub(crate) fn crops_of(frames: &[hri_protocol::CameraFrame], b: &hri_protocol::BBox) -> Vec<hri_protocol::ImageCrop> {
     frames
         .iter()
         .filter_map(|f| {
@@ -416,49 +416,6 @@ fn short_dialogue(pause_s: f64) -> String {
         "{head}[[step]]\nsay = \"bring me the multimeter\"\n[[step]]\nexpect = \"multimeter\"\nany = [\"know\", \"see\", \"show\"]\ntimeout_s = 90\n\
          [[step]]\nwait_s = {pause_s}\n[[step]]\nsay = \"what do you see\"\n[[step]]\nexpect_each = [\"cell phone\", \"cup\", \"book\"]\ntimeout_s = 90\n"
     )
-}
-
-/// Two network namespaces joined by a veth pair; removed when dropped.
-struct Netns {
-    names: [String; 2],
-}
-
-impl Netns {
-    fn ip(args: &[&str]) -> Result<(), String> {
-        let out = std::process::Command::new("ip").args(args).output().map_err(|e| format!("ip: {e}"))?;
-        if out.status.success() {
-            Ok(())
-        } else {
-            Err(format!("ip {}: {}", args.join(" "), String::from_utf8_lossy(&out.stderr).trim()))
-        }
-    }
-
-    /// `a` gets 10.77.0.1/24, `b` 10.77.0.2/24.
-    fn create() -> Result<Self, String> {
-        let id = std::process::id() % 100_000;
-        let n = Self { names: [format!("hri-a-{id}"), format!("hri-b-{id}")] };
-        let (a, b) = (n.names[0].as_str(), n.names[1].as_str());
-        let (va, vb) = (format!("hva{id}"), format!("hvb{id}"));
-        Self::ip(&["netns", "add", a])?;
-        Self::ip(&["netns", "add", b])?;
-        Self::ip(&["link", "add", &va, "type", "veth", "peer", "name", &vb])?;
-        Self::ip(&["link", "set", &va, "netns", a])?;
-        Self::ip(&["link", "set", &vb, "netns", b])?;
-        for (ns, dev, addr) in [(a, &va, "10.77.0.1/24"), (b, &vb, "10.77.0.2/24")] {
-            Self::ip(&["-n", ns, "addr", "add", addr, "dev", dev])?;
-            Self::ip(&["-n", ns, "link", "set", dev, "up"])?;
-            Self::ip(&["-n", ns, "link", "set", "lo", "up"])?;
-        }
-        Ok(n)
-    }
-}
-
-impl Drop for Netns {
-    fn drop(&mut self) {
-        for n in &self.names {
-            let _ = Self::ip(&["netns", "del", n]);
-        }
-    }
 }
 
 /// The robot-pc role in one network namespace and the gpu-host role in another, joined by a

@@ -7,5 +7,6 @@ mod common;
 
 mod classes_cli;
 mod distributed;
+mod fleet;
 mod record_cli;
 mod setup;

@@ -28,7 +28,7 @@ async fn teach_request_in_model_update_out() {
     let r = bus.robot().clone();
     let mut models = mock.expect(&keys::model_update(&r)).await.expect("expect models");
     let mut status = mock.expect(&keys::learner_status(&r)).await.expect("expect status");
-    let args = LearnerArgs { bus: bus.clone(), cfg: config(dir.path()) };
+    let args = LearnerArgs::new(bus.clone(), config(dir.path()));
     let (actor, handle) = Actor::spawn(None, LearnerActor, args.clone()).await.expect("spawn");
     let first = models.next(Duration::from_secs(20)).await.expect("republished model").body;
     assert_eq!(first.version, 1);
@@ -75,12 +75,12 @@ async fn a_request_interrupted_by_a_kill_is_rerun_after_restart() {
     // Simulate a kill after the request was stored but before it finished.
     {
         let mut store = hri_learner::store::Store::open(dir.path()).expect("store");
-        store.save_request(1, &teach(7, "glue gun", [90, 10, 160], 8), 1).expect("save");
+        store.save_request(1, "r1", &teach(7, "glue gun", [90, 10, 160], 8), 1).expect("save");
     }
     let (bus, mock) = sides().await;
     let r = bus.robot().clone();
     let mut models = mock.expect(&keys::model_update(&r)).await.expect("expect");
-    let (actor, handle) = Actor::spawn(None, LearnerActor, LearnerArgs { bus: bus.clone(), cfg: config(dir.path()) }).await.expect("spawn");
+    let (actor, handle) = Actor::spawn(None, LearnerActor, LearnerArgs::new(bus.clone(), config(dir.path()))).await.expect("spawn");
     let u = models.next_matching(Duration::from_secs(30), |m| m.classes.iter().any(|c| c.name == "glue gun")).await.expect("re-run").body;
     assert!(u.version >= 2);
     actor.stop(None);
@@ -95,7 +95,7 @@ async fn the_class_registry_answers_and_forget_and_rollback_publish_new_models()
     let (bus, mock) = sides().await;
     let r = bus.robot().clone();
     let mut models = mock.expect(&keys::model_update(&r)).await.expect("expect models");
-    let (actor, handle) = Actor::spawn(None, LearnerActor, LearnerArgs { bus: bus.clone(), cfg: config(dir.path()) }).await.expect("spawn");
+    let (actor, handle) = Actor::spawn(None, LearnerActor, LearnerArgs::new(bus.clone(), config(dir.path()))).await.expect("spawn");
     models.next(Duration::from_secs(20)).await.expect("first model");
     mock.node().wait_for_service(&keys::classes(&r), Duration::from_secs(5)).await.expect("classes served");
     let ask = |id: u64, command: ClassesCommand| ClassesRequest { request_id: id, command };

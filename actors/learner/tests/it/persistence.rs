@@ -90,7 +90,7 @@ fn a_stop_after_any_write_step_restarts_with_a_complete_version() -> Result<(), 
         } else {
             assert_eq!(l.model().version, v, "stop after {k} writes keeps the previous version");
             assert!(!names.contains(&"pliers"));
-            assert!(!l.is_completed(2), "the interrupted request is not marked done");
+            assert!(!l.is_completed(l.robot(), 2), "the interrupted request is not marked done");
         }
     }
     Ok(())
