@@ -45,6 +45,9 @@ pub enum BenchCmd {
     /// The commands spoken by voices the tests do not use, at several rates and noise levels,
     /// recognised as the speech actor does: intent accuracy and confident wrong intents.
     Speech(crate::bench_speech::SpeechArgs),
+    /// One learner serving N robots with shared classes: how long a lesson and a forget take
+    /// to reach every robot, and the bytes each change and the republication cost.
+    Fleet(crate::bench_fleet::FleetArgs),
 }
 
 /// The part of the demo's report.json the bench reads.
@@ -123,6 +126,7 @@ pub fn run(cmd: BenchCmd) -> Result<()> {
     match cmd {
         BenchCmd::Tables(args) => tables(&args),
         BenchCmd::Speech(args) => crate::bench_speech::run(&args),
+        BenchCmd::Fleet(args) => crate::bench_fleet::run(&args),
     }
 }
 

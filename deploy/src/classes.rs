@@ -117,6 +117,9 @@ pub fn render(reply: &ClassesReply) -> String {
                     l.crops,
                     l.thumbnails.len()
                 );
+                if !l.words.is_empty() {
+                    s += &format!("    the person said: \"{}\"\n", l.words);
+                }
             }
         }
         ClassesReply::Changed { version, change } => s += &format!("{change}: now version {version}\n"),

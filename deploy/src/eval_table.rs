@@ -189,7 +189,7 @@ fn teach_request(
     if crops.is_empty() {
         bail!("the {label} is seen in no view");
     }
-    Ok(TeachRequest { request_id, label: label.to_owned(), correction_of: None, crops, scene, scene_proposals })
+    Ok(TeachRequest { request_id, label: label.to_owned(), correction_of: None, crops, scene, scene_proposals, words: String::new() })
 }
 
 /// The fixed camera's objects as truths: `known` are the model's classes.

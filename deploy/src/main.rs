@@ -5,6 +5,8 @@ mod annotate;
 #[cfg(feature = "torch")]
 mod bench;
 #[cfg(feature = "torch")]
+mod bench_fleet;
+#[cfg(feature = "torch")]
 mod bench_speech;
 #[cfg(feature = "torch")]
 mod eval_asking;

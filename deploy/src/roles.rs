@@ -138,24 +138,30 @@ pub struct Fleet {
 impl Fleet {
     /// The fleet of `cfg` for a process whose own bus is `bus`; checks the ids and the role.
     pub fn of(cfg: Option<&FleetConfig>, role: Role, bus: &Bus) -> Result<Self> {
-        let Some(f) = cfg.filter(|f| !f.robots.is_empty()) else { return Ok(Self::default()) };
-        if role != Role::GpuHost {
-            bail!("[fleet] is for a gpu-host serving several robots; robot-pc and all run one robot's arm (drop [fleet] or use --role gpu-host)");
-        }
-        let mut ids = Vec::new();
-        for r in &f.robots {
-            let id = RobotId::new(r).with_context(|| format!("[fleet] robots: {r:?}"))?;
-            if ids.contains(&id) {
-                bail!("[fleet] robots names {r} twice");
-            }
-            ids.push(id);
-        }
-        if !ids.contains(bus.robot()) {
-            bail!("[fleet] robots {:?} does not name this host's own robot {} (`robot` in the role file or --robot)", f.robots, bus.robot());
-        }
-        let others = ids.into_iter().filter(|r| r != bus.robot()).map(|r| bus.for_robot(r)).collect();
-        Ok(Self { others, classes: f.classes })
+        let others = fleet_robots(cfg, role, bus.robot())?.into_iter().map(|r| bus.for_robot(r)).collect();
+        Ok(Self { others, classes: cfg.map(|f| f.classes).unwrap_or_default() })
     }
+}
+
+/// The robots of `[fleet]` other than `own`, checked: a gpu-host role, valid ids named once,
+/// `own` among them.
+fn fleet_robots(cfg: Option<&FleetConfig>, role: Role, own: &RobotId) -> Result<Vec<RobotId>> {
+    let Some(f) = cfg.filter(|f| !f.robots.is_empty()) else { return Ok(Vec::new()) };
+    if role != Role::GpuHost {
+        bail!("[fleet] is for a gpu-host serving several robots; robot-pc and all run one robot's arm (drop [fleet] or use --role gpu-host)");
+    }
+    let mut ids = Vec::new();
+    for r in &f.robots {
+        let id = RobotId::new(r).with_context(|| format!("[fleet] robots: {r:?}"))?;
+        if ids.contains(&id) {
+            bail!("[fleet] robots names {r} twice");
+        }
+        ids.push(id);
+    }
+    if !ids.contains(own) {
+        bail!("[fleet] robots {:?} does not name this host's own robot {own} (`robot` in the role file or --robot)", f.robots);
+    }
+    Ok(ids.into_iter().filter(|r| r != own).collect())
 }
 
 /// `[actors.<name>]` tables of a role file; a missing table takes the actor's defaults.
@@ -562,6 +568,28 @@ pub(crate) fn negative_bank_dataset(out: &Path, seed: u64) -> Result<std::path::
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_fleet_is_checked_before_anything_starts() {
+        let own = RobotId::new("wam1").expect("id");
+        let f = |robots: &[&str]| FleetConfig { robots: robots.iter().map(|r| r.to_string()).collect(), classes: ClassSharing::Shared };
+        let others = fleet_robots(Some(&f(&["wam1", "wam2", "wam3"])), Role::GpuHost, &own).expect("fleet");
+        assert_eq!(others.iter().map(RobotId::as_str).collect::<Vec<_>>(), ["wam2", "wam3"]);
+        assert!(fleet_robots(None, Role::GpuHost, &own).expect("none").is_empty());
+        assert!(fleet_robots(Some(&f(&[])), Role::RobotPc, &own).expect("empty").is_empty(), "an empty list is no fleet");
+        let err = |robots: &[&str], role| fleet_robots(Some(&f(robots)), role, &own).expect_err("refused").to_string();
+        assert!(err(&["wam1", "wam2"], Role::RobotPc).contains("gpu-host"));
+        assert!(err(&["wam2", "wam3"], Role::GpuHost).contains("own robot wam1"));
+        assert!(err(&["wam1", "wam2", "wam2"], Role::GpuHost).contains("twice"));
+        assert!(format!("{:#}", fleet_robots(Some(&f(&["wam1", "WAM 2"])), Role::GpuHost, &own).expect_err("bad id")).contains("WAM 2"));
+        // The commented example of the shipped gpu-host file parses once uncommented.
+        let text = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("roles/gpu-host.toml")).expect("role file");
+        let text = text.replace("# [fleet]", "[fleet]").replace("# robots = ", "robots = ").replace("# classes = ", "classes = ");
+        let cfg: RoleConfig = toml::from_str(&text).expect("parses");
+        let fleet = cfg.fleet.expect("[fleet]");
+        assert_eq!((fleet.robots.len(), fleet.classes), (2, ClassSharing::Shared));
+        assert!(toml::from_str::<RoleConfig>("[fleet]\nrobots = [\"a\"]\nclasses = \"everyone\"\n").is_err(), "unknown sharing refused");
+    }
 
     #[test]
     fn shipped_role_files_parse_and_name_existing_zenoh_configs() {

@@ -765,6 +765,9 @@ pub struct TeachRequest {
     /// layer's (depth segments standing out of the table): the learner takes them as scene
     /// samples too, so the new class is kept off every box the detector will score there.
     pub scene_proposals: Vec<BBox>,
+    /// What the person said in the exchange that started the lesson, for its provenance
+    /// (empty when no person spoke: a tool or a test).
+    pub words: String,
 }
 message!(TeachRequest, "TeachRequest", SizeClass::Bulk);
 
@@ -774,6 +777,7 @@ pub const MAX_SCENE_PROPOSALS: usize = 64;
 impl Validate for TeachRequest {
     fn validate(&self) -> Result<(), ValidationError> {
         check_label("label", &self.label)?;
+        check_text("words", &self.words)?;
         if let Some(c) = &self.correction_of {
             check_label("correction_of", c)?;
         }
@@ -892,6 +896,8 @@ pub struct LessonSummary {
     pub crops: u32,
     /// PNG files: the first crops, then the fixed camera's scene when the request had one.
     pub thumbnails: Vec<Vec<u8>>,
+    /// What the person said (empty for a lesson from a tool or an import).
+    pub words: String,
 }
 
 /// Most entries of each list in a [`ClassesReply`].
@@ -939,6 +945,7 @@ impl Validate for ClassesReply {
                 long("lessons", lessons.len())?;
                 for l in lessons {
                     check_text("lessons.robot", &l.robot)?;
+                    check_text("lessons.words", &l.words)?;
                     if let Some(c) = &l.correction_of {
                         check_label("lessons.correction_of", c)?;
                     }
@@ -1016,12 +1023,15 @@ pub struct CollectRequest {
     pub correction_of: Option<String>,
     /// The object's 3D centroid in the world frame, for (re-)acquisition.
     pub target: Point3<f64>,
+    /// What the person said in the exchange that started the lesson (into the teach request).
+    pub words: String,
 }
 message!(CollectRequest, "CollectRequest", SizeClass::Control);
 
 impl Validate for CollectRequest {
     fn validate(&self) -> Result<(), ValidationError> {
         check_label("label", &self.label)?;
+        check_text("words", &self.words)?;
         if let Some(c) = &self.correction_of {
             check_label("correction_of", c)?;
         }

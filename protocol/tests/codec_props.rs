@@ -219,7 +219,7 @@ proptest! {
 
     #[test]
     fn teach(id in any::<u64>(), l in label(), c in proptest::option::of(label()), crops in proptest::collection::vec(crop(), 1..5), r in text(), accepted in any::<bool>()) {
-        round_trip(TeachRequest { request_id: id, label: l, correction_of: c, scene: crops.iter().find(|c| c.object.is_some()).cloned(), scene_proposals: Vec::new(), crops })?;
+        round_trip(TeachRequest { request_id: id, label: l, correction_of: c, scene: crops.iter().find(|c| c.object.is_some()).cloned(), scene_proposals: Vec::new(), crops, words: String::new() })?;
         round_trip(if accepted { TeachReply::Accepted { request_id: id, position: 2 } } else { TeachReply::Rejected { request_id: id, reason: r } })?;
     }
 
@@ -237,7 +237,7 @@ proptest! {
 
     #[test]
     fn collection(id in any::<u64>(), l in label(), c in proptest::option::of(label()), p in point(), of in 1u32..40, r in text(), which in 0u8..3) {
-        round_trip(CollectRequest { collection_id: id, motion_id: id ^ 1, label: l.clone(), correction_of: c, target: p })?;
+        round_trip(CollectRequest { collection_id: id, motion_id: id ^ 1, label: l.clone(), correction_of: c, target: p, words: "this is a cup / yes".into() })?;
         let phase = match which { 0 => CollectPhase::Collecting, 1 => CollectPhase::Sent { request_id: id }, _ => CollectPhase::Failed { reason: r } };
         round_trip(CollectionStatus { collection_id: id, label: l, views: of, of, crops: of / 2, phase })?;
     }
@@ -257,7 +257,7 @@ proptest! {
         for command in [ClassesCommand::List, ClassesCommand::Show { label: label.clone() }, ClassesCommand::Forget { label: label.clone() }, ClassesCommand::Rollback { version: v }] {
             round_trip(ClassesRequest { request_id: v, command })?;
         }
-        let lesson = LessonSummary { version: v, request_id: 3, robot: "wam1".into(), stamp_ns: v, correction_of: Some("cup".into()), crops: 12, thumbnails: vec![png.clone(), png] };
+        let lesson = LessonSummary { version: v, request_id: 3, robot: "wam1".into(), stamp_ns: v, correction_of: Some("cup".into()), crops: 12, thumbnails: vec![png.clone(), png], words: "this is a cup".into() };
         round_trip(ClassesReply::Class { label: label.clone(), base: false, lessons: vec![lesson] })?;
         let classes = vec![ClassSummary { label: label.clone(), base: false, lessons: 1 }];
         let versions = vec![VersionSummary { version: v, parent: v.checked_sub(1), change: format!("taught {label} (request 3)") }];

@@ -124,7 +124,7 @@ async fn replaying_a_teach_session_into_a_fresh_detector_and_learner_learns_the_
     ready(&mock, &robot).await;
     let mut models = mock.expect(&keys::model_update(&robot)).await.expect("expect");
     let mut status = mock.expect(&keys::collection_status(&robot)).await.expect("expect");
-    let req = CollectRequest { collection_id: 1, motion_id: 9, label: label.clone(), correction_of: None, target: center };
+    let req = CollectRequest { collection_id: 1, motion_id: 9, label: label.clone(), correction_of: None, target: center, words: format!("this is a {label}") };
     mock.publish(&keys::collect(&robot), &req).await.expect("collect");
     mock.publish(&keys::arm_event(&robot), &ArmEvent { motion_id: 9, kind: ArmEventKind::Started }).await.expect("started");
     for (i, (f, _)) in helix.iter().enumerate() {

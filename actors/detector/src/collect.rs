@@ -298,6 +298,7 @@ impl Collection {
             crops,
             scene: self.scene.take(),
             scene_proposals: std::mem::take(&mut self.scene_proposals),
+            words: self.req.words.clone(),
         })
     }
 
@@ -509,6 +510,7 @@ mod tests {
             label: "multimeter".into(),
             correction_of: None,
             target: Point3::new(0.6, 0.0, 0.05),
+            words: "this is a multimeter".into(),
         }
     }
 
@@ -555,7 +557,7 @@ mod tests {
         let out = c.on_frame(frame(2));
         let [Output::Status(s), Output::Teach(t)] = &out[..] else { panic!("{out:?}") };
         assert_eq!((s.views, s.of), (3, 3));
-        assert_eq!((t.request_id, t.label.as_str()), (9, "multimeter"));
+        assert_eq!((t.request_id, t.label.as_str(), t.words.as_str()), (9, "multimeter", "this is a multimeter"));
         assert!(t.crops.len() >= 2);
         assert!(t.crops.iter().all(|c| c.width == 16 && c.height == 16 && c.rgb.len() == 16 * 16 * 3));
         assert!(c.is_done() && c.on_frame(frame(2)).is_empty());

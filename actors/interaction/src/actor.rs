@@ -7,13 +7,14 @@ use std::time::{Duration, Instant};
 use hri_bus::supervisor::ChildSpec;
 use hri_bus::{Bus, Node, Publisher, StatusTask, Subscription};
 use hri_protocol::envelope::now_ns;
-use hri_protocol::{keys, CollectRequest, InteractionState, Say};
+use hri_protocol::{keys, CollectRequest, IntentMsg, InteractionState, Say};
 use ractor::{Actor, ActorProcessingErr, ActorRef};
 use tracing::{debug, info, info_span, warn, Instrument, Span};
 
 use crate::config::InteractionConfig;
 use crate::fsm::{Action, Dialogue, Event, ModelInfo};
 use crate::transcript;
+use crate::words::ExchangeWords;
 use crate::InteractionError;
 
 /// The actor's name: its key segment, status key and liveliness token.
@@ -24,6 +25,8 @@ pub const ACTOR_NAME: &str = "interaction";
 pub enum InteractionMsg {
     /// Something for the dialogue: a bus message, a query's answer, or the clock's tick.
     Event(Event),
+    /// A parsed utterance: its words are kept for the lesson's provenance, its intent handled.
+    Heard(IntentMsg),
 }
 
 /// Arguments: everything a (re)started actor needs.
@@ -47,6 +50,8 @@ pub struct InteractionActorState {
     collect: Publisher<CollectRequest>,
     state: Publisher<InteractionState>,
     span: (u64, Span),
+    /// What the person said in the current exchange.
+    words: ExchangeWords,
     _subs: Vec<Subscription>,
     _alive: zenoh::liveliness::LivelinessToken,
     _status: StatusTask,
@@ -74,7 +79,7 @@ impl Actor for InteractionActor {
         let r = bus.robot().clone();
         let me = myself.clone();
         let subs = vec![
-            node.subscribe(&keys::intent(&r), me.clone(), |e| ev(Event::Heard { intent: e.body.intent, source: e.body.source })).await?,
+            node.subscribe(&keys::intent(&r), me.clone(), |e| InteractionMsg::Heard(e.body)).await?,
             node.subscribe(&keys::detections(&r), me.clone(), |e| ev(Event::Detections(e.body))).await?,
             node.subscribe(&keys::model_update(&r), me.clone(), |e| ev(Event::Model(ModelInfo::from(&e.body)))).await?,
             node.subscribe(&keys::skeleton(&r), me.clone(), |e| ev(Event::Hand(e.body.hand))).await?,
@@ -101,6 +106,7 @@ impl Actor for InteractionActor {
             collect,
             state: state_pub,
             span: (0, info_span!("interaction", request = 0u64)),
+            words: ExchangeWords::default(),
             _subs: subs,
             _alive: alive,
             _status: status,
@@ -114,7 +120,13 @@ impl Actor for InteractionActor {
 
     async fn handle(&self, myself: ActorRef<Self::Msg>, msg: Self::Msg, st: &mut Self::State) -> Result<(), ActorProcessingErr> {
         let now = u64::try_from(st.started.elapsed().as_millis()).unwrap_or(u64::MAX);
-        let InteractionMsg::Event(event) = msg;
+        let event = match msg {
+            InteractionMsg::Event(e) => e,
+            InteractionMsg::Heard(m) => {
+                st.words.heard(&m.text);
+                Event::Heard { intent: m.intent, source: m.source }
+            }
+        };
         match &event {
             Event::Intent(i) => info!(intent = ?i, state = st.dialogue.state().name(), "heard"),
             Event::Heard { intent, source } => info!(intent = ?intent, source = ?source, state = st.dialogue.state().name(), "heard"),
@@ -122,6 +134,7 @@ impl Actor for InteractionActor {
         }
         let before = st.dialogue.request();
         let actions = st.dialogue.handle(now, event);
+        st.words.dialogue_idle(st.dialogue.state().idle_like());
         let request = st.dialogue.request();
         if request != before {
             st.span = (request, info_span!("interaction", request));
@@ -149,8 +162,9 @@ async fn execute(myself: &ActorRef<InteractionMsg>, st: &mut InteractionActorSta
                     warn!(error = %e, "Say not published");
                 }
             }
-            Action::Collect(c) => {
-                info!(line = %transcript::collect_line(&c), "collect");
+            Action::Collect(mut c) => {
+                c.words = st.words.text();
+                info!(line = %transcript::collect_line(&c), words = %c.words, "collect");
                 if let Err(e) = st.collect.publish(&c).await {
                     warn!(error = %e, "CollectRequest not published");
                 }

@@ -10,6 +10,7 @@ pub mod config;
 mod error;
 pub mod fsm;
 pub mod transcript;
+pub mod words;
 
 pub use actor::{child_spec, InteractionActor, InteractionArgs, InteractionMsg, ACTOR_NAME};
 pub use config::{HelixParams, InteractionConfig, Sentences, TableArea, Timeouts};

@@ -30,7 +30,7 @@ fn request(id: u64, rng: &mut ChaCha8Rng) -> TeachRequest {
             ImageCrop { width: w, height: h, rgb, frame_id: i, bbox: BBox { x: 10.0, y: 10.0, w: w as f32, h: h as f32 }, object: None }
         })
         .collect();
-    TeachRequest { request_id: id, label: format!("bench class {id}"), correction_of: None, crops, scene: None, scene_proposals: Vec::new() }
+    TeachRequest { request_id: id, label: format!("bench class {id}"), correction_of: None, crops, scene: None, scene_proposals: Vec::new(), words: String::new() }
 }
 
 fn bench(c: &mut Criterion) {

@@ -42,6 +42,7 @@ pub fn answer(core: &mut Learner, command: &ClassesCommand) -> (ClassesReply, Op
                     correction_of: l.correction_of.clone(),
                     crops: l.crops as u32,
                     thumbnails: core.thumbnails(l).take(MAX_THUMBNAILS).filter(|b| b.len() <= MAX_THUMBNAIL_BYTES).collect(),
+                    words: fit_text(&l.words),
                 })
                 .collect();
             (ClassesReply::Class { label: c.name.clone(), base: c.base, lessons }, None)

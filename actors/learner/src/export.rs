@@ -39,6 +39,8 @@ pub struct ExportedLesson {
     pub crops: usize,
     /// PNG files.
     pub thumbnails: Vec<Vec<u8>>,
+    /// What the person said.
+    pub words: String,
 }
 
 impl ClassExport {
@@ -117,7 +119,7 @@ mod tests {
             feature_dim: 3,
             label: "multimeter".into(),
             positives: vec![0.1, 0.2, 0.3, 0.4, 0.5, 0.6],
-            lessons: vec![ExportedLesson { version: 2, request_id: 7, robot: "wam1".into(), stamp_ns: 1, correction_of: None, crops: 10, thumbnails: vec![vec![1, 2, 3]] }],
+            lessons: vec![ExportedLesson { version: 2, request_id: 7, robot: "wam1".into(), stamp_ns: 1, correction_of: None, crops: 10, thumbnails: vec![vec![1, 2, 3]], words: "this is a widget".into() }],
         }
     }
 

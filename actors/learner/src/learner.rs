@@ -111,6 +111,8 @@ pub struct Learner {
 #[derive(Debug, Clone)]
 struct Origin {
     crops: usize,
+    /// What the person said.
+    words: String,
     thumbnails: Vec<String>,
     /// An imported class: the robots that taught it in the exporting installation.
     imported_from: Option<String>,
@@ -225,7 +227,7 @@ impl Learner {
     pub fn teach(&mut self, req: &TeachRequest, progress: &mut dyn FnMut(LearnPhase)) -> Result<TeachOutcome, LearnerError> {
         self.check(req)?;
         progress(LearnPhase::Extracting);
-        let origin = Origin { crops: req.crops.len(), thumbnails: self.write_thumbnails(req)?, imported_from: None };
+        let origin = Origin { crops: req.crops.len(), words: req.words.clone(), thumbnails: self.write_thumbnails(req)?, imported_from: None };
         let crops: Vec<TeachCrop> = req.crops.iter().map(teach_crop).collect::<Result<_, _>>()?;
         let mut feats = augmented_features(&self.detector, &crops, self.cfg.crop_scale, &self.cfg.augment, &[])?;
         let mut scene = SceneSamples::empty(feats.dim);
@@ -254,7 +256,7 @@ impl Learner {
         scene: &SceneSamples,
         progress: &mut dyn FnMut(LearnPhase),
     ) -> Result<TeachOutcome, LearnerError> {
-        let origin = Origin { crops: feats.rows() / self.cfg.augment.copies().max(1), thumbnails: Vec::new(), imported_from: None };
+        let origin = Origin { crops: feats.rows() / self.cfg.augment.copies().max(1), words: String::new(), thumbnails: Vec::new(), imported_from: None };
         self.train(request_id, label, correction_of, feats, scene, origin, progress)
     }
 
@@ -421,6 +423,7 @@ impl Learner {
             correction_of: correction_of.map(str::to_owned),
             crops: origin.crops,
             thumbnails: origin.thumbnails,
+            words: origin.words,
         });
         next.completed.push(Done::Request { robot: self.robot.clone(), request_id });
         if next.completed.len() > COMPLETED_KEPT {
@@ -573,6 +576,7 @@ impl Learner {
                 correction_of: l.correction_of.clone(),
                 crops: l.crops,
                 thumbnails: self.thumbnails(l).collect(),
+                words: l.words.clone(),
             })
             .collect();
         let positives = &self.model.positives[row - 1];
@@ -608,7 +612,9 @@ impl Learner {
             None => Vec::new(),
         };
         let crops = e.lessons.iter().map(|l| l.crops).sum();
-        let origin = Origin { crops, thumbnails, imported_from: Some(e.robots()) };
+        // The words of the exporting installation's lessons travel with the class.
+        let words = hri_protocol::validate::fit_text(&e.lessons.iter().map(|l| l.words.as_str()).filter(|w| !w.is_empty()).collect::<Vec<_>>().join(" / "));
+        let origin = Origin { crops, words, thumbnails, imported_from: Some(e.robots()) };
         let scene = SceneSamples::empty(feats.dim);
         self.train(request_id, &e.label, None, &feats, &scene, origin, progress)
     }

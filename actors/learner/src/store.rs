@@ -78,6 +78,9 @@ pub struct Lesson {
     pub crops: usize,
     /// PNGs of the first crops and of the fixed camera's scene, relative to the data directory.
     pub thumbnails: Vec<String>,
+    /// What the person said in the exchange that started it (absent in older registries).
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub words: String,
 }
 
 /// One class of the head (row `index + 1`).
@@ -533,7 +536,9 @@ mod tests {
     use super::*;
 
     fn request(id: u64) -> TeachRequest {
-        TeachRequest { request_id: id, label: "widget".into(), correction_of: None, crops: Vec::new(), scene: None, scene_proposals: Vec::new() }
+        let bbox = hri_protocol::BBox { x: 0.0, y: 0.0, w: 8.0, h: 8.0 };
+        let crop = hri_protocol::ImageCrop { width: 8, height: 8, rgb: vec![90; 8 * 8 * 3], frame_id: 1, bbox, object: None };
+        TeachRequest { request_id: id, label: "widget".into(), correction_of: None, crops: vec![crop], scene: None, scene_proposals: Vec::new(), words: "this is a widget".into() }
     }
 
     #[test]

@@ -182,7 +182,7 @@ async fn every_message_kind_crosses_the_bus() {
     assert_eq!(reply, ArmReply::accepted(107));
     let reply = mock.query(&keys::arm_command(&r), &ArmRequest { request_id: 8, command: ArmCommand::Stop }, WAIT).await.expect("arm query");
     assert_eq!(reply, ArmReply::Rejected { reason: "already stopped".into() });
-    let teach = TeachRequest { request_id: 5, label: "multimeter".into(), correction_of: Some("cell phone".into()), crops: vec![crop(), crop()], scene: None, scene_proposals: Vec::new() };
+    let teach = TeachRequest { request_id: 5, label: "multimeter".into(), correction_of: Some("cell phone".into()), crops: vec![crop(), crop()], scene: None, scene_proposals: Vec::new(), words: String::new() };
     let reply = mock.query(&keys::teach(&r), &teach, WAIT).await.expect("teach query");
     assert_eq!(reply, TeachReply::Accepted { request_id: 5, position: 2 });
     let reply = mock.query(&keys::pointing(&r), &PointingRequest { id: 11 }, WAIT).await.expect("point query");

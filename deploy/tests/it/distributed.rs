@@ -175,7 +175,7 @@ async fn gpu_host_killed_while_training_comes_back_with_its_classes() {
     .expect("a detection box and 6 frames");
     let crops = crops_of(&lock(&frames), &last_box);
     assert!(crops.len() >= 6, "{} crops", crops.len());
-    let teach = |id: u64, label: &str| TeachRequest { request_id: id, label: label.into(), correction_of: None, crops: crops.clone(), scene: None, scene_proposals: Vec::new() };
+    let teach = |id: u64, label: &str| TeachRequest { request_id: id, label: label.into(), correction_of: None, crops: crops.clone(), scene: None, scene_proposals: Vec::new(), words: String::new() };
 
     // A class learned before any kill (the learner serves once its negative bank is loaded).
     node.wait_for_service(&keys::teach(&r), Duration::from_secs(120)).await.unwrap_or_else(|e| panic!("{e}\n{}", gpu.tail()));

@@ -91,7 +91,7 @@ async fn shared_classes_across(net: Net) {
     );
 
     // Taught to fl1 (request id 1), known to fl2.
-    let teach = TeachRequest { request_id: 1, label: "widget".into(), correction_of: None, crops, scene: None, scene_proposals: Vec::new() };
+    let teach = TeachRequest { request_id: 1, label: "widget".into(), correction_of: None, crops, scene: None, scene_proposals: Vec::new(), words: "this is a widget".into() };
     let reply = n1.query(&keys::teach(&r1), &teach, Duration::from_secs(20)).await.expect("teach");
     assert!(matches!(reply.body, TeachReply::Accepted { .. }), "{:?}", reply.body);
     let v = wait_for(Duration::from_secs(150), || w1.learned("widget")).await.unwrap_or_else(|| panic!("not learned\n{}", gpu.tail()));
@@ -102,7 +102,10 @@ async fn shared_classes_across(net: Net) {
     assert!(models_since(&w2, 0).iter().any(|(ver, names)| *ver == v && names.iter().any(|n| n == "widget")), "fl2's model update names the class");
     let show = ClassesRequest { request_id: 2, command: ClassesCommand::Show { label: "widget".into() } };
     match n2.query(&keys::classes(&r2), &show, Duration::from_secs(20)).await.expect("show").body {
-        ClassesReply::Class { lessons, .. } => assert_eq!(lessons.iter().map(|l| l.robot.as_str()).collect::<Vec<_>>(), ["fl1"], "the teaching robot is in the provenance"),
+        ClassesReply::Class { lessons, .. } => {
+            let who: Vec<(&str, &str)> = lessons.iter().map(|l| (l.robot.as_str(), l.words.as_str())).collect();
+            assert_eq!(who, [("fl1", "this is a widget")], "the teaching robot and the person's words are in the provenance");
+        }
         other => panic!("show on fl2: {other:?}"),
     }
 
@@ -206,7 +209,7 @@ async fn per_robot_classes_stay_with_the_robot_that_was_taught() {
     for (n, r) in [(&n1, &r1), (&n2, &r2)] {
         n.wait_for_service(&keys::teach(r), Duration::from_secs(120)).await.unwrap_or_else(|e| panic!("{r}: {e}\n{}", gpu.tail()));
     }
-    let teach = |label: &str, rgb| TeachRequest { request_id: 5, label: label.into(), correction_of: None, crops: square_crops(rgb, 8), scene: None, scene_proposals: Vec::new() };
+    let teach = |label: &str, rgb| TeachRequest { request_id: 5, label: label.into(), correction_of: None, crops: square_crops(rgb, 8), scene: None, scene_proposals: Vec::new(), words: String::new() };
     let reply = n1.query(&keys::teach(&r1), &teach("widget", [200, 30, 30]), Duration::from_secs(20)).await.expect("teach");
     assert!(matches!(reply.body, TeachReply::Accepted { .. }), "{:?}", reply.body);
     wait_for(Duration::from_secs(150), || w1.learned("widget")).await.unwrap_or_else(|| panic!("not learned\n{}", gpu.tail()));

@@ -77,7 +77,7 @@ async fn a_helix_collection_sends_crops_of_the_object_to_the_learner() {
     let mut status = mock.expect(&keys::collection_status(&r)).await.expect("expect");
     let (center, frames, gt) = helix(3);
 
-    let req = CollectRequest { collection_id: 5, motion_id: 77, label: "multimeter".into(), correction_of: Some("cell phone".into()), target: center };
+    let req = CollectRequest { collection_id: 5, motion_id: 77, label: "multimeter".into(), correction_of: Some("cell phone".into()), target: center, words: String::new() };
     mock.publish(&keys::collect(&r), &req).await.expect("collect");
     let s = status.next(WAIT).await.expect("started").body;
     assert_eq!((s.collection_id, s.views, s.crops, s.phase), (5, 0, 0, CollectPhase::Collecting));
@@ -101,7 +101,7 @@ async fn a_helix_collection_sends_crops_of_the_object_to_the_learner() {
     assert_eq!((done.views, done.of, done.crops as usize), (VIEWS as u32, VIEWS as u32, sent.crops.len()));
 
     // The arm fails half way: the collection fails and nothing is sent.
-    let req = CollectRequest { collection_id: 6, motion_id: 78, label: "pliers".into(), correction_of: None, target: center };
+    let req = CollectRequest { collection_id: 6, motion_id: 78, label: "pliers".into(), correction_of: None, target: center, words: String::new() };
     mock.publish(&keys::collect(&r), &req).await.expect("collect");
     play_helix(&mock, &r, 78, &frames[..2], &mut status, 6).await;
     let failed = ArmEvent { motion_id: 78, kind: ArmEventKind::Failed { reason: "joint 4 limit".into() } };
@@ -110,7 +110,7 @@ async fn a_helix_collection_sends_crops_of_the_object_to_the_learner() {
     assert!(matches!(&s.phase, CollectPhase::Failed { reason } if reason.contains("joint 4 limit")), "{s:?}");
 
     // The learner says no: the collection fails with its reason.
-    let req = CollectRequest { collection_id: 7, motion_id: 79, label: "glue gun".into(), correction_of: None, target: center };
+    let req = CollectRequest { collection_id: 7, motion_id: 79, label: "glue gun".into(), correction_of: None, target: center, words: String::new() };
     mock.publish(&keys::collect(&r), &req).await.expect("collect");
     play_helix(&mock, &r, 79, &frames[..4], &mut status, 7).await;
     mock.publish(&keys::arm_event(&r), &ArmEvent { motion_id: 79, kind: ArmEventKind::Finished }).await.expect("finished");
@@ -134,7 +134,7 @@ fn crops_whose_3d_centroid_is_far_from_the_target_are_rejected() {
     let (center, frames, _) = helix(3);
     let run = |target: Point3<f64>| {
         let params = CollectParams::from(&hri_detector::DetectorConfig { min_crops: 3, crop_size: 32, ..Default::default() });
-        let req = CollectRequest { collection_id: 1, motion_id: 2, label: "multimeter".into(), correction_of: None, target };
+        let req = CollectRequest { collection_id: 1, motion_id: 2, label: "multimeter".into(), correction_of: None, target, words: String::new() };
         let mut c = Collection::new(req, params);
         let of = frames.len() as u32;
         for (i, f) in frames.iter().enumerate() {

@@ -68,6 +68,8 @@ impl Dialogue {
                     label: teach.label.clone(),
                     correction_of: teach.correction_of.clone(),
                     target: teach.target,
+                    // The actor fills in what the person said (the machine sees intents only).
+                    words: String::new(),
                 }));
                 let asked = self.cfg.helix.views;
                 let of = match planned {

@@ -257,6 +257,7 @@ async fn fig1_dialogue_over_zenoh() {
     let c = tokio::time::timeout(WAIT, collected.recv()).await.expect("collect request").expect("open");
     assert_eq!((c.label.as_str(), c.correction_of.as_deref(), c.target), ("multimeter", None, p(PHONE)));
     assert_eq!(c.motion_id, 103, "collects on the helix motion (the 4th motion)");
+    assert_eq!(c.words, "this is a multimeter", "the person's words of this exchange only, for the lesson's provenance");
 
     person(&mock, 4, "bring me the multimeter", Intent::Bring { label: "multimeter".into() }).await;
     until(&mut log, &mut all, said("Here is the multimeter.")).await;

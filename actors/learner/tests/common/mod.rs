@@ -85,7 +85,7 @@ pub fn crop(rgb: [u8; 3], side: u32, i: u64) -> ImageCrop {
 }
 
 pub fn teach(id: u64, label: &str, rgb: [u8; 3], n: usize) -> TeachRequest {
-    TeachRequest { request_id: id, label: label.into(), correction_of: None, crops: (0..n as u64).map(|i| crop(rgb, 20, i)).collect(), scene: None, scene_proposals: Vec::new() }
+    TeachRequest { request_id: id, label: label.into(), correction_of: None, crops: (0..n as u64).map(|i| crop(rgb, 20, i)).collect(), scene: None, scene_proposals: Vec::new(), words: String::new() }
 }
 
 /// Copies a data directory (to replay a crash from the same starting point).
