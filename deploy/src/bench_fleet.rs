@@ -99,7 +99,9 @@ fn row(robots: usize, event: String, version: u64, update_bytes: usize, from: &'
 
 async fn one_fleet(n: usize, lessons: usize, data: &Path) -> Result<Vec<Row>> {
     let _ = std::fs::remove_dir_all(data);
-    let mut cfg = hri_learner::config::LearnerConfig { data_dir: data.to_path_buf(), base_dataset: None, threads: 1, ..Default::default() };
+    // The demo's negative bank (rendered once into data/, then reused).
+    let bank = crate::roles::negative_bank_dataset(Path::new("data"), 0)?;
+    let mut cfg = hri_learner::config::LearnerConfig { data_dir: data.to_path_buf(), base_dataset: Some(bank), threads: 1, ..Default::default() };
     cfg.checkpoint = crate::home::find(&cfg.checkpoint, "the learner's checkpoint").map_err(anyhow::Error::msg)?;
     let ids: Vec<RobotId> = (0..n).map(|i| RobotId::new(&format!("f{i}"))).collect::<Result<_, _>>()?;
     let port = buscfg::free_tcp_port()?;
@@ -125,14 +127,18 @@ async fn one_fleet(n: usize, lessons: usize, data: &Path) -> Result<Vec<Row>> {
             .await?,
         );
     }
-    let done: Arc<Mutex<Vec<(String, u64, Instant)>>> = Arc::default();
+    // Each lesson's end: its label and version, or why it failed.
+    let done: Arc<Mutex<Vec<(String, Result<u64, String>)>>> = Arc::default();
     for (i, node) in nodes.iter().enumerate() {
         let d2 = done.clone();
         subs.push(
             node.subscribe_with(&keys::learner_status(&ids[i]), move |e| {
-                if let LearnPhase::Done { model_version } = e.body.phase {
-                    d2.lock().unwrap_or_else(|p| p.into_inner()).push((e.body.label, model_version, Instant::now()));
-                }
+                let end = match e.body.phase {
+                    LearnPhase::Done { model_version } => Ok(model_version),
+                    LearnPhase::Failed { reason } => Err(reason),
+                    _ => return true,
+                };
+                d2.lock().unwrap_or_else(|p| p.into_inner()).push((e.body.label, end));
                 true
             })
             .await?,
@@ -154,8 +160,10 @@ async fn one_fleet(n: usize, lessons: usize, data: &Path) -> Result<Vec<Row>> {
         let t_asked = Instant::now();
         let deadline = t_asked + Duration::from_secs(300);
         let version = loop {
-            if let Some((_, v, _)) = done.lock().unwrap_or_else(|p| p.into_inner()).iter().find(|d| d.0 == label) {
-                break *v;
+            match done.lock().unwrap_or_else(|p| p.into_inner()).iter().find(|d| d.0 == label) {
+                Some((_, Ok(v))) => break *v,
+                Some((_, Err(reason))) => bail!("{label} failed: {reason}"),
+                None => {}
             }
             if Instant::now() > deadline {
                 bail!("{label} was not learned within 300 s");
