@@ -13,6 +13,7 @@ use anyhow::{bail, Context, Result};
 use hri_interaction::config::{ConfirmPolicy, Heard};
 use hri_protocol::{Intent, UtteranceSource};
 use hri_speech::audio::Pcm;
+use hri_speech::denoise::DenoiseConfig;
 use hri_speech::recognizer::{Recognition, Recognizer, RecognizerConfig};
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
@@ -49,6 +50,16 @@ pub struct SpeechArgs {
     /// (`confirm.min_margin`; a negative value far below any margin turns it off).
     #[arg(long, default_value_t = ConfirmPolicy::default().min_margin.unwrap_or(f32::MIN), allow_hyphen_values = true)]
     pub min_margin: f32,
+    /// Take steady noise out of each utterance before decoding (the speech actor's
+    /// `recognizer.denoise.enabled`).
+    #[arg(long, default_value_t = DenoiseConfig::default().enabled, action = clap::ArgAction::Set)]
+    pub denoise: bool,
+    /// With `--denoise true`: times the noise power taken from each frequency bin.
+    #[arg(long, default_value_t = DenoiseConfig::default().over_subtraction)]
+    pub denoise_over_subtraction: f32,
+    /// With `--denoise true`: least gain of a bin.
+    #[arg(long, default_value_t = DenoiseConfig::default().floor)]
+    pub denoise_floor: f32,
     /// Output folder: utterances.csv (one row a recognition), summary.json, summary.md.
     #[arg(long, default_value = "results/bench-speech")]
     pub out: PathBuf,
@@ -221,6 +232,8 @@ struct Sweep {
 #[derive(Debug, Serialize)]
 struct Summary {
     seed: u64,
+    /// Steady noise taken out before decoding.
+    denoise: bool,
     sentences: usize,
     recognitions: usize,
     policy: ConfirmPolicy,
@@ -281,7 +294,9 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
     labels.extend(hri_sim::catalog::novel_classes().iter().map(|c| c.name.to_owned()));
     labels.sort();
     labels.dedup();
-    let mut rec = Recognizer::new(&RecognizerConfig::default(), &labels).context("starting PocketSphinx")?;
+    let mut rcfg = RecognizerConfig::default();
+    rcfg.denoise = DenoiseConfig { enabled: args.denoise, over_subtraction: args.denoise_over_subtraction, floor: args.denoise_floor, ..rcfg.denoise };
+    let mut rec = Recognizer::new(&rcfg, &labels).context("starting PocketSphinx")?;
     let said = sentences(args.n, &labels, args.seed);
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     let total = said.len() * args.voices.len() * args.rates.len() * args.snr_db.len();
@@ -365,6 +380,7 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
     let n = rows.len().max(1) as f64;
     let summary = Summary {
         seed: args.seed,
+        denoise: args.denoise,
         sentences: said.len(),
         recognitions: rows.len(),
         policy,
@@ -380,13 +396,16 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
     write_atomic(&args.out.join("summary.json"), serde_json::to_string_pretty(&summary)?.as_bytes())?;
     let margin = policy.min_margin.map_or("off".to_owned(), |m| format!("{m}"));
     let mut md = format!(
-        "# hri bench speech --n {} --seed {}\n\n{} recognitions of {} sentences. The recogniser alone: {} right, {} wrong, {} not understood.\n\n\
+        "# hri bench speech --n {} --seed {} --denoise {} (over-subtraction {}, floor {})\n\n{} recognitions of {} sentences. The recogniser alone: {} right, {} wrong, {} not understood.\n\n\
          Confirming recognitions under confidence {} or margin {} first: {} acted on at once and right, {} wrong intents acted on at once ({:.1}%), \
          {} confirmed and right, {} wrong ones caught by the question, {} not understood. Right intent after confirmation {:.1}%; \
          of the intents acted on, {:.1}% right. Wall time {:.0} s.\n\n\
          | condition | n | right at once | wrong at once | confirmed | caught | not understood |\n|---|---|---|---|---|---|---|\n",
         args.n,
         args.seed,
+        args.denoise,
+        args.denoise_over_subtraction,
+        args.denoise_floor,
         summary.recognitions,
         summary.sentences,
         summary.recogniser.correct,

@@ -5,6 +5,7 @@ mod actor;
 pub mod audio;
 pub mod cli;
 pub mod decoder;
+pub mod denoise;
 mod error;
 mod ffi;
 pub mod grammar;

@@ -9,6 +9,7 @@ use tracing::{info, warn};
 
 use crate::audio::{resample, Pcm};
 use crate::decoder::{Decoder, DecoderConfig, Hypothesis};
+use crate::denoise::{denoise, DenoiseConfig};
 use crate::grammar::{command_words, garbage_jsgf, garbage_word, jsgf, label_words, runner_up_jsgf, usable_labels};
 use crate::intent::parse;
 use crate::lexicon::{espeak_phones, pronounce, G2pConfig, G2pSource, CMU_PHONES};
@@ -34,6 +35,8 @@ pub struct RecognizerConfig {
     /// Least share of the voiced frames that recognised words must cover; below it the
     /// decoder has let silence swallow speech it could not match, and the result is rejected.
     pub min_coverage: f32,
+    /// Steady background noise taken out of each utterance before it is decoded.
+    pub denoise: DenoiseConfig,
 }
 
 impl Default for RecognizerConfig {
@@ -46,6 +49,7 @@ impl Default for RecognizerConfig {
             alternate_pronunciations: true,
             runner_up: true,
             min_coverage: 0.35,
+            denoise: DenoiseConfig::default(),
         }
     }
 }
@@ -103,6 +107,7 @@ impl std::fmt::Debug for Recognizer {
 impl Recognizer {
     /// Loads the model and builds the grammar for `labels`.
     pub fn new(cfg: &RecognizerConfig, labels: &[String]) -> Result<Self, SpeechError> {
+        cfg.denoise.validate().map_err(SpeechError::Init)?;
         let mut decoder = Decoder::new(&cfg.decoder)?;
         if let Some(w) = command_words().into_iter().find(|w| decoder.lookup(w).is_none()) {
             return Err(SpeechError::Word { word: w.into(), reason: "command word missing from the dictionary".into() });
@@ -197,14 +202,20 @@ impl Recognizer {
     /// The raw best path for `pcm` (resampled to the model's rate).
     pub fn hypothesis(&mut self, pcm: &Pcm) -> Result<Option<Hypothesis>, SpeechError> {
         let pcm = self.at_rate(pcm);
-        self.decoder.decode(&pcm.samples)
+        let samples = denoise(&pcm.samples, pcm.sample_rate, &self.cfg.denoise);
+        self.decoder.decode(&samples)
     }
 
     /// Recognises one utterance.
     pub fn recognize(&mut self, pcm: &Pcm) -> Result<Recognition, SpeechError> {
         let pcm = self.at_rate(pcm);
-        let Some(h) = self.decoder.decode(&pcm.samples)? else { return Ok(Recognition::NoMatch) };
-        let voiced = voiced_frames(&pcm.samples, pcm.sample_rate);
+        let samples = denoise(&pcm.samples, pcm.sample_rate, &self.cfg.denoise);
+        let voiced = voiced_frames(&samples, pcm.sample_rate);
+        // Nothing above -55 dBFS is no speech: the decoder would still find its likeliest path.
+        if !voiced.contains(&true) {
+            return Ok(Recognition::NoMatch);
+        }
+        let Some(h) = self.decoder.decode(&samples)? else { return Ok(Recognition::NoMatch) };
         let coverage = word_coverage(&voiced, &h);
         let confidence = h.confidence.min(if coverage < self.cfg.min_coverage { coverage } else { 1.0 });
         if confidence < self.cfg.min_confidence || coverage < self.cfg.min_coverage {
@@ -212,7 +223,7 @@ impl Recognizer {
         }
         let intent = parse(&h.text);
         let margin = match runner_up_jsgf(&self.labels, &intent).filter(|_| self.cfg.runner_up) {
-            Some(g) => self.decoder.best_path(&g, &pcm.samples)?.map(|(_, score)| margin(h.score, score, h.frames)),
+            Some(g) => self.decoder.best_path(&g, &samples)?.map(|(_, score)| margin(h.score, score, h.frames)),
             None => None,
         };
         Ok(Recognition::Heard { intent, text: h.text, confidence, margin })
