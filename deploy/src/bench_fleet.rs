@@ -73,23 +73,9 @@ async fn arrivals(s: &Seen, n: usize, version: u64, t0: Instant, timeout: Durati
     }
 }
 
-/// Eight crops of a square of colour `k` on grey.
+/// Eight crops of a square of a colour of its own for lesson `k`.
 fn crops(k: usize) -> Vec<ImageCrop> {
-    let rgb = [(40 + 70 * k % 200) as u8, (200 - 50 * k % 180) as u8, (90 + 30 * k % 160) as u8];
-    (0..8u32)
-        .map(|i| {
-            let (w, h) = (64u32, 64u32);
-            let mut px = Vec::with_capacity((w * h * 3) as usize);
-            for y in 0..h {
-                for x in 0..w {
-                    let inside = (12 + i..44 + i).contains(&x) && (16..48).contains(&y);
-                    px.extend_from_slice(&if inside { rgb } else { [128, 128, 128] });
-                }
-            }
-            let bbox = hri_protocol::BBox { x: 0.0, y: 0.0, w: 64.0, h: 64.0 };
-            ImageCrop { width: w, height: h, rgb: px, frame_id: u64::from(i), bbox, object: None }
-        })
-        .collect()
+    hri_learner::crops::square_lesson([(40 + 70 * k % 200) as u8, (200 - 50 * k % 180) as u8, (90 + 30 * k % 160) as u8], 8)
 }
 
 fn row(robots: usize, event: String, version: u64, update_bytes: usize, from: &'static str, t0: Instant, at: &[Instant]) -> Row {

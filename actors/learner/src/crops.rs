@@ -354,3 +354,16 @@ mod tests {
         assert!(context_crop(&img, &BBox::new(-50.0, 0.0, -40.0, 5.0), 0.1, 60, 4).is_none());
     }
 }
+
+/// `n` crops of a square of colour `rgb` on grey, each shifted a pixel: a lesson without a
+/// camera, for benchmarks and bus tests around the learner.
+pub fn square_lesson(rgb: [u8; 3], n: usize) -> Vec<hri_protocol::ImageCrop> {
+    (0..n)
+        .map(|i| {
+            let mut img = RgbImage::filled(64, 64, [128, 128, 128]);
+            img.fill_rect(12 + (i % 16) as u32, 16, 32, 32, rgb);
+            let bbox = hri_protocol::BBox { x: 0.0, y: 0.0, w: 64.0, h: 64.0 };
+            hri_protocol::ImageCrop { width: 64, height: 64, rgb: img.data, frame_id: i as u64, bbox, object: None }
+        })
+        .collect()
+}

@@ -9,7 +9,8 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct DenoiseConfig {
-    /// Off: the audio goes to the recogniser as heard.
+    /// Off (the default: it costs clean espeak-ng speech 2 of 56 commands, see the README): the
+    /// audio goes to the recogniser as heard.
     pub enabled: bool,
     /// Window length, ms (rounded up to a power of two of samples); half of it is the hop.
     pub window_ms: u32,
@@ -24,7 +25,7 @@ pub struct DenoiseConfig {
 
 impl Default for DenoiseConfig {
     fn default() -> Self {
-        Self { enabled: true, window_ms: 32, noise_quantile: 0.2, over_subtraction: 1.0, floor: 0.3 }
+        Self { enabled: false, window_ms: 32, noise_quantile: 0.2, over_subtraction: 1.0, floor: 0.3 }
     }
 }
 
@@ -174,7 +175,7 @@ mod tests {
         let burst: Vec<f64> = tone(n, 700.0, 4000.0, rate).iter().enumerate().map(|(i, v)| if (9000..15000).contains(&i) { *v } else { 0.0 }).collect();
         let bg: Vec<f64> = (0..n).map(|i| hum[i] + 1500.0 * noise()).collect();
         let x: Vec<i16> = (0..n).map(|i| (bg[i] + burst[i]) as i16).collect();
-        // The shipped settings, and a harder subtraction with a lower floor.
+        // The shipped settings (switched on), and a harder subtraction with a lower floor.
         let gentle = DenoiseConfig { enabled: true, ..Default::default() };
         let hard = DenoiseConfig { over_subtraction: 2.0, floor: 0.1, ..gentle.clone() };
         for (cfg, least_db) in [(gentle, 5.0), (hard, 10.0)] {
@@ -194,7 +195,7 @@ mod tests {
         let on = DenoiseConfig { enabled: true, ..Default::default() };
         assert_eq!(denoise(&x, 16000, &on), x, "shorter than two windows");
         let long: Vec<i16> = (0..5000).map(|i| (i * 7 % 100) as i16).collect();
-        assert_eq!(denoise(&long, 16000, &DenoiseConfig { enabled: false, ..Default::default() }), long, "off");
+        assert_eq!(denoise(&long, 16000, &DenoiseConfig::default()), long, "off by default");
         assert_eq!(denoise(&vec![0; 5000], 16000, &on), vec![0; 5000]);
         assert!(DenoiseConfig { noise_quantile: 0.0, ..Default::default() }.validate().is_err());
         assert!(DenoiseConfig { floor: f32::NAN, ..Default::default() }.validate().is_err());

@@ -168,23 +168,6 @@ async fn the_fleet_works_with_the_robot_pc_in_its_own_network_namespace() {
     }
 }
 
-/// `n` crops of a colored square on grey, each a little shifted.
-fn square_crops(rgb: [u8; 3], n: usize) -> Vec<hri_protocol::ImageCrop> {
-    (0..n)
-        .map(|i| {
-            let (w, h) = (64u32, 64u32);
-            let mut px = Vec::with_capacity((w * h * 3) as usize);
-            for y in 0..h {
-                for x in 0..w {
-                    let inside = (16 + i as u32..48 + i as u32).contains(&x) && (16..48).contains(&y);
-                    px.extend_from_slice(&if inside { rgb } else { [128, 128, 128] });
-                }
-            }
-            hri_protocol::ImageCrop { width: w, height: h, rgb: px, frame_id: i as u64, bbox: hri_protocol::BBox { x: 0.0, y: 0.0, w: 64.0, h: 64.0 }, object: None }
-        })
-        .collect()
-}
-
 /// `classes = "per_robot"`: each robot has its own registry (fl2's under `fleet/fl2`); a class
 /// taught to one is never published to the other.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -209,7 +192,7 @@ async fn per_robot_classes_stay_with_the_robot_that_was_taught() {
     for (n, r) in [(&n1, &r1), (&n2, &r2)] {
         n.wait_for_service(&keys::teach(r), Duration::from_secs(120)).await.unwrap_or_else(|e| panic!("{r}: {e}\n{}", gpu.tail()));
     }
-    let teach = |label: &str, rgb| TeachRequest { request_id: 5, label: label.into(), correction_of: None, crops: square_crops(rgb, 8), scene: None, scene_proposals: Vec::new(), words: String::new() };
+    let teach = |label: &str, rgb| TeachRequest { request_id: 5, label: label.into(), correction_of: None, crops: hri_learner::crops::square_lesson(rgb, 8), scene: None, scene_proposals: Vec::new(), words: String::new() };
     let reply = n1.query(&keys::teach(&r1), &teach("widget", [200, 30, 30]), Duration::from_secs(20)).await.expect("teach");
     assert!(matches!(reply.body, TeachReply::Accepted { .. }), "{:?}", reply.body);
     wait_for(Duration::from_secs(150), || w1.learned("widget")).await.unwrap_or_else(|| panic!("not learned\n{}", gpu.tail()));
