@@ -9,8 +9,7 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct DenoiseConfig {
-    /// Off (the default: it costs clean espeak-ng speech 2 of 56 commands, see the README): the
-    /// audio goes to the recogniser as heard.
+    /// Off: the audio goes to the recogniser as heard.
     pub enabled: bool,
     /// Window length, ms (rounded up to a power of two of samples); half of it is the hop.
     pub window_ms: u32,
@@ -21,11 +20,15 @@ pub struct DenoiseConfig {
     /// Least gain of a bin (the spectral floor), so that no bin is emptied (that would leave
     /// "musical" tones the acoustic model takes for phones).
     pub floor: f32,
+    /// Subtract only when the noise is within this many dB of the loudest frame: quieter noise
+    /// costs the recogniser little, and in clean audio with little silence the quietest frames
+    /// are quiet speech, which must not be taken out.
+    pub gate_db: f32,
 }
 
 impl Default for DenoiseConfig {
     fn default() -> Self {
-        Self { enabled: false, window_ms: 32, noise_quantile: 0.2, over_subtraction: 1.0, floor: 0.3 }
+        Self { enabled: true, window_ms: 32, noise_quantile: 0.2, over_subtraction: 1.0, floor: 0.3, gate_db: 25.0 }
     }
 }
 
@@ -42,6 +45,9 @@ impl DenoiseConfig {
         }
         if !(0.0..=1.0).contains(&self.floor) {
             return Err(format!("denoise.floor {} is not in [0, 1]", self.floor));
+        }
+        if !(self.gate_db.is_finite() && self.gate_db >= 0.0) {
+            return Err(format!("denoise.gate_db {} is not a number >= 0", self.gate_db));
         }
         Ok(())
     }
@@ -116,6 +122,11 @@ pub fn denoise(samples: &[i16], rate: u32, cfg: &DenoiseConfig) -> Vec<i16> {
         for (k, nk) in noise.iter_mut().enumerate() {
             *nk += power(re, im, k) / keep as f32;
         }
+    }
+    let loudest = order.last().map_or(0.0, |o| o.0);
+    let noise_total: f32 = noise.iter().sum();
+    if !(noise_total > 0.0 && 10.0 * (noise_total / loudest).log10() > -cfg.gate_db) {
+        return samples.to_vec();
     }
     let mut out = vec![0.0f32; padded.len()];
     for (f, (re, im)) in spectra.iter_mut().enumerate() {
@@ -195,8 +206,13 @@ mod tests {
         let on = DenoiseConfig { enabled: true, ..Default::default() };
         assert_eq!(denoise(&x, 16000, &on), x, "shorter than two windows");
         let long: Vec<i16> = (0..5000).map(|i| (i * 7 % 100) as i16).collect();
-        assert_eq!(denoise(&long, 16000, &DenoiseConfig::default()), long, "off by default");
+        assert_eq!(denoise(&long, 16000, &DenoiseConfig { enabled: false, ..Default::default() }), long, "off");
         assert_eq!(denoise(&vec![0; 5000], 16000, &on), vec![0; 5000]);
+        // Noise 40 dB under the words is left alone (the gate), however it is spread.
+        let clean: Vec<i16> = (0..8000).map(|i| if (2000..6000).contains(&i) { ((i as f64 * 0.3).sin() * 10000.0) as i16 } else { (i * 37 % 200) as i16 - 100 }).collect();
+        assert_eq!(denoise(&clean, 16000, &on), clean, "quiet noise passes the gate unchanged");
+        assert_ne!(denoise(&clean, 16000, &DenoiseConfig { gate_db: 60.0, ..on.clone() }), clean, "a wider gate subtracts it");
+        assert!(DenoiseConfig { gate_db: -1.0, ..Default::default() }.validate().is_err());
         assert!(DenoiseConfig { noise_quantile: 0.0, ..Default::default() }.validate().is_err());
         assert!(DenoiseConfig { floor: f32::NAN, ..Default::default() }.validate().is_err());
         assert!(DenoiseConfig::default().validate().is_ok());
