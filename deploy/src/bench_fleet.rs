@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
 use hri_bus::{config as buscfg, Bus};
-use hri_learner::actor::{LearnerActor, LearnerArgs, REPUBLISH_EVERY};
+use hri_learner::actor::{LearnerActor, LearnerArgs};
 use hri_protocol::{keys, ClassesCommand, ClassesReply, ClassesRequest, ImageCrop, LearnPhase, RobotId, TeachReply, TeachRequest};
 use ractor::Actor;
 use serde::Serialize;
@@ -197,7 +197,7 @@ pub fn run(args: &FleetArgs) -> Result<()> {
     for r in &rows {
         csv += &format!("{},{},{},{},{},{:.1},{:.1},{:.1}\n", r.robots, r.event, r.version, r.update_bytes, r.from, r.first_ms, r.median_ms, r.last_ms);
         let out = r.robots * r.update_bytes;
-        let republish = out as f64 / REPUBLISH_EVERY.as_secs_f64();
+        let republish = out as f64 / hri_learner::config::LearnerConfig::default().republish_s as f64;
         md += &format!(
             "| {} | {} | {} | {} | {:.1} | {:.1} | {:.1} | {out} | {republish:.0} |\n",
             r.robots, r.event, r.update_bytes, r.from, r.first_ms, r.median_ms, r.last_ms

@@ -24,8 +24,6 @@ use crate::store::{Store, StoredRequest};
 pub const ACTOR_NAME: &str = "learner";
 /// How long the bus waits for the actor to answer a teach query.
 pub const REPLY_TIMEOUT: Duration = Duration::from_secs(5);
-/// Period of the model republication.
-pub const REPUBLISH_EVERY: Duration = Duration::from_secs(10);
 
 /// The supervisor's recipe for the learner; `fleet`: the other robots it serves with the same
 /// registry (empty for one robot).
@@ -258,9 +256,10 @@ async fn start(myself: ActorRef<LearnerMsg>, args: LearnerArgs) -> Result<Learne
             }
             robots.push(link(&myself, b).await?);
         }
+        let every = Duration::from_secs(args.cfg.republish_s);
         let me = myself.clone();
         let republish = tokio::spawn(async move {
-            let mut t = tokio::time::interval(REPUBLISH_EVERY);
+            let mut t = tokio::time::interval(every);
             t.tick().await;
             loop {
                 t.tick().await;

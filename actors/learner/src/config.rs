@@ -98,6 +98,9 @@ pub struct LearnerConfig {
     pub crop_size: u32,
     /// Most requests waiting; more are rejected.
     pub queue_capacity: usize,
+    /// Seconds between republications of the current model on every robot's key (so that a
+    /// detector that starts late catches up); each costs a whole head per robot served.
+    pub republish_s: u64,
     /// Times an interrupted request is re-run after a restart before it is failed.
     pub max_attempts: u32,
     /// libtorch intra-op threads.
@@ -146,6 +149,7 @@ impl Default for LearnerConfig {
             crop_context: 1.5,
             crop_size: 128,
             queue_capacity: 8,
+            republish_s: 10,
             max_attempts: 2,
             threads: 2,
             keep_versions: 32,
@@ -184,8 +188,8 @@ impl LearnerConfig {
         if !(0.0..0.5).contains(&self.draw_floor) {
             return bad(format!("draw_floor {} not in [0, 0.5)", self.draw_floor));
         }
-        if self.min_crops == 0 || self.min_crop_side == 0 || self.queue_capacity == 0 || self.keep_versions == 0 {
-            return bad("min_crops, min_crop_side, queue_capacity and keep_versions must be positive".into());
+        if self.min_crops == 0 || self.min_crop_side == 0 || self.queue_capacity == 0 || self.keep_versions == 0 || self.republish_s == 0 {
+            return bad("min_crops, min_crop_side, queue_capacity, keep_versions and republish_s must be positive".into());
         }
         if !(self.crop_scale.is_finite() && self.crop_scale >= 0.05 && self.crop_scale <= 20.0) {
             return bad(format!("crop_scale {} not in [0.05, 20]", self.crop_scale));
@@ -203,5 +207,24 @@ impl LearnerConfig {
             return bad(format!("crop_context {} not in [0, 2] or crop_size {} not in 8..=512", self.crop_context, self.crop_size));
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_defaults_hold_and_out_of_range_settings_are_refused_by_name() {
+        assert!(LearnerConfig::default().validate().is_ok());
+        for (cfg, name) in [
+            (LearnerConfig { republish_s: 0, ..Default::default() }, "republish_s"),
+            (LearnerConfig { queue_capacity: 0, ..Default::default() }, "queue_capacity"),
+            (LearnerConfig { draw_floor: 0.7, ..Default::default() }, "draw_floor"),
+            (LearnerConfig { crop_scale: f32::NAN, ..Default::default() }, "crop_scale"),
+        ] {
+            let e = cfg.validate().expect_err(name).to_string();
+            assert!(e.contains(name), "{name}: {e}");
+        }
     }
 }
