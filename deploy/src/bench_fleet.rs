@@ -45,8 +45,8 @@ struct Row {
 /// Received model updates: (robot index, version, when).
 type Seen = Arc<Mutex<Vec<(usize, u64, Instant)>>>;
 
-fn seen(s: &Seen) -> std::sync::MutexGuard<'_, Vec<(usize, u64, Instant)>> {
-    s.lock().unwrap_or_else(|p| p.into_inner())
+fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|p| p.into_inner())
 }
 
 /// Waits until every robot has a copy of `version` or later, received after `t0`; when each
@@ -55,7 +55,7 @@ async fn arrivals(s: &Seen, n: usize, version: u64, t0: Instant, timeout: Durati
     let deadline = Instant::now() + timeout;
     loop {
         let mut first: Vec<Option<Instant>> = vec![None; n];
-        for &(i, v, t) in seen(s).iter() {
+        for &(i, v, t) in lock(s).iter() {
             if v >= version && t >= t0 && first[i].is_none_or(|f| t < f) {
                 first[i] = Some(t);
             }
@@ -105,9 +105,9 @@ async fn one_fleet(n: usize, lessons: usize, data: &Path) -> Result<Vec<Row>> {
             node.subscribe_with(&keys::model_update(&ids[i]), move |e| {
                 if i == 0 {
                     let size = hri_protocol::encode_parts("learner", 0, 0, &e.body).map_or(0, |b| b.len());
-                    *b2.lock().unwrap_or_else(|p| p.into_inner()) = size;
+                    *lock(&b2) = size;
                 }
-                seen(&s2).push((i, e.body.version, Instant::now()));
+                lock(&s2).push((i, e.body.version, Instant::now()));
                 true
             })
             .await?,
@@ -124,7 +124,7 @@ async fn one_fleet(n: usize, lessons: usize, data: &Path) -> Result<Vec<Row>> {
                     LearnPhase::Failed { reason } => Err(reason),
                     _ => return true,
                 };
-                d2.lock().unwrap_or_else(|p| p.into_inner()).push((e.body.label, end));
+                lock(&d2).push((e.body.label, end));
                 true
             })
             .await?,
@@ -146,7 +146,7 @@ async fn one_fleet(n: usize, lessons: usize, data: &Path) -> Result<Vec<Row>> {
         let t_asked = Instant::now();
         let deadline = t_asked + Duration::from_secs(300);
         let version = loop {
-            match done.lock().unwrap_or_else(|p| p.into_inner()).iter().find(|d| d.0 == label) {
+            match lock(&done).iter().find(|d| d.0 == label) {
                 Some((_, Ok(v))) => break *v,
                 Some((_, Err(reason))) => bail!("{label} failed: {reason}"),
                 None => {}
@@ -157,7 +157,7 @@ async fn one_fleet(n: usize, lessons: usize, data: &Path) -> Result<Vec<Row>> {
             tokio::time::sleep(Duration::from_millis(2)).await;
         };
         let at = arrivals(&s, n, version, t_asked, Duration::from_secs(60)).await?;
-        let size = *bytes.lock().unwrap_or_else(|p| p.into_inner());
+        let size = *lock(&bytes);
         rows.push(row(n, format!("taught on f{teacher}"), version, size, "first copy", at[0], &at));
         let forget = ClassesRequest { request_id: 100 + k as u64, command: ClassesCommand::Forget { label: label.clone() } };
         let t0 = Instant::now();
@@ -166,7 +166,7 @@ async fn one_fleet(n: usize, lessons: usize, data: &Path) -> Result<Vec<Row>> {
             other => bail!("forget refused: {other:?}"),
         };
         let at = arrivals(&s, n, version, t0, Duration::from_secs(60)).await?;
-        let size = *bytes.lock().unwrap_or_else(|p| p.into_inner());
+        let size = *lock(&bytes);
         rows.push(row(n, format!("forgotten on f{forgetter}"), version, size, "forget asked", t0, &at));
         eprintln!("fleet of {n}: lesson {} of {lessons} reached every robot", k + 1);
     }

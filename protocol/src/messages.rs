@@ -771,6 +771,13 @@ pub struct TeachRequest {
 }
 message!(TeachRequest, "TeachRequest", SizeClass::Bulk);
 
+/// Utterances as one `words` field of a lesson: oldest first, empty ones left out, " / "
+/// between them, fitted to the wire's text rules.
+pub fn lesson_words<'a>(said: impl IntoIterator<Item = &'a str>) -> String {
+    let said: Vec<&str> = said.into_iter().filter(|w| !w.is_empty()).collect();
+    crate::validate::fit_text(&said.join(" / "))
+}
+
 /// Most extra scene proposals in one teach request.
 pub const MAX_SCENE_PROPOSALS: usize = 64;
 

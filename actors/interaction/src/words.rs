@@ -36,7 +36,7 @@ impl ExchangeWords {
 
     /// The exchange's words, oldest first, fitted to the wire's text rules.
     pub fn text(&self) -> String {
-        hri_protocol::validate::fit_text(&self.heard.join(" / "))
+        hri_protocol::lesson_words(self.heard.iter().map(String::as_str))
     }
 }
 

@@ -140,7 +140,7 @@ async fn publish_model(robots: &[RobotLink], update: &ModelUpdate) {
 impl LearnerState {
     /// The robot a stored request came from (a file from before robots were named: the first).
     fn robot_of(&self, job: &StoredRequest) -> String {
-        job.robot.clone().unwrap_or_else(|| self.robots[0].robot.to_string())
+        job.robot_or(self.robots[0].robot.as_str()).to_owned()
     }
 
     fn start_next(&mut self, myself: &ActorRef<LearnerMsg>) -> Result<(), ActorProcessingErr> {
@@ -193,10 +193,9 @@ fn recover(core: &Learner, requests: &Store, first: &str) -> Result<(Vec<StoredR
     let mut failed = Vec::new();
     for r in requests.load_requests()? {
         match r {
-            Ok(r) if core.is_completed(r.robot.as_deref().unwrap_or(first), r.request.request_id) => requests.remove_request(&r.path)?,
+            Ok(r) if core.is_completed(r.robot_or(first), r.request.request_id) => requests.remove_request(&r.path)?,
             Ok(r) if r.attempts >= core.config().max_attempts => {
-                let robot = r.robot.clone().unwrap_or_else(|| first.to_owned());
-                failed.push((robot, r.request.request_id, r.request.label.clone(), format!("interrupted {} times; giving up", r.attempts)));
+                failed.push((r.robot_or(first).to_owned(), r.request.request_id, r.request.label.clone(), format!("interrupted {} times; giving up", r.attempts)));
                 requests.remove_request(&r.path)?;
             }
             Ok(r) => queue.push(r),
@@ -301,7 +300,8 @@ async fn handle(myself: ActorRef<LearnerMsg>, msg: LearnerMsg, st: &mut LearnerS
             LearnerMsg::Teach(robot, req, reply) => {
                 let id = req.request_id;
                 let pending = st.queue.len() + usize::from(st.running.is_some());
-                let same = |j: &StoredRequest| j.request.request_id == id && st.robot_of(j) == robot.as_str();
+                let first = st.robots[0].robot.as_str();
+                let same = |j: &StoredRequest| j.request.request_id == id && j.robot_or(first) == robot.as_str();
                 let running = st.running.as_ref().is_some_and(|(r, i)| *i == id && r == robot.as_str());
                 let verdict = if st.queue.iter().any(same) || running {
                     Err(format!("request {id} is already queued"))

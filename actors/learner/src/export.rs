@@ -105,6 +105,11 @@ impl ClassExport {
         r.dedup();
         r.join(", ")
     }
+
+    /// What the person said in each lesson that has words, oldest first, fitted to the wire.
+    pub fn words(&self) -> String {
+        hri_protocol::lesson_words(self.lessons.iter().map(|l| l.words.as_str()))
+    }
 }
 
 #[cfg(test)]

@@ -613,8 +613,7 @@ impl Learner {
         };
         let crops = e.lessons.iter().map(|l| l.crops).sum();
         // The words of the exporting installation's lessons travel with the class.
-        let words = hri_protocol::validate::fit_text(&e.lessons.iter().map(|l| l.words.as_str()).filter(|w| !w.is_empty()).collect::<Vec<_>>().join(" / "));
-        let origin = Origin { crops, words, thumbnails, imported_from: Some(e.robots()) };
+        let origin = Origin { crops, words: e.words(), thumbnails, imported_from: Some(e.robots()) };
         let scene = SceneSamples::empty(feats.dim);
         self.train(request_id, &e.label, None, &feats, &scene, origin, progress)
     }

@@ -199,6 +199,13 @@ pub struct StoredRequest {
 }
 
 /// Request file before robots were named (magic, attempts, envelope, checksum).
+impl StoredRequest {
+    /// The robot that sent it; `first` for a file from before requests named their robot.
+    pub fn robot_or<'a>(&'a self, first: &'a str) -> &'a str {
+        self.robot.as_deref().unwrap_or(first)
+    }
+}
+
 const REQ_MAGIC_V1: &[u8; 8] = b"HRIREQ01";
 /// Magic, attempts, robot id length (u8) and bytes, envelope, checksum.
 const REQ_MAGIC: &[u8; 8] = b"HRIREQ02";

@@ -190,32 +190,31 @@ impl Recognizer {
         Ok(LabelReport { labels: kept, added_words, dropped })
     }
 
-    fn at_rate<'a>(&self, pcm: &'a Pcm) -> std::borrow::Cow<'a, Pcm> {
+    /// `pcm` as the decoder takes it: at the model's rate, steady noise taken out when configured.
+    fn decoder_input<'a>(&self, pcm: &'a Pcm) -> std::borrow::Cow<'a, Pcm> {
         let rate = self.cfg.decoder.sample_rate;
-        if pcm.sample_rate == rate {
-            std::borrow::Cow::Borrowed(pcm)
-        } else {
-            std::borrow::Cow::Owned(resample(pcm, rate))
+        let pcm = if pcm.sample_rate == rate { std::borrow::Cow::Borrowed(pcm) } else { std::borrow::Cow::Owned(resample(pcm, rate)) };
+        if !self.cfg.denoise.enabled {
+            return pcm;
         }
+        std::borrow::Cow::Owned(Pcm { sample_rate: rate, samples: denoise(&pcm.samples, rate, &self.cfg.denoise) })
     }
 
-    /// The raw best path for `pcm` (resampled to the model's rate).
+    /// The raw best path for `pcm` (resampled to the model's rate, denoised when configured).
     pub fn hypothesis(&mut self, pcm: &Pcm) -> Result<Option<Hypothesis>, SpeechError> {
-        let pcm = self.at_rate(pcm);
-        let samples = denoise(&pcm.samples, pcm.sample_rate, &self.cfg.denoise);
-        self.decoder.decode(&samples)
+        let pcm = self.decoder_input(pcm);
+        self.decoder.decode(&pcm.samples)
     }
 
     /// Recognises one utterance.
     pub fn recognize(&mut self, pcm: &Pcm) -> Result<Recognition, SpeechError> {
-        let pcm = self.at_rate(pcm);
-        let samples = denoise(&pcm.samples, pcm.sample_rate, &self.cfg.denoise);
-        let voiced = voiced_frames(&samples, pcm.sample_rate);
+        let pcm = self.decoder_input(pcm);
+        let voiced = voiced_frames(&pcm.samples, pcm.sample_rate);
         // Nothing above -55 dBFS is no speech: the decoder would still find its likeliest path.
         if !voiced.contains(&true) {
             return Ok(Recognition::NoMatch);
         }
-        let Some(h) = self.decoder.decode(&samples)? else { return Ok(Recognition::NoMatch) };
+        let Some(h) = self.decoder.decode(&pcm.samples)? else { return Ok(Recognition::NoMatch) };
         let coverage = word_coverage(&voiced, &h);
         let confidence = h.confidence.min(if coverage < self.cfg.min_coverage { coverage } else { 1.0 });
         if confidence < self.cfg.min_confidence || coverage < self.cfg.min_coverage {
@@ -223,7 +222,7 @@ impl Recognizer {
         }
         let intent = parse(&h.text);
         let margin = match runner_up_jsgf(&self.labels, &intent).filter(|_| self.cfg.runner_up) {
-            Some(g) => self.decoder.best_path(&g, &samples)?.map(|(_, score)| margin(h.score, score, h.frames)),
+            Some(g) => self.decoder.best_path(&g, &pcm.samples)?.map(|(_, score)| margin(h.score, score, h.frames)),
             None => None,
         };
         Ok(Recognition::Heard { intent, text: h.text, confidence, margin })
