@@ -193,14 +193,17 @@ fn a_backend_fault_fails_the_motion() {
         .any(|(_, e)| matches!(e, ArmEvent::Fault { reason } if reason.contains("heartbeat"))));
 }
 
-#[test]
-fn the_thread_runs_a_motion_and_publishes_states() {
+/// A simulated arm 0.3 rad from home on joint 1, and the plan that takes it home.
+fn arm_near_home() -> (SimArm, Plan) {
     let mut near = WamModel::home();
     near[0] = 0.3;
-    let plan = Planner::default()
-        .plan(&Motion::Home, &near)
-        .expect("home plan");
-    let arm = SimArm::new(near, SimArmConfig::default());
+    let plan = Planner::default().plan(&Motion::Home, &near).expect("home plan");
+    (SimArm::new(near, SimArmConfig::default()), plan)
+}
+
+#[test]
+fn the_thread_runs_a_motion_and_publishes_states() {
+    let (arm, plan) = arm_near_home();
     let (handle, out) = spawn(arm, WamModel::wam7(), ControlConfig::default()).expect("spawn");
     handle.execute(11, plan).expect("execute");
     let deadline = Instant::now() + Duration::from_secs(30);
@@ -236,12 +239,7 @@ fn the_thread_runs_a_motion_and_publishes_states() {
 
 #[test]
 fn a_motion_sent_before_a_stop_never_survives_it() {
-    let mut near = WamModel::home();
-    near[0] = 0.3;
-    let plan = Planner::default()
-        .plan(&Motion::Home, &near)
-        .expect("home plan");
-    let arm = SimArm::new(near, SimArmConfig::default());
+    let (arm, plan) = arm_near_home();
     let config = ControlConfig {
         realtime_priority: None,
         ..ControlConfig::default()
