@@ -4,7 +4,7 @@
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
-use serde::Deserialize;
+use hri_coco::{Annotation, Category, CocoDataset, Image};
 
 use crate::boxes::BBox;
 use crate::checkpoint::{ClassEntry, Fnv64};
@@ -13,36 +13,6 @@ use crate::image::RgbImage;
 
 /// Annotation file names tried in order.
 pub const ANNOTATION_FILES: [&str; 2] = ["annotations.json", "instances.json"];
-
-#[derive(Debug, Deserialize)]
-struct CocoImage {
-    id: u64,
-    file_name: String,
-    width: u32,
-    height: u32,
-}
-
-#[derive(Debug, Deserialize)]
-struct CocoAnnotation {
-    image_id: u64,
-    category_id: u32,
-    bbox: [f32; 4],
-    #[serde(default)]
-    iscrowd: u8,
-}
-
-#[derive(Debug, Deserialize)]
-struct CocoCategory {
-    id: u32,
-    name: String,
-}
-
-#[derive(Debug, Deserialize)]
-struct CocoFile {
-    images: Vec<CocoImage>,
-    annotations: Vec<CocoAnnotation>,
-    categories: Vec<CocoCategory>,
-}
 
 /// One image with its ground truth.
 #[derive(Debug, Clone, PartialEq)]
@@ -68,8 +38,9 @@ pub struct Dataset {
 }
 
 impl Dataset {
-    /// Reads and validates `dir`'s annotation file (boxes finite and inside the image,
-    /// categories and image ids known). Crowd annotations are skipped.
+    /// Reads and validates `dir`'s annotation file (hri-coco's checks, plus category ids that
+    /// fit a class id and image files inside `dir`); boxes are clipped to the image, crowd
+    /// annotations and boxes under a pixel are skipped.
     pub fn open(dir: &Path) -> Result<Self, ModelError> {
         let file = ANNOTATION_FILES
             .iter()
@@ -77,31 +48,30 @@ impl Dataset {
             .find(|p| p.is_file())
             .ok_or_else(|| ModelError::dataset(dir, format!("none of {ANNOTATION_FILES:?} found")))?;
         let bytes = std::fs::read(&file).map_err(|e| ModelError::io(&file, e))?;
-        let coco: CocoFile = serde_json::from_slice(&bytes).map_err(|e| ModelError::json(&file, e))?;
+        let text = std::str::from_utf8(&bytes).map_err(|e| ModelError::dataset(&file, format!("not UTF-8: {e}")))?;
+        let coco = CocoDataset::from_json(text, &file.display().to_string())?;
         let mut h = Fnv64::default();
         h.update(&bytes);
-        let mut cats: Vec<&CocoCategory> = coco.categories.iter().collect();
+        let mut cats: Vec<&Category> = coco.categories.iter().collect();
         cats.sort_by_key(|c| c.id);
-        let classes: Vec<ClassEntry> = cats.iter().map(|c| ClassEntry { id: c.id, name: c.name.clone() }).collect();
+        let classes = cats
+            .iter()
+            .map(|c| match u32::try_from(c.id) {
+                Ok(id) => Ok(ClassEntry { id, name: c.name.clone() }),
+                Err(_) => Err(ModelError::dataset(&file, format!("category id {} does not fit a class id", c.id))),
+            })
+            .collect::<Result<Vec<ClassEntry>, ModelError>>()?;
         if classes.is_empty() {
             return Err(ModelError::dataset(&file, "no categories"));
         }
-        let cat_index: HashMap<u32, usize> = classes.iter().enumerate().map(|(i, c)| (c.id, i)).collect();
-        if cat_index.len() != classes.len() {
-            return Err(ModelError::dataset(&file, "duplicate category ids"));
-        }
+        let cat_index: HashMap<u64, usize> = classes.iter().enumerate().map(|(i, c)| (u64::from(c.id), i)).collect();
         let mut samples: Vec<Sample> = Vec::with_capacity(coco.images.len());
         let mut img_index: HashMap<u64, usize> = HashMap::new();
         for im in &coco.images {
-            if im.width == 0 || im.height == 0 {
-                return Err(ModelError::dataset(&file, format!("image {} has zero size", im.id)));
-            }
             if im.file_name.contains("..") || Path::new(&im.file_name).is_absolute() {
                 return Err(ModelError::dataset(&file, format!("image {} file name {:?} leaves the dataset", im.id, im.file_name)));
             }
-            if img_index.insert(im.id, samples.len()).is_some() {
-                return Err(ModelError::dataset(&file, format!("duplicate image id {}", im.id)));
-            }
+            img_index.insert(im.id, samples.len());
             let direct = dir.join(&im.file_name);
             let in_images = dir.join("images").join(&im.file_name);
             let file = if !direct.is_file() && in_images.is_file() { in_images } else { direct };
@@ -113,7 +83,7 @@ impl Dataset {
             }
             let si = *img_index.get(&a.image_id).ok_or_else(|| ModelError::dataset(&file, format!("annotation for unknown image {}", a.image_id)))?;
             let ci = *cat_index.get(&a.category_id).ok_or_else(|| ModelError::dataset(&file, format!("unknown category {}", a.category_id)))?;
-            let [x, y, w, hh] = a.bbox;
+            let [x, y, w, hh] = a.bbox.map(|v| v as f32);
             let b = BBox::from_xywh(x, y, w, hh);
             b.validate().map_err(|e| ModelError::dataset(&file, format!("image {}: {e}", a.image_id)))?;
             let s = &mut samples[si];
@@ -178,22 +148,39 @@ pub type ImageEntry<'a> = (u64, &'a str, u32, u32, Vec<(BBox, usize)>);
 
 /// Writes a COCO dataset (annotations.json only; images are the caller's), for tests and tools.
 pub fn write_annotations(dir: &Path, classes: &[ClassEntry], samples: &[ImageEntry]) -> Result<PathBuf, ModelError> {
-    let mut images = Vec::new();
-    let mut anns = Vec::new();
-    let mut next = 1u64;
+    let mut coco = CocoDataset { info: None, licenses: vec![], images: vec![], annotations: vec![], categories: vec![] };
     for (id, name, w, h, objs) in samples {
-        images.push(serde_json::json!({"id": id, "file_name": name, "width": w, "height": h}));
+        coco.images.push(Image {
+            id: *id,
+            width: *w,
+            height: *h,
+            file_name: (*name).to_string(),
+            license: None,
+            flickr_url: None,
+            coco_url: None,
+            date_captured: None,
+        });
         for (b, c) in objs {
             let cat = classes.get(*c).ok_or_else(|| ModelError::dataset(dir, format!("class index {c} out of range")))?;
-            anns.push(serde_json::json!({"id": next, "image_id": id, "category_id": cat.id, "bbox": b.to_xywh(), "area": b.area(), "iscrowd": 0}));
-            next += 1;
+            coco.annotations.push(Annotation {
+                id: coco.annotations.len() as u64 + 1,
+                image_id: *id,
+                category_id: u64::from(cat.id),
+                segmentation: None,
+                area: f64::from(b.area()),
+                bbox: b.to_xywh().map(f64::from),
+                iscrowd: 0,
+                keypoints: None,
+                num_keypoints: None,
+            });
         }
     }
-    let cats: Vec<_> = classes.iter().map(|c| serde_json::json!({"id": c.id, "name": c.name, "supercategory": "object"})).collect();
-    let doc = serde_json::json!({"images": images, "annotations": anns, "categories": cats});
+    coco.categories = classes
+        .iter()
+        .map(|c| Category { id: u64::from(c.id), name: c.name.clone(), supercategory: "object".into(), keypoints: None, skeleton: None })
+        .collect();
     let path = dir.join(ANNOTATION_FILES[0]);
-    let text = serde_json::to_string(&doc).map_err(|e| ModelError::json(&path, e))?;
-    std::fs::write(&path, text).map_err(|e| ModelError::io(&path, e))?;
+    coco.write(&path)?;
     Ok(path)
 }
 

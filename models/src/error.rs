@@ -26,6 +26,9 @@ pub enum ModelError {
     /// A dataset directory is unreadable or its annotations are inconsistent.
     #[error("dataset {path}: {reason}")]
     Dataset { path: PathBuf, reason: String },
+    /// A COCO annotation or results file is unreadable, not COCO, or inconsistent.
+    #[error(transparent)]
+    Coco(#[from] hri_coco::CocoError),
     /// Reading or writing a file failed.
     #[error("io {path}: {source}")]
     Io { path: PathBuf, source: std::io::Error },

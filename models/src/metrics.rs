@@ -5,6 +5,7 @@
 
 use std::path::Path;
 
+use hri_coco::DetectionResult;
 use serde::{Deserialize, Serialize};
 
 use crate::boxes::{iou, BBox};
@@ -160,28 +161,22 @@ pub struct EvalReport {
     pub ms_p90: f64,
 }
 
-/// One entry of a COCO results file.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct CocoResult {
-    pub image_id: u64,
-    pub category_id: u32,
-    /// [x, y, width, height] in image pixels.
-    pub bbox: [f32; 4],
-    pub score: f32,
-}
-
 /// COCO results entries for one image's detections.
-pub fn coco_results(image_id: u64, detections: &[Detection], classes: &[ClassEntry]) -> Vec<CocoResult> {
+pub fn coco_results(image_id: u64, detections: &[Detection], classes: &[ClassEntry]) -> Vec<DetectionResult> {
     detections
         .iter()
         .filter_map(|d| {
-            classes.get(d.class).map(|c| CocoResult { image_id, category_id: c.id, bbox: d.bbox.to_xywh(), score: d.score })
+            classes.get(d.class).map(|c| DetectionResult {
+                image_id,
+                category_id: u64::from(c.id),
+                bbox: d.bbox.to_xywh().map(f64::from),
+                score: f64::from(d.score),
+            })
         })
         .collect()
 }
 
 /// Writes a COCO results JSON array.
-pub fn write_coco_results(path: &Path, results: &[CocoResult]) -> Result<(), ModelError> {
-    let text = serde_json::to_string(results).map_err(|e| ModelError::json(path, e))?;
-    std::fs::write(path, text).map_err(|e| ModelError::io(path, e))
+pub fn write_coco_results(path: &Path, results: &[DetectionResult]) -> Result<(), ModelError> {
+    Ok(hri_coco::write_results(path, results)?)
 }

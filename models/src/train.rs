@@ -287,7 +287,7 @@ pub fn evaluate_prepared(
     net: &DetectorNet,
     classes: &[ClassEntry],
     samples: &[PreparedSample],
-    results: Option<&mut Vec<metrics::CocoResult>>,
+    results: Option<&mut Vec<hri_coco::DetectionResult>>,
 ) -> Result<EvalReport, ModelError> {
     evaluate_prepared_with(net, classes, samples, results, net.cfg.detect)
 }
@@ -297,7 +297,7 @@ pub fn evaluate_prepared_with(
     net: &DetectorNet,
     classes: &[ClassEntry],
     samples: &[PreparedSample],
-    results: Option<&mut Vec<metrics::CocoResult>>,
+    results: Option<&mut Vec<hri_coco::DetectionResult>>,
     options: crate::config::DetectOptions,
 ) -> Result<EvalReport, ModelError> {
     evaluate_prepared_mode(net, classes, samples, results, options, false)
@@ -310,7 +310,7 @@ pub fn evaluate_prepared_mode(
     net: &DetectorNet,
     classes: &[ClassEntry],
     samples: &[PreparedSample],
-    mut results: Option<&mut Vec<metrics::CocoResult>>,
+    mut results: Option<&mut Vec<hri_coco::DetectionResult>>,
     options: crate::config::DetectOptions,
     per_class: bool,
 ) -> Result<EvalReport, ModelError> {

@@ -197,11 +197,11 @@ fn coco_dataset_trains_and_evaluates_through_the_cli() -> Result<(), ModelError>
     assert_eq!(rep.images, 6);
     assert!(root.join("eval/detections_coco.json").is_file() && root.join("eval/eval_report.json").is_file());
     let text = std::fs::read_to_string(root.join("eval/detections_coco.json")).map_err(|e| ModelError::Io { path: root.into(), source: e })?;
-    let v: Vec<hri_models::metrics::CocoResult> = serde_json::from_str(&text).map_err(|e| ModelError::Json { path: root.into(), source: e })?;
+    let v: Vec<hri_coco::DetectionResult> = serde_json::from_str(&text).map_err(|e| ModelError::Json { path: root.into(), source: e })?;
     assert!(v.iter().all(|d| d.category_id == 1 || d.category_id == 2));
     // A malformed annotation file is a typed error.
     std::fs::write(root.join("annotations.json"), b"{\"images\": 3}").map_err(|e| ModelError::Io { path: root.into(), source: e })?;
-    assert!(matches!(Dataset::open(root), Err(ModelError::Json { .. })));
+    assert!(matches!(Dataset::open(root), Err(ModelError::Coco(hri_coco::CocoError::Invalid { .. }))));
     Ok(())
 }
 

@@ -4,7 +4,7 @@
 
 use crate::camera::{helix_views, look_at, Camera, Intrinsics};
 use crate::catalog::{self, ClassInfo};
-use crate::coco::{self, CocoDataset, Rle, Segmentation};
+use hri_coco::{self as coco, CocoDataset, Rle, Segmentation};
 use crate::image_io;
 use crate::render::{Frame, Renderer};
 use crate::world::{ClassSet, World, WorldConfig};

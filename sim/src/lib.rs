@@ -9,7 +9,6 @@
 pub mod camera;
 pub mod catalog;
 pub mod cli;
-pub mod coco;
 pub mod dataset;
 pub mod geometry;
 pub mod image_io;
@@ -65,11 +64,6 @@ pub enum SimError {
     #[error(transparent)]
     Scenario(#[from] ScenarioError),
     /// A COCO file is malformed or inconsistent.
-    #[error("COCO dataset {path}: {reason}")]
-    Coco {
-        /// File read.
-        path: String,
-        /// What is wrong.
-        reason: String,
-    },
+    #[error(transparent)]
+    Coco(#[from] hri_coco::CocoError),
 }

@@ -2,7 +2,7 @@
 //! COCO round trip, helix views.
 
 use hri_sim::camera::{helix_views, Camera, Intrinsics};
-use hri_sim::coco::{CocoDataset, Segmentation};
+use hri_coco::{CocoDataset, Segmentation};
 use hri_sim::dataset::{self, DatasetConfig, Views};
 use hri_sim::render::{Frame, Renderer};
 use hri_sim::world::{ClassSet, World, WorldConfig};

@@ -1,11 +1,33 @@
 //! COCO object-detection format (<https://cocodataset.org/#format-data>): types, a reader that
 //! loads official COCO annotation files (instances and person keypoints, polygon and RLE
-//! segmentations) with validation, a writer, and RLE mask coding.
+//! segmentations) with validation, a writer, detection results files, and RLE mask coding.
+//! The one COCO schema of the workspace: the simulator writes it, the models crate reads it.
 
-use crate::SimError;
 use serde::{Deserialize, Serialize};
 use std::collections::{HashMap, HashSet};
-use std::path::Path;
+use std::path::{Path, PathBuf};
+
+/// Why a COCO file cannot be used.
+#[derive(Debug, thiserror::Error)]
+pub enum CocoError {
+    /// The file cannot be read or written.
+    #[error("COCO file {path}: {source}")]
+    Io {
+        /// File read or written.
+        path: PathBuf,
+        /// Cause.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The text is not COCO, or its ids and boxes are inconsistent.
+    #[error("COCO dataset {origin}: {reason}")]
+    Invalid {
+        /// File (or other origin) read.
+        origin: String,
+        /// What is wrong.
+        reason: String,
+    },
+}
 
 /// A whole annotation file.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -162,32 +184,32 @@ pub struct Category {
     pub skeleton: Option<Vec<[u32; 2]>>,
 }
 
-fn coco_err(path: &str, reason: impl Into<String>) -> SimError {
-    SimError::Coco { path: path.to_string(), reason: reason.into() }
+fn coco_err(origin: &str, reason: impl Into<String>) -> CocoError {
+    CocoError::Invalid { origin: origin.to_string(), reason: reason.into() }
 }
 
 impl CocoDataset {
     /// Parses and validates COCO JSON; `origin` names the source in errors.
-    pub fn from_json(json: &str, origin: &str) -> Result<Self, SimError> {
+    pub fn from_json(json: &str, origin: &str) -> Result<Self, CocoError> {
         let ds: CocoDataset = serde_json::from_str(json).map_err(|e| coco_err(origin, e.to_string()))?;
         ds.validate(origin)?;
         Ok(ds)
     }
 
     /// Reads and validates a COCO annotation file.
-    pub fn read(path: &Path) -> Result<Self, SimError> {
-        let text = std::fs::read_to_string(path).map_err(|source| SimError::Io { path: path.to_path_buf(), source })?;
+    pub fn read(path: &Path) -> Result<Self, CocoError> {
+        let text = std::fs::read_to_string(path).map_err(|source| CocoError::Io { path: path.to_path_buf(), source })?;
         Self::from_json(&text, &path.display().to_string())
     }
 
     /// Writes compact JSON (field order fixed, so equal datasets give equal bytes).
-    pub fn write(&self, path: &Path) -> Result<(), SimError> {
+    pub fn write(&self, path: &Path) -> Result<(), CocoError> {
         let json = serde_json::to_vec(self).map_err(|e| coco_err(&path.display().to_string(), e.to_string()))?;
-        std::fs::write(path, json).map_err(|source| SimError::Io { path: path.to_path_buf(), source })
+        std::fs::write(path, json).map_err(|source| CocoError::Io { path: path.to_path_buf(), source })
     }
 
     /// Checks ids are unique and referenced ids exist, and boxes are finite and non-negative.
-    pub fn validate(&self, origin: &str) -> Result<(), SimError> {
+    pub fn validate(&self, origin: &str) -> Result<(), CocoError> {
         let mut images = HashMap::new();
         for im in &self.images {
             if images.insert(im.id, im).is_some() {
@@ -241,6 +263,25 @@ impl CocoDataset {
     pub fn category_name(&self, id: u64) -> Option<&str> {
         self.categories.iter().find(|c| c.id == id).map(|c| c.name.as_str())
     }
+}
+
+/// One entry of a COCO detection results file (what `pycocotools`' `loadRes` reads).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DetectionResult {
+    /// Image id in the annotation file.
+    pub image_id: u64,
+    /// Category id in the annotation file.
+    pub category_id: u64,
+    /// `[x, y, width, height]` in image pixels.
+    pub bbox: [f64; 4],
+    /// Detector score.
+    pub score: f64,
+}
+
+/// Writes a detection results file (a JSON array of [`DetectionResult`]).
+pub fn write_results(path: &Path, results: &[DetectionResult]) -> Result<(), CocoError> {
+    let json = serde_json::to_vec(results).map_err(|e| coco_err(&path.display().to_string(), e.to_string()))?;
+    std::fs::write(path, json).map_err(|source| CocoError::Io { path: path.to_path_buf(), source })
 }
 
 impl Rle {
