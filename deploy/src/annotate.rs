@@ -70,8 +70,8 @@ pub fn write(path: &Path, frame: &CameraFrame, dets: &Detections) -> Result<(), 
     };
     for d in &dets.detections {
         let c = colour(d.label_id);
-        let (x0, y0) = (d.bbox.x.round() as i64, d.bbox.y.round() as i64);
-        let (x1, y1) = ((d.bbox.x + d.bbox.w).round() as i64, (d.bbox.y + d.bbox.h).round() as i64);
+        let (x0, y0) = (d.bbox.x1.round() as i64, d.bbox.y1.round() as i64);
+        let (x1, y1) = (d.bbox.x2.round() as i64, d.bbox.y2.round() as i64);
         for t in 0..2 {
             for x in x0..=x1 {
                 put(x, y0 + t, c);

@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 use anyhow::{bail, Context, Result};
 use hri_bus::supervisor::{RestartPolicy, SupervisorHandle};
 use hri_bus::{config, Bus};
-use hri_protocol::{keys, BBox, CameraFrame, CameraId, CollectPhase, Detections, LearnPhase, RobotId, UtteranceSource};
+use hri_protocol::{keys, CameraFrame, CameraId, CollectPhase, Detections, LearnPhase, RobotId, UtteranceSource};
 use hri_sim::Outcome;
 use serde::Serialize;
 
@@ -102,7 +102,7 @@ fn score_final(world: &hri_sim::SimWorld, frame: &CameraFrame, dets: &Detections
         .iter()
         .map(|o| Truth {
             class: o.class_name.clone(),
-            bbox: BBox { x: o.bbox[0] as f32, y: o.bbox[1] as f32, w: o.bbox[2] as f32, h: o.bbox[3] as f32 },
+            bbox: o.bbox.to_f32(),
             known: known.contains(&o.class_name),
             taught: known.contains(&o.class_name) && !shipped.contains(&o.class_name),
         })

@@ -127,15 +127,11 @@ pub(crate) fn random_table(seed: u64, k: usize) -> Result<EvalTable> {
     }
 }
 
-fn protocol_box(b: &[f64; 4]) -> BBox {
-    BBox { x: b[0] as f32, y: b[1] as f32, w: b[2] as f32, h: b[3] as f32 }
-}
-
 /// The fixed camera's frame of `world` and its objects.
 pub(crate) fn kinect_view(renderer: &Renderer, world: &World, frame_id: u64) -> (CameraFrame, Vec<(u32, String, BBox)>) {
     let cam = Camera::fixed(Intrinsics::square(400));
     let f = renderer.render(world, &cam);
-    let objects = f.objects.iter().map(|o| (o.instance_id, o.class_name.clone(), protocol_box(&o.bbox))).collect();
+    let objects = f.objects.iter().map(|o| (o.instance_id, o.class_name.clone(), o.bbox.to_f32())).collect();
     (to_camera_frame(CameraId::Kinect, frame_id, 0, &cam, &f.image), objects)
 }
 
@@ -164,22 +160,22 @@ fn teach_request(
         let f = renderer.render(world, &cam);
         let Some(o) = f.objects.iter().find(|o| o.instance_id == id) else { continue };
         let frame = to_camera_frame(CameraId::EyeInHand, j as u64 + 1, 0, &cam, &f.image);
-        if let Some(c) = fixed_crop(&frame, &hri_vision::Rect::from_bbox(&protocol_box(&o.bbox)), dcfg.crop_context, dcfg.crop_size) {
+        if let Some(c) = fixed_crop(&frame, &o.bbox, dcfg.crop_context, dcfg.crop_size) {
             crops.push(c);
         }
     }
     let (mut scene, mut scene_proposals) = (None, Vec::new());
     if let Some((_, _, bbox)) = objects.iter().find(|(i, _, _)| *i == id) {
-        let rect = hri_vision::Rect::from_bbox(bbox);
+        let rect = bbox.to_f64();
         let side = (rect.width().max(rect.height()) * (1.0 + dcfg.crop_context)).round().clamp(8.0, f64::from(MAX_CROP_SIDE));
         crops.extend(fixed_crop(kinect, &rect, dcfg.crop_context, side as u32));
         let (w, h) = (f64::from(kinect.intrinsics.width), f64::from(kinect.intrinsics.height));
-        if let Some(mut window) = hri_vision::crop(kinect, &hri_vision::Rect::from_center(w / 2.0, h / 2.0, w, h)) {
+        if let Some(mut window) = hri_vision::crop(kinect, &BBox::from_center(w / 2.0, h / 2.0, w, h)) {
             let s = f64::from(window.width) / w;
-            window.object = Some(BBox { x: (rect.x0 * s) as f32, y: (rect.y0 * s) as f32, w: (rect.width() * s) as f32, h: (rect.height() * s) as f32 });
+            window.object = Some(rect.scale(s, s).to_f32());
             let dp = &dcfg.depth_proposals;
             if dp.propose {
-                let blobs: Vec<hri_vision::Rect> = hri_vision::table_blobs(&kinect.intrinsics, &kinect.pose, &kinect.depth_mm, &dp.blobs).into_iter().map(|b| b.rect).collect();
+                let blobs: Vec<BBox<f64>> = hri_vision::table_blobs(&kinect.intrinsics, &kinect.pose, &kinect.depth_mm, &dp.blobs).into_iter().map(|b| b.rect).collect();
                 scene_proposals = proposals_in_window(&blobs, &window);
             }
             scene = Some(window);
@@ -408,7 +404,7 @@ pub fn run(args: &TableEvalArgs) -> Result<()> {
     let step_misses = rows.iter().flat_map(|r| r.misses.iter().map(move |m| (r.table, r.step.to_string(), m)));
     for (table, step, m) in step_misses.chain(later_misses.iter().map(|(t, s, m)| (*t, s.to_string(), m))) {
         let (label, score, iou) = m.nearest.as_ref().map(|(l, s, v)| (l.as_str(), format!("{s:.3}"), format!("{v:.3}"))).unwrap_or(("", String::new(), String::new()));
-        miss_csv.push_str(&format!("{table},{step},{},{},{:.0},{:.0},{label},{score},{iou}\n", m.class, m.taught, m.bbox.w, m.bbox.h));
+        miss_csv.push_str(&format!("{table},{step},{},{},{:.0},{:.0},{label},{score},{iou}\n", m.class, m.taught, m.bbox.width(), m.bbox.height()));
     }
     std::fs::write(&misses_path, miss_csv).with_context(|| format!("writing {}", misses_path.display()))?;
 

@@ -197,11 +197,11 @@ mod tests {
     }
 
     fn det(label: &str, score: f32, x: f32) -> Detection {
-        Detection { bbox: BBox { x, y: 10.0, w: 20.0, h: 20.0 }, label_id: 1, label: label.into(), score, objectness: 1.0, centroid: None }
+        Detection { bbox: BBox::from_xywh(x, 10.0, 20.0, 20.0), label_id: 1, label: label.into(), score, objectness: 1.0, centroid: None }
     }
 
     fn truth(class: &str, x: f32, known: bool, taught: bool) -> Truth {
-        Truth { class: class.into(), bbox: BBox { x, y: 10.0, w: 20.0, h: 20.0 }, known, taught }
+        Truth { class: class.into(), bbox: BBox::from_xywh(x, 10.0, 20.0, 20.0), known, taught }
     }
 
     #[test]
@@ -215,13 +215,13 @@ mod tests {
             det("multimeter", 0.8, 201.0),  // on an object not taught
             det("cup", 0.7, 500.0),         // on nothing
             det(UNKNOWN_OBJECT, 0.3, 300.0), // a depth blob on the book: not labelled
-            Detection { bbox: BBox { x: 2.0, y: 12.0, w: 8.0, h: 8.0 }, ..det("cup", 0.2, 0.0) }, // a part of the cup: a duplicate
+            Detection { bbox: BBox::from_xywh(2.0, 12.0, 8.0, 8.0), ..det("cup", 0.2, 0.0) }, // a part of the cup: a duplicate
         ];
         let s = score(&d, &t);
         let want = Score { objects: 4, labelled: 7, correct: 2, known: 3, found: 2, duplicates: 3, on_untaught: 1, mislabelled: 1, on_nothing: 1, base: 2, base_found: 1, taught: 1, taught_top1: 0 };
         assert_eq!(s, want);
         assert!((s.precision() - 2.0 / 7.0).abs() < 1e-9 && (s.recall() - 2.0 / 3.0).abs() < 1e-9);
-        let lone_part = score(&[Detection { bbox: BBox { x: 2.0, y: 12.0, w: 8.0, h: 8.0 }, ..det("cup", 0.9, 0.0) }], &t[..1]);
+        let lone_part = score(&[Detection { bbox: BBox::from_xywh(2.0, 12.0, 8.0, 8.0), ..det("cup", 0.9, 0.0) }], &t[..1]);
         assert_eq!((lone_part.labelled, lone_part.correct, lone_part.found), (1, 0, 0), "a part alone finds nothing");
         assert!(score(&[], &[]).precision().is_nan());
         // The book is found only by an unlabelled blob: missed, nearest box the blob.

@@ -1,7 +1,6 @@
-//! Axis-aligned boxes, IoU, the Faster R-CNN box coding (center offsets and log-scale
+//! The Faster R-CNN box coding (center offsets and log-scale
 //! deltas relative to an anchor or proposal) and greedy non-maximum suppression.
 
-use serde::{Deserialize, Serialize};
 use tch::Tensor;
 
 use crate::error::ModelError;
@@ -9,89 +8,11 @@ use crate::error::ModelError;
 /// Largest log-scale delta accepted when decoding, so a wild regression cannot overflow `exp`.
 pub const MAX_LOG_DELTA: f32 = 4.135_166_6; // ln(1000 / 16)
 
-/// A box in pixel coordinates, corners (x1, y1) top-left and (x2, y2) bottom-right.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct BBox {
-    pub x1: f32,
-    pub y1: f32,
-    pub x2: f32,
-    pub y2: f32,
-}
+pub use hri_protocol::BBox;
 
-impl BBox {
-    pub fn new(x1: f32, y1: f32, x2: f32, y2: f32) -> Self {
-        BBox { x1, y1, x2, y2 }
-    }
-
-    /// From COCO's `[x, y, width, height]`.
-    pub fn from_xywh(x: f32, y: f32, w: f32, h: f32) -> Self {
-        BBox { x1: x, y1: y, x2: x + w, y2: y + h }
-    }
-
-    /// As COCO's `[x, y, width, height]`.
-    pub fn to_xywh(&self) -> [f32; 4] {
-        [self.x1, self.y1, self.width(), self.height()]
-    }
-
-    pub fn width(&self) -> f32 {
-        (self.x2 - self.x1).max(0.0)
-    }
-
-    pub fn height(&self) -> f32 {
-        (self.y2 - self.y1).max(0.0)
-    }
-
-    pub fn area(&self) -> f32 {
-        self.width() * self.height()
-    }
-
-    pub fn center(&self) -> (f32, f32) {
-        (0.5 * (self.x1 + self.x2), 0.5 * (self.y1 + self.y2))
-    }
-
-    /// Rejects non-finite coordinates and inverted corners.
-    pub fn validate(&self) -> Result<(), ModelError> {
-        let c = [self.x1, self.y1, self.x2, self.y2];
-        if c.iter().any(|v| !v.is_finite()) {
-            return Err(ModelError::InvalidBox(format!("non-finite coordinates {c:?}")));
-        }
-        if self.x2 < self.x1 || self.y2 < self.y1 {
-            return Err(ModelError::InvalidBox(format!("inverted corners {c:?}")));
-        }
-        Ok(())
-    }
-
-    /// Clipped to `[0, width] x [0, height]`.
-    pub fn clip(&self, width: f32, height: f32) -> BBox {
-        BBox {
-            x1: self.x1.clamp(0.0, width),
-            y1: self.y1.clamp(0.0, height),
-            x2: self.x2.clamp(0.0, width),
-            y2: self.y2.clamp(0.0, height),
-        }
-    }
-
-    /// Scaled by `sx` horizontally and `sy` vertically (image resizing).
-    pub fn scale(&self, sx: f32, sy: f32) -> BBox {
-        BBox { x1: self.x1 * sx, y1: self.y1 * sy, x2: self.x2 * sx, y2: self.y2 * sy }
-    }
-
-    pub fn as_array(&self) -> [f32; 4] {
-        [self.x1, self.y1, self.x2, self.y2]
-    }
-}
-
-/// Intersection over union; 0 when both boxes are empty.
-pub fn iou(a: &BBox, b: &BBox) -> f32 {
-    let iw = (a.x2.min(b.x2) - a.x1.max(b.x1)).max(0.0);
-    let ih = (a.y2.min(b.y2) - a.y1.max(b.y1)).max(0.0);
-    let inter = iw * ih;
-    let union = a.area() + b.area() - inter;
-    if union <= 0.0 {
-        0.0
-    } else {
-        inter / union
-    }
+/// Rejects non-finite or out-of-range coordinates and inverted corners.
+pub fn check(b: &BBox) -> Result<(), ModelError> {
+    hri_protocol::Validate::validate(b).map_err(|e| ModelError::InvalidBox(format!("{e} in {:?}", b.as_array())))
 }
 
 /// Regression target that takes `reference` to `target`: (dx, dy, dw, dh) with
@@ -155,7 +76,7 @@ pub fn nms(boxes: &[BBox], scores: &[f32], iou_threshold: f32, max_keep: usize) 
         keep.push(i);
         let bi = &boxes[i];
         for &j in &order[pos + 1..] {
-            if !suppressed[j] && iou(bi, &boxes[j]) > iou_threshold {
+            if !suppressed[j] && bi.iou(&boxes[j]) > iou_threshold {
                 suppressed[j] = true;
             }
         }
@@ -180,18 +101,9 @@ mod tests {
     use super::*;
 
     #[test]
-    fn iou_of_known_boxes() {
-        let a = BBox::new(0.0, 0.0, 10.0, 10.0);
-        let b = BBox::new(5.0, 0.0, 15.0, 10.0);
-        assert!((iou(&a, &b) - 50.0 / 150.0).abs() < 1e-6);
-        assert_eq!(iou(&a, &BBox::new(20.0, 20.0, 30.0, 30.0)), 0.0);
-        assert!((iou(&a, &a) - 1.0).abs() < 1e-6);
-    }
-
-    #[test]
-    fn validate_rejects_nan_and_inverted() {
-        assert!(BBox::new(f32::NAN, 0.0, 1.0, 1.0).validate().is_err());
-        assert!(BBox::new(5.0, 0.0, 1.0, 1.0).validate().is_err());
-        assert!(BBox::new(0.0, 0.0, 1.0, 1.0).validate().is_ok());
+    fn check_rejects_nan_and_inverted() {
+        assert!(check(&BBox::new(f32::NAN, 0.0, 1.0, 1.0)).is_err());
+        assert!(check(&BBox::new(5.0, 0.0, 1.0, 1.0)).is_err());
+        assert!(check(&BBox::new(0.0, 0.0, 1.0, 1.0)).is_ok());
     }
 }

@@ -85,7 +85,7 @@ impl Dataset {
             let ci = *cat_index.get(&a.category_id).ok_or_else(|| ModelError::dataset(&file, format!("unknown category {}", a.category_id)))?;
             let [x, y, w, hh] = a.bbox.map(|v| v as f32);
             let b = BBox::from_xywh(x, y, w, hh);
-            b.validate().map_err(|e| ModelError::dataset(&file, format!("image {}: {e}", a.image_id)))?;
+            crate::boxes::check(&b).map_err(|e| ModelError::dataset(&file, format!("image {}: {e}", a.image_id)))?;
             let s = &mut samples[si];
             let b = b.clip(s.width as f32, s.height as f32);
             if b.width() < 1.0 || b.height() < 1.0 {

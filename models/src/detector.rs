@@ -151,7 +151,7 @@ impl Detector {
     /// with its probability, objectness), whatever the threshold.
     pub fn detect_with_extra_boxes(&self, image: &RgbImage, extra: &[BBox]) -> Result<(Vec<Detection>, Vec<Detection>), ModelError> {
         for b in extra {
-            b.validate()?;
+            boxes::check(b)?;
         }
         let (x, sx, sy) = prepare(image, self.net.cfg.image_size, self.net.device())?;
         let scaled: Vec<BBox> = extra.iter().map(|b| b.scale(1.0 / sx, 1.0 / sy)).collect();
@@ -181,7 +181,7 @@ impl Detector {
 
     fn region_outputs(&self, image: &RgbImage, boxes: &[BBox]) -> Result<(Tensor, Tensor), ModelError> {
         for b in boxes {
-            b.validate()?;
+            boxes::check(b)?;
         }
         let (x, sx, sy) = prepare(image, self.net.cfg.image_size, self.net.device())?;
         let scaled: Vec<BBox> = boxes.iter().map(|b| b.scale(1.0 / sx, 1.0 / sy)).collect();

@@ -8,7 +8,7 @@ use tch::nn::Path;
 use tch::{Kind, Tensor};
 
 use crate::anchors;
-use crate::boxes::{self, iou, BBox};
+use crate::boxes::{self, BBox};
 use crate::config::{ModelConfig, SamplingConfig, FEATURE_STRIDE};
 use crate::error::ModelError;
 use crate::layers::{Conv, PAPER_INIT};
@@ -156,7 +156,7 @@ fn best_match(boxes: &[BBox], gts: &[BBox]) -> Vec<(f32, usize)> {
         .iter()
         .map(|b| {
             gts.iter().enumerate().fold((0.0f32, 0usize), |acc, (j, g)| {
-                let v = iou(b, g);
+                let v = b.iou(g);
                 if v > acc.0 {
                     (v, j)
                 } else {
@@ -179,10 +179,10 @@ pub fn sample_anchors(anchors: &[BBox], gts: &[BBox], cfg: &SamplingConfig, rng:
         }
     }
     for g in gts {
-        let best = anchors.iter().map(|a| iou(a, g)).fold(0.0f32, f32::max);
+        let best = anchors.iter().map(|a| a.iou(g)).fold(0.0f32, f32::max);
         if best > 0.0 {
             for (i, a) in anchors.iter().enumerate() {
-                if iou(a, g) >= best - 1e-6 {
+                if a.iou(g) >= best - 1e-6 {
                     is_pos[i] = true;
                 }
             }

@@ -8,7 +8,7 @@ use std::path::Path;
 use hri_coco::DetectionResult;
 use serde::{Deserialize, Serialize};
 
-use crate::boxes::{iou, BBox};
+use crate::boxes::BBox;
 use crate::checkpoint::ClassEntry;
 use crate::detector::Detection;
 use crate::error::ModelError;
@@ -67,7 +67,7 @@ pub fn ap_per_class(images: &[ImageResult], num_classes: usize, iou_threshold: f
                 dets.sort_by(|a, b| b.score.total_cmp(&a.score));
                 let mut used = vec![false; gts.len()];
                 for d in dets {
-                    let best = gts.iter().enumerate().map(|(j, g)| (j, iou(&d.bbox, g))).max_by(|a, b| a.1.total_cmp(&b.1));
+                    let best = gts.iter().enumerate().map(|(j, g)| (j, d.bbox.iou(g))).max_by(|a, b| a.1.total_cmp(&b.1));
                     let hit = match best {
                         Some((j, v)) if v >= iou_threshold && !used[j] => {
                             used[j] = true;
@@ -110,7 +110,7 @@ pub fn total_accuracy(images: &[ImageResult], min_score: f32) -> (f32, f32) {
                 .iter()
                 .enumerate()
                 .filter(|(j, _)| !used[*j])
-                .map(|(j, g)| (j, iou(&d.bbox, g)))
+                .map(|(j, g)| (j, d.bbox.iou(g)))
                 .max_by(|a, b| a.1.total_cmp(&b.1));
             if let Some((j, v)) = best {
                 if v > 0.5 {

@@ -3,7 +3,7 @@
 mod common;
 
 use hri_models::anchors;
-use hri_models::boxes::{self, decode, encode, iou, nms, BBox};
+use hri_models::boxes::{self, decode, encode, nms, BBox};
 use hri_models::detector::Detection;
 use hri_models::localization::{bilinear_sample, sample_anchors, sample_regions};
 use hri_models::metrics::{ap_per_class, average_precision, mean_ap, quantile, total_accuracy, ImageResult};
@@ -51,7 +51,7 @@ proptest! {
         order.sort_by(|&a, &b| scores[b].total_cmp(&scores[a]).then(a.cmp(&b)));
         let mut reference: Vec<usize> = Vec::new();
         for i in order {
-            if reference.iter().all(|&k| iou(&bs[k], &bs[i]) <= thr) {
+            if reference.iter().all(|&k| bs[k].iou(&bs[i]) <= thr) {
                 reference.push(i);
             }
         }
@@ -112,9 +112,9 @@ fn anchor_sampling_respects_iou_thresholds_and_budget() {
     let gt = vec![BBox::new(16.0, 16.0, 48.0, 48.0)];
     let s = sample_anchors(&a, &gt, &cfg, &mut ChaCha8Rng::seed_from_u64(1));
     assert!(s.num_positive >= 1 && s.indices.len() <= cfg.anchors_per_image);
-    let best = a.iter().map(|b| iou(b, &gt[0])).fold(0.0f32, f32::max);
+    let best = a.iter().map(|b| b.iou(&gt[0])).fold(0.0f32, f32::max);
     for (k, &i) in s.indices.iter().enumerate() {
-        let v = iou(&a[i as usize], &gt[0]);
+        let v = a[i as usize].iou(&gt[0]);
         if k < s.num_positive {
             // Positive: above the threshold, or the ground truth's best anchor.
             assert!(v >= cfg.anchor_positive_iou || (v - best).abs() < 1e-6, "positive with IoU {v}");

@@ -238,7 +238,7 @@ fn init_from_a_checkpoint_with_a_new_anchor_set_keeps_its_proposals() -> Result<
     pb.sort_by_key(key);
     assert_eq!(pa.len(), pb.len());
     for (p, q) in pa.iter().zip(&pb) {
-        assert!(hri_models::boxes::iou(p, q) > 0.999, "{p:?} vs {q:?}");
+        assert!(p.iou(q) > 0.999, "{p:?} vs {q:?}");
     }
     // A checkpoint for another class count is refused.
     let mut wrong = DetectorNet::new(&cfg, 3, Device::Cpu)?;

@@ -5,7 +5,7 @@ use serde::{Deserialize, Serialize};
 use crate::validate::{check_name, Validate, ValidationError};
 
 /// Wire version; bumped on any incompatible change of a message type. Decoders reject others.
-pub const PROTOCOL_VERSION: u16 = 5;
+pub const PROTOCOL_VERSION: u16 = 6;
 
 /// Header and body of one message on the bus.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -4,6 +4,7 @@
 //! Actors talk only through these types; nothing else is shared between actor crates.
 
 pub mod any;
+pub mod bbox;
 pub mod codec;
 pub mod envelope;
 pub mod keys;
@@ -11,6 +12,7 @@ pub mod messages;
 pub mod signing;
 pub mod validate;
 
+pub use bbox::BBox;
 pub use codec::{decode, encode, encode_parts, CodecError, SizeClass};
 pub use envelope::{Envelope, PROTOCOL_VERSION};
 pub use keys::{ActorName, KeyError, RobotId, Service, Topic};

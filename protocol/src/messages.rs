@@ -4,6 +4,7 @@
 use nalgebra::{Isometry3, Point3};
 use serde::{Deserialize, Serialize};
 
+use crate::bbox::BBox;
 use crate::codec::SizeClass;
 use crate::validate::{
     check_each, check_finite, check_label, check_name, check_point, check_pose, check_range, check_text,
@@ -147,65 +148,6 @@ impl Validate for CameraFrame {
         }
         if !self.depth_mm.is_empty() && self.depth_mm.len() != n {
             return Err(ValidationError::new("depth_mm", format!("{} values for {n} pixels", self.depth_mm.len())));
-        }
-        Ok(())
-    }
-}
-
-/// An axis-aligned image box in pixels: top-left corner, width, height (COCO's `bbox`).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct BBox {
-    pub x: f32,
-    pub y: f32,
-    pub w: f32,
-    pub h: f32,
-}
-
-impl BBox {
-    pub fn area(&self) -> f32 {
-        self.w.max(0.0) * self.h.max(0.0)
-    }
-
-    /// Area of the overlap with `o` (0 when they do not overlap).
-    pub fn intersection(&self, o: &BBox) -> f32 {
-        let w = (self.x + self.w).min(o.x + o.w) - self.x.max(o.x);
-        let h = (self.y + self.h).min(o.y + o.h) - self.y.max(o.y);
-        if w > 0.0 && h > 0.0 {
-            w * h
-        } else {
-            0.0
-        }
-    }
-
-    /// Intersection over union (0 for two empty boxes).
-    pub fn iou(&self, o: &BBox) -> f32 {
-        let i = self.intersection(o);
-        let u = self.area() + o.area() - i;
-        if u > 0.0 {
-            i / u
-        } else {
-            0.0
-        }
-    }
-
-    /// Share of this box's area that lies inside `o` (0 for an empty box).
-    pub fn share_inside(&self, o: &BBox) -> f32 {
-        let a = self.area();
-        if a > 0.0 {
-            self.intersection(o) / a
-        } else {
-            0.0
-        }
-    }
-}
-
-impl Validate for BBox {
-    fn validate(&self) -> Result<(), ValidationError> {
-        for (f, v) in [("x", self.x), ("y", self.y), ("w", self.w), ("h", self.h)] {
-            check_range(f, f64::from(v), -1e4, 1e4)?;
-        }
-        if self.w < 0.0 || self.h < 0.0 {
-            return Err(ValidationError::new("w", "negative box size"));
         }
         Ok(())
     }
@@ -740,8 +682,8 @@ impl Validate for ImageCrop {
         self.bbox.validate().map_err(|e| e.within("bbox"))?;
         if let Some(o) = &self.object {
             o.validate().map_err(|e| e.within("object"))?;
-            let inside = o.x >= -0.5 && o.y >= -0.5 && o.x + o.w <= self.width as f32 + 0.5 && o.y + o.h <= self.height as f32 + 0.5;
-            if !inside || o.w < 1.0 || o.h < 1.0 {
+            let inside = o.x1 >= -0.5 && o.y1 >= -0.5 && o.x2 <= self.width as f32 + 0.5 && o.y2 <= self.height as f32 + 0.5;
+            if !inside || o.width() < 1.0 || o.height() < 1.0 {
                 return Err(ValidationError::new("object", format!("{o:?} is not a box of at least 1 px inside the {}x{} crop", self.width, self.height)));
             }
         }

@@ -35,7 +35,7 @@ fn unit() -> impl Strategy<Value = f32> {
 }
 
 fn bbox() -> impl Strategy<Value = BBox> {
-    (0.0f32..400.0, 0.0f32..400.0, 0.0f32..200.0, 0.0f32..200.0).prop_map(|(x, y, w, h)| BBox { x, y, w, h })
+    (0.0f32..400.0, 0.0f32..400.0, 0.0f32..200.0, 0.0f32..200.0).prop_map(|(x, y, w, h)| BBox::from_xywh(x, y, w, h))
 }
 
 fn detection() -> impl Strategy<Value = Detection> {
@@ -110,7 +110,7 @@ fn crop() -> impl Strategy<Value = ImageCrop> {
         rgb: vec![v; (width * height * 3) as usize],
         frame_id,
         bbox,
-        object: (frame_id % 2 == 0).then_some(BBox { x: 0.0, y: 0.0, w: width as f32, h: height as f32 }),
+        object: (frame_id % 2 == 0).then_some(BBox::from_xywh(0.0, 0.0, width as f32, height as f32)),
     })
 }
 
@@ -363,10 +363,10 @@ fn nan_coordinates_are_refused() {
 
 #[test]
 fn a_crop_object_box_outside_the_crop_is_refused() {
-    let crop = |object| ImageCrop { width: 4, height: 4, rgb: vec![1; 48], frame_id: 1, bbox: BBox { x: 0.0, y: 0.0, w: 4.0, h: 4.0 }, object };
-    assert!(crop(Some(BBox { x: 1.0, y: 1.0, w: 2.0, h: 3.0 })).validate().is_ok());
+    let crop = |object| ImageCrop { width: 4, height: 4, rgb: vec![1; 48], frame_id: 1, bbox: BBox::from_xywh(0.0, 0.0, 4.0, 4.0), object };
+    assert!(crop(Some(BBox::from_xywh(1.0, 1.0, 2.0, 3.0))).validate().is_ok());
     assert!(crop(None).validate().is_ok());
-    for bad in [BBox { x: 3.0, y: 0.0, w: 4.0, h: 4.0 }, BBox { x: 0.0, y: 0.0, w: 0.2, h: 2.0 }, BBox { x: f32::NAN, y: 0.0, w: 2.0, h: 2.0 }] {
+    for bad in [BBox::from_xywh(3.0, 0.0, 4.0, 4.0), BBox::from_xywh(0.0, 0.0, 0.2, 2.0), BBox::from_xywh(f32::NAN, 0.0, 2.0, 2.0)] {
         let err = crop(Some(bad)).validate().expect_err("outside");
         assert!(err.to_string().contains("object"), "{err}");
     }
@@ -385,14 +385,14 @@ fn the_readme_key_table_lists_every_key_of_the_table() {
 
 #[test]
 fn box_overlaps_of_known_boxes() {
-    let a = BBox { x: 0.0, y: 0.0, w: 10.0, h: 10.0 };
-    let inner = BBox { x: 5.0, y: 5.0, w: 5.0, h: 4.0 };
-    let apart = BBox { x: 20.0, y: 0.0, w: 5.0, h: 5.0 };
+    let a = BBox::from_xywh(0.0f32, 0.0, 10.0, 10.0);
+    let inner = BBox::from_xywh(5.0f32, 5.0, 5.0, 4.0);
+    let apart = BBox::from_xywh(20.0f32, 0.0, 5.0, 5.0);
     assert_eq!(a.intersection(&inner), 20.0);
     assert_eq!(inner.share_inside(&a), 1.0);
     assert_eq!(a.share_inside(&inner), 0.2);
     assert!((a.iou(&inner) - 0.2).abs() < 1e-6);
     assert_eq!((a.iou(&apart), a.share_inside(&apart)), (0.0, 0.0));
-    let empty = BBox { x: 1.0, y: 1.0, w: 0.0, h: 0.0 };
+    let empty = BBox::from_xywh(1.0f32, 1.0, 0.0, 0.0);
     assert_eq!((empty.iou(&empty), empty.share_inside(&a)), (0.0, 0.0));
 }

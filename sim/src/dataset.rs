@@ -155,7 +155,7 @@ pub fn frame_annotations(frame: &Frame, image_id: u64, first_id: u64) -> Vec<coc
                 category_id: o.class_id as u64,
                 segmentation: Some(Segmentation::Rle(Rle::encode(&mask, w, h))),
                 area: o.visible_pixels as f64,
-                bbox: o.bbox,
+                bbox: o.bbox.to_xywh(),
                 iscrowd: 0,
                 keypoints: None,
                 num_keypoints: None,

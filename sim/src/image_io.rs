@@ -75,7 +75,7 @@ pub fn preview(frame: &Frame) -> (u32, u32, Vec<u8>) {
     }
     for obj in &frame.objects {
         let col = box_colour(obj.class_id);
-        let [bx, by, bw, bh] = obj.bbox;
+        let [bx, by, bw, bh] = obj.bbox.to_xywh();
         for off in [0, w] {
             let x0 = bx as usize + off;
             let y0 = by as usize;

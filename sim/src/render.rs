@@ -7,6 +7,7 @@ use crate::camera::Camera;
 use crate::geometry::{Shape, WorldPrim, V3};
 use crate::material::{hash3, Material};
 use crate::world::World;
+use hri_protocol::BBox;
 use nalgebra::{Isometry3, Point3, Vector3};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -47,8 +48,8 @@ pub struct GtObject {
     pub pose: Isometry3<f64>,
     /// Half extents of the 3D box, object frame.
     pub half_extents: Vector3<f64>,
-    /// Tight box around the visible pixels, [x, y, w, h] in pixels (COCO convention).
-    pub bbox: [f64; 4],
+    /// Tight box around the visible pixels.
+    pub bbox: BBox<f64>,
     /// Visible pixels over the pixels it would cover unoccluded and untruncated.
     pub visible_fraction: f64,
     /// Number of visible pixels.
@@ -287,7 +288,7 @@ impl Renderer {
                 instance_id: o.instance_id,
                 pose: o.pose,
                 half_extents: o.half_extents(),
-                bbox: [s[2] as f64, s[4] as f64, (s[3] + 1 - s[2]) as f64, (s[5] + 1 - s[4]) as f64],
+                bbox: BBox::new(s[2] as f64, s[4] as f64, (s[3] + 1) as f64, (s[5] + 1) as f64),
                 visible_fraction: vis,
                 visible_pixels: s[0],
             };

@@ -2,6 +2,7 @@
 //! COCO round trip, helix views.
 
 use hri_sim::camera::{helix_views, Camera, Intrinsics};
+use hri_protocol::BBox;
 use hri_coco::{CocoDataset, Segmentation};
 use hri_sim::dataset::{self, DatasetConfig, Views};
 use hri_sim::render::{Frame, Renderer};
@@ -57,7 +58,7 @@ fn boxes_agree_with_object_masks_and_geometry() {
             }
         }
         assert_eq!(n, o.visible_pixels);
-        assert_eq!(o.bbox, [x0 as f64, y0 as f64, (x1 + 1 - x0) as f64, (y1 + 1 - y0) as f64], "{}", o.class_name);
+        assert_eq!(o.bbox, BBox::new(x0 as f64, y0 as f64, (x1 + 1) as f64, (y1 + 1) as f64), "{}", o.class_name);
         // the box lies inside the projection of the object's 3D box corners
         let (mut pu0, mut pv0, mut pu1, mut pv1) = (f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY);
         for i in 0..8 {
@@ -205,7 +206,7 @@ fn helix_views_keep_the_object_in_the_image() {
             assert!((u - 48.0).abs() < 1e-6 && (v - 48.0).abs() < 1e-6);
             let f = r.render(&world, &cam);
             let gt = f.objects.iter().find(|o| o.instance_id == 1).unwrap_or_else(|| panic!("{} lost", target.class_name));
-            let [x, y, w, h] = gt.bbox;
+            let [x, y, w, h] = gt.bbox.to_xywh();
             assert!(x > 0.0 && y > 0.0 && x + w < 96.0 && y + h < 96.0, "{} truncated {:?}", target.class_name, gt.bbox);
             assert!(gt.visible_pixels > 30);
         }

@@ -26,7 +26,7 @@ fn repo() -> PathBuf {
 
 fn frame(world: &World, cam: &Camera, id: u64) -> (CameraFrame, Option<BBox>) {
     let f = Renderer::default().render(world, cam);
-    let gt = f.all_visible.iter().find(|o| o.instance_id == 1).map(|o| BBox { x: o.bbox[0] as f32, y: o.bbox[1] as f32, w: o.bbox[2] as f32, h: o.bbox[3] as f32 });
+    let gt = f.all_visible.iter().find(|o| o.instance_id == 1).map(|o| o.bbox.to_f32());
     let frame = hri_sim::wire::to_camera_frame(CameraId::EyeInHand, id, id, cam, &f.image);
     (frame, gt)
 }
@@ -82,13 +82,6 @@ async fn ready(mock: &MockPeer, robot: &RobotId) {
     tokio::time::sleep(Duration::from_millis(500)).await;
 }
 
-fn iou(a: &BBox, b: &BBox) -> f32 {
-    let (x0, y0) = (a.x.max(b.x), a.y.max(b.y));
-    let (x1, y1) = ((a.x + a.w).min(b.x + b.w), (a.y + a.h).min(b.y + b.h));
-    let inter = (x1 - x0).max(0.0) * (y1 - y0).max(0.0);
-    inter / (a.w * a.h + b.w * b.h - inter).max(1e-6)
-}
-
 /// Share of test views where a detection on the object (IoU >= 0.5) carries `label`.
 fn accuracy(update: &ModelUpdate, label: &str, test: &[(CameraFrame, Option<BBox>)]) -> f64 {
     let mut engine = Engine::load(&detector_config()).expect("engine");
@@ -98,7 +91,7 @@ fn accuracy(update: &ModelUpdate, label: &str, test: &[(CameraFrame, Option<BBox
         .filter_map(|(f, gt)| {
             let gt = (*gt)?;
             let d = engine.detect(f.clone()).expect("detect");
-            Some(d.detections.iter().any(|d| d.label == label && iou(&d.bbox, &gt) >= 0.5))
+            Some(d.detections.iter().any(|d| d.label == label && d.bbox.iou(&gt) >= 0.5))
         })
         .collect();
     scored.iter().filter(|&&b| b).count() as f64 / scored.len().max(1) as f64

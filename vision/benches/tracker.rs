@@ -5,11 +5,12 @@ use criterion::{criterion_group, criterion_main, Criterion};
 use hri_protocol::{CameraFrame, CameraId};
 use hri_sim::dataset::{helix_world, HELIX};
 use hri_sim::{helix_views, Camera, Renderer};
-use hri_vision::{centroid, CentroidConfig, CollectionTracker, Rect, TrackerConfig};
+use hri_protocol::BBox;
+use hri_vision::{centroid, CentroidConfig, CollectionTracker, TrackerConfig};
 use std::hint::black_box;
 use std::time::Instant;
 
-fn frames(size: u32, n: usize) -> (Vec<CameraFrame>, Vec<Rect>) {
+fn frames(size: u32, n: usize) -> (Vec<CameraFrame>, Vec<BBox<f64>>) {
     let world = helix_world(3, hri_sim::ClassSet::Novel).expect("world");
     let center = world.objects[0].center();
     let k = hri_sim::Intrinsics::square(size);
@@ -19,13 +20,13 @@ fn frames(size: u32, n: usize) -> (Vec<CameraFrame>, Vec<Rect>) {
     for (i, pose) in helix_views(&center, HELIX.0, HELIX.1, HELIX.2, n).into_iter().enumerate() {
         let f = renderer.render(&world, &Camera { intrinsics: k, pose });
         let o = f.all_visible.iter().find(|o| o.instance_id == 1).expect("target visible");
-        gt.push(Rect { x0: o.bbox[0], y0: o.bbox[1], x1: o.bbox[0] + o.bbox[2], y1: o.bbox[1] + o.bbox[3] });
+        gt.push(o.bbox);
         out.push(hri_sim::wire::to_camera_frame(CameraId::EyeInHand, i as u64, 0, &Camera { intrinsics: k, pose }, &f.image));
     }
     (out, gt)
 }
 
-fn per_frame(frames: &[CameraFrame], gt: &[Rect], depth: bool) -> f64 {
+fn per_frame(frames: &[CameraFrame], gt: &[BBox<f64>], depth: bool) -> f64 {
     let stripped: Vec<CameraFrame> =
         frames.iter().map(|f| if depth { f.clone() } else { CameraFrame { depth_mm: Vec::new(), ..f.clone() } }).collect();
     let mut t = CollectionTracker::new(TrackerConfig::default()).expect("tracker");
@@ -62,7 +63,7 @@ fn bench(c: &mut Criterion) {
     }
     g.bench_function("centroid", |b| {
         let cfg = CentroidConfig::default();
-        b.iter(|| black_box(centroid(&frames[0], &gt[0].to_bbox(), &cfg)))
+        b.iter(|| black_box(centroid(&frames[0], &gt[0].to_f32(), &cfg)))
     });
     g.finish();
 

@@ -9,7 +9,7 @@ use nalgebra::{Isometry3, Point3};
 use serde::{Deserialize, Serialize};
 
 use crate::centroid::hidden_back_correction;
-use crate::image::Rect;
+use hri_protocol::BBox;
 
 /// A disc on the table (world x, y and radius, metres).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -97,7 +97,7 @@ impl Default for BlobConfig {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Blob {
     /// Box around its pixels.
-    pub rect: Rect,
+    pub rect: BBox<f64>,
     /// Indices (`y * width + x`) of its pixels.
     pub pixels: Vec<u32>,
     /// Median depth, metres.
@@ -111,7 +111,7 @@ pub struct Blob {
 
 impl Blob {
     /// Share of its pixels that lie inside any of `rects`.
-    pub fn covered_by(&self, width: u32, rects: &[Rect]) -> f64 {
+    pub fn covered_by(&self, width: u32, rects: &[BBox<f64>]) -> f64 {
         if self.pixels.is_empty() {
             return 0.0;
         }
@@ -121,7 +121,7 @@ impl Blob {
             .iter()
             .filter(|&&i| {
                 let (x, y) = (f64::from(i % w) + 0.5, f64::from(i / w) + 0.5);
-                rects.iter().any(|r| x >= r.x0 && x < r.x1 && y >= r.y0 && y < r.y1)
+                rects.iter().any(|r| x >= r.x1 && x < r.x2 && y >= r.y1 && y < r.y2)
             })
             .count();
         inside as f64 / self.pixels.len() as f64
@@ -264,7 +264,7 @@ fn judge(comp: &[u32], point: &dyn Fn(u32) -> [f64; 4], w: usize, h: usize, pose
         hidden_back_correction(&mut c, &surface, cfg.support_z + height - 0.006, &pose.translation.vector, trim);
     }
     let median_depth = quantile(ad, 0.5);
-    let rect = Rect { x0: x0 as f64, y0: y0 as f64, x1: (x1 + 1) as f64, y1: (y1 + 1) as f64 };
+    let rect = BBox::new(x0 as f64, y0 as f64, (x1 + 1) as f64, (y1 + 1) as f64);
     Some(Blob { rect, pixels: comp.to_vec(), median_depth, height, center: Point3::new(c[0], c[1], c[2]) })
 }
 
@@ -292,11 +292,11 @@ mod tests {
         let blobs = table_blobs(&k, &pose, &depth, &BlobConfig::default());
         assert_eq!(blobs.len(), 1, "{blobs:?}");
         let b = &blobs[0];
-        assert_eq!(b.rect, Rect { x0: 10.0, y0: 20.0, x1: 30.0, y1: 32.0 });
+        assert_eq!(b.rect, BBox::new(10.0, 20.0, 30.0, 32.0));
         assert_eq!(b.pixels.len(), 240);
         assert!((b.height - 0.009).abs() < 1e-6, "{}", b.height);
         assert!((b.center.z - 0.005).abs() < 1e-9, "{}", b.center);
-        assert!((b.covered_by(60, &[Rect { x0: 0.0, y0: 0.0, x1: 60.0, y1: 26.0 }]) - 0.5).abs() < 1e-9);
+        assert!((b.covered_by(60, &[BBox::new(0.0, 0.0, 60.0, 26.0)]) - 0.5).abs() < 1e-9);
         assert_eq!(table_blobs(&k, &pose, &depth[1..], &BlobConfig::default()), Vec::new(), "bad size");
     }
 
@@ -315,8 +315,8 @@ mod tests {
         block(0..8, 40..50, 950); // touching the border: entering the view
         block(45..48, 20..23, 950); // a speck of 9 pixels
         block(25..35, 40..50, 950); // a 5 cm block: the only object
-        let found: Vec<Rect> = table_blobs(&k, &pose, &depth, &BlobConfig::default()).iter().map(|b| b.rect).collect();
-        assert_eq!(found, vec![Rect { x0: 25.0, y0: 40.0, x1: 35.0, y1: 50.0 }]);
+        let found: Vec<BBox<f64>> = table_blobs(&k, &pose, &depth, &BlobConfig::default()).iter().map(|b| b.rect).collect();
+        assert_eq!(found, vec![BBox::new(25.0, 40.0, 35.0, 50.0)]);
         // Where the robot stands nothing is an object.
         let cfg = BlobConfig { exclude: vec![Disc { x: 0.6, y: 0.0, radius: 0.3 }], ..Default::default() };
         assert!(table_blobs(&k, &pose, &depth, &cfg).is_empty());

@@ -17,7 +17,6 @@ use hri_protocol::{BBox, CameraFrame, Intrinsics};
 use nalgebra::{Isometry3, Point3};
 use serde::{Deserialize, Serialize};
 
-use crate::image::Rect;
 
 /// Why no centroid could be computed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -127,11 +126,11 @@ pub fn centroid_raw(
     if depth_mm.len() != w * h {
         return Err(CentroidError::DepthSize { got: depth_mm.len(), expected: w * h });
     }
-    let r = Rect::from_bbox(bbox);
+    let r = bbox.to_f64();
     if !r.is_finite() || r.area() <= 0.0 {
         return Err(CentroidError::BadBox(*bbox));
     }
-    let clipped = r.clip(k.width, k.height);
+    let clipped = r.clip(f64::from(k.width), f64::from(k.height));
     let (xs, ys) = clipped.pixel_ranges();
     if xs.is_empty() || ys.is_empty() {
         return Err(CentroidError::OutsideImage(*bbox, k.width, k.height));
@@ -141,7 +140,7 @@ pub fn centroid_raw(
         (d >= cfg.depth_range.0 && d <= cfg.depth_range.1).then_some(d)
     };
 
-    let (ixs, iys) = r.scaled(cfg.inner.clamp(0.05, 1.0)).clip(k.width, k.height).pixel_ranges();
+    let (ixs, iys) = r.scaled(cfg.inner.clamp(0.05, 1.0)).clip(f64::from(k.width), f64::from(k.height)).pixel_ranges();
     let (ixs, iys) = if ixs.is_empty() || iys.is_empty() { (xs.clone(), ys.clone()) } else { (ixs, iys) };
     let inner_pixels = ixs.len() * iys.len();
     let (ixs_c, iys_c) = (ixs.clone(), iys.clone());
@@ -344,7 +343,7 @@ mod tests {
     fn flat_wall_facing_the_camera_back_projects_to_its_depth() {
         let depth = vec![2000u16; 40 * 30];
         let cfg = CentroidConfig { support_z: None, ..Default::default() };
-        let c = centroid_raw(&k(), &Isometry3::identity(), &depth, &BBox { x: 10.0, y: 5.0, w: 20.0, h: 20.0 }, &cfg)
+        let c = centroid_raw(&k(), &Isometry3::identity(), &depth, &BBox::from_xywh(10.0, 5.0, 20.0, 20.0), &cfg)
             .expect("centroid");
         assert!((c.world - Point3::new(0.0, 0.0, 2.0)).norm() < 1e-9, "{:?}", c.world);
         assert_eq!(c.median_depth, 2.0);
@@ -354,14 +353,14 @@ mod tests {
     fn holes_boxes_outside_and_missing_depth_are_errors() {
         let id = Isometry3::identity();
         let cfg = CentroidConfig::default();
-        let b = BBox { x: 10.0, y: 5.0, w: 20.0, h: 20.0 };
+        let b = BBox::from_xywh(10.0, 5.0, 20.0, 20.0);
         assert_eq!(centroid_raw(&k(), &id, &[], &b, &cfg), Err(CentroidError::NoDepth));
         let holes = vec![0u16; 40 * 30];
         assert!(matches!(centroid_raw(&k(), &id, &holes, &b, &cfg), Err(CentroidError::TooFewValid { valid: 0, .. })));
         let depth = vec![1000u16; 40 * 30];
-        let out = BBox { x: 100.0, y: 5.0, w: 20.0, h: 20.0 };
+        let out = BBox::from_xywh(100.0, 5.0, 20.0, 20.0);
         assert!(matches!(centroid_raw(&k(), &id, &depth, &out, &cfg), Err(CentroidError::OutsideImage(..))));
-        let nan = BBox { x: f32::NAN, y: 5.0, w: 20.0, h: 20.0 };
+        let nan = BBox::from_xywh(f32::NAN, 5.0, 20.0, 20.0);
         assert!(matches!(centroid_raw(&k(), &id, &depth, &nan, &cfg), Err(CentroidError::BadBox(_))));
         assert!(matches!(centroid_raw(&k(), &id, &depth[1..], &b, &cfg), Err(CentroidError::DepthSize { .. })));
     }
@@ -375,7 +374,7 @@ mod tests {
             }
         }
         let cfg = CentroidConfig { support_z: None, ..Default::default() };
-        let c = centroid_raw(&k(), &Isometry3::identity(), &depth, &BBox { x: 10.0, y: 5.0, w: 20.0, h: 20.0 }, &cfg)
+        let c = centroid_raw(&k(), &Isometry3::identity(), &depth, &BBox::from_xywh(10.0, 5.0, 20.0, 20.0), &cfg)
             .expect("centroid");
         assert_eq!(c.median_depth, 1.5);
         assert!(c.valid_fraction < 0.7);
@@ -416,7 +415,7 @@ mod tests {
                 .map(|(dx, dy)| k.project_world(&pose, &Point3::new(at.x + dx, at.y + dy, top)).expect("in view"));
             let (u0, u1) = corners.iter().fold((f64::MAX, f64::MIN), |(a, b), c| (a.min(c.0), b.max(c.0)));
             let (v0, v1) = corners.iter().fold((f64::MAX, f64::MIN), |(a, b), c| (a.min(c.1), b.max(c.1)));
-            let loose = Rect { x0: u0, y0: v0, x1: u1, y1: v1 }.scaled(1.6).to_bbox();
+            let loose = BBox::new(u0, v0, u1, v1).scaled(1.6).to_f32();
             let c = centroid_raw(&k, &pose, &depth, &loose, &cfg).expect("centroid");
             assert!(c.world.z >= cfg.min_height - 1e-9 && c.world.z <= 0.01, "{top} m strip: centroid {}", c.world);
             let off = (c.world.x - at.x).hypot(c.world.y - at.y);

@@ -1,7 +1,6 @@
 //! Grey images, boxes in pixel coordinates, bilinear patch sampling and the one bilinear RGB
 //! resize every crop goes through.
 
-use hri_protocol::BBox;
 
 /// A single-channel f32 image, row-major.
 #[derive(Debug, Clone, PartialEq)]
@@ -61,84 +60,6 @@ impl GreyImage {
     }
 }
 
-/// A box as float corners `[x0, y0, x1, y1)` in pixels.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Rect {
-    pub x0: f64,
-    pub y0: f64,
-    pub x1: f64,
-    pub y1: f64,
-}
-
-impl Rect {
-    pub fn from_bbox(b: &BBox) -> Self {
-        let (x, y, w, h) = (f64::from(b.x), f64::from(b.y), f64::from(b.w), f64::from(b.h));
-        Self { x0: x, y0: y, x1: x + w, y1: y + h }
-    }
-
-    pub fn from_center(cx: f64, cy: f64, w: f64, h: f64) -> Self {
-        Self { x0: cx - w / 2.0, y0: cy - h / 2.0, x1: cx + w / 2.0, y1: cy + h / 2.0 }
-    }
-
-    pub fn to_bbox(self) -> BBox {
-        BBox { x: self.x0 as f32, y: self.y0 as f32, w: self.width() as f32, h: self.height() as f32 }
-    }
-
-    pub fn width(&self) -> f64 {
-        (self.x1 - self.x0).max(0.0)
-    }
-
-    pub fn height(&self) -> f64 {
-        (self.y1 - self.y0).max(0.0)
-    }
-
-    pub fn area(&self) -> f64 {
-        self.width() * self.height()
-    }
-
-    pub fn center(&self) -> (f64, f64) {
-        ((self.x0 + self.x1) / 2.0, (self.y0 + self.y1) / 2.0)
-    }
-
-    pub fn is_finite(&self) -> bool {
-        [self.x0, self.y0, self.x1, self.y1].iter().all(|v| v.is_finite())
-    }
-
-    /// Intersection (possibly empty).
-    pub fn intersect(&self, o: &Rect) -> Rect {
-        Rect { x0: self.x0.max(o.x0), y0: self.y0.max(o.y0), x1: self.x1.min(o.x1), y1: self.y1.min(o.y1) }
-    }
-
-    /// Clipped to a `width` x `height` image.
-    pub fn clip(&self, width: u32, height: u32) -> Rect {
-        self.intersect(&Rect { x0: 0.0, y0: 0.0, x1: f64::from(width), y1: f64::from(height) })
-    }
-
-    /// Intersection over union.
-    pub fn iou(&self, o: &Rect) -> f64 {
-        let i = self.intersect(o).area();
-        let u = self.area() + o.area() - i;
-        if u > 0.0 {
-            i / u
-        } else {
-            0.0
-        }
-    }
-
-    /// The central `frac` of the box (same centre, sides scaled by `frac`).
-    pub fn scaled(&self, frac: f64) -> Rect {
-        let (cx, cy) = self.center();
-        Rect::from_center(cx, cy, self.width() * frac, self.height() * frac)
-    }
-
-    /// Integer pixel ranges `(x0..x1, y0..y1)` whose centres lie inside the box.
-    pub fn pixel_ranges(&self) -> (std::ops::Range<usize>, std::ops::Range<usize>) {
-        let lo = |v: f64| (v - 0.5).ceil().max(0.0) as usize;
-        let hi = |v: f64| ((v - 0.5).floor() + 1.0).max(0.0) as usize;
-        (lo(self.x0)..hi(self.x1), lo(self.y0)..hi(self.y1))
-    }
-}
-
 /// Bilinear resize of a row-major RGB buffer (pixel centres at `i + 0.5`, edges clamped).
 pub fn resize_rgb(src: &[u8], sw: usize, sh: usize, dw: usize, dh: usize) -> Option<Vec<u8>> {
     if sw == 0 || sh == 0 || dw == 0 || dh == 0 || src.len() != sw * sh * 3 {
@@ -176,23 +97,6 @@ mod tests {
         let flat = vec![77u8; 5 * 3 * 3];
         assert_eq!(resize_rgb(&flat, 5, 3, 8, 8), Some(vec![77u8; 8 * 8 * 3]));
         assert_eq!(resize_rgb(&flat, 5, 4, 8, 8), None);
-    }
-
-    #[test]
-    fn iou_of_identical_and_disjoint_boxes() {
-        let a = Rect { x0: 0.0, y0: 0.0, x1: 10.0, y1: 10.0 };
-        let b = Rect { x0: 5.0, y0: 0.0, x1: 15.0, y1: 10.0 };
-        assert!((a.iou(&a) - 1.0).abs() < 1e-12);
-        assert!((a.iou(&b) - 1.0 / 3.0).abs() < 1e-12);
-        assert_eq!(a.iou(&Rect { x0: 20.0, y0: 20.0, x1: 30.0, y1: 30.0 }), 0.0);
-    }
-
-    #[test]
-    fn pixel_ranges_follow_pixel_centres() {
-        let r = Rect { x0: 2.0, y0: 3.0, x1: 5.0, y1: 4.0 };
-        assert_eq!(r.pixel_ranges(), (2..5, 3..4));
-        let r = Rect { x0: -3.0, y0: 0.6, x1: 1.4, y1: 1.6 };
-        assert_eq!(r.pixel_ranges(), (0..1, 1..2));
     }
 
     #[test]

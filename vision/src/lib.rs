@@ -19,5 +19,5 @@ pub mod track;
 
 pub use blobs::{table_blobs, Blob, BlobConfig, Disc};
 pub use centroid::{centroid, centroid_raw, Centroid, CentroidConfig, CentroidError};
-pub use image::{GreyImage, Rect};
+pub use image::GreyImage;
 pub use track::{crop, CollectionTracker, LostReason, Target3, TrackError, TrackState, TrackStep, TrackerConfig};

@@ -6,7 +6,7 @@
 use hri_protocol::Intrinsics;
 use nalgebra::{Isometry3, Point3};
 
-use crate::image::Rect;
+use hri_protocol::BBox;
 
 /// Where to look and what counts as the object.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -21,13 +21,13 @@ pub struct SegmentQuery {
     /// Seed pixel (continuous coordinates).
     pub seed: (f64, f64),
     /// Search window (clipped to the image).
-    pub window: Rect,
+    pub window: BBox<f64>,
 }
 
 /// The segmented object.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Segment {
-    pub rect: Rect,
+    pub rect: BBox<f64>,
     pub pixels: usize,
     /// Median depth of the segment, metres.
     pub median_depth: f64,
@@ -45,7 +45,7 @@ pub fn segment(
     if depth_mm.len() != w * h {
         return None;
     }
-    let (xs, ys) = q.window.clip(k.width, k.height).pixel_ranges();
+    let (xs, ys) = q.window.clip(f64::from(k.width), f64::from(k.height)).pixel_ranges();
     if xs.is_empty() || ys.is_empty() {
         return None;
     }
@@ -106,12 +106,7 @@ pub fn segment(
     }
     let mid = depths.len() / 2;
     let median = *depths.select_nth_unstable(mid).1;
-    let rect = Rect {
-        x0: (xs.start + x0) as f64,
-        y0: (ys.start + y0) as f64,
-        x1: (xs.start + x1 + 1) as f64,
-        y1: (ys.start + y1 + 1) as f64,
-    };
+    let rect = BBox::new((xs.start + x0) as f64, (ys.start + y0) as f64, (xs.start + x1 + 1) as f64, (ys.start + y1 + 1) as f64);
     Some(Segment { rect, pixels: depths.len(), median_depth: f64::from(median) * 1e-3 })
 }
 
@@ -119,12 +114,12 @@ pub fn segment(
 /// (the table around the object), connected to the pixel nearest `seed`; their box, or `None`
 /// when fewer than `min_pixels` qualify. `min_diff` is the smallest RGB distance (levels,
 /// largest channel difference) from the border's median colour.
-pub fn segment_colour(width: u32, height: u32, rgb: &[u8], window: &Rect, seed: (f64, f64), min_diff: u8, min_pixels: usize) -> Option<Rect> {
+pub fn segment_colour(width: u32, height: u32, rgb: &[u8], window: &BBox<f64>, seed: (f64, f64), min_diff: u8, min_pixels: usize) -> Option<BBox<f64>> {
     let (w, h) = (width as usize, height as usize);
     if rgb.len() != w * h * 3 {
         return None;
     }
-    let (xs, ys) = window.clip(width, height).pixel_ranges();
+    let (xs, ys) = window.clip(f64::from(width), f64::from(height)).pixel_ranges();
     let (ww, wh) = (xs.len(), ys.len());
     if ww < 3 || wh < 3 {
         return None;
@@ -179,12 +174,7 @@ pub fn segment_colour(width: u32, height: u32, rgb: &[u8], window: &Rect, seed: 
             }
         }
     }
-    (n >= min_pixels).then(|| Rect {
-        x0: (xs.start + x0) as f64,
-        y0: (ys.start + y0) as f64,
-        x1: (xs.start + x1 + 1) as f64,
-        y1: (ys.start + y1 + 1) as f64,
-    })
+    (n >= min_pixels).then(|| BBox::new((xs.start + x0) as f64, (ys.start + y0) as f64, (xs.start + x1 + 1) as f64, (ys.start + y1 + 1) as f64))
 }
 
 #[cfg(test)]
@@ -212,10 +202,10 @@ mod tests {
             support_z: 0.0,
             support_margin: 0.005,
             seed: (16.0, 20.0),
-            window: Rect { x0: 0.0, y0: 0.0, x1: 40.0, y1: 40.0 },
+            window: BBox::new(0.0, 0.0, 40.0, 40.0),
         };
         let s = segment(&k, &pose, &depth, &q, 10).expect("segment");
-        assert_eq!(s.rect, Rect { x0: 10.0, y0: 15.0, x1: 20.0, y1: 25.0 });
+        assert_eq!(s.rect, BBox::new(10.0, 15.0, 20.0, 25.0));
         assert_eq!(s.pixels, 100);
         assert!((s.median_depth - 0.9).abs() < 1e-9);
         let holes = vec![0u16; 40 * 40];
@@ -233,12 +223,12 @@ mod tests {
             let red = (12..20).contains(&x) && (8..22).contains(&y) || (x, y) == (35, 3);
             px.copy_from_slice(&if red { [200, 30, 30] } else { [150 + t, 110 + t, 70] });
         }
-        let win = Rect { x0: 5.0, y0: 2.0, x1: 30.0, y1: 28.0 };
+        let win = BBox::new(5.0, 2.0, 30.0, 28.0);
         let r = segment_colour(w as u32, h as u32, &rgb, &win, (15.0, 15.0), 30, 10).expect("segment");
-        assert_eq!(r, Rect { x0: 12.0, y0: 8.0, x1: 20.0, y1: 22.0 });
+        assert_eq!(r, BBox::new(12.0, 8.0, 20.0, 22.0));
         assert_eq!(segment_colour(w as u32, h as u32, &rgb, &win, (15.0, 15.0), 30, 200), None, "too few pixels");
         assert_eq!(segment_colour(w as u32, h as u32, &rgb[3..], &win, (15.0, 15.0), 30, 10), None, "bad image size");
-        let table = Rect { x0: 22.0, y0: 0.0, x1: 33.0, y1: 30.0 };
+        let table = BBox::new(22.0, 0.0, 33.0, 30.0);
         assert_eq!(segment_colour(w as u32, h as u32, &rgb, &table, (27.0, 15.0), 30, 1), None, "table only");
     }
 }

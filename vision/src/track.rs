@@ -8,12 +8,12 @@
 //! against the table around it gives the box's extent. Every tracked frame yields the crop
 //! for the teach request.
 
-use hri_protocol::{CameraFrame, ImageCrop, Intrinsics, MAX_CROP_SIDE};
+use hri_protocol::{BBox, CameraFrame, ImageCrop, Intrinsics, MAX_CROP_SIDE};
 use nalgebra::{Isometry3, Point3};
 use serde::{Deserialize, Serialize};
 
 use crate::centroid::{centroid_raw, CentroidConfig};
-use crate::image::{GreyImage, Rect};
+use crate::image::GreyImage;
 use crate::mosse::{Mosse, Region};
 use crate::segment::{segment, segment_colour, SegmentQuery};
 
@@ -112,7 +112,7 @@ pub struct TrackStep {
     pub frame_id: u64,
     pub state: TrackState,
     /// The object's box; `None` when lost.
-    pub rect: Option<Rect>,
+    pub rect: Option<BBox<f64>>,
     /// Filter confidence (0 when the filter did not run).
     pub psr: f32,
 }
@@ -125,7 +125,7 @@ pub enum TrackError {
     #[error("patch side {0} is not a power of two of at least 8")]
     BadPatch(usize),
     #[error("initial box {0:?} does not overlap the image")]
-    BadBox(Rect),
+    BadBox(BBox<f64>),
     #[error("the tracker has not been initialised")]
     NotInitialised,
 }
@@ -144,8 +144,8 @@ pub struct CollectionTracker {
     filter: Mosse,
     back: Mosse,
     target: Option<Target3>,
-    rect: Option<Rect>,
-    prev: Option<(GreyImage, Rect, Isometry3<f64>)>,
+    rect: Option<BBox<f64>>,
+    prev: Option<(GreyImage, BBox<f64>, Isometry3<f64>)>,
     initialised: bool,
 }
 
@@ -158,7 +158,7 @@ fn grey_of(f: &CameraFrame) -> Result<GreyImage, TrackError> {
     })
 }
 
-fn region(r: &Rect, pad: f32) -> Region {
+fn region(r: &BBox<f64>, pad: f32) -> Region {
     let (cx, cy) = r.center();
     Region { cx: cx as f32, cy: cy as f32, w: (r.width() as f32 * pad).max(4.0), h: (r.height() as f32 * pad).max(4.0) }
 }
@@ -168,8 +168,8 @@ fn has_depth(f: &CameraFrame) -> bool {
 }
 
 /// Median of valid depth in the central fifth of `r`, metres.
-fn center_depth(f: &CameraFrame, r: &Rect) -> Option<f64> {
-    let (xs, ys) = r.scaled(0.2).clip(f.intrinsics.width, f.intrinsics.height).pixel_ranges();
+fn center_depth(f: &CameraFrame, r: &BBox<f64>) -> Option<f64> {
+    let (xs, ys) = r.scaled(0.2).clip(f64::from(f.intrinsics.width), f64::from(f.intrinsics.height)).pixel_ranges();
     let w = f.intrinsics.width as usize;
     let mut d: Vec<u16> = ys.flat_map(|y| xs.clone().map(move |x| (x, y))).map(|(x, y)| f.depth_mm[y * w + x]).filter(|&d| d > 0).collect();
     if d.is_empty() {
@@ -202,10 +202,10 @@ impl CollectionTracker {
 
     /// Initialises on `rect` in `frame`. With depth and no `target`, the target comes from the
     /// box's centroid; its radius from the box's metric size.
-    pub fn init_box(&mut self, frame: &CameraFrame, rect: Rect, target: Option<Point3<f64>>) -> Result<TrackStep, TrackError> {
+    pub fn init_box(&mut self, frame: &CameraFrame, rect: BBox<f64>, target: Option<Point3<f64>>) -> Result<TrackStep, TrackError> {
         let grey = grey_of(frame)?;
         let k = frame.intrinsics;
-        let r = rect.clip(k.width, k.height);
+        let r = rect.clip(f64::from(k.width), f64::from(k.height));
         if !r.is_finite() || r.area() < 4.0 {
             return Err(TrackError::BadBox(rect));
         }
@@ -219,7 +219,7 @@ impl CollectionTracker {
         }
         if has_depth(frame) {
             let cc = CentroidConfig { support_z: Some(self.cfg.support_z), ..Default::default() };
-            if let Ok(c) = centroid_raw(&k, &frame.pose, &frame.depth_mm, &r.to_bbox(), &cc) {
+            if let Ok(c) = centroid_raw(&k, &frame.pose, &frame.depth_mm, &r.to_f32(), &cc) {
                 let metric = 0.5 * r.width().hypot(r.height()) * c.median_depth / k.fx.min(k.fy);
                 let radius = (1.3 * metric).clamp(0.04, 0.4);
                 t = Some(Target3 { center: target.unwrap_or(c.world), radius });
@@ -236,14 +236,14 @@ impl CollectionTracker {
         let k = frame.intrinsics;
         let (w, h) = (f64::from(k.width), f64::from(k.height));
         let m = self.cfg.whole_image_margin;
-        let whole = Rect { x0: w * m, y0: h * m, x1: w * (1.0 - m), y1: h * (1.0 - m) };
+        let whole = BBox::new(w * m, h * m, w * (1.0 - m), h * (1.0 - m));
         self.target = target.map(|c| Target3 { center: c, radius: self.cfg.default_radius });
         let mut r = whole;
         if let (Some(t), true) = (self.target, has_depth(frame)) {
             let seed = k.project_world(&frame.pose, &t.center).map_or((w / 2.0, h / 2.0), |(u, v, _)| (u, v));
-            if let Some(s) = self.segment_at(frame, &t, seed, Rect { x0: 0.0, y0: 0.0, x1: w, y1: h }) {
+            if let Some(s) = self.segment_at(frame, &t, seed, BBox::new(0.0, 0.0, w, h)) {
                 r = s;
-                if let Ok(c) = centroid_raw(&k, &frame.pose, &frame.depth_mm, &r.to_bbox(), &CentroidConfig::default()) {
+                if let Ok(c) = centroid_raw(&k, &frame.pose, &frame.depth_mm, &r.to_f32(), &CentroidConfig::default()) {
                     let metric = 0.5 * r.width().hypot(r.height()) * c.median_depth / k.fx.min(k.fy);
                     self.target = Some(Target3 { center: t.center, radius: (1.5 * metric).clamp(0.1, 0.4) });
                 }
@@ -252,7 +252,7 @@ impl CollectionTracker {
         Ok(self.start(frame, grey, r, TrackState::Tracked))
     }
 
-    fn start(&mut self, frame: &CameraFrame, grey: GreyImage, r: Rect, state: TrackState) -> TrackStep {
+    fn start(&mut self, frame: &CameraFrame, grey: GreyImage, r: BBox<f64>, state: TrackState) -> TrackStep {
         self.filter.init(&grey, &region(&r, self.cfg.padding));
         self.rect = Some(r);
         self.prev = Some((grey, r, frame.pose));
@@ -260,7 +260,7 @@ impl CollectionTracker {
         TrackStep { frame_id: frame.frame_id, state, rect: Some(r), psr: 0.0 }
     }
 
-    fn segment_at(&self, frame: &CameraFrame, t: &Target3, seed: (f64, f64), window: Rect) -> Option<Rect> {
+    fn segment_at(&self, frame: &CameraFrame, t: &Target3, seed: (f64, f64), window: BBox<f64>) -> Option<BBox<f64>> {
         let q = SegmentQuery {
             target: t.center,
             radius: t.radius,
@@ -305,7 +305,7 @@ impl CollectionTracker {
         TrackStep { frame_id: frame.frame_id, state: TrackState::Lost(reason), rect: None, psr }
     }
 
-    fn follow(&mut self, frame: &CameraFrame, grey: GreyImage, r: Rect, now: Option<(f64, f64, f64)>) -> Result<TrackStep, TrackError> {
+    fn follow(&mut self, frame: &CameraFrame, grey: GreyImage, r: BBox<f64>, now: Option<(f64, f64, f64)>) -> Result<TrackStep, TrackError> {
         let k = frame.intrinsics;
         let (mut cx, mut cy) = r.center();
         let mut scale_prior = 1.0;
@@ -317,7 +317,7 @@ impl CollectionTracker {
                 scale_prior = (z0 / z1).clamp(0.7, 1.4);
             }
         }
-        let pred = Rect::from_center(cx, cy, r.width() * scale_prior, r.height() * scale_prior);
+        let pred = BBox::from_center(cx, cy, r.width() * scale_prior, r.height() * scale_prior);
         let reg = region(&pred, self.cfg.padding);
         let mut best = None;
         for &s in &self.cfg.scales.clone() {
@@ -328,7 +328,7 @@ impl CollectionTracker {
         }
         let Some((s, resp)) = best else { return Ok(self.lost(frame, grey, LostReason::LowConfidence, 0.0)) };
         let (ncx, ncy) = (cx + f64::from(resp.dx), cy + f64::from(resp.dy));
-        let mut nr = Rect::from_center(ncx, ncy, pred.width() * f64::from(s), pred.height() * f64::from(s));
+        let mut nr = BBox::from_center(ncx, ncy, pred.width() * f64::from(s), pred.height() * f64::from(s));
         let mut failure = (resp.psr < self.cfg.psr_lost).then_some(LostReason::LowConfidence);
         if let (None, Some((pg, pr, _))) = (failure, &self.prev) {
             // Forward-backward: a filter trained here must find the previous box again.
@@ -387,7 +387,7 @@ impl CollectionTracker {
             self.rect = None;
             return Ok(self.lost(frame, grey, reason, resp.psr));
         }
-        let nr = nr.clip(k.width, k.height);
+        let nr = nr.clip(f64::from(k.width), f64::from(k.height));
         if nr.area() < 4.0 {
             self.rect = None;
             return Ok(self.lost(frame, grey, LostReason::OutOfView, resp.psr));
@@ -408,10 +408,10 @@ impl CollectionTracker {
             return self.lost(frame, grey, LostReason::NotFound, 0.0);
         };
         let side = 2.0 * t.radius * k.fx.min(k.fy) / z.max(1e-3);
-        let guess = Rect::from_center(u, v, side, side);
+        let guess = BBox::from_center(u, v, side, side);
         if has_depth(frame) {
             // The target must be what the camera sees there, not an occluder in front of it.
-            if let Some(d) = center_depth(frame, &Rect::from_center(u, v, side * 0.5, side * 0.5)) {
+            if let Some(d) = center_depth(frame, &BBox::from_center(u, v, side * 0.5, side * 0.5)) {
                 if d < z - t.radius - self.cfg.depth_tolerance {
                     return self.lost(frame, grey, LostReason::Occluded, 0.0);
                 }
@@ -423,7 +423,7 @@ impl CollectionTracker {
         }
         let resp = self.filter.respond(&grey, &region(&guess, self.cfg.padding), 1.0);
         if resp.psr >= self.cfg.psr_lost * 1.5 {
-            let r = Rect::from_center(u + f64::from(resp.dx), v + f64::from(resp.dy), side, side).clip(k.width, k.height);
+            let r = BBox::from_center(u + f64::from(resp.dx), v + f64::from(resp.dy), side, side).clip(f64::from(k.width), f64::from(k.height));
             let step = self.start(frame, grey, r, TrackState::Reacquired);
             return TrackStep { psr: resp.psr, ..step };
         }
@@ -433,12 +433,12 @@ impl CollectionTracker {
 
 /// Cuts `rect` out of `frame` and scales it to fit `MAX_CROP_SIDE` (nearest pixel), for the
 /// teach request; `None` when the box misses the image.
-pub fn crop(frame: &CameraFrame, rect: &Rect) -> Option<ImageCrop> {
+pub fn crop(frame: &CameraFrame, rect: &BBox<f64>) -> Option<ImageCrop> {
     let k = frame.intrinsics;
     if frame.rgb.len() != k.pixels() * 3 {
         return None;
     }
-    let r = rect.clip(k.width, k.height);
+    let r = rect.clip(f64::from(k.width), f64::from(k.height));
     let (xs, ys) = r.pixel_ranges();
     if xs.is_empty() || ys.is_empty() {
         return None;
@@ -456,5 +456,5 @@ pub fn crop(frame: &CameraFrame, rect: &Rect) -> Option<ImageCrop> {
             rgb.extend_from_slice(&frame.rgb[o..o + 3]);
         }
     }
-    Some(ImageCrop { width: ow as u32, height: oh as u32, rgb, frame_id: frame.frame_id, bbox: r.to_bbox(), object: None })
+    Some(ImageCrop { width: ow as u32, height: oh as u32, rgb, frame_id: frame.frame_id, bbox: r.to_f32(), object: None })
 }

@@ -9,16 +9,12 @@ use hri_sim::{helix_views, look_at, Camera, ClassSet, Renderer, World, WorldConf
 use hri_sim::catalog::{build_instance, Part};
 use hri_sim::geometry::{Placed, Shape};
 use hri_sim::material::Material;
-use hri_vision::{centroid, crop, table_blobs, BlobConfig, CentroidConfig, CentroidError, CollectionTracker, Rect, TrackState, TrackerConfig};
+use hri_vision::{centroid, crop, table_blobs, BlobConfig, CentroidConfig, CentroidError, CollectionTracker, TrackState, TrackerConfig};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use rand::SeedableRng;
 
 fn camera_frame(f: &Frame, cam: &Camera, id: u64) -> CameraFrame {
     hri_sim::wire::to_camera_frame(CameraId::EyeInHand, id, id, cam, &f.image)
-}
-
-fn rect_of(b: &[f64; 4]) -> Rect {
-    Rect { x0: b[0], y0: b[1], x1: b[0] + b[2], y1: b[1] + b[3] }
 }
 
 /// Kinect views (320x240) of random scenes: (frame, GT objects, world).
@@ -53,7 +49,7 @@ fn centroid_errors(holes: bool) -> Vec<(String, f64)> {
             }
         }
         for o in f.objects.iter().filter(|o| o.visible_fraction > 0.95) {
-            let b = rect_of(&o.bbox).to_bbox();
+            let b = o.bbox.to_f32();
             let c = centroid(&cf, &b, &cfg).expect("centroid of a visible object");
             let gt = Point3::from(o.pose.translation.vector);
             let e = c.world - gt;
@@ -104,10 +100,10 @@ fn centroid_survives_depth_holes() {
 fn centroid_reports_holes_and_boxes_off_the_image() {
     let (cf, f, _) = &scenes()[0];
     let o = &f.objects[0];
-    let b = rect_of(&o.bbox).to_bbox();
+    let b = o.bbox.to_f32();
     let holes = CameraFrame { depth_mm: vec![0; cf.depth_mm.len()], ..cf.clone() };
     assert!(matches!(centroid(&holes, &b, &CentroidConfig::default()), Err(CentroidError::TooFewValid { .. })));
-    let off = BBox { x: 400.0, y: 10.0, w: 20.0, h: 20.0 };
+    let off = BBox::from_xywh(400.0, 10.0, 20.0, 20.0);
     assert!(matches!(centroid(cf, &off, &CentroidConfig::default()), Err(CentroidError::OutsideImage(..))));
 }
 
@@ -118,7 +114,7 @@ const VIEWS: usize = 30;
 /// the target (None when not visible), object centre, class.
 struct Seq {
     frames: Vec<CameraFrame>,
-    gt: Vec<Option<Rect>>,
+    gt: Vec<Option<BBox<f64>>>,
     center: Point3<f64>,
     class: String,
     world: World,
@@ -134,7 +130,7 @@ fn helix_seq(seed: u64) -> Seq {
     for (i, pose) in helix_views(&center, HELIX.0, HELIX.1, HELIX.2, VIEWS).into_iter().enumerate() {
         let cam = Camera { intrinsics: k, pose };
         let f = r.render(&world, &cam);
-        gt.push(f.all_visible.iter().find(|o| o.instance_id == 1).map(|o| rect_of(&o.bbox)));
+        gt.push(f.all_visible.iter().find(|o| o.instance_id == 1).map(|o| o.bbox));
         frames.push(camera_frame(&f, &cam, i as u64));
     }
     Seq { frames, gt, center, class: world.objects[0].class_name.clone(), world }
@@ -269,9 +265,9 @@ fn crops_fit_the_teach_request_limits() {
     let c = crop(&s.frames[0], &g).expect("crop");
     assert_eq!((c.width as f64, c.height as f64), (g.width(), g.height()));
     assert_eq!(c.rgb.len(), (c.width * c.height * 3) as usize);
-    assert!(crop(&s.frames[0], &Rect { x0: 500.0, y0: 0.0, x1: 600.0, y1: 10.0 }).is_none());
+    assert!(crop(&s.frames[0], &BBox::new(500.0, 0.0, 600.0, 10.0)).is_none());
     let big = CameraFrame { ..s.frames[0].clone() };
-    let c = crop(&big, &Rect { x0: 0.0, y0: 0.0, x1: 200.0, y1: 200.0 }).expect("crop");
+    let c = crop(&big, &BBox::new(0.0, 0.0, 200.0, 200.0)).expect("crop");
     assert!(c.width <= hri_protocol::MAX_CROP_SIDE && c.height <= hri_protocol::MAX_CROP_SIDE);
 }
 
@@ -317,12 +313,12 @@ fn a_flat_breadboard_has_its_centroid_above_the_table_from_tight_and_loose_boxes
     let (cf, f) = kinect_view(&flat_object_world(false), 1);
     let o = f.objects.iter().find(|o| o.class_name == "breadboard").expect("breadboard in view");
     let gt = Point3::from(o.pose.translation.vector);
-    let tight = rect_of(&o.bbox);
+    let tight = o.bbox;
     let cfg = CentroidConfig::default();
     for scale in [0.8, 1.0, 1.5, 2.0] {
         let (cx, cy) = tight.center();
-        let b = Rect::from_center(cx, cy, tight.width() * scale, tight.height() * scale);
-        let c = centroid(&cf, &b.to_bbox(), &cfg).expect("centroid");
+        let b = BBox::from_center(cx, cy, tight.width() * scale, tight.height() * scale);
+        let c = centroid(&cf, &b.to_f32(), &cfg).expect("centroid");
         assert!(c.world.z >= cfg.min_height - 1e-9 && c.world.z < 0.012, "box x{scale}: centroid {}", c.world);
         let off = (c.world.x - gt.x).hypot(c.world.y - gt.y);
         assert!(off < 0.02, "box x{scale}: centroid {} is {off:.3} m from {gt}", c.world);
@@ -342,7 +338,7 @@ fn table_blobs_are_the_objects_not_the_arm_the_person_or_the_robot_base() {
             let b = blobs.iter().find(|b| (b.center.x - gt.x).hypot(b.center.y - gt.y) < 0.02);
             let b = b.unwrap_or_else(|| panic!("no blob within 2 cm of the {} at {gt}: {centres:?}", o.class_name));
             assert!((b.center.z - gt.z).abs() < 0.015 && b.center.z >= 0.005, "{}: blob centre {} for {gt}", o.class_name, b.center);
-            let r = rect_of(&o.bbox);
+            let r = o.bbox;
             assert!(b.rect.iou(&r) > 0.6, "{}: blob box {:?}, object box {r:?}", o.class_name, b.rect);
         }
     }
@@ -369,7 +365,7 @@ fn table_blobs_of_random_scenes_lie_on_objects() {
         }
         for o in f.objects.iter().filter(|o| o.visible_fraction > 0.95) {
             clear += 1;
-            found += usize::from(blobs.iter().any(|b| b.rect.intersect(&rect_of(&o.bbox)).area() > 0.5 * rect_of(&o.bbox).area()));
+            found += usize::from(blobs.iter().any(|b| b.rect.intersect(&o.bbox).area() > 0.5 * o.bbox.area()));
         }
     }
     eprintln!("blobs: {blobs_n}, {on_object} on objects; {found} of {clear} unoccluded objects under a blob");

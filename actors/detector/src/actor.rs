@@ -398,7 +398,7 @@ fn scene_proposals(st: &DetectorState, window: &ImageCrop) -> Vec<BBox> {
         return Vec::new();
     }
     let Some(f) = st.recent_kinect.iter().find(|f| f.frame_id == window.frame_id) else { return Vec::new() };
-    let rects: Vec<hri_vision::Rect> = hri_vision::table_blobs(&f.intrinsics, &f.pose, &f.depth_mm, &dp.blobs).into_iter().map(|b| b.rect).collect();
+    let rects: Vec<BBox<f64>> = hri_vision::table_blobs(&f.intrinsics, &f.pose, &f.depth_mm, &dp.blobs).into_iter().map(|b| b.rect).collect();
     proposals_in_window(&rects, window)
 }
 

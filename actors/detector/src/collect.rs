@@ -6,10 +6,10 @@
 use std::collections::VecDeque;
 
 use hri_protocol::{
-    ArmEventKind, CameraFrame, CollectPhase, CollectRequest, CollectionStatus, Detections, ImageCrop, TeachRequest, MAX_CROPS,
+    ArmEventKind, BBox, CameraFrame, CollectPhase, CollectRequest, CollectionStatus, Detections, ImageCrop, TeachRequest, MAX_CROPS,
 };
 use hri_vision::image::resize_rgb;
-use hri_vision::{centroid_raw, CentroidConfig, CollectionTracker, Rect, TrackState, TrackerConfig};
+use hri_vision::{centroid_raw, CentroidConfig, CollectionTracker, TrackState, TrackerConfig};
 use nalgebra::Isometry3;
 
 use crate::config::{DetectorConfig, TrackerInit};
@@ -97,7 +97,7 @@ pub struct Collection {
     /// A window of that view around the object, sent as the request's scene.
     scene: Option<ImageCrop>,
     /// The depth-segment proposals in that window (its pixels).
-    scene_proposals: Vec<hri_protocol::BBox>,
+    scene_proposals: Vec<BBox>,
     /// Crops kept so far (they leave `crops` with the teach request).
     kept: u32,
     finished: bool,
@@ -149,7 +149,7 @@ impl Collection {
 
     /// Sets the window of the fixed camera's view around the object ([`scene_window`]) and
     /// the extra proposals the detector scores in it ([`proposals_in_window`]).
-    pub fn set_scene(&mut self, scene: ImageCrop, proposals: Vec<hri_protocol::BBox>) {
+    pub fn set_scene(&mut self, scene: ImageCrop, proposals: Vec<BBox>) {
         self.scene = Some(scene);
         self.scene_proposals = proposals;
     }
@@ -358,9 +358,9 @@ impl Collection {
     /// `Some((distance, tolerance))` when the 3D centroid of `rect` in `frame` (from its depth
     /// and camera pose) lies farther from the request's target than the tolerance; `None` when
     /// it is near or cannot be computed (no depth).
-    fn off_target(&self, frame: &CameraFrame, rect: &Rect) -> Option<(f64, f64)> {
+    fn off_target(&self, frame: &CameraFrame, rect: &BBox<f64>) -> Option<(f64, f64)> {
         let k = frame.intrinsics;
-        let c = centroid_raw(&k, &frame.pose, &frame.depth_mm, &rect.to_bbox(), &self.params.centroid).ok()?;
+        let c = centroid_raw(&k, &frame.pose, &frame.depth_mm, &rect.to_f32(), &self.params.centroid).ok()?;
         let half_diag = 0.5 * rect.width().hypot(rect.height()) * c.median_depth / k.fx.min(k.fy);
         let tol = self.params.target_tolerance_m.max(self.params.target_tolerance_extent * half_diag);
         let dist = (c.world - self.req.target).norm();
@@ -375,7 +375,7 @@ impl Collection {
                 let side = 2.0 * self.params.tracker.default_radius * k.fx.min(k.fy) / z.max(1e-3);
                 let inside = u >= 0.0 && v >= 0.0 && u < f64::from(k.width) && v < f64::from(k.height);
                 if inside {
-                    return t.init_box(frame, Rect::from_center(u, v, side, side), target);
+                    return t.init_box(frame, BBox::from_center(u, v, side, side), target);
                 }
             }
         }
@@ -394,7 +394,7 @@ pub fn scene_crop<'a>(
     context: f64,
 ) -> Option<ImageCrop> {
     let (frame, best) = nearest_detection(frames, dets, target, radius_m)?;
-    let rect = Rect::from_bbox(&best.bbox);
+    let rect = best.bbox.to_f64();
     let side = (rect.width().max(rect.height()) * (1.0 + context)).round().clamp(8.0, f64::from(hri_protocol::MAX_CROP_SIDE));
     fixed_crop(frame, &rect, context, side as u32)
 }
@@ -428,20 +428,20 @@ pub fn scene_window<'a>(
     radius_m: f64,
 ) -> Option<ImageCrop> {
     let (frame, det) = nearest_detection(frames, dets, target, radius_m)?;
-    let rect = Rect::from_bbox(&det.bbox);
+    let rect = det.bbox.to_f64();
     let (fw, fh) = (f64::from(frame.intrinsics.width), f64::from(frame.intrinsics.height));
-    let cut = hri_vision::crop(frame, &Rect::from_center(fw / 2.0, fh / 2.0, fw, fh))?;
+    let cut = hri_vision::crop(frame, &BBox::from_center(fw / 2.0, fh / 2.0, fw, fh))?;
     let object = object_in_crop(&rect, &cut.bbox, cut.width, cut.height);
     object.is_some().then_some(ImageCrop { object, ..cut })
 }
 
 /// `boxes` (frame pixels) in the pixels of `window` (a [`scene_window`] of that frame), those
 /// left with at least 4 px a side, at most [`hri_protocol::MAX_SCENE_PROPOSALS`].
-pub fn proposals_in_window(boxes: &[Rect], window: &ImageCrop) -> Vec<hri_protocol::BBox> {
+pub fn proposals_in_window(boxes: &[BBox<f64>], window: &ImageCrop) -> Vec<BBox> {
     boxes
         .iter()
         .filter_map(|r| object_in_crop(r, &window.bbox, window.width, window.height))
-        .filter(|b| b.w >= 4.0 && b.h >= 4.0)
+        .filter(|b| b.width() >= 4.0 && b.height() >= 4.0)
         .take(hri_protocol::MAX_SCENE_PROPOSALS)
         .collect()
 }
@@ -458,13 +458,13 @@ fn evenly<T>(items: Vec<T>, max: usize) -> Vec<T> {
 
 /// A `size` x `size` crop of `rect` in `frame`: the box squared about its centre and grown by
 /// `context` of its side, cut out with hri-vision, then resized bilinearly.
-pub fn fixed_crop(frame: &CameraFrame, rect: &Rect, context: f64, size: u32) -> Option<ImageCrop> {
+pub fn fixed_crop(frame: &CameraFrame, rect: &BBox<f64>, context: f64, size: u32) -> Option<ImageCrop> {
     if !rect.is_finite() || rect.area() <= 0.0 {
         return None;
     }
     let (cx, cy) = rect.center();
     let side = rect.width().max(rect.height()) * (1.0 + context);
-    let cut = hri_vision::crop(frame, &Rect::from_center(cx, cy, side, side))?;
+    let cut = hri_vision::crop(frame, &BBox::from_center(cx, cy, side, side))?;
     let (w, h) = fit_side(cut.width, cut.height, size);
     let rgb = resize_rgb(&cut.rgb, cut.width as usize, cut.height as usize, w as usize, h as usize)?;
     let object = object_in_crop(rect, &cut.bbox, w, h);
@@ -480,17 +480,14 @@ pub fn fit_side(w: u32, h: u32, size: u32) -> (u32, u32) {
 
 /// `rect` (frame pixels) in the pixels of a `w` x `h` crop of the frame region `region`,
 /// clipped to the crop; `None` when less than a pixel is left.
-fn object_in_crop(rect: &Rect, region: &hri_protocol::BBox, w: u32, h: u32) -> Option<hri_protocol::BBox> {
-    if region.w <= 0.0 || region.h <= 0.0 {
+fn object_in_crop(rect: &BBox<f64>, region: &BBox, w: u32, h: u32) -> Option<BBox> {
+    if region.width() <= 0.0 || region.height() <= 0.0 {
         return None;
     }
-    let (sx, sy) = (f64::from(w) / f64::from(region.w), f64::from(h) / f64::from(region.h));
+    let r = region.to_f64();
     let (sw, sh) = (f64::from(w), f64::from(h));
-    let x0 = ((rect.x0 - f64::from(region.x)) * sx).clamp(0.0, sw);
-    let y0 = ((rect.y0 - f64::from(region.y)) * sy).clamp(0.0, sh);
-    let x1 = ((rect.x1 - f64::from(region.x)) * sx).clamp(0.0, sw);
-    let y1 = ((rect.y1 - f64::from(region.y)) * sy).clamp(0.0, sh);
-    (x1 - x0 >= 1.0 && y1 - y0 >= 1.0).then_some(hri_protocol::BBox { x: x0 as f32, y: y0 as f32, w: (x1 - x0) as f32, h: (y1 - y0) as f32 })
+    let o = BBox::new(rect.x1 - r.x1, rect.y1 - r.y1, rect.x2 - r.x1, rect.y2 - r.y1).scale(sw / r.width(), sh / r.height()).clip(sw, sh);
+    (o.width() >= 1.0 && o.height() >= 1.0).then_some(o.to_f32())
 }
 
 #[cfg(test)]
@@ -607,19 +604,19 @@ mod tests {
     #[test]
     fn crops_are_square_fixed_size_and_remember_their_box() {
         let f = frame(0);
-        let c = fixed_crop(&f, &Rect { x0: 20.0, y0: 24.0, x1: 44.0, y1: 40.0 }, 0.0, 32).expect("crop");
+        let c = fixed_crop(&f, &BBox::new(20.0, 24.0, 44.0, 40.0), 0.0, 32).expect("crop");
         assert_eq!((c.width, c.height, c.rgb.len()), (32, 32, 32 * 32 * 3));
-        assert_eq!((c.bbox.x, c.bbox.y, c.bbox.w, c.bbox.h), (20.0, 20.0, 24.0, 24.0));
+        assert_eq!((c.bbox.x1, c.bbox.y1, c.bbox.width(), c.bbox.height()), (20.0, 20.0, 24.0, 24.0));
         let o = c.object.expect("object box");
         let near = |a: f32, b: f32| (a - b).abs() < 1e-3;
-        assert!(near(o.x, 0.0) && near(o.w, 32.0) && near(o.y, 16.0 / 3.0) && near(o.h, 64.0 / 3.0), "{o:?}");
-        assert!(fixed_crop(&f, &Rect { x0: 100.0, y0: 100.0, x1: 120.0, y1: 120.0 }, 0.0, 32).is_none());
+        assert!(near(o.x1, 0.0) && near(o.width(), 32.0) && near(o.y1, 16.0 / 3.0) && near(o.height(), 64.0 / 3.0), "{o:?}");
+        assert!(fixed_crop(&f, &BBox::new(100.0, 100.0, 120.0, 120.0), 0.0, 32).is_none());
     }
 
     #[test]
     fn the_scene_crop_is_the_detection_nearest_the_target_in_its_own_frame() {
         let det = |x: f32, c: Option<nalgebra::Point3<f64>>| hri_protocol::Detection {
-            bbox: hri_protocol::BBox { x, y: 20.0, w: 10.0, h: 10.0 },
+            bbox: BBox::from_xywh(x, 20.0, 10.0, 10.0),
             label_id: 1,
             label: "cup".into(),
             score: 0.9,
@@ -636,9 +633,9 @@ mod tests {
         };
         let frames = [frame(3), frame(4)];
         let c = scene_crop(&frames, &dets(4), &p(0.58, 0.0, 0.0), 0.05, 0.0).expect("crop");
-        assert_eq!((c.frame_id, c.bbox.x, c.width), (4, 30.0, 10));
+        assert_eq!((c.frame_id, c.bbox.x1, c.width), (4, 30.0, 10));
         let wide = scene_crop(&frames, &dets(4), &p(0.58, 0.0, 0.0), 0.05, 1.0).expect("crop with context");
-        assert_eq!((wide.width, wide.height, wide.bbox.x), (20, 20, 25.0));
+        assert_eq!((wide.width, wide.height, wide.bbox.x1), (20, 20, 25.0));
         assert!(scene_crop(&frames, &dets(4), &p(0.9, 0.0, 0.0), 0.05, 0.0).is_none(), "nothing near");
         assert!(scene_crop(&frames, &dets(7), &p(0.58, 0.0, 0.0), 0.05, 0.0).is_none(), "frame gone");
         // The scene window is the whole frame with the nearest detection's box as its object.
@@ -646,17 +643,17 @@ mod tests {
         let f = &frames[1];
         assert_eq!((w.frame_id, w.width, w.height), (4, f.intrinsics.width, f.intrinsics.height));
         let o = w.object.expect("object box");
-        assert_eq!((o.x, o.y, o.w, o.h), (30.0, 20.0, 10.0, 10.0));
+        assert_eq!((o.x1, o.y1, o.width(), o.height()), (30.0, 20.0, 10.0, 10.0));
         assert!(scene_window(&frames, &dets(4), &p(0.9, 0.0, 0.0), 0.05).is_none(), "nothing near");
         // Depth-segment proposals in the window's pixels: clipped to it, slivers and boxes
         // outside dropped.
         let (fw, fh) = (f64::from(f.intrinsics.width), f64::from(f.intrinsics.height));
-        let r = |x0, y0, x1, y1| Rect { x0, y0, x1, y1 };
+        let r = |x0, y0, x1, y1| BBox::new(x0, y0, x1, y1);
         let rects = [r(5.0, 6.0, 25.0, 30.0), r(fw - 10.0, 0.0, fw + 20.0, 12.0), r(fw + 5.0, 0.0, fw + 30.0, 9.0), r(0.0, 0.0, 2.0, fh)];
         let got = proposals_in_window(&rects, &w);
         assert_eq!(got.len(), 2, "{got:?}");
-        assert_eq!((got[0].x, got[0].y, got[0].w, got[0].h), (5.0, 6.0, 20.0, 24.0));
-        assert_eq!((got[1].x, got[1].w), (fw as f32 - 10.0, 10.0));
+        assert_eq!((got[0].x1, got[0].y1, got[0].width(), got[0].height()), (5.0, 6.0, 20.0, 24.0));
+        assert_eq!((got[1].x1, got[1].width()), (fw as f32 - 10.0, 10.0));
         let many = vec![r(5.0, 6.0, 25.0, 30.0); hri_protocol::MAX_SCENE_PROPOSALS + 3];
         assert_eq!(proposals_in_window(&many, &w).len(), hri_protocol::MAX_SCENE_PROPOSALS);
     }

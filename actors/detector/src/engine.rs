@@ -11,7 +11,7 @@ use hri_models::{Detector, DetectorNet, HeadWeights};
 use hri_protocol::signing::ModelKey;
 use hri_protocol::validate::check_label;
 use hri_protocol::{BBox, CameraFrame, ClassInfo, Detection, Detections, Intrinsics, ModelUpdate, UNKNOWN_OBJECT};
-use hri_vision::{centroid_raw, table_blobs, Blob, CentroidConfig, Rect};
+use hri_vision::{centroid_raw, table_blobs, Blob, CentroidConfig};
 use nalgebra::Isometry3;
 use tch::Device;
 
@@ -237,8 +237,8 @@ impl Engine {
         let k = frame.intrinsics;
         let blobs = if self.depth.enabled() { table_blobs(&k, &frame.pose, &frame.depth_mm, &self.depth.blobs) } else { Vec::new() };
         let image = hri_models::RgbImage::new(k.width, k.height, frame.rgb).map_err(|e| DetectorError::Frame(e.to_string()))?;
-        let extra: Vec<hri_models::BBox> = if self.depth.propose {
-            blobs.iter().map(|b| hri_models::BBox::new(b.rect.x0 as f32, b.rect.y0 as f32, b.rect.x1 as f32, b.rect.y1 as f32)).collect()
+        let extra: Vec<BBox> = if self.depth.propose {
+            blobs.iter().map(|b| b.rect.to_f32()).collect()
         } else {
             Vec::new()
         };
@@ -262,7 +262,7 @@ impl Engine {
 /// as [`UNKNOWN_OBJECT`] detections: the blob's box and centre, score `cfg.unknown_score`,
 /// objectness the network's for the blob's box (`objectness[i]`) or that score.
 pub fn unknown_objects(blobs: &[Blob], objectness: &[Option<f32>], detections: &[Detection], width: u32, cfg: &DepthProposals) -> Vec<Detection> {
-    let boxes: Vec<Rect> = detections.iter().map(|d| Rect::from_bbox(&d.bbox)).collect();
+    let boxes: Vec<BBox<f64>> = detections.iter().map(|d| d.bbox.to_f64()).collect();
     blobs
         .iter()
         .enumerate()
@@ -271,7 +271,7 @@ pub fn unknown_objects(blobs: &[Blob], objectness: &[Option<f32>], detections: &
             let score = cfg.unknown_score.clamp(0.0, 1.0);
             let objectness = objectness.get(i).copied().flatten().filter(|o| o.is_finite()).map_or(score, |o| o.clamp(0.0, 1.0));
             Detection {
-                bbox: b.rect.to_bbox(),
+                bbox: b.rect.to_f32(),
                 label_id: UNKNOWN_LABEL_ID,
                 label: UNKNOWN_OBJECT.to_owned(),
                 score,
@@ -302,10 +302,9 @@ pub fn describe(found: &[hri_models::Detection], classes: &[ClassEntry], view: &
         if b.width() <= 0.0 || b.height() <= 0.0 || !d.score.is_finite() || !d.objectness.is_finite() {
             continue;
         }
-        let bbox = BBox { x: b.x1, y: b.y1, w: b.width(), h: b.height() };
-        let centroid = centroid_raw(k, view.pose, view.depth_mm, &bbox, cfg).ok().map(|c| c.world);
+        let centroid = centroid_raw(k, view.pose, view.depth_mm, &b, cfg).ok().map(|c| c.world);
         out.push(Detection {
-            bbox,
+            bbox: b,
             label_id: d.class as u32 + 1,
             label: entry.name.clone(),
             score: d.score.clamp(0.0, 1.0),
@@ -378,7 +377,7 @@ mod tests {
     use super::*;
 
     fn det(label_id: u32, score: f32, x: f32, y: f32, w: f32, h: f32) -> Detection {
-        Detection { bbox: BBox { x, y, w, h }, label_id, label: format!("c{label_id}"), score, objectness: 1.0, centroid: None }
+        Detection { bbox: BBox::from_xywh(x, y, w, h), label_id, label: format!("c{label_id}"), score, objectness: 1.0, centroid: None }
     }
 
     #[test]

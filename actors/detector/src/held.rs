@@ -112,7 +112,7 @@ mod tests {
 
     fn det(label: &str, at: Option<[f64; 3]>) -> Detection {
         Detection {
-            bbox: BBox { x: 10.0, y: 10.0, w: 20.0, h: 20.0 },
+            bbox: BBox::from_xywh(10.0, 10.0, 20.0, 20.0),
             label_id: 1,
             label: label.into(),
             score: 0.9,

@@ -16,7 +16,7 @@ fn bench(c: &mut Criterion) {
         .objects
         .iter()
         .map(|o| Detection {
-            bbox: BBox { x: 0.0, y: 0.0, w: 10.0, h: 10.0 },
+            bbox: BBox::from_xywh(0.0, 0.0, 10.0, 10.0),
             label_id: o.class_id,
             label: o.class_name.clone(),
             score: 0.9,

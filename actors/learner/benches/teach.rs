@@ -27,7 +27,7 @@ fn request(id: u64, rng: &mut ChaCha8Rng) -> TeachRequest {
             let short = rng.gen_range(90..=128u32);
             let (w, h) = if i % 2 == 0 { (128, short) } else { (short, 128) };
             let rgb = (0..w * h * 3).map(|k| base[(k % 3) as usize].wrapping_add(rng.gen_range(0..40))).collect();
-            ImageCrop { width: w, height: h, rgb, frame_id: i, bbox: BBox { x: 10.0, y: 10.0, w: w as f32, h: h as f32 }, object: None }
+            ImageCrop { width: w, height: h, rgb, frame_id: i, bbox: BBox::from_xywh(10.0, 10.0, w as f32, h as f32), object: None }
         })
         .collect();
     TeachRequest { request_id: id, label: format!("bench class {id}"), correction_of: None, crops, scene: None, scene_proposals: Vec::new(), words: String::new() }

@@ -362,7 +362,7 @@ pub fn square_lesson(rgb: [u8; 3], n: usize) -> Vec<hri_protocol::ImageCrop> {
         .map(|i| {
             let mut img = RgbImage::filled(64, 64, [128, 128, 128]);
             img.fill_rect(12 + (i % 16) as u32, 16, 32, 32, rgb);
-            let bbox = hri_protocol::BBox { x: 0.0, y: 0.0, w: 64.0, h: 64.0 };
+            let bbox = hri_protocol::BBox::from_xywh(0.0, 0.0, 64.0, 64.0);
             hri_protocol::ImageCrop { width: 64, height: 64, rgb: img.data, frame_id: i as u64, bbox, object: None }
         })
         .collect()

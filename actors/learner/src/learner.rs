@@ -233,8 +233,7 @@ impl Learner {
         let mut scene = SceneSamples::empty(feats.dim);
         if let Some(w) = &req.scene {
             let tc = teach_crop(w)?;
-            let extra: Vec<BBox> = req.scene_proposals.iter().map(|o| BBox::from_xywh(o.x, o.y, o.w, o.h)).collect();
-            let (pos, neg) = scene_samples(&self.detector, &tc.image, &tc.object, &extra, SCENE_NEGATIVES)?;
+            let (pos, neg) = scene_samples(&self.detector, &tc.image, &tc.object, &req.scene_proposals, SCENE_NEGATIVES)?;
             for _ in 0..self.cfg.augment.copies() {
                 feats.extend(&pos);
             }
@@ -676,7 +675,7 @@ impl Learner {
 pub fn teach_crop(c: &hri_protocol::ImageCrop) -> Result<TeachCrop, LearnerError> {
     let image = RgbImage::new(c.width, c.height, c.rgb.clone())?;
     Ok(match &c.object {
-        Some(o) => TeachCrop { image, object: hri_models::BBox::from_xywh(o.x, o.y, o.w, o.h) },
+        Some(o) => TeachCrop { image, object: *o },
         None => TeachCrop::whole(image),
     })
 }
@@ -839,7 +838,7 @@ pub fn background_samples(det: &Detector, img: &RgbImage, gt: &[BBox], n: usize)
         .iter()
         .enumerate()
         .map(|(i, b)| (raw.objectness.get(i).copied().unwrap_or(0.0), b.scale(sx, sy)))
-        .filter(|(_, b)| b.width() >= 8.0 && b.height() >= 8.0 && gt.iter().all(|g| hri_models::boxes::iou(b, g) <= BACKGROUND_IOU))
+        .filter(|(_, b)| b.width() >= 8.0 && b.height() >= 8.0 && gt.iter().all(|g| b.iou(g) <= BACKGROUND_IOU))
         .collect();
     cands.sort_by(|a, b| b.0.total_cmp(&a.0));
     let boxes: Vec<BBox> = cands.into_iter().take(n).map(|(_, b)| b).collect();
@@ -892,7 +891,7 @@ pub fn scene_samples(det: &Detector, img: &RgbImage, object: &BBox, extra: &[BBo
         }
         let o = raw.objectness.get(i).copied().unwrap_or(0.0);
         let refined = b.scale(sx, sy);
-        let iou = hri_models::boxes::iou(&refined, object);
+        let iou = refined.iou(object);
         if iou <= SCENE_NEGATIVE_IOU && !on_object(&refined, object) && !on_object(&p, object) {
             away.push((o, p));
         } else if iou >= SCENE_POSITIVE_IOU {
@@ -904,7 +903,7 @@ pub fn scene_samples(det: &Detector, img: &RgbImage, object: &BBox, extra: &[BBo
     let mut on: Vec<BBox> = on.into_iter().take(SCENE_POSITIVES).map(|(_, b)| b).collect();
     let mut away: Vec<BBox> = away.into_iter().take(n).map(|(_, b)| b).collect();
     for b in extra.iter().filter(|b| b.width() >= 4.0 && b.height() >= 4.0 && b.validate().is_ok()) {
-        let iou = hri_models::boxes::iou(b, object);
+        let iou = b.iou(object);
         if iou <= SCENE_NEGATIVE_IOU && !on_object(b, object) {
             away.push(*b);
         } else if iou >= SCENE_POSITIVE_IOU {
@@ -1102,7 +1101,7 @@ mod tests {
         for b in &boxes {
             assert!((b.width() - 20.0).abs() < 1e-4 && (b.height() - 10.0).abs() < 1e-4, "{b:?}");
             assert!(b.x1 >= 0.0 && b.y1 >= 0.0 && b.x2 <= 200.0 && b.y2 <= 100.0, "{b:?}");
-            assert_eq!(hri_models::boxes::iou(b, &object), 0.0, "{b:?}");
+            assert_eq!(b.iou(&object), 0.0, "{b:?}");
         }
         // The eight neighbours come first.
         assert!(boxes[..8].iter().all(|b| (b.x1 - 100.0).abs() <= 20.0 && (b.y1 - 50.0).abs() <= 10.0), "{boxes:?}");

@@ -543,7 +543,7 @@ mod tests {
     use super::*;
 
     fn request(id: u64) -> TeachRequest {
-        let bbox = hri_protocol::BBox { x: 0.0, y: 0.0, w: 8.0, h: 8.0 };
+        let bbox = hri_protocol::BBox::from_xywh(0.0, 0.0, 8.0, 8.0);
         let crop = hri_protocol::ImageCrop { width: 8, height: 8, rgb: vec![90; 8 * 8 * 3], frame_id: 1, bbox, object: None };
         TeachRequest { request_id: id, label: "widget".into(), correction_of: None, crops: vec![crop], scene: None, scene_proposals: Vec::new(), words: "this is a widget".into() }
     }

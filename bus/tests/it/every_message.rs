@@ -71,7 +71,7 @@ fn pose() -> Isometry3<f64> {
 
 fn detection() -> Detection {
     Detection {
-        bbox: BBox { x: 10.0, y: 20.0, w: 30.0, h: 40.0 },
+        bbox: BBox::from_xywh(10.0, 20.0, 30.0, 40.0),
         label_id: 3,
         label: "cell phone".into(),
         score: 0.8,
@@ -94,7 +94,7 @@ fn frame() -> CameraFrame {
 }
 
 fn crop() -> ImageCrop {
-    ImageCrop { width: 2, height: 2, rgb: vec![7; 12], frame_id: 9, bbox: BBox { x: 1.0, y: 1.0, w: 2.0, h: 2.0 }, object: None }
+    ImageCrop { width: 2, height: 2, rgb: vec![7; 12], frame_id: 9, bbox: BBox::from_xywh(1.0, 1.0, 2.0, 2.0), object: None }
 }
 
 fn name_of<M: Message>(_: &M) -> &'static str {

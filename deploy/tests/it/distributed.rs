@@ -90,10 +90,10 @@ pub(crate) fn crops_of(frames: &[hri_protocol::CameraFrame], b: &hri_protocol::B
         .iter()
         .filter_map(|f| {
             let (fw, fh) = (f.intrinsics.width, f.intrinsics.height);
-            let x0 = (b.x.max(0.0) as u32).min(fw.saturating_sub(1));
-            let y0 = (b.y.max(0.0) as u32).min(fh.saturating_sub(1));
-            let w = (b.w.max(8.0) as u32).min(fw - x0).min(hri_protocol::MAX_CROP_SIDE);
-            let h = (b.h.max(8.0) as u32).min(fh - y0).min(hri_protocol::MAX_CROP_SIDE);
+            let x0 = (b.x1.max(0.0) as u32).min(fw.saturating_sub(1));
+            let y0 = (b.y1.max(0.0) as u32).min(fh.saturating_sub(1));
+            let w = (b.width().max(8.0) as u32).min(fw - x0).min(hri_protocol::MAX_CROP_SIDE);
+            let h = (b.height().max(8.0) as u32).min(fh - y0).min(hri_protocol::MAX_CROP_SIDE);
             if w < 8 || h < 8 {
                 return None;
             }
@@ -102,7 +102,7 @@ pub(crate) fn crops_of(frames: &[hri_protocol::CameraFrame], b: &hri_protocol::B
                 let row = ((y * fw + x0) * 3) as usize;
                 rgb.extend_from_slice(f.rgb.get(row..row + (w * 3) as usize)?);
             }
-            let bbox = hri_protocol::BBox { x: x0 as f32, y: y0 as f32, w: w as f32, h: h as f32 };
+            let bbox = hri_protocol::BBox::from_xywh(x0 as f32, y0 as f32, w as f32, h as f32);
             Some(hri_protocol::ImageCrop { width: w, height: h, rgb, frame_id: f.frame_id, bbox, object: None })
         })
         .collect()

@@ -123,10 +123,6 @@ fn to_image(f: &Frame) -> RgbImage {
     RgbImage { width: f.image.width, height: f.image.height, data: f.image.rgb.clone() }
 }
 
-fn bbox_of(b: &[f64; 4]) -> BBox {
-    BBox::from_xywh(b[0] as f32, b[1] as f32, b[2] as f32, b[3] as f32)
-}
-
 fn random_view(k: Intrinsics, target: Point3<f64>, dist: (f64, f64), rng: &mut ChaCha8Rng) -> Camera {
     let az: f64 = rng.gen_range(-1.0..1.0);
     let el: f64 = rng.gen_range(0.35..1.0);
@@ -172,12 +168,12 @@ pub fn run(cfg: &ExperimentConfig) -> Result<Vec<SamplerSummary>, EvalError> {
         let mut set = Labelled { features: Features::new(det.feature_dim()), rows: vec![] };
         let mut taken = vec![0usize; names.len() + 1];
         for f in &frames {
-            let keep: Vec<_> = f.objects.iter().filter(|o| o.bbox[2] >= 8.0 && o.bbox[3] >= 8.0 && row_of(&o.class_name).is_some()).collect();
+            let keep: Vec<_> = f.objects.iter().filter(|o| o.bbox.width() >= 8.0 && o.bbox.height() >= 8.0 && row_of(&o.class_name).is_some()).collect();
             if keep.is_empty() {
                 continue;
             }
             let img = to_image(f);
-            let boxes: Vec<BBox> = keep.iter().map(|o| bbox_of(&o.bbox)).collect();
+            let boxes: Vec<BBox> = keep.iter().map(|o| o.bbox.to_f32()).collect();
             if is_bank {
                 // As `build_base_bank`: up to `bank_per_class` objects of each class.
                 let rows: Vec<usize> = keep.iter().map(|o| row_of(&o.class_name).unwrap_or(0)).collect();
@@ -243,7 +239,7 @@ pub fn run(cfg: &ExperimentConfig) -> Result<Vec<SamplerSummary>, EvalError> {
                 .iter()
                 .filter_map(|(f, id)| {
                     let o = f.objects.iter().find(|o| o.instance_id == *id)?;
-                    context_crop(&to_image(f), &bbox_of(&o.bbox), lc.crop_context, lc.crop_size, lc.min_crop_side)
+                    context_crop(&to_image(f), &o.bbox.to_f32(), lc.crop_context, lc.crop_size, lc.min_crop_side)
                 })
                 .collect(),
             Source::Robot => {
@@ -254,7 +250,7 @@ pub fn run(cfg: &ExperimentConfig) -> Result<Vec<SamplerSummary>, EvalError> {
                 if cfg.with_scene {
                     let f = renderer.render(&c.world, &Camera::kinect());
                     if let Some(o) = f.objects.iter().find(|o| o.instance_id == c.id) {
-                        let (pos, neg) = scene_samples_of(&det, &to_image(&f), &bbox_of(&o.bbox), &[], SCENE_NEGATIVES)?;
+                        let (pos, neg) = scene_samples_of(&det, &to_image(&f), &o.bbox.to_f32(), &[], SCENE_NEGATIVES)?;
                         scene_pos = pos;
                         scene_neg = neg;
                     }
@@ -270,7 +266,7 @@ pub fn run(cfg: &ExperimentConfig) -> Result<Vec<SamplerSummary>, EvalError> {
                     let target = world.objects.first()?.center();
                     let f = renderer.render(&world, &random_view(k, target, (0.35, 0.9), &mut rng));
                     let o = f.objects.first()?;
-                    context_crop(&to_image(&f), &bbox_of(&o.bbox), lc.crop_context, lc.crop_size, lc.min_crop_side)
+                    context_crop(&to_image(&f), &o.bbox.to_f32(), lc.crop_context, lc.crop_size, lc.min_crop_side)
                 })
                 .collect(),
         };
@@ -416,7 +412,7 @@ fn helix_collection(renderer: &Renderer, k: Intrinsics, model: &hri_sim::catalog
         .par_iter()
         .filter_map(|pose| {
             let f = renderer.render(&world, &Camera { intrinsics: k, pose: *pose });
-            let b = bbox_of(&f.objects.iter().find(|o| o.instance_id == id)?.bbox);
+            let b = f.objects.iter().find(|o| o.instance_id == id)?.bbox.to_f32();
             Some((f, b))
         })
         .collect();
@@ -436,7 +432,7 @@ enum Placed<'a> {
 /// viewpoint `near`..`near + 0.65` m away (objects under 8 px are skipped).
 fn scene_samples(det: &Detector, renderer: &Renderer, k: Intrinsics, what: Placed, seed: u64, n: usize, near: f64) -> Result<(usize, Features), EvalError> {
     let frames = scene_frames(renderer, k, what, seed, n, near);
-    let boxes = frames.iter().filter_map(|(f, id)| f.objects.iter().find(|o| o.instance_id == *id).map(|o| (f, bbox_of(&o.bbox))));
+    let boxes = frames.iter().filter_map(|(f, id)| f.objects.iter().find(|o| o.instance_id == *id).map(|o| (f, o.bbox.to_f32())));
     Ok((frames.len(), box_features(det, boxes)?))
 }
 

@@ -8,18 +8,17 @@ use std::collections::HashMap;
 
 use common::*;
 use hri_protocol::{
-    keys, ArmEvent, ArmEventKind, CameraFrame, CameraId, CollectPhase, CollectRequest, CollectionStatus, TeachReply, TeachRequest,
+    keys, ArmEvent, ArmEventKind, BBox, CameraFrame, CameraId, CollectPhase, CollectRequest, CollectionStatus, TeachReply, TeachRequest,
 };
 use hri_sim::dataset::{helix_world, HELIX};
 use hri_sim::{helix_views, Camera, ClassSet, Renderer};
-use hri_vision::Rect;
 use nalgebra::Point3;
 use tokio::sync::mpsc;
 
 const VIEWS: usize = 10;
 
 /// The views of a helix around a novel-class object: frames and the object's true boxes.
-fn helix(seed: u64) -> (Point3<f64>, Vec<CameraFrame>, HashMap<u64, Rect>) {
+fn helix(seed: u64) -> (Point3<f64>, Vec<CameraFrame>, HashMap<u64, BBox<f64>>) {
     let world = helix_world(seed, ClassSet::Novel).expect("world");
     let center = world.objects[0].center();
     let k = hri_sim::Intrinsics::square(128);
@@ -31,15 +30,15 @@ fn helix(seed: u64) -> (Point3<f64>, Vec<CameraFrame>, HashMap<u64, Rect>) {
         let f = renderer.render(&world, &cam);
         let id = 100 + i as u64;
         if let Some(o) = f.all_visible.iter().find(|o| o.instance_id == 1) {
-            gt.insert(id, Rect { x0: o.bbox[0], y0: o.bbox[1], x1: o.bbox[0] + o.bbox[2], y1: o.bbox[1] + o.bbox[3] });
+            gt.insert(id, o.bbox);
         }
         frames.push(to_frame(&f, &cam, CameraId::EyeInHand, id));
     }
     (center, frames, gt)
 }
 
-fn contains(r: &Rect, (x, y): (f64, f64)) -> bool {
-    x >= r.x0 && x <= r.x1 && y >= r.y0 && y <= r.y1
+fn contains(r: &BBox<f64>, (x, y): (f64, f64)) -> bool {
+    x >= r.x1 && x <= r.x2 && y >= r.y1 && y <= r.y2
 }
 
 async fn play_helix(mock: &hri_bus::MockPeer, r: &hri_protocol::RobotId, motion: u64, frames: &[CameraFrame], status: &mut hri_bus::mock::Expect<CollectionStatus>, id: u64) {
@@ -91,7 +90,7 @@ async fn a_helix_collection_sends_crops_of_the_object_to_the_learner() {
     for c in &sent.crops {
         // The longer side is the crop size; a crop clipped by the frame keeps its aspect.
         assert_eq!((c.width.max(c.height), c.rgb.len()), (96, (c.width * c.height * 3) as usize));
-        let cb = Rect::from_bbox(&c.bbox);
+        let cb = c.bbox.to_f64();
         let g = gt.get(&c.frame_id).expect("crop from a view frame");
         on_object += usize::from(contains(&cb, g.center()) && contains(g, cb.center()));
     }

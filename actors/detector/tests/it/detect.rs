@@ -32,7 +32,7 @@ async fn a_kinect_frame_gives_detections_with_the_centroids_of_their_boxes() {
     let cfg = CentroidConfig::default();
     for d in &got.detections {
         let b = d.bbox;
-        assert!(b.x >= 0.0 && b.y >= 0.0 && b.x + b.w <= 160.0 + 1e-3 && b.y + b.h <= 120.0 + 1e-3, "{b:?}");
+        assert!(b.x1 >= 0.0 && b.y1 >= 0.0 && b.x2 <= 160.0 + 1e-3 && b.y2 <= 120.0 + 1e-3, "{b:?}");
         assert!(["cup", "cell phone"].contains(&d.label.as_str()) && (d.label_id == 1 || d.label_id == 2));
         let direct = hri_vision::centroid(&frame, &b, &cfg).ok().map(|c| c.world);
         assert_eq!(d.centroid, direct, "centroid of {b:?}");
@@ -113,7 +113,7 @@ fn centroids_of_ground_truth_boxes_lie_near_the_object_centres() {
     let found: Vec<hri_models::Detection> = unoccluded
         .iter()
         .map(|o| hri_models::Detection {
-            bbox: hri_models::BBox::from_xywh(o.bbox[0] as f32, o.bbox[1] as f32, o.bbox[2] as f32, o.bbox[3] as f32),
+            bbox: o.bbox.to_f32(),
             class: 0,
             score: 0.9,
             objectness: 0.95,
@@ -167,10 +167,10 @@ async fn the_shipped_model_finds_the_objects_of_a_rendered_scene() {
         let got = out.next_matching(WAIT, |d| d.frame_id == seed).await.expect("detections").body;
         for o in f.objects.iter().filter(|o| o.visible_fraction > 0.9 && o.visible_pixels > 400) {
             total += 1;
-            let gt = hri_vision::Rect { x0: o.bbox[0], y0: o.bbox[1], x1: o.bbox[0] + o.bbox[2], y1: o.bbox[1] + o.bbox[3] };
+            let gt = o.bbox;
             let hit = got.detections.iter().any(|d| {
                 let c_ok = d.centroid.is_some_and(|c| (c - nalgebra::Point3::from(o.pose.translation.vector)).norm() < 0.05);
-                d.label == o.class_name && hri_vision::Rect::from_bbox(&d.bbox).iou(&gt) > 0.5 && c_ok
+                d.label == o.class_name && d.bbox.to_f64().iou(&gt) > 0.5 && c_ok
             });
             found += usize::from(hit);
         }

@@ -8,20 +8,20 @@ use crate::common;
 use common::*;
 use hri_detector::engine::{unknown_objects, UNKNOWN_LABEL_ID};
 use hri_detector::{DepthProposals, DetectorConfig, Engine};
-use hri_protocol::{CameraFrame, CameraId, ClassInfo, HeadWeights, ModelUpdate, Validate, UNKNOWN_OBJECT};
+use hri_protocol::{BBox, CameraFrame, CameraId, ClassInfo, HeadWeights, ModelUpdate, Validate, UNKNOWN_OBJECT};
 use hri_sim::Renderer;
-use hri_vision::{table_blobs, Rect};
+use hri_vision::table_blobs;
 use nalgebra::Point3;
 
 /// The fixed camera's 320x240 frame of `world` and the objects' centres by class.
-fn kinect(world: &hri_sim::World) -> (CameraFrame, Vec<(String, Point3<f64>, Rect)>) {
+fn kinect(world: &hri_sim::World) -> (CameraFrame, Vec<(String, Point3<f64>, BBox<f64>)>) {
     let cam = small_kinect(320, 240);
     let f = Renderer::default().render(world, &cam);
     let objects = f
         .objects
         .iter()
         .map(|o| {
-            let r = Rect { x0: o.bbox[0], y0: o.bbox[1], x1: o.bbox[0] + o.bbox[2], y1: o.bbox[1] + o.bbox[3] };
+            let r = o.bbox;
             (o.class_name.clone(), Point3::from(o.pose.translation.vector), r)
         })
         .collect();
@@ -53,7 +53,7 @@ fn a_flat_object_without_a_box_is_reported_as_an_unknown_object_with_a_centroid(
     assert!((0.0..=1.0).contains(&d.objectness));
     let c = d.centroid.expect("centroid");
     assert!(c.z >= 0.005 && c.z < 0.012, "centroid {c} above the table, within the 9 mm board");
-    assert!(Rect::from_bbox(&d.bbox).iou(&board_box) > 0.6, "box {:?} on the board {board_box:?}", d.bbox);
+    assert!(d.bbox.to_f64().iou(&board_box) > 0.6, "box {:?} on the board {board_box:?}", d.bbox);
 
     // Switched off: nothing.
     let (_dir, off) = blind_engine(DepthProposals { propose: false, report_unknown: false, ..Default::default() });
@@ -68,7 +68,7 @@ fn a_blob_inside_a_reported_box_is_not_an_unknown_object() {
     assert_eq!(blobs.len(), 2);
     let (_, cup, cup_box) = objects.iter().find(|o| o.0 == "cup").expect("cup in view").clone();
     let cup_det = hri_protocol::Detection {
-        bbox: cup_box.to_bbox(),
+        bbox: cup_box.to_f32(),
         label_id: 1,
         label: "cup".into(),
         score: 0.9,
@@ -107,7 +107,7 @@ fn a_taught_flat_object_is_detected_through_its_depth_proposal() {
     let k = frame.intrinsics;
     let image = hri_models::RgbImage::new(k.width, k.height, frame.rgb.clone()).expect("image");
     let r = blob.rect;
-    let board_box = hri_models::BBox::new(r.x0 as f32, r.y0 as f32, r.x1 as f32, r.y1 as f32);
+    let board_box = hri_models::BBox::new(r.x1 as f32, r.y1 as f32, r.x2 as f32, r.y2 as f32);
     // Features of the board's box and the mean over boxes all over the image.
     let others: Vec<hri_models::BBox> = (0..6)
         .flat_map(|i| (0..4).map(move |j| hri_models::BBox::from_xywh(i as f32 * 50.0, j as f32 * 55.0, 40.0 + (i * 7 % 30) as f32, 35.0)))
@@ -144,7 +144,7 @@ fn a_taught_flat_object_is_detected_through_its_depth_proposal() {
     };
     assert!(matches!(engine.apply_update(&update), hri_detector::UpdateOutcome::Applied { .. }));
     let got = engine.detect(frame.clone()).expect("detect");
-    let boxed = got.detections.iter().find(|d| d.label == "breadboard" && Rect::from_bbox(&d.bbox).iou(&r) > 0.5);
+    let boxed = got.detections.iter().find(|d| d.label == "breadboard" && d.bbox.to_f64().iou(&r) > 0.5);
     assert!(boxed.is_some(), "no breadboard box on the board's blob {r:?}: {:?}", got.detections);
     let unknown_there = got.detections.iter().any(|d| d.label == UNKNOWN_OBJECT && d.centroid.is_some_and(|c| near(&c, &board, 0.02)));
     assert!(!unknown_there, "the board is boxed, so not unknown");
@@ -158,6 +158,6 @@ fn a_taught_flat_object_is_detected_through_its_depth_proposal() {
     .expect("engine");
     assert!(matches!(plain.apply_update(&update), hri_detector::UpdateOutcome::Applied { .. }));
     let without = plain.detect(frame).expect("detect");
-    let boxed = without.detections.iter().filter(|d| d.label == "breadboard" && Rect::from_bbox(&d.bbox).iou(&r) > 0.5).count();
+    let boxed = without.detections.iter().filter(|d| d.label == "breadboard" && d.bbox.to_f64().iou(&r) > 0.5).count();
     eprintln!("without depth proposals: {boxed} breadboard boxes on the board (random localization layer)");
 }

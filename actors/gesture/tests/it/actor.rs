@@ -12,7 +12,7 @@ const WAIT: Duration = Duration::from_secs(5);
 
 fn det(label: &str, c: [f64; 3]) -> Detection {
     Detection {
-        bbox: BBox { x: 0.0, y: 0.0, w: 10.0, h: 10.0 },
+        bbox: BBox::from_xywh(0.0, 0.0, 10.0, 10.0),
         label_id: 1,
         label: label.into(),
         score: 0.9,

@@ -3,7 +3,7 @@
 //! with centroids computed from the rendered depth.
 
 use hri_gesture::{resolve, PointingConfig, SkeletonWindow};
-use hri_protocol::{BBox, CameraId, Detection, PointingOutcome, Skeleton};
+use hri_protocol::{CameraId, Detection, PointingOutcome, Skeleton};
 use hri_sim::{Camera, ClassSet, Person, Renderer, World, WorldConfig};
 use hri_vision::{centroid, CentroidConfig};
 use nalgebra::Point3;
@@ -21,7 +21,7 @@ fn detections_of(world: &World, cam: &Camera) -> Vec<Detection> {
     f.objects
         .iter()
         .map(|o| {
-            let bbox = BBox { x: o.bbox[0] as f32, y: o.bbox[1] as f32, w: o.bbox[2] as f32, h: o.bbox[3] as f32 };
+            let bbox = o.bbox.to_f32();
             Detection {
                 bbox,
                 label_id: o.instance_id,

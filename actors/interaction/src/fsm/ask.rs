@@ -147,7 +147,7 @@ mod tests {
             label: label.into(),
             score,
             objectness: 0.9,
-            bbox: BBox { x: 10.0, y: 10.0, w: 20.0, h: 20.0 },
+            bbox: BBox::from_xywh(10.0, 10.0, 20.0, 20.0),
             centroid: Some(Point3::new(x, 0.1, 0.05)),
         }
     }

@@ -4,7 +4,7 @@ use super::*;
 
 impl Dialogue {
     pub(super) fn show(&mut self) {
-        let mut objects: Vec<(f32, Object)> = self.detections.iter().map(|d| (d.bbox.x, Object::from(d))).collect();
+        let mut objects: Vec<(f32, Object)> = self.detections.iter().map(|d| (d.bbox.x1, Object::from(d))).collect();
         objects.sort_by(|a, b| a.0.total_cmp(&b.0));
         let objects: Vec<Object> = objects.into_iter().map(|(_, o)| o).take(self.cfg.max_shown).collect();
         let s = self.sentences().clone();

@@ -26,7 +26,7 @@ fn p(a: [f64; 3]) -> Point3<f64> {
 
 fn det(label: &str, x: f32, at: [f64; 3]) -> Detection {
     Detection {
-        bbox: BBox { x, y: 40.0, w: 50.0, h: 30.0 },
+        bbox: BBox::from_xywh(x, 40.0, 50.0, 30.0),
         label_id: 1,
         label: label.into(),
         score: 0.9,

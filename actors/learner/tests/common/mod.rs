@@ -81,7 +81,7 @@ pub fn config(data_dir: &Path) -> LearnerConfig {
 pub fn crop(rgb: [u8; 3], side: u32, i: u64) -> ImageCrop {
     let mut img = RgbImage::filled(side, side, rgb);
     img.fill_rect(0, 0, (i % 5) as u32 + 1, side, [90, 90, 90]);
-    ImageCrop { width: side, height: side, rgb: img.data, frame_id: i, bbox: hri_protocol::BBox { x: 0.0, y: 0.0, w: side as f32, h: side as f32 }, object: None }
+    ImageCrop { width: side, height: side, rgb: img.data, frame_id: i, bbox: hri_protocol::BBox::from_xywh(0.0, 0.0, side as f32, side as f32), object: None }
 }
 
 pub fn teach(id: u64, label: &str, rgb: [u8; 3], n: usize) -> TeachRequest {
