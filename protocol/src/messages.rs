@@ -624,9 +624,12 @@ pub enum ArmEventKind {
     Failed { reason: String },
 }
 
-/// An event of one motion.
+/// An event of one motion, named by the caller's request that started it (known before the
+/// reply, so no caller buffers events that overtake it) and by the arm's motion id.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ArmEvent {
+    /// The [`ArmRequest::request_id`] that started the motion (0 for one the arm started itself).
+    pub request_id: u64,
     pub motion_id: u64,
     pub kind: ArmEventKind,
 }
@@ -959,14 +962,16 @@ impl Validate for LearnerStatus {
     }
 }
 
-/// Ask the detector to collect teaching crops of the object at `target` while the arm runs
-/// helix motion `motion_id`; the detector tracks it in the eye-in-hand frames taken at each
-/// `ViewReached` of that motion and sends the crops to the learner when the motion finishes.
+/// Ask the detector to collect teaching crops of the object at `target` while the arm runs the
+/// helix asked for by arm request `arm_request_id`; sent before that request (the detector keeps
+/// the few events of that request that still overtake it). The detector tracks the object in the
+/// eye-in-hand frames taken at each `ViewReached` of that request's motion and sends the crops
+/// to the learner when the motion finishes; a collection whose motion never starts times out.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CollectRequest {
     pub collection_id: u64,
-    /// The arm motion (a `CollectHelix`) whose views to use.
-    pub motion_id: u64,
+    /// The arm request (a `CollectHelix`) whose motion's views to use.
+    pub arm_request_id: u64,
     pub label: String,
     /// Set for a correction: the label the model wrongly gave this object.
     pub correction_of: Option<String>,

@@ -214,7 +214,7 @@ proptest! {
             5 => ArmEventKind::Released,
             _ => ArmEventKind::Failed { reason: r },
         };
-        round_trip(ArmEvent { motion_id: m, kind })?;
+        round_trip(ArmEvent { request_id: m.wrapping_add(7), motion_id: m, kind })?;
     }
 
     #[test]
@@ -237,7 +237,7 @@ proptest! {
 
     #[test]
     fn collection(id in any::<u64>(), l in label(), c in proptest::option::of(label()), p in point(), of in 1u32..40, r in text(), which in 0u8..3) {
-        round_trip(CollectRequest { collection_id: id, motion_id: id ^ 1, label: l.clone(), correction_of: c, target: p, words: "this is a cup / yes".into() })?;
+        round_trip(CollectRequest { collection_id: id, arm_request_id: id ^ 1, label: l.clone(), correction_of: c, target: p, words: "this is a cup / yes".into() })?;
         let phase = match which { 0 => CollectPhase::Collecting, 1 => CollectPhase::Sent { request_id: id }, _ => CollectPhase::Failed { reason: r } };
         round_trip(CollectionStatus { collection_id: id, label: l, views: of, of, crops: of / 2, phase })?;
     }

@@ -117,16 +117,16 @@ async fn replaying_a_teach_session_into_a_fresh_detector_and_learner_learns_the_
     ready(&mock, &robot).await;
     let mut models = mock.expect(&keys::model_update(&robot)).await.expect("expect");
     let mut status = mock.expect(&keys::collection_status(&robot)).await.expect("expect");
-    let req = CollectRequest { collection_id: 1, motion_id: 9, label: label.clone(), correction_of: None, target: center, words: format!("this is a {label}") };
+    let req = CollectRequest { collection_id: 1, arm_request_id: 9, label: label.clone(), correction_of: None, target: center, words: format!("this is a {label}") };
     mock.publish(&keys::collect(&robot), &req).await.expect("collect");
-    mock.publish(&keys::arm_event(&robot), &ArmEvent { motion_id: 9, kind: ArmEventKind::Started }).await.expect("started");
+    mock.publish(&keys::arm_event(&robot), &ArmEvent { request_id: 9, motion_id: 9, kind: ArmEventKind::Started }).await.expect("started");
     for (i, (f, _)) in helix.iter().enumerate() {
         let kind = ArmEventKind::ViewReached { index: i as u32, of: VIEWS as u32, camera_pose: f.pose };
-        mock.publish(&keys::arm_event(&robot), &ArmEvent { motion_id: 9, kind }).await.expect("view");
+        mock.publish(&keys::arm_event(&robot), &ArmEvent { request_id: 9, motion_id: 9, kind }).await.expect("view");
         mock.publish(&keys::camera_frame(&robot, CameraId::EyeInHand), f).await.expect("frame");
         status.next_matching(WAIT, |s| s.views == i as u32 + 1).await.expect("view taken");
     }
-    mock.publish(&keys::arm_event(&robot), &ArmEvent { motion_id: 9, kind: ArmEventKind::Finished }).await.expect("finished");
+    mock.publish(&keys::arm_event(&robot), &ArmEvent { request_id: 9, motion_id: 9, kind: ArmEventKind::Finished }).await.expect("finished");
     let sent = status.next_matching(WAIT, |s| s.phase != CollectPhase::Collecting).await.expect("collection end").body;
     assert!(matches!(sent.phase, CollectPhase::Sent { .. }), "{sent:?}");
     let learned_a = models.next_matching(WAIT, |m| m.classes.iter().any(|c| c.name == label)).await.expect("learned").body;

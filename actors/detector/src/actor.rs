@@ -25,8 +25,10 @@ use crate::worker::{Stats, StatsSnapshot, Worker, WorkerEvent};
 /// Name of the actor on the bus and in the supervisor.
 pub const ACTOR_NAME: &str = "detector";
 
-/// Arm events of motions without a collection yet, kept so that a `CollectRequest` arriving
-/// after its helix has started still sees the first views.
+/// Arm events of requests without a collection yet, kept so that a `CollectRequest` overtaken
+/// by its helix's first events still sees the first views. The dialogue sends the collect request
+/// before the helix request, but arm events travel as real-time traffic on another key and can
+/// still arrive first (seen in-process on loopback).
 const EARLY_EVENTS: usize = 64;
 /// Kinect frames kept to find the one the latest detections came from.
 const RECENT_KINECT: usize = 4;
@@ -180,14 +182,14 @@ impl Actor for DetectorActor {
             DetectorMsg::Update(u) => st.worker.submit_update(u),
             DetectorMsg::Worker(ev) => on_worker(st, ev).await?,
             DetectorMsg::Collect(req) => {
-                let span = info_span!("collection", id = req.collection_id, motion = req.motion_id, label = %req.label);
+                let span = info_span!("collection", id = req.collection_id, arm_request = req.arm_request_id, label = %req.label);
                 on_collect(&myself, st, req).instrument(span).await
             }
             DetectorMsg::Arm(ev, sent_ns) => {
                 if let Ok(mut g) = st.gripper.lock() {
                     g.on_event(&ev.kind, sent_ns);
                 }
-                let span = info_span!("arm_event", motion = ev.motion_id);
+                let span = info_span!("arm_event", request = ev.request_id, motion = ev.motion_id);
                 on_arm(&myself, st, ev).instrument(span).await
             }
             DetectorMsg::EyeInHand(frame) => match st.collection.as_mut() {
@@ -295,8 +297,8 @@ async fn on_collect(myself: &ActorRef<DetectorMsg>, st: &mut DetectorState, req:
         let out = old.superseded(req.collection_id);
         apply(myself, st, out).await;
     }
-    info!(collection = req.collection_id, motion = req.motion_id, label = %req.label, "collection started");
-    let motion = req.motion_id;
+    info!(collection = req.collection_id, arm_request = req.arm_request_id, label = %req.label, "collection started");
+    let arm_request = req.arm_request_id;
     let id = req.collection_id;
     let scene = st.last_detections.as_ref().and_then(|d| {
         scene_crop(&st.recent_kinect, d, &req.target, SCENE_CROP_RADIUS_M, SCENE_CROP_CONTEXT)
@@ -316,10 +318,10 @@ async fn on_collect(myself: &ActorRef<DetectorMsg>, st: &mut DetectorState, req:
     for f in st.early_frames.drain(..) {
         out.extend(c.on_frame(f));
     }
-    for e in st.early_events.iter().filter(|e| e.motion_id == motion) {
+    for e in st.early_events.iter().filter(|e| e.request_id == arm_request) {
         out.extend(c.on_arm_event(&e.kind));
     }
-    st.early_events.retain(|e| e.motion_id != motion);
+    st.early_events.retain(|e| e.request_id != arm_request);
     st.collection = Some(c);
     arm_timeout(myself, st, id);
     if let Some(c) = st.collection.as_ref() {
@@ -331,7 +333,7 @@ async fn on_collect(myself: &ActorRef<DetectorMsg>, st: &mut DetectorState, req:
 
 async fn on_arm(myself: &ActorRef<DetectorMsg>, st: &mut DetectorState, ev: ArmEvent) {
     match st.collection.as_mut() {
-        Some(c) if c.request().motion_id == ev.motion_id => {
+        Some(c) if c.request().arm_request_id == ev.request_id => {
             let id = c.request().collection_id;
             let out = c.on_arm_event(&ev.kind);
             arm_timeout(myself, st, id);

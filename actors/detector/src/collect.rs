@@ -176,7 +176,7 @@ impl Collection {
         }
     }
 
-    /// An event of the arm's motion `req.motion_id` (the caller filters by motion id).
+    /// An event of the motion of arm request `req.arm_request_id` (the caller filters by request id).
     pub fn on_arm_event(&mut self, kind: &ArmEventKind) -> Vec<Output> {
         if self.done {
             return Vec::new();
@@ -503,7 +503,7 @@ mod tests {
     fn request() -> CollectRequest {
         CollectRequest {
             collection_id: 9,
-            motion_id: 4,
+            arm_request_id: 4,
             label: "multimeter".into(),
             correction_of: None,
             target: Point3::new(0.6, 0.0, 0.05),

@@ -123,12 +123,12 @@ pub fn arm_event_line(e: &ArmEvent) -> Option<Line> {
         ArmEventKind::Preempted => "preempted".into(),
         ArmEventKind::Failed { reason } => format!("failed: {reason}"),
     };
-    Some(line(Who::Arm, format!("motion {} {what}", e.motion_id)))
+    Some(line(Who::Arm, format!("motion {} (request {}) {what}", e.motion_id, e.request_id)))
 }
 
 pub fn collect_line(c: &CollectRequest) -> Line {
     let of = c.correction_of.as_ref().map(|o| format!(" (correcting {o})")).unwrap_or_default();
-    line(Who::Interaction, format!("collect the {}{of} at {} with motion {}", c.label, fmt_point(&c.target), c.motion_id))
+    line(Who::Interaction, format!("collect the {}{of} at {} with arm request {}", c.label, fmt_point(&c.target), c.arm_request_id))
 }
 
 pub fn collection_line(c: &CollectionStatus) -> Line {

@@ -83,7 +83,7 @@ async fn world_publishes_kinect_frames_and_a_view_frame_at_the_events_pose() {
     // The arm reaches helix view 1 of 3 around the multimeter: exactly that pose is rendered.
     let c = world.center_of("multimeter").expect("multimeter");
     let pose = helix_views(&c, 0.25, 0.05, 1.0, 3)[1];
-    let ev = ArmEvent { motion_id: 8, kind: ArmEventKind::ViewReached { index: 1, of: 3, camera_pose: pose } };
+    let ev = ArmEvent { request_id: 8, motion_id: 8, kind: ArmEventKind::ViewReached { index: 1, of: 3, camera_pose: pose } };
     mock.publish(&keys::arm_event(&r), &ev).await.expect("publish view");
     let f = eye.next(WAIT).await.expect("a view frame").body;
     assert_eq!(f.camera, CameraId::EyeInHand);
@@ -110,7 +110,7 @@ async fn grasp_attaches_the_nearest_object_and_the_release_hands_it_over() {
     let tool = tool_over(cup + Vector3::new(0.0, 0.01, 0.0));
     mock.publish(&keys::arm_state(&r), &arm_state(tool)).await.expect("state");
     assert!(poll(WAIT, || world.camera_pose().is_some()).await, "arm state reached the world");
-    mock.publish(&keys::arm_event(&r), &ArmEvent { motion_id: 5, kind: ArmEventKind::Grasped }).await.expect("grasped");
+    mock.publish(&keys::arm_event(&r), &ArmEvent { request_id: 5, motion_id: 5, kind: ArmEventKind::Grasped }).await.expect("grasped");
     let cup_id = world.truth().find("cup").expect("cup").instance_id;
     assert!(poll(WAIT, || world.truth().held == Some(cup_id)).await, "cup attached: {:?}", world.truth().held);
 
@@ -120,7 +120,7 @@ async fn grasp_attaches_the_nearest_object_and_the_release_hands_it_over() {
     let want = cup + Vector3::new(0.0, 0.0, 0.2);
     assert!(poll(WAIT, || (world.center_of("cup").expect("cup") - want).norm() < 1e-6).await);
 
-    mock.publish(&keys::arm_event(&r), &ArmEvent { motion_id: 6, kind: ArmEventKind::Released }).await.expect("released");
+    mock.publish(&keys::arm_event(&r), &ArmEvent { request_id: 6, motion_id: 6, kind: ArmEventKind::Released }).await.expect("released");
     let h = wait_handed_over(&world, 0, WAIT).await.expect("handed over");
     assert_eq!((h.name.as_str(), h.class_name.as_str(), h.motion_id), ("cup", "cup", 6));
     let t = world.truth();

@@ -211,7 +211,7 @@ impl Actor for WamController {
         match msg {
             WamMsg::Command(req, reply) => {
                 let span = info_span!("wam_request", request_id = req.request_id, command = command_name(&req.command));
-                let answer = state.rt.request(&state.cfg, &req.command).instrument(span.clone()).await;
+                let answer = state.rt.request(&state.cfg, req.request_id, &req.command).instrument(span.clone()).await;
                 span.in_scope(|| match &answer {
                     ArmReply::Accepted { motion_id, .. } => info!(motion_id, "accepted"),
                     ArmReply::Rejected { reason } => info!(%reason, "rejected"),

@@ -43,6 +43,8 @@ use crate::wire::{rejected, to_motion};
 /// What the publishing thread needs to know about an accepted motion.
 #[derive(Debug, Clone, Copy)]
 struct MotionInfo {
+    /// The caller's request that started it (its events carry it).
+    request_id: u64,
     views: u32,
 }
 
@@ -157,7 +159,7 @@ impl WamRuntime {
     }
 
     /// Validates, plans and sends one motion request under `rule`.
-    pub(crate) async fn request(self: &Arc<Self>, cfg: &WamActorConfig, command: &ArmCommand) -> ArmReply {
+    pub(crate) async fn request(self: &Arc<Self>, cfg: &WamActorConfig, request_id: u64, command: &ArmCommand) -> ArmReply {
         let epoch = self.user_stops.load(Ordering::Acquire);
         let motion = match to_motion(command) {
             Ok(Some(m)) => m,
@@ -207,7 +209,7 @@ impl WamRuntime {
             return rejected("cancelled by a Stop".into());
         }
         let id = self.new_id();
-        lock(&self.motions).insert(id, MotionInfo { views });
+        lock(&self.motions).insert(id, MotionInfo { request_id, views });
         match self.handle.execute(id, plan) {
             Ok(()) => {
                 self.last_sent.fetch_max(id, Ordering::AcqRel);
@@ -247,39 +249,33 @@ impl WamRuntime {
     /// the state's status).
     pub(crate) fn to_protocol_event(&self, e: ArmEvent) -> Option<hri_protocol::ArmEvent> {
         use hri_protocol::ArmEventKind as K;
-        let done = |id: u64| {
-            lock(&self.motions).remove(&id);
-        };
-        let (motion_id, kind) = match e {
+        let info = |id: u64| lock(&self.motions).get(&id).copied();
+        // (motion, kind, whether the motion ended)
+        let (motion_id, kind, ended) = match e {
             ArmEvent::MotionStarted { id, .. } => {
                 *lock(&self.fault) = None;
-                (id, K::Started)
+                (id, K::Started, false)
             }
             ArmEvent::ViewReached { id, index, camera, .. } => {
-                let of = lock(&self.motions).get(&id).map_or(0, |m| m.views);
+                let of = info(id).map_or(0, |m| m.views);
                 let index = u32::try_from(index).unwrap_or(u32::MAX);
-                (id, K::ViewReached { index, of: of.max(index.saturating_add(1)), camera_pose: camera })
+                (id, K::ViewReached { index, of: of.max(index.saturating_add(1)), camera_pose: camera }, false)
             }
-            ArmEvent::HandClosed { id } => (id, K::Grasped),
-            ArmEvent::HandOpened { id } => (id, K::Released),
-            ArmEvent::MotionFinished { id } => {
-                done(id);
-                (id, K::Finished)
-            }
-            ArmEvent::MotionStopped { id } | ArmEvent::MotionCancelled { id } => {
-                done(id);
-                (id, K::Preempted)
-            }
-            ArmEvent::MotionFailed { id, reason } => {
-                done(id);
-                (id, K::Failed { reason: fit_text(&reason) })
-            }
+            ArmEvent::HandClosed { id } => (id, K::Grasped, false),
+            ArmEvent::HandOpened { id } => (id, K::Released, false),
+            ArmEvent::MotionFinished { id } => (id, K::Finished, true),
+            ArmEvent::MotionStopped { id } | ArmEvent::MotionCancelled { id } => (id, K::Preempted, true),
+            ArmEvent::MotionFailed { id, reason } => (id, K::Failed { reason: fit_text(&reason) }, true),
             ArmEvent::Fault { reason } => {
                 *lock(&self.fault) = Some(fit_text(&reason));
                 return None;
             }
         };
-        Some(hri_protocol::ArmEvent { motion_id, kind })
+        let request_id = info(motion_id).map_or(0, |m| m.request_id);
+        if ended {
+            lock(&self.motions).remove(&motion_id);
+        }
+        Some(hri_protocol::ArmEvent { request_id, motion_id, kind })
     }
 }
 

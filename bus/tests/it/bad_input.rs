@@ -60,7 +60,7 @@ async fn publisher_refuses_invalid_messages() {
     let (bus, _mock) = common::actor_side_and_mock("bad-publish").await;
     let node = bus.node("interaction").expect("node");
     let p = node.publisher(&keys::arm_event(bus.robot())).await.expect("publisher");
-    let bad = ArmEvent { motion_id: 1, kind: ArmEventKind::ViewReached { index: 5, of: 5, camera_pose: nalgebra::Isometry3::identity() } };
+    let bad = ArmEvent { request_id: 1, motion_id: 1, kind: ArmEventKind::ViewReached { index: 5, of: 5, camera_pose: nalgebra::Isometry3::identity() } };
     assert!(matches!(p.publish(&bad).await, Err(hri_bus::BusError::Codec(CodecError::Invalid { .. }))));
     let q = ArmRequest { request_id: 1, command: ArmCommand::PointAt { target: Point3::new(0.0, f64::INFINITY, 0.0), standoff: 0.2 } };
     let err = node.query(&keys::arm_command(bus.robot()), &q, Duration::from_millis(100)).await.expect_err("invalid query");

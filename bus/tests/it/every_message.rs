@@ -158,7 +158,7 @@ async fn every_message_kind_crosses_the_bus() {
     send!(keys::skeleton(&r), Skeleton { person_id: 1, stamp_ns: 4, head: Point3::new(1.5, 0.0, 1.6), hand: Point3::new(1.2, 0.1, 1.2), confidence: 1.0 });
     send!(keys::pointing_target(&r), PointingTarget { request_id: None, outcome: PointingOutcome::Target(PointedObject { detection: detection(), angle_deg: 2.5 }) });
     send!(keys::arm_state(&r), ArmState { stamp_ns: 1, joints: [0.0, -1.9, 0.0, 3.0, 0.0, 0.0, 0.0], velocities: [0.0; 7], tool_pose: pose(), camera_pose: pose(), motion_id: Some(3), status: ArmStatus::Moving, overruns: 0 });
-    send!(keys::arm_event(&r), ArmEvent { motion_id: 3, kind: ArmEventKind::ViewReached { index: 2, of: 12, camera_pose: pose() } });
+    send!(keys::arm_event(&r), ArmEvent { request_id: 3, motion_id: 3, kind: ArmEventKind::ViewReached { index: 2, of: 12, camera_pose: pose() } });
     send!(keys::learner_status(&r), LearnerStatus { request_id: 1, label: "multimeter".into(), phase: LearnPhase::Training { progress: 0.5, loss: 0.3 } });
     send!(keys::model_update(&r), ModelUpdate {
         version: 2,

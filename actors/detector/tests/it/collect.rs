@@ -43,10 +43,10 @@ fn contains(r: &BBox<f64>, (x, y): (f64, f64)) -> bool {
 
 async fn play_helix(mock: &hri_bus::MockPeer, r: &hri_protocol::RobotId, motion: u64, frames: &[CameraFrame], status: &mut hri_bus::mock::Expect<CollectionStatus>, id: u64) {
     let of = frames.len() as u32;
-    mock.publish(&keys::arm_event(r), &ArmEvent { motion_id: motion, kind: ArmEventKind::Started }).await.expect("started");
+    mock.publish(&keys::arm_event(r), &ArmEvent { request_id: motion, motion_id: motion, kind: ArmEventKind::Started }).await.expect("started");
     for (i, f) in frames.iter().enumerate() {
         let kind = ArmEventKind::ViewReached { index: i as u32, of, camera_pose: f.pose };
-        mock.publish(&keys::arm_event(r), &ArmEvent { motion_id: motion, kind }).await.expect("view");
+        mock.publish(&keys::arm_event(r), &ArmEvent { request_id: motion, motion_id: motion, kind }).await.expect("view");
         mock.publish(&keys::camera_frame(r, CameraId::EyeInHand), f).await.expect("frame");
         let s = status.next_matching(WAIT, |s| s.collection_id == id && s.views == i as u32 + 1).await.expect("view status").body;
         assert_eq!((s.of, s.phase), (of, CollectPhase::Collecting));
@@ -76,12 +76,12 @@ async fn a_helix_collection_sends_crops_of_the_object_to_the_learner() {
     let mut status = mock.expect(&keys::collection_status(&r)).await.expect("expect");
     let (center, frames, gt) = helix(3);
 
-    let req = CollectRequest { collection_id: 5, motion_id: 77, label: "multimeter".into(), correction_of: Some("cell phone".into()), target: center, words: String::new() };
+    let req = CollectRequest { collection_id: 5, arm_request_id: 77, label: "multimeter".into(), correction_of: Some("cell phone".into()), target: center, words: String::new() };
     mock.publish(&keys::collect(&r), &req).await.expect("collect");
     let s = status.next(WAIT).await.expect("started").body;
     assert_eq!((s.collection_id, s.views, s.crops, s.phase), (5, 0, 0, CollectPhase::Collecting));
     play_helix(&mock, &r, 77, &frames, &mut status, 5).await;
-    mock.publish(&keys::arm_event(&r), &ArmEvent { motion_id: 77, kind: ArmEventKind::Finished }).await.expect("finished");
+    mock.publish(&keys::arm_event(&r), &ArmEvent { request_id: 77, motion_id: 77, kind: ArmEventKind::Finished }).await.expect("finished");
 
     let sent = tokio::time::timeout(WAIT, teach.recv()).await.expect("teach request in time").expect("open");
     assert_eq!((sent.request_id, sent.label.as_str(), sent.correction_of.as_deref()), (5, "multimeter", Some("cell phone")));
@@ -100,19 +100,19 @@ async fn a_helix_collection_sends_crops_of_the_object_to_the_learner() {
     assert_eq!((done.views, done.of, done.crops as usize), (VIEWS as u32, VIEWS as u32, sent.crops.len()));
 
     // The arm fails half way: the collection fails and nothing is sent.
-    let req = CollectRequest { collection_id: 6, motion_id: 78, label: "pliers".into(), correction_of: None, target: center, words: String::new() };
+    let req = CollectRequest { collection_id: 6, arm_request_id: 78, label: "pliers".into(), correction_of: None, target: center, words: String::new() };
     mock.publish(&keys::collect(&r), &req).await.expect("collect");
     play_helix(&mock, &r, 78, &frames[..2], &mut status, 6).await;
-    let failed = ArmEvent { motion_id: 78, kind: ArmEventKind::Failed { reason: "joint 4 limit".into() } };
+    let failed = ArmEvent { request_id: 78, motion_id: 78, kind: ArmEventKind::Failed { reason: "joint 4 limit".into() } };
     mock.publish(&keys::arm_event(&r), &failed).await.expect("failed");
     let s = status.next_matching(WAIT, |s| s.collection_id == 6 && s.phase != CollectPhase::Collecting).await.expect("final").body;
     assert!(matches!(&s.phase, CollectPhase::Failed { reason } if reason.contains("joint 4 limit")), "{s:?}");
 
     // The learner says no: the collection fails with its reason.
-    let req = CollectRequest { collection_id: 7, motion_id: 79, label: "glue gun".into(), correction_of: None, target: center, words: String::new() };
+    let req = CollectRequest { collection_id: 7, arm_request_id: 79, label: "glue gun".into(), correction_of: None, target: center, words: String::new() };
     mock.publish(&keys::collect(&r), &req).await.expect("collect");
     play_helix(&mock, &r, 79, &frames[..4], &mut status, 7).await;
-    mock.publish(&keys::arm_event(&r), &ArmEvent { motion_id: 79, kind: ArmEventKind::Finished }).await.expect("finished");
+    mock.publish(&keys::arm_event(&r), &ArmEvent { request_id: 79, motion_id: 79, kind: ArmEventKind::Finished }).await.expect("finished");
     let s = status.next_matching(WAIT, |s| s.collection_id == 7 && s.phase != CollectPhase::Collecting).await.expect("final").body;
     assert!(matches!(&s.phase, CollectPhase::Failed { reason } if reason.contains("busy with another request")), "{s:?}");
     assert!(teach.try_recv().is_ok_and(|t| t.label == "glue gun"));
@@ -133,7 +133,7 @@ fn crops_whose_3d_centroid_is_far_from_the_target_are_rejected() {
     let (center, frames, _) = helix(3);
     let run = |target: Point3<f64>| {
         let params = CollectParams::from(&hri_detector::DetectorConfig { min_crops: 3, crop_size: 32, ..Default::default() });
-        let req = CollectRequest { collection_id: 1, motion_id: 2, label: "multimeter".into(), correction_of: None, target, words: String::new() };
+        let req = CollectRequest { collection_id: 1, arm_request_id: 2, label: "multimeter".into(), correction_of: None, target, words: String::new() };
         let mut c = Collection::new(req, params);
         let of = frames.len() as u32;
         for (i, f) in frames.iter().enumerate() {

@@ -93,7 +93,7 @@ async fn while_the_hand_holds_an_object_boxes_at_the_grasp_centre_are_not_report
     assert_eq!(stats(&actor).await.held_dropped, near(&open) as u64);
 
     // The person took it: the hand is open again and the same place is reported.
-    mock.publish(&keys::arm_event(&r), &hri_protocol::ArmEvent { motion_id: 3, kind: hri_protocol::ArmEventKind::Released }).await.expect("event");
+    mock.publish(&keys::arm_event(&r), &hri_protocol::ArmEvent { request_id: 3, motion_id: 3, kind: hri_protocol::ArmEventKind::Released }).await.expect("event");
     tokio::time::sleep(std::time::Duration::from_millis(300)).await;
     send(3).await;
     assert_eq!(out.next(WAIT).await.expect("detections").body.detections, open);

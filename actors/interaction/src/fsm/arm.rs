@@ -4,15 +4,7 @@ use super::*;
 
 impl Dialogue {
     pub(super) fn on_arm_reply(&mut self, request_id: u64, result: Result<ArmReply, String>) {
-        let waiting = match &self.state {
-            State::Showing { step: ShowStep::Requested { request }, .. }
-            | State::StartingCollection { request, .. }
-            | State::Fetching { step: FetchStep::PickRequested { request } | FetchStep::HandOverRequested { request }, .. } => {
-                *request == request_id
-            }
-            _ => false,
-        };
-        if !waiting {
+        if self.state.arm_reply_due() != Some(request_id) {
             if let Ok(ArmReply::Rejected { reason }) = &result {
                 self.counters.arm_rejected += 1;
                 tracing::debug!(request_id, reason = %reason, "untracked arm request rejected");
@@ -20,8 +12,11 @@ impl Dialogue {
             return;
         }
         let s = self.sentences().clone();
-        let motion = match result {
-            Ok(ArmReply::Accepted { motion_id, .. }) => motion_id,
+        match result {
+            Ok(ArmReply::Accepted { motion_id, views, arc_deg }) => {
+                tracing::debug!(request_id, motion_id, "arm request accepted");
+                self.on_arm_accepted(Some((views, arc_deg)));
+            }
             Ok(ArmReply::Rejected { reason }) => {
                 self.counters.arm_rejected += 1;
                 let reason = short(&reason);
@@ -43,34 +38,27 @@ impl Dialogue {
             Err(reason) => {
                 let next = self.next_step();
                 self.home();
-                return self.speak(&s.arm_no_answer, &[("reason", &short(&reason)), ("next", &next)]);
+                self.speak(&s.arm_no_answer, &[("reason", &short(&reason)), ("next", &next)]);
             }
-        };
-        let planned = match &result {
-            Ok(ArmReply::Accepted { views, arc_deg, .. }) => Some((*views, *arc_deg)),
-            _ => None,
-        };
+        }
+    }
+
+    /// The arm took the request the state waits on: by its reply (`planned` views and arc of a
+    /// helix), or by a first event of its motion that overtook the reply (`None`).
+    fn on_arm_accepted(&mut self, planned: Option<(u32, f32)>) {
+        let Some(request) = self.state.arm_reply_due() else { return };
+        let s = self.sentences().clone();
         let now = self.now;
         let t = self.cfg.timeouts.clone();
         match std::mem::replace(&mut self.state, State::Idle) {
             State::Showing { objects, index, .. } => self.go(State::Showing {
                 objects,
                 index,
-                step: ShowStep::Moving { motion },
+                step: ShowStep::Moving { request },
                 deadline: now + t.point_ms,
             }),
-            State::StartingCollection { teach, .. } => {
-                let collection = self.id();
+            State::StartingCollection { teach, collection, .. } => {
                 self.counters.collections += 1;
-                self.out.push(Action::Collect(CollectRequest {
-                    collection_id: collection,
-                    motion_id: motion,
-                    label: teach.label.clone(),
-                    correction_of: teach.correction_of.clone(),
-                    target: teach.target,
-                    // The actor fills in what the person said (the machine sees intents only).
-                    words: String::new(),
-                }));
                 let asked = self.cfg.helix.views;
                 let of = match planned {
                     Some((views, arc_deg)) if views > 0 && views < asked => {
@@ -86,7 +74,7 @@ impl Dialogue {
                 };
                 self.go(State::Collecting {
                     teach,
-                    motion,
+                    request,
                     collection,
                     arm_done: false,
                     views: 0,
@@ -97,30 +85,26 @@ impl Dialogue {
             }
             State::Fetching { label, step: FetchStep::PickRequested { .. }, .. } => self.go(State::Fetching {
                 label,
-                step: FetchStep::Picking { motion, grasped: false },
+                step: FetchStep::Picking { request, grasped: false },
                 deadline: now + t.pick_ms,
             }),
             State::Fetching { label, .. } => {
-                self.go(State::Fetching { label, step: FetchStep::HandingOver { motion }, deadline: now + t.hand_over_ms })
+                self.go(State::Fetching { label, step: FetchStep::HandingOver { request }, deadline: now + t.hand_over_ms })
             }
             other => self.state = other,
-        }
-        let early: Vec<ArmEvent> = self.early_arm.iter().filter(|e| e.motion_id == motion).cloned().collect();
-        self.early_arm.retain(|e| e.motion_id != motion);
-        for e in early {
-            self.on_arm_event(e);
         }
     }
 
     pub(super) fn on_arm_event(&mut self, e: ArmEvent) {
-        if self.state.motion() != Some(e.motion_id) {
+        if self.state.arm_reply_due() == Some(e.request_id) {
+            // The motion's event overtook the arm's reply: the request was accepted.
+            self.on_arm_accepted(None);
+        }
+        if self.state.arm_motion() != Some(e.request_id) {
             if matches!(e.kind, ArmEventKind::Failed { .. }) {
                 self.counters.arm_failed += 1;
             }
-            self.early_arm.push_back(e);
-            while self.early_arm.len() > EARLY_ARM_EVENTS {
-                self.early_arm.pop_front();
-            }
+            tracing::debug!(request_id = e.request_id, motion_id = e.motion_id, "event of a motion the dialogue no longer waits on");
             return;
         }
         let s = self.sentences().clone();

@@ -5,10 +5,10 @@
 //!
 //! Every wait has a deadline in its [`State`]; the clock arrives as [`Event::Tick`]. Arm
 //! queries and pointing queries are answered by [`Event::ArmReply`] and [`Event::Pointing`]
-//! with the request id the machine chose; arm events that arrive before the reply that names
-//! their motion are kept and replayed.
+//! with the request id the machine chose; arm events carry that request id too, so an event
+//! that overtakes its reply is taken as the reply's acceptance (nothing is buffered).
 
-use std::collections::{BTreeMap, BTreeSet, VecDeque};
+use std::collections::{BTreeMap, BTreeSet};
 
 use hri_protocol::{
     ArmCommand, ArmEvent, ArmEventKind, ArmReply, ArmRequest, CameraId, CollectPhase, CollectRequest,
@@ -32,8 +32,6 @@ mod speech;
 mod teach;
 mod timeouts;
 
-/// Arm events kept while their motion's reply is on its way.
-const EARLY_ARM_EVENTS: usize = 32;
 /// Longest reason quoted in a sentence.
 const MAX_REASON: usize = 160;
 
@@ -124,8 +122,8 @@ pub struct Teach {
 pub enum ShowStep {
     /// Point-at request sent.
     Requested { request: u64 },
-    /// Point-at motion running.
-    Moving { motion: u64 },
+    /// Point-at motion of arm request `request` running.
+    Moving { request: u64 },
     /// Saying the label while pointing.
     Saying { say: u64 },
 }
@@ -134,9 +132,10 @@ pub enum ShowStep {
 #[derive(Debug, Clone, PartialEq)]
 pub enum FetchStep {
     PickRequested { request: u64 },
-    Picking { motion: u64, grasped: bool },
+    /// The pick of arm request `request` running.
+    Picking { request: u64, grasped: bool },
     HandOverRequested { request: u64 },
-    HandingOver { motion: u64 },
+    HandingOver { request: u64 },
 }
 
 /// A change of what the robot knows, asked of the learner's registry.
@@ -181,15 +180,15 @@ pub enum State {
     /// Pointing was ambiguous: pointing at `first` and asking whether it was meant; `second` is
     /// the other candidate while it has not been asked about.
     Confirming { label: String, first: Object, second: Option<Object>, asking: Option<u64>, deadline: u64 },
-    /// Helix request sent.
-    StartingCollection { request: u64, teach: Teach, deadline: u64 },
-    /// The arm runs the helix while the detector crops the object.
-    Collecting { teach: Teach, motion: u64, collection: u64, arm_done: bool, views: u32, of: u32, crops: u32, deadline: u64 },
+    /// Collect request `collection` and then helix arm request `request` sent.
+    StartingCollection { request: u64, collection: u64, teach: Teach, deadline: u64 },
+    /// The arm runs the helix of arm request `request` while the detector crops the object.
+    Collecting { teach: Teach, request: u64, collection: u64, arm_done: bool, views: u32, of: u32, crops: u32, deadline: u64 },
     /// The learner trains on the crops.
     Learning {
         teach: Teach,
         request: Option<u64>,
-        /// Helix motion still running, if its `Finished` has not arrived.
+        /// Arm request of the helix still running, if its `Finished` has not arrived.
         helix: Option<u64>,
         since_version: u64,
         done_version: Option<u64>,
@@ -373,14 +372,26 @@ impl State {
         )
     }
 
-    /// Waiting on this arm motion's events.
-    fn motion(&self) -> Option<u64> {
+    /// Waiting on the reply to this arm request.
+    fn arm_reply_due(&self) -> Option<u64> {
         match self {
-            State::Showing { step: ShowStep::Moving { motion }, .. }
-            | State::Collecting { motion, .. }
-            | State::Learning { helix: Some(motion), .. }
-            | State::Fetching { step: FetchStep::Picking { motion, .. } | FetchStep::HandingOver { motion }, .. } => {
-                Some(*motion)
+            State::Showing { step: ShowStep::Requested { request }, .. }
+            | State::StartingCollection { request, .. }
+            | State::Fetching { step: FetchStep::PickRequested { request } | FetchStep::HandOverRequested { request }, .. } => {
+                Some(*request)
+            }
+            _ => None,
+        }
+    }
+
+    /// Waiting on the events of this arm request's motion.
+    fn arm_motion(&self) -> Option<u64> {
+        match self {
+            State::Showing { step: ShowStep::Moving { request }, .. }
+            | State::Collecting { request, .. }
+            | State::Learning { helix: Some(request), .. }
+            | State::Fetching { step: FetchStep::Picking { request, .. } | FetchStep::HandingOver { request }, .. } => {
+                Some(*request)
             }
             _ => None,
         }
@@ -467,7 +478,6 @@ pub struct Dialogue {
     perception_ok: bool,
     told_lost: bool,
     hand: Option<(u64, Point3<f64>)>,
-    early_arm: VecDeque<ArmEvent>,
     /// When the robot last said or finished saying something (ms), for the silence watchdog.
     last_said: u64,
     /// Where each class taught in this dialogue was when it was taught (latest lesson last).
@@ -505,7 +515,6 @@ impl Dialogue {
             perception_ok: false,
             told_lost: false,
             hand: None,
-            early_arm: VecDeque::new(),
             last_said: 0,
             taught: Vec::new(),
             nothing_there: 0,
@@ -639,9 +648,14 @@ impl Dialogue {
 
     fn arm(&mut self, command: ArmCommand) -> u64 {
         let request_id = self.id();
+        self.arm_as(request_id, command);
+        request_id
+    }
+
+    /// Sends `command` as arm request `request_id` (chosen earlier with [`Dialogue::id`]).
+    fn arm_as(&mut self, request_id: u64, command: ArmCommand) {
         self.counters.arm_requests += 1;
         self.out.push(Action::Arm(ArmRequest { request_id, command }));
-        request_id
     }
 
     fn home(&mut self) {

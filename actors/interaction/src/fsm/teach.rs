@@ -98,10 +98,21 @@ impl Dialogue {
         self.start_collection(Teach { label, correction_of, seen_as: object.label, target, attempt: 0 });
     }
 
-    /// Asks the arm for the helix around the lesson's target.
+    /// Tells the detector what to collect, then asks the arm for the helix around the lesson's
+    /// target (in that order, so the detector mostly knows the helix's request before its events).
     pub(super) fn start_collection(&mut self, mut teach: Teach) {
         let h = self.cfg.helix.clone();
-        let request = self.arm(ArmCommand::CollectHelix {
+        let (collection, request) = (self.id(), self.id());
+        self.out.push(Action::Collect(CollectRequest {
+            collection_id: collection,
+            arm_request_id: request,
+            label: teach.label.clone(),
+            correction_of: teach.correction_of.clone(),
+            target: teach.target,
+            // The actor fills in what the person said (the machine sees intents only).
+            words: String::new(),
+        }));
+        self.arm_as(request, ArmCommand::CollectHelix {
             center: teach.target,
             radius: h.radius,
             pitch: h.pitch,
@@ -110,7 +121,7 @@ impl Dialogue {
         });
         teach.attempt += 1;
         let deadline = self.now + self.cfg.timeouts.arm_reply_ms + self.cfg.tick_ms;
-        self.go(State::StartingCollection { request, teach, deadline });
+        self.go(State::StartingCollection { request, collection, teach, deadline });
     }
 
     /// A collection failed: run it again while retries are left, else say so and ask the person.
@@ -144,14 +155,14 @@ impl Dialogue {
     }
 
     pub(super) fn enter_learning(&mut self, request: Option<u64>) {
-        let State::Collecting { teach, motion, arm_done, .. } = std::mem::replace(&mut self.state, State::Idle) else {
+        let State::Collecting { teach, request: helix, arm_done, .. } = std::mem::replace(&mut self.state, State::Idle) else {
             return;
         };
         let deadline = self.now + self.cfg.timeouts.learn_ms;
         self.go(State::Learning {
             teach,
             request,
-            helix: (!arm_done).then_some(motion),
+            helix: (!arm_done).then_some(helix),
             since_version: self.model_version,
             done_version: None,
             model_version: None,

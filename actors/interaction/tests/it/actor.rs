@@ -85,6 +85,8 @@ type Table = Arc<Mutex<(u64, Vec<Detection>)>>;
 enum Seen {
     Said(String),
     Arm(ArmCommand),
+    /// The request id of a helix the arm was asked for.
+    Helix(u64),
 }
 
 /// Plays the tts: every `Say` is logged and answered with `Spoken`.
@@ -106,24 +108,27 @@ async fn play_tts(mock: Arc<MockPeer>, log: mpsc::UnboundedSender<Seen>) {
 /// grasp for a pick) and `Finished`.
 async fn play_arm(mock: Arc<MockPeer>, log: mpsc::UnboundedSender<Seen>) -> hri_bus::Subscription {
     let r = mock.robot().clone();
-    let (tx, mut rx) = mpsc::unbounded_channel::<(ArmCommand, u64)>();
+    let (tx, mut rx) = mpsc::unbounded_channel::<(ArmCommand, u64, u64)>();
     let next = Arc::new(AtomicU64::new(100));
     let serve = mock
         .serve(&keys::arm_command(&r), move |req: ArmRequest| {
             let motion_id = next.fetch_add(1, Ordering::Relaxed);
             let _ = log.send(Seen::Arm(req.command.clone()));
-            let _ = tx.send((req.command, motion_id));
+            if matches!(req.command, ArmCommand::CollectHelix { .. }) {
+                let _ = log.send(Seen::Helix(req.request_id));
+            }
+            let _ = tx.send((req.command, req.request_id, motion_id));
             Ok(ArmReply::accepted(motion_id))
         })
         .await
         .expect("serve arm");
     tokio::spawn(async move {
         let topic = keys::arm_event(&r);
-        while let Some((command, motion_id)) = rx.recv().await {
+        while let Some((command, request_id, motion_id)) = rx.recv().await {
             if command == ArmCommand::Stop {
                 continue;
             }
-            let ev = |kind| ArmEvent { motion_id, kind };
+            let ev = |kind| ArmEvent { request_id, motion_id, kind };
             mock.publish(&topic, &ev(ArmEventKind::Started)).await.expect("event");
             tokio::time::sleep(Duration::from_millis(30)).await;
             match command {
@@ -165,10 +170,16 @@ fn play_detector(mock: Arc<MockPeer>, table: Table) {
 async fn play_collection_and_learner(mock: Arc<MockPeer>, table: Table, got: mpsc::UnboundedSender<CollectRequest>) {
     let r = mock.robot().clone();
     let mut collects = mock.expect(&keys::collect(&r)).await.expect("expect collect");
+    let mut events = mock.expect(&keys::arm_event(&r)).await.expect("expect arm events");
     tokio::spawn(async move {
         while let Ok(env) = collects.next(Duration::from_secs(3600)).await {
             let c = env.body;
             let _ = got.send(c.clone());
+            // As the detector does: the crops go out when the helix of the collect's request ends.
+            let helix_done = |e: &ArmEvent| e.request_id == c.arm_request_id && e.kind == ArmEventKind::Finished;
+            if events.next_matching(Duration::from_secs(10), helix_done).await.is_err() {
+                continue;
+            }
             let status = |views, phase| CollectionStatus { collection_id: c.collection_id, label: c.label.clone(), views, of: VIEWS, crops: views, phase };
             for v in 1..=VIEWS {
                 mock.publish(&keys::collection_status(&r), &status(v, CollectPhase::Collecting)).await.expect("status");
@@ -256,7 +267,7 @@ async fn fig1_dialogue_over_zenoh() {
     until(&mut log, &mut all, said("I learned multimeter.")).await;
     let c = tokio::time::timeout(WAIT, collected.recv()).await.expect("collect request").expect("open");
     assert_eq!((c.label.as_str(), c.correction_of.as_deref(), c.target), ("multimeter", None, p(PHONE)));
-    assert_eq!(c.motion_id, 103, "collects on the helix motion (the 4th motion)");
+    assert!(all.contains(&Seen::Helix(c.arm_request_id)), "collects on the helix request's motion");
     assert_eq!(c.words, "this is a multimeter", "the person's words of this exchange only, for the lesson's provenance");
 
     person(&mock, 4, "bring me the multimeter", Intent::Bring { label: "multimeter".into() }).await;

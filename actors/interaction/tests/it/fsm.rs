@@ -47,8 +47,14 @@ fn accepted(request_id: u64, motion_id: u64) -> Event {
     Event::ArmReply { request_id, result: Ok(ArmReply::accepted(motion_id)) }
 }
 
+/// An event of motion `motion_id`; [`Rig::send`] names the request the motion's reply accepted.
 fn arm_ev(motion_id: u64, kind: ArmEventKind) -> Event {
-    Event::Arm(ArmEvent { motion_id, kind })
+    Event::Arm(ArmEvent { request_id: 0, motion_id, kind })
+}
+
+/// An event of arm request `request_id`'s motion, sent as is (before or without its reply).
+fn arm_ev_of(request_id: u64, motion_id: u64, kind: ArmEventKind) -> Event {
+    Event::Arm(ArmEvent { request_id, motion_id, kind })
 }
 
 fn pointed(request_id: u64, outcome: PointingOutcome) -> Event {
@@ -77,6 +83,8 @@ struct Rig {
     now: u64,
     cfg: InteractionConfig,
     log: Vec<Action>,
+    /// Arm request of each motion id an accepted reply named (as the arm fills in events).
+    requests: std::collections::HashMap<u64, u64>,
 }
 
 impl Rig {
@@ -98,12 +106,19 @@ impl Rig {
     fn with(cfg: InteractionConfig) -> Self {
         let mut d = Dialogue::new(cfg.clone(), 1);
         let log = d.start();
-        Self { d, now: 0, cfg, log }
+        Self { d, now: 0, cfg, log, requests: Default::default() }
     }
 
     /// Sends one event 10 ms after the last; every action it returns must be publishable.
-    fn send(&mut self, e: Event) -> Vec<Action> {
+    fn send(&mut self, mut e: Event) -> Vec<Action> {
         self.now += 10;
+        match &mut e {
+            Event::ArmReply { request_id, result: Ok(ArmReply::Accepted { motion_id, .. }) } => {
+                self.requests.insert(*motion_id, *request_id);
+            }
+            Event::Arm(ev) if ev.request_id == 0 => ev.request_id = self.requests.get(&ev.motion_id).copied().unwrap_or(0),
+            _ => {}
+        }
         let out = self.d.handle(self.now, e);
         for a in &out {
             let ok = match a {
@@ -216,10 +231,13 @@ fn teach_until_collecting(r: &mut Rig, label: &str, pointed_at: Detection, motio
     let q = points(&out)[0];
     let mut all = r.send(pointed(q, target(pointed_at)));
     let helix = only_arm(&all);
-    all.extend(r.send(accepted(helix.request_id, motion)));
-    assert_eq!(r.name(), "Collecting");
     let c = collects(&all);
     assert_eq!(c.len(), 1);
+    assert_eq!(c[0].arm_request_id, helix.request_id, "the collection names the helix request");
+    let order: Vec<bool> = all.iter().filter_map(|a| matches!(a, Action::Collect(_) | Action::Arm(_)).then(|| matches!(a, Action::Collect(_)))).collect();
+    assert_eq!(order, [true, false], "the collect request goes before the helix request");
+    all.extend(r.send(accepted(helix.request_id, motion)));
+    assert_eq!(r.name(), "Collecting");
     (all, c[0].clone())
 }
 
@@ -244,7 +262,7 @@ fn fig1_the_whole_dialogue() {
     assert_eq!(says(&out), ["So this is a multimeter.", "I am looking at the multimeter."]);
     let helix = arms(&out)[0].command.clone();
     assert_eq!(helix, ArmCommand::CollectHelix { center: p(PHONE), radius: 0.15, pitch: 0.03, turns: 0.5, views: 10 });
-    assert_eq!((c.motion_id, c.label.as_str(), c.correction_of.clone(), c.target), (20, "multimeter", None, p(PHONE)));
+    assert_eq!((c.label.as_str(), c.correction_of.clone(), c.target), ("multimeter", None, p(PHONE)));
 
     // D: the helix runs, the detector crops, the learner trains.
     let cam = Isometry3::identity();
@@ -341,7 +359,7 @@ fn correction_of_an_existing_class_names_the_wrong_label() {
     assert!(says(&out).is_empty());
     assert!(r.d.state().detail().contains("(was cell phone)"));
     let State::Learning { helix, .. } = r.d.state() else { panic!() };
-    assert_eq!(*helix, Some(8), "the helix has not finished yet");
+    assert_eq!(*helix, Some(c.arm_request_id), "the helix has not finished yet");
     let out = r.send(model(4, &["cell phone", "multimeter"]));
     assert!(says(&out).is_empty(), "the same model version is not the corrected one");
     r.send(model(5, &["cell phone", "multimeter"]));
@@ -729,13 +747,16 @@ fn arm_rejections_and_failures_are_spoken() {
 }
 
 #[test]
-fn arm_events_before_the_reply_are_replayed() {
+fn arm_events_that_overtake_the_reply_count_as_its_acceptance() {
     let mut r = Rig::fig1();
     let q = only_arm(&r.send(intent(Intent::WhatDoYouSee)));
-    r.send(arm_ev(50, ArmEventKind::Started));
-    r.send(arm_ev(50, ArmEventKind::Finished));
+    r.send(arm_ev_of(q.request_id + 100, 51, ArmEventKind::Finished));
+    assert_eq!(r.name(), "Showing", "another request's event changes nothing");
+    r.send(arm_ev_of(q.request_id, 50, ArmEventKind::Started));
+    let out = r.send(arm_ev_of(q.request_id, 50, ArmEventKind::Finished));
+    assert_eq!(says(&out), ["A cell phone."], "the Finished is applied before the reply");
     let out = r.send(accepted(q.request_id, 50));
-    assert_eq!(says(&out), ["A cell phone."], "the early Finished is applied on Accepted");
+    assert!(says(&out).is_empty() && arms(&out).is_empty(), "the late reply changes nothing: {out:?}");
 }
 
 #[test]
@@ -910,11 +931,12 @@ fn a_refused_collection_asks_for_the_object_closer_and_listens_again() {
 fn a_partial_collection_is_announced_with_its_views() {
     let mut r = Rig::fig1();
     let q = points(&r.send(this_is("multimeter")))[0];
-    let helix = only_arm(&r.send(pointed(q, target(det("cell phone", 100.0, Some(PHONE))))));
+    let out = r.send(pointed(q, target(det("cell phone", 100.0, Some(PHONE)))));
+    let helix = only_arm(&out);
+    assert_eq!(collects(&out).len(), 1, "the collect request goes with the helix request");
     let reply = ArmReply::Accepted { motion_id: 9, views: 9, arc_deg: 120.0 };
     let out = r.send(Event::ArmReply { request_id: helix.request_id, result: Ok(reply) });
     assert_eq!(says(&out), ["I can only see the multimeter from one side, so I will learn it from 9 views."]);
-    assert_eq!(collects(&out).len(), 1);
     let State::Collecting { of, .. } = r.d.state() else { panic!("{}", r.name()) };
     assert_eq!(*of, 9);
 }
