@@ -33,7 +33,7 @@ impl Dialogue {
                     return self.speak(&s.collect_unreachable, &[("label", &label), ("reason", &reason)]);
                 }
                 let next = self.next_step();
-                return self.speak(&s.arm_rejected, &[("reason", &reason), ("next", &next)]);
+                self.speak(&s.arm_rejected, &[("reason", &reason), ("next", &next)]);
             }
             Err(reason) => {
                 let next = self.next_step();

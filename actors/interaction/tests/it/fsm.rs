@@ -234,7 +234,7 @@ fn teach_until_collecting(r: &mut Rig, label: &str, pointed_at: Detection, motio
     let c = collects(&all);
     assert_eq!(c.len(), 1);
     assert_eq!(c[0].arm_request_id, helix.request_id, "the collection names the helix request");
-    let order: Vec<bool> = all.iter().filter_map(|a| matches!(a, Action::Collect(_) | Action::Arm(_)).then(|| matches!(a, Action::Collect(_)))).collect();
+    let order: Vec<bool> = all.iter().filter(|a| matches!(a, Action::Collect(_) | Action::Arm(_))).map(|a| matches!(a, Action::Collect(_))).collect();
     assert_eq!(order, [true, false], "the collect request goes before the helix request");
     all.extend(r.send(accepted(helix.request_id, motion)));
     assert_eq!(r.name(), "Collecting");
