@@ -963,8 +963,9 @@ impl Validate for LearnerStatus {
 }
 
 /// Ask the detector to collect teaching crops of the object at `target` while the arm runs the
-/// helix asked for by arm request `arm_request_id`; sent before that request (the detector keeps
-/// the few events of that request that still overtake it). The detector tracks the object in the
+/// helix asked for by arm request `arm_request_id`. The dialogue sends that request only after the
+/// detector's first `CollectionStatus` for the collection, so no event of the helix precedes the
+/// collection at the detector (nothing is buffered there). The detector tracks the object in the
 /// eye-in-hand frames taken at each `ViewReached` of that request's motion and sends the crops
 /// to the learner when the motion finishes; a collection whose motion never starts times out.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -119,6 +119,8 @@ async fn replaying_a_teach_session_into_a_fresh_detector_and_learner_learns_the_
     let mut status = mock.expect(&keys::collection_status(&robot)).await.expect("expect");
     let req = CollectRequest { collection_id: 1, arm_request_id: 9, label: label.clone(), correction_of: None, target: center, words: format!("this is a {label}") };
     mock.publish(&keys::collect(&robot), &req).await.expect("collect");
+    // As the dialogue does: the helix starts once the detector says it collects.
+    status.next_matching(WAIT, |s| s.collection_id == 1 && s.views == 0).await.expect("collection started");
     mock.publish(&keys::arm_event(&robot), &ArmEvent { request_id: 9, motion_id: 9, kind: ArmEventKind::Started }).await.expect("started");
     for (i, (f, _)) in helix.iter().enumerate() {
         let kind = ArmEventKind::ViewReached { index: i as u32, of: VIEWS as u32, camera_pose: f.pose };

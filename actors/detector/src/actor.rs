@@ -25,11 +25,6 @@ use crate::worker::{Stats, StatsSnapshot, Worker, WorkerEvent};
 /// Name of the actor on the bus and in the supervisor.
 pub const ACTOR_NAME: &str = "detector";
 
-/// Arm events of requests without a collection yet, kept so that a `CollectRequest` overtaken
-/// by its helix's first events still sees the first views. The dialogue sends the collect request
-/// before the helix request, but arm events travel as real-time traffic on another key and can
-/// still arrive first (seen in-process on loopback).
-const EARLY_EVENTS: usize = 64;
 /// Kinect frames kept to find the one the latest detections came from.
 const RECENT_KINECT: usize = 4;
 /// Farthest a detection's centroid may lie from a collection's target to be its scene crop.
@@ -37,8 +32,6 @@ const SCENE_CROP_RADIUS_M: f64 = 0.06;
 /// Context around the scene crop's box (share of its side): the learner sees the object
 /// among its real surroundings, as the detector will.
 const SCENE_CROP_CONTEXT: f64 = 1.5;
-/// Eye-in-hand frames kept while no collection runs, for the same reason.
-const EARLY_FRAMES: usize = 4;
 
 /// Messages of the detector actor.
 pub enum DetectorMsg {
@@ -76,8 +69,6 @@ pub struct DetectorState {
     collection_status: Arc<Publisher<CollectionStatus>>,
     collection: Option<Collection>,
     generation: u64,
-    early_events: VecDeque<ArmEvent>,
-    early_frames: VecDeque<CameraFrame>,
     /// Latest Kinect frames and detections: a collection adds the pointed object's crop
     /// from the fixed camera's view.
     recent_kinect: VecDeque<CameraFrame>,
@@ -156,8 +147,6 @@ impl Actor for DetectorActor {
             collection_status,
             collection: None,
             generation: 0,
-            early_events: VecDeque::new(),
-            early_frames: VecDeque::new(),
             recent_kinect: VecDeque::new(),
             last_detections: None,
             gripper,
@@ -198,12 +187,8 @@ impl Actor for DetectorActor {
                     let out = span.in_scope(|| c.on_frame(frame));
                     apply(&myself, st, out).instrument(span).await;
                 }
-                None => {
-                    if st.early_frames.len() == EARLY_FRAMES {
-                        st.early_frames.pop_front();
-                    }
-                    st.early_frames.push_back(frame);
-                }
+                // No collection: the dialogue asks for a helix only after the collection's first status.
+                None => debug!(frame_id = frame.frame_id, "eye-in-hand frame outside a collection"),
             },
             DetectorMsg::CollectionTimeout { collection_id, generation } => {
                 if let Some(c) = st.collection.as_mut().filter(|c| c.request().collection_id == collection_id) {
@@ -298,7 +283,6 @@ async fn on_collect(myself: &ActorRef<DetectorMsg>, st: &mut DetectorState, req:
         apply(myself, st, out).await;
     }
     info!(collection = req.collection_id, arm_request = req.arm_request_id, label = %req.label, "collection started");
-    let arm_request = req.arm_request_id;
     let id = req.collection_id;
     let scene = st.last_detections.as_ref().and_then(|d| {
         scene_crop(&st.recent_kinect, d, &req.target, SCENE_CROP_RADIUS_M, SCENE_CROP_CONTEXT)
@@ -314,21 +298,13 @@ async fn on_collect(myself: &ActorRef<DetectorMsg>, st: &mut DetectorState, req:
         debug!(n = proposals.len(), "depth-segment proposals in the scene window");
         c.set_scene(w, proposals);
     }
-    let mut out = Vec::new();
-    for f in st.early_frames.drain(..) {
-        out.extend(c.on_frame(f));
-    }
-    for e in st.early_events.iter().filter(|e| e.request_id == arm_request) {
-        out.extend(c.on_arm_event(&e.kind));
-    }
-    st.early_events.retain(|e| e.request_id != arm_request);
     st.collection = Some(c);
     arm_timeout(myself, st, id);
+    // The dialogue waits for this first status before it asks the arm for the helix.
     if let Some(c) = st.collection.as_ref() {
         let status = c.status(CollectPhase::Collecting);
         publish_status(&st.collection_status, &status).await;
     }
-    apply(myself, st, out).await;
 }
 
 async fn on_arm(myself: &ActorRef<DetectorMsg>, st: &mut DetectorState, ev: ArmEvent) {
@@ -339,12 +315,8 @@ async fn on_arm(myself: &ActorRef<DetectorMsg>, st: &mut DetectorState, ev: ArmE
             arm_timeout(myself, st, id);
             apply(myself, st, out).await;
         }
-        _ => {
-            if st.early_events.len() == EARLY_EVENTS {
-                st.early_events.pop_front();
-            }
-            st.early_events.push_back(ev);
-        }
+        // Another caller's motion (pointing, fetching), or a collection already over.
+        _ => debug!("arm event outside a collection"),
     }
 }
 

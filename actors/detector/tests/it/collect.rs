@@ -102,6 +102,7 @@ async fn a_helix_collection_sends_crops_of_the_object_to_the_learner() {
     // The arm fails half way: the collection fails and nothing is sent.
     let req = CollectRequest { collection_id: 6, arm_request_id: 78, label: "pliers".into(), correction_of: None, target: center, words: String::new() };
     mock.publish(&keys::collect(&r), &req).await.expect("collect");
+    status.next_matching(WAIT, |s| s.collection_id == 6 && s.views == 0).await.expect("started");
     play_helix(&mock, &r, 78, &frames[..2], &mut status, 6).await;
     let failed = ArmEvent { request_id: 78, motion_id: 78, kind: ArmEventKind::Failed { reason: "joint 4 limit".into() } };
     mock.publish(&keys::arm_event(&r), &failed).await.expect("failed");
@@ -111,6 +112,7 @@ async fn a_helix_collection_sends_crops_of_the_object_to_the_learner() {
     // The learner says no: the collection fails with its reason.
     let req = CollectRequest { collection_id: 7, arm_request_id: 79, label: "glue gun".into(), correction_of: None, target: center, words: String::new() };
     mock.publish(&keys::collect(&r), &req).await.expect("collect");
+    status.next_matching(WAIT, |s| s.collection_id == 7 && s.views == 0).await.expect("started");
     play_helix(&mock, &r, 79, &frames[..4], &mut status, 7).await;
     mock.publish(&keys::arm_event(&r), &ArmEvent { request_id: 79, motion_id: 79, kind: ArmEventKind::Finished }).await.expect("finished");
     let s = status.next_matching(WAIT, |s| s.collection_id == 7 && s.phase != CollectPhase::Collecting).await.expect("final").body;

@@ -180,8 +180,10 @@ pub enum State {
     /// Pointing was ambiguous: pointing at `first` and asking whether it was meant; `second` is
     /// the other candidate while it has not been asked about.
     Confirming { label: String, first: Object, second: Option<Object>, asking: Option<u64>, deadline: u64 },
-    /// Collect request `collection` and then helix arm request `request` sent.
-    StartingCollection { request: u64, collection: u64, teach: Teach, deadline: u64 },
+    /// Collect request `collection` sent, naming helix arm request `request`, which is sent
+    /// (`helix_sent`) once the detector's first status says it collects; each wait lasts the
+    /// arm reply timeout.
+    StartingCollection { request: u64, collection: u64, helix_sent: bool, teach: Teach, deadline: u64 },
     /// The arm runs the helix of arm request `request` while the detector crops the object.
     Collecting { teach: Teach, request: u64, collection: u64, arm_done: bool, views: u32, of: u32, crops: u32, deadline: u64 },
     /// The learner trains on the crops.
@@ -376,7 +378,7 @@ impl State {
     fn arm_reply_due(&self) -> Option<u64> {
         match self {
             State::Showing { step: ShowStep::Requested { request }, .. }
-            | State::StartingCollection { request, .. }
+            | State::StartingCollection { request, helix_sent: true, .. }
             | State::Fetching { step: FetchStep::PickRequested { request } | FetchStep::HandOverRequested { request }, .. } => {
                 Some(*request)
             }

@@ -98,10 +98,9 @@ impl Dialogue {
         self.start_collection(Teach { label, correction_of, seen_as: object.label, target, attempt: 0 });
     }
 
-    /// Tells the detector what to collect, then asks the arm for the helix around the lesson's
-    /// target (in that order, so the detector mostly knows the helix's request before its events).
+    /// Tells the detector what to collect and on which arm request; the helix is asked for when
+    /// the detector says it collects, so no event of the helix can reach it before the request.
     pub(super) fn start_collection(&mut self, mut teach: Teach) {
-        let h = self.cfg.helix.clone();
         let (collection, request) = (self.id(), self.id());
         self.out.push(Action::Collect(CollectRequest {
             collection_id: collection,
@@ -112,16 +111,22 @@ impl Dialogue {
             // The actor fills in what the person said (the machine sees intents only).
             words: String::new(),
         }));
-        self.arm_as(request, ArmCommand::CollectHelix {
-            center: teach.target,
-            radius: h.radius,
-            pitch: h.pitch,
-            turns: h.turns,
-            views: h.views,
-        });
         teach.attempt += 1;
         let deadline = self.now + self.cfg.timeouts.arm_reply_ms + self.cfg.tick_ms;
-        self.go(State::StartingCollection { request, collection, teach, deadline });
+        self.go(State::StartingCollection { request, collection, helix_sent: false, teach, deadline });
+    }
+
+    /// The detector took the collection: asks for its helix around the lesson's target, as the
+    /// arm request the collection names.
+    fn send_helix(&mut self) {
+        let State::StartingCollection { request, teach, helix_sent: false, .. } = &self.state else { return };
+        let (request, center) = (*request, teach.target);
+        let h = self.cfg.helix.clone();
+        self.arm_as(request, ArmCommand::CollectHelix { center, radius: h.radius, pitch: h.pitch, turns: h.turns, views: h.views });
+        let deadline = self.now + self.cfg.timeouts.arm_reply_ms + self.cfg.tick_ms;
+        if let State::StartingCollection { helix_sent, deadline: d, .. } = &mut self.state {
+            (*helix_sent, *d) = (true, deadline);
+        }
     }
 
     /// A collection failed: run it again while retries are left, else say so and ask the person.
@@ -138,6 +143,20 @@ impl Dialogue {
     }
 
     pub(super) fn on_collection(&mut self, c: CollectionStatus) {
+        if let State::StartingCollection { collection, helix_sent, teach, .. } = &self.state {
+            if *collection != c.collection_id || *helix_sent {
+                return;
+            }
+            match c.phase {
+                CollectPhase::Collecting => self.send_helix(),
+                CollectPhase::Failed { reason } => {
+                    let teach = teach.clone();
+                    self.collection_failed(teach, &short(&reason));
+                }
+                CollectPhase::Sent { .. } => {}
+            }
+            return;
+        }
         let State::Collecting { collection, views, of, crops, .. } = &mut self.state else { return };
         if *collection != c.collection_id {
             return;

@@ -175,12 +175,14 @@ async fn play_collection_and_learner(mock: Arc<MockPeer>, table: Table, got: mps
         while let Ok(env) = collects.next(Duration::from_secs(3600)).await {
             let c = env.body;
             let _ = got.send(c.clone());
-            // As the detector does: the crops go out when the helix of the collect's request ends.
+            let status = |views, phase| CollectionStatus { collection_id: c.collection_id, label: c.label.clone(), views, of: VIEWS, crops: views, phase };
+            // As the detector does: it says it collects, and the crops go out when the helix of
+            // the collect's request ends.
+            mock.publish(&keys::collection_status(&r), &status(0, CollectPhase::Collecting)).await.expect("status");
             let helix_done = |e: &ArmEvent| e.request_id == c.arm_request_id && e.kind == ArmEventKind::Finished;
             if events.next_matching(Duration::from_secs(10), helix_done).await.is_err() {
                 continue;
             }
-            let status = |views, phase| CollectionStatus { collection_id: c.collection_id, label: c.label.clone(), views, of: VIEWS, crops: views, phase };
             for v in 1..=VIEWS {
                 mock.publish(&keys::collection_status(&r), &status(v, CollectPhase::Collecting)).await.expect("status");
             }

@@ -225,17 +225,25 @@ fn show_all(r: &mut Rig, first_motion: u64) -> Vec<(Point3<f64>, String)> {
 }
 
 /// From "this is a <label>" with the pointing answered by `pointed_at` to `Collecting`.
+/// The detector's first status for the collect request in `out` (it collects); returns what the
+/// dialogue does then (asks the arm for the helix).
+fn collection_started(r: &mut Rig, out: &[Action]) -> Vec<Action> {
+    let c = collects(out).pop().expect("a collect request");
+    r.send(Event::Collection(CollectionStatus { collection_id: c.collection_id, label: c.label, views: 0, of: 0, crops: 0, phase: CollectPhase::Collecting }))
+}
+
 fn teach_until_collecting(r: &mut Rig, label: &str, pointed_at: Detection, motion: u64) -> (Vec<Action>, CollectRequest) {
     let out = r.send(this_is(label));
     assert_eq!(r.name(), "AwaitingPointing");
     let q = points(&out)[0];
     let mut all = r.send(pointed(q, target(pointed_at)));
-    let helix = only_arm(&all);
     let c = collects(&all);
     assert_eq!(c.len(), 1);
+    assert!(arms(&all).is_empty(), "no helix before the detector collects: {all:?}");
+    let started = collection_started(r, &all);
+    let helix = only_arm(&started);
     assert_eq!(c[0].arm_request_id, helix.request_id, "the collection names the helix request");
-    let order: Vec<bool> = all.iter().filter(|a| matches!(a, Action::Collect(_) | Action::Arm(_))).map(|a| matches!(a, Action::Collect(_))).collect();
-    assert_eq!(order, [true, false], "the collect request goes before the helix request");
+    all.extend(started);
     all.extend(r.send(accepted(helix.request_id, motion)));
     assert_eq!(r.name(), "Collecting");
     (all, c[0].clone())
@@ -404,7 +412,7 @@ fn ambiguous_pointing_asks_about_the_nearer_then_the_other() {
                 assert_eq!(r.name(), "Confirming");
             }
         }
-        let helix = only_arm(&out);
+        let helix = only_arm(&collection_started(&mut r, &out));
         let ArmCommand::CollectHelix { center, .. } = helix.command else { panic!("{helix:?}") };
         assert_eq!(center, p(chosen), "{answers:?}");
         assert_eq!(r.name(), "StartingCollection");
@@ -538,9 +546,14 @@ fn into(which: &str) -> Rig {
         "pointing" => {
             r.send(this_is("multimeter"));
         }
-        "helix reply" => {
+        "detector start" => {
             let q = points(&r.send(this_is("multimeter")))[0];
             r.send(pointed(q, target(det("cell phone", 100.0, Some(PHONE)))));
+        }
+        "helix reply" => {
+            let q = points(&r.send(this_is("multimeter")))[0];
+            let out = r.send(pointed(q, target(det("cell phone", 100.0, Some(PHONE)))));
+            collection_started(&mut r, &out);
         }
         "collection" => {
             teach_until_collecting(&mut r, "multimeter", det("cell phone", 100.0, Some(PHONE)), 3);
@@ -664,6 +677,7 @@ fn every_wait_times_out_with_a_spoken_failure() {
         ("arm reply (showing)", t.arm_reply_ms, Some("Sorry, pointing at the cell phone took too long. Please ask me again."), "Speaking"),
         ("point-at motion", t.point_ms, Some("Sorry, pointing at the cell phone took too long. Please ask me again."), "Speaking"),
         ("pointing", t.pointing_ms, Some("Sorry, finding where you point took too long. Please point at it again and tell me what it is."), "Speaking"),
+        ("detector start", t.arm_reply_ms, Some("Sorry, starting to look at the multimeter took too long. Please point at it again and tell me what it is."), "Speaking"),
         ("helix reply", t.arm_reply_ms, Some("Sorry, starting to look at the multimeter took too long. Please point at it again and tell me what it is."), "Speaking"),
         ("collection", t.collect_ms, Some("I could not finish looking at the multimeter: it took too long. I will look at it again."), "StartingCollection"),
         ("learning", t.learn_ms, Some("Sorry, learning the multimeter took too long. Please point at it again and tell me what it is."), "Speaking"),
@@ -686,7 +700,7 @@ fn every_wait_times_out_with_a_spoken_failure() {
         assert!(r.d.counters().timeouts >= 1, "{which}");
         let arm_moving = matches!(which, "point-at motion" | "pick" | "arm reply (showing)");
         if which == "collection" {
-            assert!(arms(&out).iter().any(|a| matches!(a.command, ArmCommand::CollectHelix { .. })), "{which}: collected again");
+            assert_eq!(collects(&out).len(), 1, "{which}: collected again");
             assert_eq!(r.d.counters().collection_retries, 1);
         }
         if arm_moving {
@@ -907,11 +921,32 @@ fn every_state_is_published_once_per_change() {
 }
 
 /// A helix the arm refuses: the robot says why and asks for the object closer, then listens.
+/// The arm moves only for a collection the detector has taken; one it refuses is retried.
+#[test]
+fn the_helix_waits_for_the_detector_and_a_refused_start_is_retried() {
+    let mut r = Rig::fig1();
+    let q = points(&r.send(this_is("multimeter")))[0];
+    let out = r.send(pointed(q, target(det("cell phone", 100.0, Some(PHONE)))));
+    let c = collects(&out).pop().expect("collect request");
+    assert!(arms(&out).is_empty());
+    let other = CollectionStatus { collection_id: c.collection_id + 50, label: c.label.clone(), views: 0, of: 0, crops: 0, phase: CollectPhase::Collecting };
+    assert!(arms(&r.send(Event::Collection(other))).is_empty(), "another collection's status starts nothing");
+    let refused = CollectionStatus { collection_id: c.collection_id, label: c.label.clone(), views: 0, of: 0, crops: 0, phase: CollectPhase::Failed { reason: "the eye-in-hand camera is silent".into() } };
+    let out = r.send(Event::Collection(refused));
+    assert_eq!(says(&out), ["I could not finish looking at the multimeter: the eye-in-hand camera is silent. I will look at it again."]);
+    assert!(arms(&out).is_empty(), "still no helix: {out:?}");
+    let again = collects(&out).pop().expect("collected again");
+    assert_ne!(again.collection_id, c.collection_id);
+    let helix = only_arm(&collection_started(&mut r, &out));
+    assert_eq!((helix.request_id, r.name()), (again.arm_request_id, "StartingCollection"));
+}
+
 #[test]
 fn a_refused_collection_asks_for_the_object_closer_and_listens_again() {
     let mut r = Rig::fig1();
     let q = points(&r.send(this_is("multimeter")))[0];
-    let helix = only_arm(&r.send(pointed(q, target(det("cell phone", 100.0, Some(PHONE))))));
+    let out = r.send(pointed(q, target(det("cell phone", 100.0, Some(PHONE)))));
+    let helix = only_arm(&collection_started(&mut r, &out));
     assert!(matches!(helix.command, ArmCommand::CollectHelix { .. }));
     let reason = "the best arc has 3 views, 8 needed";
     let out = r.send(Event::ArmReply { request_id: helix.request_id, result: Ok(ArmReply::Rejected { reason: reason.into() }) });
@@ -932,8 +967,7 @@ fn a_partial_collection_is_announced_with_its_views() {
     let mut r = Rig::fig1();
     let q = points(&r.send(this_is("multimeter")))[0];
     let out = r.send(pointed(q, target(det("cell phone", 100.0, Some(PHONE)))));
-    let helix = only_arm(&out);
-    assert_eq!(collects(&out).len(), 1, "the collect request goes with the helix request");
+    let helix = only_arm(&collection_started(&mut r, &out));
     let reply = ArmReply::Accepted { motion_id: 9, views: 9, arc_deg: 120.0 };
     let out = r.send(Event::ArmReply { request_id: helix.request_id, result: Ok(reply) });
     assert_eq!(says(&out), ["I can only see the multimeter from one side, so I will learn it from 9 views."]);
@@ -961,7 +995,7 @@ fn a_collection_failing_twice_asks_to_point_again() {
     let mut r = into("collection");
     let fail = |r: &mut Rig| fail_collection(r, "lost track");
     let out = fail(&mut r);
-    let helix = only_arm(&out);
+    let helix = only_arm(&collection_started(&mut r, &out));
     assert!(matches!(helix.command, ArmCommand::CollectHelix { .. }), "collected again");
     r.send(accepted(helix.request_id, 7));
     assert_eq!(r.name(), "Collecting");
@@ -1393,7 +1427,7 @@ fn the_idle_robot_asks_about_an_object_it_cannot_name_and_learns_its_name() {
     assert_eq!(says(&out), ["I could not understand the name. I will not ask about it again."]);
     let out = r.send(intent(Intent::Name { label: "multimeter".into() }));
     assert_eq!(says(&out), ["So this is a multimeter."]);
-    let ArmCommand::CollectHelix { center, .. } = only_arm(&out).command else { panic!("no helix: {out:?}") };
+    let ArmCommand::CollectHelix { center, .. } = only_arm(&collection_started(&mut r, &out)).command else { panic!("no helix: {out:?}") };
     assert_eq!(center, p(METER));
     assert_eq!(r.name(), "StartingCollection");
     let c = r.d.counters();
@@ -1474,7 +1508,7 @@ fn a_yes_asks_for_the_name_and_a_known_name_corrects_the_weak_label() {
     r.finish_asking();
     let out = r.send(intent(Intent::Yes));
     assert_eq!(says(&out), ["So this is a multimeter."]);
-    let ArmCommand::CollectHelix { center, .. } = only_arm(&out).command else { panic!("no helix: {out:?}") };
+    let ArmCommand::CollectHelix { center, .. } = only_arm(&collection_started(&mut r, &out)).command else { panic!("no helix: {out:?}") };
     assert_eq!(center, p(PHONE));
 
     // Other unsure words while asking are most likely the answer misheard: not understood, the
