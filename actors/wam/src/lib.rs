@@ -2,11 +2,13 @@
 //! runs (kinematics, trajectories, motions) is `hri-kinematics`, re-exported here.
 //!
 //! [`control`] runs the 500 Hz loop on its own OS thread over a [`backend::Backend`];
-//! [`runtime`] owns it across actor restarts and applies the queue and stop rules; [`actor`]
+//! [`runtime`] owns it across actor restarts and applies the queue and stop rules of
+//! [`admission`] (plain functions, unit-tested); [`actor`]
 //! puts it on the bus (the thin ractor shell, [`actor::child_spec`]) through [`wire`];
 //! [`config`] is its settings; [`cli`] is `hri arm ...`.
 
 pub mod actor;
+pub mod admission;
 pub mod backend;
 pub mod cli;
 pub mod config;

@@ -10,7 +10,7 @@
 //! are bounded and only the newest is published on re-attach. The loop ends when the last
 //! holder of the `SharedController` (the supervisor's child spec) is dropped.
 //!
-//! **Queue rule** ([`QueueRule`], `Preempt` by default): under `Preempt` a new motion stops
+//! **Queue rule** ([`QueueRule`](crate::config::QueueRule), `Preempt` by default, decided by [`crate::admission::admit`]): under `Preempt` a new motion stops
 //! the running one (it gets `Preempted`), waits for the arm to come to rest and is planned
 //! from there; under `Queue` it is planned from the end of the last accepted motion and runs
 //! after it (at most `max_queued` waiting, more are rejected). Either way a request is fully
@@ -34,8 +34,9 @@ use hri_protocol::envelope::now_ns;
 use hri_protocol::validate::fit_text;
 use hri_protocol::{ArmCommand, ArmReply};
 
+use crate::admission::{admit, stopped_since, Admission, Load};
 use crate::backend::Backend;
-use crate::config::{invalid, QueueRule, WamActorConfig};
+use crate::config::{invalid, WamActorConfig};
 use crate::control::{self, ArmEvent, ArmState, ArmStatus, ControllerHandle, ControllerOutputs};
 use crate::error::WamError;
 use crate::wire::{rejected, to_motion};
@@ -171,22 +172,16 @@ impl WamRuntime {
             Ok(s) => s,
             Err(e) => return rejected(e),
         };
-        let busy = state.motion_id.is_some() || state.queued > 0;
-        let plan = match cfg.queue {
-            QueueRule::Queue => {
-                if state.queued >= cfg.max_queued {
-                    return rejected(format!("{} motions already queued (at most {})", state.queued, cfg.max_queued));
-                }
-                self.plan(motion, state.plan_from).await
-            }
-            QueueRule::Preempt if !busy => self.plan(motion, state.plan_from).await,
-            QueueRule::Preempt => {
+        let plan = match admit(cfg.queue, cfg.max_queued, &Load::from(&state)) {
+            Admission::Reject(reason) => return rejected(reason),
+            Admission::PlanFrom(from) => self.plan(motion, from).await,
+            Admission::Preempt { validate_from } => {
                 // Validate fully before stopping anything; then plan again from the rest pose.
-                if let Err(e) = self.plan(motion, state.plan_from).await {
+                if let Err(e) = self.plan(motion, validate_from).await {
                     return rejected(e);
                 }
-                if self.user_stops.load(Ordering::Acquire) != epoch {
-                    return rejected("cancelled by a Stop".into());
+                if let Some(reason) = stopped_since(epoch, self.user_stops.load(Ordering::Acquire)) {
+                    return rejected(reason);
                 }
                 self.stop_loop();
                 match self.settled(settle).await {
@@ -205,8 +200,8 @@ impl WamRuntime {
         let views = u32::try_from(plan.views.len()).unwrap_or(u32::MAX);
         let arc_deg = plan.arc_deg as f32;
         let _g = lock(&self.send_lock);
-        if self.user_stops.load(Ordering::Acquire) != epoch {
-            return rejected("cancelled by a Stop".into());
+        if let Some(reason) = stopped_since(epoch, self.user_stops.load(Ordering::Acquire)) {
+            return rejected(reason);
         }
         let id = self.new_id();
         lock(&self.motions).insert(id, MotionInfo { request_id, views });
