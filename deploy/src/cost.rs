@@ -37,6 +37,26 @@ pub struct Lesson {
     pub asked_by_robot: bool,
 }
 
+/// A lesson from its start ("this is a X", or the robot's "What is this?") until "I learned".
+struct OpenLesson {
+    label: String,
+    since_s: f64,
+    person_turns: usize,
+    asked_by_robot: bool,
+}
+
+impl OpenLesson {
+    fn new(label: String, since_s: f64, asked_by_robot: bool) -> Self {
+        OpenLesson { label, since_s, person_turns: 0, asked_by_robot }
+    }
+
+    /// Closed by "I learned `learned`" at `at_s` (the robot's label wins over the person's).
+    fn learned(self, learned: String, at_s: f64) -> Lesson {
+        let label = if learned.is_empty() { self.label } else { learned };
+        Lesson { label, time_to_learn_s: at_s - self.since_s, person_turns: self.person_turns, asked_by_robot: self.asked_by_robot }
+    }
+}
+
 /// The interaction cost of one dialogue.
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]
 pub struct Cost {
@@ -70,26 +90,26 @@ fn taught_label(line: &str) -> Option<String> {
 /// Counts `transcript`.
 pub fn cost(transcript: &[Entry]) -> Cost {
     let mut c = Cost::default();
-    let mut open: Option<(String, f64, usize, bool)> = None;
+    let mut open: Option<OpenLesson> = None;
     let mut pending_failures = 0;
     for e in transcript {
         match e.who {
             Who::Person => {
                 c.person_turns += 1;
                 if let Some(label) = taught_label(&e.text) {
-                    if !open.as_ref().is_some_and(|o| o.3) {
-                        open = Some((label, e.t_s, 0, false));
+                    if !open.as_ref().is_some_and(|o| o.asked_by_robot) {
+                        open = Some(OpenLesson::new(label, e.t_s, false));
                     }
                 }
-                if let Some((_, _, turns, _)) = &mut open {
-                    *turns += 1;
+                if let Some(o) = &mut open {
+                    o.person_turns += 1;
                 }
             }
             Who::Robot => {
                 let t = words(&e.text);
                 c.robot_lines += 1;
                 if t.starts_with("What is this") {
-                    open = Some((String::new(), e.t_s, 0, true));
+                    open = Some(OpenLesson::new(String::new(), e.t_s, true));
                 }
                 if t.trim_end().ends_with('?') {
                     c.robot_questions += 1;
@@ -106,10 +126,8 @@ pub fn cost(transcript: &[Entry]) -> Cost {
                     pending_failures = 0;
                 }
                 if let Some(rest) = t.strip_prefix("I learned ") {
-                    if let Some((label, since, turns, asked_by_robot)) = open.take() {
-                        let learned = rest.trim_end_matches('.').to_lowercase();
-                        let label = if learned.is_empty() { label } else { learned };
-                        c.lessons.push(Lesson { label, time_to_learn_s: e.t_s - since, person_turns: turns, asked_by_robot });
+                    if let Some(o) = open.take() {
+                        c.lessons.push(o.learned(rest.trim_end_matches('.').to_lowercase(), e.t_s));
                     }
                 }
             }
