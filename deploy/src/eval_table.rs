@@ -229,7 +229,7 @@ fn run_table(
         let outcome = id
             .context("not on the table")
             .and_then(|id| teach_request(renderer, &table.world, id, label, &kinect, &objects, args.views, dcfg, step as u64 + 1))
-            .and_then(|req| learner.teach(&req, &mut |_| {}).map_err(anyhow::Error::from));
+            .and_then(|req| learner.teach("", &req, &mut |_| {}).map_err(anyhow::Error::from));
         let teach_ms = t.elapsed().as_secs_f64() * 1e3;
         let error = match outcome {
             Ok(_) => match engine.apply_update(&learner.model_update()) {

@@ -160,7 +160,6 @@ impl LearnerState {
             let _ = myself.cast(LearnerMsg::Progress(from.clone(), job.request.request_id, job.request.label.clone(), resumed));
         }
         self.running = Some((robot.clone(), job.request.request_id));
-        core.set_robot(&robot);
         let me = myself.clone();
         tokio::task::spawn_blocking(move || {
             let id = job.request.request_id;
@@ -169,7 +168,7 @@ impl LearnerState {
             let _g = span.enter();
             let p = me.clone();
             let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                core.teach(&job.request, &mut |phase| {
+                core.teach(&robot, &job.request, &mut |phase| {
                     let _ = p.cast(LearnerMsg::Progress(from.clone(), id, label.clone(), phase));
                 })
             }));
@@ -240,9 +239,8 @@ async fn link(myself: &ActorRef<LearnerMsg>, bus: &Bus) -> Result<RobotLink, Act
 
 async fn start(myself: ActorRef<LearnerMsg>, args: LearnerArgs) -> Result<LearnerState, ActorProcessingErr> {
         let cfg = args.cfg.clone();
-        let (mut core, report) = tokio::task::spawn_blocking(move || Learner::open(cfg)).await??;
+        let (core, report) = tokio::task::spawn_blocking(move || Learner::open(cfg)).await??;
         let first = args.bus.robot().to_string();
-        core.set_robot(&first);
         for (path, why) in &report.skipped {
             warn!(registry = %path.display(), reason = %why, "fell back to an older registry");
         }
@@ -335,8 +333,7 @@ async fn handle(myself: ActorRef<LearnerMsg>, msg: LearnerMsg, st: &mut LearnerS
                 let answer = match st.core.as_mut() {
                     Some(core) => {
                         let _g = span.enter();
-                        core.set_robot(robot.as_str());
-                        crate::classes::answer(core, &req.command)
+                        crate::classes::answer(core, robot.as_str(), &req.command)
                     }
                     None => {
                         let (r, i) = st.running.clone().unwrap_or_default();

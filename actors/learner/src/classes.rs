@@ -9,7 +9,7 @@ use crate::learner::Learner;
 use crate::store::Change;
 
 /// The answer to `command`, and the new model when it made a version.
-pub fn answer(core: &mut Learner, command: &ClassesCommand) -> (ClassesReply, Option<ModelUpdate>) {
+pub fn answer(core: &mut Learner, robot: &str, command: &ClassesCommand) -> (ClassesReply, Option<ModelUpdate>) {
     let refused = |e: &dyn std::fmt::Display| ClassesReply::Refused { reason: fit_text(&e.to_string()) };
     match command {
         ClassesCommand::List => match core.versions() {
@@ -58,7 +58,7 @@ pub fn answer(core: &mut Learner, command: &ClassesCommand) -> (ClassesReply, Op
             Ok(file) => (ClassesReply::Exported { label: label.clone(), file }, None),
             Err(e) => (refused(&e), None),
         },
-        ClassesCommand::Import { file } => match core.import(file, &mut |_| {}) {
+        ClassesCommand::Import { file } => match core.import(robot, file, &mut |_| {}) {
             Ok(out) => (ClassesReply::Changed { version: out.update.version, change: fit_text(&out.change.to_string()) }, Some(out.update)),
             Err(e) => (refused(&e), None),
         },

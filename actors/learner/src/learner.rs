@@ -103,13 +103,13 @@ pub struct Learner {
     store: Option<Store>,
     model: ModelState,
     rng: ChaCha8Rng,
-    /// The robot whose lessons this learner takes (provenance).
-    robot: String,
 }
 
-/// Where a lesson's positives came from, for its record: the crops sent and their thumbnails.
+/// Where a lesson's positives came from, for its record: the robot whose person taught it (empty
+/// for offline teaching), the crops sent and their thumbnails.
 #[derive(Debug, Clone)]
 struct Origin {
+    robot: String,
     crops: usize,
     /// What the person said.
     words: String,
@@ -167,7 +167,7 @@ impl Learner {
             }
             None => (base_state(&detector, base_bank(&detector, &cfg)?)?, true),
         };
-        let mut learner = Learner { cfg, detector, trunk, store: Some(store), model, rng, robot: String::new() };
+        let mut learner = Learner { cfg, detector, trunk, store: Some(store), model, rng };
         if fresh || learner.model.version < report.max_seen_version {
             let mut m = learner.model.clone();
             m.version = report.max_seen_version + 1;
@@ -184,17 +184,13 @@ impl Learner {
         let mut model = base_state(&detector, bank)?;
         model.version = 1;
         let rng = ChaCha8Rng::seed_from_u64(cfg.seed);
-        Ok(Learner { cfg, detector, trunk, store: None, model, rng, robot: String::new() })
+        Ok(Learner { cfg, detector, trunk, store: None, model, rng })
     }
 
     pub fn config(&self) -> &LearnerConfig {
         &self.cfg
     }
 
-    /// Names the robot whose lessons follow, for their provenance.
-    pub fn set_robot(&mut self, robot: &str) {
-        robot.clone_into(&mut self.robot);
-    }
     pub fn detector(&self) -> &Detector {
         &self.detector
     }
@@ -224,10 +220,11 @@ impl Learner {
     }
 
     /// Runs a teach request: features of its crops, then [`Learner::teach_features`].
-    pub fn teach(&mut self, req: &TeachRequest, progress: &mut dyn FnMut(LearnPhase)) -> Result<TeachOutcome, LearnerError> {
+    pub fn teach(&mut self, robot: &str, req: &TeachRequest, progress: &mut dyn FnMut(LearnPhase)) -> Result<TeachOutcome, LearnerError> {
         self.check(req)?;
         progress(LearnPhase::Extracting);
-        let origin = Origin { crops: req.crops.len(), words: req.words.clone(), thumbnails: self.write_thumbnails(req)?, imported_from: None };
+        let thumbnails = self.write_thumbnails(robot, req)?;
+        let origin = Origin { robot: robot.to_owned(), crops: req.crops.len(), words: req.words.clone(), thumbnails, imported_from: None };
         let crops: Vec<TeachCrop> = req.crops.iter().map(teach_crop).collect::<Result<_, _>>()?;
         let mut feats = augmented_features(&self.detector, &crops, self.cfg.crop_scale, &self.cfg.augment, &[])?;
         let mut scene = SceneSamples::empty(feats.dim);
@@ -255,7 +252,7 @@ impl Learner {
         scene: &SceneSamples,
         progress: &mut dyn FnMut(LearnPhase),
     ) -> Result<TeachOutcome, LearnerError> {
-        let origin = Origin { crops: feats.rows() / self.cfg.augment.copies().max(1), words: String::new(), thumbnails: Vec::new(), imported_from: None };
+        let origin = Origin { robot: String::new(), crops: feats.rows() / self.cfg.augment.copies().max(1), words: String::new(), thumbnails: Vec::new(), imported_from: None };
         self.train(request_id, label, correction_of, feats, scene, origin, progress)
     }
 
@@ -415,8 +412,8 @@ impl Learner {
             version: next.version,
             request_id,
             robot: match &origin.imported_from {
-                Some(from) => format!("{} (import of {from})", self.robot),
-                None => self.robot.clone(),
+                Some(from) => format!("{} (import of {from})", origin.robot),
+                None => origin.robot.clone(),
             },
             stamp_ns: hri_protocol::envelope::now_ns(),
             correction_of: correction_of.map(str::to_owned),
@@ -424,7 +421,7 @@ impl Learner {
             thumbnails: origin.thumbnails,
             words: origin.words,
         });
-        next.completed.push(Done::Request { robot: self.robot.clone(), request_id });
+        next.completed.push(Done::Request { robot: origin.robot, request_id });
         if next.completed.len() > COMPLETED_KEPT {
             next.completed.remove(0);
         }
@@ -439,10 +436,10 @@ impl Learner {
 
     /// PNGs of the request's first crops and its scene under `lessons/`, written before the
     /// registry that names them; none without a data directory.
-    fn write_thumbnails(&mut self, req: &TeachRequest) -> Result<Vec<String>, LearnerError> {
+    fn write_thumbnails(&mut self, robot: &str, req: &TeachRequest) -> Result<Vec<String>, LearnerError> {
         let Some(store) = self.store.as_mut() else { return Ok(Vec::new()) };
         // Request ids are unique per robot: a fleet's learner keeps each robot's lessons apart.
-        let dir = match self.robot.as_str() {
+        let dir = match robot {
             "" => format!("lessons/r{:010}", req.request_id),
             r => format!("lessons/{r}/r{:010}", req.request_id),
         };
@@ -593,7 +590,7 @@ impl Learner {
 
     /// A new version with the class of export `file`, trained against this installation's
     /// negatives (a known label gets the file's positives added, as a lesson would).
-    pub fn import(&mut self, file: &[u8], progress: &mut dyn FnMut(LearnPhase)) -> Result<TeachOutcome, LearnerError> {
+    pub fn import(&mut self, robot: &str, file: &[u8], progress: &mut dyn FnMut(LearnPhase)) -> Result<TeachOutcome, LearnerError> {
         let e = ClassExport::decode(file, &self.trunk, self.model.head.cols)?;
         let feats = e.features()?;
         let request_id = hri_protocol::envelope::now_ns();
@@ -612,7 +609,7 @@ impl Learner {
         };
         let crops = e.lessons.iter().map(|l| l.crops).sum();
         // The words of the exporting installation's lessons travel with the class.
-        let origin = Origin { crops, words: e.words(), thumbnails, imported_from: Some(e.robots()) };
+        let origin = Origin { robot: robot.to_owned(), crops, words: e.words(), thumbnails, imported_from: Some(e.robots()) };
         let scene = SceneSamples::empty(feats.dim);
         self.train(request_id, &e.label, None, &feats, &scene, origin, progress)
     }
@@ -665,10 +662,6 @@ impl Learner {
         self.model.completed.iter().any(|d| d.is(robot, request_id))
     }
 
-    /// The robot whose lessons follow.
-    pub fn robot(&self) -> &str {
-        &self.robot
-    }
 }
 
 /// A teach request's crop with its object box (the whole crop when it has none).

@@ -15,7 +15,7 @@ fn teaching_appends_a_row_and_leaves_every_other_weight_bit_identical() -> Resul
     let before = l.model().head.clone();
     assert_eq!(l.model_update().version, 1);
     let mut phases = Vec::new();
-    let out = l.teach(&teach(10, "multimeter", [220, 220, 20], 8), &mut |p| phases.push(p))?;
+    let out = l.teach("", &teach(10, "multimeter", [220, 220, 20], 8), &mut |p| phases.push(p))?;
     assert_eq!(out.plan, Plan::NewClass);
     assert_eq!(out.update.version, 2);
     assert_eq!(out.update.classes.last().map(|c| c.name.as_str()), Some("multimeter"));
@@ -31,7 +31,7 @@ fn teaching_appends_a_row_and_leaves_every_other_weight_bit_identical() -> Resul
     let mut req = teach(11, "multimeter", [210, 210, 40], 6);
     req.correction_of = Some("cup".into());
     let before = l.model().head.clone();
-    let out = l.teach(&req, &mut |_| {})?;
+    let out = l.teach("", &req, &mut |_| {})?;
     assert_eq!(out.plan, Plan::Refine { row: 4 });
     let after = &l.model().head;
     assert_eq!(after.rows, before.rows);
@@ -57,7 +57,7 @@ fn bad_requests_are_rejected_and_change_nothing() -> Result<(), LearnerError> {
     unknown.correction_of = Some("unicorn".into());
     cases.push(unknown);
     for req in cases {
-        let r = l.teach(&req, &mut |_| {});
+        let r = l.teach("", &req, &mut |_| {});
         assert!(matches!(r, Err(LearnerError::Rejected(_))), "request {} gave {r:?}", req.request_id);
     }
     assert_eq!(l.model().version, v);
@@ -72,12 +72,12 @@ fn a_stop_after_any_write_step_restarts_with_a_complete_version() -> Result<(), 
     let seed_dir = tempfile::tempdir().map_err(|e| LearnerError::io("tmp", e))?;
     {
         let (mut l, _) = Learner::open(config(seed_dir.path()))?;
-        l.teach(&teach(1, "multimeter", [220, 220, 20], 6), &mut |_| {})?;
+        l.teach("", &teach(1, "multimeter", [220, 220, 20], 6), &mut |_| {})?;
     }
     for k in 0..=TEACH_WRITES {
         let (dir, mut l) = copy_stopping_after(seed_dir.path(), k)?;
         let v = l.model().version;
-        let r = l.teach(&teach(2, "pliers", [20, 220, 220], 6), &mut |_| {});
+        let r = l.teach("", &teach(2, "pliers", [20, 220, 220], 6), &mut |_| {});
         assert_eq!(r.is_ok(), k >= TEACH_WRITES, "stop after {k} writes");
         drop(l);
         let (l, report) = Learner::open(config(dir.path()))?;
@@ -90,7 +90,7 @@ fn a_stop_after_any_write_step_restarts_with_a_complete_version() -> Result<(), 
         } else {
             assert_eq!(l.model().version, v, "stop after {k} writes keeps the previous version");
             assert!(!names.contains(&"pliers"));
-            assert!(!l.is_completed(l.robot(), 2), "the interrupted request is not marked done");
+            assert!(!l.is_completed("", 2), "the interrupted request is not marked done");
         }
     }
     Ok(())
@@ -100,8 +100,8 @@ fn a_stop_after_any_write_step_restarts_with_a_complete_version() -> Result<(), 
 fn corrupt_files_fall_back_to_the_previous_good_version() -> Result<(), LearnerError> {
     let dir = tempfile::tempdir().map_err(|e| LearnerError::io("tmp", e))?;
     let (mut l, _) = Learner::open(config(dir.path()))?;
-    l.teach(&teach(1, "multimeter", [220, 220, 20], 6), &mut |_| {})?;
-    l.teach(&teach(2, "pliers", [20, 220, 220], 6), &mut |_| {})?;
+    l.teach("", &teach(1, "multimeter", [220, 220, 20], 6), &mut |_| {})?;
+    l.teach("", &teach(2, "pliers", [20, 220, 220], 6), &mut |_| {})?;
     let v = l.model().version;
     drop(l);
     // Truncated registry of the newest version.
@@ -145,8 +145,8 @@ fn two_lessons_keeping_one_version() -> Result<(tempfile::TempDir, hri_learner::
     let mut cfg = config(dir.path());
     cfg.keep_versions = 1;
     let (mut l, _) = Learner::open(cfg.clone())?;
-    l.teach(&teach(1, "multimeter", [220, 220, 20], 6), &mut |_| {})?;
-    l.teach(&teach(2, "pliers", [20, 220, 220], 6), &mut |_| {})?;
+    l.teach("", &teach(1, "multimeter", [220, 220, 20], 6), &mut |_| {})?;
+    l.teach("", &teach(2, "pliers", [20, 220, 220], 6), &mut |_| {})?;
     Ok((dir, cfg, l.model().version))
 }
 
@@ -192,7 +192,7 @@ fn a_damaged_registry_or_head_falls_back_and_holds_pruning() -> Result<(), Learn
     assert!(report.skipped.iter().any(|(_, why)| why.contains("registry's own")), "{:?}", report.skipped);
     assert!(!names(&l).contains(&"pliers".into()), "the last good version serves");
     // Teaching after the fallback prunes nothing: the damaged version stays for a person.
-    l.teach(&teach(3, "glue gun", [220, 20, 220], 6), &mut |_| {})?;
+    l.teach("", &teach(3, "glue gun", [220, 20, 220], 6), &mut |_| {})?;
     assert!(reg_path.exists(), "version {v} was pruned while it failed to load");
     drop(l);
     // A truncated head file of the newest version: the previous version serves, nothing pruned.
@@ -229,7 +229,7 @@ fn a_scene_with_the_request_keeps_the_new_column_off_everything_else_in_it() -> 
     // The detector's depth-segment box on the look-alike: scored at inference, so a negative.
     let look_alike = hri_protocol::BBox::from_xywh(34.0, 6.0, 26.0, 24.0);
     req.scene_proposals = vec![look_alike, object, hri_protocol::BBox::from_xywh(50.0, 50.0, 2.0, 2.0)];
-    let out = l.teach(&req, &mut |_| {})?;
+    let out = l.teach("", &req, &mut |_| {})?;
     let head = &l.model().head;
     let (pos, neg) = hri_learner::learner::scene_samples(l.detector(), &img, &object, &req.scene_proposals, hri_learner::learner::SCENE_NEGATIVES)?;
     let (pos0, neg0) = hri_learner::learner::scene_samples(l.detector(), &img, &object, &[], hri_learner::learner::SCENE_NEGATIVES)?;

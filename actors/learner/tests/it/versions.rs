@@ -11,9 +11,8 @@ use hri_learner::{Change, Learner, LearnerError};
 fn forgetting_and_rolling_back_make_new_versions_and_keep_the_history() -> Result<(), LearnerError> {
     let dir = tempfile::tempdir().map_err(|e| LearnerError::io("tmp", e))?;
     let (mut l, _) = Learner::open(config(dir.path()))?;
-    l.set_robot("wam1");
-    l.teach(&teach(1, "multimeter", [220, 220, 20], 6), &mut |_| {})?;
-    l.teach(&teach(2, "pliers", [20, 220, 220], 6), &mut |_| {})?;
+    l.teach("wam1", &teach(1, "multimeter", [220, 220, 20], 6), &mut |_| {})?;
+    l.teach("wam1", &teach(2, "pliers", [20, 220, 220], 6), &mut |_| {})?;
     let taught = l.model().version;
     let (taught_names, taught_head) = (names(&l), l.model().head.clone());
 
@@ -80,10 +79,9 @@ fn forgetting_and_rolling_back_make_new_versions_and_keep_the_history() -> Resul
 fn a_class_has_a_history_and_moves_to_another_installation_by_its_export_file() -> Result<(), LearnerError> {
     let dir = tempfile::tempdir().map_err(|e| LearnerError::io("tmp", e))?;
     let (mut a, _) = Learner::open(config(dir.path()))?;
-    a.set_robot("wam1");
-    a.teach(&teach(1, "multimeter", [220, 220, 20], 6), &mut |_| {})?;
+    a.teach("wam1", &teach(1, "multimeter", [220, 220, 20], 6), &mut |_| {})?;
     let taught = a.model().version;
-    a.teach(&teach(2, "pliers", [20, 220, 220], 6), &mut |_| {})?;
+    a.teach("wam1", &teach(2, "pliers", [20, 220, 220], 6), &mut |_| {})?;
     a.forget("multimeter")?;
     a.rollback(taught + 1)?;
     let history: Vec<u64> = a.history("multimeter")?.iter().map(|v| v.version).collect();
@@ -97,18 +95,17 @@ fn a_class_has_a_history_and_moves_to_another_installation_by_its_export_file() 
 
     let other = tempfile::tempdir().map_err(|e| LearnerError::io("tmp", e))?;
     let (mut b, _) = Learner::open(config(other.path()))?;
-    b.set_robot("wam2");
     let before = b.model().version;
     let mut damaged = file.clone();
     let at = damaged.len() / 2;
     damaged[at] ^= 0x55;
     for (what, bytes) in [("damaged", damaged.as_slice()), ("truncated", &file[..file.len() - 9]), ("not an export", b"hello".as_slice())] {
-        let r = b.import(bytes, &mut |_| {});
+        let r = b.import("wam2", bytes, &mut |_| {});
         assert!(matches!(&r, Err(LearnerError::Rejected(why)) if why.contains("not a usable class export")), "{what}: {r:?}");
     }
     assert_eq!(b.model().version, before, "refused imports make no version");
 
-    let out = b.import(&file, &mut |_| {})?;
+    let out = b.import("wam2", &file, &mut |_| {})?;
     assert_eq!(out.update.version, before + 1);
     assert!(names(&b).contains(&"multimeter".to_owned()));
     let row = b.model().row_of("multimeter").expect("imported");
@@ -139,7 +136,7 @@ fn a_stop_during_a_forget_or_a_rollback_restarts_with_a_complete_version() -> Re
     let first = {
         let (mut l, _) = Learner::open(config(seed_dir.path()))?;
         let first = l.model().version;
-        l.teach(&teach(1, "multimeter", [220, 220, 20], 6), &mut |_| {})?;
+        l.teach("", &teach(1, "multimeter", [220, 220, 20], 6), &mut |_| {})?;
         first
     };
     for rollback in [false, true] {
