@@ -188,6 +188,27 @@ fn coco_err(origin: &str, reason: impl Into<String>) -> CocoError {
     CocoError::Invalid { origin: origin.to_string(), reason: reason.into() }
 }
 
+impl Image {
+    /// An image entry with none of the optional fields.
+    pub fn new(id: u64, file_name: String, width: u32, height: u32) -> Self {
+        Image { id, width, height, file_name, license: None, flickr_url: None, coco_url: None, date_captured: None }
+    }
+}
+
+impl Annotation {
+    /// A box annotation (`bbox` is `[x, y, width, height]`) without segmentation or keypoints.
+    pub fn new(id: u64, image_id: u64, category_id: u64, bbox: [f64; 4], area: f64) -> Self {
+        Annotation { id, image_id, category_id, segmentation: None, area, bbox, iscrowd: 0, keypoints: None, num_keypoints: None }
+    }
+}
+
+impl Category {
+    /// An object category without keypoints.
+    pub fn new(id: u64, name: String, supercategory: String) -> Self {
+        Category { id, name, supercategory, keypoints: None, skeleton: None }
+    }
+}
+
 impl CocoDataset {
     /// Parses and validates COCO JSON; `origin` names the source in errors.
     pub fn from_json(json: &str, origin: &str) -> Result<Self, CocoError> {

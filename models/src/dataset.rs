@@ -150,34 +150,16 @@ pub type ImageEntry<'a> = (u64, &'a str, u32, u32, Vec<(BBox, usize)>);
 pub fn write_annotations(dir: &Path, classes: &[ClassEntry], samples: &[ImageEntry]) -> Result<PathBuf, ModelError> {
     let mut coco = CocoDataset { info: None, licenses: vec![], images: vec![], annotations: vec![], categories: vec![] };
     for (id, name, w, h, objs) in samples {
-        coco.images.push(Image {
-            id: *id,
-            width: *w,
-            height: *h,
-            file_name: (*name).to_string(),
-            license: None,
-            flickr_url: None,
-            coco_url: None,
-            date_captured: None,
-        });
+        coco.images.push(Image::new(*id, (*name).to_string(), *w, *h));
         for (b, c) in objs {
             let cat = classes.get(*c).ok_or_else(|| ModelError::dataset(dir, format!("class index {c} out of range")))?;
-            coco.annotations.push(Annotation {
-                id: coco.annotations.len() as u64 + 1,
-                image_id: *id,
-                category_id: u64::from(cat.id),
-                segmentation: None,
-                area: f64::from(b.area()),
-                bbox: b.to_xywh().map(f64::from),
-                iscrowd: 0,
-                keypoints: None,
-                num_keypoints: None,
-            });
+            let ann_id = coco.annotations.len() as u64 + 1;
+            coco.annotations.push(Annotation::new(ann_id, *id, u64::from(cat.id), b.to_xywh().map(f64::from), f64::from(b.area())));
         }
     }
     coco.categories = classes
         .iter()
-        .map(|c| Category { id: u64::from(c.id), name: c.name.clone(), supercategory: "object".into(), keypoints: None, skeleton: None })
+        .map(|c| Category::new(u64::from(c.id), c.name.clone(), "object".into()))
         .collect();
     let path = dir.join(ANNOTATION_FILES[0]);
     coco.write(&path)?;

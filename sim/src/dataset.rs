@@ -130,13 +130,7 @@ pub fn helix_world(seed: u64, classes: ClassSet) -> Result<World, SimError> {
 fn categories() -> Vec<coco::Category> {
     catalog::CLASSES
         .iter()
-        .map(|c: &ClassInfo| coco::Category {
-            id: c.id as u64,
-            name: c.name.to_string(),
-            supercategory: c.supercategory.to_string(),
-            keypoints: None,
-            skeleton: None,
-        })
+        .map(|c: &ClassInfo| coco::Category::new(c.id as u64, c.name.to_string(), c.supercategory.to_string()))
         .collect()
 }
 
@@ -150,15 +144,8 @@ pub fn frame_annotations(frame: &Frame, image_id: u64, first_id: u64) -> Vec<coc
         .map(|(k, o)| {
             let mask: Vec<bool> = frame.instance_mask.iter().map(|&m| u32::from(m) == o.instance_id).collect();
             coco::Annotation {
-                id: first_id + k as u64,
-                image_id,
-                category_id: o.class_id as u64,
                 segmentation: Some(Segmentation::Rle(Rle::encode(&mask, w, h))),
-                area: o.visible_pixels as f64,
-                bbox: o.bbox.to_xywh(),
-                iscrowd: 0,
-                keypoints: None,
-                num_keypoints: None,
+                ..coco::Annotation::new(first_id + k as u64, image_id, o.class_id as u64, o.bbox.to_xywh(), o.visible_pixels as f64)
             }
         })
         .collect()
@@ -195,16 +182,7 @@ pub fn generate(cfg: &DatasetConfig, progress: Option<&ProgressBar>) -> Result<D
             if let Some(p) = progress {
                 p.inc(1);
             }
-            let image = coco::Image {
-                id,
-                width: frame.image.width,
-                height: frame.image.height,
-                file_name: name,
-                license: None,
-                flickr_url: None,
-                coco_url: None,
-                date_captured: None,
-            };
+            let image = coco::Image::new(id, name, frame.image.width, frame.image.height);
             Ok((image, anns, CameraRecord { image_id: id, intrinsics: cam.intrinsics, pose: cam.pose }))
         })
         .collect::<Result<_, SimError>>()?;

@@ -131,7 +131,7 @@ pub fn denoise(samples: &[i16], rate: u32, cfg: &DenoiseConfig) -> Vec<i16> {
     let mut out = vec![0.0f32; padded.len()];
     for (f, (re, im)) in spectra.iter_mut().enumerate() {
         for k in 0..bins {
-            let p = re[k] * re[k] + im[k] * im[k];
+            let p = power(re, im, k);
             let g = if p > 0.0 { (1.0 - cfg.over_subtraction * noise[k] / p).max(cfg.floor * cfg.floor).sqrt() } else { cfg.floor };
             re[k] *= g;
             im[k] *= g;
