@@ -269,8 +269,8 @@ fn paste(m: &mut Mosaic, i: usize, tc: &TeachCrop, x: u32, y: u32, w: u32, h: u3
 /// grown by `context` of its side, cut out of `img` (clipped), resized so its longer side is
 /// `size` (a crop clipped by the frame keeps its aspect), with the box mapped into it. `None` when less than `min` pixels of box are left.
 pub fn context_crop(img: &RgbImage, b: &BBox, context: f32, size: u32, min: u32) -> Option<TeachCrop> {
-    let (cx, cy) = ((b.x1 + b.x2) / 2.0, (b.y1 + b.y2) / 2.0);
-    let side = (b.x2 - b.x1).max(b.y2 - b.y1) * (1.0 + context);
+    let (cx, cy) = b.center();
+    let side = b.width().max(b.height()) * (1.0 + context);
     let x1 = (cx - side / 2.0).max(0.0).floor() as u32;
     let y1 = (cy - side / 2.0).max(0.0).floor() as u32;
     let x2 = ((cx + side / 2.0).ceil().max(0.0) as u32).min(img.width);
@@ -294,7 +294,7 @@ pub fn context_crop(img: &RgbImage, b: &BBox, context: f32, size: u32, min: u32)
         ((b.x2 - x1 as f32) * fx).clamp(0.0, ow as f32),
         ((b.y2 - y1 as f32) * fy).clamp(0.0, oh as f32),
     );
-    if object.x2 - object.x1 < 1.0 || object.y2 - object.y1 < 1.0 {
+    if object.width() < 1.0 || object.height() < 1.0 {
         return None;
     }
     Some(TeachCrop { image: resize(&cut, ow, oh), object })
