@@ -34,6 +34,14 @@ if ! command -v cargo >/dev/null; then
   exit 1
 fi
 
+# A clean build plus the venv take about 10 GB (target/ 5-6 GB with the dev profile's line
+# tables and no incremental caches, .venv 3.7 GB with the test suite's torchvision). Said
+# before the build rather than found as rustc's "No space left on device" 15 minutes later.
+FREE_KB=$(df -Pk . | awk 'NR == 2 {print $4}')
+if [ -n "$FREE_KB" ] && [ "$FREE_KB" -lt $((10 * 1024 * 1024)) ]; then
+  log "warning: $((FREE_KB / 1024)) MB free on $(df -P . | awk 'NR == 2 {print $6}'); a clean build and .venv need about 10 GB"
+fi
+
 TORCH_VERSION=2.11.0
 if [ ! -x .venv/bin/python ]; then
   log "creating .venv"
