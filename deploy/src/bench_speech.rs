@@ -60,6 +60,10 @@ pub struct SpeechArgs {
     /// With `--denoise true`: least gain of a bin.
     #[arg(long, default_value_t = DenoiseConfig::default().floor)]
     pub denoise_floor: f32,
+    /// dB above an utterance's noise floor that a frame must be to count as speech the words
+    /// must cover (the speech actor's `recognizer.voiced_above_floor_db`).
+    #[arg(long, default_value_t = RecognizerConfig::default().voiced_above_floor_db)]
+    pub voiced_above_floor_db: f32,
     /// Output folder: utterances.csv (one row a recognition), summary.json, summary.md.
     #[arg(long, default_value = "results/bench-speech")]
     pub out: PathBuf,
@@ -234,6 +238,7 @@ struct Summary {
     seed: u64,
     /// Steady noise taken out before decoding.
     denoise: bool,
+    voiced_above_floor_db: f32,
     sentences: usize,
     recognitions: usize,
     policy: ConfirmPolicy,
@@ -295,6 +300,7 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
     labels.sort();
     labels.dedup();
     let mut rcfg = RecognizerConfig::default();
+    rcfg.voiced_above_floor_db = args.voiced_above_floor_db;
     rcfg.denoise = DenoiseConfig { enabled: args.denoise, over_subtraction: args.denoise_over_subtraction, floor: args.denoise_floor, ..rcfg.denoise };
     let mut rec = Recognizer::new(&rcfg, &labels).context("starting PocketSphinx")?;
     let said = sentences(args.n, &labels, args.seed);
@@ -381,6 +387,7 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
     let summary = Summary {
         seed: args.seed,
         denoise: args.denoise,
+        voiced_above_floor_db: args.voiced_above_floor_db,
         sentences: said.len(),
         recognitions: rows.len(),
         policy,
@@ -396,7 +403,7 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
     write_atomic(&args.out.join("summary.json"), serde_json::to_string_pretty(&summary)?.as_bytes())?;
     let margin = policy.min_margin.map_or("off".to_owned(), |m| format!("{m}"));
     let mut md = format!(
-        "# hri bench speech --n {} --seed {} --denoise {} (over-subtraction {}, floor {})\n\n{} recognitions of {} sentences. The recogniser alone: {} right, {} wrong, {} not understood.\n\n\
+        "# hri bench speech --n {} --seed {} --denoise {} (over-subtraction {}, floor {}) --voiced-above-floor-db {}\n\n{} recognitions of {} sentences. The recogniser alone: {} right, {} wrong, {} not understood.\n\n\
          Confirming recognitions under confidence {} or margin {} first: {} acted on at once and right, {} wrong intents acted on at once ({:.1}%), \
          {} confirmed and right, {} wrong ones caught by the question, {} not understood. Right intent after confirmation {:.1}%; \
          of the intents acted on, {:.1}% right. Wall time {:.0} s.\n\n\
@@ -406,6 +413,7 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
         args.denoise,
         args.denoise_over_subtraction,
         args.denoise_floor,
+        args.voiced_above_floor_db,
         summary.recognitions,
         summary.sentences,
         summary.recogniser.correct,

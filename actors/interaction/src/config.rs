@@ -210,6 +210,8 @@ pub struct Sentences {
     pub heard_see: String,
     /// An unsure "undo".
     pub heard_undo: String,
+    /// An unsure "help" / "what can you do".
+    pub heard_help: String,
     /// The person said no to a `heard_*` question.
     pub heard_no: String,
     /// No answer to a `heard_*` question.
@@ -295,6 +297,7 @@ impl Default for Sentences {
             heard_this_is: s("Did you say this is {a_label}?"),
             heard_see: s("Did you ask what I see?"),
             heard_undo: s("Did you say undo?"),
+            heard_help: s("Did you ask what I can do?"),
             heard_no: s("Sorry, I misheard. Please say it again."),
             heard_timeout: s("I did not hear an answer, so I did nothing. Please ask me again."),
             ask_what: s("What is this?"),
@@ -307,7 +310,7 @@ impl Default for Sentences {
 }
 
 impl Sentences {
-    fn all(&self) -> [(&'static str, &str); 71] {
+    fn all(&self) -> [(&'static str, &str); 72] {
         [
             ("dont_know", &self.dont_know),
             ("cannot_see", &self.cannot_see),
@@ -373,6 +376,7 @@ impl Sentences {
             ("heard_this_is", &self.heard_this_is),
             ("heard_see", &self.heard_see),
             ("heard_undo", &self.heard_undo),
+            ("heard_help", &self.heard_help),
             ("heard_no", &self.heard_no),
             ("heard_timeout", &self.heard_timeout),
             ("ask_what", &self.ask_what),
@@ -435,8 +439,8 @@ impl ConfirmPolicy {
         }
     }
 
-    /// Sure intents are acted on; unsure commands are confirmed first (forgetting always is);
-    /// "stop" always acts; any other unsure intent (an answer, "help") is not understood.
+    /// Sure intents are acted on; unsure commands and "help" are confirmed first (forgetting
+    /// always is); "stop" always acts; any other unsure intent (an answer) is not understood.
     /// `asked`: the robot has asked a question, so a yes, no or wrong is judged as an answer.
     pub fn judge(&self, source: &UtteranceSource, intent: &Intent, asked: bool) -> Heard {
         let answering = asked && matches!(intent, Intent::Yes | Intent::No | Intent::Wrong | Intent::DontKnow);
@@ -451,11 +455,17 @@ impl ConfirmPolicy {
 }
 
 /// Intents the robot can confirm before acting: the commands that move the arm or change what
-/// it knows.
+/// it knows, and the questions it answers.
 pub fn confirmable(intent: &Intent) -> bool {
     matches!(
         intent,
-        Intent::Bring { .. } | Intent::ThisIs { .. } | Intent::Name { .. } | Intent::WhatDoYouSee | Intent::Undo | Intent::Forget { .. }
+        Intent::Bring { .. }
+            | Intent::ThisIs { .. }
+            | Intent::Name { .. }
+            | Intent::WhatDoYouSee
+            | Intent::Help
+            | Intent::Undo
+            | Intent::Forget { .. }
     )
 }
 

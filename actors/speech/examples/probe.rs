@@ -21,7 +21,7 @@ fn main() {
         let Ok(pcm) = read_wav(f.as_ref()) else { continue };
         let t = Instant::now();
         let h = rec.hypothesis(&pcm).map(|h| h.map(|h| {
-            let cov = hri_speech::recognizer::word_coverage(&hri_speech::recognizer::voiced_frames(&pcm.samples, 16_000), &h);
+            let cov = hri_speech::recognizer::word_coverage(&hri_speech::recognizer::voiced_frames(&pcm.samples, 16_000, hri_speech::RecognizerConfig::default().voiced_above_floor_db), &h);
             let gap = (h.phone_loop_score.unwrap_or(h.score) - h.score) as f64 / f64::from(h.frames.max(1));
             format!("{:40} gap {gap:6.1} cov {cov:.2} conf {:.2}", h.text, h.confidence)
         }));

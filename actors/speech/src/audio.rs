@@ -167,7 +167,7 @@ impl Default for VadConfig {
 }
 
 /// Frame energy in dBFS.
-fn frame_db(frame: &[i16]) -> f32 {
+pub(crate) fn frame_db(frame: &[i16]) -> f32 {
     if frame.is_empty() {
         return -120.0;
     }

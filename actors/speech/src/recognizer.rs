@@ -7,7 +7,7 @@ use hri_protocol::Intent;
 use serde::{Deserialize, Serialize};
 use tracing::{info, warn};
 
-use crate::audio::{resample, Pcm};
+use crate::audio::{frame_db, resample, Pcm};
 use crate::decoder::{Decoder, DecoderConfig, Hypothesis};
 use crate::denoise::{denoise, DenoiseConfig};
 use crate::grammar::{command_words, garbage_jsgf, garbage_word, jsgf, label_words, runner_up_jsgf, usable_labels};
@@ -35,6 +35,9 @@ pub struct RecognizerConfig {
     /// Least share of the voiced frames that recognised words must cover; below it the
     /// decoder has let silence swallow speech it could not match, and the result is rejected.
     pub min_coverage: f32,
+    /// A frame counts as voiced for the coverage check when it is this many dB above the
+    /// utterance's noise floor (its 10th-percentile frame; see [`voiced_frames`]).
+    pub voiced_above_floor_db: f32,
     /// Steady background noise taken out of each utterance before it is decoded.
     pub denoise: DenoiseConfig,
 }
@@ -49,6 +52,7 @@ impl Default for RecognizerConfig {
             alternate_pronunciations: true,
             runner_up: true,
             min_coverage: 0.35,
+            voiced_above_floor_db: 6.0,
             denoise: DenoiseConfig::default(),
         }
     }
@@ -209,7 +213,7 @@ impl Recognizer {
     /// Recognises one utterance.
     pub fn recognize(&mut self, pcm: &Pcm) -> Result<Recognition, SpeechError> {
         let pcm = self.decoder_input(pcm);
-        let voiced = voiced_frames(&pcm.samples, pcm.sample_rate);
+        let voiced = voiced_frames(&pcm.samples, pcm.sample_rate, self.cfg.voiced_above_floor_db);
         // Nothing above -55 dBFS is no speech: the decoder would still find its likeliest path.
         if !voiced.contains(&true) {
             return Ok(Recognition::NoMatch);
@@ -235,19 +239,19 @@ pub fn margin(best: i32, runner_up: i32, frames: u32) -> f32 {
     ((f64::from(best) - f64::from(runner_up)) / f64::from(frames.max(1))) as f32
 }
 
-/// Which 10 ms frames carry speech energy: within 30 dB of the loudest frame and above
-/// -55 dBFS.
-pub fn voiced_frames(samples: &[i16], rate: u32) -> Vec<bool> {
+/// Which 10 ms frames carry speech energy: above -55 dBFS, within 30 dB of the loudest frame,
+/// and `above_floor_db` above the utterance's noise floor (its 10th-percentile frame), so that
+/// steady room noise around a short word ("yes" at 15 dB SNR) does not count as speech the
+/// words left out.
+pub fn voiced_frames(samples: &[i16], rate: u32, above_floor_db: f32) -> Vec<bool> {
     let n = (rate / 100).max(1) as usize;
-    let db: Vec<f64> = samples
-        .chunks(n)
-        .map(|f| {
-            let e = f.iter().map(|&s| f64::from(s).powi(2)).sum::<f64>() / f.len().max(1) as f64;
-            10.0 * (e / (32768.0f64 * 32768.0)).max(1e-12).log10()
-        })
-        .collect();
-    let loudest = db.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-    db.iter().map(|&d| d > loudest - 30.0 && d > -55.0).collect()
+    let db: Vec<f32> = samples.chunks(n).map(frame_db).collect();
+    let mut sorted = db.clone();
+    sorted.sort_by(f32::total_cmp);
+    let floor = sorted.get(sorted.len() / 10).copied().unwrap_or(-120.0);
+    let loudest = sorted.last().copied().unwrap_or(-120.0);
+    let threshold = (loudest - 30.0).max(floor + above_floor_db).max(-55.0);
+    db.iter().map(|&d| d > threshold).collect()
 }
 
 /// Share of the voiced frames inside a recognised word (1 when nothing is voiced).
@@ -265,4 +269,30 @@ pub fn word_coverage(voiced: &[bool], h: &Hypothesis) -> f32 {
     }
     let covered = voiced.iter().zip(&inside).filter(|(v, i)| **v && **i).count();
     covered as f32 / total as f32
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// 10 ms frames of a tone at `amp` (16 kHz).
+    fn frames(n: usize, amp: f64) -> Vec<i16> {
+        (0..n * 160).map(|i| (amp * (i as f64 * 0.3).sin()) as i16).collect()
+    }
+
+    #[test]
+    fn steady_noise_around_a_short_word_is_not_voiced() {
+        // 30 frames of noise 15 dB under a 20-frame word, then 30 more: within 30 dB of the
+        // loudest frame, so only the noise floor rule keeps it out.
+        let (noise, word) = (frames(30, 1_000.0), frames(20, 5_623.0));
+        let pcm: Vec<i16> = [noise.clone(), word, noise].concat();
+        let voiced = voiced_frames(&pcm, 16_000, 6.0);
+        assert_eq!(voiced.len(), 80);
+        assert!(voiced[30..50].iter().all(|v| *v), "the word is voiced");
+        assert!(!voiced[..30].iter().chain(&voiced[50..]).any(|v| *v), "the noise is not");
+        // Without the floor rule the noise counted, and "yes" covered a third of the frames.
+        assert_eq!(voiced_frames(&pcm, 16_000, -100.0).iter().filter(|v| **v).count(), 80);
+        assert!(voiced_frames(&[], 16_000, 6.0).is_empty());
+        assert!(!voiced_frames(&frames(10, 0.0), 16_000, 6.0).contains(&true), "digital silence");
+    }
 }

@@ -44,6 +44,7 @@ impl Dialogue {
             Intent::Bring { label } => render(&s.heard_bring, &[("label", label), ("a_label", &with_article(label))]),
             Intent::ThisIs { label } => render(&s.heard_this_is, &[("label", label), ("a_label", &with_article(label))]),
             Intent::WhatDoYouSee => render(&s.heard_see, &[]),
+            Intent::Help => render(&s.heard_help, &[]),
             Intent::Undo if self.undoable().is_some() => render(&s.heard_undo, &[]),
             // "forget" is always asked about; nothing to undo is said so at once; while busy
             // the request is refused as a sure one would be.
@@ -85,7 +86,7 @@ impl Dialogue {
                 let corrected = match intent {
                     Intent::Bring { .. } => Intent::Bring { label },
                     Intent::ThisIs { .. } => Intent::ThisIs { label },
-                    // "what do you see" / "undo" have no object to correct: ask again.
+                    // "what do you see", "help" and "undo" have no object to correct: ask again.
                     _ => {
                         let t = self.sentences().heard_no.clone();
                         return self.speak(&t, &[]);

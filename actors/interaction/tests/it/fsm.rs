@@ -1291,6 +1291,13 @@ fn an_unsure_command_is_confirmed_before_acting() {
     assert_eq!(points(&r.send(intent(Intent::Yes))).len(), 1, "yes asks the gesture tracker");
     let mut r = Rig::fig1();
     assert_eq!(says(&r.send(unsure(Intent::WhatDoYouSee))), ["Did you ask what I see?"]);
+    // An unsure "help" is asked about, and yes answers it (was "I didn't understand").
+    let mut r = Rig::fig1();
+    assert_eq!(says(&r.send(unsure(Intent::Help))), ["Did you ask what I can do?"]);
+    r.finish_asking();
+    let help = says(&r.send(intent(Intent::Yes)));
+    assert_eq!(help.len(), 1);
+    assert_eq!(help[0], r.cfg.sentences.help, "yes gives the help line");
     let mut r = just_learned_the_multimeter();
     assert_eq!(says(&r.send(unsure(Intent::Undo))), ["Did you say undo?"]);
     assert!(classes(&r.send(intent(Intent::No))).is_empty());
