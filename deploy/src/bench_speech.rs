@@ -480,7 +480,8 @@ mod tests {
         assert_eq!(outcome(&p, &bring, "wrong", 0.9, Some(3.0)), "wrong");
         assert_eq!(outcome(&p, &bring, "correct", 0.9, Some(0.5)), "confirmed");
         assert_eq!(outcome(&p, &bring, "wrong", 0.5, None), "caught");
-        assert_eq!(outcome(&p, &Intent::Help, "wrong", 0.5, Some(3.0)), "not understood", "an unsure help is not understood");
+        assert_eq!(outcome(&p, &Intent::Help, "wrong", 0.5, Some(3.0)), "caught", "an unsure help is asked about");
+        assert_eq!(outcome(&p, &Intent::DontKnow, "wrong", 0.5, Some(3.0)), "not understood", "an unsure answer is not");
         assert_eq!(outcome(&p, &Intent::Yes, "correct", 0.75, Some(1.5)), "correct", "answers have looser thresholds");
         assert_eq!(outcome(&p, &Intent::Stop, "wrong", 0.1, Some(0.0)), "wrong", "stop always acts");
         let nu = Intent::NotUnderstood { text: String::new() };
