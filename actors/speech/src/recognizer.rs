@@ -112,6 +112,9 @@ impl Recognizer {
     /// Loads the model and builds the grammar for `labels`.
     pub fn new(cfg: &RecognizerConfig, labels: &[String]) -> Result<Self, SpeechError> {
         cfg.denoise.validate().map_err(SpeechError::Init)?;
+        if !cfg.voiced_above_floor_db.is_finite() {
+            return Err(SpeechError::Init(format!("voiced_above_floor_db {} is not a number of dB", cfg.voiced_above_floor_db)));
+        }
         let mut decoder = Decoder::new(&cfg.decoder)?;
         if let Some(w) = command_words().into_iter().find(|w| decoder.lookup(w).is_none()) {
             return Err(SpeechError::Word { word: w.into(), reason: "command word missing from the dictionary".into() });

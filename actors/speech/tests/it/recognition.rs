@@ -95,3 +95,10 @@ fn gibberish_noise_and_silence_are_not_commands() {
     }
     assert!(accepted.is_empty(), "non-speech taken as commands: {accepted:?}");
 }
+
+#[test]
+fn a_voiced_floor_that_is_not_a_number_is_refused_at_start() {
+    let cfg = RecognizerConfig { voiced_above_floor_db: f32::NAN, ..RecognizerConfig::default() };
+    let err = Recognizer::new(&cfg, &["cup".to_owned()]).expect_err("NaN refused");
+    assert!(err.to_string().contains("voiced_above_floor_db"), "{err}");
+}
