@@ -661,7 +661,6 @@ impl Learner {
     pub fn is_completed(&self, robot: &str, request_id: u64) -> bool {
         self.model.completed.iter().any(|d| d.is(robot, request_id))
     }
-
 }
 
 /// A teach request's crop with its object box (the whole crop when it has none).

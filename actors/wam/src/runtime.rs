@@ -266,10 +266,8 @@ impl WamRuntime {
                 return None;
             }
         };
-        let request_id = info(motion_id).map_or(0, |m| m.request_id);
-        if ended {
-            lock(&self.motions).remove(&motion_id);
-        }
+        let motion = if ended { lock(&self.motions).remove(&motion_id) } else { info(motion_id) };
+        let request_id = motion.map_or(0, |m| m.request_id);
         Some(hri_protocol::ArmEvent { request_id, motion_id, kind })
     }
 }

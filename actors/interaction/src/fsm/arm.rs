@@ -159,7 +159,7 @@ impl Dialogue {
                 match hand {
                     Some((_, to)) => {
                         let request = self.arm(ArmCommand::HandOver { to });
-                        let deadline = now + self.cfg.timeouts.arm_reply_ms + self.cfg.tick_ms;
+                        let deadline = self.arm_reply_deadline();
                         self.go(State::Fetching { label, step: FetchStep::HandOverRequested { request }, deadline });
                     }
                     None => self.speak(&s.no_hand, &[("label", &label)]),

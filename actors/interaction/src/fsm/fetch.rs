@@ -44,7 +44,7 @@ impl Dialogue {
                     self.say(&s.bring_start, &[("label", &label)]);
                 }
                 let request = self.arm(ArmCommand::Pick { target });
-                let deadline = self.now + self.cfg.timeouts.arm_reply_ms + self.cfg.tick_ms;
+                let deadline = self.arm_reply_deadline();
                 self.go(State::Fetching { label, step: FetchStep::PickRequested { request }, deadline });
             }
         }

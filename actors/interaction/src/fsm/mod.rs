@@ -648,6 +648,11 @@ impl Dialogue {
         self.now + self.cfg.timeouts.speak_ms + self.cfg.timeouts.confirm_ms
     }
 
+    /// When an arm request sent now is given up on without a reply.
+    fn arm_reply_deadline(&self) -> u64 {
+        self.now + self.cfg.timeouts.arm_reply_ms + self.cfg.tick_ms
+    }
+
     fn arm(&mut self, command: ArmCommand) -> u64 {
         let request_id = self.id();
         self.arm_as(request_id, command);

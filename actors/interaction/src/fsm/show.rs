@@ -23,7 +23,7 @@ impl Dialogue {
         match o.centroid {
             Some(target) => {
                 let request = self.arm(ArmCommand::PointAt { target, standoff: self.cfg.point_standoff });
-                let deadline = self.now + self.cfg.timeouts.arm_reply_ms + self.cfg.tick_ms;
+                let deadline = self.arm_reply_deadline();
                 self.go(State::Showing { objects, index, step: ShowStep::Requested { request }, deadline });
             }
             None => {

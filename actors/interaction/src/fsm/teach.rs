@@ -112,21 +112,19 @@ impl Dialogue {
             words: String::new(),
         }));
         teach.attempt += 1;
-        let deadline = self.now + self.cfg.timeouts.arm_reply_ms + self.cfg.tick_ms;
+        let deadline = self.arm_reply_deadline();
         self.go(State::StartingCollection { request, collection, helix_sent: false, teach, deadline });
     }
 
     /// The detector took the collection: asks for its helix around the lesson's target, as the
     /// arm request the collection names.
     fn send_helix(&mut self) {
-        let State::StartingCollection { request, teach, helix_sent: false, .. } = &self.state else { return };
+        let deadline = self.arm_reply_deadline();
+        let State::StartingCollection { request, teach, helix_sent: sent @ false, deadline: d, .. } = &mut self.state else { return };
+        (*sent, *d) = (true, deadline);
         let (request, center) = (*request, teach.target);
         let h = self.cfg.helix.clone();
         self.arm_as(request, ArmCommand::CollectHelix { center, radius: h.radius, pitch: h.pitch, turns: h.turns, views: h.views });
-        let deadline = self.now + self.cfg.timeouts.arm_reply_ms + self.cfg.tick_ms;
-        if let State::StartingCollection { helix_sent, deadline: d, .. } = &mut self.state {
-            (*helix_sent, *d) = (true, deadline);
-        }
     }
 
     /// A collection failed: run it again while retries are left, else say so and ask the person.
