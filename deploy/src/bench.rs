@@ -13,6 +13,7 @@ use hri_sim::{Entry, Outcome};
 use hri_sim::tables::{dialogue_metrics, failure_cause, random_table, table_seed, DialogueMetrics};
 use serde::{Deserialize, Serialize};
 
+use crate::output::{csv_field, write_atomic};
 use crate::scoring::{ratio, Score};
 
 /// Options of `hri bench tables`.
@@ -145,15 +146,6 @@ fn cause_kind(cause: &str) -> String {
     first.chars().filter(|c| !c.is_ascii_digit()).collect::<String>().trim().to_owned()
 }
 
-/// `s` as one CSV field (quoted when it holds a comma, a quote or a newline).
-pub fn csv_field(s: &str) -> String {
-    if s.contains([',', '"', '\n']) {
-        format!("\"{}\"", s.replace('"', "\"\"").replace('\n', " "))
-    } else {
-        s.to_owned()
-    }
-}
-
 fn write_csv(path: &Path, rows: &[Row]) -> Result<()> {
     let mut t = String::from(
         "table,seed,novel,novel_x,novel_y,base_objects,passed,cause,time_to_learn_s,person_turns,robot_lines,moved,partial_collection,fetched_by_memory,final_objects,final_labelled,final_correct,final_duplicates,final_wrong,wall_s\n",
@@ -181,13 +173,6 @@ fn write_csv(path: &Path, rows: &[Row]) -> Result<()> {
         ));
     }
     write_atomic(path, t.as_bytes())
-}
-
-/// Writes `bytes` to `path` through a temporary file, so a crash leaves the old file or the new.
-pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let tmp = path.with_extension("tmp");
-    std::fs::write(&tmp, bytes).with_context(|| format!("writing {}", tmp.display()))?;
-    std::fs::rename(&tmp, path).with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))
 }
 
 /// Runs one table's dialogue as `hri demo` and reads its report.
@@ -374,11 +359,9 @@ mod tests {
     use super::*;
 
     #[test]
-    fn causes_group_without_numbers_and_csv_fields_are_quoted() {
+    fn causes_group_without_numbers_and_medians_are_medians() {
         assert_eq!(cause_kind("My arm cannot do that: joint 6 = -1.74 rad. Ask me again"), "My arm cannot do that");
         assert_eq!(cause_kind("I cannot look around the cup from here: 3 views"), "I cannot look around the cup from here");
-        assert_eq!(csv_field("a, b"), "\"a, b\"");
-        assert_eq!(csv_field("say \"x\""), "\"say \"\"x\"\"\"");
         assert_eq!(median(vec![3.0, 1.0, 2.0]), Some(2.0));
         assert_eq!(median(vec![4.0, 1.0, 2.0, 3.0]), Some(2.5));
         assert_eq!(median(vec![]), None);

@@ -13,6 +13,8 @@ use hri_protocol::{keys, ClassesCommand, ClassesReply, ClassesRequest, ImageCrop
 use ractor::Actor;
 use serde::Serialize;
 
+use crate::output::write_atomic;
+
 #[derive(Debug, clap::Args)]
 pub struct FleetArgs {
     /// Fleet sizes to measure (robot ids served by the one learner), comma-separated.
@@ -205,9 +207,9 @@ pub fn run(args: &FleetArgs) -> Result<()> {
     }
     let machine = format!("{} cores", std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
     md += &format!("\nOne learner and one reading session in this process, loopback TCP, {machine}.\n");
-    std::fs::write(args.out.join("fleet.csv"), csv).context("writing fleet.csv")?;
-    std::fs::write(args.out.join("summary.md"), &md).context("writing summary.md")?;
-    std::fs::write(args.out.join("summary.json"), serde_json::to_string_pretty(&rows)?).context("writing summary.json")?;
+    write_atomic(&args.out.join("fleet.csv"), csv.as_bytes())?;
+    write_atomic(&args.out.join("summary.md"), md.as_bytes())?;
+    write_atomic(&args.out.join("summary.json"), serde_json::to_string_pretty(&rows)?.as_bytes())?;
     print!("{md}");
     println!("wrote {}", args.out.display());
     Ok(())

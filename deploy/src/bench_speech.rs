@@ -20,7 +20,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
-use crate::bench::{csv_field, write_atomic};
+use crate::output::{csv_field, write_atomic};
 
 /// Options of `hri bench speech`.
 #[derive(Debug, clap::Args)]

@@ -78,9 +78,7 @@ pub async fn run(cfg: zenoh::Config, robot: RobotId, cmd: ClassesCmd) -> Result<
             Ok(())
         }
         (ClassesReply::Exported { file: bytes, .. }, ClassesCmd::Export { file, .. }) => {
-            let tmp = file.with_extension("part");
-            std::fs::write(&tmp, &bytes).with_context(|| format!("writing {}", tmp.display()))?;
-            std::fs::rename(&tmp, &file).with_context(|| format!("renaming {} to {}", tmp.display(), file.display()))?;
+            crate::output::write_atomic(&file, &bytes)?;
             println!("wrote {} ({} bytes)", file.display(), bytes.len());
             Ok(())
         }

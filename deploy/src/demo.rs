@@ -381,7 +381,7 @@ pub async fn demo(robot: RobotId, args: DemoArgs) -> Result<()> {
         final_frame,
     };
     let report_path = args.out.join("report.json");
-    std::fs::write(&report_path, serde_json::to_string_pretty(&report)?).with_context(|| format!("writing {}", report_path.display()))?;
+    crate::output::write_atomic(&report_path, serde_json::to_string_pretty(&report)?.as_bytes())?;
     sup.shutdown().await;
     drop(subs);
     printer.abort();

@@ -154,8 +154,8 @@ pub fn run(args: &AskingEvalArgs) -> Result<()> {
     for r in &rows {
         csv.push_str(&format!("{},{},{},{},{},{:.3},{}\n", r.table, r.seed, r.class, r.novel, r.best_label, r.best_score, r.unknown_segment));
     }
-    crate::bench::write_atomic(&args.out.join("objects.csv"), csv.as_bytes())?;
-    crate::bench::write_atomic(&args.out.join("summary.json"), serde_json::to_string_pretty(&summary)?.as_bytes())?;
+    crate::output::write_atomic(&args.out.join("objects.csv"), csv.as_bytes())?;
+    crate::output::write_atomic(&args.out.join("summary.json"), serde_json::to_string_pretty(&summary)?.as_bytes())?;
     let mut md = Vec::new();
     writeln!(md, "# hri eval asking: {} tables (seed {}), {} novel and {} base objects\n", args.n, args.seed, summary.novel_objects, summary.base_objects)?;
     writeln!(md, "novel objects the robot cannot see: {}; named as a base class at 0.9 or more: {}\n", summary.novel_unseen, summary.novel_confident_wrong)?;
@@ -163,7 +163,7 @@ pub fn run(args: &AskingEvalArgs) -> Result<()> {
     for t in &summary.by_threshold {
         writeln!(md, "| {} | {} ({:.0}%) | {} ({:.0}%) | {} |", t.max_score, t.novel_asked, t.novel_asked_rate * 100.0, t.base_asked, t.base_asked_rate * 100.0, t.weak_on_nothing)?;
     }
-    crate::bench::write_atomic(&args.out.join("summary.md"), &md)?;
+    crate::output::write_atomic(&args.out.join("summary.md"), &md)?;
     print!("{}", String::from_utf8_lossy(&md));
     println!("written to {} in {:.0} s", args.out.display(), summary.wall_s);
     Ok(())

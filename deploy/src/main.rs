@@ -18,6 +18,7 @@ mod console;
 mod cost;
 mod demo;
 mod home;
+mod output;
 mod recording;
 mod roles;
 mod scoring;
