@@ -19,6 +19,7 @@ use hri_eval::plot::{box_plot, BoxSeries};
 use hri_learner::{Learner, LearnerConfig};
 use hri_protocol::{BBox, CameraFrame, CameraId, Detection, ImageCrop, TeachRequest, MAX_CROPS, MAX_CROP_SIDE};
 
+use crate::output::{csv_field, write_atomic};
 use crate::scoring::{judge, misses, ratio, Judged, Miss, Score, Truth};
 use hri_sim::camera::{helix_views, Camera, Intrinsics};
 use hri_sim::wire::to_camera_frame;
@@ -386,19 +387,19 @@ pub fn run(args: &TableEvalArgs) -> Result<()> {
     for r in &rows {
         let s = &r.score;
         csv.push_str(&format!(
-            "{},{},{},{},{},{},{},{:.4},{},{},{:.4},{},{},{},{},{},{},{},{},{:.0},\"{}\"\n",
-            r.table, r.seed, r.step, r.taught, s.objects, s.labelled, s.correct, s.precision(), s.known, s.found, s.recall(), s.base, s.base_found, s.duplicates, s.on_untaught, s.mislabelled, s.on_nothing, s.taught, s.taught_top1, r.teach_ms, r.error.replace('"', "'")
+            "{},{},{},{},{},{},{},{:.4},{},{},{:.4},{},{},{},{},{},{},{},{},{:.0},{}\n",
+            r.table, r.seed, r.step, r.taught, s.objects, s.labelled, s.correct, s.precision(), s.known, s.found, s.recall(), s.base, s.base_found, s.duplicates, s.on_untaught, s.mislabelled, s.on_nothing, s.taught, s.taught_top1, r.teach_ms, csv_field(&r.error)
         ));
     }
-    std::fs::write(&csv_path, csv).with_context(|| format!("writing {}", csv_path.display()))?;
+    write_atomic(&csv_path, csv.as_bytes())?;
     let boxes_path = args.out.join("boxes.csv");
     let mut boxes = String::from("table,step,label,score,object,verdict\n");
     for r in &rows {
         for b in &r.boxes {
-            boxes.push_str(&format!("{},{},{},{:.3},{},{}\n", r.table, r.step, b.label, b.score, b.object.as_deref().unwrap_or(""), b.verdict));
+            boxes.push_str(&format!("{},{},{},{:.3},{},{}\n", r.table, r.step, csv_field(&b.label), b.score, csv_field(b.object.as_deref().unwrap_or("")), b.verdict));
         }
     }
-    std::fs::write(&boxes_path, boxes).with_context(|| format!("writing {}", boxes_path.display()))?;
+    write_atomic(&boxes_path, boxes.as_bytes())?;
     let misses_path = args.out.join("misses.csv");
     let mut miss_csv = String::from("table,step,class,taught,width_px,height_px,nearest_label,nearest_score,nearest_iou\n");
     let step_misses = rows.iter().flat_map(|r| r.misses.iter().map(move |m| (r.table, r.step.to_string(), m)));
@@ -406,7 +407,7 @@ pub fn run(args: &TableEvalArgs) -> Result<()> {
         let (label, score, iou) = m.nearest.as_ref().map(|(l, s, v)| (l.as_str(), format!("{s:.3}"), format!("{v:.3}"))).unwrap_or(("", String::new(), String::new()));
         miss_csv.push_str(&format!("{table},{step},{},{},{:.0},{:.0},{label},{score},{iou}\n", m.class, m.taught, m.bbox.width(), m.bbox.height()));
     }
-    std::fs::write(&misses_path, miss_csv).with_context(|| format!("writing {}", misses_path.display()))?;
+    write_atomic(&misses_path, miss_csv.as_bytes())?;
 
     let steps: Vec<StepSummary> = (0..=args.k)
         .map(|step| {
@@ -442,7 +443,7 @@ pub fn run(args: &TableEvalArgs) -> Result<()> {
         wall_s: started.elapsed().as_secs_f64(),
     };
     let json_path = args.out.join("summary.json");
-    std::fs::write(&json_path, serde_json::to_string_pretty(&summary)?).with_context(|| format!("writing {}", json_path.display()))?;
+    write_atomic(&json_path, serde_json::to_string_pretty(&summary)?.as_bytes())?;
 
     let per_step = |f: &dyn Fn(&Score) -> f64| -> Vec<Vec<f64>> {
         (1..=args.k).map(|step| rows.iter().filter(|r| r.step == step).map(|r| f(&r.score)).filter(|v| v.is_finite()).collect()).collect()
@@ -513,7 +514,7 @@ pub fn run(args: &TableEvalArgs) -> Result<()> {
     }
     md.push_str(&format!("\nWall time {:.0} s.\n", summary.wall_s));
     let md_path = args.out.join("summary.md");
-    std::fs::write(&md_path, &md).with_context(|| format!("writing {}", md_path.display()))?;
+    write_atomic(&md_path, md.as_bytes())?;
     std::io::stdout().write_all(md.as_bytes())?;
     println!("wrote {}, {}, {}, {}, {} and {}", csv_path.display(), boxes_path.display(), misses_path.display(), json_path.display(), png.display(), md_path.display());
     Ok(())

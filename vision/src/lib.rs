@@ -2,7 +2,7 @@
 //! intrinsics and camera pose ([`centroid`]), and the collection tracker that keeps the taught
 //! object cropped in the eye-in-hand stream during a helix ([`track`]), and the depth blobs
 //! standing out of the table that the detector proposes and reports when it has no box for
-//! them ([`blobs`]).
+//! them ([`blobs`]), and the crops every teaching path cuts ([`crop`]).
 //!
 //! Conventions (those of `hri-protocol`): world z up with the table top at z = 0; camera frame
 //! +z along the optical axis, +x right, +y down; a camera pose maps camera to world. Pixel
@@ -11,6 +11,7 @@
 
 pub mod blobs;
 pub mod centroid;
+pub mod crop;
 pub mod fft;
 pub mod image;
 pub mod mosse;
@@ -19,5 +20,6 @@ pub mod track;
 
 pub use blobs::{table_blobs, Blob, BlobConfig, Disc};
 pub use centroid::{centroid, centroid_raw, Centroid, CentroidConfig, CentroidError};
+pub use crop::{context_crop, crop, ContextCrop, CONTEXT_CROP_VERSION};
 pub use image::GreyImage;
-pub use track::{crop, CollectionTracker, LostReason, Target3, TrackError, TrackState, TrackStep, TrackerConfig};
+pub use track::{CollectionTracker, LostReason, Target3, TrackError, TrackState, TrackStep, TrackerConfig};

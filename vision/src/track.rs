@@ -8,7 +8,7 @@
 //! against the table around it gives the box's extent. Every tracked frame yields the crop
 //! for the teach request.
 
-use hri_protocol::{BBox, CameraFrame, ImageCrop, Intrinsics, MAX_CROP_SIDE};
+use hri_protocol::{BBox, CameraFrame, Intrinsics};
 use nalgebra::{Isometry3, Point3};
 use serde::{Deserialize, Serialize};
 
@@ -431,30 +431,3 @@ impl CollectionTracker {
     }
 }
 
-/// Cuts `rect` out of `frame` and scales it to fit `MAX_CROP_SIDE` (nearest pixel), for the
-/// teach request; `None` when the box misses the image.
-pub fn crop(frame: &CameraFrame, rect: &BBox<f64>) -> Option<ImageCrop> {
-    let k = frame.intrinsics;
-    if frame.rgb.len() != k.pixels() * 3 {
-        return None;
-    }
-    let r = rect.clip(f64::from(k.width), f64::from(k.height));
-    let (xs, ys) = r.pixel_ranges();
-    if xs.is_empty() || ys.is_empty() {
-        return None;
-    }
-    let (cw, ch) = (xs.len(), ys.len());
-    let s = (f64::from(MAX_CROP_SIDE) / cw.max(ch) as f64).min(1.0);
-    let (ow, oh) = (((cw as f64 * s).round() as usize).max(1), ((ch as f64 * s).round() as usize).max(1));
-    let mut rgb = Vec::with_capacity(ow * oh * 3);
-    let w = k.width as usize;
-    for j in 0..oh {
-        let y = ys.start + ((j as f64 + 0.5) / s) as usize;
-        for i in 0..ow {
-            let x = xs.start + ((i as f64 + 0.5) / s) as usize;
-            let o = (y.min(ys.end - 1) * w + x.min(xs.end - 1)) * 3;
-            rgb.extend_from_slice(&frame.rgb[o..o + 3]);
-        }
-    }
-    Some(ImageCrop { width: ow as u32, height: oh as u32, rgb, frame_id: frame.frame_id, bbox: r.to_f32(), object: None })
-}

@@ -8,7 +8,7 @@ use std::collections::VecDeque;
 use hri_protocol::{
     ArmEventKind, BBox, CameraFrame, CollectPhase, CollectRequest, CollectionStatus, Detections, ImageCrop, TeachRequest, MAX_CROPS,
 };
-use hri_vision::image::resize_rgb;
+use hri_vision::crop::object_in_crop;
 use hri_vision::{centroid_raw, CentroidConfig, CollectionTracker, TrackState, TrackerConfig};
 use nalgebra::Isometry3;
 
@@ -431,7 +431,7 @@ pub fn scene_window<'a>(
     let rect = det.bbox.to_f64();
     let (fw, fh) = (f64::from(frame.intrinsics.width), f64::from(frame.intrinsics.height));
     let cut = hri_vision::crop(frame, &BBox::from_center(fw / 2.0, fh / 2.0, fw, fh))?;
-    let object = object_in_crop(&rect, &cut.bbox, cut.width, cut.height);
+    let object = object_in_crop(&rect, &cut.bbox.to_f64(), cut.width, cut.height);
     object.is_some().then_some(ImageCrop { object, ..cut })
 }
 
@@ -440,7 +440,7 @@ pub fn scene_window<'a>(
 pub fn proposals_in_window(boxes: &[BBox<f64>], window: &ImageCrop) -> Vec<BBox> {
     boxes
         .iter()
-        .filter_map(|r| object_in_crop(r, &window.bbox, window.width, window.height))
+        .filter_map(|r| object_in_crop(r, &window.bbox.to_f64(), window.width, window.height))
         .filter(|b| b.width() >= 4.0 && b.height() >= 4.0)
         .take(hri_protocol::MAX_SCENE_PROPOSALS)
         .collect()
@@ -456,38 +456,12 @@ fn evenly<T>(items: Vec<T>, max: usize) -> Vec<T> {
     items.into_iter().enumerate().filter(|(i, _)| keep.binary_search(i).is_ok()).map(|(_, x)| x).collect()
 }
 
-/// A `size` x `size` crop of `rect` in `frame`: the box squared about its centre and grown by
-/// `context` of its side, cut out with hri-vision, then resized bilinearly.
+/// The teaching crop of `rect` in `frame` ([`hri_vision::context_crop`]): the box squared
+/// about its centre, grown by `context` of its side, its longer side resized to `size`.
 pub fn fixed_crop(frame: &CameraFrame, rect: &BBox<f64>, context: f64, size: u32) -> Option<ImageCrop> {
-    if !rect.is_finite() || rect.area() <= 0.0 {
-        return None;
-    }
-    let (cx, cy) = rect.center();
-    let side = rect.width().max(rect.height()) * (1.0 + context);
-    let cut = hri_vision::crop(frame, &BBox::from_center(cx, cy, side, side))?;
-    let (w, h) = fit_side(cut.width, cut.height, size);
-    let rgb = resize_rgb(&cut.rgb, cut.width as usize, cut.height as usize, w as usize, h as usize)?;
-    let object = object_in_crop(rect, &cut.bbox, w, h);
-    Some(ImageCrop { width: w, height: h, rgb, object, ..cut })
-}
-
-/// `w` x `h` scaled so that the longer side is `size`: a crop clipped by the frame's edge
-/// keeps its aspect instead of being stretched square.
-pub fn fit_side(w: u32, h: u32, size: u32) -> (u32, u32) {
-    let s = f64::from(size) / f64::from(w.max(h).max(1));
-    (((f64::from(w) * s).round() as u32).clamp(1, size), ((f64::from(h) * s).round() as u32).clamp(1, size))
-}
-
-/// `rect` (frame pixels) in the pixels of a `w` x `h` crop of the frame region `region`,
-/// clipped to the crop; `None` when less than a pixel is left.
-fn object_in_crop(rect: &BBox<f64>, region: &BBox, w: u32, h: u32) -> Option<BBox> {
-    if region.width() <= 0.0 || region.height() <= 0.0 {
-        return None;
-    }
-    let r = region.to_f64();
-    let (sw, sh) = (f64::from(w), f64::from(h));
-    let o = BBox::new(rect.x1 - r.x1, rect.y1 - r.y1, rect.x2 - r.x1, rect.y2 - r.y1).scale(sw / r.width(), sh / r.height()).clip(sw, sh);
-    (o.width() >= 1.0 && o.height() >= 1.0).then_some(o.to_f32())
+    let k = frame.intrinsics;
+    let c = hri_vision::context_crop(&frame.rgb, k.width, k.height, rect, context, size)?;
+    Some(ImageCrop { width: c.width, height: c.height, rgb: c.rgb, frame_id: frame.frame_id, bbox: c.region.to_f32(), object: c.object })
 }
 
 #[cfg(test)]

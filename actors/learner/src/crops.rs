@@ -265,39 +265,14 @@ fn paste(m: &mut Mosaic, i: usize, tc: &TeachCrop, x: u32, y: u32, w: u32, h: u3
     m.crops.push(i);
 }
 
-/// A crop the way the detector's collection cuts one: the box squared about its centre,
-/// grown by `context` of its side, cut out of `img` (clipped), resized so its longer side is
-/// `size` (a crop clipped by the frame keeps its aspect), with the box mapped into it. `None` when less than `min` pixels of box are left.
+/// A crop the way the detector's collection cuts one ([`hri_vision::context_crop`]), with the
+/// box mapped into it; `None` when the cut is at most `min` pixels a side or the box misses it.
 pub fn context_crop(img: &RgbImage, b: &BBox, context: f32, size: u32, min: u32) -> Option<TeachCrop> {
-    let (cx, cy) = b.center();
-    let side = b.width().max(b.height()) * (1.0 + context);
-    let x1 = (cx - side / 2.0).max(0.0).floor() as u32;
-    let y1 = (cy - side / 2.0).max(0.0).floor() as u32;
-    let x2 = ((cx + side / 2.0).ceil().max(0.0) as u32).min(img.width);
-    let y2 = ((cy + side / 2.0).ceil().max(0.0) as u32).min(img.height);
-    if x2 <= x1 + min || y2 <= y1 + min {
+    let c = hri_vision::context_crop(&img.data, img.width, img.height, &b.to_f64(), f64::from(context), size)?;
+    if c.region.width() <= f64::from(min) || c.region.height() <= f64::from(min) {
         return None;
     }
-    let (w, h) = (x2 - x1, y2 - y1);
-    let mut data = Vec::with_capacity((w * h * 3) as usize);
-    for y in y1..y2 {
-        let s = ((y * img.width + x1) * 3) as usize;
-        data.extend_from_slice(&img.data[s..s + (w * 3) as usize]);
-    }
-    let cut = RgbImage { width: w, height: h, data };
-    let s = size as f32 / w.max(h) as f32;
-    let (ow, oh) = (((w as f32 * s).round() as u32).clamp(1, size), ((h as f32 * s).round() as u32).clamp(1, size));
-    let (fx, fy) = (ow as f32 / w as f32, oh as f32 / h as f32);
-    let object = BBox::new(
-        ((b.x1 - x1 as f32) * fx).clamp(0.0, ow as f32),
-        ((b.y1 - y1 as f32) * fy).clamp(0.0, oh as f32),
-        ((b.x2 - x1 as f32) * fx).clamp(0.0, ow as f32),
-        ((b.y2 - y1 as f32) * fy).clamp(0.0, oh as f32),
-    );
-    if object.width() < 1.0 || object.height() < 1.0 {
-        return None;
-    }
-    Some(TeachCrop { image: resize(&cut, ow, oh), object })
+    Some(TeachCrop { image: RgbImage { width: c.width, height: c.height, data: c.rgb }, object: c.object? })
 }
 
 #[cfg(test)]

@@ -1010,7 +1010,7 @@ pub const BANK_CACHE_DIR: &str = ".bank-cache";
 const BANK_MAGIC: &[u8; 8] = b"HRIBANK1";
 
 /// Hash of everything a base bank is built from: the trunk, the dataset's annotations and
-/// image sizes, and the learner settings that cut and sample it.
+/// image sizes, the learner settings that cut and sample it, and the crop rule's version.
 pub fn bank_key(det: &Detector, dir: &Path, cfg: &LearnerConfig) -> Result<String, LearnerError> {
     let ann = dir.join("annotations.json");
     let mut bytes = std::fs::read(&ann).map_err(|e| LearnerError::io(&ann, e))?;
@@ -1021,7 +1021,7 @@ pub fn bank_key(det: &Detector, dir: &Path, cfg: &LearnerConfig) -> Result<Strin
     let settings = serde_json::json!({
         "format": BANK_MAGIC.escape_ascii().to_string(), "trunk": trunk_of(det)?, "bank_per_class": cfg.bank_per_class, "seed": cfg.seed,
         "augment": cfg.augment, "crop_context": cfg.crop_context, "crop_size": cfg.crop_size, "min_crop_side": cfg.min_crop_side,
-        "crop_scale": cfg.crop_scale, "background_per_image": BACKGROUND_PER_IMAGE,
+        "crop_scale": cfg.crop_scale, "background_per_image": BACKGROUND_PER_IMAGE, "cut": hri_vision::CONTEXT_CROP_VERSION,
     });
     bytes.extend_from_slice(settings.to_string().as_bytes());
     Ok(fsio::fnv_hex(&bytes))
