@@ -13,7 +13,7 @@ use anyhow::{bail, Context, Result};
 use hri_interaction::config::{ConfirmPolicy, Heard};
 use hri_protocol::{Intent, UtteranceSource};
 use hri_speech::audio::Pcm;
-use hri_speech::denoise::DenoiseConfig;
+use hri_speech::denoise::{DenoiseConfig, DenoiseMethod};
 use hri_speech::recognizer::{Recognition, Recognizer, RecognizerConfig};
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
@@ -57,6 +57,10 @@ pub struct SpeechArgs {
     /// With `--denoise true`: times the noise power taken from each frequency bin.
     #[arg(long, default_value_t = DenoiseConfig::default().over_subtraction)]
     pub denoise_over_subtraction: f32,
+    /// With `--denoise true`: `subtraction` (power spectral subtraction) or `wiener`
+    /// (decision-directed Wiener gain).
+    #[arg(long, default_value_t = DenoiseConfig::default().method)]
+    pub denoise_method: DenoiseMethod,
     /// With `--denoise true`: least gain of a bin.
     #[arg(long, default_value_t = DenoiseConfig::default().floor)]
     pub denoise_floor: f32,
@@ -301,7 +305,7 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
     labels.dedup();
     let mut rcfg = RecognizerConfig::default();
     rcfg.voiced_above_floor_db = args.voiced_above_floor_db;
-    rcfg.denoise = DenoiseConfig { enabled: args.denoise, over_subtraction: args.denoise_over_subtraction, floor: args.denoise_floor, ..rcfg.denoise };
+    rcfg.denoise = DenoiseConfig { enabled: args.denoise, over_subtraction: args.denoise_over_subtraction, floor: args.denoise_floor, method: args.denoise_method, ..rcfg.denoise };
     let mut rec = Recognizer::new(&rcfg, &labels).context("starting PocketSphinx")?;
     let said = sentences(args.n, &labels, args.seed);
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
@@ -403,7 +407,7 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
     write_atomic(&args.out.join("summary.json"), serde_json::to_string_pretty(&summary)?.as_bytes())?;
     let margin = policy.min_margin.map_or("off".to_owned(), |m| format!("{m}"));
     let mut md = format!(
-        "# hri bench speech --n {} --seed {} --denoise {} (over-subtraction {}, floor {}) --voiced-above-floor-db {}\n\n{} recognitions of {} sentences. The recogniser alone: {} right, {} wrong, {} not understood.\n\n\
+        "# hri bench speech --n {} --seed {} --denoise {} ({}, over-subtraction {}, floor {}) --voiced-above-floor-db {}\n\n{} recognitions of {} sentences. The recogniser alone: {} right, {} wrong, {} not understood.\n\n\
          Confirming recognitions under confidence {} or margin {} first: {} acted on at once and right, {} wrong intents acted on at once ({:.1}%), \
          {} confirmed and right, {} wrong ones caught by the question, {} not understood. Right intent after confirmation {:.1}%; \
          of the intents acted on, {:.1}% right. Wall time {:.0} s.\n\n\
@@ -411,6 +415,7 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
         args.n,
         args.seed,
         args.denoise,
+        args.denoise_method,
         args.denoise_over_subtraction,
         args.denoise_floor,
         args.voiced_above_floor_db,
@@ -482,7 +487,7 @@ mod tests {
         assert_eq!(outcome(&p, &bring, "wrong", 0.5, None), "caught");
         assert_eq!(outcome(&p, &Intent::Help, "wrong", 0.5, Some(3.0)), "caught", "an unsure help is asked about");
         assert_eq!(outcome(&p, &Intent::DontKnow, "wrong", 0.5, Some(3.0)), "not understood", "an unsure answer is not");
-        assert_eq!(outcome(&p, &Intent::Yes, "correct", 0.75, Some(1.5)), "correct", "answers have looser thresholds");
+        assert_eq!(outcome(&p, &Intent::Yes, "correct", 0.75, Some(4.5)), "correct", "answers have a looser confidence");
         assert_eq!(outcome(&p, &Intent::Stop, "wrong", 0.1, Some(0.0)), "wrong", "stop always acts");
         let nu = Intent::NotUnderstood { text: String::new() };
         assert_eq!(outcome(&p, &nu, "not understood", 0.0, None), "not understood");

@@ -409,8 +409,9 @@ pub struct ConfirmPolicy {
 impl Default for ConfirmPolicy {
     fn default() -> Self {
         // Chosen on `hri bench speech --seed 1` (1200 recognitions): the fewest questions with
-        // no wrong intent acted on at once; see the README for the figures on fresh seeds.
-        Self { min_confidence: 0.95, min_margin: Some(4.0), answer_min_confidence: 0.7, answer_min_margin: Some(1.0) }
+        // no wrong command acted on at once; answers need the commands' margin (with the Wiener
+        // front end a margin of 1 let "help" heard as "no" through); README, "Benchmarks".
+        Self { min_confidence: 0.95, min_margin: Some(4.0), answer_min_confidence: 0.7, answer_min_margin: Some(4.0) }
     }
 }
 

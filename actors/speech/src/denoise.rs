@@ -24,11 +24,62 @@ pub struct DenoiseConfig {
     /// costs the recogniser little, and in clean audio with little silence the quietest frames
     /// are quiet speech, which must not be taken out.
     pub gate_db: f32,
+    /// Leave the audio as it is when no frame stands this many dB above the noise estimate:
+    /// steady noise alone has nothing to clean, and cleaning it leaves word-like remnants.
+    pub speech_db: f32,
+    /// How each bin's gain is chosen from the noise estimate.
+    pub method: DenoiseMethod,
+    /// With [`DenoiseMethod::Wiener`]: weight of the previous frame's clean speech in the a
+    /// priori SNR (the decision-directed estimate; near 1 keeps the gain smooth over time,
+    /// which is what avoids musical noise).
+    pub smoothing: f32,
+}
+
+/// The gain rule of the suppression.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DenoiseMethod {
+    /// Power spectral subtraction: gain `sqrt(1 - over_subtraction * noise / power)`.
+    Subtraction,
+    /// Wiener gain `xi / (1 + xi)` with the a priori SNR `xi` estimated decision-directed
+    /// (Ephraim and Malah): gains follow the speech smoothly instead of each frame's noise draw.
+    Wiener,
 }
 
 impl Default for DenoiseConfig {
     fn default() -> Self {
-        Self { enabled: true, window_ms: 32, noise_quantile: 0.2, over_subtraction: 1.0, floor: 0.3, gate_db: 25.0 }
+        Self {
+            enabled: true,
+            window_ms: 32,
+            noise_quantile: 0.2,
+            over_subtraction: 1.0,
+            floor: 0.1,
+            gate_db: 25.0,
+            speech_db: 6.0,
+            method: DenoiseMethod::Wiener,
+            smoothing: 0.98,
+        }
+    }
+}
+
+impl std::fmt::Display for DenoiseMethod {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            DenoiseMethod::Subtraction => "subtraction",
+            DenoiseMethod::Wiener => "wiener",
+        })
+    }
+}
+
+impl std::str::FromStr for DenoiseMethod {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "subtraction" => Ok(DenoiseMethod::Subtraction),
+            "wiener" => Ok(DenoiseMethod::Wiener),
+            _ => Err(format!("denoise method {s:?}: write subtraction or wiener")),
+        }
     }
 }
 
@@ -45,6 +96,12 @@ impl DenoiseConfig {
         }
         if !(0.0..=1.0).contains(&self.floor) {
             return Err(format!("denoise.floor {} is not in [0, 1]", self.floor));
+        }
+        if !(0.0..1.0).contains(&self.smoothing) {
+            return Err(format!("denoise.smoothing {} is not in [0, 1)", self.smoothing));
+        }
+        if !(self.speech_db.is_finite() && self.speech_db >= 0.0) {
+            return Err(format!("denoise.speech_db {} is not a number >= 0", self.speech_db));
         }
         if !(self.gate_db.is_finite() && self.gate_db >= 0.0) {
             return Err(format!("denoise.gate_db {} is not a number >= 0", self.gate_db));
@@ -125,14 +182,37 @@ pub fn denoise(samples: &[i16], rate: u32, cfg: &DenoiseConfig) -> Vec<i16> {
     }
     let loudest = order.last().map_or(0.0, |o| o.0);
     let noise_total: f32 = noise.iter().sum();
-    if !(noise_total > 0.0 && 10.0 * (noise_total / loudest).log10() > -cfg.gate_db) {
+    let noise_db = if noise_total > 0.0 { 10.0 * (noise_total / loudest).log10() } else { f32::NEG_INFINITY };
+    if noise_db <= -cfg.gate_db || noise_db > -cfg.speech_db {
         return samples.to_vec();
     }
     let mut out = vec![0.0f32; padded.len()];
+    // Wiener: the previous frame's clean-speech power over the noise, per bin.
+    let mut clean_prev: Option<Vec<f32>> = None;
     for (f, (re, im)) in spectra.iter_mut().enumerate() {
-        for k in 0..bins {
-            let p = power(re, im, k);
-            let g = if p > 0.0 { (1.0 - cfg.over_subtraction * noise[k] / p).max(cfg.floor * cfg.floor).sqrt() } else { cfg.floor };
+        let gains: Vec<f32> = match cfg.method {
+            DenoiseMethod::Subtraction => (0..bins)
+                .map(|k| {
+                    let p = power(re, im, k);
+                    if p > 0.0 { (1.0 - cfg.over_subtraction * noise[k] / p).max(cfg.floor * cfg.floor).sqrt() } else { cfg.floor }
+                })
+                .collect(),
+            DenoiseMethod::Wiener => {
+                let snr_post: Vec<f32> = (0..bins).map(|k| power(re, im, k) / (cfg.over_subtraction * noise[k]).max(f32::MIN_POSITIVE)).collect();
+                let g: Vec<f32> = snr_post
+                    .iter()
+                    .enumerate()
+                    .map(|(k, &post)| {
+                        let ml = (post - 1.0).max(0.0);
+                        let prior = clean_prev.as_ref().map_or(ml, |c| cfg.smoothing * c[k] + (1.0 - cfg.smoothing) * ml);
+                        (prior / (1.0 + prior)).max(cfg.floor)
+                    })
+                    .collect();
+                clean_prev = Some(g.iter().zip(&snr_post).map(|(g, post)| g * g * post).collect());
+                g
+            }
+        };
+        for (k, &g) in gains.iter().enumerate() {
             re[k] *= g;
             im[k] *= g;
             if k > 0 && k < n - k {
@@ -156,6 +236,16 @@ mod tests {
         (0..n).map(|i| amp * (2.0 * std::f64::consts::PI * hz * i as f64 / rate).sin()).collect()
     }
 
+    /// Seeded uniform noise in [-1, 1) (xorshift64).
+    fn uniform_noise(mut state: u64) -> impl FnMut() -> f64 {
+        move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        }
+    }
+
     fn power(x: &[f64]) -> f64 {
         x.iter().map(|v| v * v).sum::<f64>() / x.len() as f64
     }
@@ -175,21 +265,16 @@ mod tests {
         // 1.5 s: hum at 100 Hz and seeded white noise throughout, a 700 Hz burst in the middle.
         let rate = 16000.0;
         let n = 24000;
-        let mut state = 0x2545_f491_4f6c_dd1du64;
-        let mut noise = || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            (state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-        };
+        let mut noise = uniform_noise(0x2545_f491_4f6c_dd1d);
         let hum = tone(n, 100.0, 1500.0, rate);
         let burst: Vec<f64> = tone(n, 700.0, 4000.0, rate).iter().enumerate().map(|(i, v)| if (9000..15000).contains(&i) { *v } else { 0.0 }).collect();
         let bg: Vec<f64> = (0..n).map(|i| hum[i] + 1500.0 * noise()).collect();
         let x: Vec<i16> = (0..n).map(|i| (bg[i] + burst[i]) as i16).collect();
-        // The shipped settings (switched on), and a harder subtraction with a lower floor.
-        let gentle = DenoiseConfig { enabled: true, ..Default::default() };
+        // The shipped Wiener gain, spectral subtraction as first shipped, and a harder one.
+        let wiener = DenoiseConfig { enabled: true, ..Default::default() };
+        let gentle = DenoiseConfig { method: DenoiseMethod::Subtraction, floor: 0.3, ..wiener.clone() };
         let hard = DenoiseConfig { over_subtraction: 2.0, floor: 0.1, ..gentle.clone() };
-        for (cfg, least_db) in [(gentle, 5.0), (hard, 10.0)] {
+        for (cfg, least_db) in [(wiener, 10.0), (gentle, 5.0), (hard, 10.0)] {
             let y: Vec<f64> = denoise(&x, 16000, &cfg).iter().map(|&v| f64::from(v)).collect();
             let (quiet, loud) = (0..8000, 10000..14000);
             let (before, after) = (power(&bg[quiet.clone()]), power(&y[quiet]));
@@ -215,6 +300,14 @@ mod tests {
         assert!(DenoiseConfig { gate_db: -1.0, ..Default::default() }.validate().is_err());
         assert!(DenoiseConfig { noise_quantile: 0.0, ..Default::default() }.validate().is_err());
         assert!(DenoiseConfig { floor: f32::NAN, ..Default::default() }.validate().is_err());
+        assert!(DenoiseConfig { smoothing: 1.0, ..Default::default() }.validate().is_err());
+        assert!(DenoiseConfig { speech_db: f32::NAN, ..Default::default() }.validate().is_err());
+        // Steady noise with nothing standing out of it is passed on as it is.
+        let mut noise = uniform_noise(0x9e37_79b9_7f4a_7c15);
+        let hiss: Vec<i16> = (0..24_000).map(|_| (3000.0 * noise()) as i16).collect();
+        assert_eq!(denoise(&hiss, 16000, &on), hiss, "noise alone");
         assert!(DenoiseConfig::default().validate().is_ok());
+        assert_eq!("wiener".parse::<DenoiseMethod>(), Ok(DenoiseMethod::Wiener));
+        assert!("spectral".parse::<DenoiseMethod>().is_err());
     }
 }

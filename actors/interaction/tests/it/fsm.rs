@@ -1354,7 +1354,7 @@ fn unsure_words_that_cannot_be_confirmed_are_not_understood_but_stop_always_stop
     assert_eq!(r.d.counters().unsure_dropped, 1);
     // A yes or no answering a question needs less (`answer_min_confidence`): a "no" heard at
     // 0.8 is taken there, and not understood when nothing was asked.
-    let fair = |i: Intent| Event::Heard { intent: i, source: UtteranceSource::Speech { confidence: 0.8, margin: Some(2.0) } };
+    let fair = |i: Intent| Event::Heard { intent: i, source: UtteranceSource::Speech { confidence: 0.8, margin: Some(4.5) } };
     assert_eq!(says(&r.send(fair(Intent::No))), ["Sorry, I misheard. Please say it again."]);
     r.finish_speaking();
     assert_eq!(says(&r.send(fair(Intent::No))), ["I didn't understand."]);
