@@ -188,31 +188,23 @@ pub fn denoise(samples: &[i16], rate: u32, cfg: &DenoiseConfig) -> Vec<i16> {
     }
     let mut out = vec![0.0f32; padded.len()];
     // Wiener: the previous frame's clean-speech power over the noise, per bin.
-    let mut clean_prev: Option<Vec<f32>> = None;
+    let mut clean_prev = vec![0.0f32; bins];
     for (f, (re, im)) in spectra.iter_mut().enumerate() {
-        let gains: Vec<f32> = match cfg.method {
-            DenoiseMethod::Subtraction => (0..bins)
-                .map(|k| {
-                    let p = power(re, im, k);
-                    if p > 0.0 { (1.0 - cfg.over_subtraction * noise[k] / p).max(cfg.floor * cfg.floor).sqrt() } else { cfg.floor }
-                })
-                .collect(),
-            DenoiseMethod::Wiener => {
-                let snr_post: Vec<f32> = (0..bins).map(|k| power(re, im, k) / (cfg.over_subtraction * noise[k]).max(f32::MIN_POSITIVE)).collect();
-                let g: Vec<f32> = snr_post
-                    .iter()
-                    .enumerate()
-                    .map(|(k, &post)| {
-                        let ml = (post - 1.0).max(0.0);
-                        let prior = clean_prev.as_ref().map_or(ml, |c| cfg.smoothing * c[k] + (1.0 - cfg.smoothing) * ml);
-                        (prior / (1.0 + prior)).max(cfg.floor)
-                    })
-                    .collect();
-                clean_prev = Some(g.iter().zip(&snr_post).map(|(g, post)| g * g * post).collect());
-                g
-            }
-        };
-        for (k, &g) in gains.iter().enumerate() {
+        // Bin k's mirror n - k lies above the bins read, so scaling in place is safe.
+        for k in 0..bins {
+            let p = power(re, im, k);
+            let g = match cfg.method {
+                DenoiseMethod::Subtraction if p > 0.0 => (1.0 - cfg.over_subtraction * noise[k] / p).max(cfg.floor * cfg.floor).sqrt(),
+                DenoiseMethod::Subtraction => cfg.floor,
+                DenoiseMethod::Wiener => {
+                    let post = p / (cfg.over_subtraction * noise[k]).max(f32::MIN_POSITIVE);
+                    let ml = (post - 1.0).max(0.0);
+                    let prior = if f == 0 { ml } else { cfg.smoothing * clean_prev[k] + (1.0 - cfg.smoothing) * ml };
+                    let g = (prior / (1.0 + prior)).max(cfg.floor);
+                    clean_prev[k] = g * g * post;
+                    g
+                }
+            };
             re[k] *= g;
             im[k] *= g;
             if k > 0 && k < n - k {
