@@ -13,7 +13,7 @@ use anyhow::{bail, Context, Result};
 use hri_interaction::config::{ConfirmPolicy, Heard};
 use hri_protocol::{Intent, UtteranceSource};
 use hri_speech::audio::Pcm;
-use hri_speech::denoise::{DenoiseConfig, DenoiseMethod};
+use hri_speech::denoise::DenoiseMethod;
 use hri_speech::recognizer::{Recognition, Recognizer, RecognizerConfig};
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
@@ -51,23 +51,35 @@ pub struct SpeechArgs {
     #[arg(long, default_value_t = ConfirmPolicy::default().min_margin.unwrap_or(f32::MIN), allow_hyphen_values = true)]
     pub min_margin: f32,
     /// Take steady noise out of each utterance before decoding (the speech actor's
-    /// `recognizer.denoise.enabled`).
-    #[arg(long, default_value_t = DenoiseConfig::default().enabled, action = clap::ArgAction::Set)]
-    pub denoise: bool,
-    /// With `--denoise true`: times the noise power taken from each frequency bin.
-    #[arg(long, default_value_t = DenoiseConfig::default().over_subtraction)]
-    pub denoise_over_subtraction: f32,
-    /// With `--denoise true`: `subtraction` (power spectral subtraction) or `wiener`
-    /// (decision-directed Wiener gain).
-    #[arg(long, default_value_t = DenoiseConfig::default().method)]
-    pub denoise_method: DenoiseMethod,
-    /// With `--denoise true`: least gain of a bin.
-    #[arg(long, default_value_t = DenoiseConfig::default().floor)]
-    pub denoise_floor: f32,
+    /// `recognizer.denoise.enabled`; default true).
+    #[arg(long)]
+    pub denoise: Option<bool>,
+    /// Times the noise power taken from each frequency bin (default 1).
+    #[arg(long)]
+    pub denoise_over_subtraction: Option<f32>,
+    /// `subtraction` (power spectral subtraction) or `wiener` (decision-directed Wiener gain,
+    /// the default).
+    #[arg(long)]
+    pub denoise_method: Option<DenoiseMethod>,
+    /// Least gain of a bin (default 0.1).
+    #[arg(long)]
+    pub denoise_floor: Option<f32>,
+    /// Weight of the previous frame in the Wiener gain's a priori SNR (default 0.98).
+    #[arg(long)]
+    pub denoise_smoothing: Option<f32>,
     /// dB above an utterance's noise floor that a frame must be to count as speech the words
-    /// must cover (the speech actor's `recognizer.voiced_above_floor_db`).
-    #[arg(long, default_value_t = RecognizerConfig::default().voiced_above_floor_db)]
-    pub voiced_above_floor_db: f32,
+    /// must cover (the speech actor's `recognizer.voiced_above_floor_db`; default 6).
+    #[arg(long)]
+    pub voiced_above_floor_db: Option<f32>,
+    /// The recogniser's settings from a TOML file: a role config (its
+    /// `[actors.speech.recognizer]` table) or a bare recognizer table; the other recogniser
+    /// options of this command then refine it only when given.
+    #[arg(long, value_name = "TOML")]
+    pub recognizer_config: Option<PathBuf>,
+    /// PocketSphinx options for the decoder (the speech actor's `recognizer.decoder.options`),
+    /// `FLAG=VALUE`, e.g. `--decoder-option -beam=1e-60`; repeat for several.
+    #[arg(long = "decoder-option", value_name = "FLAG=VALUE", allow_hyphen_values = true)]
+    pub decoder_options: Vec<String>,
     /// Output folder: utterances.csv (one row a recognition), summary.json, summary.md.
     #[arg(long, default_value = "results/bench-speech")]
     pub out: PathBuf,
@@ -163,6 +175,9 @@ struct Row {
     confidence: f32,
     /// Margin over the best sentence of another intent (score per frame).
     margin: Option<f32>,
+    /// Frames decoded and those inside the recognised words (0 when nothing was heard).
+    frames: u32,
+    word_frames: u32,
     /// The recogniser alone: correct, wrong, not understood.
     verdict: &'static str,
     /// With the confirmation policy: see [`outcome`].
@@ -240,9 +255,8 @@ struct Sweep {
 #[derive(Debug, Serialize)]
 struct Summary {
     seed: u64,
-    /// Steady noise taken out before decoding.
-    denoise: bool,
-    voiced_above_floor_db: f32,
+    /// The recogniser's settings.
+    recognizer: RecognizerConfig,
     sentences: usize,
     recognitions: usize,
     policy: ConfirmPolicy,
@@ -287,6 +301,30 @@ fn voice_config(voice: &str, rate: f32) -> Result<hri_tts::VoiceConfig> {
     Ok(v)
 }
 
+/// The recogniser's settings: the file of `--recognizer-config` (or the defaults), then the
+/// options given on the command line (all of them when there is no file).
+fn recognizer_config(args: &SpeechArgs) -> Result<RecognizerConfig> {
+    let mut rcfg = RecognizerConfig::default();
+    if let Some(path) = &args.recognizer_config {
+        let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        let value: toml::Value = toml::from_str(&text).with_context(|| format!("{} is not TOML", path.display()))?;
+        let table = value.get("actors").and_then(|a| a.get("speech")).map(|s| s.get("recognizer").cloned().unwrap_or(toml::Value::Table(Default::default())));
+        rcfg = table.unwrap_or(value).try_into().with_context(|| format!("{}: not a recognizer table", path.display()))?;
+    }
+    let d = &mut rcfg.denoise;
+    d.enabled = args.denoise.unwrap_or(d.enabled);
+    d.over_subtraction = args.denoise_over_subtraction.unwrap_or(d.over_subtraction);
+    d.method = args.denoise_method.unwrap_or(d.method);
+    d.floor = args.denoise_floor.unwrap_or(d.floor);
+    d.smoothing = args.denoise_smoothing.unwrap_or(d.smoothing);
+    rcfg.voiced_above_floor_db = args.voiced_above_floor_db.unwrap_or(rcfg.voiced_above_floor_db);
+    for o in &args.decoder_options {
+        let Some((k, v)) = o.split_once('=') else { bail!("--decoder-option {o:?}: write FLAG=VALUE, e.g. -beam=1e-60") };
+        rcfg.decoder.options.insert(k.to_owned(), v.to_owned());
+    }
+    Ok(rcfg)
+}
+
 pub fn run(args: &SpeechArgs) -> Result<()> {
     if args.n == 0 || args.voices.is_empty() || args.rates.is_empty() || args.snr_db.is_empty() {
         bail!("--n, --voices, --rates and --snr-db need at least one value each");
@@ -303,9 +341,7 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
     labels.extend(hri_sim::catalog::novel_classes().iter().map(|c| c.name.to_owned()));
     labels.sort();
     labels.dedup();
-    let mut rcfg = RecognizerConfig::default();
-    rcfg.voiced_above_floor_db = args.voiced_above_floor_db;
-    rcfg.denoise = DenoiseConfig { enabled: args.denoise, over_subtraction: args.denoise_over_subtraction, floor: args.denoise_floor, method: args.denoise_method, ..rcfg.denoise };
+    let rcfg = recognizer_config(args)?;
     let mut rec = Recognizer::new(&rcfg, &labels).context("starting PocketSphinx")?;
     let said = sentences(args.n, &labels, args.seed);
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
@@ -327,10 +363,10 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
                 for &snr in &args.snr_db {
                     let pcm = with_noise(&clean, snr, &mut rng);
                     let r = rec.recognize(&pcm).with_context(|| format!("recognising {text:?}"))?;
-                    let (heard, confidence, margin) = match &r {
-                        Recognition::Heard { text, confidence, margin, .. } => (text.clone(), *confidence, *margin),
-                        Recognition::Rejected { text, confidence } => (text.clone(), *confidence, None),
-                        Recognition::NoMatch => (String::new(), 0.0, None),
+                    let (heard, confidence, margin, frames, word_frames) = match &r {
+                        Recognition::Heard { text, confidence, margin, frames, word_frames, .. } => (text.clone(), *confidence, *margin, *frames, *word_frames),
+                        Recognition::Rejected { text, confidence } => (text.clone(), *confidence, None, 0, 0),
+                        Recognition::NoMatch => (String::new(), 0.0, None, 0, 0),
                     };
                     let got = r.intent();
                     let verdict = if got == *expected {
@@ -341,7 +377,7 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
                         "wrong"
                     };
                     let outcome = outcome(&policy, &got, verdict, confidence, margin);
-                    rows.push(Row { sentence: i, voice: voice.clone(), rate, snr_db: snr, text: text.clone(), expected: name(expected), heard, intent: name(&got), confidence, margin, verdict, outcome, got });
+                    rows.push(Row { sentence: i, voice: voice.clone(), rate, snr_db: snr, text: text.clone(), expected: name(expected), heard, intent: name(&got), confidence, margin, frames, word_frames, verdict, outcome, got });
                     bar.inc(1);
                 }
             }
@@ -349,10 +385,10 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
     }
     bar.finish_and_clear();
 
-    let mut csv = String::from("sentence,voice,rate,snr_db,text,expected,heard,intent,confidence,margin,verdict,outcome\n");
+    let mut csv = String::from("sentence,voice,rate,snr_db,text,expected,heard,intent,confidence,margin,frames,word_frames,verdict,outcome\n");
     for r in &rows {
         csv.push_str(&format!(
-            "{},{},{},{},{},{},{},{},{:.3},{},{},{}\n",
+            "{},{},{},{},{},{},{},{},{:.3},{},{},{},{},{}\n",
             r.sentence,
             csv_field(&r.voice),
             r.rate,
@@ -363,6 +399,8 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
             csv_field(&r.intent),
             r.confidence,
             r.margin.map(|m| format!("{m:.3}")).unwrap_or_default(),
+            r.frames,
+            r.word_frames,
             r.verdict,
             r.outcome
         ));
@@ -390,8 +428,7 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
     let n = rows.len().max(1) as f64;
     let summary = Summary {
         seed: args.seed,
-        denoise: args.denoise,
-        voiced_above_floor_db: args.voiced_above_floor_db,
+        recognizer: rcfg.clone(),
         sentences: said.len(),
         recognitions: rows.len(),
         policy,
@@ -407,18 +444,20 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
     write_atomic(&args.out.join("summary.json"), serde_json::to_string_pretty(&summary)?.as_bytes())?;
     let margin = policy.min_margin.map_or("off".to_owned(), |m| format!("{m}"));
     let mut md = format!(
-        "# hri bench speech --n {} --seed {} --denoise {} ({}, over-subtraction {}, floor {}) --voiced-above-floor-db {}\n\n{} recognitions of {} sentences. The recogniser alone: {} right, {} wrong, {} not understood.\n\n\
+        "# hri bench speech --n {} --seed {}\n\nRecogniser: denoise {} ({}, over-subtraction {}, floor {}, smoothing {}), voiced above floor {} dB, decoder options {:?}.\n\n{} recognitions of {} sentences. The recogniser alone: {} right, {} wrong, {} not understood.\n\n\
          Confirming recognitions under confidence {} or margin {} first: {} acted on at once and right, {} wrong intents acted on at once ({:.1}%), \
          {} confirmed and right, {} wrong ones caught by the question, {} not understood. Right intent after confirmation {:.1}%; \
          of the intents acted on, {:.1}% right. Wall time {:.0} s.\n\n\
          | condition | n | right at once | wrong at once | confirmed | caught | not understood |\n|---|---|---|---|---|---|---|\n",
         args.n,
         args.seed,
-        args.denoise,
-        args.denoise_method,
-        args.denoise_over_subtraction,
-        args.denoise_floor,
-        args.voiced_above_floor_db,
+        rcfg.denoise.enabled,
+        rcfg.denoise.method,
+        rcfg.denoise.over_subtraction,
+        rcfg.denoise.floor,
+        rcfg.denoise.smoothing,
+        rcfg.voiced_above_floor_db,
+        rcfg.decoder.options,
         summary.recognitions,
         summary.sentences,
         summary.recogniser.correct,
@@ -496,6 +535,38 @@ mod tests {
             k.add(o);
         }
         assert_eq!((k.n, k.accuracy_after_confirmation(), k.acted_precision()), (5, 0.4, 2.0 / 3.0));
+    }
+
+    #[test]
+    fn recognizer_settings_come_from_a_role_config_then_the_options_given() {
+        #[derive(clap::Parser)]
+        struct Cli {
+            #[command(flatten)]
+            args: SpeechArgs,
+        }
+        let parse = |extra: &[&str]| -> SpeechArgs {
+            use clap::Parser;
+            Cli::try_parse_from(std::iter::once("bench").chain(extra.iter().copied())).map(|c| c.args).expect("arguments")
+        };
+        let dir = std::env::temp_dir().join(format!("hri-bench-speech-cfg-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("temp dir");
+        let role = dir.join("role.toml");
+        std::fs::write(&role, "[actors.speech]\nbus_audio = true\n[actors.speech.recognizer]\nmin_coverage = 0.5\n[actors.speech.recognizer.denoise]\nfloor = 0.2\n").expect("write");
+        let bare = dir.join("bare.toml");
+        std::fs::write(&bare, "[denoise]\nmethod = \"subtraction\"\n[decoder.options]\n\"-beam\" = \"1e-60\"\n").expect("write");
+        let from_role = recognizer_config(&parse(&["--recognizer-config", role.to_str().expect("utf-8")])).expect("role config");
+        assert_eq!((from_role.min_coverage, from_role.denoise.floor), (0.5, 0.2));
+        assert_eq!(from_role.denoise.method, RecognizerConfig::default().denoise.method, "the rest stays default");
+        let refined = recognizer_config(&parse(&["--recognizer-config", role.to_str().expect("utf-8"), "--denoise-floor", "0.3"])).expect("refined");
+        assert_eq!((refined.min_coverage, refined.denoise.floor), (0.5, 0.3), "an option given wins over the file");
+        let from_bare = recognizer_config(&parse(&["--recognizer-config", bare.to_str().expect("utf-8"), "--decoder-option=-pbeam=1e-50"])).expect("bare table");
+        assert_eq!(from_bare.denoise.method, DenoiseMethod::Subtraction);
+        assert_eq!(from_bare.decoder.options.len(), 2, "{:?}", from_bare.decoder.options);
+        assert_eq!(recognizer_config(&parse(&[])).expect("defaults"), RecognizerConfig::default());
+        std::fs::write(&bare, "[denoise]\nno_such_setting = 1\n").expect("write");
+        assert!(recognizer_config(&parse(&["--recognizer-config", bare.to_str().expect("utf-8")])).is_err(), "unknown settings are refused");
+        assert!(recognizer_config(&parse(&["--decoder-option", "-beam"])).is_err(), "FLAG=VALUE");
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]

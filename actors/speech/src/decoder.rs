@@ -40,6 +40,10 @@ pub struct DecoderConfig {
     /// from one decode to the next, so a second pass over the same audio (the confidence and
     /// runner-up passes) would score other frames; the speech actor endpoints utterances itself.
     pub remove_silence: bool,
+    /// Further PocketSphinx options as its command line spells them (`"-beam" = "1e-60"`),
+    /// passed after the ones above; a flag PocketSphinx does not know is refused at start (it
+    /// reads a number that does not parse as 0).
+    pub options: std::collections::BTreeMap<String, String>,
 }
 
 impl Default for DecoderConfig {
@@ -52,6 +56,7 @@ impl Default for DecoderConfig {
             sample_rate: 16_000,
             log_file: None,
             remove_silence: false,
+            options: std::collections::BTreeMap::new(),
         }
     }
 }
@@ -144,6 +149,12 @@ impl Decoder {
         if let Some(log) = &cfg.log_file {
             pairs.push(("-logfn".into(), path_str(log)?));
         }
+        for (k, v) in &cfg.options {
+            if !k.starts_with('-') || k.len() < 2 {
+                return Err(SpeechError::Init(format!("decoder option {k:?} is not a PocketSphinx flag like \"-beam\"")));
+            }
+            pairs.push((k.clone(), v.clone()));
+        }
         let mut args = vec![cstring("argument", "hri-speech")?];
         for (k, v) in pairs {
             args.push(cstring("argument", &k)?);
@@ -154,7 +165,10 @@ impl Decoder {
         // SAFETY: argv points to NUL-terminated strings kept alive in `args` for the decoder's
         // lifetime, as cmd_ln_parse_r requires; ps_args() is a static table.
         let config = unsafe { ffi::cmd_ln_parse_r(std::ptr::null_mut(), ffi::ps_args(), argc, argv.as_mut_ptr(), 1) };
-        let config = NonNull::new(config).ok_or_else(|| SpeechError::Init("configuration refused".into()))?;
+        let config = NonNull::new(config).ok_or_else(|| {
+            let opts: Vec<String> = cfg.options.iter().map(|(k, v)| format!("{k} {v}")).collect();
+            SpeechError::Init(format!("PocketSphinx refused its configuration (an unknown option or a bad value among {opts:?}?)"))
+        })?;
         // SAFETY: config is a valid cmd_ln_t; ps_init retains it.
         let ps = unsafe { ffi::ps_init(config.as_ptr()) };
         let Some(ps) = NonNull::new(ps) else {

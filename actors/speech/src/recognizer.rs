@@ -74,7 +74,8 @@ pub struct LabelReport {
 pub enum Recognition {
     /// The grammar explains the audio: the words, their intent, the confidence and the margin
     /// over the best sentence of another intent (score per frame; `None` when none fits).
-    Heard { text: String, intent: Intent, confidence: f32, margin: Option<f32> },
+    /// `frames`: 10 ms frames decoded; `word_frames`: those inside the recognised words.
+    Heard { text: String, intent: Intent, confidence: f32, margin: Option<f32>, frames: u32, word_frames: u32 },
     /// The best grammar path is too unlikely against free phones (gibberish, other speech).
     Rejected { text: String, confidence: f32 },
     /// No complete path through the grammar (silence, noise, cut-off speech).
@@ -232,7 +233,8 @@ impl Recognizer {
             Some(g) => self.decoder.best_path(&g, &pcm.samples)?.map(|(_, score)| margin(h.score, score, h.frames)),
             None => None,
         };
-        Ok(Recognition::Heard { intent, text: h.text, confidence, margin })
+        let word_frames = h.words.iter().map(|w| u32::try_from(w.end_frame - w.start_frame + 1).unwrap_or(0)).sum();
+        Ok(Recognition::Heard { intent, text: h.text, confidence, margin, frames: h.frames, word_frames })
     }
 }
 

@@ -102,3 +102,17 @@ fn a_voiced_floor_that_is_not_a_number_is_refused_at_start() {
     let err = Recognizer::new(&cfg, &["cup".to_owned()]).expect_err("NaN refused");
     assert!(err.to_string().contains("voiced_above_floor_db"), "{err}");
 }
+
+#[test]
+fn decoder_options_reach_pocketsphinx_and_unknown_ones_are_refused() {
+    let with = |k: &str, v: &str| {
+        let mut cfg = RecognizerConfig::default();
+        cfg.decoder.options.insert(k.to_owned(), v.to_owned());
+        Recognizer::new(&cfg, &["cup".to_owned()])
+    };
+    assert!(with("-beam", "1e-60").is_ok(), "a known flag is taken");
+    let err = with("-no_such_flag", "1").expect_err("unknown flag refused");
+    assert!(err.to_string().contains("-no_such_flag"), "{err}");
+    let err = with("beam", "1e-60").expect_err("a flag needs its dash");
+    assert!(err.to_string().contains("\"beam\""), "{err}");
+}
