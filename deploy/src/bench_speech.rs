@@ -14,7 +14,7 @@ use hri_interaction::config::{ConfirmPolicy, Heard};
 use hri_protocol::{Intent, UtteranceSource};
 use hri_speech::audio::Pcm;
 use hri_speech::denoise::DenoiseMethod;
-use hri_speech::recognizer::{Recognition, Recognizer, RecognizerConfig};
+use hri_speech::recognizer::{snr_db, Recognition, Recognizer, RecognizerConfig};
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -175,6 +175,8 @@ struct Row {
     confidence: f32,
     /// Margin over the best sentence of another intent (score per frame).
     margin: Option<f32>,
+    /// The utterance's SNR as the speech actor estimates it (`hri_speech::recognizer::snr_db`).
+    snr_est: Option<f32>,
     /// Frames decoded and those inside the recognised words (0 when nothing was heard).
     frames: u32,
     word_frames: u32,
@@ -190,12 +192,13 @@ struct Row {
 /// once), `confirmed` (a right intent asked about first), `caught` (a wrong one asked about:
 /// the person's "no" stops it), `not understood` (by the recogniser, or too unsure to ask).
 fn outcome(policy: &ConfirmPolicy, got: &Intent, verdict: &str, confidence: f32, margin: Option<f32>) -> &'static str {
+    let source = UtteranceSource::Speech { confidence, margin, snr_db: None };
     if matches!(got, Intent::NotUnderstood { .. }) {
         return "not understood";
     }
     let right = verdict == "correct";
     // A yes, no or wrong is judged as the answer to a question (its looser thresholds).
-    match policy.judge(&UtteranceSource::Speech { confidence, margin }, got, true) {
+    match policy.judge(&source, got, true) {
         Heard::Sure if right => "correct",
         Heard::Sure => "wrong",
         Heard::Confirm if right => "confirmed",
@@ -243,6 +246,16 @@ impl Counts {
     }
 }
 
+/// The SNR estimates and noisy answers of one added-noise level.
+#[derive(Debug, Clone, Default, Serialize)]
+struct NoiseTally {
+    median_snr_est: Option<f32>,
+    not_understood: usize,
+    told_too_noisy: usize,
+    #[serde(skip)]
+    snr_est: Vec<f32>,
+}
+
 /// The policy's outcomes with other thresholds.
 #[derive(Debug, Clone, Serialize)]
 struct Sweep {
@@ -268,6 +281,9 @@ struct Summary {
     acted_precision: f64,
     confident_wrong_rate: f64,
     by_condition: BTreeMap<String, Counts>,
+    /// Per added-noise level: the speech actor's SNR estimate and how many of the recognitions
+    /// not understood the robot would answer with "it is too noisy here".
+    noise: BTreeMap<String, NoiseTally>,
     sweep: Vec<Sweep>,
     wall_s: f64,
 }
@@ -363,6 +379,7 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
                 for &snr in &args.snr_db {
                     let pcm = with_noise(&clean, snr, &mut rng);
                     let r = rec.recognize(&pcm).with_context(|| format!("recognising {text:?}"))?;
+                    let snr_est = snr_db(&pcm.samples, pcm.sample_rate);
                     let (heard, confidence, margin, frames, word_frames) = match &r {
                         Recognition::Heard { text, confidence, margin, frames, word_frames, .. } => (text.clone(), *confidence, *margin, *frames, *word_frames),
                         Recognition::Rejected { text, confidence } => (text.clone(), *confidence, None, 0, 0),
@@ -377,7 +394,7 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
                         "wrong"
                     };
                     let outcome = outcome(&policy, &got, verdict, confidence, margin);
-                    rows.push(Row { sentence: i, voice: voice.clone(), rate, snr_db: snr, text: text.clone(), expected: name(expected), heard, intent: name(&got), confidence, margin, frames, word_frames, verdict, outcome, got });
+                    rows.push(Row { sentence: i, voice: voice.clone(), rate, snr_db: snr, text: text.clone(), expected: name(expected), heard, intent: name(&got), confidence, margin, snr_est, frames, word_frames, verdict, outcome, got });
                     bar.inc(1);
                 }
             }
@@ -385,10 +402,10 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
     }
     bar.finish_and_clear();
 
-    let mut csv = String::from("sentence,voice,rate,snr_db,text,expected,heard,intent,confidence,margin,frames,word_frames,verdict,outcome\n");
+    let mut csv = String::from("sentence,voice,rate,snr_db,text,expected,heard,intent,confidence,margin,snr_est,frames,word_frames,verdict,outcome\n");
     for r in &rows {
         csv.push_str(&format!(
-            "{},{},{},{},{},{},{},{},{:.3},{},{},{},{},{}\n",
+            "{},{},{},{},{},{},{},{},{:.3},{},{},{},{},{},{}\n",
             r.sentence,
             csv_field(&r.voice),
             r.rate,
@@ -399,6 +416,7 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
             csv_field(&r.intent),
             r.confidence,
             r.margin.map(|m| format!("{m:.3}")).unwrap_or_default(),
+            r.snr_est.map(|m| format!("{m:.1}")).unwrap_or_default(),
             r.frames,
             r.word_frames,
             r.verdict,
@@ -425,6 +443,20 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
             sweep.push(Sweep { min_confidence, min_margin, counts });
         }
     }
+    let mut noise: BTreeMap<String, NoiseTally> = BTreeMap::new();
+    for r in &rows {
+        let t = noise.entry(format!("{} dB", r.snr_db)).or_default();
+        t.snr_est.extend(r.snr_est);
+        if r.outcome == "not understood" {
+            t.not_understood += 1;
+            t.told_too_noisy += usize::from(policy.too_noisy(&UtteranceSource::Speech { confidence: r.confidence, margin: r.margin, snr_db: r.snr_est }));
+        }
+    }
+    for t in noise.values_mut() {
+        t.snr_est.sort_by(f32::total_cmp);
+        t.median_snr_est = t.snr_est.get(t.snr_est.len() / 2).copied();
+        t.snr_est.clear();
+    }
     let n = rows.len().max(1) as f64;
     let summary = Summary {
         seed: args.seed,
@@ -438,6 +470,7 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
         recogniser,
         all,
         by_condition,
+        noise,
         sweep,
         wall_s: started.elapsed().as_secs_f64(),
     };
@@ -477,6 +510,10 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
     );
     for (c, k) in &summary.by_condition {
         md.push_str(&format!("| {c} | {} | {} | {} | {} | {} | {} |\n", k.n, k.correct, k.wrong, k.confirmed, k.caught, k.not_understood));
+    }
+    md.push_str(&format!("\nNot understood and answered \"it is too noisy here\" (estimated SNR under {}):\n\n| added noise | median estimated SNR | not understood | told too noisy |\n|---|---|---|---|\n", policy.noisy_below_db.map_or("off".to_owned(), |d| format!("{d} dB"))));
+    for (level, t) in &summary.noise {
+        md.push_str(&format!("| {level} | {} | {} | {} |\n", t.median_snr_est.map_or("-".to_owned(), |s| format!("{s:.1} dB")), t.not_understood, t.told_too_noisy));
     }
     md.push_str(
         "\nOther thresholds on the same recognitions:\n\n| min confidence | min margin | wrong at once | questions asked | right at once | right after confirmation | acted on right |\n|---|---|---|---|---|---|---|\n",

@@ -316,7 +316,7 @@ pub async fn demo(robot: RobotId, args: DemoArgs) -> Result<()> {
         let t = since_speech;
         subs.push(monitor.subscribe_with(&keys::utterance(&robot), move |env| {
             let u = env.body;
-            if let UtteranceSource::Speech { confidence, margin } = u.source {
+            if let UtteranceSource::Speech { confidence, margin, .. } = u.source {
                 let text = if u.text.is_empty() { "nothing".to_owned() } else { format!("{:?}", u.text) };
                 let margin = margin.map(|m| format!(", margin {m:.1}")).unwrap_or_default();
                 println!("[{:6.1} s] speech: heard {text} (confidence {confidence:.2}{margin})", t());

@@ -325,7 +325,7 @@ mod tests {
 
     #[test]
     fn invalid_content_rejected() {
-        let env = Envelope::new("speech", 0, 0, Utterance { id: 1, text: "x".into(), source: UtteranceSource::Speech { confidence: f32::NAN, margin: None } });
+        let env = Envelope::new("speech", 0, 0, Utterance { id: 1, text: "x".into(), source: UtteranceSource::Speech { confidence: f32::NAN, margin: None, snr_db: None } });
         let bytes = encode(&env).expect("encode");
         assert!(matches!(decode::<Utterance>(&bytes), Err(CodecError::Invalid { .. })));
     }

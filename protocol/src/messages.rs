@@ -212,7 +212,9 @@ pub enum UtteranceSource {
     /// Recognised from audio, with the recogniser's confidence in [0, 1] and the margin of the
     /// best sentence over the best one with another intent (score per 10 ms frame; `None` when
     /// no other sentence could be said). Low values of either are confirmed before acting.
-    Speech { confidence: f32, margin: Option<f32> },
+    /// `snr_db`: the utterance's speech over its steady background, so that words not
+    /// understood in a loud room are answered with why (`None`: no speech frames).
+    Speech { confidence: f32, margin: Option<f32>, snr_db: Option<f32> },
     /// Typed on a console.
     Typed,
     /// Sent by the simulated person.
@@ -237,10 +239,13 @@ impl Validate for Utterance {
 
 impl Validate for UtteranceSource {
     fn validate(&self) -> Result<(), ValidationError> {
-        if let UtteranceSource::Speech { confidence, margin } = *self {
+        if let UtteranceSource::Speech { confidence, margin, snr_db } = *self {
             check_range("confidence", f64::from(confidence), 0.0, 1.0)?;
             if let Some(m) = margin {
                 check_range("margin", f64::from(m), -1e4, 1e4)?;
+            }
+            if let Some(s) = snr_db {
+                check_range("snr_db", f64::from(s), -100.0, 200.0)?;
             }
         }
         Ok(())

@@ -81,7 +81,8 @@ fn intent() -> impl Strategy<Value = Intent> {
 
 fn source() -> impl Strategy<Value = UtteranceSource> {
     prop_oneof![
-        (unit(), proptest::option::of(-50.0f32..50.0)).prop_map(|(confidence, margin)| UtteranceSource::Speech { confidence, margin }),
+        (unit(), proptest::option::of(-50.0f32..50.0), proptest::option::of(-20.0f32..80.0))
+            .prop_map(|(confidence, margin, snr_db)| UtteranceSource::Speech { confidence, margin, snr_db }),
         Just(UtteranceSource::Typed),
         Just(UtteranceSource::Simulated),
     ]

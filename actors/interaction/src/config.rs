@@ -160,6 +160,8 @@ pub struct Sentences {
     pub nothing_to_confirm: String,
     pub help: String,
     pub not_understood: String,
+    /// Words not understood over loud background noise (`confirm.noisy_below_db`).
+    pub not_understood_noisy: String,
     pub perception_wait: String,
     pub perception_lost: String,
     pub perception_back: String,
@@ -267,7 +269,8 @@ impl Default for Sentences {
             nothing_to_confirm: s("I did not ask a question."),
             help: s("You can ask me what I see, point at an object and tell me what it is, \
                      ask me to bring you something, or to forget an object. Say stop to stop me."),
-            not_understood: s("I didn't understand."),
+            not_understood: s("I didn't understand. Please say it again."),
+            not_understood_noisy: s("I didn't understand: it is too noisy here. Please come closer or speak up, and say it again."),
             perception_wait: s("Wait, I can't see the table right now."),
             perception_lost: s("I can't see the table; I am waiting for my perception."),
             perception_back: s("I can see again."),
@@ -310,7 +313,7 @@ impl Default for Sentences {
 }
 
 impl Sentences {
-    fn all(&self) -> [(&'static str, &str); 72] {
+    fn all(&self) -> [(&'static str, &str); 73] {
         [
             ("dont_know", &self.dont_know),
             ("cannot_see", &self.cannot_see),
@@ -347,6 +350,7 @@ impl Sentences {
             ("nothing_to_confirm", &self.nothing_to_confirm),
             ("help", &self.help),
             ("not_understood", &self.not_understood),
+            ("not_understood_noisy", &self.not_understood_noisy),
             ("perception_wait", &self.perception_wait),
             ("perception_lost", &self.perception_lost),
             ("perception_back", &self.perception_back),
@@ -404,6 +408,9 @@ pub struct ConfirmPolicy {
     /// the robot ask again.
     pub answer_min_confidence: f32,
     pub answer_min_margin: Option<f32>,
+    /// Speech not understood whose SNR (`UtteranceSource::Speech::snr_db`) is below this is
+    /// answered with `sentences.not_understood_noisy` (come closer, speak up); `None`: never.
+    pub noisy_below_db: Option<f32>,
 }
 
 impl Default for ConfirmPolicy {
@@ -411,7 +418,9 @@ impl Default for ConfirmPolicy {
         // Chosen on `hri bench speech --seed 1` (1200 recognitions): the fewest questions with
         // no wrong command acted on at once; answers need the commands' margin (with the Wiener
         // front end a margin of 1 let "help" heard as "no" through); README, "Benchmarks".
-        Self { min_confidence: 0.95, min_margin: Some(4.0), answer_min_confidence: 0.7, answer_min_margin: Some(4.0) }
+        // noisy_below_db 14: the speech actor's estimate reads `hri bench speech --seed 1`'s
+        // 5 dB audio as 8.1-11.6 dB and its 15 dB audio as 17.2-20.5 dB (README, "Benchmarks").
+        Self { min_confidence: 0.95, min_margin: Some(4.0), answer_min_confidence: 0.7, answer_min_margin: Some(4.0), noisy_below_db: Some(14.0) }
     }
 }
 
@@ -433,10 +442,18 @@ impl ConfirmPolicy {
         let (min_confidence, min_margin) =
             if answering { (self.answer_min_confidence, self.answer_min_margin) } else { (self.min_confidence, self.min_margin) };
         match *source {
-            UtteranceSource::Speech { confidence, margin } => {
+            UtteranceSource::Speech { confidence, margin, .. } => {
                 confidence >= min_confidence && min_margin.zip(margin).is_none_or(|(min, m)| m >= min)
             }
             UtteranceSource::Typed | UtteranceSource::Simulated => true,
+        }
+    }
+
+    /// Whether speech from `source` was heard over too much background noise to be understood.
+    pub fn too_noisy(&self, source: &UtteranceSource) -> bool {
+        match (*source, self.noisy_below_db) {
+            (UtteranceSource::Speech { snr_db: Some(snr), .. }, Some(below)) => snr < below,
+            _ => false,
         }
     }
 
@@ -631,7 +648,11 @@ impl InteractionConfig {
         range("confirm_angle_deg", self.confirm_angle_deg, 0.0, 180.0)?;
         range("confirm.min_confidence", f64::from(self.confirm.min_confidence), 0.0, 1.0)?;
         range("confirm.answer_min_confidence", f64::from(self.confirm.answer_min_confidence), 0.0, 1.0)?;
-        for (f, m) in [("confirm.min_margin", self.confirm.min_margin), ("confirm.answer_min_margin", self.confirm.answer_min_margin)] {
+        for (f, m) in [
+            ("confirm.min_margin", self.confirm.min_margin),
+            ("confirm.answer_min_margin", self.confirm.answer_min_margin),
+            ("confirm.noisy_below_db", self.confirm.noisy_below_db),
+        ] {
             if let Some(m) = m {
                 range(f, f64::from(m), -1e4, 1e4)?;
             }

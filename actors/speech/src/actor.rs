@@ -18,7 +18,7 @@ use tracing::{info, info_span, warn, Instrument};
 use crate::audio::{Endpointer, Pcm, VadConfig};
 use crate::intent::{clean_text, parse};
 use crate::mic::MicConfig;
-use crate::recognizer::{Recognition, Recognizer, RecognizerConfig};
+use crate::recognizer::{snr_db, Recognition, Recognizer, RecognizerConfig};
 
 /// Configuration of the Speech actor (the `[speech]` table of a role file).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -154,6 +154,7 @@ impl SpeechState {
         let id = self.fresh_id();
         let span = info_span!("decode", id, stream, audio_s = pcm.duration_s());
         let rec = self.recognizer.clone();
+        let snr_db = snr_db(&pcm.samples, pcm.sample_rate);
         let result = tokio::task::spawn_blocking(move || rec.lock().unwrap_or_else(|p| p.into_inner()).recognize(&pcm))
             .instrument(span)
             .await;
@@ -184,7 +185,7 @@ impl SpeechState {
         };
         let intent = recognition.intent();
         let margin = margin.filter(|m| m.is_finite()).map(|m| m.clamp(-1e4, 1e4));
-        self.publish(id, text, UtteranceSource::Speech { confidence: confidence.clamp(0.0, 1.0), margin }, intent).await;
+        self.publish(id, text, UtteranceSource::Speech { confidence: confidence.clamp(0.0, 1.0), margin, snr_db }, intent).await;
     }
 
     async fn chunk(&mut self, c: AudioChunk) {

@@ -259,6 +259,28 @@ pub fn voiced_frames(samples: &[i16], rate: u32, above_floor_db: f32) -> Vec<boo
     db.iter().map(|&d| d > threshold).collect()
 }
 
+/// Highest SNR [`snr_db`] reports: audio over digital silence (synthesised speech) is clean.
+pub const CLEAN_SNR_DB: f32 = 60.0;
+
+/// The utterance's speech over its steady background, dB: the mean power of the frames 3 dB
+/// above the noise floor (the 10th-percentile 10 ms frame), less that floor, over the floor;
+/// at most [`CLEAN_SNR_DB`]. `None` when no frame stands above the floor (no speech). The
+/// endpointer keeps some silence around the words; audio that is all speech reads low.
+pub fn snr_db(samples: &[i16], rate: u32) -> Option<f32> {
+    let n = (rate / 100).max(1) as usize;
+    let power: Vec<f64> = samples.chunks(n).map(|f| 10f64.powf(f64::from(frame_db(f)) / 10.0)).collect();
+    let mut sorted = power.clone();
+    sorted.sort_by(f64::total_cmp);
+    let floor = *sorted.get(sorted.len() / 10)?;
+    let speech: Vec<f64> = power.iter().copied().filter(|&p| p > floor * 2.0 && p > 1e-11).collect();
+    if speech.is_empty() {
+        return None;
+    }
+    let mean = speech.iter().sum::<f64>() / speech.len() as f64;
+    let snr = 10.0 * ((mean - floor) / floor.max(1e-12)).log10();
+    Some((snr as f32).min(CLEAN_SNR_DB))
+}
+
 /// Share of the voiced frames inside a recognised word (1 when nothing is voiced).
 pub fn word_coverage(voiced: &[bool], h: &Hypothesis) -> f32 {
     let total = voiced.iter().filter(|v| **v).count();
@@ -299,5 +321,26 @@ mod tests {
         assert_eq!(voiced_frames(&pcm, 16_000, -100.0).iter().filter(|v| **v).count(), 80);
         assert!(voiced_frames(&[], 16_000, 6.0).is_empty());
         assert!(!voiced_frames(&frames(10, 0.0), 16_000, 6.0).contains(&true), "digital silence");
+    }
+
+    #[test]
+    fn snr_is_the_speech_over_the_steady_floor() {
+        let noise = |n: usize, amp: f64| -> Vec<i16> { (0..n * 160).map(|i| (amp * ((i * 7919 % 101) as f64 / 50.0 - 1.0)) as i16).collect() };
+        let word = frames(40, 10_000.0);
+        let mix = |snr_db: f64| -> Vec<i16> {
+            let amp = 10_000.0 / 2f64.sqrt() / 10f64.powf(snr_db / 20.0) * 3f64.sqrt();
+            let (n1, n2) = (noise(30, amp), noise(30, amp));
+            let mid: Vec<i16> = word.iter().zip(noise(40, amp)).map(|(w, n)| w.saturating_add(n)).collect();
+            [n1, mid, n2].concat()
+        };
+        for want in [5.0f64, 15.0, 25.0] {
+            let got = f64::from(snr_db(&mix(want), 16_000).expect("speech"));
+            assert!((got - want).abs() < 2.0, "{want} dB read as {got}");
+        }
+        let clean: Vec<i16> = [vec![0i16; 4_800], word.clone(), vec![0; 4_800]].concat();
+        assert_eq!(snr_db(&clean, 16_000), Some(CLEAN_SNR_DB), "speech over digital silence");
+        assert!(snr_db(&noise(100, 3_000.0), 16_000).is_none_or(|s| s < 6.0), "steady noise alone reads low");
+        assert_eq!(snr_db(&vec![0i16; 16_000], 16_000), None, "silence has no speech");
+        assert_eq!(snr_db(&[], 16_000), None);
     }
 }

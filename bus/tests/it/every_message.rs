@@ -151,7 +151,7 @@ async fn every_message_kind_crosses_the_bus() {
     send!(keys::detections(&r), Detections { camera: CameraId::Kinect, frame_id: 1, stamp_ns: 2, model_version: 3, detections: vec![detection()] });
     send!(keys::audio(&r), AudioChunk { stream_id: 1, seq: 0, sample_rate: 16_000, samples: vec![1, -2, 3], end_of_utterance: true });
     send!(keys::utterance_inject(&r), Utterance { id: 1, text: "what do you see".into(), source: UtteranceSource::Typed });
-    send!(keys::utterance(&r), Utterance { id: 2, text: "bring me the multimeter".into(), source: UtteranceSource::Speech { confidence: 0.7, margin: Some(2.5) } });
+    send!(keys::utterance(&r), Utterance { id: 2, text: "bring me the multimeter".into(), source: UtteranceSource::Speech { confidence: 0.7, margin: Some(2.5), snr_db: Some(18.0) } });
     send!(keys::intent(&r), IntentMsg { utterance_id: 2, text: "bring me the multimeter".into(), intent: Intent::Bring { label: "multimeter".into() }, source: UtteranceSource::Typed });
     send!(keys::say(&r), Say { id: 3, text: "I don't know what a multimeter is".into(), interrupt: false });
     send!(keys::spoken(&r), Spoken { id: 3, text: "ok".into(), outcome: SpokenOutcome::Done, duration_s: 1.5 });

@@ -427,6 +427,8 @@ pub struct Counters {
     /// Requests started (bring, what do you see, this is).
     pub requests: u64,
     pub not_understood: u64,
+    /// Of those, answered as too noisy (`confirm.noisy_below_db`).
+    pub noisy_not_understood: u64,
     pub busy_refusals: u64,
     pub says: u64,
     pub spoken_failed: u64,
@@ -496,6 +498,8 @@ pub struct Dialogue {
     curiosity: Curiosity,
     /// When the person last said something (ms), so the robot does not ask over them.
     last_heard: u64,
+    /// The last words came as speech over loud noise, so "not understood" says so.
+    heard_noisy: bool,
     published: Option<(&'static str, String)>,
     request: u64,
     counters: Counters,
@@ -525,6 +529,7 @@ impl Dialogue {
             last_lesson: None,
             curiosity: Curiosity::default(),
             last_heard: 0,
+            heard_noisy: false,
             published: None,
             request: 0,
             counters: Counters::default(),
@@ -569,10 +574,12 @@ impl Dialogue {
             Event::Tick => self.on_tick(),
             Event::Intent(i) => {
                 self.last_heard = self.now;
+                self.heard_noisy = false;
                 self.on_intent(i)
             }
             Event::Heard { intent, source } => {
                 self.last_heard = self.now;
+                self.heard_noisy = self.cfg.confirm.too_noisy(&source);
                 self.on_heard(intent, source)
             }
             Event::Detections(d) => self.on_detections(d),

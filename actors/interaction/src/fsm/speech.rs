@@ -71,10 +71,16 @@ impl Dialogue {
                 if let State::Asking { misheard, .. } = &mut self.state {
                     *misheard = true;
                 }
-                if idle_like {
-                    self.speak(&s.not_understood, &[]);
+                let line = if self.heard_noisy {
+                    self.counters.noisy_not_understood += 1;
+                    &s.not_understood_noisy
                 } else {
-                    self.say(&s.not_understood, &[]);
+                    &s.not_understood
+                };
+                if idle_like {
+                    self.speak(line, &[]);
+                } else {
+                    self.say(line, &[]);
                 }
             }
             Intent::Name { .. } | Intent::ThisIs { .. } | Intent::DontKnow | Intent::Yes | Intent::No | Intent::Wrong if asking => {

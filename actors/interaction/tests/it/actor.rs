@@ -385,12 +385,12 @@ async fn under_the_supervisor_a_missing_arm_and_lost_perception_are_spoken() {
     stop_detections.store(true, Ordering::Relaxed);
     until(&mut log, &mut all, said("I can't see the table; I am waiting for my perception.")).await;
     person(&mock, 2, "huh", Intent::NotUnderstood { text: "huh".into() }).await;
-    until(&mut log, &mut all, said("I didn't understand.")).await;
+    until(&mut log, &mut all, said("I didn't understand. Please say it again.")).await;
     // A recognition the recogniser was unsure of is asked about; "no" does nothing.
-    let unsure = UtteranceSource::Speech { confidence: 0.35, margin: Some(4.0) };
+    let unsure = UtteranceSource::Speech { confidence: 0.35, margin: Some(4.0), snr_db: None };
     heard(&mock, 3, "bring me the cup", Intent::Bring { label: "cup".into() }, unsure).await;
     until(&mut log, &mut all, said("Did you say the cup?")).await;
-    heard(&mock, 4, "no", Intent::No, UtteranceSource::Speech { confidence: 1.0, margin: Some(6.0) }).await;
+    heard(&mock, 4, "no", Intent::No, UtteranceSource::Speech { confidence: 1.0, margin: Some(6.0), snr_db: None }).await;
     until(&mut log, &mut all, said("Sorry, I misheard. Please say it again.")).await;
     assert!(sup.child::<hri_interaction::InteractionMsg>("interaction").await.is_some());
     sup.shutdown().await;

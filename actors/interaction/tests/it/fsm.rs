@@ -1,6 +1,7 @@
 //! Transition tables of the dialogue: every interaction of Fig. 1, without the bus.
 
 use hri_interaction::fsm::{Action, Dialogue, Event, FetchStep, ModelInfo, ShowStep, State};
+use hri_interaction::config::ConfirmPolicy;
 use hri_interaction::InteractionConfig;
 use hri_protocol::validate::Validate;
 use hri_protocol::*;
@@ -789,10 +790,10 @@ fn handover_without_a_hand_keeps_the_object() {
 fn not_understood_is_said_and_counted_without_losing_the_state() {
     let mut r = Rig::fig1();
     let nu = || intent(Intent::NotUnderstood { text: "blah".into() });
-    assert_eq!(says(&r.send(nu())), ["I didn't understand."]);
+    assert_eq!(says(&r.send(nu())), ["I didn't understand. Please say it again."]);
     assert_eq!(r.name(), "Speaking");
     let mut r = into("collection");
-    assert_eq!(says(&r.send(nu())), ["I didn't understand."]);
+    assert_eq!(says(&r.send(nu())), ["I didn't understand. Please say it again."]);
     assert_eq!(r.name(), "Collecting");
     r.send(nu());
     assert_eq!(r.d.counters().not_understood, 2);
@@ -1254,15 +1255,15 @@ fn a_request_while_asking_whether_to_forget_keeps_the_class_and_is_served() {
 }
 
 fn unsure(i: Intent) -> Event {
-    Event::Heard { intent: i, source: UtteranceSource::Speech { confidence: 0.4, margin: Some(5.0) } }
+    Event::Heard { intent: i, source: UtteranceSource::Speech { confidence: 0.4, margin: Some(5.0), snr_db: None } }
 }
 
 fn close_call(i: Intent) -> Event {
-    Event::Heard { intent: i, source: UtteranceSource::Speech { confidence: 0.95, margin: Some(0.2) } }
+    Event::Heard { intent: i, source: UtteranceSource::Speech { confidence: 0.95, margin: Some(0.2), snr_db: None } }
 }
 
 fn sure(i: Intent) -> Event {
-    Event::Heard { intent: i, source: UtteranceSource::Speech { confidence: 0.99, margin: Some(8.0) } }
+    Event::Heard { intent: i, source: UtteranceSource::Speech { confidence: 0.99, margin: Some(8.0), snr_db: None } }
 }
 
 #[test]
@@ -1349,15 +1350,15 @@ fn unsure_words_that_cannot_be_confirmed_are_not_understood_but_stop_always_stop
     r.finish_asking();
     // An unsure "yes" to the question is not taken: asked again by the not-understood line.
     let out = r.send(unsure(Intent::Yes));
-    assert_eq!(says(&out), ["I didn't understand."]);
+    assert_eq!(says(&out), ["I didn't understand. Please say it again."]);
     assert_eq!(r.name(), "ConfirmingHeard");
     assert_eq!(r.d.counters().unsure_dropped, 1);
     // A yes or no answering a question needs less (`answer_min_confidence`): a "no" heard at
     // 0.8 is taken there, and not understood when nothing was asked.
-    let fair = |i: Intent| Event::Heard { intent: i, source: UtteranceSource::Speech { confidence: 0.8, margin: Some(4.5) } };
+    let fair = |i: Intent| Event::Heard { intent: i, source: UtteranceSource::Speech { confidence: 0.8, margin: Some(4.5), snr_db: None } };
     assert_eq!(says(&r.send(fair(Intent::No))), ["Sorry, I misheard. Please say it again."]);
     r.finish_speaking();
-    assert_eq!(says(&r.send(fair(Intent::No))), ["I didn't understand."]);
+    assert_eq!(says(&r.send(fair(Intent::No))), ["I didn't understand. Please say it again."]);
     r.finish_speaking();
     r.send(unsure(Intent::Bring { label: "mouse".into() }));
     r.finish_asking();
@@ -1373,6 +1374,33 @@ fn unsure_words_that_cannot_be_confirmed_are_not_understood_but_stop_always_stop
     assert_eq!(says(&r.send(typed)), ["I will bring you the cell phone."]);
     let out = r.send(unsure(Intent::Bring { label: "mouse".into() }));
     assert!(says(&out)[0].starts_with("I am busy"), "{out:?}");
+}
+
+#[test]
+fn words_not_understood_over_loud_noise_are_answered_with_why_and_what_to_do() {
+    let heard = |intent: Intent, confidence: f32, snr_db: Option<f32>| Event::Heard { intent, source: UtteranceSource::Speech { confidence, margin: None, snr_db } };
+    let noisy = "I didn't understand: it is too noisy here. Please come closer or speak up, and say it again.";
+    let mut r = Rig::fig1();
+    assert_eq!(says(&r.send(heard(Intent::NotUnderstood { text: String::new() }, 0.0, Some(4.0)))), [noisy]);
+    r.finish_speaking();
+    // The same words over a quiet room, or typed, get the plain line.
+    assert_eq!(says(&r.send(heard(Intent::NotUnderstood { text: String::new() }, 0.0, Some(25.0)))), ["I didn't understand. Please say it again."]);
+    r.finish_speaking();
+    assert_eq!(says(&r.send(intent(Intent::NotUnderstood { text: String::new() }))), ["I didn't understand. Please say it again."]);
+    r.finish_speaking();
+    // An unsure answer in the noise, while a question waits: the question stays open.
+    r.send(unsure(Intent::Bring { label: "mouse".into() }));
+    r.finish_asking();
+    assert_eq!(says(&r.send(heard(Intent::Yes, 0.4, Some(6.0)))), [noisy]);
+    assert_eq!(r.name(), "ConfirmingHeard");
+    assert_eq!((r.d.counters().not_understood, r.d.counters().noisy_not_understood), (4, 2));
+    // A sure answer is acted on however loud the room.
+    assert_eq!(says(&r.send(Event::Heard { intent: Intent::Yes, source: UtteranceSource::Speech { confidence: 0.99, margin: Some(8.0), snr_db: Some(3.0) } })), ["I will bring you the mouse."]);
+    // Off when configured so.
+    let cfg = InteractionConfig { confirm: ConfirmPolicy { noisy_below_db: None, ..ConfirmPolicy::default() }, ..InteractionConfig::default() };
+    assert!(!cfg.confirm.too_noisy(&UtteranceSource::Speech { confidence: 0.0, margin: None, snr_db: Some(-5.0) }));
+    assert!(ConfirmPolicy::default().too_noisy(&UtteranceSource::Speech { confidence: 0.0, margin: None, snr_db: Some(-5.0) }));
+    assert!(!ConfirmPolicy::default().too_noisy(&UtteranceSource::Speech { confidence: 0.0, margin: None, snr_db: None }));
 }
 
 // ---- asking "What is this?" ------------------------------------------------------------------
@@ -1426,7 +1454,7 @@ fn the_idle_robot_asks_about_an_object_it_cannot_name_and_learns_its_name() {
     assert!(r.d.state().detail().contains("unknown object at (0.70, 0.30, 0.04)"), "{}", r.d.state().detail());
     finish_question(&mut r);
     // Not understood: the question stays open.
-    assert_eq!(says(&r.send(intent(Intent::NotUnderstood { text: "mmh".into() }))), ["I didn't understand."]);
+    assert_eq!(says(&r.send(intent(Intent::NotUnderstood { text: "mmh".into() }))), ["I didn't understand. Please say it again."]);
     assert_eq!(r.name(), "Asking");
     // Had it run out now, the robot would say it heard but did not understand.
     let mut late = r.d.clone();
@@ -1483,7 +1511,7 @@ fn what_is_this_is_asked_once_per_object_and_never_over_a_command() {
     assert_eq!(r.d.counters().intents, 1);
     // A bare name or "I don't know" outside a question is not understood.
     let mut r = asking_rig();
-    assert_eq!(says(&r.send(intent(Intent::Name { label: "cup".into() }))), ["I didn't understand."]);
+    assert_eq!(says(&r.send(intent(Intent::Name { label: "cup".into() }))), ["I didn't understand. Please say it again."]);
 }
 
 #[test]
@@ -1495,7 +1523,7 @@ fn a_yes_asks_for_the_name_and_a_known_name_corrects_the_weak_label() {
     assert_eq!(says(&r.send(intent(Intent::Yes))), ["What is it called?"]);
     finish_question(&mut r);
     // An unsure name is asked about, still pointing; a no asks for the name again.
-    let unsure = |label: &str| Event::Heard { intent: Intent::Name { label: label.into() }, source: UtteranceSource::Speech { confidence: 0.6, margin: Some(1.0) } };
+    let unsure = |label: &str| Event::Heard { intent: Intent::Name { label: label.into() }, source: UtteranceSource::Speech { confidence: 0.6, margin: Some(1.0), snr_db: None } };
     let out = r.send(unsure("mouse"));
     assert_eq!(says(&out), ["Did you say this is a mouse?"]);
     assert!(arms(&out).is_empty(), "the arm keeps pointing: {out:?}");
@@ -1524,10 +1552,10 @@ fn a_yes_asks_for_the_name_and_a_known_name_corrects_the_weak_label() {
     frames(&mut r, 5_000, &table);
     finish_question(&mut r);
     for i in [Intent::Undo, Intent::Bring { label: "mouse".into() }] {
-        let out = r.send(Event::Heard { intent: i, source: UtteranceSource::Speech { confidence: 0.54, margin: Some(0.8) } });
-        assert_eq!(says(&out), ["I didn't understand."]);
+        let out = r.send(Event::Heard { intent: i, source: UtteranceSource::Speech { confidence: 0.54, margin: Some(0.8), snr_db: None } });
+        assert_eq!(says(&out), ["I didn't understand. Please say it again."]);
         assert_eq!(r.name(), "Asking");
     }
-    let out = r.send(Event::Heard { intent: Intent::Bring { label: "cell phone".into() }, source: UtteranceSource::Speech { confidence: 0.99, margin: Some(9.0) } });
+    let out = r.send(Event::Heard { intent: Intent::Bring { label: "cell phone".into() }, source: UtteranceSource::Speech { confidence: 0.99, margin: Some(9.0), snr_db: None } });
     assert_eq!(says(&out), ["I will bring you the cell phone."]);
 }
