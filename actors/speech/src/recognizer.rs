@@ -249,14 +249,21 @@ pub fn margin(best: i32, runner_up: i32, frames: u32) -> f32 {
 /// steady room noise around a short word ("yes" at 15 dB SNR) does not count as speech the
 /// words left out.
 pub fn voiced_frames(samples: &[i16], rate: u32, above_floor_db: f32) -> Vec<bool> {
+    let (db, floor) = frames_and_floor_db(samples, rate);
+    let loudest = db.iter().copied().fold(-120.0f32, f32::max);
+    let threshold = (loudest - 30.0).max(floor.unwrap_or(-120.0) + above_floor_db).max(-55.0);
+    db.iter().map(|&d| d > threshold).collect()
+}
+
+/// Each 10 ms frame's level (dBFS) and the utterance's noise floor, its 10th-percentile frame
+/// (`None` for no audio).
+fn frames_and_floor_db(samples: &[i16], rate: u32) -> (Vec<f32>, Option<f32>) {
     let n = (rate / 100).max(1) as usize;
     let db: Vec<f32> = samples.chunks(n).map(frame_db).collect();
     let mut sorted = db.clone();
     sorted.sort_by(f32::total_cmp);
-    let floor = sorted.get(sorted.len() / 10).copied().unwrap_or(-120.0);
-    let loudest = sorted.last().copied().unwrap_or(-120.0);
-    let threshold = (loudest - 30.0).max(floor + above_floor_db).max(-55.0);
-    db.iter().map(|&d| d > threshold).collect()
+    let floor = sorted.get(sorted.len() / 10).copied();
+    (db, floor)
 }
 
 /// Highest SNR [`snr_db`] reports: audio over digital silence (synthesised speech) is clean.
@@ -267,12 +274,10 @@ pub const CLEAN_SNR_DB: f32 = 60.0;
 /// at most [`CLEAN_SNR_DB`]. `None` when no frame stands above the floor (no speech). The
 /// endpointer keeps some silence around the words; audio that is all speech reads low.
 pub fn snr_db(samples: &[i16], rate: u32) -> Option<f32> {
-    let n = (rate / 100).max(1) as usize;
-    let power: Vec<f64> = samples.chunks(n).map(|f| 10f64.powf(f64::from(frame_db(f)) / 10.0)).collect();
-    let mut sorted = power.clone();
-    sorted.sort_by(f64::total_cmp);
-    let floor = *sorted.get(sorted.len() / 10)?;
-    let speech: Vec<f64> = power.iter().copied().filter(|&p| p > floor * 2.0 && p > 1e-11).collect();
+    let (db, floor) = frames_and_floor_db(samples, rate);
+    let power = |d: f32| 10f64.powf(f64::from(d) / 10.0);
+    let floor = power(floor?);
+    let speech: Vec<f64> = db.into_iter().map(power).filter(|&p| p > floor * 2.0 && p > 1e-11).collect();
     if speech.is_empty() {
         return None;
     }
