@@ -162,6 +162,8 @@ pub struct Sentences {
     pub not_understood: String,
     /// Words not understood over loud background noise (`confirm.noisy_below_db`).
     pub not_understood_noisy: String,
+    /// A "no" right after a lesson, heard over loud noise (`{label}`).
+    pub heard_take_back: String,
     pub perception_wait: String,
     pub perception_lost: String,
     pub perception_back: String,
@@ -300,6 +302,7 @@ impl Default for Sentences {
             heard_this_is: s("Did you say this is {a_label}?"),
             heard_see: s("Did you ask what I see?"),
             heard_undo: s("Did you say undo?"),
+            heard_take_back: s("Shall I take back what I just learned about the {label}?"),
             heard_help: s("Did you ask what I can do?"),
             heard_no: s("Sorry, I misheard. Please say it again."),
             heard_timeout: s("I did not hear an answer, so I did nothing. Please ask me again."),
@@ -313,7 +316,7 @@ impl Default for Sentences {
 }
 
 impl Sentences {
-    fn all(&self) -> [(&'static str, &str); 73] {
+    fn all(&self) -> [(&'static str, &str); 74] {
         [
             ("dont_know", &self.dont_know),
             ("cannot_see", &self.cannot_see),
@@ -351,6 +354,7 @@ impl Sentences {
             ("help", &self.help),
             ("not_understood", &self.not_understood),
             ("not_understood_noisy", &self.not_understood_noisy),
+            ("heard_take_back", &self.heard_take_back),
             ("perception_wait", &self.perception_wait),
             ("perception_lost", &self.perception_lost),
             ("perception_back", &self.perception_back),

@@ -26,6 +26,13 @@ impl Dialogue {
                 }
             };
         }
+        // A bare "no" or "that's wrong" right after a lesson takes it back. Over loud noise, where
+        // "help" and "yes" are heard as "no" (`hri bench speech`), that is asked about first.
+        if verdict == Heard::Sure && matches!(intent, Intent::No | Intent::Wrong) && self.state.idle_like() && self.cfg.confirm.too_noisy(&source) {
+            if let Some(label) = self.undoable().map(|l| l.label.clone()) {
+                return self.ask_take_back(label);
+            }
+        }
         match verdict {
             Heard::Sure => self.on_intent(intent),
             Heard::NotSure => {
@@ -60,6 +67,15 @@ impl Dialogue {
         let asking = self.say_text(question, false);
         let deadline = self.question_deadline();
         self.go(State::ConfirmingHeard { intent, about: None, asking: Some(asking), deadline });
+    }
+
+    /// "Shall I take back what I just learned about the X?" about a "no" heard over loud noise.
+    fn ask_take_back(&mut self, label: String) {
+        self.counters.heard_confirmations += 1;
+        let t = self.sentences().heard_take_back.clone();
+        let asking = self.say(&t, &[("label", &label)]);
+        let deadline = self.question_deadline();
+        self.go(State::ConfirmingHeard { intent: Intent::Undo, about: None, asking: Some(asking), deadline });
     }
 
     /// "Did you say this is a X?" about an unsure answer to "What is this?", still pointing.

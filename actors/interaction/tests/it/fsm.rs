@@ -1197,6 +1197,29 @@ fn undo_or_no_right_after_a_lesson_rolls_it_back() {
 }
 
 #[test]
+fn a_no_right_after_a_lesson_heard_over_loud_noise_is_asked_about_first() {
+    let no = |intent: Intent, snr_db: f32| Event::Heard { intent, source: UtteranceSource::Speech { confidence: 1.0, margin: Some(8.0), snr_db: Some(snr_db) } };
+    // Sure words in a quiet room: taken back at once, as typed ones are.
+    let mut r = just_learned_the_multimeter();
+    assert_eq!(classes(&r.send(no(Intent::No, 30.0))).len(), 1);
+    for (answer, rolled_back) in [(Intent::Yes, true), (Intent::No, false)] {
+        let mut r = just_learned_the_multimeter();
+        let out = r.send(no(Intent::Wrong, 8.0));
+        assert!(classes(&out).is_empty(), "nothing changed yet");
+        assert_eq!(says(&out), ["Shall I take back what I just learned about the multimeter?"]);
+        r.finish_asking();
+        let out = r.send(intent(answer.clone()));
+        assert_eq!(classes(&out).len(), usize::from(rolled_back), "{answer:?}");
+        if !rolled_back {
+            assert_eq!(says(&out), ["Sorry, I misheard. Please say it again."]);
+        }
+    }
+    // With nothing to take back, a noisy no is what it was.
+    let mut r = Rig::fig1();
+    assert_eq!(says(&r.send(no(Intent::No, 8.0))), ["Sorry. Point at the object and tell me what it is."]);
+}
+
+#[test]
 fn undo_is_only_for_the_lesson_just_learned() {
     // Too late.
     let mut r = just_learned_the_multimeter();
