@@ -35,7 +35,7 @@ pub struct ListenArgs {
 /// Commands of the speech crate, for the `hri` binary.
 #[derive(Debug, Clone, clap::Subcommand)]
 pub enum SpeechCommand {
-    /// Recognise a WAV file; prints {"text", "intent", "confidence", "margin", "audio_s", "decode_s"}.
+    /// Recognise a WAV file; prints {"text", "intent", "confidence", "margin", "snr_db", "audio_s", "decode_s"}.
     Listen(ListenArgs),
 }
 
@@ -66,6 +66,7 @@ pub fn run(cmd: SpeechCommand) -> Result<(), SpeechError> {
         "intent": r.intent(),
         "confidence": confidence,
         "margin": margin,
+        "snr_db": crate::recognizer::snr_db(&pcm.samples, pcm.sample_rate),
         "audio_s": pcm.duration_s(),
         "decode_s": decode_s,
     });
