@@ -252,8 +252,6 @@ struct NoiseTally {
     median_snr_est: Option<f32>,
     not_understood: usize,
     told_too_noisy: usize,
-    #[serde(skip)]
-    snr_est: Vec<f32>,
 }
 
 /// The policy's outcomes with other thresholds.
@@ -324,8 +322,13 @@ fn recognizer_config(args: &SpeechArgs) -> Result<RecognizerConfig> {
     if let Some(path) = &args.recognizer_config {
         let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
         let value: toml::Value = toml::from_str(&text).with_context(|| format!("{} is not TOML", path.display()))?;
-        let table = value.get("actors").and_then(|a| a.get("speech")).map(|s| s.get("recognizer").cloned().unwrap_or(toml::Value::Table(Default::default())));
-        rcfg = table.unwrap_or(value).try_into().with_context(|| format!("{}: not a recognizer table", path.display()))?;
+        rcfg = if value.get("actors").is_some() {
+            // A role file, read as `hri run` reads it (every table checked).
+            let role: crate::roles::RoleConfig = value.try_into().with_context(|| format!("{}: not a role config", path.display()))?;
+            role.actors.speech.recognizer
+        } else {
+            value.try_into().with_context(|| format!("{}: not a recognizer table", path.display()))?
+        };
     }
     let d = &mut rcfg.denoise;
     d.enabled = args.denoise.unwrap_or(d.enabled);
@@ -444,18 +447,19 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
         }
     }
     let mut noise: BTreeMap<String, NoiseTally> = BTreeMap::new();
+    let mut estimates: BTreeMap<String, Vec<f32>> = BTreeMap::new();
     for r in &rows {
-        let t = noise.entry(format!("{} dB", r.snr_db)).or_default();
-        t.snr_est.extend(r.snr_est);
+        let level = format!("{} dB", r.snr_db);
+        estimates.entry(level.clone()).or_default().extend(r.snr_est);
+        let t = noise.entry(level).or_default();
         if r.outcome == "not understood" {
             t.not_understood += 1;
             t.told_too_noisy += usize::from(policy.too_noisy(&UtteranceSource::Speech { confidence: r.confidence, margin: r.margin, snr_db: r.snr_est }));
         }
     }
-    for t in noise.values_mut() {
-        t.snr_est.sort_by(f32::total_cmp);
-        t.median_snr_est = t.snr_est.get(t.snr_est.len() / 2).copied();
-        t.snr_est.clear();
+    for (level, mut e) in estimates {
+        e.sort_by(f32::total_cmp);
+        noise.entry(level).or_default().median_snr_est = e.get(e.len() / 2).copied();
     }
     let n = rows.len().max(1) as f64;
     let summary = Summary {

@@ -13,6 +13,7 @@ impl Dialogue {
     pub(super) fn on_heard(&mut self, intent: Intent, source: UtteranceSource) {
         let asked = self.state.asks();
         let verdict = self.cfg.confirm.judge(&source, &intent, asked);
+        self.heard_noisy = self.cfg.confirm.too_noisy(&source);
         // Unsure words while "What is this?" waits are most likely its answer: an unsure name is
         // asked about ("Did you say this is a X?", the object kept), anything else is not
         // understood and the question stays open (an "a tape measure" heard as "undo" at 0.54
@@ -28,7 +29,7 @@ impl Dialogue {
         }
         // A bare "no" or "that's wrong" right after a lesson takes it back. Over loud noise, where
         // "help" and "yes" are heard as "no" (`hri bench speech`), that is asked about first.
-        if verdict == Heard::Sure && matches!(intent, Intent::No | Intent::Wrong) && self.state.idle_like() && self.cfg.confirm.too_noisy(&source) {
+        if verdict == Heard::Sure && matches!(intent, Intent::No | Intent::Wrong) && self.state.idle_like() && self.heard_noisy {
             if let Some(label) = self.undoable().map(|l| l.label.clone()) {
                 return self.ask_take_back(label);
             }

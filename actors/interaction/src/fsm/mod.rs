@@ -579,7 +579,6 @@ impl Dialogue {
             }
             Event::Heard { intent, source } => {
                 self.last_heard = self.now;
-                self.heard_noisy = self.cfg.confirm.too_noisy(&source);
                 self.on_heard(intent, source)
             }
             Event::Detections(d) => self.on_detections(d),
