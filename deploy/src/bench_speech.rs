@@ -2,9 +2,10 @@
 //! speaking rates and room-noise levels, recognised as the speech actor recognises them and
 //! judged by the interaction's confirmation policy: intents acted on at once (right or wrong),
 //! confirmed first, or not understood, per voice, rate and noise level, and what other
-//! confidence and margin thresholds would change.
+//! confidence and margin thresholds would change; then each sentence's whole exchange, the
+//! person answering the robot's questions and saying it again, every answer recognised too.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap};
 use std::io::Write;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -50,6 +51,12 @@ pub struct SpeechArgs {
     /// (`confirm.min_margin`; a negative value far below any margin turns it off).
     #[arg(long, default_value_t = ConfirmPolicy::default().min_margin.unwrap_or(f32::MIN), allow_hyphen_values = true)]
     pub min_margin: f32,
+    /// A yes answering a question is taken at this confidence (`confirm.yes_min_confidence`).
+    #[arg(long, default_value_t = ConfirmPolicy::default().yes_min_confidence)]
+    pub yes_min_confidence: f32,
+    /// ... and this margin (`confirm.yes_min_margin`; far below any margin turns it off).
+    #[arg(long, default_value_t = ConfirmPolicy::default().yes_min_margin.unwrap_or(f32::MIN), allow_hyphen_values = true)]
+    pub yes_min_margin: f32,
     /// Take steady noise out of each utterance before decoding (the speech actor's
     /// `recognizer.denoise.enabled`; default true).
     #[arg(long)]
@@ -80,7 +87,20 @@ pub struct SpeechArgs {
     /// `FLAG=VALUE`, e.g. `--decoder-option -beam=1e-60`; repeat for several.
     #[arg(long = "decoder-option", value_name = "FLAG=VALUE", allow_hyphen_values = true)]
     pub decoder_options: Vec<String>,
-    /// Output folder: utterances.csv (one row a recognition), summary.json, summary.md.
+    /// How many times the simulated person says each sentence when the robot did not understand
+    /// it or the person denied what the robot asked about ("Please say it again"); 1: once.
+    #[arg(long, default_value_t = 3)]
+    pub tries: u32,
+    /// dB the person's speech rises by after the robot says it is too noisy ("come closer or
+    /// speak up"); 0: the person does not change.
+    #[arg(long, default_value_t = 0.0)]
+    pub speak_up_db: f64,
+    /// Speaking rate of a sentence or answer said again, relative to its first saying (people
+    /// say it again more slowly; the same synthesis again would differ only in its noise).
+    #[arg(long, default_value_t = 0.9)]
+    pub repeat_rate: f32,
+    /// Output folder: utterances.csv (one row a first recognition), exchanges.csv (one row a
+    /// sentence with its answers and repeats), summary.json, summary.md.
     #[arg(long, default_value = "results/bench-speech")]
     pub out: PathBuf,
 }
@@ -186,24 +206,237 @@ struct Row {
     outcome: &'static str,
     #[serde(skip)]
     got: Intent,
+    /// The sentence answers a question ([`answers_a_question`]).
+    #[serde(skip)]
+    asked: bool,
 }
 
 /// What the robot does with one recognition under `policy`: `correct` or `wrong` (acted on at
 /// once), `confirmed` (a right intent asked about first), `caught` (a wrong one asked about:
 /// the person's "no" stops it), `not understood` (by the recogniser, or too unsure to ask).
-fn outcome(policy: &ConfirmPolicy, got: &Intent, verdict: &str, confidence: f32, margin: Option<f32>) -> &'static str {
+/// `asked`: the sentence answers a question the robot asked ([`answers_a_question`]).
+fn outcome(policy: &ConfirmPolicy, got: &Intent, verdict: &str, confidence: f32, margin: Option<f32>, asked: bool) -> &'static str {
     let source = UtteranceSource::Speech { confidence, margin, snr_db: None };
     if matches!(got, Intent::NotUnderstood { .. }) {
         return "not understood";
     }
     let right = verdict == "correct";
-    // A yes, no or wrong is judged as the answer to a question (its looser thresholds).
-    match policy.judge(&source, got, true) {
+    match policy.judge(&source, got, asked) {
         Heard::Sure if right => "correct",
         Heard::Sure => "wrong",
         Heard::Confirm if right => "confirmed",
         Heard::Confirm => "caught",
         Heard::NotSure => "not understood",
+    }
+}
+
+/// Whether a sentence meaning `meant` is said to answer a question the robot asked ("Did you
+/// say ...?", "What is this?"), where a heard yes or no is judged as an answer; the commands,
+/// "that's wrong" after a lesson among them, are said to the robot waiting idle.
+fn answers_a_question(meant: &Intent) -> bool {
+    matches!(meant, Intent::Yes | Intent::No | Intent::DontKnow | Intent::Name { .. } | Intent::Instead { .. })
+}
+
+/// What the robot does with one recognition, as the dialogue judges it (`ConfirmPolicy::judge`).
+#[derive(Debug, Clone, PartialEq)]
+enum Reply {
+    /// Acted on at once.
+    Acts(Intent),
+    /// "Did you say ...?" first.
+    Asks(Intent),
+    /// "I didn't understand. Please say it again."; `noisy`: "... it is too noisy here".
+    NotUnderstood { noisy: bool },
+}
+
+fn reply(policy: &ConfirmPolicy, got: &Intent, source: &UtteranceSource, asked: bool) -> Reply {
+    if matches!(got, Intent::NotUnderstood { .. }) {
+        return Reply::NotUnderstood { noisy: policy.too_noisy(source) };
+    }
+    match policy.judge(source, got, asked) {
+        Heard::Sure => Reply::Acts(got.clone()),
+        Heard::Confirm => Reply::Asks(got.clone()),
+        Heard::NotSure => Reply::NotUnderstood { noisy: policy.too_noisy(source) },
+    }
+}
+
+/// The person's answer to "Did you say `asked`?" when they meant `meant`: "yes", "no, the X"
+/// correcting the object of a fetch, a lesson or a name, or "no".
+fn answer_to(asked: &Intent, meant: &Intent) -> String {
+    if asked == meant {
+        return "yes".into();
+    }
+    match (asked, meant) {
+        (Intent::Bring { .. }, Intent::Bring { label }) | (Intent::ThisIs { .. }, Intent::ThisIs { label }) | (Intent::Name { .. }, Intent::Name { label }) => {
+            format!("no, the {label}")
+        }
+        _ => "no".into(),
+    }
+}
+
+/// What the robot does after asking "Did you say `asked`?" and hearing an answer.
+#[derive(Debug, Clone, PartialEq)]
+enum AfterAnswer {
+    /// Acts on this: yes on `asked`, "no, the X" on X, a sure command heard instead of the
+    /// answer replaces the question.
+    Acts(Intent),
+    /// "Sorry, I misheard. Please say it again." (a no; a new unsure command asked about is
+    /// taken as one too).
+    SayAgain,
+    /// The answer not understood (or unsure): "I didn't understand", the question stays.
+    AnswerAgain,
+}
+
+/// The dialogue's `heard_answer` for the answer's reply.
+fn after_answer(asked: &Intent, answer: &Reply) -> AfterAnswer {
+    let a = match answer {
+        Reply::Acts(a) => a,
+        Reply::Asks(Intent::Name { .. } | Intent::Instead { .. }) | Reply::NotUnderstood { .. } => return AfterAnswer::AnswerAgain,
+        Reply::Asks(_) => return AfterAnswer::SayAgain,
+    };
+    match a {
+        Intent::Yes => AfterAnswer::Acts(asked.clone()),
+        Intent::Instead { label } | Intent::Name { label } => match asked {
+            Intent::Bring { .. } => AfterAnswer::Acts(Intent::Bring { label: label.clone() }),
+            Intent::ThisIs { .. } => AfterAnswer::Acts(Intent::ThisIs { label: label.clone() }),
+            Intent::Name { .. } => AfterAnswer::Acts(Intent::Name { label: label.clone() }),
+            _ => AfterAnswer::SayAgain,
+        },
+        Intent::No | Intent::Wrong => AfterAnswer::SayAgain,
+        Intent::DontKnow | Intent::NotUnderstood { .. } => AfterAnswer::AnswerAgain,
+        command => AfterAnswer::Acts(command.clone()),
+    }
+}
+
+/// How one sentence's exchange ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+enum Ending {
+    /// The meant intent acted on (at once, after a yes or after "no, the X").
+    Right,
+    /// A wrong intent acted on without a question.
+    WrongAtOnce,
+    /// A wrong intent acted on after a question: a "no" heard as yes, a correction misheard.
+    WrongAfterAnswer,
+    /// Not understood or denied on every try: nothing done.
+    GaveUp,
+}
+
+/// One sentence said to the robot until it acts or the person's tries run out.
+#[derive(Debug, Clone, PartialEq)]
+struct Exchange {
+    /// Times the person said the sentence.
+    tries: u32,
+    /// "Did you say ...?" questions, and the person's answers to them.
+    questions: u32,
+    answers: u32,
+    /// Replies "it is too noisy here".
+    told_noisy: u32,
+    ending: Ending,
+    acted: Option<Intent>,
+}
+
+/// The exchange about `text` (meaning `meant`, said at `snr` dB, first heard as `first`): the
+/// robot replies ([`reply`]); the person answers its questions ([`answer_to`]; again while the
+/// answer is not understood) and says the sentence again when the robot did not understand it or
+/// asked about the wrong thing, each up to `tries` times, `speak_up_db` louder after each "too
+/// noisy". `hear(text, snr, again)` is what the robot recognises of the person saying `text`
+/// (`again`: the person has said it before in this exchange).
+#[allow(clippy::too_many_arguments)]
+fn exchange(
+    policy: &ConfirmPolicy,
+    text: &str,
+    meant: &Intent,
+    snr: f64,
+    first: (Intent, UtteranceSource),
+    tries: u32,
+    speak_up_db: f64,
+    mut hear: impl FnMut(&str, f64, bool) -> Result<(Intent, UtteranceSource)>,
+) -> Result<Exchange> {
+    let asked = answers_a_question(meant);
+    let tries = tries.max(1);
+    let mut ex = Exchange { tries: 0, answers: 0, questions: 0, told_noisy: 0, ending: Ending::GaveUp, acted: None };
+    let mut snr = snr;
+    let mut heard = Some(first);
+    let louder = |ex: &mut Exchange, reply: &Reply, snr: &mut f64| {
+        if let Reply::NotUnderstood { noisy: true } = reply {
+            ex.told_noisy += 1;
+            *snr += speak_up_db;
+        }
+    };
+    while ex.tries < tries {
+        let (got, source) = match heard.take() {
+            Some(h) => h,
+            None => hear(text, snr, true)?,
+        };
+        ex.tries += 1;
+        let r = reply(policy, &got, &source, asked);
+        louder(&mut ex, &r, &mut snr);
+        let acted = match r {
+            Reply::Acts(i) => Some((i, Ending::WrongAtOnce)),
+            Reply::NotUnderstood { .. } => None,
+            Reply::Asks(question) => {
+                ex.questions += 1;
+                let answer = answer_to(&question, meant);
+                let mut then = AfterAnswer::AnswerAgain;
+                for k in 0..tries {
+                    let (a, a_source) = hear(&answer, snr, k > 0)?;
+                    ex.answers += 1;
+                    let r = reply(policy, &a, &a_source, true);
+                    louder(&mut ex, &r, &mut snr);
+                    then = after_answer(&question, &r);
+                    if then != AfterAnswer::AnswerAgain {
+                        break;
+                    }
+                }
+                match then {
+                    AfterAnswer::Acts(i) => Some((i, Ending::WrongAfterAnswer)),
+                    // No answer understood: the question times out, nothing done.
+                    AfterAnswer::SayAgain | AfterAnswer::AnswerAgain => None,
+                }
+            }
+        };
+        if let Some((i, wrong)) = acted {
+            ex.ending = if i == *meant { Ending::Right } else { wrong };
+            ex.acted = Some(i);
+            break;
+        }
+    }
+    Ok(ex)
+}
+
+/// Exchanges of one condition or of all.
+#[derive(Debug, Clone, Default, Serialize)]
+struct ExchangeCounts {
+    n: usize,
+    right: usize,
+    /// Right on the first saying (at once or after a question).
+    right_first_try: usize,
+    wrong_at_once: usize,
+    wrong_after_answer: usize,
+    gave_up: usize,
+    /// The person's sayings and answers, all exchanges.
+    person_turns: usize,
+    questions: usize,
+    told_noisy: usize,
+}
+
+impl ExchangeCounts {
+    fn add(&mut self, e: &Exchange) {
+        self.n += 1;
+        match e.ending {
+            Ending::Right => self.right += 1,
+            Ending::WrongAtOnce => self.wrong_at_once += 1,
+            Ending::WrongAfterAnswer => self.wrong_after_answer += 1,
+            Ending::GaveUp => self.gave_up += 1,
+        }
+        self.right_first_try += usize::from(e.ending == Ending::Right && e.tries == 1);
+        self.person_turns += (e.tries + e.answers) as usize;
+        self.questions += e.questions as usize;
+        self.told_noisy += e.told_noisy as usize;
+    }
+
+    fn right_share(&self) -> f64 {
+        self.right as f64 / self.n.max(1) as f64
     }
 }
 
@@ -279,6 +512,12 @@ struct Summary {
     acted_precision: f64,
     confident_wrong_rate: f64,
     by_condition: BTreeMap<String, Counts>,
+    /// Each sentence's whole exchange: answers to the robot's questions and up to `tries`
+    /// sayings (`speak_up_db` louder after "too noisy"), all recognised.
+    tries: u32,
+    speak_up_db: f64,
+    exchanges: ExchangeCounts,
+    exchanges_by_noise: BTreeMap<String, ExchangeCounts>,
     /// Per added-noise level: the speech actor's SNR estimate and how many of the recognitions
     /// not understood the robot would answer with "it is too noisy here".
     noise: BTreeMap<String, NoiseTally>,
@@ -297,6 +536,17 @@ fn name(i: &Intent) -> String {
         Intent::NotUnderstood { .. } => "not understood".into(),
         other => format!("{other:?}").to_lowercase(),
     }
+}
+
+/// `text` in the voice of `cfg`, synthesised once per voice and rate (`cache`).
+fn synthesize(cfg: &hri_tts::VoiceConfig, voice: &str, text: &str, cache: &mut HashMap<String, Pcm>) -> Result<Pcm> {
+    if let Some(p) = cache.get(text) {
+        return Ok(p.clone());
+    }
+    let s = hri_tts::synthesize(cfg, text).with_context(|| format!("{voice} saying {text:?} (is the voice installed?)"))?;
+    let pcm = Pcm { sample_rate: s.audio.sample_rate, samples: s.audio.samples };
+    cache.insert(text.to_owned(), pcm.clone());
+    Ok(pcm)
 }
 
 fn voice_config(voice: &str, rate: f32) -> Result<hri_tts::VoiceConfig> {
@@ -352,6 +602,8 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
     let policy = ConfirmPolicy {
         min_confidence: args.min_confidence,
         min_margin: (args.min_margin > -1e4).then_some(args.min_margin),
+        yes_min_confidence: args.yes_min_confidence,
+        yes_min_margin: (args.yes_min_margin > -1e4).then_some(args.yes_min_margin),
         ..ConfirmPolicy::default()
     };
     // The grammar of the demo's voice mode: the shipped model's classes and the novel names.
@@ -371,14 +623,18 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
     let mut rows = Vec::with_capacity(total);
+    let mut exchanges: Vec<(usize, Exchange)> = Vec::with_capacity(total);
     let mut rng = ChaCha8Rng::seed_from_u64(args.seed ^ 0x0015_E5EE);
+    // The answers and repeats get noise of their own, so the first sayings are those of `--tries 1`.
+    let mut rng_more = ChaCha8Rng::seed_from_u64(args.seed ^ 0x7E9E_A7ED);
     for voice in &args.voices {
         for &rate in &args.rates {
             let cfg = voice_config(voice, rate)?;
             bar.set_message(format!("{voice} at {rate}"));
+            let cfg_again = voice_config(voice, rate * args.repeat_rate)?;
+            let (mut spoken, mut spoken_again): (HashMap<String, Pcm>, HashMap<String, Pcm>) = Default::default();
             for (i, (text, expected)) in said.iter().enumerate() {
-                let s = hri_tts::synthesize(&cfg, text).with_context(|| format!("{voice} saying {text:?} (is the voice installed?)"))?;
-                let clean = Pcm { sample_rate: s.audio.sample_rate, samples: s.audio.samples };
+                let clean = synthesize(&cfg, voice, text, &mut spoken)?;
                 for &snr in &args.snr_db {
                     let pcm = with_noise(&clean, snr, &mut rng);
                     let r = rec.recognize(&pcm).with_context(|| format!("recognising {text:?}"))?;
@@ -396,8 +652,22 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
                     } else {
                         "wrong"
                     };
-                    let outcome = outcome(&policy, &got, verdict, confidence, margin);
-                    rows.push(Row { sentence: i, voice: voice.clone(), rate, snr_db: snr, text: text.clone(), expected: name(expected), heard, intent: name(&got), confidence, margin, snr_est, frames, word_frames, verdict, outcome, got });
+                    let asked = answers_a_question(expected);
+                    let outcome = outcome(&policy, &got, verdict, confidence, margin, asked);
+                    let first = (got.clone(), UtteranceSource::Speech { confidence, margin, snr_db: snr_est });
+                    let ex = exchange(&policy, text, expected, snr, first, args.tries, args.speak_up_db, |t, snr, again| {
+                        let clean = if again { synthesize(&cfg_again, voice, t, &mut spoken_again)? } else { synthesize(&cfg, voice, t, &mut spoken)? };
+                        let pcm = with_noise(&clean, snr, &mut rng_more);
+                        let r = rec.recognize(&pcm).with_context(|| format!("recognising {t:?}"))?;
+                        let (confidence, margin) = match &r {
+                            Recognition::Heard { confidence, margin, .. } => (*confidence, *margin),
+                            Recognition::Rejected { confidence, .. } => (*confidence, None),
+                            Recognition::NoMatch => (0.0, None),
+                        };
+                        Ok((r.intent(), UtteranceSource::Speech { confidence, margin, snr_db: snr_db(&pcm.samples, pcm.sample_rate) }))
+                    })?;
+                    exchanges.push((rows.len(), ex));
+                    rows.push(Row { sentence: i, voice: voice.clone(), rate, snr_db: snr, text: text.clone(), expected: name(expected), heard, intent: name(&got), confidence, margin, snr_est, frames, word_frames, verdict, outcome, got, asked });
                     bar.inc(1);
                 }
             }
@@ -441,7 +711,7 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
             let p = ConfirmPolicy { min_confidence, min_margin, ..policy };
             let mut counts = Counts::default();
             for r in &rows {
-                counts.add(outcome(&p, &r.got, r.verdict, r.confidence, r.margin));
+                counts.add(outcome(&p, &r.got, r.verdict, r.confidence, r.margin, r.asked));
             }
             sweep.push(Sweep { min_confidence, min_margin, counts });
         }
@@ -461,6 +731,31 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
         e.sort_by(f32::total_cmp);
         noise.entry(level).or_default().median_snr_est = e.get(e.len() / 2).copied();
     }
+    let mut ex_csv = String::from("sentence,voice,rate,snr_db,text,expected,tries,questions,answers,told_noisy,ending,acted\n");
+    let mut all_ex = ExchangeCounts::default();
+    let mut exchanges_by_noise: BTreeMap<String, ExchangeCounts> = BTreeMap::new();
+    for (row, e) in &exchanges {
+        let r = &rows[*row];
+        all_ex.add(e);
+        exchanges_by_noise.entry(format!("{} dB", r.snr_db)).or_default().add(e);
+        let ending = serde_json::to_value(e.ending)?.as_str().unwrap_or_default().to_owned();
+        ex_csv.push_str(&format!(
+            "{},{},{},{},{},{},{},{},{},{},{},{}\n",
+            r.sentence,
+            csv_field(&r.voice),
+            r.rate,
+            r.snr_db,
+            csv_field(&r.text),
+            csv_field(&r.expected),
+            e.tries,
+            e.questions,
+            e.answers,
+            e.told_noisy,
+            ending,
+            csv_field(&e.acted.as_ref().map(name).unwrap_or_default())
+        ));
+    }
+    write_atomic(&args.out.join("exchanges.csv"), ex_csv.as_bytes())?;
     let n = rows.len().max(1) as f64;
     let summary = Summary {
         seed: args.seed,
@@ -474,6 +769,10 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
         recogniser,
         all,
         by_condition,
+        tries: args.tries,
+        speak_up_db: args.speak_up_db,
+        exchanges: all_ex,
+        exchanges_by_noise,
         noise,
         sweep,
         wall_s: started.elapsed().as_secs_f64(),
@@ -515,6 +814,39 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
     for (c, k) in &summary.by_condition {
         md.push_str(&format!("| {c} | {} | {} | {} | {} | {} | {} |\n", k.n, k.correct, k.wrong, k.confirmed, k.caught, k.not_understood));
     }
+    let x = &summary.exchanges;
+    md.push_str(&format!(
+        "\nWhole exchanges (the person answers each question, \"yes\", \"no\" or \"no, the X\", and says the sentence again when not understood or denied, \
+         at most {} times, {} dB louder after \"too noisy\"; every saying and answer recognised): {} of {} right ({:.1}%; {} on the first saying), \
+         {} wrong acted on at once, {} wrong acted on after an answer, {} given up with nothing done; {:.2} turns of the person and {:.2} questions per sentence.\n\n\
+         | added noise | n | right | right first saying | wrong at once | wrong after an answer | given up | person's turns | questions | told too noisy |\n|---|---|---|---|---|---|---|---|---|---|\n",
+        summary.tries,
+        summary.speak_up_db,
+        x.right,
+        x.n,
+        100.0 * x.right_share(),
+        x.right_first_try,
+        x.wrong_at_once,
+        x.wrong_after_answer,
+        x.gave_up,
+        x.person_turns as f64 / x.n.max(1) as f64,
+        x.questions as f64 / x.n.max(1) as f64
+    ));
+    for (level, k) in &summary.exchanges_by_noise {
+        md.push_str(&format!(
+            "| {level} | {} | {} ({:.1}%) | {} | {} | {} | {} | {} | {} | {} |\n",
+            k.n,
+            k.right,
+            100.0 * k.right_share(),
+            k.right_first_try,
+            k.wrong_at_once,
+            k.wrong_after_answer,
+            k.gave_up,
+            k.person_turns,
+            k.questions,
+            k.told_noisy
+        ));
+    }
     md.push_str(&format!("\nNot understood and answered \"it is too noisy here\" (estimated SNR under {}):\n\n| added noise | median estimated SNR | not understood | told too noisy |\n|---|---|---|---|\n", policy.noisy_below_db.map_or("off".to_owned(), |d| format!("{d} dB"))));
     for (level, t) in &summary.noise {
         md.push_str(&format!("| {level} | {} | {} | {} |\n", t.median_snr_est.map_or("-".to_owned(), |s| format!("{s:.1} dB")), t.not_understood, t.told_too_noisy));
@@ -538,7 +870,7 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
     write_atomic(&args.out.join("summary.md"), md.as_bytes())?;
     let mut out = std::io::stdout().lock();
     writeln!(out, "{md}")?;
-    writeln!(out, "CSV {}, summary {}", args.out.join("utterances.csv").display(), args.out.join("summary.json").display())?;
+    writeln!(out, "CSV {} and {}, summary {}", args.out.join("utterances.csv").display(), args.out.join("exchanges.csv").display(), args.out.join("summary.json").display())?;
     Ok(())
 }
 
@@ -561,21 +893,101 @@ mod tests {
     fn the_policy_sorts_recognitions_into_what_the_robot_does() {
         let p = ConfirmPolicy { min_confidence: 0.7, min_margin: Some(1.0), ..ConfirmPolicy::default() };
         let bring = Intent::Bring { label: "cup".into() };
-        assert_eq!(outcome(&p, &bring, "correct", 0.9, Some(3.0)), "correct");
-        assert_eq!(outcome(&p, &bring, "wrong", 0.9, Some(3.0)), "wrong");
-        assert_eq!(outcome(&p, &bring, "correct", 0.9, Some(0.5)), "confirmed");
-        assert_eq!(outcome(&p, &bring, "wrong", 0.5, None), "caught");
-        assert_eq!(outcome(&p, &Intent::Help, "wrong", 0.5, Some(3.0)), "caught", "an unsure help is asked about");
-        assert_eq!(outcome(&p, &Intent::DontKnow, "wrong", 0.5, Some(3.0)), "not understood", "an unsure answer is not");
-        assert_eq!(outcome(&p, &Intent::Yes, "correct", 0.75, Some(4.5)), "correct", "answers have a looser confidence");
-        assert_eq!(outcome(&p, &Intent::Stop, "wrong", 0.1, Some(0.0)), "wrong", "stop always acts");
+        assert_eq!(outcome(&p, &bring, "correct", 0.9, Some(3.0), false), "correct");
+        assert_eq!(outcome(&p, &bring, "wrong", 0.9, Some(3.0), false), "wrong");
+        assert_eq!(outcome(&p, &bring, "correct", 0.9, Some(0.5), false), "confirmed");
+        assert_eq!(outcome(&p, &bring, "wrong", 0.5, None, false), "caught");
+        assert_eq!(outcome(&p, &Intent::Help, "wrong", 0.5, Some(3.0), false), "caught", "an unsure help is asked about");
+        assert_eq!(outcome(&p, &Intent::DontKnow, "wrong", 0.5, Some(3.0), true), "not understood", "an unsure answer is not");
+        assert_eq!(outcome(&p, &Intent::Yes, "correct", 0.75, Some(4.5), true), "correct", "answers have a looser confidence");
+        let d = ConfirmPolicy::default();
+        assert_eq!(outcome(&d, &Intent::No, "wrong", 0.8, Some(4.5), true), "wrong", "a no answering a question is taken at 0.8");
+        assert_eq!(outcome(&d, &Intent::No, "wrong", 0.8, Some(4.5), false), "not understood", "but not when nothing was asked");
+        assert_eq!(outcome(&p, &Intent::Stop, "wrong", 0.1, Some(0.0), false), "wrong", "stop always acts");
         let nu = Intent::NotUnderstood { text: String::new() };
-        assert_eq!(outcome(&p, &nu, "not understood", 0.0, None), "not understood");
+        assert_eq!(outcome(&p, &nu, "not understood", 0.0, None, false), "not understood");
         let mut k = Counts::default();
         for o in ["correct", "confirmed", "caught", "wrong", "not understood"] {
             k.add(o);
         }
         assert_eq!((k.n, k.accuracy_after_confirmation(), k.acted_precision()), (5, 0.4, 2.0 / 3.0));
+    }
+
+    fn heard(confidence: f32) -> UtteranceSource {
+        UtteranceSource::Speech { confidence, margin: Some(6.0), snr_db: Some(9.0) }
+    }
+
+    /// An exchange where the robot hears the person's sayings as `script` says, in order.
+    fn run_exchange(meant: &Intent, script: &[(&str, Intent, f32)], tries: u32) -> (Exchange, Vec<(String, f64, bool)>) {
+        let p = ConfirmPolicy { min_confidence: 0.9, min_margin: None, answer_min_confidence: 0.7, answer_min_margin: None, yes_min_confidence: 0.7, yes_min_margin: None, noisy_below_db: Some(14.0) };
+        let mut said = Vec::new();
+        let mut next = script.iter().skip(1);
+        let first = (script[0].1.clone(), heard(script[0].2));
+        let ex = exchange(&p, "bring me the cup", meant, 5.0, first, tries, 6.0, |t, snr, again| {
+            said.push((t.to_owned(), snr, again));
+            let (expect, got, c) = next.next().expect("the script is long enough");
+            assert_eq!(t, *expect, "the person says what the script expects");
+            Ok((got.clone(), heard(*c)))
+        })
+        .expect("exchange");
+        assert!(next.next().is_none(), "the whole script was heard");
+        (ex, said)
+    }
+
+    #[test]
+    fn an_exchange_answers_questions_and_says_it_again_until_the_robot_acts() {
+        let cup = Intent::Bring { label: "cup".into() };
+        let knife = Intent::Bring { label: "knife".into() };
+        let nu = Intent::NotUnderstood { text: String::new() };
+        // Heard right and sure: acted on the first saying.
+        let (ex, _) = run_exchange(&cup, &[("", cup.clone(), 0.95)], 3);
+        assert_eq!((ex.ending, ex.tries, ex.questions), (Ending::Right, 1, 0));
+        // Not understood over noise: said again 6 dB louder, then heard unsure, asked, "yes".
+        let (ex, said) = run_exchange(&cup, &[("", nu.clone(), 0.0), ("bring me the cup", cup.clone(), 0.5), ("yes", Intent::Yes, 0.8)], 3);
+        assert_eq!((ex.ending, ex.tries, ex.questions, ex.told_noisy), (Ending::Right, 2, 1, 1));
+        assert_eq!(said[0], ("bring me the cup".to_owned(), 11.0, true), "said again, louder after too noisy");
+        assert_eq!(said[1], ("yes".to_owned(), 11.0, false), "a first answer");
+        // An answer not understood is said again: the question stays open.
+        let (ex, said) = run_exchange(&cup, &[("", cup.clone(), 0.5), ("yes", nu.clone(), 0.0), ("yes", Intent::Yes, 0.8)], 3);
+        assert_eq!((ex.ending, ex.tries, ex.questions, ex.answers), (Ending::Right, 1, 1, 2));
+        assert!(said[1].2, "the second yes is said again");
+        // Asked about the knife: "no, the cup" corrects it.
+        let (ex, _) = run_exchange(&cup, &[("", knife.clone(), 0.5), ("no, the cup", Intent::Instead { label: "cup".into() }, 0.95)], 3);
+        assert_eq!((ex.ending, ex.acted), (Ending::Right, Some(cup.clone())));
+        // The correction heard as "yes": the knife is fetched after an answer.
+        let (ex, _) = run_exchange(&cup, &[("", knife.clone(), 0.5), ("no, the cup", Intent::Yes, 0.8)], 3);
+        assert_eq!((ex.ending, ex.acted), (Ending::WrongAfterAnswer, Some(knife.clone())));
+        // Heard wrong and sure: acted on at once, no second saying.
+        let (ex, _) = run_exchange(&cup, &[("", knife.clone(), 0.95)], 3);
+        assert_eq!((ex.ending, ex.tries), (Ending::WrongAtOnce, 1));
+        // A "yes" to the right question misheard as "no", then never understood: given up.
+        let (ex, _) = run_exchange(&cup, &[("", cup.clone(), 0.5), ("yes", Intent::No, 0.8), ("bring me the cup", nu.clone(), 0.0), ("bring me the cup", nu.clone(), 0.0)], 3);
+        assert_eq!((ex.ending, ex.tries, ex.questions, ex.acted), (Ending::GaveUp, 3, 1, None));
+        // Never an answer understood: the question times out after `tries` answers.
+        let (ex, _) = run_exchange(&cup, &[("", cup.clone(), 0.5), ("yes", nu.clone(), 0.0), ("yes", nu.clone(), 0.0), ("bring me the cup", nu.clone(), 0.0)], 2);
+        assert_eq!((ex.ending, ex.tries, ex.answers), (Ending::GaveUp, 2, 2));
+        // A "help" heard as an unsure "no" when nothing was asked is not understood.
+        let (ex, _) = run_exchange(&Intent::Help, &[("", Intent::No, 0.8), ("bring me the cup", Intent::Help, 0.95)], 2);
+        assert_eq!((ex.ending, ex.tries), (Ending::Right, 2));
+        // The same "no" answering a question is taken.
+        let (ex, _) = run_exchange(&Intent::Yes, &[("", Intent::No, 0.8)], 2);
+        assert_eq!(ex.ending, Ending::WrongAtOnce);
+    }
+
+    #[test]
+    fn the_person_corrects_the_object_and_otherwise_says_no() {
+        let cup = Intent::Bring { label: "cup".into() };
+        assert_eq!(answer_to(&cup, &cup), "yes");
+        assert_eq!(answer_to(&Intent::Bring { label: "knife".into() }, &cup), "no, the cup");
+        assert_eq!(answer_to(&Intent::Name { label: "knife".into() }, &Intent::Name { label: "bowl".into() }), "no, the bowl");
+        assert_eq!(answer_to(&Intent::Help, &cup), "no");
+        assert_eq!(after_answer(&cup, &Reply::Acts(Intent::Yes)), AfterAnswer::Acts(cup.clone()));
+        assert_eq!(after_answer(&cup, &Reply::Acts(Intent::Name { label: "mouse".into() })), AfterAnswer::Acts(Intent::Bring { label: "mouse".into() }));
+        assert_eq!(after_answer(&Intent::Help, &Reply::Acts(Intent::Instead { label: "mouse".into() })), AfterAnswer::SayAgain, "help has no object");
+        assert_eq!(after_answer(&cup, &Reply::Acts(Intent::Stop)), AfterAnswer::Acts(Intent::Stop), "a command replaces the question");
+        assert_eq!(after_answer(&cup, &Reply::Acts(Intent::No)), AfterAnswer::SayAgain);
+        assert_eq!(after_answer(&cup, &Reply::Asks(Intent::Name { label: "mouse".into() })), AfterAnswer::AnswerAgain, "an unsure correction is not acted on");
+        assert_eq!(after_answer(&cup, &Reply::NotUnderstood { noisy: true }), AfterAnswer::AnswerAgain);
     }
 
     #[test]

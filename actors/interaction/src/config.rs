@@ -412,6 +412,11 @@ pub struct ConfirmPolicy {
     /// the robot ask again.
     pub answer_min_confidence: f32,
     pub answer_min_margin: Option<f32>,
+    /// The same for a yes answering a question, looser again: nothing else is heard as a yes
+    /// (none of 6000 recognitions of `hri bench speech` over five seeds) while a fifth of the
+    /// bare yeses fell under the other answers' thresholds and the question went unanswered.
+    pub yes_min_confidence: f32,
+    pub yes_min_margin: Option<f32>,
     /// Speech not understood whose SNR (`UtteranceSource::Speech::snr_db`) is below this is
     /// answered with `sentences.not_understood_noisy` (come closer, speak up); `None`: never.
     pub noisy_below_db: Option<f32>,
@@ -424,7 +429,18 @@ impl Default for ConfirmPolicy {
         // front end a margin of 1 let "help" heard as "no" through); README, "Benchmarks".
         // noisy_below_db 14: the speech actor's estimate reads `hri bench speech --seed 1`'s
         // 5 dB audio as 8.1-11.6 dB and its 15 dB audio as 17.2-20.5 dB (README, "Benchmarks").
-        Self { min_confidence: 0.95, min_margin: Some(4.0), answer_min_confidence: 0.7, answer_min_margin: Some(4.0), noisy_below_db: Some(14.0) }
+        // yes_min_*: on seed 1 no intent was heard as a yes at any threshold; 0.5 / 1.0 take 117
+        // of its 121 yeses heard right (88 at the other answers' 0.7 / 4.0), above the
+        // recogniser's own floor (0.3).
+        Self {
+            min_confidence: 0.95,
+            min_margin: Some(4.0),
+            answer_min_confidence: 0.7,
+            answer_min_margin: Some(4.0),
+            yes_min_confidence: 0.5,
+            yes_min_margin: Some(1.0),
+            noisy_below_db: Some(14.0),
+        }
     }
 }
 
@@ -440,11 +456,14 @@ pub enum Heard {
 }
 
 impl ConfirmPolicy {
-    /// Whether words from `source` are sure enough to act on; `answering`: a yes, no or wrong
-    /// while the robot waits for the answer to its question.
-    pub fn is_sure(&self, source: &UtteranceSource, answering: bool) -> bool {
-        let (min_confidence, min_margin) =
-            if answering { (self.answer_min_confidence, self.answer_min_margin) } else { (self.min_confidence, self.min_margin) };
+    /// Whether `intent` heard from `source` is sure enough to act on; `asked`: the robot waits
+    /// for the answer to its question, where a yes, no, wrong or "I don't know" is an answer.
+    pub fn is_sure(&self, source: &UtteranceSource, intent: &Intent, asked: bool) -> bool {
+        let (min_confidence, min_margin) = match intent {
+            Intent::Yes if asked => (self.yes_min_confidence, self.yes_min_margin),
+            Intent::No | Intent::Wrong | Intent::DontKnow if asked => (self.answer_min_confidence, self.answer_min_margin),
+            _ => (self.min_confidence, self.min_margin),
+        };
         match *source {
             UtteranceSource::Speech { confidence, margin, .. } => {
                 confidence >= min_confidence && min_margin.zip(margin).is_none_or(|(min, m)| m >= min)
@@ -465,8 +484,7 @@ impl ConfirmPolicy {
     /// always is); "stop" always acts; any other unsure intent (an answer) is not understood.
     /// `asked`: the robot has asked a question, so a yes, no or wrong is judged as an answer.
     pub fn judge(&self, source: &UtteranceSource, intent: &Intent, asked: bool) -> Heard {
-        let answering = asked && matches!(intent, Intent::Yes | Intent::No | Intent::Wrong | Intent::DontKnow);
-        if self.is_sure(source, answering) || matches!(intent, Intent::Stop | Intent::NotUnderstood { .. }) {
+        if self.is_sure(source, intent, asked) || matches!(intent, Intent::Stop | Intent::NotUnderstood { .. }) {
             Heard::Sure
         } else if confirmable(intent) {
             Heard::Confirm
@@ -652,9 +670,11 @@ impl InteractionConfig {
         range("confirm_angle_deg", self.confirm_angle_deg, 0.0, 180.0)?;
         range("confirm.min_confidence", f64::from(self.confirm.min_confidence), 0.0, 1.0)?;
         range("confirm.answer_min_confidence", f64::from(self.confirm.answer_min_confidence), 0.0, 1.0)?;
+        range("confirm.yes_min_confidence", f64::from(self.confirm.yes_min_confidence), 0.0, 1.0)?;
         for (f, m) in [
             ("confirm.min_margin", self.confirm.min_margin),
             ("confirm.answer_min_margin", self.confirm.answer_min_margin),
+            ("confirm.yes_min_margin", self.confirm.yes_min_margin),
             ("confirm.noisy_below_db", self.confirm.noisy_below_db),
         ] {
             if let Some(m) = m {

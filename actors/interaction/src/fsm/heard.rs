@@ -27,6 +27,12 @@ impl Dialogue {
                 }
             };
         }
+        // An unsure name answering "Did you say ...?" is not a correction to act on (an unsure
+        // "no, the X" is not understood either): the question stays open.
+        if matches!(self.state, State::ConfirmingHeard { .. }) && verdict != Heard::Sure && matches!(intent, Intent::Name { .. } | Intent::Instead { .. }) {
+            self.counters.unsure_dropped += 1;
+            return self.on_intent(Intent::NotUnderstood { text: String::new() });
+        }
         // A bare "no" or "that's wrong" right after a lesson takes it back. Over loud noise, where
         // "help" and "yes" are heard as "no" (`hri bench speech`), that is asked about first.
         if verdict == Heard::Sure && matches!(intent, Intent::No | Intent::Wrong) && self.state.idle_like() && self.heard_noisy {

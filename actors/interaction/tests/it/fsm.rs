@@ -1361,6 +1361,19 @@ fn no_or_no_the_x_answers_a_confirmation() {
     let mut r = Rig::fig1();
     r.send(unsure(Intent::Bring { label: "cup".into() }));
     assert_eq!(says(&r.send(bring("mouse"))), ["I will bring you the mouse."]);
+    // An unsure correction ("the mouse" or "no, the mouse" heard unsure) is not acted on: not
+    // understood, the question stays (an unsure bare name used to fetch it at once).
+    for correction in [Intent::Name { label: "mouse".into() }, Intent::Instead { label: "mouse".into() }] {
+        let mut r = Rig::fig1();
+        r.send(unsure(Intent::Bring { label: "cup".into() }));
+        r.finish_asking();
+        let out = r.send(unsure(correction));
+        assert_eq!(says(&out), ["I didn't understand. Please say it again."]);
+        assert!(arms(&out).is_empty(), "nothing moves on an unsure correction");
+        assert_eq!(r.name(), "ConfirmingHeard");
+        let out = r.send(sure(Intent::Name { label: "mouse".into() }));
+        assert_eq!(says(&out), ["I will bring you the mouse."], "a sure one corrects");
+    }
     // "no, the X" outside a question is a "no".
     let mut r = Rig::fig1();
     assert_eq!(says(&r.send(intent(Intent::Instead { label: "mouse".into() }))), ["Sorry. Point at the object and tell me what it is."]);
@@ -1386,6 +1399,14 @@ fn unsure_words_that_cannot_be_confirmed_are_not_understood_but_stop_always_stop
     r.send(unsure(Intent::Bring { label: "mouse".into() }));
     r.finish_asking();
     assert_eq!(says(&r.send(sure(Intent::Yes))), ["I will bring you the mouse."]);
+    // A yes needs less again (`yes_min_confidence` 0.5): a bare yes at 0.6 is taken, a no at
+    // 0.6 is not.
+    let weak = |i: Intent| Event::Heard { intent: i, source: UtteranceSource::Speech { confidence: 0.6, margin: Some(2.0), snr_db: None } };
+    let mut r = Rig::fig1();
+    r.send(unsure(Intent::Bring { label: "mouse".into() }));
+    r.finish_asking();
+    assert_eq!(says(&r.send(weak(Intent::No))), ["I didn't understand. Please say it again."]);
+    assert_eq!(says(&r.send(weak(Intent::Yes))), ["I will bring you the mouse."]);
 
     let mut r = Rig::fig1();
     let out = r.send(unsure(Intent::Stop));
