@@ -249,8 +249,13 @@ enum Reply {
 }
 
 fn reply(policy: &ConfirmPolicy, got: &Intent, source: &UtteranceSource, asked: bool) -> Reply {
-    if matches!(got, Intent::NotUnderstood { .. }) {
+    // With nothing asked, a bare name or "I don't know" is not understood, and a yes is "I did
+    // not ask a question": nothing done, the person says it again.
+    if matches!(got, Intent::NotUnderstood { .. }) || (!asked && matches!(got, Intent::Name { .. } | Intent::DontKnow)) {
         return Reply::NotUnderstood { noisy: policy.too_noisy(source) };
+    }
+    if !asked && *got == Intent::Yes {
+        return Reply::NotUnderstood { noisy: false };
     }
     match policy.judge(source, got, asked) {
         Heard::Sure => Reply::Acts(got.clone()),
@@ -972,6 +977,9 @@ mod tests {
         // The same "no" answering a question is taken.
         let (ex, _) = run_exchange(&Intent::Yes, &[("", Intent::No, 0.8)], 2);
         assert_eq!(ex.ending, Ending::WrongAtOnce);
+        // A bare name or a yes heard for a command does nothing: the person says it again.
+        let (ex, _) = run_exchange(&cup, &[("", Intent::Name { label: "cup".into() }, 0.99), ("bring me the cup", Intent::Yes, 0.99), ("bring me the cup", cup.clone(), 0.99)], 3);
+        assert_eq!((ex.ending, ex.tries, ex.told_noisy), (Ending::Right, 3, 1));
     }
 
     #[test]
