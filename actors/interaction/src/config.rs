@@ -413,8 +413,9 @@ pub struct ConfirmPolicy {
     pub answer_min_confidence: f32,
     pub answer_min_margin: Option<f32>,
     /// The same for a yes answering a question, looser again: nothing else is heard as a yes
-    /// (none of 6000 recognitions of `hri bench speech` over five seeds) while a fifth of the
-    /// bare yeses fell under the other answers' thresholds and the question went unanswered.
+    /// (none of 6000 recognitions of `hri bench speech` over five seeds) while over a quarter of
+    /// the yeses heard right fell under the other answers' thresholds, leaving the question
+    /// unanswered.
     pub yes_min_confidence: f32,
     pub yes_min_margin: Option<f32>,
     /// Speech not understood whose SNR (`UtteranceSource::Speech::snr_db`) is below this is
