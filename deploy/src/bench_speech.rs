@@ -13,6 +13,7 @@ use std::time::Instant;
 use anyhow::{bail, Context, Result};
 use hri_interaction::config::{ConfirmPolicy, Heard};
 use hri_protocol::{Intent, UtteranceSource};
+use hri_speech::adapt::{AdaptConfig, AdaptReport};
 use hri_speech::audio::Pcm;
 use hri_speech::denoise::DenoiseMethod;
 use hri_speech::recognizer::{snr_db, Recognition, Recognizer, RecognizerConfig};
@@ -103,6 +104,16 @@ pub struct SpeechArgs {
     /// sentence with its answers and repeats), summary.json, summary.md.
     #[arg(long, default_value = "results/bench-speech")]
     pub out: PathBuf,
+    /// Also write each first saying as the microphone heard it (speech and noise) to
+    /// `<out>/audio/<row>.wav`, with `audio/transcripts.tsv` (row, voice, rate, SNR, text): to
+    /// listen to what was recognised, or for `hri speech adapt`.
+    #[arg(long)]
+    pub write_audio: bool,
+    /// Adapt the recogniser to each voice in each room first, as `hri adapt` does for a person
+    /// where the robot works: this many other sentences (their own seed and noise) said at each
+    /// rate, one MLLR transform per voice and noise level; 0: the shipped model as it is.
+    #[arg(long, default_value_t = 0)]
+    pub adapt: usize,
 }
 
 /// Templates of the command grammar; `{l}` is a label.
@@ -257,7 +268,13 @@ fn reply(policy: &ConfirmPolicy, got: &Intent, source: &UtteranceSource, asked: 
     if !asked && *got == Intent::Yes {
         return Reply::NotUnderstood { noisy: false };
     }
-    match policy.judge(source, got, asked) {
+    let verdict = policy.judge(source, got, asked);
+    // A "no" or "that's wrong" to the idle robot means the lesson just learned (the set's
+    // take-backs): heard unsure, or sure over loud noise, the dialogue asks before taking it back.
+    if !asked && matches!(got, Intent::No | Intent::Wrong) && (verdict == Heard::NotSure || (verdict == Heard::Sure && policy.too_noisy(source))) {
+        return Reply::Asks(got.clone());
+    }
+    match verdict {
         Heard::Sure => Reply::Acts(got.clone()),
         Heard::Confirm => Reply::Asks(got.clone()),
         Heard::NotSure => Reply::NotUnderstood { noisy: policy.too_noisy(source) },
@@ -527,6 +544,9 @@ struct Summary {
     /// not understood the robot would answer with "it is too noisy here".
     noise: BTreeMap<String, NoiseTally>,
     sweep: Vec<Sweep>,
+    /// With `--adapt`: each voice's and noise level's transform and what it was estimated on.
+    adapt_sentences: usize,
+    adapted: BTreeMap<String, AdaptReport>,
     wall_s: f64,
 }
 
@@ -599,6 +619,25 @@ fn recognizer_config(args: &SpeechArgs) -> Result<RecognizerConfig> {
     Ok(rcfg)
 }
 
+/// The sentences `--adapt` adapts to for `voice`, per noise level (a room): other sentences than
+/// the test's (their own seed), said at every rate, with their own noise.
+fn enrollment(args: &SpeechArgs, voice: &str, labels: &[String]) -> Result<Vec<Vec<(Pcm, String)>>> {
+    let seed = args.seed ^ 0x00AD_A917;
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut out = vec![Vec::new(); args.snr_db.len()];
+    for &rate in &args.rates {
+        let cfg = voice_config(voice, rate)?;
+        let mut cache = HashMap::new();
+        for (text, _) in sentences(args.adapt, labels, seed) {
+            let clean = synthesize(&cfg, voice, &text, &mut cache)?;
+            for (level, &snr) in out.iter_mut().zip(&args.snr_db) {
+                level.push((with_noise(&clean, snr, &mut rng), text.clone()));
+            }
+        }
+    }
+    Ok(out)
+}
+
 pub fn run(args: &SpeechArgs) -> Result<()> {
     if args.n == 0 || args.voices.is_empty() || args.rates.is_empty() || args.snr_db.is_empty() {
         bail!("--n, --voices, --rates and --snr-db need at least one value each");
@@ -627,12 +666,32 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
         indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} recognitions, {elapsed} (eta {eta}) {msg}")
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
+    let audio_dir = args.out.join("audio");
+    let mut transcripts = String::new();
+    if args.write_audio {
+        std::fs::create_dir_all(&audio_dir).with_context(|| format!("creating {}", audio_dir.display()))?;
+    }
     let mut rows = Vec::with_capacity(total);
     let mut exchanges: Vec<(usize, Exchange)> = Vec::with_capacity(total);
     let mut rng = ChaCha8Rng::seed_from_u64(args.seed ^ 0x0015_E5EE);
     // The answers and repeats get noise of their own, so the first sayings are those of `--tries 1`.
     let mut rng_more = ChaCha8Rng::seed_from_u64(args.seed ^ 0x7E9E_A7ED);
+    let mut adapted = BTreeMap::new();
     for voice in &args.voices {
+        // With --adapt, one recogniser per noise level, adapted to this voice in that room.
+        let mut adapted_recs = Vec::new();
+        if args.adapt > 0 {
+            for (enrolled, snr) in enrollment(args, voice, &labels)?.into_iter().zip(&args.snr_db) {
+                let key = format!("{voice} at {snr} dB");
+                bar.set_message(format!("adapting to {key}"));
+                let work = args.out.join("adapt").join(format!("{}-{snr}", voice.replace([':', '/'], "_")));
+                let report = rec.adapt(&enrolled, &work, &AdaptConfig::default()).with_context(|| format!("adapting to {key}"))?;
+                let mut cfg = rcfg.clone();
+                cfg.decoder.options.insert("-mllr".into(), report.transform.display().to_string());
+                adapted_recs.push(Recognizer::new(&cfg, &labels).with_context(|| format!("loading the transform {}", report.transform.display()))?);
+                adapted.insert(key, report);
+            }
+        }
         for &rate in &args.rates {
             let cfg = voice_config(voice, rate)?;
             bar.set_message(format!("{voice} at {rate}"));
@@ -640,14 +699,22 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
             let (mut spoken, mut spoken_again): (HashMap<String, Pcm>, HashMap<String, Pcm>) = Default::default();
             for (i, (text, expected)) in said.iter().enumerate() {
                 let clean = synthesize(&cfg, voice, text, &mut spoken)?;
-                for &snr in &args.snr_db {
+                for (level, &snr) in args.snr_db.iter().enumerate() {
+                    let rec = adapted_recs.get_mut(level).unwrap_or(&mut rec);
                     let pcm = with_noise(&clean, snr, &mut rng);
                     let r = rec.recognize(&pcm).with_context(|| format!("recognising {text:?}"))?;
+                    if args.write_audio {
+                        let wav = hri_tts::Audio { sample_rate: pcm.sample_rate, samples: pcm.samples.clone() }.to_wav();
+                        let path = audio_dir.join(format!("{:05}.wav", rows.len()));
+                        std::fs::write(&path, wav).with_context(|| format!("writing {}", path.display()))?;
+                        transcripts.push_str(&format!("{:05}\t{voice}\t{rate}\t{snr}\t{text}\n", rows.len()));
+                    }
                     let snr_est = snr_db(&pcm.samples, pcm.sample_rate);
-                    let (heard, confidence, margin, frames, word_frames) = match &r {
-                        Recognition::Heard { text, confidence, margin, frames, word_frames, .. } => (text.clone(), *confidence, *margin, *frames, *word_frames),
-                        Recognition::Rejected { text, confidence } => (text.clone(), *confidence, None, 0, 0),
-                        Recognition::NoMatch => (String::new(), 0.0, None, 0, 0),
+                    let (heard, confidence, margin) = r.scores();
+                    let heard = heard.to_owned();
+                    let (frames, word_frames) = match &r {
+                        Recognition::Heard { frames, word_frames, .. } => (*frames, *word_frames),
+                        _ => (0, 0),
                     };
                     let got = r.intent();
                     let verdict = if got == *expected {
@@ -664,11 +731,7 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
                         let clean = if again { synthesize(&cfg_again, voice, t, &mut spoken_again)? } else { synthesize(&cfg, voice, t, &mut spoken)? };
                         let pcm = with_noise(&clean, snr, &mut rng_more);
                         let r = rec.recognize(&pcm).with_context(|| format!("recognising {t:?}"))?;
-                        let (confidence, margin) = match &r {
-                            Recognition::Heard { confidence, margin, .. } => (*confidence, *margin),
-                            Recognition::Rejected { confidence, .. } => (*confidence, None),
-                            Recognition::NoMatch => (0.0, None),
-                        };
+                        let (_, confidence, margin) = r.scores();
                         Ok((r.intent(), UtteranceSource::Speech { confidence, margin, snr_db: snr_db(&pcm.samples, pcm.sample_rate) }))
                     })?;
                     exchanges.push((rows.len(), ex));
@@ -679,6 +742,9 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
         }
     }
     bar.finish_and_clear();
+    if args.write_audio {
+        write_atomic(&audio_dir.join("transcripts.tsv"), transcripts.as_bytes())?;
+    }
 
     let mut csv = String::from("sentence,voice,rate,snr_db,text,expected,heard,intent,confidence,margin,snr_est,frames,word_frames,verdict,outcome\n");
     for r in &rows {
@@ -780,6 +846,8 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
         exchanges_by_noise,
         noise,
         sweep,
+        adapt_sentences: args.adapt,
+        adapted,
         wall_s: started.elapsed().as_secs_f64(),
     };
     write_atomic(&args.out.join("summary.json"), serde_json::to_string_pretty(&summary)?.as_bytes())?;
@@ -871,6 +939,12 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
             100.0 * k.accuracy_after_confirmation(),
             100.0 * k.acted_precision()
         ));
+    }
+    if !summary.adapted.is_empty() {
+        md.push_str(&format!("\nAdapted to each voice first (`--adapt {}`: as many other sentences at each rate, one MLLR transform per voice and noise level):\n\n| voice and noise | utterances | aligned | audio s | transform |\n|---|---|---|---|---|\n", args.adapt));
+        for (voice, r) in &summary.adapted {
+            md.push_str(&format!("| {voice} | {} | {} | {:.0} | {} |\n", r.utterances, r.aligned, r.audio_s, r.transform.display()));
+        }
     }
     write_atomic(&args.out.join("summary.md"), md.as_bytes())?;
     let mut out = std::io::stdout().lock();
@@ -971,9 +1045,13 @@ mod tests {
         // Never an answer understood: the question times out after `tries` answers.
         let (ex, _) = run_exchange(&cup, &[("", cup.clone(), 0.5), ("yes", nu.clone(), 0.0), ("yes", nu.clone(), 0.0), ("bring me the cup", nu.clone(), 0.0)], 2);
         assert_eq!((ex.ending, ex.tries, ex.answers), (Ending::GaveUp, 2, 2));
-        // A "help" heard as an unsure "no" when nothing was asked is not understood.
-        let (ex, _) = run_exchange(&Intent::Help, &[("", Intent::No, 0.8), ("bring me the cup", Intent::Help, 0.95)], 2);
-        assert_eq!((ex.ending, ex.tries), (Ending::Right, 2));
+        // A "help" heard as an unsure "no" when nothing was asked: "Shall I take back what I
+        // just learned?", "no", and it is said again.
+        let (ex, _) = run_exchange(&Intent::Help, &[("", Intent::No, 0.8), ("no", Intent::No, 0.8), ("bring me the cup", Intent::Help, 0.95)], 2);
+        assert_eq!((ex.ending, ex.tries, ex.questions), (Ending::Right, 2, 1));
+        // A "that's wrong" heard unsure is asked about the same way, and "yes" takes it back.
+        let (ex, _) = run_exchange(&Intent::Wrong, &[("", Intent::Wrong, 0.8), ("yes", Intent::Yes, 0.8)], 2);
+        assert_eq!((ex.ending, ex.tries, ex.questions, ex.acted), (Ending::Right, 1, 1, Some(Intent::Wrong)));
         // The same "no" answering a question is taken.
         let (ex, _) = run_exchange(&Intent::Yes, &[("", Intent::No, 0.8)], 2);
         assert_eq!(ex.ending, Ending::WrongAtOnce);

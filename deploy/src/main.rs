@@ -63,6 +63,9 @@ enum Cmd {
     Arm(hri_wam::cli::ArmCommand),
     /// Recognise a WAV file with the grammar of the command set; one JSON line.
     Listen(hri_speech::cli::ListenArgs),
+    /// Adapt the speech recogniser's acoustic model to a person's voice and room from WAVs of
+    /// sentences they said (an MLLR transform for `recognizer.decoder.options."-mllr"`).
+    Adapt(hri_speech::cli::AdaptArgs),
     /// Speak a sentence (or write it to a WAV file) with Festival / espeak-ng.
     Say(hri_tts::cli::SayArgs),
     /// Make a CA and host certificates for Zenoh mutual TLS (see deploy/DEPLOY.md).
@@ -175,6 +178,14 @@ fn main() -> Result<()> {
                 eprintln!("labels: the {} classes of {}", args.labels.len(), sidecar.display());
             }
             return hri_speech::cli::run(hri_speech::cli::SpeechCommand::Listen(args)).context("hri listen");
+        }
+        Cmd::Adapt(mut args) => {
+            if args.labels.iter().all(|l| l.trim().is_empty()) {
+                let sidecar = home::find(Path::new(home::SHIPPED_SIDECAR), "the shipped checkpoint's sidecar").map_err(anyhow::Error::msg)?;
+                args.labels = home::sidecar_classes(&sidecar).map_err(anyhow::Error::msg).context("hri adapt: no --labels given")?;
+                args.labels.extend(hri_sim::catalog::novel_classes().iter().map(|c| c.name.to_owned()));
+            }
+            return hri_speech::cli::run(hri_speech::cli::SpeechCommand::Adapt(args)).context("hri adapt");
         }
         Cmd::Say(args) => return hri_tts::cli::run(hri_tts::cli::TtsCommand::Say(args)).context("hri say"),
         Cmd::Certs(args) => return certs::run(&args).context("hri certs"),

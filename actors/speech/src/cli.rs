@@ -1,14 +1,16 @@
 //! `hri listen --wav FILE [--labels a,b,...]`: decodes one WAV with the grammar and prints the
-//! recognised text and intent as one line of JSON.
+//! recognised text and intent as one line of JSON. `hri adapt --transcripts FILE`: an MLLR
+//! transform of the acoustic model for the voice and room of the WAVs listed.
 
 use std::path::PathBuf;
 use std::time::Instant;
 
 use clap::Args;
 
-use crate::audio::read_wav;
+use crate::adapt::AdaptConfig;
+use crate::audio::{read_wav, Pcm};
 use crate::decoder::DecoderConfig;
-use crate::recognizer::{Recognition, Recognizer, RecognizerConfig};
+use crate::recognizer::{Recognizer, RecognizerConfig};
 use crate::SpeechError;
 
 /// Arguments of `hri listen`.
@@ -32,16 +34,52 @@ pub struct ListenArgs {
     pub min_confidence: f32,
 }
 
+/// Arguments of `hri adapt`.
+#[derive(Debug, Clone, Args)]
+pub struct AdaptArgs {
+    /// Tab-separated lines, the first field a WAV's name without `.wav` (beside this file), the
+    /// last the words said (`hri bench speech --write-audio` writes such a file); 20 or more
+    /// sentences said by the person where the robot works.
+    #[arg(long)]
+    pub transcripts: PathBuf,
+    /// Class labels whose words the sentences use (as for `hri listen`).
+    #[arg(long, value_delimiter = ',', default_value = "")]
+    pub labels: Vec<String>,
+    /// Working folder; the transform is `<work>/mllr_matrix`.
+    #[arg(long, default_value = "results/adapt")]
+    pub work: PathBuf,
+}
+
 /// Commands of the speech crate, for the `hri` binary.
 #[derive(Debug, Clone, clap::Subcommand)]
 pub enum SpeechCommand {
     /// Recognise a WAV file; prints {"text", "intent", "confidence", "margin", "snr_db", "audio_s", "decode_s"}.
     Listen(ListenArgs),
+    /// Adapt the acoustic model to a voice and room; prints {"transform", "utterances", "aligned", "audio_s"}.
+    Adapt(AdaptArgs),
+}
+
+/// The WAVs and words of a transcripts file (see [`AdaptArgs::transcripts`]).
+pub fn read_transcripts(path: &std::path::Path) -> Result<Vec<(Pcm, String)>, SpeechError> {
+    let text = std::fs::read_to_string(path).map_err(|source| SpeechError::File { path: path.to_owned(), source })?;
+    let dir = path.parent().unwrap_or(std::path::Path::new("."));
+    let mut out = Vec::new();
+    for (n, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
+        let fields: Vec<&str> = line.split('\t').collect();
+        let (Some(id), Some(words), true) = (fields.first(), fields.last(), fields.len() >= 2) else {
+            return Err(SpeechError::Adapt(format!("{} line {}: want <wav name>\t...\t<words>", path.display(), n + 1)));
+        };
+        out.push((read_wav(&dir.join(format!("{}.wav", id.trim())))?, words.trim().to_owned()));
+    }
+    Ok(out)
 }
 
 /// Runs one command.
 pub fn run(cmd: SpeechCommand) -> Result<(), SpeechError> {
-    let SpeechCommand::Listen(a) = cmd;
+    let a = match cmd {
+        SpeechCommand::Listen(a) => a,
+        SpeechCommand::Adapt(a) => return adapt(a),
+    };
     let mut decoder = DecoderConfig::default();
     if let Some(h) = a.hmm {
         decoder.hmm = h;
@@ -56,11 +94,7 @@ pub fn run(cmd: SpeechCommand) -> Result<(), SpeechError> {
     let t0 = Instant::now();
     let r = rec.recognize(&pcm)?;
     let decode_s = t0.elapsed().as_secs_f64();
-    let (text, confidence, margin) = match &r {
-        Recognition::Heard { text, confidence, margin, .. } => (text.clone(), *confidence, *margin),
-        Recognition::Rejected { text, confidence } => (text.clone(), *confidence, None),
-        Recognition::NoMatch => (String::new(), 0.0, None),
-    };
+    let (text, confidence, margin) = r.scores();
     let line = serde_json::json!({
         "text": text,
         "intent": r.intent(),
@@ -71,5 +105,20 @@ pub fn run(cmd: SpeechCommand) -> Result<(), SpeechError> {
         "decode_s": decode_s,
     });
     println!("{line}");
+    Ok(())
+}
+
+fn adapt(a: AdaptArgs) -> Result<(), SpeechError> {
+    let utterances = read_transcripts(&a.transcripts)?;
+    let labels: Vec<String> = a.labels.iter().map(|l| l.trim().to_owned()).filter(|l| !l.is_empty()).collect();
+    let mut rec = Recognizer::new(&RecognizerConfig::default(), &labels)?;
+    let report = rec.adapt(&utterances, &a.work, &AdaptConfig::default())?;
+    eprintln!(
+        "{} of {} utterances aligned; to use it: [actors.speech.recognizer.decoder.options] \"-mllr\" = {:?}",
+        report.aligned,
+        report.utterances,
+        report.transform.display().to_string()
+    );
+    println!("{}", serde_json::to_string(&report).unwrap_or_default());
     Ok(())
 }

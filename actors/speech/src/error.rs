@@ -21,6 +21,8 @@ pub enum SpeechError {
     Wav(String),
     #[error("{path}: {source}")]
     File { path: PathBuf, source: std::io::Error },
+    #[error("adaptation: {0}")]
+    Adapt(String),
     #[error("audio input: {0}")]
     Audio(String),
     #[error(transparent)]

@@ -2,6 +2,7 @@
 //! an `Intent`, decoding with CMU PocketSphinx and a JSGF grammar built from the current labels.
 
 mod actor;
+pub mod adapt;
 pub mod audio;
 pub mod cli;
 pub mod decoder;

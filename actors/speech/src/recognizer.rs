@@ -91,12 +91,22 @@ impl Recognition {
             Recognition::NoMatch => Intent::NotUnderstood { text: String::new() },
         }
     }
+
+    /// The words heard (empty when nothing matched), the confidence (0 when nothing matched)
+    /// and the margin (only heard words have one).
+    pub fn scores(&self) -> (&str, f32, Option<f32>) {
+        match self {
+            Recognition::Heard { text, confidence, margin, .. } => (text, *confidence, *margin),
+            Recognition::Rejected { text, confidence } => (text, *confidence, None),
+            Recognition::NoMatch => ("", 0.0, None),
+        }
+    }
 }
 
 /// The recogniser of the speech actor.
 pub struct Recognizer {
-    decoder: Decoder,
-    cfg: RecognizerConfig,
+    pub(crate) decoder: Decoder,
+    pub(crate) cfg: RecognizerConfig,
     labels: Vec<String>,
     /// Words added at run time, so a rebuild does not ask Festival again.
     added: BTreeMap<String, Vec<String>>,
@@ -199,7 +209,7 @@ impl Recognizer {
     }
 
     /// `pcm` as the decoder takes it: at the model's rate, steady noise taken out when configured.
-    fn decoder_input<'a>(&self, pcm: &'a Pcm) -> std::borrow::Cow<'a, Pcm> {
+    pub(crate) fn decoder_input<'a>(&self, pcm: &'a Pcm) -> std::borrow::Cow<'a, Pcm> {
         let rate = self.cfg.decoder.sample_rate;
         let pcm = if pcm.sample_rate == rate { std::borrow::Cow::Borrowed(pcm) } else { std::borrow::Cow::Owned(resample(pcm, rate)) };
         if !self.cfg.denoise.enabled {

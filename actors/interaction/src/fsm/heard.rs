@@ -34,8 +34,14 @@ impl Dialogue {
             return self.on_intent(Intent::NotUnderstood { text: String::new() });
         }
         // A bare "no" or "that's wrong" right after a lesson takes it back. Over loud noise, where
-        // "help" and "yes" are heard as "no" (`hri bench speech`), that is asked about first.
-        if verdict == Heard::Sure && matches!(intent, Intent::No | Intent::Wrong) && self.state.idle_like() && self.heard_noisy {
+        // "help" and "yes" are heard as "no" (`hri bench speech`), that is asked about first, and
+        // so is one heard unsure (short words often are: not understood, it went unanswered).
+        let take_back_heard = match verdict {
+            Heard::Sure => self.heard_noisy,
+            Heard::NotSure => true,
+            Heard::Confirm => false,
+        };
+        if take_back_heard && matches!(intent, Intent::No | Intent::Wrong) && self.state.idle_like() {
             if let Some(label) = self.undoable().map(|l| l.label.clone()) {
                 return self.ask_take_back(label);
             }

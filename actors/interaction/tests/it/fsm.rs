@@ -1220,6 +1220,22 @@ fn a_no_right_after_a_lesson_heard_over_loud_noise_is_asked_about_first() {
 }
 
 #[test]
+fn an_unsure_no_right_after_a_lesson_is_asked_about_and_otherwise_not_understood() {
+    let unsure = |intent: Intent| Event::Heard { intent, source: UtteranceSource::Speech { confidence: 0.6, margin: Some(1.5), snr_db: Some(30.0) } };
+    for words in [Intent::Wrong, Intent::No] {
+        let mut r = just_learned_the_multimeter();
+        let out = r.send(unsure(words.clone()));
+        assert!(classes(&out).is_empty(), "{words:?}: nothing changed yet");
+        assert_eq!(says(&out), ["Shall I take back what I just learned about the multimeter?"], "{words:?}");
+        r.finish_asking();
+        assert_eq!(classes(&r.send(intent(Intent::Yes))).len(), 1, "{words:?}: yes takes it back");
+    }
+    // With no lesson to take back, an unsure "that's wrong" is not understood, as before.
+    let mut r = Rig::fig1();
+    assert_eq!(says(&r.send(unsure(Intent::Wrong))), ["I didn't understand. Please say it again."]);
+}
+
+#[test]
 fn undo_is_only_for_the_lesson_just_learned() {
     // Too late.
     let mut r = just_learned_the_multimeter();

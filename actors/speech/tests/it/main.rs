@@ -6,4 +6,5 @@
 mod common;
 
 mod actor;
+mod adapt;
 mod recognition;

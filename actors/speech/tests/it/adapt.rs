@@ -1,0 +1,52 @@
+//! Speaker adaptation with Debian's sphinxtrain on real TTS audio: a transform estimated from
+//! one voice's commands is loaded by the decoder, which still hears those commands; sentences
+//! with words the recogniser cannot spell are refused with the word named.
+
+use crate::common;
+
+use common::*;
+use hri_speech::adapt::AdaptConfig;
+use hri_speech::{Recognizer, RecognizerConfig, SpeechError};
+
+fn labels() -> Vec<String> {
+    let mut l: Vec<String> = BASE_LABELS.iter().map(|s| (*s).to_owned()).collect();
+    l.push("multimeter".into());
+    l
+}
+
+#[test]
+fn a_transform_from_one_voice_loads_and_its_commands_are_still_heard() {
+    let voice = &voices()[2];
+    let said: Vec<(hri_speech::Pcm, String, hri_protocol::Intent)> =
+        commands().into_iter().map(|(t, i)| (render(voice, t), t.to_owned(), i)).collect();
+    let utterances: Vec<(hri_speech::Pcm, String)> = said.iter().map(|(p, t, _)| (p.clone(), t.clone())).collect();
+    let mut rec = Recognizer::new(&RecognizerConfig::default(), &labels()).expect("recogniser");
+    let work = tempfile::tempdir().expect("tempdir");
+    let report = rec.adapt(&utterances, work.path(), &AdaptConfig::default()).expect("adapts");
+    assert_eq!(report.utterances, said.len());
+    assert!(report.aligned * 4 >= said.len() * 3, "{report:?}");
+    assert!(report.audio_s > 5.0, "{report:?}");
+    let mut cfg = RecognizerConfig::default();
+    cfg.decoder.options.insert("-mllr".into(), report.transform.display().to_string());
+    let mut adapted = Recognizer::new(&cfg, &labels()).expect("the decoder loads the transform");
+    let right = said.iter().filter(|(p, _, want)| adapted.recognize(p).expect("decode").intent() == *want).count();
+    assert!(right + 1 >= said.len(), "{right} of {} heard right with the transform", said.len());
+    // A file that is not a transform is refused when the decoder starts.
+    let junk = work.path().join("junk_matrix");
+    std::fs::write(&junk, "not a transform").expect("write");
+    cfg.decoder.options.insert("-mllr".into(), junk.display().to_string());
+    assert!(Recognizer::new(&cfg, &labels()).is_err(), "a junk -mllr file is refused");
+}
+
+#[test]
+fn nothing_to_adapt_to_or_an_unknown_word_is_a_clear_error() {
+    let mut rec = Recognizer::new(&RecognizerConfig::default(), &labels()).expect("recogniser");
+    let work = tempfile::tempdir().expect("tempdir");
+    let cfg = AdaptConfig::default();
+    assert!(matches!(rec.adapt(&[], work.path(), &cfg), Err(SpeechError::Adapt(_))));
+    let pcm = render(&voices()[2], "yes");
+    match rec.adapt(&[(pcm, "yes zorblatt".into())], work.path(), &cfg) {
+        Err(SpeechError::Adapt(m)) => assert!(m.contains("zorblatt"), "{m}"),
+        other => panic!("want an adaptation error naming the word, got {other:?}"),
+    }
+}
