@@ -38,11 +38,12 @@ pub struct ListenArgs {
 #[derive(Debug, Clone, Args)]
 pub struct AdaptArgs {
     /// Tab-separated lines, the first field a WAV's name without `.wav` (beside this file), the
-    /// last the words said (`hri bench speech --write-audio` writes such a file); 20 or more
+    /// last the words said (`hri bench speech --write-audio` writes such a file); 30 or more
     /// sentences said by the person where the robot works.
     #[arg(long)]
     pub transcripts: PathBuf,
-    /// Class labels whose words the sentences use (as for `hri listen`).
+    /// Class labels whose words the sentences use; `hri adapt` without them takes the shipped
+    /// checkpoint's classes and the simulator's novel ones.
     #[arg(long, value_delimiter = ',', default_value = "")]
     pub labels: Vec<String>,
     /// Working folder; the transform is `<work>/mllr_matrix`.
@@ -67,7 +68,7 @@ pub fn read_transcripts(path: &std::path::Path) -> Result<Vec<(Pcm, String)>, Sp
     for (n, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
         let fields: Vec<&str> = line.split('\t').collect();
         let (Some(id), Some(words), true) = (fields.first(), fields.last(), fields.len() >= 2) else {
-            return Err(SpeechError::Adapt(format!("{} line {}: want <wav name>\t...\t<words>", path.display(), n + 1)));
+            return Err(SpeechError::Adapt(format!("{} line {}: want <wav name>, a tab, <words said>", path.display(), n + 1)));
         };
         out.push((read_wav(&dir.join(format!("{}.wav", id.trim())))?, words.trim().to_owned()));
     }

@@ -50,3 +50,20 @@ fn nothing_to_adapt_to_or_an_unknown_word_is_a_clear_error() {
         other => panic!("want an adaptation error naming the word, got {other:?}"),
     }
 }
+
+#[test]
+fn a_transcripts_file_names_its_wavs_and_bad_lines_are_refused() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let pcm = render(&voices()[2], "yes");
+    let wav = hri_tts::Audio { sample_rate: pcm.sample_rate, samples: pcm.samples.clone() }.to_wav();
+    std::fs::write(dir.path().join("00001.wav"), &wav).expect("write");
+    let tsv = dir.path().join("transcripts.tsv");
+    std::fs::write(&tsv, "00001\tfestival:x\t0.85\t15\tyes\n\n00001\tyes please\n").expect("write");
+    let read = hri_speech::cli::read_transcripts(&tsv).expect("reads");
+    assert_eq!(read.iter().map(|(_, t)| t.as_str()).collect::<Vec<_>>(), ["yes", "yes please"]);
+    assert_eq!(read[0].0, pcm);
+    std::fs::write(&tsv, "00001 yes\n").expect("write");
+    assert!(matches!(hri_speech::cli::read_transcripts(&tsv), Err(SpeechError::Adapt(m)) if m.contains("line 1")));
+    std::fs::write(&tsv, "00002\tyes\n").expect("write");
+    assert!(hri_speech::cli::read_transcripts(&tsv).is_err(), "a missing WAV");
+}
