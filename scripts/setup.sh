@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Installs everything hri needs on a Debian machine and builds it. Idempotent: each step
 # checks before it acts, so a second run only rebuilds what changed.
-#   - Debian packages: PocketSphinx (+ en-us model, dev headers, sphinxtrain for `hri adapt`), Festival (+ three voices), espeak-ng, sox, iproute2
+#   - Debian packages: PocketSphinx (+ en-us model, dev headers, sphinxtrain and sphinxbase-utils for `hri adapt`), Festival (+ three voices), espeak-ng, sox, iproute2
 #   - .venv with torch==2.11.0 (the libtorch that tch 0.24 needs). Without a GPU: --no-deps plus
 #     torch's pure-Python needs and the two CUDA runtime libraries that libtorch_cpu.so links.
 # The Rust build itself is done by scripts/demo.sh and scripts/test.sh (dev profile, optimised;
@@ -14,7 +14,7 @@ export DEBIAN_FRONTEND=noninteractive
 log() { printf '\033[1m[setup]\033[0m %s\n' "$*" >&2; }
 
 # festvox-us-slt-hts and festvox-kdlpc16k are the voices of `hri bench speech`, which no test uses.
-APT_PACKAGES=(pocketsphinx pocketsphinx-en-us libpocketsphinx-dev libsphinxbase-dev sphinxtrain festival festlex-cmu
+APT_PACKAGES=(pocketsphinx pocketsphinx-en-us libpocketsphinx-dev libsphinxbase-dev sphinxbase-utils sphinxtrain festival festlex-cmu
   festvox-kallpc16k festvox-us-slt-hts festvox-kdlpc16k espeak-ng sox alsa-utils iproute2
   pkg-config build-essential ca-certificates)
 missing=()

@@ -106,7 +106,7 @@ pub struct SpeechArgs {
     pub out: PathBuf,
     /// Also write each first saying as the microphone heard it (speech and noise) to
     /// `<out>/audio/<row>.wav`, with `audio/transcripts.tsv` (row, voice, rate, SNR, text): to
-    /// listen to what was recognised, or for `hri speech adapt`.
+    /// listen to what was recognised, or for `hri adapt`.
     #[arg(long)]
     pub write_audio: bool,
     /// Adapt the recogniser to each voice in each room first, as `hri adapt` does for a person

@@ -119,7 +119,7 @@ fn file_err(path: &Path) -> impl FnOnce(std::io::Error) -> SpeechError + '_ {
 
 /// Runs one tool, its output to `log`; an error names the tool and ends with the log's tail.
 fn run_tool(cmd: &mut Command, what: &str, log: &Path) -> Result<String, SpeechError> {
-    let out = cmd.output().map_err(|e| SpeechError::Adapt(format!("{what}: {e} (apt-get install sphinxtrain pocketsphinx)")))?;
+    let out = cmd.output().map_err(|e| SpeechError::Adapt(format!("{what}: {e} (apt-get install sphinxtrain sphinxbase-utils pocketsphinx)")))?;
     let text = format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
     std::fs::write(log, &text).map_err(file_err(log))?;
     if !out.status.success() {
