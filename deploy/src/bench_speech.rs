@@ -650,12 +650,7 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
         yes_min_margin: (args.yes_min_margin > -1e4).then_some(args.yes_min_margin),
         ..ConfirmPolicy::default()
     };
-    // The grammar of the demo's voice mode: the shipped model's classes and the novel names.
-    let sidecar = crate::home::find(std::path::Path::new(crate::home::SHIPPED_SIDECAR), "the shipped checkpoint's sidecar").map_err(anyhow::Error::msg)?;
-    let mut labels = crate::home::sidecar_classes(&sidecar).map_err(anyhow::Error::msg)?;
-    labels.extend(hri_sim::catalog::novel_classes().iter().map(|c| c.name.to_owned()));
-    labels.sort();
-    labels.dedup();
+    let labels = crate::home::voice_labels().map_err(anyhow::Error::msg)?;
     let rcfg = recognizer_config(args)?;
     let mut rec = Recognizer::new(&rcfg, &labels).context("starting PocketSphinx")?;
     let said = sentences(args.n, &labels, args.seed);

@@ -62,6 +62,17 @@ pub fn sidecar_classes(path: &Path) -> Result<Vec<String>, String> {
     Ok(names)
 }
 
+/// The labels of the demo's voice mode, sorted, each once: the shipped checkpoint's classes and
+/// the simulator's novel names (the grammar `hri bench speech` and `hri adapt` use).
+pub fn voice_labels() -> Result<Vec<String>, String> {
+    let sidecar = find(Path::new(SHIPPED_SIDECAR), "the shipped checkpoint's sidecar")?;
+    let mut labels = sidecar_classes(&sidecar)?;
+    labels.extend(hri_sim::catalog::novel_classes().iter().map(|c| c.name.to_owned()));
+    labels.sort();
+    labels.dedup();
+    Ok(labels)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -181,9 +181,7 @@ fn main() -> Result<()> {
         }
         Cmd::Adapt(mut args) => {
             if args.labels.iter().all(|l| l.trim().is_empty()) {
-                let sidecar = home::find(Path::new(home::SHIPPED_SIDECAR), "the shipped checkpoint's sidecar").map_err(anyhow::Error::msg)?;
-                args.labels = home::sidecar_classes(&sidecar).map_err(anyhow::Error::msg).context("hri adapt: no --labels given")?;
-                args.labels.extend(hri_sim::catalog::novel_classes().iter().map(|c| c.name.to_owned()));
+                args.labels = home::voice_labels().map_err(anyhow::Error::msg).context("hri adapt: no --labels given")?;
             }
             return hri_speech::cli::run(hri_speech::cli::SpeechCommand::Adapt(args)).context("hri adapt");
         }
