@@ -52,6 +52,13 @@ pub struct SpeechArgs {
     /// (`confirm.min_margin`; a negative value far below any margin turns it off).
     #[arg(long, default_value_t = ConfirmPolicy::default().min_margin.unwrap_or(f32::MIN), allow_hyphen_values = true)]
     pub min_margin: f32,
+    /// A no, "that's wrong" or "I don't know" answering a question is taken at this confidence
+    /// (`confirm.answer_min_confidence`).
+    #[arg(long, default_value_t = ConfirmPolicy::default().answer_min_confidence)]
+    pub answer_min_confidence: f32,
+    /// ... and this margin (`confirm.answer_min_margin`; far below any margin turns it off).
+    #[arg(long, default_value_t = ConfirmPolicy::default().answer_min_margin.unwrap_or(f32::MIN), allow_hyphen_values = true)]
+    pub answer_min_margin: f32,
     /// A yes answering a question is taken at this confidence (`confirm.yes_min_confidence`).
     #[arg(long, default_value_t = ConfirmPolicy::default().yes_min_confidence)]
     pub yes_min_confidence: f32,
@@ -101,7 +108,8 @@ pub struct SpeechArgs {
     #[arg(long, default_value_t = 0.9)]
     pub repeat_rate: f32,
     /// Output folder: utterances.csv (one row a first recognition), exchanges.csv (one row a
-    /// sentence with its answers and repeats), summary.json, summary.md.
+    /// sentence with its answers and repeats), turns.csv (one row a saying or answer in an
+    /// exchange, as heard and replied to), summary.json, summary.md.
     #[arg(long, default_value = "results/bench-speech")]
     pub out: PathBuf,
     /// Also write each first saying as the microphone heard it (speech and noise) to
@@ -217,27 +225,35 @@ struct Row {
     outcome: &'static str,
     #[serde(skip)]
     got: Intent,
+    #[serde(skip)]
+    meant: Intent,
     /// The sentence answers a question ([`answers_a_question`]).
     #[serde(skip)]
     asked: bool,
 }
 
-/// What the robot does with one recognition under `policy`: `correct` or `wrong` (acted on at
-/// once), `confirmed` (a right intent asked about first), `caught` (a wrong one asked about:
-/// the person's "no" stops it), `not understood` (by the recogniser, or too unsure to ask).
-/// `asked`: the sentence answers a question the robot asked ([`answers_a_question`]).
-fn outcome(policy: &ConfirmPolicy, got: &Intent, verdict: &str, confidence: f32, margin: Option<f32>, asked: bool) -> &'static str {
-    let source = UtteranceSource::Speech { confidence, margin, snr_db: None };
-    if matches!(got, Intent::NotUnderstood { .. }) {
-        return "not understood";
+/// What the robot does with one recognition of a sentence meaning `meant` under `policy`, as the
+/// dialogue replies ([`reply`]): `correct` or `wrong` (acted on at once), `confirmed` (the
+/// meant intent asked about first), `caught` (another asked about: the person's "no" stops it),
+/// `not understood` (by the recogniser, or too unsure to ask). Right and wrong compare what the
+/// dialogue does ([`effect`]). `asked`: the sentence answers a question ([`answers_a_question`]).
+fn outcome(policy: &ConfirmPolicy, got: &Intent, meant: &Intent, source: &UtteranceSource, asked: bool) -> &'static str {
+    match reply(policy, got, source, asked) {
+        Reply::Acts(i) if effect(&i, asked) == effect(meant, asked) => "correct",
+        Reply::Acts(_) => "wrong",
+        Reply::Asks(i) if effect(&i, asked) == effect(meant, asked) => "confirmed",
+        Reply::Asks(_) => "caught",
+        Reply::NotUnderstood { .. } => "not understood",
     }
-    let right = verdict == "correct";
-    match policy.judge(&source, got, asked) {
-        Heard::Sure if right => "correct",
-        Heard::Sure => "wrong",
-        Heard::Confirm if right => "confirmed",
-        Heard::Confirm => "caught",
-        Heard::NotSure => "not understood",
+}
+
+/// What the dialogue does on `intent`: said to the idle robot right after a lesson (the set's
+/// take-backs), "no", "that's wrong", "undo that" and a "no, the X" answering nothing all take
+/// the lesson back (`Dialogue::on_intent`); anything else is its own act.
+fn effect(intent: &Intent, asked: bool) -> Intent {
+    match intent {
+        Intent::No | Intent::Wrong | Intent::Undo | Intent::Instead { .. } if !asked => Intent::Undo,
+        other => other.clone(),
     }
 }
 
@@ -355,6 +371,19 @@ struct Exchange {
     told_noisy: u32,
     ending: Ending,
     acted: Option<Intent>,
+    /// Every saying and answer in order, as heard and replied to.
+    turns: Vec<Turn>,
+}
+
+/// One thing the person said in an exchange and the robot's reply to it.
+#[derive(Debug, Clone, PartialEq)]
+struct Turn {
+    said: String,
+    /// An answer to the robot's question (else the sentence itself).
+    answer: bool,
+    got: Intent,
+    source: UtteranceSource,
+    reply: Reply,
 }
 
 /// The exchange about `text` (meaning `meant`, said at `snr` dB, first heard as `first`): the
@@ -376,7 +405,7 @@ fn exchange(
 ) -> Result<Exchange> {
     let asked = answers_a_question(meant);
     let tries = tries.max(1);
-    let mut ex = Exchange { tries: 0, answers: 0, questions: 0, told_noisy: 0, ending: Ending::GaveUp, acted: None };
+    let mut ex = Exchange { tries: 0, answers: 0, questions: 0, told_noisy: 0, ending: Ending::GaveUp, acted: None, turns: Vec::new() };
     let mut snr = snr;
     let mut heard = Some(first);
     let louder = |ex: &mut Exchange, reply: &Reply, snr: &mut f64| {
@@ -393,12 +422,13 @@ fn exchange(
         ex.tries += 1;
         let r = reply(policy, &got, &source, asked);
         louder(&mut ex, &r, &mut snr);
+        ex.turns.push(Turn { said: text.to_owned(), answer: false, got, source, reply: r.clone() });
         let acted = match r {
             Reply::Acts(i) => Some((i, Ending::WrongAtOnce)),
             Reply::NotUnderstood { .. } => None,
             Reply::Asks(question) => {
                 ex.questions += 1;
-                let answer = answer_to(&question, meant);
+                let answer = answer_to(&effect(&question, asked), &effect(meant, asked));
                 let mut then = AfterAnswer::AnswerAgain;
                 for k in 0..tries {
                     let (a, a_source) = hear(&answer, snr, k > 0)?;
@@ -406,6 +436,7 @@ fn exchange(
                     let r = reply(policy, &a, &a_source, true);
                     louder(&mut ex, &r, &mut snr);
                     then = after_answer(&question, &r);
+                    ex.turns.push(Turn { said: answer.clone(), answer: true, got: a, source: a_source, reply: r });
                     if then != AfterAnswer::AnswerAgain {
                         break;
                     }
@@ -418,7 +449,7 @@ fn exchange(
             }
         };
         if let Some((i, wrong)) = acted {
-            ex.ending = if i == *meant { Ending::Right } else { wrong };
+            ex.ending = if effect(&i, asked) == effect(meant, asked) { Ending::Right } else { wrong };
             ex.acted = Some(i);
             break;
         }
@@ -646,6 +677,8 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
     let policy = ConfirmPolicy {
         min_confidence: args.min_confidence,
         min_margin: (args.min_margin > -1e4).then_some(args.min_margin),
+        answer_min_confidence: args.answer_min_confidence,
+        answer_min_margin: (args.answer_min_margin > -1e4).then_some(args.answer_min_margin),
         yes_min_confidence: args.yes_min_confidence,
         yes_min_margin: (args.yes_min_margin > -1e4).then_some(args.yes_min_margin),
         ..ConfirmPolicy::default()
@@ -720,8 +753,9 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
                         "wrong"
                     };
                     let asked = answers_a_question(expected);
-                    let outcome = outcome(&policy, &got, verdict, confidence, margin, asked);
-                    let first = (got.clone(), UtteranceSource::Speech { confidence, margin, snr_db: snr_est });
+                    let source = UtteranceSource::Speech { confidence, margin, snr_db: snr_est };
+                    let outcome = outcome(&policy, &got, expected, &source, asked);
+                    let first = (got.clone(), source);
                     let ex = exchange(&policy, text, expected, snr, first, args.tries, args.speak_up_db, |t, snr, again| {
                         let clean = if again { synthesize(&cfg_again, voice, t, &mut spoken_again)? } else { synthesize(&cfg, voice, t, &mut spoken)? };
                         let pcm = with_noise(&clean, snr, &mut rng_more);
@@ -730,7 +764,7 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
                         Ok((r.intent(), UtteranceSource::Speech { confidence, margin, snr_db: snr_db(&pcm.samples, pcm.sample_rate) }))
                     })?;
                     exchanges.push((rows.len(), ex));
-                    rows.push(Row { sentence: i, voice: voice.clone(), rate, snr_db: snr, text: text.clone(), expected: name(expected), heard, intent: name(&got), confidence, margin, snr_est, frames, word_frames, verdict, outcome, got, asked });
+                    rows.push(Row { sentence: i, voice: voice.clone(), rate, snr_db: snr, text: text.clone(), expected: name(expected), heard, intent: name(&got), confidence, margin, snr_est, frames, word_frames, verdict, outcome, got, meant: expected.clone(), asked });
                     bar.inc(1);
                 }
             }
@@ -777,7 +811,8 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
             let p = ConfirmPolicy { min_confidence, min_margin, ..policy };
             let mut counts = Counts::default();
             for r in &rows {
-                counts.add(outcome(&p, &r.got, r.verdict, r.confidence, r.margin, r.asked));
+                let source = UtteranceSource::Speech { confidence: r.confidence, margin: r.margin, snr_db: r.snr_est };
+                counts.add(outcome(&p, &r.got, &r.meant, &source, r.asked));
             }
             sweep.push(Sweep { min_confidence, min_margin, counts });
         }
@@ -822,6 +857,36 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
         ));
     }
     write_atomic(&args.out.join("exchanges.csv"), ex_csv.as_bytes())?;
+    let mut turns_csv = String::from("sentence,voice,rate,snr_db,turn,said,answer,heard,confidence,margin,snr_est,reply\n");
+    for (row, e) in &exchanges {
+        let r = &rows[*row];
+        for (k, t) in e.turns.iter().enumerate() {
+            let (confidence, margin, snr_est) = match t.source {
+                UtteranceSource::Speech { confidence, margin, snr_db } => (confidence, margin, snr_db),
+                UtteranceSource::Typed | UtteranceSource::Simulated => (1.0, None, None),
+            };
+            let reply = match &t.reply {
+                Reply::Acts(i) => format!("acts: {}", name(i)),
+                Reply::Asks(i) => format!("asks: {}", name(i)),
+                Reply::NotUnderstood { noisy: true } => "not understood, too noisy".into(),
+                Reply::NotUnderstood { noisy: false } => "not understood".into(),
+            };
+            turns_csv.push_str(&format!(
+                "{},{},{},{},{k},{},{},{},{confidence:.3},{},{},{}\n",
+                r.sentence,
+                csv_field(&r.voice),
+                r.rate,
+                r.snr_db,
+                csv_field(&t.said),
+                t.answer,
+                csv_field(&name(&t.got)),
+                margin.map(|m| format!("{m:.3}")).unwrap_or_default(),
+                snr_est.map(|m| format!("{m:.1}")).unwrap_or_default(),
+                csv_field(&reply)
+            ));
+        }
+    }
+    write_atomic(&args.out.join("turns.csv"), turns_csv.as_bytes())?;
     let n = rows.len().max(1) as f64;
     let summary = Summary {
         seed: args.seed,
@@ -944,7 +1009,14 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
     write_atomic(&args.out.join("summary.md"), md.as_bytes())?;
     let mut out = std::io::stdout().lock();
     writeln!(out, "{md}")?;
-    writeln!(out, "CSV {} and {}, summary {}", args.out.join("utterances.csv").display(), args.out.join("exchanges.csv").display(), args.out.join("summary.json").display())?;
+    writeln!(
+        out,
+        "CSV {}, {} and {}, summary {}",
+        args.out.join("utterances.csv").display(),
+        args.out.join("exchanges.csv").display(),
+        args.out.join("turns.csv").display(),
+        args.out.join("summary.json").display()
+    )?;
     Ok(())
 }
 
@@ -966,20 +1038,29 @@ mod tests {
     #[test]
     fn the_policy_sorts_recognitions_into_what_the_robot_does() {
         let p = ConfirmPolicy { min_confidence: 0.7, min_margin: Some(1.0), ..ConfirmPolicy::default() };
-        let bring = Intent::Bring { label: "cup".into() };
-        assert_eq!(outcome(&p, &bring, "correct", 0.9, Some(3.0), false), "correct");
-        assert_eq!(outcome(&p, &bring, "wrong", 0.9, Some(3.0), false), "wrong");
-        assert_eq!(outcome(&p, &bring, "correct", 0.9, Some(0.5), false), "confirmed");
-        assert_eq!(outcome(&p, &bring, "wrong", 0.5, None, false), "caught");
-        assert_eq!(outcome(&p, &Intent::Help, "wrong", 0.5, Some(3.0), false), "caught", "an unsure help is asked about");
-        assert_eq!(outcome(&p, &Intent::DontKnow, "wrong", 0.5, Some(3.0), true), "not understood", "an unsure answer is not");
-        assert_eq!(outcome(&p, &Intent::Yes, "correct", 0.75, Some(4.5), true), "correct", "answers have a looser confidence");
+        let s = |confidence: f32, margin: Option<f32>| UtteranceSource::Speech { confidence, margin, snr_db: Some(30.0) };
+        let (cup, knife) = (Intent::Bring { label: "cup".into() }, Intent::Bring { label: "knife".into() });
+        assert_eq!(outcome(&p, &cup, &cup, &s(0.9, Some(3.0)), false), "correct");
+        assert_eq!(outcome(&p, &knife, &cup, &s(0.9, Some(3.0)), false), "wrong");
+        assert_eq!(outcome(&p, &cup, &cup, &s(0.9, Some(0.5)), false), "confirmed");
+        assert_eq!(outcome(&p, &knife, &cup, &s(0.5, None), false), "caught");
+        assert_eq!(outcome(&p, &Intent::Help, &cup, &s(0.5, Some(3.0)), false), "caught", "an unsure help is asked about");
+        assert_eq!(outcome(&p, &Intent::DontKnow, &Intent::Yes, &s(0.5, Some(3.0)), true), "not understood", "an unsure answer is not");
+        assert_eq!(outcome(&p, &Intent::Yes, &Intent::Yes, &s(0.75, Some(4.5)), true), "correct", "answers have a looser confidence");
         let d = ConfirmPolicy::default();
-        assert_eq!(outcome(&d, &Intent::No, "wrong", 0.8, Some(4.5), true), "wrong", "a no answering a question is taken at 0.8");
-        assert_eq!(outcome(&d, &Intent::No, "wrong", 0.8, Some(4.5), false), "not understood", "but not when nothing was asked");
-        assert_eq!(outcome(&p, &Intent::Stop, "wrong", 0.1, Some(0.0), false), "wrong", "stop always acts");
+        assert_eq!(outcome(&d, &Intent::No, &Intent::Yes, &s(0.8, Some(4.5)), true), "wrong", "a no answering a question is taken at 0.8");
+        // To the idle robot right after a lesson: an unsure no is asked about ("Shall I take back
+        // ...?"), and a "no", "that's wrong" or "undo that" all take the lesson back.
+        assert_eq!(outcome(&d, &Intent::No, &Intent::Help, &s(0.8, Some(4.5)), false), "caught", "an unsure no asks to take back");
+        assert_eq!(outcome(&d, &Intent::Wrong, &Intent::Wrong, &s(0.8, Some(4.5)), false), "confirmed");
+        assert_eq!(outcome(&d, &Intent::Undo, &Intent::Wrong, &s(0.99, Some(6.0)), false), "correct", "undo takes it back too");
+        assert_eq!(outcome(&d, &Intent::No, &Intent::Wrong, &s(0.99, Some(6.0)), false), "correct");
+        assert_eq!(outcome(&d, &Intent::No, &Intent::Wrong, &s(0.99, Some(6.0)), true), "wrong", "but a no answering a question is a no");
+        assert_eq!(outcome(&d, &Intent::Name { label: "cup".into() }, &cup, &s(0.99, Some(6.0)), false), "not understood", "a bare name answers nothing");
+        assert_eq!(outcome(&d, &Intent::Yes, &cup, &s(0.99, Some(6.0)), false), "not understood", "nothing to say yes to");
+        assert_eq!(outcome(&p, &Intent::Stop, &cup, &s(0.1, Some(0.0)), false), "wrong", "stop always acts");
         let nu = Intent::NotUnderstood { text: String::new() };
-        assert_eq!(outcome(&p, &nu, "not understood", 0.0, None, false), "not understood");
+        assert_eq!(outcome(&p, &nu, &cup, &s(0.0, None), false), "not understood");
         let mut k = Counts::default();
         for o in ["correct", "confirmed", "caught", "wrong", "not understood"] {
             k.add(o);
@@ -1047,6 +1128,12 @@ mod tests {
         // A "that's wrong" heard unsure is asked about the same way, and "yes" takes it back.
         let (ex, _) = run_exchange(&Intent::Wrong, &[("", Intent::Wrong, 0.8), ("yes", Intent::Yes, 0.8)], 2);
         assert_eq!((ex.ending, ex.tries, ex.questions, ex.acted), (Ending::Right, 1, 1, Some(Intent::Wrong)));
+        // A "that's wrong" heard as an unsure "no" asks the same, and the person says yes: both
+        // take the lesson back. Every saying and answer is a turn.
+        let (ex, said) = run_exchange(&Intent::Wrong, &[("", Intent::No, 0.8), ("yes", Intent::Yes, 0.8)], 2);
+        assert_eq!((ex.ending, ex.questions, ex.acted), (Ending::Right, 1, Some(Intent::No)));
+        assert_eq!(said[0].0, "yes");
+        assert_eq!(ex.turns.iter().map(|t| (t.said.as_str(), t.answer, t.reply.clone())).collect::<Vec<_>>(), [("bring me the cup", false, Reply::Asks(Intent::No)), ("yes", true, Reply::Acts(Intent::Yes))]);
         // The same "no" answering a question is taken.
         let (ex, _) = run_exchange(&Intent::Yes, &[("", Intent::No, 0.8)], 2);
         assert_eq!(ex.ending, Ending::WrongAtOnce);
