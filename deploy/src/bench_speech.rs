@@ -286,8 +286,14 @@ fn reply(policy: &ConfirmPolicy, got: &Intent, source: &UtteranceSource, asked: 
     }
     let verdict = policy.judge(source, got, asked);
     // A "no" or "that's wrong" to the idle robot means the lesson just learned (the set's
-    // take-backs): heard unsure, or sure over loud noise, the dialogue asks before taking it back.
-    if !asked && matches!(got, Intent::No | Intent::Wrong) && (verdict == Heard::NotSure || (verdict == Heard::Sure && policy.too_noisy(source))) {
+    // take-backs): a bare "no", or either heard unsure or sure over loud noise, the dialogue
+    // asks before taking it back.
+    let take_back_heard = match verdict {
+        Heard::Sure => policy.too_noisy(source) || *got == Intent::No,
+        Heard::NotSure => true,
+        Heard::Confirm => false,
+    };
+    if !asked && matches!(got, Intent::No | Intent::Wrong) && take_back_heard {
         return Reply::Asks(got.clone());
     }
     match verdict {
@@ -1054,7 +1060,8 @@ mod tests {
         assert_eq!(outcome(&d, &Intent::No, &Intent::Help, &s(0.8, Some(4.5)), false), "caught", "an unsure no asks to take back");
         assert_eq!(outcome(&d, &Intent::Wrong, &Intent::Wrong, &s(0.8, Some(4.5)), false), "confirmed");
         assert_eq!(outcome(&d, &Intent::Undo, &Intent::Wrong, &s(0.99, Some(6.0)), false), "correct", "undo takes it back too");
-        assert_eq!(outcome(&d, &Intent::No, &Intent::Wrong, &s(0.99, Some(6.0)), false), "correct");
+        assert_eq!(outcome(&d, &Intent::No, &Intent::Wrong, &s(0.99, Some(6.0)), false), "confirmed", "a bare no is always asked about");
+        assert_eq!(outcome(&d, &Intent::No, &Intent::Help, &s(0.99, Some(6.0)), false), "caught", "so a help heard as a sure no is caught");
         assert_eq!(outcome(&d, &Intent::No, &Intent::Wrong, &s(0.99, Some(6.0)), true), "wrong", "but a no answering a question is a no");
         assert_eq!(outcome(&d, &Intent::Name { label: "cup".into() }, &cup, &s(0.99, Some(6.0)), false), "not understood", "a bare name answers nothing");
         assert_eq!(outcome(&d, &Intent::Yes, &cup, &s(0.99, Some(6.0)), false), "not understood", "nothing to say yes to");
@@ -1134,6 +1141,9 @@ mod tests {
         assert_eq!((ex.ending, ex.questions, ex.acted), (Ending::Right, 1, Some(Intent::No)));
         assert_eq!(said[0].0, "yes");
         assert_eq!(ex.turns.iter().map(|t| (t.said.as_str(), t.answer, t.reply.clone())).collect::<Vec<_>>(), [("bring me the cup", false, Reply::Asks(Intent::No)), ("yes", true, Reply::Acts(Intent::Yes))]);
+        // A "help" heard as a sure "no" is asked about too; the person's "no" keeps the lesson.
+        let (ex, _) = run_exchange(&Intent::Help, &[("", Intent::No, 0.99), ("no", Intent::No, 0.8), ("bring me the cup", Intent::Help, 0.95)], 2);
+        assert_eq!((ex.ending, ex.tries, ex.questions), (Ending::Right, 2, 1));
         // The same "no" answering a question is taken.
         let (ex, _) = run_exchange(&Intent::Yes, &[("", Intent::No, 0.8)], 2);
         assert_eq!(ex.ending, Ending::WrongAtOnce);

@@ -407,15 +407,14 @@ pub struct ConfirmPolicy {
     /// Recognitions whose margin (score per 10 ms frame) is below this are unsure; `None`
     /// turns the check off.
     pub min_margin: Option<f32>,
-    /// The same for a yes, a no or a "that's wrong" answering a question the robot asked:
-    /// looser, since such an answer cannot itself be confirmed and a misheard "no" only makes
-    /// the robot ask again.
+    /// The same for a no, a "that's wrong" or an "I don't know" answering a question the robot
+    /// asked: looser, since such an answer cannot itself be confirmed and a misheard one only
+    /// makes the robot ask again (or leave an object unnamed).
     pub answer_min_confidence: f32,
     pub answer_min_margin: Option<f32>,
-    /// The same for a yes answering a question, looser again: nothing else is heard as a yes
-    /// (none of 6000 recognitions of `hri bench speech` over five seeds) while over a quarter of
-    /// the yeses heard right fell under the other answers' thresholds, leaving the question
-    /// unanswered.
+    /// The same for a yes answering a question, looser again: nothing else has been heard as a
+    /// yes (`hri bench speech`), while an adapted recogniser hears a yes over room noise at low
+    /// confidence.
     pub yes_min_confidence: f32,
     pub yes_min_margin: Option<f32>,
     /// Speech not understood whose SNR (`UtteranceSource::Speech::snr_db`) is below this is
@@ -426,20 +425,22 @@ pub struct ConfirmPolicy {
 impl Default for ConfirmPolicy {
     fn default() -> Self {
         // Chosen on `hri bench speech --seed 1` (1200 recognitions): the fewest questions with
-        // no wrong command acted on at once; answers need the commands' margin (with the Wiener
-        // front end a margin of 1 let "help" heard as "no" through); README, "Benchmarks".
+        // no wrong command acted on at once; README, "Benchmarks".
         // noisy_below_db 14: the speech actor's estimate reads `hri bench speech --seed 1`'s
         // 5 dB audio as 8.1-11.6 dB and its 15 dB audio as 17.2-20.5 dB (README, "Benchmarks").
-        // yes_min_*: on seed 1 no intent was heard as a yes at any threshold; 0.5 / 1.0 take 117
-        // of its 121 yeses heard right (88 at the other answers' 0.7 / 4.0), above the
-        // recogniser's own floor (0.3).
+        // answer_min_* and yes_min_*: on `hri bench speech --seed 1 --adapt 30` (two runs, 4215
+        // recognitions with the answers) nothing was heard as a yes, and of 1436 yeses heard right
+        // 1408 had confidence >= 0.4 and margin >= 0 (975 at the earlier 0.5 / 1.0); a no was
+        // heard for a yes at confidence 0.57 at most, and 367 of 371 noes heard right were at
+        // 0.6 or more, most with a margin under 1 (the earlier 0.7 / 4.0 took 5 of 292 answers).
+        // Checked on fresh seeds (README, "Benchmarks").
         Self {
             min_confidence: 0.95,
             min_margin: Some(4.0),
-            answer_min_confidence: 0.7,
-            answer_min_margin: Some(4.0),
-            yes_min_confidence: 0.5,
-            yes_min_margin: Some(1.0),
+            answer_min_confidence: 0.6,
+            answer_min_margin: None,
+            yes_min_confidence: 0.4,
+            yes_min_margin: Some(0.0),
             noisy_below_db: Some(14.0),
         }
     }

@@ -33,11 +33,12 @@ impl Dialogue {
             self.counters.unsure_dropped += 1;
             return self.on_intent(Intent::NotUnderstood { text: String::new() });
         }
-        // A bare "no" or "that's wrong" right after a lesson takes it back. Over loud noise, where
-        // "help" and "yes" are heard as "no" (`hri bench speech`), that is asked about first, and
-        // so is one heard unsure (short words often are: not understood, it went unanswered).
+        // A bare "no" or "that's wrong" right after a lesson takes it back. A spoken bare "no" is
+        // asked about first ("help" is heard as a sure "no", `hri bench speech`), and so is
+        // either over loud noise or heard unsure (short words often are: it went unanswered).
+        let spoken_no = intent == Intent::No && matches!(source, UtteranceSource::Speech { .. });
         let take_back_heard = match verdict {
-            Heard::Sure => self.heard_noisy,
+            Heard::Sure => self.heard_noisy || spoken_no,
             Heard::NotSure => true,
             Heard::Confirm => false,
         };
@@ -82,7 +83,8 @@ impl Dialogue {
         self.go(State::ConfirmingHeard { intent, about: None, asking: Some(asking), deadline });
     }
 
-    /// "Shall I take back what I just learned about the X?" about a "no" heard over loud noise.
+    /// "Shall I take back what I just learned about the X?" about a spoken "no", or a "that's
+    /// wrong" heard unsure or over loud noise.
     fn ask_take_back(&mut self, label: String) {
         self.counters.heard_confirmations += 1;
         let t = self.sentences().heard_take_back.clone();

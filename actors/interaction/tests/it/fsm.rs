@@ -1199,9 +1199,10 @@ fn undo_or_no_right_after_a_lesson_rolls_it_back() {
 #[test]
 fn a_no_right_after_a_lesson_heard_over_loud_noise_is_asked_about_first() {
     let no = |intent: Intent, snr_db: f32| Event::Heard { intent, source: UtteranceSource::Speech { confidence: 1.0, margin: Some(8.0), snr_db: Some(snr_db) } };
-    // Sure words in a quiet room: taken back at once, as typed ones are.
+    // A sure "that's wrong" in a quiet room: taken back at once, as typed words are (a spoken
+    // bare "no" is always asked about: `an_unsure_no_right_after_a_lesson_...`).
     let mut r = just_learned_the_multimeter();
-    assert_eq!(classes(&r.send(no(Intent::No, 30.0))).len(), 1);
+    assert_eq!(classes(&r.send(no(Intent::Wrong, 30.0))).len(), 1);
     for (answer, rolled_back) in [(Intent::Yes, true), (Intent::No, false)] {
         let mut r = just_learned_the_multimeter();
         let out = r.send(no(Intent::Wrong, 8.0));
@@ -1229,6 +1230,16 @@ fn an_unsure_no_right_after_a_lesson_is_asked_about_and_otherwise_not_understood
         assert_eq!(says(&out), ["Shall I take back what I just learned about the multimeter?"], "{words:?}");
         r.finish_asking();
         assert_eq!(classes(&r.send(intent(Intent::Yes))).len(), 1, "{words:?}: yes takes it back");
+    }
+    // A spoken bare "no" is asked about even when heard sure ("help" is heard so); a sure
+    // "that's wrong" and a typed "no" take it back at once.
+    let mut r = just_learned_the_multimeter();
+    assert_eq!(says(&r.send(sure(Intent::No))), ["Shall I take back what I just learned about the multimeter?"]);
+    r.finish_asking();
+    assert!(classes(&r.send(intent(Intent::No))).is_empty(), "no: it is kept");
+    for words in [sure(Intent::Wrong), intent(Intent::No)] {
+        let mut r = just_learned_the_multimeter();
+        assert_eq!(classes(&r.send(words)).len(), 1, "taken back at once");
     }
     // With no lesson to take back, an unsure "that's wrong" is not understood, as before.
     let mut r = Rig::fig1();
@@ -1293,8 +1304,9 @@ fn a_request_while_asking_whether_to_forget_keeps_the_class_and_is_served() {
     assert_eq!(r.name(), "Fetching");
 }
 
+/// Under every threshold of the default `ConfirmPolicy`, the yes's 0.4 among them.
 fn unsure(i: Intent) -> Event {
-    Event::Heard { intent: i, source: UtteranceSource::Speech { confidence: 0.4, margin: Some(5.0), snr_db: None } }
+    Event::Heard { intent: i, source: UtteranceSource::Speech { confidence: 0.35, margin: Some(5.0), snr_db: None } }
 }
 
 fn close_call(i: Intent) -> Event {
@@ -1415,9 +1427,9 @@ fn unsure_words_that_cannot_be_confirmed_are_not_understood_but_stop_always_stop
     r.send(unsure(Intent::Bring { label: "mouse".into() }));
     r.finish_asking();
     assert_eq!(says(&r.send(sure(Intent::Yes))), ["I will bring you the mouse."]);
-    // A yes needs less again (`yes_min_confidence` 0.5): a bare yes at 0.6 is taken, a no at
-    // 0.6 is not.
-    let weak = |i: Intent| Event::Heard { intent: i, source: UtteranceSource::Speech { confidence: 0.6, margin: Some(2.0), snr_db: None } };
+    // A yes needs less again (`yes_min_confidence` 0.4, against the other answers' 0.6): a
+    // bare yes at 0.5 is taken, a no at 0.5 is not.
+    let weak = |i: Intent| Event::Heard { intent: i, source: UtteranceSource::Speech { confidence: 0.5, margin: Some(2.0), snr_db: None } };
     let mut r = Rig::fig1();
     r.send(unsure(Intent::Bring { label: "mouse".into() }));
     r.finish_asking();
@@ -1451,7 +1463,7 @@ fn words_not_understood_over_loud_noise_are_answered_with_why_and_what_to_do() {
     // An unsure answer in the noise, while a question waits: the question stays open.
     r.send(unsure(Intent::Bring { label: "mouse".into() }));
     r.finish_asking();
-    assert_eq!(says(&r.send(heard(Intent::Yes, 0.4, Some(6.0)))), [noisy]);
+    assert_eq!(says(&r.send(heard(Intent::Yes, 0.3, Some(6.0)))), [noisy]);
     assert_eq!(r.name(), "ConfirmingHeard");
     assert_eq!((r.d.counters().not_understood, r.d.counters().noisy_not_understood), (4, 2));
     // A sure answer is acted on however loud the room.
