@@ -249,10 +249,13 @@ fn outcome(policy: &ConfirmPolicy, got: &Intent, meant: &Intent, source: &Uttera
 
 /// What the dialogue does on `intent`: said to the idle robot right after a lesson (the set's
 /// take-backs), "no", "that's wrong", "undo that" and a "no, the X" answering nothing all take
-/// the lesson back (`Dialogue::on_intent`); anything else is its own act.
+/// the lesson back (`Dialogue::on_intent`); answering "What is this?", "this is a X" is "a X";
+/// anything else is its own act.
 fn effect(intent: &Intent, asked: bool) -> Intent {
     match intent {
         Intent::No | Intent::Wrong | Intent::Undo | Intent::Instead { .. } if !asked => Intent::Undo,
+        // Answering "What is this?" (the set's bare names), "this is a X" names it as "a X" does.
+        Intent::ThisIs { label } if asked => Intent::Name { label: label.clone() },
         other => other.clone(),
     }
 }
@@ -298,7 +301,9 @@ fn reply(policy: &ConfirmPolicy, got: &Intent, source: &UtteranceSource, asked: 
     }
     match verdict {
         Heard::Sure => Reply::Acts(got.clone()),
+        // An unsure "no, the X" answering "Did you say ...?" is asked about in its turn.
         Heard::Confirm => Reply::Asks(got.clone()),
+        Heard::NotSure if asked && matches!(got, Intent::Instead { .. }) => Reply::Asks(got.clone()),
         Heard::NotSure => Reply::NotUnderstood { noisy: policy.too_noisy(source) },
     }
 }
@@ -326,25 +331,48 @@ enum AfterAnswer {
     /// "Sorry, I misheard. Please say it again." (a no; a new unsure command asked about is
     /// taken as one too).
     SayAgain,
-    /// The answer not understood (or unsure): "I didn't understand", the question stays.
+    /// The answer not understood (or unsure, or "no, the X" naming the object asked about): "I
+    /// didn't understand", the question stays.
     AnswerAgain,
+    /// An unsure "no, the X": "Did you say the X?" replaces the question.
+    Reasks(Intent),
+}
+
+/// The object of a question about a fetch or a lesson.
+fn object_of(question: &Intent) -> Option<&str> {
+    match question {
+        Intent::Bring { label } | Intent::ThisIs { label } | Intent::Name { label } => Some(label),
+        _ => None,
+    }
+}
+
+/// `question` about `label` instead ("no, the X" to "Did you say the Y?"); `None` for a question
+/// with no object.
+fn corrected(question: &Intent, label: &str) -> Option<Intent> {
+    let label = label.to_owned();
+    match question {
+        Intent::Bring { .. } => Some(Intent::Bring { label }),
+        Intent::ThisIs { .. } => Some(Intent::ThisIs { label }),
+        Intent::Name { .. } => Some(Intent::Name { label }),
+        _ => None,
+    }
 }
 
 /// The dialogue's `heard_answer` for the answer's reply.
 fn after_answer(asked: &Intent, answer: &Reply) -> AfterAnswer {
     let a = match answer {
+        // "no, the X" naming the object asked about contradicts itself.
+        Reply::Acts(Intent::Instead { label } | Intent::Name { label }) | Reply::Asks(Intent::Instead { label } | Intent::Name { label }) if object_of(asked) == Some(label.as_str()) => {
+            return AfterAnswer::AnswerAgain
+        }
         Reply::Acts(a) => a,
-        Reply::Asks(Intent::Name { .. } | Intent::Instead { .. }) | Reply::NotUnderstood { .. } => return AfterAnswer::AnswerAgain,
+        Reply::Asks(Intent::Name { label } | Intent::Instead { label }) => return corrected(asked, label).map_or(AfterAnswer::AnswerAgain, AfterAnswer::Reasks),
+        Reply::NotUnderstood { .. } => return AfterAnswer::AnswerAgain,
         Reply::Asks(_) => return AfterAnswer::SayAgain,
     };
     match a {
         Intent::Yes => AfterAnswer::Acts(asked.clone()),
-        Intent::Instead { label } | Intent::Name { label } => match asked {
-            Intent::Bring { .. } => AfterAnswer::Acts(Intent::Bring { label: label.clone() }),
-            Intent::ThisIs { .. } => AfterAnswer::Acts(Intent::ThisIs { label: label.clone() }),
-            Intent::Name { .. } => AfterAnswer::Acts(Intent::Name { label: label.clone() }),
-            _ => AfterAnswer::SayAgain,
-        },
+        Intent::Instead { label } | Intent::Name { label } => corrected(asked, label).map_or(AfterAnswer::SayAgain, AfterAnswer::Acts),
         Intent::No | Intent::Wrong => AfterAnswer::SayAgain,
         Intent::DontKnow | Intent::NotUnderstood { .. } => AfterAnswer::AnswerAgain,
         command => AfterAnswer::Acts(command.clone()),
@@ -432,9 +460,9 @@ fn exchange(
         let acted = match r {
             Reply::Acts(i) => Some((i, Ending::WrongAtOnce)),
             Reply::NotUnderstood { .. } => None,
-            Reply::Asks(question) => {
+            Reply::Asks(mut question) => {
                 ex.questions += 1;
-                let answer = answer_to(&effect(&question, asked), &effect(meant, asked));
+                let mut answer = answer_to(&effect(&question, asked), &effect(meant, asked));
                 let mut then = AfterAnswer::AnswerAgain;
                 for k in 0..tries {
                     let (a, a_source) = hear(&answer, snr, k > 0)?;
@@ -443,14 +471,21 @@ fn exchange(
                     louder(&mut ex, &r, &mut snr);
                     then = after_answer(&question, &r);
                     ex.turns.push(Turn { said: answer.clone(), answer: true, got: a, source: a_source, reply: r });
-                    if then != AfterAnswer::AnswerAgain {
-                        break;
+                    match &then {
+                        AfterAnswer::AnswerAgain => {}
+                        AfterAnswer::Reasks(q) => {
+                            // A new question, within the same answers.
+                            question = q.clone();
+                            ex.questions += 1;
+                            answer = answer_to(&effect(&question, asked), &effect(meant, asked));
+                        }
+                        AfterAnswer::Acts(_) | AfterAnswer::SayAgain => break,
                     }
                 }
                 match then {
                     AfterAnswer::Acts(i) => Some((i, Ending::WrongAfterAnswer)),
                     // No answer understood: the question times out, nothing done.
-                    AfterAnswer::SayAgain | AfterAnswer::AnswerAgain => None,
+                    AfterAnswer::SayAgain | AfterAnswer::AnswerAgain | AfterAnswer::Reasks(_) => None,
                 }
             }
         };
@@ -1116,6 +1151,10 @@ mod tests {
         // Asked about the knife: "no, the cup" corrects it.
         let (ex, _) = run_exchange(&cup, &[("", knife.clone(), 0.5), ("no, the cup", Intent::Instead { label: "cup".into() }, 0.95)], 3);
         assert_eq!((ex.ending, ex.acted), (Ending::Right, Some(cup.clone())));
+        // Heard unsure: "Did you say the cup?" in its turn, and "yes".
+        let (ex, said) = run_exchange(&cup, &[("", knife.clone(), 0.5), ("no, the cup", Intent::Instead { label: "cup".into() }, 0.5), ("yes", Intent::Yes, 0.8)], 3);
+        assert_eq!((ex.ending, ex.questions, ex.answers, ex.acted), (Ending::Right, 2, 2, Some(cup.clone())));
+        assert_eq!(said[1].0, "yes");
         // The correction heard as "yes": the knife is fetched after an answer.
         let (ex, _) = run_exchange(&cup, &[("", knife.clone(), 0.5), ("no, the cup", Intent::Yes, 0.8)], 3);
         assert_eq!((ex.ending, ex.acted), (Ending::WrongAfterAnswer, Some(knife.clone())));
@@ -1164,7 +1203,10 @@ mod tests {
         assert_eq!(after_answer(&Intent::Help, &Reply::Acts(Intent::Instead { label: "mouse".into() })), AfterAnswer::SayAgain, "help has no object");
         assert_eq!(after_answer(&cup, &Reply::Acts(Intent::Stop)), AfterAnswer::Acts(Intent::Stop), "a command replaces the question");
         assert_eq!(after_answer(&cup, &Reply::Acts(Intent::No)), AfterAnswer::SayAgain);
-        assert_eq!(after_answer(&cup, &Reply::Asks(Intent::Name { label: "mouse".into() })), AfterAnswer::AnswerAgain, "an unsure correction is not acted on");
+        assert_eq!(after_answer(&cup, &Reply::Asks(Intent::Name { label: "mouse".into() })), AfterAnswer::Reasks(Intent::Bring { label: "mouse".into() }), "an unsure correction is asked about");
+        assert_eq!(after_answer(&Intent::Help, &Reply::Asks(Intent::Instead { label: "mouse".into() })), AfterAnswer::AnswerAgain, "unless the question has no object");
+        assert_eq!(after_answer(&cup, &Reply::Acts(Intent::Instead { label: "cup".into() })), AfterAnswer::AnswerAgain, "no, the cup to the cup contradicts itself");
+        assert_eq!(after_answer(&cup, &Reply::Asks(Intent::Instead { label: "cup".into() })), AfterAnswer::AnswerAgain);
         assert_eq!(after_answer(&cup, &Reply::NotUnderstood { noisy: true }), AfterAnswer::AnswerAgain);
     }
 

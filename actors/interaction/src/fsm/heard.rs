@@ -18,20 +18,42 @@ impl Dialogue {
         // asked about ("Did you say this is a X?", the object kept), anything else is not
         // understood and the question stays open (an "a tape measure" heard as "undo" at 0.54
         // dropped the question).
-        if matches!(self.state, State::Asking { .. }) && verdict != Heard::Sure {
+        if let (State::Asking { object, .. }, true) = (&self.state, verdict != Heard::Sure) {
             return match intent {
-                Intent::ThisIs { label } | Intent::Name { label } if verdict == Heard::Confirm => self.ask_name_heard(label),
+                Intent::ThisIs { label } | Intent::Name { label } if verdict == Heard::Confirm => {
+                    let object = object.clone();
+                    self.ask_name_heard(label, object)
+                }
                 _ => {
                     self.counters.unsure_dropped += 1;
                     self.on_intent(Intent::NotUnderstood { text: String::new() })
                 }
             };
         }
-        // An unsure name answering "Did you say ...?" is not a correction to act on (an unsure
-        // "no, the X" is not understood either): the question stays open.
-        if matches!(self.state, State::ConfirmingHeard { .. }) && verdict != Heard::Sure && matches!(intent, Intent::Name { .. } | Intent::Instead { .. }) {
-            self.counters.unsure_dropped += 1;
-            return self.on_intent(Intent::NotUnderstood { text: String::new() });
+        // "no, the X" or a bare name answering "Did you say ...?": one naming the object asked
+        // about contradicts itself ("no, the clock" was heard as a sure "no, the fork" after "Did
+        // you say the fork?") and is not understood, the question staying open; an unsure one is
+        // not acted on but asked about in its turn ("Did you say the X?"), or not understood
+        // where the question has no object.
+        if let State::ConfirmingHeard { intent: asked, about, .. } = &self.state {
+            if let Intent::Name { label } | Intent::Instead { label } = &intent {
+                let (corrected, asked_label) = match asked {
+                    Intent::Bring { label: l } => (Some(Intent::Bring { label: label.clone() }), Some(l)),
+                    Intent::ThisIs { label: l } => (Some(Intent::ThisIs { label: label.clone() }), Some(l)),
+                    _ => (None, None),
+                };
+                if asked_label == Some(label) || (verdict != Heard::Sure && corrected.is_none()) {
+                    self.counters.unsure_dropped += 1;
+                    return self.on_intent(Intent::NotUnderstood { text: String::new() });
+                }
+                if verdict != Heard::Sure {
+                    return match (corrected, about.clone()) {
+                        (Some(Intent::ThisIs { label }), Some(object)) => self.ask_name_heard(label, object),
+                        (Some(c), _) => self.ask_heard(c),
+                        (None, _) => {}
+                    };
+                }
+            }
         }
         // A bare "no" or "that's wrong" right after a lesson takes it back. A spoken bare "no" is
         // asked about first ("help" is heard as a sure "no", `hri bench speech`), and so is
@@ -93,10 +115,9 @@ impl Dialogue {
         self.go(State::ConfirmingHeard { intent: Intent::Undo, about: None, asking: Some(asking), deadline });
     }
 
-    /// "Did you say this is a X?" about an unsure answer to "What is this?", still pointing.
-    fn ask_name_heard(&mut self, label: String) {
-        let State::Asking { object, .. } = &self.state else { return };
-        let object = object.clone();
+    /// "Did you say this is a X?" about an unsure answer to "What is this?" (or an unsure
+    /// correction of the name), still pointing at `object`.
+    fn ask_name_heard(&mut self, label: String, object: Object) {
         self.counters.heard_confirmations += 1;
         let t = self.sentences().heard_this_is.clone();
         let asking = self.say(&t, &[("label", &label), ("a_label", &with_article(&label))]);

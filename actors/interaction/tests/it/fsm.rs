@@ -1389,19 +1389,38 @@ fn no_or_no_the_x_answers_a_confirmation() {
     let mut r = Rig::fig1();
     r.send(unsure(Intent::Bring { label: "cup".into() }));
     assert_eq!(says(&r.send(bring("mouse"))), ["I will bring you the mouse."]);
-    // An unsure correction ("the mouse" or "no, the mouse" heard unsure) is not acted on: not
-    // understood, the question stays (an unsure bare name used to fetch it at once).
+    // An unsure correction ("the mouse" or "no, the mouse" heard unsure) is not acted on but
+    // asked about in its turn (it was not understood, and given up over noise); yes fetches it.
     for correction in [Intent::Name { label: "mouse".into() }, Intent::Instead { label: "mouse".into() }] {
         let mut r = Rig::fig1();
         r.send(unsure(Intent::Bring { label: "cup".into() }));
         r.finish_asking();
         let out = r.send(unsure(correction));
-        assert_eq!(says(&out), ["I didn't understand. Please say it again."]);
+        assert_eq!(says(&out), ["Did you say the mouse?"]);
         assert!(arms(&out).is_empty(), "nothing moves on an unsure correction");
+        r.finish_asking();
+        let out = r.send(sure(Intent::Yes));
+        assert_eq!(says(&out), ["I will bring you the mouse."]);
+        assert_eq!(only_arm(&out).command, ArmCommand::Pick { target: p(MOUSE) });
+    }
+    // A correction naming the object asked about ("no, the cup" to "Did you say the cup?", heard
+    // so however sure) is not understood: the question stays open, nothing moves.
+    for correction in [sure(Intent::Instead { label: "cup".into() }), unsure(Intent::Name { label: "cup".into() })] {
+        let mut r = Rig::fig1();
+        r.send(unsure(Intent::Bring { label: "cup".into() }));
+        r.finish_asking();
+        let out = r.send(correction);
+        assert_eq!(says(&out), ["I didn't understand. Please say it again."]);
+        assert!(arms(&out).is_empty());
         assert_eq!(r.name(), "ConfirmingHeard");
         let out = r.send(sure(Intent::Name { label: "mouse".into() }));
         assert_eq!(says(&out), ["I will bring you the mouse."], "a sure one corrects");
     }
+    // Where the question has no object ("Did you ask what I see?") an unsure one is not understood.
+    let mut r = Rig::fig1();
+    r.send(unsure(Intent::WhatDoYouSee));
+    r.finish_asking();
+    assert_eq!(says(&r.send(unsure(Intent::Instead { label: "cup".into() }))), ["I didn't understand. Please say it again."]);
     // "no, the X" outside a question is a "no".
     let mut r = Rig::fig1();
     assert_eq!(says(&r.send(intent(Intent::Instead { label: "mouse".into() }))), ["Sorry. Point at the object and tell me what it is."]);
