@@ -232,6 +232,13 @@ struct Row {
     asked: bool,
 }
 
+impl Row {
+    /// The first CSV fields of every file the bench writes: sentence, voice, rate, SNR.
+    fn condition_csv(&self) -> String {
+        format!("{},{},{},{}", self.sentence, csv_field(&self.voice), self.rate, self.snr_db)
+    }
+}
+
 /// What the robot does with one recognition of a sentence meaning `meant` under `policy`, as the
 /// dialogue replies ([`reply`]): `correct` or `wrong` (acted on at once), `confirmed` (the
 /// meant intent asked about first), `caught` (another asked about: the person's "no" stops it),
@@ -239,18 +246,23 @@ struct Row {
 /// dialogue does ([`effect`]). `asked`: the sentence answers a question ([`answers_a_question`]).
 fn outcome(policy: &ConfirmPolicy, got: &Intent, meant: &Intent, source: &UtteranceSource, asked: bool) -> &'static str {
     match reply(policy, got, source, asked) {
-        Reply::Acts(i) if effect(&i, asked) == effect(meant, asked) => "correct",
+        Reply::Acts(i) if same_act(&i, meant, asked) => "correct",
         Reply::Acts(_) => "wrong",
-        Reply::Asks(i) if effect(&i, asked) == effect(meant, asked) => "confirmed",
+        Reply::Asks(i) if same_act(&i, meant, asked) => "confirmed",
         Reply::Asks(_) => "caught",
         Reply::NotUnderstood { .. } => "not understood",
     }
 }
 
-/// What the dialogue does on `intent`: said to the idle robot right after a lesson (the set's
-/// take-backs), "no", "that's wrong", "undo that" and a "no, the X" answering nothing all take
-/// the lesson back (`Dialogue::on_intent`); answering "What is this?", "this is a X" is "a X";
-/// anything else is its own act.
+/// Whether the dialogue does the same on `a` as on `b`: said to the idle robot right after a
+/// lesson (the set's take-backs), "no", "that's wrong", "undo that" and a "no, the X" answering
+/// nothing all take the lesson back (`Dialogue::on_intent`); answering "What is this?", "this is
+/// a X" is "a X"; anything else is its own act.
+fn same_act(a: &Intent, b: &Intent, asked: bool) -> bool {
+    effect(a, asked) == effect(b, asked)
+}
+
+/// What the dialogue does on `intent` (see [`same_act`]).
 fn effect(intent: &Intent, asked: bool) -> Intent {
     match intent {
         Intent::No | Intent::Wrong | Intent::Undo | Intent::Instead { .. } if !asked => Intent::Undo,
@@ -462,7 +474,8 @@ fn exchange(
             Reply::NotUnderstood { .. } => None,
             Reply::Asks(mut question) => {
                 ex.questions += 1;
-                let mut answer = answer_to(&effect(&question, asked), &effect(meant, asked));
+                let answer_for = |q: &Intent| answer_to(&effect(q, asked), &effect(meant, asked));
+                let mut answer = answer_for(&question);
                 let mut then = AfterAnswer::AnswerAgain;
                 for k in 0..tries {
                     let (a, a_source) = hear(&answer, snr, k > 0)?;
@@ -477,7 +490,7 @@ fn exchange(
                             // A new question, within the same answers.
                             question = q.clone();
                             ex.questions += 1;
-                            answer = answer_to(&effect(&question, asked), &effect(meant, asked));
+                            answer = answer_for(&question);
                         }
                         AfterAnswer::Acts(_) | AfterAnswer::SayAgain => break,
                     }
@@ -490,7 +503,7 @@ fn exchange(
             }
         };
         if let Some((i, wrong)) = acted {
-            ex.ending = if effect(&i, asked) == effect(meant, asked) { Ending::Right } else { wrong };
+            ex.ending = if same_act(&i, meant, asked) { Ending::Right } else { wrong };
             ex.acted = Some(i);
             break;
         }
@@ -819,11 +832,8 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
     let mut csv = String::from("sentence,voice,rate,snr_db,text,expected,heard,intent,confidence,margin,snr_est,frames,word_frames,verdict,outcome\n");
     for r in &rows {
         csv.push_str(&format!(
-            "{},{},{},{},{},{},{},{},{:.3},{},{},{},{},{},{}\n",
-            r.sentence,
-            csv_field(&r.voice),
-            r.rate,
-            r.snr_db,
+            "{},{},{},{},{},{:.3},{},{},{},{},{},{}\n",
+            r.condition_csv(),
             csv_field(&r.text),
             csv_field(&r.expected),
             csv_field(&r.heard),
@@ -882,11 +892,8 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
         exchanges_by_noise.entry(format!("{} dB", r.snr_db)).or_default().add(e);
         let ending = serde_json::to_value(e.ending)?.as_str().unwrap_or_default().to_owned();
         ex_csv.push_str(&format!(
-            "{},{},{},{},{},{},{},{},{},{},{},{}\n",
-            r.sentence,
-            csv_field(&r.voice),
-            r.rate,
-            r.snr_db,
+            "{},{},{},{},{},{},{},{},{}\n",
+            r.condition_csv(),
             csv_field(&r.text),
             csv_field(&r.expected),
             e.tries,
@@ -913,11 +920,8 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
                 Reply::NotUnderstood { noisy: false } => "not understood".into(),
             };
             turns_csv.push_str(&format!(
-                "{},{},{},{},{k},{},{},{},{confidence:.3},{},{},{}\n",
-                r.sentence,
-                csv_field(&r.voice),
-                r.rate,
-                r.snr_db,
+                "{},{k},{},{},{},{confidence:.3},{},{},{}\n",
+                r.condition_csv(),
                 csv_field(&t.said),
                 t.answer,
                 csv_field(&name(&t.got)),

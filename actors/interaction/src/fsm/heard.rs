@@ -46,11 +46,10 @@ impl Dialogue {
                     self.counters.unsure_dropped += 1;
                     return self.on_intent(Intent::NotUnderstood { text: String::new() });
                 }
-                if verdict != Heard::Sure {
-                    return match (corrected, about.clone()) {
-                        (Some(Intent::ThisIs { label }), Some(object)) => self.ask_name_heard(label, object),
-                        (Some(c), _) => self.ask_heard(c),
-                        (None, _) => {}
+                if let Some(c) = corrected.filter(|_| verdict != Heard::Sure) {
+                    return match (c, about.clone()) {
+                        (Intent::ThisIs { label }, Some(object)) => self.ask_name_heard(label, object),
+                        (c, _) => self.ask_heard(c),
                     };
                 }
             }
