@@ -59,6 +59,10 @@ pub struct SpeechArgs {
     /// ... and this margin (`confirm.answer_min_margin`; far below any margin turns it off).
     #[arg(long, default_value_t = ConfirmPolicy::default().answer_min_margin.unwrap_or(f32::MIN), allow_hyphen_values = true)]
     pub answer_min_margin: f32,
+    /// A bare no answering a question over loud noise is taken at this confidence
+    /// (`confirm.noisy_no_min_confidence`; 0: as any no).
+    #[arg(long, default_value_t = ConfirmPolicy::default().noisy_no_min_confidence.unwrap_or(0.0))]
+    pub noisy_no_min_confidence: f32,
     /// A yes answering a question is taken at this confidence (`confirm.yes_min_confidence`).
     #[arg(long, default_value_t = ConfirmPolicy::default().yes_min_confidence)]
     pub yes_min_confidence: f32,
@@ -298,6 +302,10 @@ fn reply(policy: &ConfirmPolicy, got: &Intent, source: &UtteranceSource, asked: 
     }
     if !asked && *got == Intent::Yes {
         return Reply::NotUnderstood { noisy: false };
+    }
+    // An unsure "stop" to the idle robot: the arm stopped anyway, the words not understood.
+    if !asked && *got == Intent::Stop && !policy.is_sure(source, got, false) {
+        return Reply::NotUnderstood { noisy: policy.too_noisy(source) };
     }
     let verdict = policy.judge(source, got, asked);
     // A "no" or "that's wrong" to the idle robot means the lesson just learned (the set's
@@ -733,6 +741,7 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
         min_margin: (args.min_margin > -1e4).then_some(args.min_margin),
         answer_min_confidence: args.answer_min_confidence,
         answer_min_margin: (args.answer_min_margin > -1e4).then_some(args.answer_min_margin),
+        noisy_no_min_confidence: (args.noisy_no_min_confidence > 0.0).then_some(args.noisy_no_min_confidence),
         yes_min_confidence: args.yes_min_confidence,
         yes_min_margin: (args.yes_min_margin > -1e4).then_some(args.yes_min_margin),
         ..ConfirmPolicy::default()
@@ -1104,7 +1113,11 @@ mod tests {
         assert_eq!(outcome(&d, &Intent::No, &Intent::Wrong, &s(0.99, Some(6.0)), true), "wrong", "but a no answering a question is a no");
         assert_eq!(outcome(&d, &Intent::Name { label: "cup".into() }, &cup, &s(0.99, Some(6.0)), false), "not understood", "a bare name answers nothing");
         assert_eq!(outcome(&d, &Intent::Yes, &cup, &s(0.99, Some(6.0)), false), "not understood", "nothing to say yes to");
-        assert_eq!(outcome(&p, &Intent::Stop, &cup, &s(0.1, Some(0.0)), false), "wrong", "stop always acts");
+        assert_eq!(outcome(&p, &Intent::Stop, &cup, &s(0.99, Some(6.0)), false), "wrong", "a sure stop acts");
+        assert_eq!(outcome(&p, &Intent::Stop, &cup, &s(0.1, Some(0.0)), false), "not understood", "an unsure one to the idle robot is not");
+        let loud = |confidence: f32| UtteranceSource::Speech { confidence, margin: Some(3.0), snr_db: Some(9.0) };
+        assert_eq!(outcome(&d, &Intent::No, &Intent::Yes, &loud(0.75), true), "not understood", "a no over loud noise needs 0.8");
+        assert_eq!(outcome(&d, &Intent::No, &Intent::Yes, &loud(0.85), true), "wrong");
         let nu = Intent::NotUnderstood { text: String::new() };
         assert_eq!(outcome(&p, &nu, &cup, &s(0.0, None), false), "not understood");
         let mut k = Counts::default();
@@ -1120,7 +1133,7 @@ mod tests {
 
     /// An exchange where the robot hears the person's sayings as `script` says, in order.
     fn run_exchange(meant: &Intent, script: &[(&str, Intent, f32)], tries: u32) -> (Exchange, Vec<(String, f64, bool)>) {
-        let p = ConfirmPolicy { min_confidence: 0.9, min_margin: None, answer_min_confidence: 0.7, answer_min_margin: None, yes_min_confidence: 0.7, yes_min_margin: None, noisy_below_db: Some(14.0) };
+        let p = ConfirmPolicy { min_confidence: 0.9, min_margin: None, answer_min_confidence: 0.7, answer_min_margin: None, noisy_no_min_confidence: None, yes_min_confidence: 0.7, yes_min_margin: None, noisy_below_db: Some(14.0) };
         let mut said = Vec::new();
         let mut next = script.iter().skip(1);
         let first = (script[0].1.clone(), heard(script[0].2));

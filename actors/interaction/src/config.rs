@@ -412,6 +412,10 @@ pub struct ConfirmPolicy {
     /// makes the robot ask again (or leave an object unnamed).
     pub answer_min_confidence: f32,
     pub answer_min_margin: Option<f32>,
+    /// A bare "no" answering a question over loud noise (SNR under `noisy_below_db`) is taken at
+    /// this confidence instead (`None`: `answer_min_confidence`): there an unadapted recogniser
+    /// hears a "yes" as "no" or "nope" at up to 0.91.
+    pub noisy_no_min_confidence: Option<f32>,
     /// The same for a yes answering a question, looser again: nothing else has been heard as a
     /// yes (`hri bench speech`), while an adapted recogniser hears a yes over room noise at low
     /// confidence.
@@ -433,12 +437,16 @@ impl Default for ConfirmPolicy {
         // 1408 had confidence >= 0.4 and margin >= 0 (975 at the earlier 0.5 / 1.0); a no was
         // heard for a yes at confidence 0.57 at most, and 367 of 371 noes heard right were at
         // 0.6 or more, most with a margin under 1 (the earlier 0.7 / 4.0 took 5 of 292 answers).
+        // noisy_no_min_confidence 0.8: the answers of seeds 1 and 23-26 estimated under 14 dB,
+        // unadapted 563 yeses heard as a no (184 at >= 0.6, 7 at >= 0.8) against 76 noes heard
+        // right (53, 24); adapted 43 against 366 (3 and 342 at >= 0.6, 0 and 206 at >= 0.8).
         // Checked on fresh seeds (README, "Benchmarks").
         Self {
             min_confidence: 0.95,
             min_margin: Some(4.0),
             answer_min_confidence: 0.6,
             answer_min_margin: None,
+            noisy_no_min_confidence: Some(0.8),
             yes_min_confidence: 0.4,
             yes_min_margin: Some(0.0),
             noisy_below_db: Some(14.0),
@@ -463,6 +471,9 @@ impl ConfirmPolicy {
     pub fn is_sure(&self, source: &UtteranceSource, intent: &Intent, asked: bool) -> bool {
         let (min_confidence, min_margin) = match intent {
             Intent::Yes if asked => (self.yes_min_confidence, self.yes_min_margin),
+            Intent::No if asked && self.too_noisy(source) => {
+                (self.noisy_no_min_confidence.unwrap_or(self.answer_min_confidence), self.answer_min_margin)
+            }
             Intent::No | Intent::Wrong | Intent::DontKnow if asked => (self.answer_min_confidence, self.answer_min_margin),
             _ => (self.min_confidence, self.min_margin),
         };

@@ -54,6 +54,14 @@ impl Dialogue {
                 }
             }
         }
+        // "stop" always stops the arm, but an unsure one to the idle robot, with nothing to stop,
+        // is not taken as understood ("what can you do" was heard as "stop" over loud noise): the
+        // arm is stopped anyway and the person asked to say it again.
+        if intent == Intent::Stop && self.state.idle_like() && !self.cfg.confirm.is_sure(&source, &intent, asked) {
+            self.counters.unsure_dropped += 1;
+            self.arm(ArmCommand::Stop);
+            return self.on_intent(Intent::NotUnderstood { text: String::new() });
+        }
         // A bare "no" or "that's wrong" right after a lesson takes it back. A spoken bare "no" is
         // asked about first ("help" is heard as a sure "no", `hri bench speech`), and so is
         // either over loud noise or heard unsure (short words often are: it went unanswered).

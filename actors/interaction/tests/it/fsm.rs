@@ -1455,10 +1455,19 @@ fn unsure_words_that_cannot_be_confirmed_are_not_understood_but_stop_always_stop
     assert_eq!(says(&r.send(weak(Intent::No))), ["I didn't understand. Please say it again."]);
     assert_eq!(says(&r.send(weak(Intent::Yes))), ["I will bring you the mouse."]);
 
+    // An unsure "stop" stops the arm; to the idle robot, with nothing to stop, it is not taken
+    // as understood.
     let mut r = Rig::fig1();
     let out = r.send(unsure(Intent::Stop));
-    assert_eq!(says(&out), ["OK, I stopped."]);
+    assert_eq!(says(&out), ["I didn't understand. Please say it again."]);
     assert_eq!(only_arm(&out).command, ArmCommand::Stop);
+    assert_eq!(r.d.counters().stops, 0);
+    for which in ["point-at motion", "pick"] {
+        let mut r = into(which);
+        let out = r.send(unsure(Intent::Stop));
+        assert_eq!(says(&out), ["OK, I stopped."], "{which}");
+        assert_eq!(only_arm(&out).command, ArmCommand::Stop, "{which}");
+    }
     // Typed words are never confirmed; unsure ones while busy are refused as sure ones are.
     let mut r = Rig::fig1();
     let typed = Event::Heard { intent: Intent::Bring { label: "cell phone".into() }, source: UtteranceSource::Typed };
@@ -1485,6 +1494,18 @@ fn words_not_understood_over_loud_noise_are_answered_with_why_and_what_to_do() {
     assert_eq!(says(&r.send(heard(Intent::Yes, 0.3, Some(6.0)))), [noisy]);
     assert_eq!(r.name(), "ConfirmingHeard");
     assert_eq!((r.d.counters().not_understood, r.d.counters().noisy_not_understood), (4, 2));
+    // A bare "no" answering over loud noise needs more (`noisy_no_min_confidence`: a "yes" is
+    // heard as "no" there): at 0.7 it is not understood, at 0.85 it is taken.
+    assert_eq!(says(&r.send(heard(Intent::No, 0.7, Some(9.0)))), [noisy]);
+    assert_eq!(r.name(), "ConfirmingHeard");
+    assert_eq!(says(&r.send(heard(Intent::No, 0.7, Some(25.0)))), ["Sorry, I misheard. Please say it again."], "in a quiet room 0.6 is enough");
+    r.finish_speaking();
+    r.send(unsure(Intent::Bring { label: "mouse".into() }));
+    r.finish_asking();
+    assert_eq!(says(&r.send(heard(Intent::No, 0.85, Some(9.0)))), ["Sorry, I misheard. Please say it again."]);
+    r.finish_speaking();
+    r.send(unsure(Intent::Bring { label: "mouse".into() }));
+    r.finish_asking();
     // A sure answer is acted on however loud the room.
     assert_eq!(says(&r.send(Event::Heard { intent: Intent::Yes, source: UtteranceSource::Speech { confidence: 0.99, margin: Some(8.0), snr_db: Some(3.0) } })), ["I will bring you the mouse."]);
     // Off when configured so.
