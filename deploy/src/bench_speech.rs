@@ -111,6 +111,10 @@ pub struct SpeechArgs {
     /// say it again more slowly; the same synthesis again would differ only in its noise).
     #[arg(long, default_value_t = 0.9)]
     pub repeat_rate: f32,
+    /// Misses in a row (not understood, a question denied) after which the robot says what the
+    /// person can say (the interaction's `help_after_misses`; 0: never).
+    #[arg(long, default_value_t = hri_interaction::config::InteractionConfig::default().help_after_misses)]
+    pub help_after_misses: u32,
     /// Output folder: utterances.csv (one row a first recognition), exchanges.csv (one row a
     /// sentence with its answers and repeats), turns.csv (one row a saying or answer in an
     /// exchange, as heard and replied to), summary.json, summary.md.
@@ -126,6 +130,10 @@ pub struct SpeechArgs {
     /// rate, one MLLR transform per voice and noise level; 0: the shipped model as it is.
     #[arg(long, default_value_t = 0)]
     pub adapt: usize,
+    /// With `--adapt`: also MAP re-estimate the means on top of each transform (`hri adapt`'s
+    /// default); false: the transform alone.
+    #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
+    pub adapt_map: bool,
 }
 
 /// Templates of the command grammar; `{l}` is a label.
@@ -303,9 +311,9 @@ fn reply(policy: &ConfirmPolicy, got: &Intent, source: &UtteranceSource, asked: 
     if !asked && *got == Intent::Yes {
         return Reply::NotUnderstood { noisy: false };
     }
-    // An unsure "stop" to the idle robot: the arm stopped anyway, the words not understood.
+    // An unsure "stop" to the idle robot is asked about ("Did you say stop?"; the arm stopped anyway).
     if !asked && *got == Intent::Stop && !policy.is_sure(source, got, false) {
-        return Reply::NotUnderstood { noisy: policy.too_noisy(source) };
+        return Reply::Asks(Intent::Stop);
     }
     let verdict = policy.judge(source, got, asked);
     // A "no" or "that's wrong" to the idle robot means the lesson just learned (the set's
@@ -423,6 +431,10 @@ struct Exchange {
     answers: u32,
     /// Replies "it is too noisy here".
     told_noisy: u32,
+    /// Replies that ended with what the person can say (`help_after_misses` misses in a row),
+    /// and whether that ended a "help" right.
+    help_offered: u32,
+    right_by_offer: bool,
     ending: Ending,
     acted: Option<Intent>,
     /// Every saying and answer in order, as heard and replied to.
@@ -444,7 +456,10 @@ struct Turn {
 /// robot replies ([`reply`]); the person answers its questions ([`answer_to`]; again while the
 /// answer is not understood) and says the sentence again when the robot did not understand it or
 /// asked about the wrong thing, each up to `tries` times, `speak_up_db` louder after each "too
-/// noisy". `hear(text, snr, again)` is what the robot recognises of the person saying `text`
+/// noisy". After `help_after` misses in a row (not understood, or a question denied) the
+/// robot says what the person can say, which is what a "help" asks for (`InteractionConfig::
+/// help_after_misses`; each exchange starts with none, where the dialogue counts on from the
+/// last). `hear(text, snr, again)` is what the robot recognises of the person saying `text`
 /// (`again`: the person has said it before in this exchange).
 #[allow(clippy::too_many_arguments)]
 fn exchange(
@@ -455,11 +470,13 @@ fn exchange(
     first: (Intent, UtteranceSource),
     tries: u32,
     speak_up_db: f64,
+    help_after: u32,
     mut hear: impl FnMut(&str, f64, bool) -> Result<(Intent, UtteranceSource)>,
 ) -> Result<Exchange> {
     let asked = answers_a_question(meant);
     let tries = tries.max(1);
-    let mut ex = Exchange { tries: 0, answers: 0, questions: 0, told_noisy: 0, ending: Ending::GaveUp, acted: None, turns: Vec::new() };
+    let mut ex = Exchange { tries: 0, answers: 0, questions: 0, told_noisy: 0, help_offered: 0, right_by_offer: false, ending: Ending::GaveUp, acted: None, turns: Vec::new() };
+    let mut misses = 0u32;
     let mut snr = snr;
     let mut heard = Some(first);
     let louder = |ex: &mut Exchange, reply: &Reply, snr: &mut f64| {
@@ -477,9 +494,9 @@ fn exchange(
         let r = reply(policy, &got, &source, asked);
         louder(&mut ex, &r, &mut snr);
         ex.turns.push(Turn { said: text.to_owned(), answer: false, got, source, reply: r.clone() });
-        let acted = match r {
-            Reply::Acts(i) => Some((i, Ending::WrongAtOnce)),
-            Reply::NotUnderstood { .. } => None,
+        let (acted, missed) = match r {
+            Reply::Acts(i) => (Some((i, Ending::WrongAtOnce)), false),
+            Reply::NotUnderstood { .. } => (None, true),
             Reply::Asks(mut question) => {
                 ex.questions += 1;
                 let answer_for = |q: &Intent| answer_to(&effect(q, asked), &effect(meant, asked));
@@ -504,9 +521,10 @@ fn exchange(
                     }
                 }
                 match then {
-                    AfterAnswer::Acts(i) => Some((i, Ending::WrongAfterAnswer)),
+                    AfterAnswer::Acts(i) => (Some((i, Ending::WrongAfterAnswer)), false),
+                    AfterAnswer::SayAgain => (None, true),
                     // No answer understood: the question times out, nothing done.
-                    AfterAnswer::SayAgain | AfterAnswer::AnswerAgain | AfterAnswer::Reasks(_) => None,
+                    AfterAnswer::AnswerAgain | AfterAnswer::Reasks(_) => (None, false),
                 }
             }
         };
@@ -514,6 +532,20 @@ fn exchange(
             ex.ending = if same_act(&i, meant, asked) { Ending::Right } else { wrong };
             ex.acted = Some(i);
             break;
+        }
+        // A miss to the idle robot (an answer's is said while its question waits, and not counted).
+        if missed && !asked && help_after > 0 {
+            misses += 1;
+            if misses >= help_after {
+                misses = 0;
+                ex.help_offered += 1;
+                if effect(meant, asked) == Intent::Help {
+                    ex.ending = Ending::Right;
+                    ex.acted = Some(Intent::Help);
+                    ex.right_by_offer = true;
+                    break;
+                }
+            }
         }
     }
     Ok(ex)
@@ -533,6 +565,10 @@ struct ExchangeCounts {
     person_turns: usize,
     questions: usize,
     told_noisy: usize,
+    /// Replies with what the person can say after misses in a row, and the exchanges of a
+    /// "help" that ended right by one.
+    help_offered: usize,
+    help_right_by_offer: usize,
 }
 
 impl ExchangeCounts {
@@ -548,6 +584,8 @@ impl ExchangeCounts {
         self.person_turns += (e.tries + e.answers) as usize;
         self.questions += e.questions as usize;
         self.told_noisy += e.told_noisy as usize;
+        self.help_offered += e.help_offered as usize;
+        self.help_right_by_offer += usize::from(e.right_by_offer);
     }
 
     fn right_share(&self) -> f64 {
@@ -776,10 +814,16 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
                 let key = format!("{voice} at {snr} dB");
                 bar.set_message(format!("adapting to {key}"));
                 let work = args.out.join("adapt").join(format!("{}-{snr}", voice.replace([':', '/'], "_")));
-                let report = rec.adapt(&enrolled, &work, &AdaptConfig::default()).with_context(|| format!("adapting to {key}"))?;
+                let acfg = AdaptConfig { map: args.adapt_map, ..AdaptConfig::default() };
+                let report = rec.adapt(&enrolled, &work, &acfg).with_context(|| format!("adapting to {key}"))?;
                 let mut cfg = rcfg.clone();
-                cfg.decoder.options.insert("-mllr".into(), report.transform.display().to_string());
-                adapted_recs.push(Recognizer::new(&cfg, &labels).with_context(|| format!("loading the transform {}", report.transform.display()))?);
+                match &report.model {
+                    Some(model) => cfg.decoder.hmm = model.clone(),
+                    None => {
+                        cfg.decoder.options.insert("-mllr".into(), report.transform.display().to_string());
+                    }
+                }
+                adapted_recs.push(Recognizer::new(&cfg, &labels).with_context(|| format!("loading the adapted model of {key}"))?);
                 adapted.insert(key, report);
             }
         }
@@ -819,7 +863,7 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
                     let source = UtteranceSource::Speech { confidence, margin, snr_db: snr_est };
                     let outcome = outcome(&policy, &got, expected, &source, asked);
                     let first = (got.clone(), source);
-                    let ex = exchange(&policy, text, expected, snr, first, args.tries, args.speak_up_db, |t, snr, again| {
+                    let ex = exchange(&policy, text, expected, snr, first, args.tries, args.speak_up_db, args.help_after_misses, |t, snr, again| {
                         let clean = if again { synthesize(&cfg_again, voice, t, &mut spoken_again)? } else { synthesize(&cfg, voice, t, &mut spoken)? };
                         let pcm = with_noise(&clean, snr, &mut rng_more);
                         let r = rec.recognize(&pcm).with_context(|| format!("recognising {t:?}"))?;
@@ -892,7 +936,7 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
         e.sort_by(f32::total_cmp);
         noise.entry(level).or_default().median_snr_est = e.get(e.len() / 2).copied();
     }
-    let mut ex_csv = String::from("sentence,voice,rate,snr_db,text,expected,tries,questions,answers,told_noisy,ending,acted\n");
+    let mut ex_csv = String::from("sentence,voice,rate,snr_db,text,expected,tries,questions,answers,told_noisy,help_offered,ending,acted\n");
     let mut all_ex = ExchangeCounts::default();
     let mut exchanges_by_noise: BTreeMap<String, ExchangeCounts> = BTreeMap::new();
     for (row, e) in &exchanges {
@@ -901,7 +945,7 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
         exchanges_by_noise.entry(format!("{} dB", r.snr_db)).or_default().add(e);
         let ending = serde_json::to_value(e.ending)?.as_str().unwrap_or_default().to_owned();
         ex_csv.push_str(&format!(
-            "{},{},{},{},{},{},{},{},{}\n",
+            "{},{},{},{},{},{},{},{},{},{}\n",
             r.condition_csv(),
             csv_field(&r.text),
             csv_field(&r.expected),
@@ -909,6 +953,7 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
             e.questions,
             e.answers,
             e.told_noisy,
+            e.help_offered,
             ending,
             csv_field(&e.acted.as_ref().map(name).unwrap_or_default())
         ));
@@ -1005,7 +1050,8 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
     md.push_str(&format!(
         "\nWhole exchanges (the person answers each question, \"yes\", \"no\" or \"no, the X\", and says the sentence again when not understood or denied, \
          at most {} times, {} dB louder after \"too noisy\"; every saying and answer recognised): {} of {} right ({:.1}%; {} on the first saying), \
-         {} wrong acted on at once, {} wrong acted on after an answer, {} given up with nothing done; {:.2} turns of the person and {:.2} questions per sentence.\n\n\
+         {} wrong acted on at once, {} wrong acted on after an answer, {} given up with nothing done; {:.2} turns of the person and {:.2} questions per sentence; \
+         {} replies said what the person can say after misses in a row ({} \"help\" right by one).\n\n\
          | added noise | n | right | right first saying | wrong at once | wrong after an answer | given up | person's turns | questions | told too noisy |\n|---|---|---|---|---|---|---|---|---|---|\n",
         summary.tries,
         summary.speak_up_db,
@@ -1017,7 +1063,9 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
         x.wrong_after_answer,
         x.gave_up,
         x.person_turns as f64 / x.n.max(1) as f64,
-        x.questions as f64 / x.n.max(1) as f64
+        x.questions as f64 / x.n.max(1) as f64,
+        x.help_offered,
+        x.help_right_by_offer
     ));
     for (level, k) in &summary.exchanges_by_noise {
         md.push_str(&format!(
@@ -1114,7 +1162,8 @@ mod tests {
         assert_eq!(outcome(&d, &Intent::Name { label: "cup".into() }, &cup, &s(0.99, Some(6.0)), false), "not understood", "a bare name answers nothing");
         assert_eq!(outcome(&d, &Intent::Yes, &cup, &s(0.99, Some(6.0)), false), "not understood", "nothing to say yes to");
         assert_eq!(outcome(&p, &Intent::Stop, &cup, &s(0.99, Some(6.0)), false), "wrong", "a sure stop acts");
-        assert_eq!(outcome(&p, &Intent::Stop, &cup, &s(0.1, Some(0.0)), false), "not understood", "an unsure one to the idle robot is not");
+        assert_eq!(outcome(&p, &Intent::Stop, &cup, &s(0.1, Some(0.0)), false), "caught", "an unsure one to the idle robot is asked about");
+        assert_eq!(outcome(&p, &Intent::Stop, &Intent::Stop, &s(0.1, Some(0.0)), false), "confirmed");
         let loud = |confidence: f32| UtteranceSource::Speech { confidence, margin: Some(3.0), snr_db: Some(9.0) };
         assert_eq!(outcome(&d, &Intent::No, &Intent::Yes, &loud(0.75), true), "not understood", "a no over loud noise needs 0.8");
         assert_eq!(outcome(&d, &Intent::No, &Intent::Yes, &loud(0.85), true), "wrong");
@@ -1137,7 +1186,7 @@ mod tests {
         let mut said = Vec::new();
         let mut next = script.iter().skip(1);
         let first = (script[0].1.clone(), heard(script[0].2));
-        let ex = exchange(&p, "bring me the cup", meant, 5.0, first, tries, 6.0, |t, snr, again| {
+        let ex = exchange(&p, "bring me the cup", meant, 5.0, first, tries, 6.0, 2, |t, snr, again| {
             said.push((t.to_owned(), snr, again));
             let (expect, got, c) = next.next().expect("the script is long enough");
             assert_eq!(t, *expect, "the person says what the script expects");
@@ -1181,6 +1230,7 @@ mod tests {
         // A "yes" to the right question misheard as "no", then never understood: given up.
         let (ex, _) = run_exchange(&cup, &[("", cup.clone(), 0.5), ("yes", Intent::No, 0.8), ("bring me the cup", nu.clone(), 0.0), ("bring me the cup", nu.clone(), 0.0)], 3);
         assert_eq!((ex.ending, ex.tries, ex.questions, ex.acted), (Ending::GaveUp, 3, 1, None));
+        assert_eq!(ex.help_offered, 1, "the second miss in a row says what the person can say");
         // Never an answer understood: the question times out after `tries` answers.
         let (ex, _) = run_exchange(&cup, &[("", cup.clone(), 0.5), ("yes", nu.clone(), 0.0), ("yes", nu.clone(), 0.0), ("bring me the cup", nu.clone(), 0.0)], 2);
         assert_eq!((ex.ending, ex.tries, ex.answers), (Ending::GaveUp, 2, 2));
@@ -1200,6 +1250,10 @@ mod tests {
         // A "help" heard as a sure "no" is asked about too; the person's "no" keeps the lesson.
         let (ex, _) = run_exchange(&Intent::Help, &[("", Intent::No, 0.99), ("no", Intent::No, 0.8), ("bring me the cup", Intent::Help, 0.95)], 2);
         assert_eq!((ex.ending, ex.tries, ex.questions), (Ending::Right, 2, 1));
+        // Heard so twice, the take-back declined each time: the second miss says what the person
+        // can say, which is what "help" asked for.
+        let (ex, _) = run_exchange(&Intent::Help, &[("", Intent::No, 0.99), ("no", Intent::No, 0.8), ("bring me the cup", Intent::No, 0.99), ("no", Intent::No, 0.8)], 3);
+        assert_eq!((ex.ending, ex.tries, ex.help_offered, ex.right_by_offer, ex.acted), (Ending::Right, 2, 1, true, Some(Intent::Help)));
         // The same "no" answering a question is taken.
         let (ex, _) = run_exchange(&Intent::Yes, &[("", Intent::No, 0.8)], 2);
         assert_eq!(ex.ending, Ending::WrongAtOnce);

@@ -216,6 +216,8 @@ pub struct Sentences {
     pub heard_undo: String,
     /// An unsure "help" / "what can you do".
     pub heard_help: String,
+    /// An unsure "stop" to the idle robot (the arm is stopped anyway).
+    pub heard_stop: String,
     /// The person said no to a `heard_*` question.
     pub heard_no: String,
     /// No answer to a `heard_*` question.
@@ -304,6 +306,7 @@ impl Default for Sentences {
             heard_undo: s("Did you say undo?"),
             heard_take_back: s("Shall I take back what I just learned about the {label}?"),
             heard_help: s("Did you ask what I can do?"),
+            heard_stop: s("Did you say stop?"),
             heard_no: s("Sorry, I misheard. Please say it again."),
             heard_timeout: s("I did not hear an answer, so I did nothing. Please ask me again."),
             ask_what: s("What is this?"),
@@ -316,7 +319,7 @@ impl Default for Sentences {
 }
 
 impl Sentences {
-    fn all(&self) -> [(&'static str, &str); 74] {
+    fn all(&self) -> [(&'static str, &str); 75] {
         [
             ("dont_know", &self.dont_know),
             ("cannot_see", &self.cannot_see),
@@ -385,6 +388,7 @@ impl Sentences {
             ("heard_see", &self.heard_see),
             ("heard_undo", &self.heard_undo),
             ("heard_help", &self.heard_help),
+            ("heard_stop", &self.heard_stop),
             ("heard_no", &self.heard_no),
             ("heard_timeout", &self.heard_timeout),
             ("ask_what", &self.ask_what),
@@ -582,6 +586,10 @@ pub struct InteractionConfig {
     pub status_period_ms: u64,
     pub confirm: ConfirmPolicy,
     pub ask: AskPolicy,
+    /// After this many misses in a row (words not understood, "Did you say ...?" denied) the
+    /// robot's reply ends with what the person can say (`sentences.help`); 0: never. A person
+    /// misheard twice may not know what the robot understands ("help" itself is heard as "no").
+    pub help_after_misses: u32,
     pub sentences: Sentences,
 }
 
@@ -603,6 +611,7 @@ impl Default for InteractionConfig {
             status_period_ms: 1_000,
             confirm: ConfirmPolicy::default(),
             ask: AskPolicy::default(),
+            help_after_misses: 2,
             sentences: Sentences::default(),
         }
     }

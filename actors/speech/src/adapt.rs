@@ -1,7 +1,9 @@
 //! Speaker and room adaptation: a global MLLR transform of the acoustic model's Gaussian means,
 //! estimated from a few sentences the person says in their room (sphinxtrain's `bw` and
-//! `mllr_solve`, Debian's `sphinxtrain`), then loaded by the decoder as `-mllr`. The model's
-//! noise and voice mismatch is what the recogniser loses most to (README, "Benchmarks").
+//! `mllr_solve`, Debian's `sphinxtrain`), loaded by the decoder as `-mllr`; then, by default, the
+//! means MAP re-estimated on top of it (`map_adapt`) into a copy of the model, loaded as `-hmm`.
+//! The model's noise and voice mismatch is what the recogniser loses most to (README,
+//! "Benchmarks").
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -19,13 +21,16 @@ pub const DEBIAN_SPHINXTRAIN_DIR: &str = "/usr/lib/sphinxtrain";
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct AdaptConfig {
-    /// Folder with sphinxtrain's `bw` and `mllr_solve`.
+    /// Folder with sphinxtrain's `bw`, `mllr_solve`, `mllr_transform` and `map_adapt`.
     pub sphinxtrain: PathBuf,
+    /// Also re-estimate the Gaussian means MAP on top of the transform (each mean moves towards
+    /// the person's speech as far as its frames say) into a copy of the model.
+    pub map: bool,
 }
 
 impl Default for AdaptConfig {
     fn default() -> Self {
-        Self { sphinxtrain: PathBuf::from(DEBIAN_SPHINXTRAIN_DIR) }
+        Self { sphinxtrain: PathBuf::from(DEBIAN_SPHINXTRAIN_DIR), map: true }
     }
 }
 
@@ -34,6 +39,9 @@ impl Default for AdaptConfig {
 pub struct AdaptReport {
     /// The transform, for the decoder's `-mllr` option.
     pub transform: PathBuf,
+    /// With `AdaptConfig::map`: the adapted copy of the acoustic model, for the decoder's `hmm`
+    /// (the transform is in its means: no `-mllr` with it).
+    pub model: Option<PathBuf>,
     /// Utterances given, and those `bw` aligned with their words (the rest are left out).
     pub utterances: usize,
     pub aligned: usize,
@@ -140,7 +148,8 @@ fn feat_param(params: &str, flag: &str) -> Option<String> {
 
 impl Recognizer {
     /// Estimates an MLLR transform of the acoustic model from `utterances` (audio as heard and
-    /// the words said) into `work` (kept for inspection) and writes it to `work/mllr_matrix`.
+    /// the words said) into `work` (kept for inspection) and writes it to `work/mllr_matrix`;
+    /// with `cfg.map`, also the adapted model `work/adapted` ([`map_means`]).
     /// The audio goes through the same resampling and noise suppression as recognition.
     pub fn adapt(&mut self, utterances: &[(Pcm, String)], work: &Path, cfg: &AdaptConfig) -> Result<AdaptReport, SpeechError> {
         if utterances.is_empty() {
@@ -215,22 +224,29 @@ impl Recognizer {
             "sphinx_fe",
             &work.join("fe.log"),
         )?;
-        let mut bw = Command::new(cfg.sphinxtrain.join("bw"));
-        bw.arg("-hmmdir").arg(&hmm).arg("-mixwfn").arg(&mixw).arg("-moddeffn").arg(&mdef);
         let ts2cb = match feat_param(&params, "-model").as_deref() {
             Some("ptm") => ".ptm.",
             Some("cont") => ".cont.",
             _ => ".semi.",
         };
-        bw.args(["-ts2cbfn", ts2cb]);
-        for flag in ["-feat", "-svspec", "-cmn", "-agc", "-varnorm"] {
-            if let Some(v) = feat_param(&params, flag) {
-                bw.args([flag, &v]);
+        // Baum-Welch counts of the utterances into `acc`, with the model's means or `means`.
+        let bw = |means: Option<&Path>, acc: &Path| {
+            let mut bw = Command::new(cfg.sphinxtrain.join("bw"));
+            bw.arg("-hmmdir").arg(&hmm).arg("-mixwfn").arg(&mixw).arg("-moddeffn").arg(&mdef);
+            if let Some(m) = means {
+                bw.arg("-meanfn").arg(m);
             }
-        }
-        bw.arg("-dictfn").arg(&dict_path).arg("-fdictfn").arg(hmm.join("noisedict"));
-        bw.arg("-ctlfn").arg(&ctl_path).arg("-lsnfn").arg(&trans_path).arg("-accumdir").arg(&acc).arg("-cepdir").arg(&mfc);
-        let log = run_tool(&mut bw, "bw", &work.join("bw.log"))?;
+            bw.args(["-ts2cbfn", ts2cb]);
+            for flag in ["-feat", "-svspec", "-cmn", "-agc", "-varnorm"] {
+                if let Some(v) = feat_param(&params, flag) {
+                    bw.args([flag, &v]);
+                }
+            }
+            bw.arg("-dictfn").arg(&dict_path).arg("-fdictfn").arg(hmm.join("noisedict"));
+            bw.arg("-ctlfn").arg(&ctl_path).arg("-lsnfn").arg(&trans_path).arg("-accumdir").arg(acc).arg("-cepdir").arg(&mfc);
+            bw
+        };
+        let log = run_tool(&mut bw(None, &acc), "bw", &work.join("bw.log"))?;
         // bw names each utterance it could not align ("u00004 ignored") and leaves it out.
         let ignored = log.lines().filter(|l| l.contains("ERROR") && l.trim_end().ends_with(" ignored")).count();
         let aligned = utterances.len().saturating_sub(ignored);
@@ -248,8 +264,64 @@ impl Recognizer {
         if !transform.exists() {
             return Err(SpeechError::Adapt(format!("mllr_solve wrote no {}", transform.display())));
         }
-        Ok(AdaptReport { transform, utterances: utterances.len(), aligned, audio_s })
+        let model = if cfg.map { Some(map_means(&hmm, &transform, work, cfg, &bw, (&mdef, &mixw, ts2cb))?) } else { None };
+        Ok(AdaptReport { transform, model, utterances: utterances.len(), aligned, audio_s })
     }
+}
+
+/// The model's means through `transform`, counted again over the utterances (`bw`) and MAP
+/// re-estimated (`map_adapt`), in a copy of the model at `work/adapted` (written beside it,
+/// then renamed into place, so a decoder never loads half a model).
+fn map_means(
+    hmm: &Path,
+    transform: &Path,
+    work: &Path,
+    cfg: &AdaptConfig,
+    bw: &dyn Fn(Option<&Path>, &Path) -> Command,
+    (mdef, mixw, ts2cb): (&Path, &Path, &str),
+) -> Result<PathBuf, SpeechError> {
+    let (means_mllr, acc, map) = (work.join("means_mllr"), work.join("acc_map"), work.join("map"));
+    for d in [&acc, &map] {
+        std::fs::create_dir_all(d).map_err(file_err(d))?;
+    }
+    run_tool(
+        Command::new(cfg.sphinxtrain.join("mllr_transform"))
+            .arg("-inmeanfn").arg(hmm.join("means")).arg("-outmeanfn").arg(&means_mllr).arg("-mllrmat").arg(transform),
+        "mllr_transform",
+        &work.join("mllr_transform.log"),
+    )?;
+    run_tool(&mut bw(Some(&means_mllr), &acc), "bw", &work.join("bw_map.log"))?;
+    run_tool(
+        Command::new(cfg.sphinxtrain.join("map_adapt"))
+            .arg("-moddeffn").arg(mdef).args(["-ts2cbfn", ts2cb])
+            .arg("-meanfn").arg(&means_mllr).arg("-varfn").arg(hmm.join("variances"))
+            .arg("-mixwfn").arg(mixw).arg("-tmatfn").arg(hmm.join("transition_matrices"))
+            .arg("-accumdir").arg(&acc)
+            .arg("-mapmeanfn").arg(map.join("means")).arg("-mapvarfn").arg(map.join("variances"))
+            .arg("-mapmixwfn").arg(map.join("mixture_weights")).arg("-maptmatfn").arg(map.join("transition_matrices")),
+        "map_adapt",
+        &work.join("map.log"),
+    )?;
+    // Only the means: the variances, weights and transitions need more speech than a
+    // person gives in a few minutes.
+    let (staged, out) = (work.join("adapted.tmp"), work.join("adapted"));
+    for d in [&staged, &out] {
+        if d.exists() {
+            std::fs::remove_dir_all(d).map_err(file_err(d))?;
+        }
+    }
+    std::fs::create_dir_all(&staged).map_err(file_err(&staged))?;
+    for entry in std::fs::read_dir(hmm).map_err(file_err(hmm))? {
+        let path = entry.map_err(file_err(hmm))?.path();
+        if path.is_file() {
+            let to = staged.join(path.file_name().unwrap_or_default());
+            std::fs::copy(&path, &to).map_err(file_err(&to))?;
+        }
+    }
+    let means = map.join("means");
+    std::fs::copy(&means, staged.join("means")).map_err(file_err(&means))?;
+    std::fs::rename(&staged, &out).map_err(file_err(&out))?;
+    Ok(out)
 }
 
 #[cfg(test)]

@@ -46,7 +46,8 @@ pub struct AdaptArgs {
     /// checkpoint's classes and the simulator's novel ones.
     #[arg(long, value_delimiter = ',', default_value = "")]
     pub labels: Vec<String>,
-    /// Working folder; the transform is `<work>/mllr_matrix`.
+    /// Working folder; the adapted model is `<work>/adapted` (and the transform alone
+    /// `<work>/mllr_matrix`).
     #[arg(long, default_value = "results/adapt")]
     pub work: PathBuf,
 }
@@ -56,7 +57,7 @@ pub struct AdaptArgs {
 pub enum SpeechCommand {
     /// Recognise a WAV file; prints {"text", "intent", "confidence", "margin", "snr_db", "audio_s", "decode_s"}.
     Listen(ListenArgs),
-    /// Adapt the acoustic model to a voice and room; prints {"transform", "utterances", "aligned", "audio_s"}.
+    /// Adapt the acoustic model to a voice and room; prints {"transform", "model", "utterances", "aligned", "audio_s"}.
     Adapt(AdaptArgs),
 }
 
@@ -114,12 +115,20 @@ fn adapt(a: AdaptArgs) -> Result<(), SpeechError> {
     let labels: Vec<String> = a.labels.iter().map(|l| l.trim().to_owned()).filter(|l| !l.is_empty()).collect();
     let mut rec = Recognizer::new(&RecognizerConfig::default(), &labels)?;
     let report = rec.adapt(&utterances, &a.work, &AdaptConfig::default())?;
-    eprintln!(
-        "{} of {} utterances aligned; to use it: [actors.speech.recognizer.decoder.options] \"-mllr\" = {:?}",
-        report.aligned,
-        report.utterances,
-        report.transform.display().to_string()
-    );
+    match &report.model {
+        Some(model) => eprintln!(
+            "{} of {} utterances aligned; to use it: [actors.speech.recognizer.decoder] hmm = {:?}",
+            report.aligned,
+            report.utterances,
+            model.display().to_string()
+        ),
+        None => eprintln!(
+            "{} of {} utterances aligned; to use it: [actors.speech.recognizer.decoder.options] \"-mllr\" = {:?}",
+            report.aligned,
+            report.utterances,
+            report.transform.display().to_string()
+        ),
+    }
     println!("{}", serde_json::to_string(&report).unwrap_or_default());
     Ok(())
 }

@@ -55,12 +55,11 @@ impl Dialogue {
             }
         }
         // "stop" always stops the arm, but an unsure one to the idle robot, with nothing to stop,
-        // is not taken as understood ("what can you do" was heard as "stop" over loud noise): the
-        // arm is stopped anyway and the person asked to say it again.
+        // is asked about like another command ("what can you do" was heard as "stop" over loud
+        // noise); the arm is stopped anyway.
         if intent == Intent::Stop && self.state.idle_like() && !self.cfg.confirm.is_sure(&source, &intent, asked) {
-            self.counters.unsure_dropped += 1;
             self.arm(ArmCommand::Stop);
-            return self.on_intent(Intent::NotUnderstood { text: String::new() });
+            return self.ask_heard(intent);
         }
         // A bare "no" or "that's wrong" right after a lesson takes it back. A spoken bare "no" is
         // asked about first ("help" is heard as a sure "no", `hri bench speech`), and so is
@@ -95,6 +94,7 @@ impl Dialogue {
             Intent::ThisIs { label } => render(&s.heard_this_is, &[("label", label), ("a_label", &with_article(label))]),
             Intent::WhatDoYouSee => render(&s.heard_see, &[]),
             Intent::Help => render(&s.heard_help, &[]),
+            Intent::Stop => render(&s.heard_stop, &[]),
             Intent::Undo if self.undoable().is_some() => render(&s.heard_undo, &[]),
             // "forget" is always asked about; nothing to undo is said so at once; while busy
             // the request is refused as a sure one would be.
@@ -147,7 +147,7 @@ impl Dialogue {
                     Intent::ThisIs { .. } => Intent::ThisIs { label },
                     // "what do you see", "help" and "undo" have no object to correct: ask again.
                     _ => {
-                        let t = self.sentences().heard_no.clone();
+                        let t = self.miss_line(&self.sentences().heard_no.clone());
                         return self.speak(&t, &[]);
                     }
                 };
@@ -155,7 +155,7 @@ impl Dialogue {
             }
             _ => {
                 self.counters.heard_denied += 1;
-                let t = self.sentences().heard_no.clone();
+                let t = self.miss_line(&self.sentences().heard_no.clone());
                 self.speak(&t, &[]);
             }
         }
@@ -176,5 +176,22 @@ impl Dialogue {
                 self.ask_object(object, &t);
             }
         }
+    }
+
+    /// `line` for a miss (words not understood, a question denied); the `help_after_misses`th
+    /// miss in a row adds what the person can say. Not while a question waits for its answer:
+    /// the question says what to answer.
+    pub(super) fn miss_line(&mut self, line: &str) -> String {
+        if self.state.asks() {
+            return line.to_owned();
+        }
+        self.misses += 1;
+        let after = self.cfg.help_after_misses;
+        if after == 0 || self.misses < after {
+            return line.to_owned();
+        }
+        self.misses = 0;
+        self.counters.help_offered += 1;
+        format!("{line} {}", self.sentences().help)
     }
 }

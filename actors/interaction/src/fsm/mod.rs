@@ -460,6 +460,8 @@ pub struct Counters {
     pub heard_denied: u64,
     pub heard_corrected: u64,
     pub unsure_dropped: u64,
+    /// Times the robot added what the person can say after `help_after_misses` misses in a row.
+    pub help_offered: u64,
     /// "What is this?" asked about objects the robot could not name; answers that named the
     /// object; answers "I don't know", "no", or none.
     pub questions_asked: u64,
@@ -500,6 +502,8 @@ pub struct Dialogue {
     last_heard: u64,
     /// The last words came as speech over loud noise, so "not understood" says so.
     heard_noisy: bool,
+    /// Words not understood or "Did you say ...?" denied since the robot last acted on a request.
+    misses: u32,
     published: Option<(&'static str, String)>,
     request: u64,
     counters: Counters,
@@ -530,6 +534,7 @@ impl Dialogue {
             curiosity: Curiosity::default(),
             last_heard: 0,
             heard_noisy: false,
+            misses: 0,
             published: None,
             request: 0,
             counters: Counters::default(),

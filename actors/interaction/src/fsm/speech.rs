@@ -50,6 +50,13 @@ impl Dialogue {
             Intent::Name { .. } | Intent::DontKnow if !asking => Intent::NotUnderstood { text: String::new() },
             other => other,
         };
+        // A request acted on (not an answer, not words not understood) ends a run of misses.
+        if !matches!(
+            intent,
+            Intent::NotUnderstood { .. } | Intent::Yes | Intent::No | Intent::Wrong | Intent::Instead { .. } | Intent::Name { .. } | Intent::DontKnow
+        ) {
+            self.misses = 0;
+        }
         match intent {
             Intent::Stop => {
                 self.counters.stops += 1;
@@ -77,10 +84,11 @@ impl Dialogue {
                 } else {
                     &s.not_understood
                 };
+                let line = self.miss_line(line);
                 if idle_like {
-                    self.speak(line, &[]);
+                    self.speak(&line, &[]);
                 } else {
-                    self.say(line, &[]);
+                    self.say(&line, &[]);
                 }
             }
             Intent::Name { .. } | Intent::ThisIs { .. } | Intent::DontKnow | Intent::Yes | Intent::No | Intent::Wrong if asking => {

@@ -391,7 +391,8 @@ async fn under_the_supervisor_a_missing_arm_and_lost_perception_are_spoken() {
     heard(&mock, 3, "bring me the cup", Intent::Bring { label: "cup".into() }, unsure).await;
     until(&mut log, &mut all, said("Did you say the cup?")).await;
     heard(&mock, 4, "no", Intent::No, UtteranceSource::Speech { confidence: 1.0, margin: Some(6.0), snr_db: None }).await;
-    until(&mut log, &mut all, said("Sorry, I misheard. Please say it again.")).await;
+    // The second miss in a row ("huh", then the denied question) says what the person can say.
+    until(&mut log, &mut all, |s| matches!(s, Seen::Said(t) if t.starts_with("Sorry, I misheard. Please say it again. You can ask me"))).await;
     assert!(sup.child::<hri_interaction::InteractionMsg>("interaction").await.is_some());
     sup.shutdown().await;
 }

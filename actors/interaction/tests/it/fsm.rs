@@ -1356,6 +1356,42 @@ fn an_unsure_command_is_confirmed_before_acting() {
 }
 
 #[test]
+fn a_second_miss_in_a_row_adds_what_the_person_can_say() {
+    let mut r = Rig::fig1();
+    let help = r.cfg.sentences.help.clone();
+    // "help" heard as "no" after a lesson: the take-back asked about and declined, twice.
+    let mut r2 = just_learned_the_multimeter();
+    for line in ["Sorry, I misheard. Please say it again.".to_owned(), format!("Sorry, I misheard. Please say it again. {help}")] {
+        assert_eq!(says(&r2.send(sure(Intent::No))), ["Shall I take back what I just learned about the multimeter?"]);
+        r2.finish_asking();
+        assert_eq!(says(&r2.send(sure(Intent::No))), [line]);
+        r2.finish_speaking();
+    }
+    assert_eq!(r2.d.counters().help_offered, 1);
+    // A denied question and words not understood count alike; the count starts again after.
+    r.send(unsure(Intent::Bring { label: "cup".into() }));
+    r.finish_asking();
+    assert_eq!(says(&r.send(intent(Intent::No))), ["Sorry, I misheard. Please say it again."]);
+    r.finish_speaking();
+    let nu = || intent(Intent::NotUnderstood { text: String::new() });
+    assert_eq!(says(&r.send(nu())), [format!("I didn't understand. Please say it again. {help}")]);
+    r.finish_speaking();
+    assert_eq!(says(&r.send(nu())), ["I didn't understand. Please say it again."]);
+    r.finish_speaking();
+    // A request acted on ends the run of misses.
+    assert_eq!(says(&r.send(intent(Intent::Help))), [help.clone()]);
+    r.finish_speaking();
+    assert_eq!(says(&r.send(nu())), ["I didn't understand. Please say it again."]);
+    r.finish_speaking();
+    // Off with help_after_misses 0.
+    let mut r = Rig::with(InteractionConfig { help_after_misses: 0, perception_stale_ms: 3_600_000, ..InteractionConfig::default() });
+    for _ in 0..3 {
+        assert_eq!(says(&r.send(nu())), ["I didn't understand. Please say it again."]);
+        r.finish_speaking();
+    }
+}
+
+#[test]
 fn no_or_no_the_x_answers_a_confirmation() {
     let mut r = Rig::fig1();
     r.send(unsure(Intent::Bring { label: "cup".into() }));
@@ -1441,7 +1477,8 @@ fn unsure_words_that_cannot_be_confirmed_are_not_understood_but_stop_always_stop
     let fair = |i: Intent| Event::Heard { intent: i, source: UtteranceSource::Speech { confidence: 0.8, margin: Some(4.5), snr_db: None } };
     assert_eq!(says(&r.send(fair(Intent::No))), ["Sorry, I misheard. Please say it again."]);
     r.finish_speaking();
-    assert_eq!(says(&r.send(fair(Intent::No))), ["I didn't understand. Please say it again."]);
+    // (The second miss in a row: with what the person can say.)
+    assert_eq!(says(&r.send(fair(Intent::No))), [format!("I didn't understand. Please say it again. {}", r.cfg.sentences.help)]);
     r.finish_speaking();
     r.send(unsure(Intent::Bring { label: "mouse".into() }));
     r.finish_asking();
@@ -1455,13 +1492,16 @@ fn unsure_words_that_cannot_be_confirmed_are_not_understood_but_stop_always_stop
     assert_eq!(says(&r.send(weak(Intent::No))), ["I didn't understand. Please say it again."]);
     assert_eq!(says(&r.send(weak(Intent::Yes))), ["I will bring you the mouse."]);
 
-    // An unsure "stop" stops the arm; to the idle robot, with nothing to stop, it is not taken
-    // as understood.
+    // An unsure "stop" stops the arm; to the idle robot, with nothing to stop, it is asked
+    // about, and yes says it stopped.
     let mut r = Rig::fig1();
     let out = r.send(unsure(Intent::Stop));
-    assert_eq!(says(&out), ["I didn't understand. Please say it again."]);
+    assert_eq!(says(&out), ["Did you say stop?"]);
     assert_eq!(only_arm(&out).command, ArmCommand::Stop);
     assert_eq!(r.d.counters().stops, 0);
+    r.finish_asking();
+    assert_eq!(says(&r.send(intent(Intent::Yes))), ["OK, I stopped."]);
+    assert_eq!(r.d.counters().stops, 1);
     for which in ["point-at motion", "pick"] {
         let mut r = into(which);
         let out = r.send(unsure(Intent::Stop));
@@ -1483,10 +1523,14 @@ fn words_not_understood_over_loud_noise_are_answered_with_why_and_what_to_do() {
     let mut r = Rig::fig1();
     assert_eq!(says(&r.send(heard(Intent::NotUnderstood { text: String::new() }, 0.0, Some(4.0)))), [noisy]);
     r.finish_speaking();
-    // The same words over a quiet room, or typed, get the plain line.
-    assert_eq!(says(&r.send(heard(Intent::NotUnderstood { text: String::new() }, 0.0, Some(25.0)))), ["I didn't understand. Please say it again."]);
+    // The same words over a quiet room, or typed, get the plain line (the second miss in a row
+    // with what the person can say).
+    let help = r.cfg.sentences.help.clone();
+    assert_eq!(says(&r.send(heard(Intent::NotUnderstood { text: String::new() }, 0.0, Some(25.0)))), [format!("I didn't understand. Please say it again. {help}")]);
     r.finish_speaking();
     assert_eq!(says(&r.send(intent(Intent::NotUnderstood { text: String::new() }))), ["I didn't understand. Please say it again."]);
+    r.finish_speaking();
+    r.send(intent(Intent::Help)); // a request acted on: the misses start again
     r.finish_speaking();
     // An unsure answer in the noise, while a question waits: the question stays open.
     r.send(unsure(Intent::Bring { label: "mouse".into() }));
@@ -1502,7 +1546,8 @@ fn words_not_understood_over_loud_noise_are_answered_with_why_and_what_to_do() {
     r.finish_speaking();
     r.send(unsure(Intent::Bring { label: "mouse".into() }));
     r.finish_asking();
-    assert_eq!(says(&r.send(heard(Intent::No, 0.85, Some(9.0)))), ["Sorry, I misheard. Please say it again."]);
+    // (Two denials in a row: with what the person can say.)
+    assert_eq!(says(&r.send(heard(Intent::No, 0.85, Some(9.0)))), [format!("Sorry, I misheard. Please say it again. {help}")]);
     r.finish_speaking();
     r.send(unsure(Intent::Bring { label: "mouse".into() }));
     r.finish_asking();
