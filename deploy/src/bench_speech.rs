@@ -311,6 +311,10 @@ fn reply(policy: &ConfirmPolicy, got: &Intent, source: &UtteranceSource, asked: 
     if !asked && *got == Intent::Yes {
         return Reply::NotUnderstood { noisy: false };
     }
+    // "forget the X" is always asked about ("Shall I forget the X?"), sure or not.
+    if !asked && matches!(got, Intent::Forget { .. }) {
+        return Reply::Asks(got.clone());
+    }
     // An unsure "stop" to the idle robot is asked about ("Did you say stop?"; the arm stopped anyway).
     if !asked && *got == Intent::Stop && !policy.is_sure(source, got, false) {
         return Reply::Asks(Intent::Stop);
@@ -1161,6 +1165,9 @@ mod tests {
         assert_eq!(outcome(&d, &Intent::No, &Intent::Wrong, &s(0.99, Some(6.0)), true), "wrong", "but a no answering a question is a no");
         assert_eq!(outcome(&d, &Intent::Name { label: "cup".into() }, &cup, &s(0.99, Some(6.0)), false), "not understood", "a bare name answers nothing");
         assert_eq!(outcome(&d, &Intent::Yes, &cup, &s(0.99, Some(6.0)), false), "not understood", "nothing to say yes to");
+        let forget = |l: &str| Intent::Forget { label: l.into() };
+        assert_eq!(outcome(&d, &forget("pliers"), &forget("fork"), &s(0.99, Some(6.0)), false), "caught", "a forget is always asked about");
+        assert_eq!(outcome(&d, &forget("fork"), &forget("fork"), &s(0.99, Some(6.0)), false), "confirmed");
         assert_eq!(outcome(&p, &Intent::Stop, &cup, &s(0.99, Some(6.0)), false), "wrong", "a sure stop acts");
         assert_eq!(outcome(&p, &Intent::Stop, &cup, &s(0.1, Some(0.0)), false), "caught", "an unsure one to the idle robot is asked about");
         assert_eq!(outcome(&p, &Intent::Stop, &Intent::Stop, &s(0.1, Some(0.0)), false), "confirmed");

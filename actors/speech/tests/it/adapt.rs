@@ -1,5 +1,6 @@
 //! Speaker adaptation with Debian's sphinxtrain on real TTS audio: a transform estimated from
-//! one voice's commands is loaded by the decoder, which still hears those commands; sentences
+//! one voice's commands is loaded by the decoder, which still hears those commands, and so is
+//! the model with its means MAP re-estimated on top; sentences
 //! with words the recogniser cannot spell are refused with the word named.
 
 use crate::common;
@@ -31,6 +32,18 @@ fn a_transform_from_one_voice_loads_and_its_commands_are_still_heard() {
     let mut adapted = Recognizer::new(&cfg, &labels()).expect("the decoder loads the transform");
     let right = said.iter().filter(|(p, _, want)| adapted.recognize(p).expect("decode").intent() == *want).count();
     assert!(right + 1 >= said.len(), "{right} of {} heard right with the transform", said.len());
+    // By default the means are MAP re-estimated on top, into a copy of the model that the
+    // decoder loads as its model and that hears the commands too.
+    let model = report.model.clone().expect("a MAP-adapted model by default");
+    let shipped = RecognizerConfig::default().decoder.hmm;
+    let means = |dir: &std::path::Path| std::fs::read(dir.join("means")).expect("means");
+    assert_ne!(means(&model), means(&shipped), "MAP moved the means");
+    assert_eq!(std::fs::read(model.join("mdef")).ok(), std::fs::read(shipped.join("mdef")).ok(), "the rest is the shipped model's");
+    let mut map_cfg = RecognizerConfig::default();
+    map_cfg.decoder.hmm = model;
+    let mut map = Recognizer::new(&map_cfg, &labels()).expect("the decoder loads the adapted model");
+    let right = said.iter().filter(|(p, _, want)| map.recognize(p).expect("decode").intent() == *want).count();
+    assert!(right + 1 >= said.len(), "{right} of {} heard right with the adapted model", said.len());
     // A file that is not a transform is refused when the decoder starts.
     let junk = work.path().join("junk_matrix");
     std::fs::write(&junk, "not a transform").expect("write");
