@@ -1174,6 +1174,10 @@ mod tests {
         let loud = |confidence: f32| UtteranceSource::Speech { confidence, margin: Some(3.0), snr_db: Some(9.0) };
         assert_eq!(outcome(&d, &Intent::No, &Intent::Yes, &loud(0.75), true), "not understood", "a no over loud noise needs 0.8");
         assert_eq!(outcome(&d, &Intent::No, &Intent::Yes, &loud(0.85), true), "wrong");
+        let this_is = |l: &str| Intent::ThisIs { label: l.into() };
+        assert_eq!(outcome(&d, &this_is("bowl"), &this_is("book"), &loud(1.0), false), "caught", "a lesson over loud noise is asked about");
+        assert_eq!(outcome(&d, &this_is("book"), &this_is("book"), &loud(1.0), false), "confirmed");
+        assert_eq!(outcome(&d, &this_is("book"), &this_is("book"), &s(1.0, Some(8.0)), false), "correct");
         let nu = Intent::NotUnderstood { text: String::new() };
         assert_eq!(outcome(&p, &nu, &cup, &s(0.0, None), false), "not understood");
         let mut k = Counts::default();
@@ -1189,7 +1193,7 @@ mod tests {
 
     /// An exchange where the robot hears the person's sayings as `script` says, in order.
     fn run_exchange(meant: &Intent, script: &[(&str, Intent, f32)], tries: u32) -> (Exchange, Vec<(String, f64, bool)>) {
-        let p = ConfirmPolicy { min_confidence: 0.9, min_margin: None, answer_min_confidence: 0.7, answer_min_margin: None, noisy_no_min_confidence: None, yes_min_confidence: 0.7, yes_min_margin: None, noisy_below_db: Some(14.0) };
+        let p = ConfirmPolicy { min_confidence: 0.9, min_margin: None, answer_min_confidence: 0.7, answer_min_margin: None, noisy_no_min_confidence: None, yes_min_confidence: 0.7, yes_min_margin: None, noisy_below_db: Some(14.0), confirm_noisy_lessons: false };
         let mut said = Vec::new();
         let mut next = script.iter().skip(1);
         let first = (script[0].1.clone(), heard(script[0].2));

@@ -64,7 +64,8 @@ enum Cmd {
     /// Recognise a WAV file with the grammar of the command set; one JSON line.
     Listen(hri_speech::cli::ListenArgs),
     /// Adapt the speech recogniser's acoustic model to a person's voice and room from WAVs of
-    /// sentences they said (an MLLR transform for `recognizer.decoder.options."-mllr"`).
+    /// sentences they said (an MLLR transform, then the means MAP re-estimated: a model for
+    /// `recognizer.decoder.hmm`).
     Adapt(hri_speech::cli::AdaptArgs),
     /// Speak a sentence (or write it to a WAV file) with Festival / espeak-ng.
     Say(hri_tts::cli::SayArgs),

@@ -428,6 +428,9 @@ pub struct ConfirmPolicy {
     /// Speech not understood whose SNR (`UtteranceSource::Speech::snr_db`) is below this is
     /// answered with `sentences.not_understood_noisy` (come closer, speak up); `None`: never.
     pub noisy_below_db: Option<f32>,
+    /// A lesson ("this is a X") heard over such noise is confirmed however sure: the sure wrong
+    /// intents of `hri bench speech` are mostly fetches heard as lessons, at confidence 1.0.
+    pub confirm_noisy_lessons: bool,
 }
 
 impl Default for ConfirmPolicy {
@@ -454,6 +457,7 @@ impl Default for ConfirmPolicy {
             yes_min_confidence: 0.4,
             yes_min_margin: Some(0.0),
             noisy_below_db: Some(14.0),
+            confirm_noisy_lessons: true,
         }
     }
 }
@@ -498,9 +502,13 @@ impl ConfirmPolicy {
     }
 
     /// Sure intents are acted on; unsure commands and "help" are confirmed first (forgetting
-    /// always is); "stop" always acts; any other unsure intent (an answer) is not understood.
-    /// `asked`: the robot has asked a question, so a yes, no or wrong is judged as an answer.
+    /// always is), and so is a lesson over loud noise with `confirm_noisy_lessons`; "stop"
+    /// always acts; any other unsure intent (an answer) is not understood. `asked`: the robot
+    /// has asked a question, so a yes, no or wrong is judged as an answer.
     pub fn judge(&self, source: &UtteranceSource, intent: &Intent, asked: bool) -> Heard {
+        if self.confirm_noisy_lessons && matches!(intent, Intent::ThisIs { .. }) && self.too_noisy(source) {
+            return Heard::Confirm;
+        }
         if self.is_sure(source, intent, asked) || matches!(intent, Intent::Stop | Intent::NotUnderstood { .. }) {
             Heard::Sure
         } else if confirmable(intent) {

@@ -50,6 +50,10 @@ pub struct AdaptArgs {
     /// `<work>/mllr_matrix`).
     #[arg(long, default_value = "results/adapt")]
     pub work: PathBuf,
+    /// Also MAP re-estimate the means on top of the transform into `<work>/adapted`; false:
+    /// the transform alone.
+    #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
+    pub map: bool,
 }
 
 /// Commands of the speech crate, for the `hri` binary.
@@ -114,21 +118,12 @@ fn adapt(a: AdaptArgs) -> Result<(), SpeechError> {
     let utterances = read_transcripts(&a.transcripts)?;
     let labels: Vec<String> = a.labels.iter().map(|l| l.trim().to_owned()).filter(|l| !l.is_empty()).collect();
     let mut rec = Recognizer::new(&RecognizerConfig::default(), &labels)?;
-    let report = rec.adapt(&utterances, &a.work, &AdaptConfig::default())?;
-    match &report.model {
-        Some(model) => eprintln!(
-            "{} of {} utterances aligned; to use it: [actors.speech.recognizer.decoder] hmm = {:?}",
-            report.aligned,
-            report.utterances,
-            model.display().to_string()
-        ),
-        None => eprintln!(
-            "{} of {} utterances aligned; to use it: [actors.speech.recognizer.decoder.options] \"-mllr\" = {:?}",
-            report.aligned,
-            report.utterances,
-            report.transform.display().to_string()
-        ),
-    }
+    let report = rec.adapt(&utterances, &a.work, &AdaptConfig { map: a.map, ..AdaptConfig::default() })?;
+    let use_it = match &report.model {
+        Some(model) => format!("[actors.speech.recognizer.decoder] hmm = {:?}", model.display().to_string()),
+        None => format!("[actors.speech.recognizer.decoder.options] \"-mllr\" = {:?}", report.transform.display().to_string()),
+    };
+    eprintln!("{} of {} utterances aligned; to use it: {use_it}", report.aligned, report.utterances);
     println!("{}", serde_json::to_string(&report).unwrap_or_default());
     Ok(())
 }

@@ -1554,6 +1554,12 @@ fn words_not_understood_over_loud_noise_are_answered_with_why_and_what_to_do() {
     // A sure answer is acted on however loud the room.
     assert_eq!(says(&r.send(Event::Heard { intent: Intent::Yes, source: UtteranceSource::Speech { confidence: 0.99, margin: Some(8.0), snr_db: Some(3.0) } })), ["I will bring you the mouse."]);
     // Off when configured so.
+    // A lesson over loud noise is asked about however sure (fetches were heard as sure lessons).
+    let lesson = |snr_db: f32| Event::Heard { intent: Intent::ThisIs { label: "multimeter".into() }, source: UtteranceSource::Speech { confidence: 1.0, margin: Some(11.0), snr_db: Some(snr_db) } };
+    let mut r = Rig::fig1();
+    assert_eq!(says(&r.send(lesson(9.0))), ["Did you say this is a multimeter?"]);
+    let mut r = Rig::fig1();
+    assert_eq!(points(&r.send(lesson(25.0))).len(), 1, "in a quiet room it asks the gesture tracker at once");
     let cfg = InteractionConfig { confirm: ConfirmPolicy { noisy_below_db: None, ..ConfirmPolicy::default() }, ..InteractionConfig::default() };
     assert!(!cfg.confirm.too_noisy(&UtteranceSource::Speech { confidence: 0.0, margin: None, snr_db: Some(-5.0) }));
     assert!(ConfirmPolicy::default().too_noisy(&UtteranceSource::Speech { confidence: 0.0, margin: None, snr_db: Some(-5.0) }));
