@@ -364,7 +364,7 @@ enum AfterAnswer {
     /// taken as one too).
     SayAgain,
     /// The answer not understood (or unsure, or "no, the X" naming the object asked about): "I
-    /// didn't understand", the question stays.
+    /// didn't understand", the question stays; so it does after a "help", "undo" or "forget".
     AnswerAgain,
     /// An unsure "no, the X": "Did you say the X?" replaces the question.
     Reasks(Intent),
@@ -407,6 +407,8 @@ fn after_answer(asked: &Intent, answer: &Reply) -> AfterAnswer {
         Intent::Instead { label } | Intent::Name { label } => corrected(asked, label).map_or(AfterAnswer::SayAgain, AfterAnswer::Acts),
         Intent::No | Intent::Wrong => AfterAnswer::SayAgain,
         Intent::DontKnow | Intent::NotUnderstood { .. } => AfterAnswer::AnswerAgain,
+        // Said ("help") or refused as busy ("undo", "forget") while the question stays open.
+        Intent::Help | Intent::Undo | Intent::Forget { .. } => AfterAnswer::AnswerAgain,
         command => AfterAnswer::Acts(command.clone()),
     }
 }
@@ -1284,6 +1286,7 @@ mod tests {
         assert_eq!(after_answer(&cup, &Reply::Acts(Intent::Name { label: "mouse".into() })), AfterAnswer::Acts(Intent::Bring { label: "mouse".into() }));
         assert_eq!(after_answer(&Intent::Help, &Reply::Acts(Intent::Instead { label: "mouse".into() })), AfterAnswer::SayAgain, "help has no object");
         assert_eq!(after_answer(&cup, &Reply::Acts(Intent::Stop)), AfterAnswer::Acts(Intent::Stop), "a command replaces the question");
+        assert_eq!(after_answer(&cup, &Reply::Acts(Intent::Help)), AfterAnswer::AnswerAgain, "help is said, the question stays");
         assert_eq!(after_answer(&cup, &Reply::Acts(Intent::No)), AfterAnswer::SayAgain);
         assert_eq!(after_answer(&cup, &Reply::Asks(Intent::Name { label: "mouse".into() })), AfterAnswer::Reasks(Intent::Bring { label: "mouse".into() }), "an unsure correction is asked about");
         assert_eq!(after_answer(&Intent::Help, &Reply::Asks(Intent::Instead { label: "mouse".into() })), AfterAnswer::AnswerAgain, "unless the question has no object");
