@@ -127,7 +127,8 @@ pub struct SpeechArgs {
     pub write_audio: bool,
     /// Adapt the recogniser to each voice in each room first, as `hri adapt` does for a person
     /// where the robot works: this many other sentences (their own seed and noise) said at each
-    /// rate, one MLLR transform per voice and noise level; 0: the shipped model as it is.
+    /// rate, one MLLR transform (and, with `--adapt-map`, a MAP-adapted model) per voice and
+    /// noise level; 0: the shipped model as it is.
     #[arg(long, default_value_t = 0)]
     pub adapt: usize,
     /// With `--adapt`: also MAP re-estimate the means on top of each transform (`hri adapt`'s
@@ -1109,7 +1110,7 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
         ));
     }
     if !summary.adapted.is_empty() {
-        md.push_str(&format!("\nAdapted to each voice first (`--adapt {}`: as many other sentences at each rate, one MLLR transform per voice and noise level):\n\n| voice and noise | utterances | aligned | audio s | transform |\n|---|---|---|---|---|\n", args.adapt));
+        md.push_str(&format!("\nAdapted to each voice first (`--adapt {}`: as many other sentences at each rate, one MLLR transform per voice and noise level, {}):\n\n| voice and noise | utterances | aligned | audio s | transform |\n|---|---|---|---|---|\n", args.adapt, if args.adapt_map { "then the means MAP re-estimated" } else { "the transform alone" }));
         for (voice, r) in &summary.adapted {
             md.push_str(&format!("| {voice} | {} | {} | {:.0} | {} |\n", r.utterances, r.aligned, r.audio_s, r.transform.display()));
         }
