@@ -116,6 +116,55 @@ pub fn mixture_weights_from_sendump(sendump: &[u8]) -> Result<Vec<u8>, SpeechErr
     Ok(out)
 }
 
+/// Sentences of the command set without a label, for [`enrollment_script`].
+const SCRIPT_FIXED: &[&str] = &[
+    "yes", "no", "nope", "help", "stop", "what can you do", "stop moving", "what do you see", "undo that", "no that's wrong",
+    "i don't know", "no idea", "yes please", "help me", "halt", "stop it", "what can you see", "what's on the table",
+    "tell me what you see", "that is not right", "that's incorrect", "take that back", "undo the last lesson", "i'm not sure",
+    "i do not know", "i have no idea", "i am not sure", "no thanks", "that's right", "correct", "yeah", "wrong", "what can you see, thank you",
+];
+
+/// Sentences with a label (`{l}`), for [`enrollment_script`].
+const SCRIPT_LABELED: &[&str] = &[
+    "robot, bring me the {l}", "this is a {l}", "forget the {l}", "no, the {l}", "it's a {l}", "could you fetch the {l}, please",
+    "pick up the {l}", "hand me the {l}", "the {l}", "i said the {l}", "give me my {l}", "that's called a {l}", "get that {l} to me",
+    "hey robot, i meant an {l}", "okay robot, this one is the {l}", "would you get the {l} here", "can you please forget about my {l}",
+    "no i said that {l}", "that is {l}", "it is called a {l}", "a {l}",
+];
+
+/// `n` sentences for a person to read for [`Recognizer::adapt`]: first those that bring in a
+/// command word or label not yet said (so MAP sees every word of the grammar), then the rest in
+/// turn; the same for the same labels.
+pub fn enrollment_script(labels: &[String], n: usize) -> Vec<String> {
+    let mut candidates: Vec<String> = SCRIPT_FIXED.iter().map(|s| (*s).to_owned()).collect();
+    for (k, t) in SCRIPT_LABELED.iter().enumerate() {
+        for j in 0..labels.len() {
+            candidates.push(t.replace("{l}", &labels[(k + j) % labels.len()]));
+        }
+    }
+    let mut unsaid: std::collections::BTreeSet<String> = crate::grammar::command_words().into_iter().map(str::to_owned).collect();
+    for l in labels {
+        unsaid.extend(transcript_words(l));
+    }
+    let mut out: Vec<String> = Vec::with_capacity(n);
+    while out.len() < n && !candidates.is_empty() {
+        let new_words = |c: &String| transcript_words(c).iter().filter(|w| unsaid.contains(w.as_str())).count();
+        let best = (0..candidates.len()).max_by_key(|&i| (new_words(&candidates[i]), std::cmp::Reverse(i))).unwrap_or(0);
+        if new_words(&candidates[best]) == 0 {
+            break;
+        }
+        let s = candidates.remove(best);
+        for w in transcript_words(&s) {
+            unsaid.remove(&w);
+        }
+        out.push(s);
+    }
+    // Every word said: the rest in order (the short answers first, the most often confused).
+    let room = n.saturating_sub(out.len());
+    out.extend(candidates.into_iter().take(room));
+    out
+}
+
 /// The words of a sentence as the dictionary spells them: lower case, letters and apostrophes.
 pub fn transcript_words(text: &str) -> Vec<String> {
     text.to_lowercase().split(|c: char| !(c.is_alphabetic() || c == '\'')).filter(|w| !w.is_empty()).map(str::to_owned).collect()
@@ -345,6 +394,27 @@ mod tests {
     fn floats(mixw: &[u8]) -> Vec<f32> {
         let start = mixw.windows(7).position(|w| w == b"endhdr\n").map(|p| p + 7 + 4 * 5).unwrap_or(0);
         mixw[start..].chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect()
+    }
+
+    #[test]
+    fn the_enrollment_script_says_every_command_word_and_label_and_each_sentence_parses() {
+        let labels: Vec<String> = ["cup", "tape measure", "rubik's cube"].iter().map(|s| (*s).to_owned()).collect();
+        let script = enrollment_script(&labels, 60);
+        assert_eq!(script.len(), 60);
+        assert_eq!(script, enrollment_script(&labels, 60), "the same for the same labels");
+        let said: std::collections::BTreeSet<String> = script.iter().flat_map(|s| transcript_words(s)).collect();
+        for w in crate::grammar::command_words().into_iter().map(str::to_owned).chain(labels.iter().flat_map(|l| transcript_words(l))) {
+            assert!(said.contains(&w), "{w:?} is never said in {script:?}");
+        }
+        for s in &script {
+            assert!(!matches!(crate::intent::parse(s), hri_protocol::Intent::NotUnderstood { .. }), "{s:?} is not a command");
+        }
+        let mut unique = script.clone();
+        unique.sort();
+        unique.dedup();
+        assert_eq!(unique.len(), script.len(), "no sentence twice");
+        assert_eq!(enrollment_script(&labels, 5).len(), 5);
+        assert!(enrollment_script(&[], 200).len() <= 200, "without labels, the fixed sentences only");
     }
 
     #[test]

@@ -40,8 +40,13 @@ pub struct AdaptArgs {
     /// Tab-separated lines, the first field a WAV's name without `.wav` (beside this file), the
     /// last the words said (`hri bench speech --write-audio` writes such a file); 30 or more
     /// sentences said by the person where the robot works.
-    #[arg(long)]
-    pub transcripts: PathBuf,
+    #[arg(long, required_unless_present = "script")]
+    pub transcripts: Option<PathBuf>,
+    /// Instead of adapting, write N sentences for the person to read (every command word and
+    /// label among them) to `<work>/enroll/transcripts.tsv`, each to be recorded as
+    /// `<work>/enroll/NN.wav`; then adapt with `--transcripts` that file.
+    #[arg(long, value_name = "N")]
+    pub script: Option<usize>,
     /// Class labels whose words the sentences use; `hri adapt` without them takes the shipped
     /// checkpoint's classes and the simulator's novel ones.
     #[arg(long, value_delimiter = ',', default_value = "")]
@@ -80,6 +85,32 @@ pub fn read_transcripts(path: &std::path::Path) -> Result<Vec<(Pcm, String)>, Sp
     Ok(out)
 }
 
+/// Writes `script` as `dir/transcripts.tsv` (`NN<tab>sentence`, the form [`read_transcripts`]
+/// reads) and says how to record it.
+fn write_script(script: &[String], dir: &std::path::Path) -> Result<(), SpeechError> {
+    let file_err = |path: &std::path::Path| {
+        let path = path.to_owned();
+        move |source| SpeechError::File { path, source }
+    };
+    std::fs::create_dir_all(dir).map_err(file_err(dir))?;
+    let width = script.len().to_string().len().max(2);
+    let text: String = script.iter().enumerate().map(|(i, s)| format!("{:0width$}\t{s}\n", i + 1)).collect();
+    let path = dir.join("transcripts.tsv");
+    let tmp = dir.join("transcripts.tsv.tmp");
+    std::fs::write(&tmp, text).map_err(file_err(&tmp))?;
+    std::fs::rename(&tmp, &path).map_err(file_err(&path))?;
+    eprintln!(
+        "{} sentences in {}: record each where the robot works, as {}/NN.wav (e.g. `arecord -f S16_LE -r 16000 -c 1 {}/{:0width$}.wav`, Ctrl-C after the sentence), then: hri adapt --transcripts {}",
+        script.len(),
+        path.display(),
+        dir.display(),
+        dir.display(),
+        1,
+        path.display()
+    );
+    Ok(())
+}
+
 /// Runs one command.
 pub fn run(cmd: SpeechCommand) -> Result<(), SpeechError> {
     let a = match cmd {
@@ -115,8 +146,13 @@ pub fn run(cmd: SpeechCommand) -> Result<(), SpeechError> {
 }
 
 fn adapt(a: AdaptArgs) -> Result<(), SpeechError> {
-    let utterances = read_transcripts(&a.transcripts)?;
     let labels: Vec<String> = a.labels.iter().map(|l| l.trim().to_owned()).filter(|l| !l.is_empty()).collect();
+    let transcripts = match (a.script, &a.transcripts) {
+        (Some(n), _) => return write_script(&crate::adapt::enrollment_script(&labels, n), &a.work.join("enroll")),
+        (None, Some(t)) => t,
+        (None, None) => return Err(SpeechError::Adapt("give --transcripts FILE, or --script N to write the sentences to record".into())),
+    };
+    let utterances = read_transcripts(transcripts)?;
     let mut rec = Recognizer::new(&RecognizerConfig::default(), &labels)?;
     let report = rec.adapt(&utterances, &a.work, &AdaptConfig { map: a.map, ..AdaptConfig::default() })?;
     let use_it = match &report.model {

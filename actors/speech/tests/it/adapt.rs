@@ -80,3 +80,18 @@ fn a_transcripts_file_names_its_wavs_and_bad_lines_are_refused() {
     std::fs::write(&tsv, "00002\tyes\n").expect("write");
     assert!(hri_speech::cli::read_transcripts(&tsv).is_err(), "a missing WAV");
 }
+
+#[test]
+fn a_script_to_record_is_written_in_the_transcripts_form() {
+    let work = tempfile::tempdir().expect("tempdir");
+    let args = hri_speech::cli::AdaptArgs { transcripts: None, script: Some(40), labels: labels(), work: work.path().to_owned(), map: true };
+    hri_speech::cli::run(hri_speech::cli::SpeechCommand::Adapt(args)).expect("writes the script");
+    let tsv = work.path().join("enroll").join("transcripts.tsv");
+    let text = std::fs::read_to_string(&tsv).expect("the script");
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines.len(), 40);
+    assert!(lines[0].starts_with("01\t") && lines[39].starts_with("40\t"), "{lines:?}");
+    assert!(text.contains("multimeter"), "the labels are in it");
+    // Until the WAVs are recorded, adapting from it names the missing file.
+    assert!(hri_speech::cli::read_transcripts(&tsv).is_err());
+}
