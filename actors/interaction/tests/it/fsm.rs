@@ -1379,7 +1379,7 @@ fn a_second_miss_in_a_row_adds_what_the_person_can_say() {
     assert_eq!(says(&r.send(nu())), ["I didn't understand. Please say it again."]);
     r.finish_speaking();
     // A request acted on ends the run of misses.
-    assert_eq!(says(&r.send(intent(Intent::Help))), [help.clone()]);
+    assert_eq!(says(&r.send(intent(Intent::Help))), [help]);
     r.finish_speaking();
     assert_eq!(says(&r.send(nu())), ["I didn't understand. Please say it again."]);
     r.finish_speaking();
