@@ -170,7 +170,7 @@ pub fn transcript_words(text: &str) -> Vec<String> {
     text.to_lowercase().split(|c: char| !(c.is_alphabetic() || c == '\'')).filter(|w| !w.is_empty()).map(str::to_owned).collect()
 }
 
-fn file_err(path: &Path) -> impl FnOnce(std::io::Error) -> SpeechError + '_ {
+pub(crate) fn file_err(path: &Path) -> impl FnOnce(std::io::Error) -> SpeechError + '_ {
     move |source| SpeechError::File { path: path.to_owned(), source }
 }
 

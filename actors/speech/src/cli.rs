@@ -88,10 +88,7 @@ pub fn read_transcripts(path: &std::path::Path) -> Result<Vec<(Pcm, String)>, Sp
 /// Writes `script` as `dir/transcripts.tsv` (`NN<tab>sentence`, the form [`read_transcripts`]
 /// reads) and says how to record it.
 fn write_script(script: &[String], dir: &std::path::Path) -> Result<(), SpeechError> {
-    let file_err = |path: &std::path::Path| {
-        let path = path.to_owned();
-        move |source| SpeechError::File { path, source }
-    };
+    use crate::adapt::file_err;
     std::fs::create_dir_all(dir).map_err(file_err(dir))?;
     let width = script.len().to_string().len().max(2);
     let text: String = script.iter().enumerate().map(|(i, s)| format!("{:0width$}\t{s}\n", i + 1)).collect();
