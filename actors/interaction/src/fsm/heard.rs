@@ -37,16 +37,12 @@ impl Dialogue {
         // where the question has no object.
         if let State::ConfirmingHeard { intent: asked, about, .. } = &self.state {
             if let Intent::Name { label } | Intent::Instead { label } = &intent {
-                let (corrected, asked_label) = match asked {
-                    Intent::Bring { label: l } => (Some(Intent::Bring { label: label.clone() }), Some(l)),
-                    Intent::ThisIs { label: l } => (Some(Intent::ThisIs { label: label.clone() }), Some(l)),
-                    _ => (None, None),
-                };
-                if asked_label == Some(label) || (verdict != Heard::Sure && corrected.is_none()) {
+                let corrected = corrected(asked, label);
+                if corrected.as_ref().map(|(_, l)| *l) == Some(label.as_str()) || (verdict != Heard::Sure && corrected.is_none()) {
                     self.counters.unsure_dropped += 1;
                     return self.on_intent(Intent::NotUnderstood { text: String::new() });
                 }
-                if let Some(c) = corrected.filter(|_| verdict != Heard::Sure) {
+                if let Some((c, _)) = corrected.filter(|_| verdict != Heard::Sure) {
                     return match (c, about.clone()) {
                         (Intent::ThisIs { label }, Some(object)) => self.ask_name_heard(label, object),
                         (c, _) => self.ask_heard(c),
@@ -142,16 +138,14 @@ impl Dialogue {
             Intent::Yes => self.on_intent(intent),
             Intent::Instead { label } => {
                 self.counters.heard_corrected += 1;
-                let corrected = match intent {
-                    Intent::Bring { .. } => Intent::Bring { label },
-                    Intent::ThisIs { .. } => Intent::ThisIs { label },
+                match corrected(&intent, &label) {
+                    Some((c, _)) => self.on_intent(c),
                     // "what do you see", "help" and "undo" have no object to correct: ask again.
-                    _ => {
+                    None => {
                         let t = self.miss_line(&self.sentences().heard_no.clone());
-                        return self.speak(&t, &[]);
+                        self.speak(&t, &[]);
                     }
-                };
-                self.on_intent(corrected);
+                }
             }
             _ => {
                 self.counters.heard_denied += 1;
@@ -193,5 +187,16 @@ impl Dialogue {
         self.misses = 0;
         self.counters.help_offered += 1;
         format!("{line} {}", self.sentences().help)
+    }
+}
+
+/// `question` about `label` instead ("no, the X" to "Did you say the Y?"), with the object it
+/// asked about; `None` for a question with no object ("what do you see", "help", "undo").
+fn corrected<'q>(question: &'q Intent, label: &str) -> Option<(Intent, &'q str)> {
+    let label_owned = label.to_owned();
+    match question {
+        Intent::Bring { label: asked } => Some((Intent::Bring { label: label_owned }, asked.as_str())),
+        Intent::ThisIs { label: asked } => Some((Intent::ThisIs { label: label_owned }, asked.as_str())),
+        _ => None,
     }
 }
