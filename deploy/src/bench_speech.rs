@@ -63,6 +63,10 @@ pub struct SpeechArgs {
     /// (`confirm.noisy_no_min_confidence`; 0: as any no).
     #[arg(long, default_value_t = ConfirmPolicy::default().noisy_no_min_confidence.unwrap_or(0.0))]
     pub noisy_no_min_confidence: f32,
+    /// A fetch or an undo heard over loud noise is asked about however sure
+    /// (`confirm.confirm_noisy_requests`).
+    #[arg(long, default_value_t = ConfirmPolicy::default().confirm_noisy_requests, action = clap::ArgAction::Set)]
+    pub confirm_noisy_requests: bool,
     /// A yes answering a question is taken at this confidence (`confirm.yes_min_confidence`).
     #[arg(long, default_value_t = ConfirmPolicy::default().yes_min_confidence)]
     pub yes_min_confidence: f32,
@@ -789,6 +793,7 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
         noisy_no_min_confidence: (args.noisy_no_min_confidence > 0.0).then_some(args.noisy_no_min_confidence),
         yes_min_confidence: args.yes_min_confidence,
         yes_min_margin: (args.yes_min_margin > -1e4).then_some(args.yes_min_margin),
+        confirm_noisy_requests: args.confirm_noisy_requests,
         ..ConfirmPolicy::default()
     };
     let labels = crate::home::voice_labels().map_err(anyhow::Error::msg)?;
@@ -1196,7 +1201,7 @@ mod tests {
 
     /// An exchange where the robot hears the person's sayings as `script` says, in order.
     fn run_exchange(meant: &Intent, script: &[(&str, Intent, f32)], tries: u32) -> (Exchange, Vec<(String, f64, bool)>) {
-        let p = ConfirmPolicy { min_confidence: 0.9, min_margin: None, answer_min_confidence: 0.7, answer_min_margin: None, noisy_no_min_confidence: None, yes_min_confidence: 0.7, yes_min_margin: None, noisy_below_db: Some(14.0), confirm_noisy_lessons: false };
+        let p = ConfirmPolicy { min_confidence: 0.9, min_margin: None, answer_min_confidence: 0.7, answer_min_margin: None, noisy_no_min_confidence: None, yes_min_confidence: 0.7, yes_min_margin: None, noisy_below_db: Some(14.0), confirm_noisy_lessons: false, confirm_noisy_requests: false };
         let mut said = Vec::new();
         let mut next = script.iter().skip(1);
         let first = (script[0].1.clone(), heard(script[0].2));

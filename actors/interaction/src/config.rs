@@ -431,6 +431,10 @@ pub struct ConfirmPolicy {
     /// A lesson ("this is a X") heard over such noise is confirmed however sure: the sure wrong
     /// intents of `hri bench speech` are mostly fetches heard as lessons, at confidence 1.0.
     pub confirm_noisy_lessons: bool,
+    /// A fetch ("bring me the X") or an "undo" heard over such noise is confirmed however sure:
+    /// the arm moves or a lesson is lost on one word the noise may have made up (a sure
+    /// "give a fork" was heard for "pick up the breadboard" at 5 dB, confidence 0.98).
+    pub confirm_noisy_requests: bool,
 }
 
 impl Default for ConfirmPolicy {
@@ -458,6 +462,7 @@ impl Default for ConfirmPolicy {
             yes_min_margin: Some(0.0),
             noisy_below_db: Some(14.0),
             confirm_noisy_lessons: true,
+            confirm_noisy_requests: true,
         }
     }
 }
@@ -502,11 +507,16 @@ impl ConfirmPolicy {
     }
 
     /// Sure intents are acted on; unsure commands and "help" are confirmed first (forgetting
-    /// always is), and so is a lesson over loud noise with `confirm_noisy_lessons`; "stop"
-    /// always acts; any other unsure intent (an answer) is not understood. `asked`: the robot
+    /// always is), and so is a lesson, a fetch or an undo over loud noise with
+    /// `confirm_noisy_lessons` / `confirm_noisy_requests`; "stop" always acts; any other unsure intent (an answer) is not understood. `asked`: the robot
     /// has asked a question, so a yes, no or wrong is judged as an answer.
     pub fn judge(&self, source: &UtteranceSource, intent: &Intent, asked: bool) -> Heard {
-        if self.confirm_noisy_lessons && matches!(intent, Intent::ThisIs { .. }) && self.too_noisy(source) {
+        let noisy_rule = match intent {
+            Intent::ThisIs { .. } => self.confirm_noisy_lessons,
+            Intent::Bring { .. } | Intent::Undo => self.confirm_noisy_requests,
+            _ => false,
+        };
+        if noisy_rule && self.too_noisy(source) {
             return Heard::Confirm;
         }
         if self.is_sure(source, intent, asked) || matches!(intent, Intent::Stop | Intent::NotUnderstood { .. }) {

@@ -1,7 +1,7 @@
 //! Transition tables of the dialogue: every interaction of Fig. 1, without the bus.
 
 use hri_interaction::fsm::{Action, Dialogue, Event, FetchStep, ModelInfo, ShowStep, State};
-use hri_interaction::config::ConfirmPolicy;
+use hri_interaction::config::{ConfirmPolicy, Heard};
 use hri_interaction::InteractionConfig;
 use hri_protocol::validate::Validate;
 use hri_protocol::*;
@@ -1560,6 +1560,22 @@ fn words_not_understood_over_loud_noise_are_answered_with_why_and_what_to_do() {
     assert_eq!(says(&r.send(lesson(9.0))), ["Did you say this is a multimeter?"]);
     let mut r = Rig::fig1();
     assert_eq!(points(&r.send(lesson(25.0))).len(), 1, "in a quiet room it asks the gesture tracker at once");
+    // So is a fetch, and an undo; neither when configured so.
+    let loud = |snr_db: f32| UtteranceSource::Speech { confidence: 1.0, margin: Some(11.0), snr_db: Some(snr_db) };
+    let fetch = |snr_db: f32| Event::Heard { intent: Intent::Bring { label: "mouse".into() }, source: loud(snr_db) };
+    let mut r = Rig::fig1();
+    assert_eq!(says(&r.send(fetch(9.0))), ["Did you say the mouse?"]);
+    r.finish_asking();
+    assert_eq!(says(&r.send(Event::Heard { intent: Intent::Yes, source: UtteranceSource::Speech { confidence: 0.9, margin: Some(5.0), snr_db: Some(9.0) } })), ["I will bring you the mouse."]);
+    let mut r = Rig::fig1();
+    assert_eq!(says(&r.send(fetch(25.0))), ["I will bring you the mouse."]);
+    let on = ConfirmPolicy::default();
+    let off = ConfirmPolicy { confirm_noisy_requests: false, ..on };
+    let mouse = Intent::Bring { label: "mouse".into() };
+    assert_eq!(on.judge(&loud(9.0), &Intent::Undo, false), Heard::Confirm);
+    assert_eq!(on.judge(&loud(25.0), &Intent::Undo, false), Heard::Sure);
+    assert_eq!((off.judge(&loud(9.0), &mouse, false), off.judge(&loud(9.0), &Intent::Undo, false)), (Heard::Sure, Heard::Sure));
+    assert_eq!(on.judge(&loud(9.0), &Intent::WhatDoYouSee, false), Heard::Sure, "what it sees moves nothing");
     let cfg = InteractionConfig { confirm: ConfirmPolicy { noisy_below_db: None, ..ConfirmPolicy::default() }, ..InteractionConfig::default() };
     assert!(!cfg.confirm.too_noisy(&UtteranceSource::Speech { confidence: 0.0, margin: None, snr_db: Some(-5.0) }));
     assert!(ConfirmPolicy::default().too_noisy(&UtteranceSource::Speech { confidence: 0.0, margin: None, snr_db: Some(-5.0) }));
