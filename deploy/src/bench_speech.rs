@@ -135,10 +135,22 @@ pub struct SpeechArgs {
     /// noise level; 0: the shipped model as it is.
     #[arg(long, default_value_t = 0)]
     pub adapt: usize,
-    /// With `--adapt`: also MAP re-estimate the means on top of each transform (`hri adapt`'s
-    /// default); false: the transform alone.
+    /// With `--adapt` or `--self-adapt`: also MAP re-estimate the means on top of each
+    /// transform (`hri adapt`'s default); false: the transform alone.
     #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
     pub adapt_map: bool,
+    /// Adapt to each voice from what the dialogue itself accepted, as a robot could while it
+    /// works: this many other sentences said at each rate in every room to the unadapted
+    /// recogniser, each through its whole exchange; the first sayings the robot acted on as
+    /// heard (at once or after a yes), with the words it heard (not those said, which it does
+    /// not know), make one model per voice for every room, as the speech actor's
+    /// `self_adapt` makes it. 0: off; not with `--adapt`.
+    #[arg(long, default_value_t = 0)]
+    pub self_adapt: usize,
+    /// With `--self-adapt`: MAP re-estimate the means (with `--adapt-map`) only from this many
+    /// accepted utterances, the transform alone before (`self_adapt.map_after`).
+    #[arg(long, default_value_t = hri_speech::self_adapt::SelfAdaptConfig::default().map_after)]
+    pub map_after: usize,
 }
 
 /// Templates of the command grammar; `{l}` is a label.
@@ -689,6 +701,9 @@ struct Summary {
     /// With `--adapt`: each voice's and noise level's transform and what it was estimated on.
     adapt_sentences: usize,
     adapted: BTreeMap<String, AdaptReport>,
+    /// With `--self-adapt`: per voice, what the dialogue accepted and the model made of it.
+    self_adapt_sentences: usize,
+    self_adapted: BTreeMap<String, SelfEnrollment>,
     wall_s: f64,
 }
 
@@ -780,9 +795,81 @@ fn enrollment(args: &SpeechArgs, voice: &str, labels: &[String]) -> Result<Vec<V
     Ok(out)
 }
 
+/// What `--self-adapt` gave `hri adapt` for one voice.
+#[derive(Debug, Clone, Serialize)]
+struct SelfEnrollment {
+    /// First sayings heard, and those the robot acted on as heard.
+    offered: usize,
+    accepted: usize,
+    /// Of the accepted, heard with other words than were said, and acted on as another intent
+    /// than was meant (their wrong words went into the adaptation).
+    misheard_words: usize,
+    wrong_intent: usize,
+    report: Option<AdaptReport>,
+    #[serde(skip)]
+    utterances: Vec<(Pcm, String)>,
+}
+
+/// Whether the robot acted on the first saying of `ex` as it was heard (at once or after a
+/// yes; a sure wrong one too, which the robot cannot tell): the sayings a dialogue can adapt to.
+fn acted_as_heard(ex: &Exchange, asked: bool) -> bool {
+    match (ex.turns.first(), &ex.acted) {
+        (Some(t), Some(a)) => same_act(a, &t.got, asked),
+        _ => false,
+    }
+}
+
+/// The words of `text` as the recogniser writes them, to compare heard and said.
+fn words_of(text: &str) -> String {
+    text.split_whitespace().map(|w| w.trim_matches(|c: char| !c.is_alphanumeric() && c != '\'').to_lowercase()).collect::<Vec<_>>().join(" ")
+}
+
+/// `--self-adapt`: other sentences than the test's and `--adapt`'s (their own seed), said in
+/// every room at every rate to `rec` through their whole exchanges; each first saying acted on
+/// as heard is kept with the words heard.
+fn dialogue_enrollment(args: &SpeechArgs, policy: &ConfirmPolicy, voice: &str, labels: &[String], rec: &mut Recognizer) -> Result<SelfEnrollment> {
+    let seed = args.seed ^ 0x05E1_FADA;
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut out = SelfEnrollment { offered: 0, accepted: 0, misheard_words: 0, wrong_intent: 0, report: None, utterances: Vec::new() };
+    for &rate in &args.rates {
+        let cfg = voice_config(voice, rate)?;
+        let cfg_again = voice_config(voice, rate * args.repeat_rate)?;
+        let (mut spoken, mut spoken_again): (HashMap<String, Pcm>, HashMap<String, Pcm>) = Default::default();
+        for (text, meant) in sentences(args.self_adapt, labels, seed) {
+            let clean = synthesize(&cfg, voice, &text, &mut spoken)?;
+            for &snr in &args.snr_db {
+                let pcm = with_noise(&clean, snr, &mut rng);
+                let r = rec.recognize(&pcm).with_context(|| format!("recognising {text:?}"))?;
+                let (heard, confidence, margin) = r.scores();
+                let heard = heard.to_owned();
+                let source = UtteranceSource::Speech { confidence, margin, snr_db: snr_db(&pcm.samples, pcm.sample_rate) };
+                let got = r.intent();
+                out.offered += 1;
+                let ex = exchange(policy, &text, &meant, snr, (got.clone(), source), args.tries, args.speak_up_db, args.help_after_misses, |t, snr, again| {
+                    let clean = if again { synthesize(&cfg_again, voice, t, &mut spoken_again)? } else { synthesize(&cfg, voice, t, &mut spoken)? };
+                    let pcm = with_noise(&clean, snr, &mut rng);
+                    let r = rec.recognize(&pcm).with_context(|| format!("recognising {t:?}"))?;
+                    let (_, confidence, margin) = r.scores();
+                    Ok((r.intent(), UtteranceSource::Speech { confidence, margin, snr_db: snr_db(&pcm.samples, pcm.sample_rate) }))
+                })?;
+                if acted_as_heard(&ex, answers_a_question(&meant)) && !heard.is_empty() {
+                    out.accepted += 1;
+                    out.misheard_words += usize::from(words_of(&heard) != words_of(&text));
+                    out.wrong_intent += usize::from(ex.ending != Ending::Right);
+                    out.utterances.push((pcm, heard));
+                }
+            }
+        }
+    }
+    Ok(out)
+}
+
 pub fn run(args: &SpeechArgs) -> Result<()> {
     if args.n == 0 || args.voices.is_empty() || args.rates.is_empty() || args.snr_db.is_empty() {
         bail!("--n, --voices, --rates and --snr-db need at least one value each");
+    }
+    if args.adapt > 0 && args.self_adapt > 0 {
+        bail!("--adapt and --self-adapt are two ways to adapt: give one");
     }
     let started = Instant::now();
     let policy = ConfirmPolicy {
@@ -818,6 +905,7 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
     // The answers and repeats get noise of their own, so the first sayings are those of `--tries 1`.
     let mut rng_more = ChaCha8Rng::seed_from_u64(args.seed ^ 0x7E9E_A7ED);
     let mut adapted = BTreeMap::new();
+    let mut self_adapted = BTreeMap::new();
     for voice in &args.voices {
         // With --adapt, one recogniser per noise level, adapted to this voice in that room.
         let mut adapted_recs = Vec::new();
@@ -828,16 +916,21 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
                 let work = args.out.join("adapt").join(format!("{}-{snr}", voice.replace([':', '/'], "_")));
                 let acfg = AdaptConfig { map: args.adapt_map, ..AdaptConfig::default() };
                 let report = rec.adapt(&enrolled, &work, &acfg).with_context(|| format!("adapting to {key}"))?;
-                let mut cfg = rcfg.clone();
-                match &report.model {
-                    Some(model) => cfg.decoder.hmm = model.clone(),
-                    None => {
-                        cfg.decoder.options.insert("-mllr".into(), report.transform.display().to_string());
-                    }
-                }
-                adapted_recs.push(Recognizer::new(&cfg, &labels).with_context(|| format!("loading the adapted model of {key}"))?);
+                adapted_recs.push(Recognizer::new(&report.recognizer_config(&rcfg), &labels).with_context(|| format!("loading the adapted model of {key}"))?);
                 adapted.insert(key, report);
             }
+        }
+        if args.self_adapt > 0 {
+            bar.set_message(format!("{voice}: the dialogue's own enrollment"));
+            let mut got = dialogue_enrollment(args, &policy, voice, &labels, &mut rec)?;
+            bar.set_message(format!("adapting to {voice} from the dialogue"));
+            let work = args.out.join("self-adapt").join(voice.replace([':', '/'], "_"));
+            let acfg = AdaptConfig { map: args.adapt_map && got.utterances.len() >= args.map_after, ..AdaptConfig::default() };
+            let report = rec.adapt(&got.utterances, &work, &acfg).with_context(|| format!("adapting to {voice} from the dialogue"))?;
+            got.utterances.clear();
+            adapted_recs.push(Recognizer::new(&report.recognizer_config(&rcfg), &labels).with_context(|| format!("loading the self-adapted model of {voice}"))?);
+            got.report = Some(report);
+            self_adapted.insert(voice.clone(), got);
         }
         for &rate in &args.rates {
             let cfg = voice_config(voice, rate)?;
@@ -847,7 +940,11 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
             for (i, (text, expected)) in said.iter().enumerate() {
                 let clean = synthesize(&cfg, voice, text, &mut spoken)?;
                 for (level, &snr) in args.snr_db.iter().enumerate() {
-                    let rec = adapted_recs.get_mut(level).unwrap_or(&mut rec);
+                    // One model per room (--adapt) or one for every room (--self-adapt).
+                    let rec = match adapted_recs.len() {
+                        1 => &mut adapted_recs[0],
+                        _ => adapted_recs.get_mut(level).unwrap_or(&mut rec),
+                    };
                     let pcm = with_noise(&clean, snr, &mut rng);
                     let r = rec.recognize(&pcm).with_context(|| format!("recognising {text:?}"))?;
                     if args.write_audio {
@@ -1019,6 +1116,8 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
         sweep,
         adapt_sentences: args.adapt,
         adapted,
+        self_adapt_sentences: args.self_adapt,
+        self_adapted,
         wall_s: started.elapsed().as_secs_f64(),
     };
     write_atomic(&args.out.join("summary.json"), serde_json::to_string_pretty(&summary)?.as_bytes())?;
@@ -1118,6 +1217,13 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
         md.push_str(&format!("\nAdapted to each voice first (`--adapt {}`: as many other sentences at each rate, one MLLR transform per voice and noise level, {}):\n\n| voice and noise | utterances | aligned | audio s | transform |\n|---|---|---|---|---|\n", args.adapt, if args.adapt_map { "then the means MAP re-estimated" } else { "the transform alone" }));
         for (voice, r) in &summary.adapted {
             md.push_str(&format!("| {voice} | {} | {} | {:.0} | {} |\n", r.utterances, r.aligned, r.audio_s, r.transform.display()));
+        }
+    }
+    if !summary.self_adapted.is_empty() {
+        md.push_str(&format!("\nAdapted to each voice from the dialogue first (`--self-adapt {}`: as many other sentences at each rate in every room through their exchanges, the first sayings acted on as heard, with the words heard; one model per voice, the transform, then the means MAP re-estimated from {} accepted):\n\n| voice | first sayings | acted on as heard | heard with other words | a wrong intent | aligned | audio s | MAP |\n|---|---|---|---|---|---|---|---|\n", args.self_adapt, if args.adapt_map { args.map_after.to_string() } else { "no number of".into() }));
+        for (voice, e) in &summary.self_adapted {
+            let r = e.report.as_ref();
+            md.push_str(&format!("| {voice} | {} | {} | {} | {} | {} | {:.0} | {} |\n", e.offered, e.accepted, e.misheard_words, e.wrong_intent, r.map_or(0, |r| r.aligned), r.map_or(0.0, |r| r.audio_s), if r.is_some_and(|r| r.model.is_some()) { "yes" } else { "no" }));
         }
     }
     write_atomic(&args.out.join("summary.md"), md.as_bytes())?;
@@ -1279,6 +1385,21 @@ mod tests {
         // A bare name or a yes heard for a command does nothing: the person says it again.
         let (ex, _) = run_exchange(&cup, &[("", Intent::Name { label: "cup".into() }, 0.99), ("bring me the cup", Intent::Yes, 0.99), ("bring me the cup", cup.clone(), 0.99)], 3);
         assert_eq!((ex.ending, ex.tries, ex.told_noisy), (Ending::Right, 3, 1));
+    }
+
+    #[test]
+    fn the_dialogue_adapts_to_the_first_sayings_it_acted_on_as_heard() {
+        let cup = Intent::Bring { label: "cup".into() };
+        let knife = Intent::Bring { label: "knife".into() };
+        let nu = Intent::NotUnderstood { text: String::new() };
+        let heard_right = |said: &[(&str, Intent, f32)]| acted_as_heard(&run_exchange(&cup, said, 3).0, false);
+        assert!(heard_right(&[("", cup.clone(), 0.95)]), "acted on at once");
+        assert!(heard_right(&[("", cup.clone(), 0.5), ("yes", Intent::Yes, 0.8)]), "after a yes");
+        assert!(heard_right(&[("", knife.clone(), 0.95)]), "a sure wrong one: the robot cannot tell");
+        assert!(!heard_right(&[("", knife.clone(), 0.5), ("no, the cup", Intent::Instead { label: "cup".into() }, 0.95)]), "corrected");
+        assert!(!heard_right(&[("", nu.clone(), 0.0), ("bring me the cup", cup.clone(), 0.95)]), "only the second saying was heard");
+        assert!(!acted_as_heard(&run_exchange(&cup, &[("", cup.clone(), 0.5), ("yes", nu, 0.0)], 1).0, false), "never acted on");
+        assert_eq!(words_of("Bring me the Rubik's cube,"), "bring me the rubik's cube");
     }
 
     #[test]

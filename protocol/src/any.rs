@@ -57,6 +57,7 @@ kinds! {
     LearnerStatus => LearnerStatus,
     ModelUpdate => ModelUpdate,
     InteractionState => InteractionState,
+    HeardRight => HeardRight,
     ActorStatus => ActorStatus,
 }
 

@@ -214,6 +214,7 @@ pub const KEYS: &[KeySpec] = &[
     row("learner", "progress", MessageKind::LearnerStatus, GpuHost, "learning progress"),
     row("learner", "model", MessageKind::ModelUpdate, GpuHost, "new classification heads"),
     row("interaction", "state", MessageKind::InteractionState, RobotPc, "dialogue state"),
+    row("interaction", "heard_right", MessageKind::HeardRight, RobotPc, "utterances the dialogue acted on as heard, for the speech actor to adapt to"),
 ];
 
 /// The topic of every actor's bus health, `hri/<robot>/<actor>/status`.
@@ -353,6 +354,11 @@ pub fn model_update(robot: &RobotId) -> Topic<ModelUpdate> {
 /// Dialogue state: `hri/<robot>/interaction/state`.
 pub fn interaction_state(robot: &RobotId) -> Topic<InteractionState> {
     Topic::of(robot, spec("interaction", "state"))
+}
+
+/// Utterances the dialogue acted on as heard: `hri/<robot>/interaction/heard_right`.
+pub fn heard_right(robot: &RobotId) -> Topic<HeardRight> {
+    Topic::of(robot, spec("interaction", "heard_right"))
 }
 
 /// Bus health of one actor: `hri/<robot>/<actor>/status`.

@@ -1134,6 +1134,21 @@ impl Validate for InteractionState {
     }
 }
 
+/// An utterance the dialogue acted on as it was heard (at once, or after the person's yes):
+/// its words are right, so the speech actor may adapt its acoustic model to the audio.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct HeardRight {
+    /// `IntentMsg::utterance_id` of the utterance.
+    pub utterance_id: u64,
+}
+message!(HeardRight, "HeardRight", SizeClass::Control);
+
+impl Validate for HeardRight {
+    fn validate(&self) -> Result<(), ValidationError> {
+        Ok(())
+    }
+}
+
 /// Counters of one key as seen by one subscriber.
 #[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct KeyCounters {

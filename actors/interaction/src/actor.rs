@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 use hri_bus::supervisor::ChildSpec;
 use hri_bus::{Bus, Node, Publisher, StatusTask, Subscription};
 use hri_protocol::envelope::now_ns;
-use hri_protocol::{keys, CollectRequest, IntentMsg, InteractionState, Say};
+use hri_protocol::{keys, CollectRequest, HeardRight, IntentMsg, InteractionState, Say};
 use ractor::{Actor, ActorProcessingErr, ActorRef};
 use tracing::{debug, info, info_span, warn, Instrument, Span};
 
@@ -49,6 +49,7 @@ pub struct InteractionActorState {
     say: Publisher<Say>,
     collect: Publisher<CollectRequest>,
     state: Publisher<InteractionState>,
+    heard_right: Publisher<HeardRight>,
     span: (u64, Span),
     /// What the person said in the current exchange.
     words: ExchangeWords,
@@ -91,6 +92,7 @@ impl Actor for InteractionActor {
         let say = node.publisher(&keys::say(&r)).await?;
         let collect = node.publisher(&keys::collect(&r)).await?;
         let state_pub = node.publisher(&keys::interaction_state(&r)).await?;
+        let heard_right = node.publisher(&keys::heard_right(&r)).await?;
         let alive = node.alive().await?;
         let status = node.spawn_status(Duration::from_millis(cfg.status_period_ms)).await?;
         let ticker = myself.send_interval(Duration::from_millis(cfg.tick_ms), || ev(Event::Tick));
@@ -105,6 +107,7 @@ impl Actor for InteractionActor {
             say,
             collect,
             state: state_pub,
+            heard_right,
             span: (0, info_span!("interaction", request = 0u64)),
             words: ExchangeWords::default(),
             _subs: subs,
@@ -124,12 +127,12 @@ impl Actor for InteractionActor {
             InteractionMsg::Event(e) => e,
             InteractionMsg::Heard(m) => {
                 st.words.heard(&m.text);
-                Event::Heard { intent: m.intent, source: m.source }
+                Event::Heard { intent: m.intent, source: m.source, utterance: Some(m.utterance_id) }
             }
         };
         match &event {
             Event::Intent(i) => info!(intent = ?i, state = st.dialogue.state().name(), "heard"),
-            Event::Heard { intent, source } => info!(intent = ?intent, source = ?source, state = st.dialogue.state().name(), "heard"),
+            Event::Heard { intent, source, .. } => info!(intent = ?intent, source = ?source, state = st.dialogue.state().name(), "heard"),
             _ => {}
         }
         let before = st.dialogue.request();
@@ -185,6 +188,12 @@ async fn execute(myself: &ActorRef<InteractionMsg>, st: &mut InteractionActorSta
                 info!(request_id = req.request_id, command = ?req.command, "class registry");
                 let (id, timeout) = (req.request_id, st.cfg.timeouts.classes_ms);
                 query(st, myself, keys::classes(&r), req, timeout, "class registry", move |result| Event::Classes { request_id: id, result });
+            }
+            Action::HeardRight(utterance_id) => {
+                debug!(utterance_id, "heard right");
+                if let Err(e) = st.heard_right.publish(&HeardRight { utterance_id }).await {
+                    warn!(error = %e, "HeardRight not published");
+                }
             }
             Action::Point(req) => {
                 debug!(id = req.id, "pointing query");

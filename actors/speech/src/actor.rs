@@ -2,8 +2,10 @@
 //! unless the source marks the end), local audio (WAV, microphone) and typed text on
 //! `keys::utterance_inject` become an `Utterance` on `keys::utterance` and an `IntentMsg` on
 //! `keys::intent`. A `ModelUpdate` on `keys::model_update` rebuilds the grammar with its labels.
+//! With `self_adapt`, utterances the dialogue acted on as heard (`HeardRight` on
+//! `keys::heard_right`) are kept and the acoustic model is adapted to them in the background.
 
-use std::collections::HashMap;
+use std::collections::{HashMap, VecDeque};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
@@ -18,7 +20,10 @@ use tracing::{info, info_span, warn, Instrument};
 use crate::audio::{Endpointer, Pcm, VadConfig};
 use crate::intent::{clean_text, parse};
 use crate::mic::MicConfig;
+use crate::adapt::AdaptReport;
 use crate::recognizer::{snr_db, Recognition, Recognizer, RecognizerConfig};
+use crate::self_adapt::{adapt_in, HeardStore, SelfAdaptConfig};
+use crate::SpeechError;
 
 /// Configuration of the Speech actor (the `[speech]` table of a role file).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -37,6 +42,8 @@ pub struct SpeechConfig {
     pub mic: Option<MicConfig>,
     /// Period of the status publication, ms.
     pub status_period_ms: u64,
+    /// Adapting the acoustic model to what the dialogue heard right.
+    pub self_adapt: SelfAdaptConfig,
 }
 
 impl Default for SpeechConfig {
@@ -49,6 +56,7 @@ impl Default for SpeechConfig {
             bus_audio: true,
             mic: None,
             status_period_ms: 1000,
+            self_adapt: SelfAdaptConfig::default(),
         }
     }
 }
@@ -71,6 +79,20 @@ pub struct SpeechStats {
     pub grammar_updates: u64,
     /// Chunks dropped because their stream changed sample rate or skipped.
     pub audio_resets: u64,
+    /// `HeardRight`s received; of them, for an utterance no longer (or never) held; utterances
+    /// kept for adaptation; writes to the store that failed.
+    pub heard_right: u64,
+    pub heard_right_unknown: u64,
+    pub kept: u64,
+    pub store_errors: u64,
+    /// Lines of the store left out when it was opened (malformed, or their WAV missing).
+    pub store_skipped: u64,
+    /// Adaptations done and failed; adapted models loaded (at start or swapped in) and those
+    /// that would not load (the shipped model kept).
+    pub adaptations: u64,
+    pub adapt_failures: u64,
+    pub adapted_loaded: u64,
+    pub adapted_refused: u64,
 }
 
 /// Messages of the Speech actor.
@@ -85,6 +107,10 @@ pub enum SpeechMsg {
     Stats(RpcReplyPort<SpeechStats>),
     /// The labels now in the grammar.
     Labels(RpcReplyPort<Vec<String>>),
+    /// The dialogue acted on this utterance as heard.
+    HeardRight(u64),
+    /// A background adaptation ended.
+    Adapted(Box<Result<(Recognizer, AdaptReport), SpeechError>>),
 }
 
 /// Arguments: everything a (re)start needs.
@@ -109,6 +135,12 @@ pub struct SpeechState {
     next_id: u64,
     model_version: Option<u64>,
     stats: SpeechStats,
+    /// With `self_adapt`: the kept utterances, the recent ones awaiting a `HeardRight` (id,
+    /// audio, words heard), whether an adaptation runs, and its generation.
+    store: Option<HeardStore>,
+    recent: VecDeque<(u64, Pcm, String)>,
+    adapting: bool,
+    generation: u64,
     _mic: Option<crate::mic::Mic>,
     _node: Node,
     _subs: Vec<Subscription>,
@@ -155,12 +187,23 @@ impl SpeechState {
         let span = info_span!("decode", id, stream, audio_s = pcm.duration_s());
         let rec = self.recognizer.clone();
         let snr_db = snr_db(&pcm.samples, pcm.sample_rate);
-        let result = tokio::task::spawn_blocking(move || rec.lock().unwrap_or_else(|p| p.into_inner()).recognize(&pcm))
-            .instrument(span)
-            .await;
+        let result = tokio::task::spawn_blocking(move || {
+            let r = rec.lock().unwrap_or_else(|p| p.into_inner()).recognize(&pcm);
+            r.map(|r| (r, pcm))
+        })
+        .instrument(span)
+        .await;
         self.stats.decoded += 1;
         let recognition = match result {
-            Ok(Ok(r)) => r,
+            Ok(Ok((r, pcm))) => {
+                if let (Some(_), Recognition::Heard { text, .. }) = (&self.store, &r) {
+                    if self.recent.len() >= self.cfg.self_adapt.recent.max(1) {
+                        self.recent.pop_front();
+                    }
+                    self.recent.push_back((id, pcm, text.clone()));
+                }
+                r
+            }
             Ok(Err(e)) => {
                 self.stats.decode_errors += 1;
                 warn!(id, error = %e, "decoding failed");
@@ -188,6 +231,78 @@ impl SpeechState {
         self.publish(id, text, UtteranceSource::Speech { confidence: confidence.clamp(0.0, 1.0), margin, snr_db }, intent).await;
     }
 
+    /// Keeps utterance `id`, heard right, and adapts again when `self_adapt.every` are new.
+    fn heard_right(&mut self, myself: &ActorRef<SpeechMsg>, id: u64) {
+        let Some(store) = self.store.as_mut() else { return };
+        self.stats.heard_right += 1;
+        let Some((_, pcm, words)) = self.recent.iter().position(|(i, ..)| *i == id).and_then(|k| self.recent.remove(k)) else {
+            self.stats.heard_right_unknown += 1;
+            return;
+        };
+        if let Err(e) = store.add(id, &pcm, &words) {
+            self.stats.store_errors += 1;
+            warn!(id, error = %e, "utterance not kept for adaptation");
+            return;
+        }
+        self.stats.kept += 1;
+        let sa = &self.cfg.self_adapt;
+        if store.since_adapt < sa.every || self.adapting {
+            return;
+        }
+        store.since_adapt = 0;
+        self.adapting = true;
+        self.generation += 1;
+        let (dir, utterances, generation) = (store.dir().to_owned(), store.snapshot(), self.generation);
+        let mut acfg = sa.adapt.clone();
+        acfg.map = utterances.len() >= sa.map_after;
+        let base = self.cfg.recognizer.clone();
+        let labels = self.recognizer.lock().unwrap_or_else(|p| p.into_inner()).labels().to_vec();
+        let (me, span) = (myself.clone(), info_span!("self_adapt", generation, utterances = utterances.len(), map = acfg.map));
+        info!(parent: &span, "adapting the acoustic model to what the dialogue heard right");
+        tokio::task::spawn_blocking(move || {
+            let _g = span.enter();
+            let result = adapt_in(&dir, generation, &base, &labels, &utterances, &acfg);
+            let _ = me.cast(SpeechMsg::Adapted(Box::new(result)));
+        });
+    }
+
+    /// Swaps in an adapted recogniser, with the grammar's labels as they are now.
+    async fn adapted(&mut self, result: Result<(Recognizer, AdaptReport), SpeechError>) {
+        self.adapting = false;
+        let (mut rec, report) = match result {
+            Ok(r) => r,
+            Err(e) => {
+                self.stats.adapt_failures += 1;
+                warn!(error = %e, "adaptation failed; the model in use is kept");
+                return;
+            }
+        };
+        let labels = self.recognizer.lock().unwrap_or_else(|p| p.into_inner()).labels().to_vec();
+        let relabelled = tokio::task::spawn_blocking(move || {
+            if rec.labels() != labels.as_slice() {
+                rec.set_labels(&labels)?;
+            }
+            Ok::<_, SpeechError>(rec)
+        })
+        .await;
+        match relabelled {
+            Ok(Ok(rec)) => {
+                *self.recognizer.lock().unwrap_or_else(|p| p.into_inner()) = rec;
+                self.stats.adaptations += 1;
+                self.stats.adapted_loaded += 1;
+                info!(utterances = report.utterances, aligned = report.aligned, audio_s = report.audio_s, map = report.model.is_some(), "adapted acoustic model in use");
+            }
+            Ok(Err(e)) => {
+                self.stats.adapt_failures += 1;
+                warn!(error = %e, "adapted model's grammar not rebuilt; the model in use is kept");
+            }
+            Err(e) => {
+                self.stats.adapt_failures += 1;
+                warn!(error = %e, "adaptation task failed");
+            }
+        }
+    }
+
     async fn chunk(&mut self, c: AudioChunk) {
         let vad = self.cfg.vad.clone();
         let stream = self.streams.entry(c.stream_id).or_insert_with(|| Stream { rate: c.sample_rate, next_seq: c.seq, ep: Endpointer::new(vad.clone(), c.sample_rate) });
@@ -208,6 +323,39 @@ impl SpeechState {
     }
 }
 
+/// The store of `cfg.self_adapt` and the adapted model it names, when enabled; a store that
+/// cannot be opened or a `current` that cannot be read is warned about and left out.
+fn open_store(cfg: &SpeechConfig, stats: &mut SpeechStats) -> (Option<HeardStore>, Option<RecognizerConfig>) {
+    let sa = &cfg.self_adapt;
+    if !sa.enabled {
+        return (None, None);
+    }
+    let store = match HeardStore::open(&sa.dir, sa.keep) {
+        Ok((s, skipped)) => {
+            stats.store_skipped = skipped as u64;
+            if skipped > 0 {
+                warn!(dir = %sa.dir.display(), skipped, "lines of the adaptation store left out (malformed or their WAV missing)");
+            }
+            s
+        }
+        Err(e) => {
+            stats.store_errors += 1;
+            warn!(dir = %sa.dir.display(), error = %e, "adaptation store not opened; not adapting");
+            return (None, None);
+        }
+    };
+    let adapted = match store.current(&cfg.recognizer) {
+        Ok(a) => a,
+        Err(e) => {
+            stats.adapted_refused += 1;
+            warn!(error = %e, "the adapted model is not named right; the shipped one is used");
+            None
+        }
+    };
+    info!(dir = %sa.dir.display(), kept = store.len(), adapted = adapted.is_some(), "adapting to what the dialogue hears right");
+    (Some(store), adapted)
+}
+
 /// `labels` and then the teachable ones it does not have yet.
 fn with_teachable(mut labels: Vec<String>, teachable: &[String]) -> Vec<String> {
     for t in teachable {
@@ -225,8 +373,27 @@ impl Actor for SpeechActor {
 
     async fn pre_start(&self, myself: ActorRef<SpeechMsg>, args: SpeechArgs) -> Result<SpeechState, ActorProcessingErr> {
         let cfg = args.cfg;
+        cfg.self_adapt.validate()?;
+        let mut stats = SpeechStats::default();
+        let (store, adapted) = open_store(&cfg, &mut stats);
         let (rc, labels) = (cfg.recognizer.clone(), with_teachable(cfg.labels.clone(), &cfg.teachable));
-        let recognizer = tokio::task::spawn_blocking(move || Recognizer::new(&rc, &labels)).await??;
+        let (recognizer, loaded) = tokio::task::spawn_blocking(move || {
+            // The last adapted model, or the shipped one when there is none or it will not load.
+            if let Some(a) = adapted {
+                match Recognizer::new(&a, &labels) {
+                    Ok(r) => return Ok((r, Some(true))),
+                    Err(e) => warn!(error = %e, hmm = %a.decoder.hmm.display(), "the adapted model will not load; the shipped one is used"),
+                }
+                return Recognizer::new(&rc, &labels).map(|r| (r, Some(false)));
+            }
+            Recognizer::new(&rc, &labels).map(|r| (r, None))
+        })
+        .await??;
+        match loaded {
+            Some(true) => stats.adapted_loaded += 1,
+            Some(false) => stats.adapted_refused += 1,
+            None => {}
+        }
         info!(labels = recognizer.labels().len(), "speech starting");
         let node = args.bus.node(ACTOR_NAME)?;
         let robot = node.robot().clone();
@@ -236,6 +403,9 @@ impl Actor for SpeechActor {
             node.subscribe(&keys::utterance_inject(&robot), myself.clone(), |env| SpeechMsg::Inject(env.body)).await?,
             node.subscribe(&keys::model_update(&robot), myself.clone(), |env| SpeechMsg::Model(env.body)).await?,
         ];
+        if store.is_some() {
+            subs.push(node.subscribe(&keys::heard_right(&robot), myself.clone(), |env| SpeechMsg::HeardRight(env.body.utterance_id)).await?);
+        }
         if cfg.bus_audio {
             subs.push(node.subscribe(&keys::audio(&robot), myself.clone(), |env| SpeechMsg::Chunk(env.body)).await?);
         }
@@ -259,7 +429,11 @@ impl Actor for SpeechActor {
             // Ids from the clock, so a restarted actor does not reuse its predecessor's.
             next_id: now_ns() / 1_000,
             model_version: None,
-            stats: SpeechStats::default(),
+            stats,
+            store,
+            recent: VecDeque::new(),
+            adapting: false,
+            generation: now_ns() / 1_000,
             _mic: mic,
             _node: node,
             _subs: subs,
@@ -268,7 +442,7 @@ impl Actor for SpeechActor {
         })
     }
 
-    async fn handle(&self, _myself: ActorRef<SpeechMsg>, msg: SpeechMsg, state: &mut SpeechState) -> Result<(), ActorProcessingErr> {
+    async fn handle(&self, myself: ActorRef<SpeechMsg>, msg: SpeechMsg, state: &mut SpeechState) -> Result<(), ActorProcessingErr> {
         match msg {
             SpeechMsg::Inject(u) => {
                 state.stats.injected += 1;
@@ -304,6 +478,8 @@ impl Actor for SpeechActor {
                     Err(e) => warn!(version = update.version, error = %e, "grammar task failed"),
                 }
             }
+            SpeechMsg::HeardRight(id) => state.heard_right(&myself, id),
+            SpeechMsg::Adapted(result) => state.adapted(*result).await,
             SpeechMsg::Stats(reply) => {
                 let _ = reply.send(state.stats);
             }

@@ -11,7 +11,7 @@ use std::process::Command;
 use serde::{Deserialize, Serialize};
 
 use crate::audio::Pcm;
-use crate::recognizer::Recognizer;
+use crate::recognizer::{Recognizer, RecognizerConfig};
 use crate::SpeechError;
 
 /// Where Debian's `sphinxtrain` puts `bw` and `mllr_solve`.
@@ -47,6 +47,21 @@ pub struct AdaptReport {
     pub aligned: usize,
     /// Seconds of audio given.
     pub audio_s: f64,
+}
+
+impl AdaptReport {
+    /// `base` with this adaptation loaded: the adapted model as `-hmm`, or without one the
+    /// transform as `-mllr`.
+    pub fn recognizer_config(&self, base: &RecognizerConfig) -> RecognizerConfig {
+        let mut cfg = base.clone();
+        match &self.model {
+            Some(model) => cfg.decoder.hmm = model.clone(),
+            None => {
+                cfg.decoder.options.insert("-mllr".into(), self.transform.display().to_string());
+            }
+        }
+        cfg
+    }
 }
 
 /// Semi-continuous and phonetically tied models ship their mixture weights only as PocketSphinx's

@@ -24,6 +24,28 @@ impl Pcm {
             self.samples.len() as f64 / f64::from(self.sample_rate)
         }
     }
+
+    /// A 16-bit mono WAV file of the samples, as [`parse_wav`] reads it.
+    pub fn to_wav(&self) -> Vec<u8> {
+        let data_len = u32::try_from(self.samples.len() * 2).unwrap_or(u32::MAX - 36);
+        let mut b = Vec::with_capacity(44 + self.samples.len() * 2);
+        for (chunk, v) in [(&b"RIFF"[..], 36u32.saturating_add(data_len)), (b"WAVEfmt ", 16)] {
+            b.extend_from_slice(chunk);
+            b.extend_from_slice(&v.to_le_bytes());
+        }
+        for v in [1u16, 1] {
+            b.extend_from_slice(&v.to_le_bytes());
+        }
+        b.extend_from_slice(&self.sample_rate.to_le_bytes());
+        b.extend_from_slice(&self.sample_rate.saturating_mul(2).to_le_bytes());
+        for v in [2u16, 16] {
+            b.extend_from_slice(&v.to_le_bytes());
+        }
+        b.extend_from_slice(b"data");
+        b.extend_from_slice(&data_len.to_le_bytes());
+        b.extend(self.samples.iter().flat_map(|s| s.to_le_bytes()));
+        b
+    }
 }
 
 fn u16_at(b: &[u8], i: usize) -> Option<u16> {

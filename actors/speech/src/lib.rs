@@ -14,6 +14,7 @@ pub mod intent;
 pub mod lexicon;
 mod mic;
 pub mod recognizer;
+pub mod self_adapt;
 
 pub use actor::{child_spec, SpeechActor, ACTOR_NAME, SpeechArgs, SpeechConfig, SpeechMsg, SpeechStats};
 pub use audio::{read_wav, Pcm};

@@ -72,7 +72,15 @@ impl Dialogue {
             }
         }
         match verdict {
-            Heard::Sure => self.on_intent(intent),
+            Heard::Sure => {
+                // Words the robot takes as they were heard; an answer with no question waiting
+                // is more likely a command misheard.
+                let answer = matches!(intent, Intent::Yes | Intent::No | Intent::DontKnow | Intent::Instead { .. } | Intent::Name { .. });
+                if !matches!(intent, Intent::NotUnderstood { .. }) && (asked || !answer) {
+                    self.heard_right(self.utterance);
+                }
+                self.on_intent(intent)
+            }
             Heard::NotSure => {
                 self.counters.unsure_dropped += 1;
                 self.on_intent(Intent::NotUnderstood { text: String::new() })
@@ -105,7 +113,7 @@ impl Dialogue {
         self.counters.heard_confirmations += 1;
         let asking = self.say_text(question, false);
         let deadline = self.question_deadline();
-        self.go(State::ConfirmingHeard { intent, about: None, asking: Some(asking), deadline });
+        self.go(State::ConfirmingHeard { intent, about: None, asking: Some(asking), deadline, utterance: self.utterance });
     }
 
     /// "Shall I take back what I just learned about the X?" about a spoken "no", or a "that's
@@ -115,7 +123,7 @@ impl Dialogue {
         let t = self.sentences().heard_take_back.clone();
         let asking = self.say(&t, &[("label", &label)]);
         let deadline = self.question_deadline();
-        self.go(State::ConfirmingHeard { intent: Intent::Undo, about: None, asking: Some(asking), deadline });
+        self.go(State::ConfirmingHeard { intent: Intent::Undo, about: None, asking: Some(asking), deadline, utterance: self.utterance });
     }
 
     /// "Did you say this is a X?" about an unsure answer to "What is this?" (or an unsure
@@ -125,12 +133,15 @@ impl Dialogue {
         let t = self.sentences().heard_this_is.clone();
         let asking = self.say(&t, &[("label", &label), ("a_label", &with_article(&label))]);
         let deadline = self.question_deadline();
-        self.go(State::ConfirmingHeard { intent: Intent::ThisIs { label }, about: Some(object), asking: Some(asking), deadline });
+        self.go(State::ConfirmingHeard { intent: Intent::ThisIs { label }, about: Some(object), asking: Some(asking), deadline, utterance: self.utterance });
     }
 
     /// The answer to "Did you say ...?": `Yes`, `No` / `Wrong`, or `Instead` naming the object.
     pub(super) fn heard_answer(&mut self, answer: Intent) {
-        let State::ConfirmingHeard { intent, about, .. } = std::mem::replace(&mut self.state, State::Idle) else { return };
+        let State::ConfirmingHeard { intent, about, utterance, .. } = std::mem::replace(&mut self.state, State::Idle) else { return };
+        if answer == Intent::Yes {
+            self.heard_right(utterance);
+        }
         if let Some(object) = about {
             return self.name_heard_answer(intent, object, answer);
         }
@@ -169,6 +180,14 @@ impl Dialogue {
                 let t = self.sentences().heard_no.clone();
                 self.ask_object(object, &t);
             }
+        }
+    }
+
+    /// Tells the speech actor that `utterance` (if speech) was acted on as heard.
+    fn heard_right(&mut self, utterance: Option<u64>) {
+        if let Some(id) = utterance {
+            self.counters.heard_right += 1;
+            self.out.push(Action::HeardRight(id));
         }
     }
 

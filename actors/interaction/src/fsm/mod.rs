@@ -58,7 +58,8 @@ pub enum Event {
     Intent(Intent),
     /// An intent with how it was heard: an unsure recognition is confirmed first
     /// (`InteractionConfig::confirm`).
-    Heard { intent: Intent, source: hri_protocol::UtteranceSource },
+    /// `utterance`: the speech actor's id of the utterance, for [`Action::HeardRight`].
+    Heard { intent: Intent, source: hri_protocol::UtteranceSource, utterance: Option<u64> },
     Detections(Detections),
     Model(ModelInfo),
     /// The person's pointing hand, from the latest skeleton.
@@ -90,6 +91,8 @@ pub enum Action {
     Classes(ClassesRequest),
     /// Publish `InteractionState` on `keys::interaction_state`.
     State { name: &'static str, detail: String },
+    /// Publish `HeardRight` on `keys::heard_right`: the utterance was acted on as heard.
+    HeardRight(u64),
 }
 
 /// A detected object as the dialogue refers to it.
@@ -211,7 +214,8 @@ pub enum State {
     ChangingClasses { request: u64, change: ClassChange, deadline: u64 },
     /// "Did you say the X?" asked about an unsure recognition (`asking` until spoken); `about`:
     /// the object "What is this?" asked about, when the unsure words were its name.
-    ConfirmingHeard { intent: Intent, about: Option<Object>, asking: Option<u64>, deadline: u64 },
+    /// `utterance`: the speech utterance asked about, right if the answer is yes.
+    ConfirmingHeard { intent: Intent, about: Option<Object>, asking: Option<u64>, deadline: u64, utterance: Option<u64> },
     /// Pointing at an object it cannot name and asking "What is this?" (`asking` until spoken;
     /// `misheard`: an answer came that was not understood).
     Asking { object: Object, asking: Option<u64>, misheard: bool, deadline: u64 },
@@ -462,6 +466,8 @@ pub struct Counters {
     pub unsure_dropped: u64,
     /// Times the robot added what the person can say after `help_after_misses` misses in a row.
     pub help_offered: u64,
+    /// Speech utterances acted on as heard, sent to the speech actor to adapt to.
+    pub heard_right: u64,
     /// "What is this?" asked about objects the robot could not name; answers that named the
     /// object; answers "I don't know", "no", or none.
     pub questions_asked: u64,
@@ -504,6 +510,8 @@ pub struct Dialogue {
     heard_noisy: bool,
     /// Words not understood or "Did you say ...?" denied since the robot last acted on a request.
     misses: u32,
+    /// The speech utterance being handled, while it is.
+    utterance: Option<u64>,
     published: Option<(&'static str, String)>,
     request: u64,
     counters: Counters,
@@ -534,6 +542,7 @@ impl Dialogue {
             curiosity: Curiosity::default(),
             last_heard: 0,
             heard_noisy: false,
+            utterance: None,
             misses: 0,
             published: None,
             request: 0,
@@ -582,9 +591,11 @@ impl Dialogue {
                 self.heard_noisy = false;
                 self.on_intent(i)
             }
-            Event::Heard { intent, source } => {
+            Event::Heard { intent, source, utterance } => {
                 self.last_heard = self.now;
-                self.on_heard(intent, source)
+                self.utterance = utterance.filter(|_| matches!(source, hri_protocol::UtteranceSource::Speech { .. }));
+                self.on_heard(intent, source);
+                self.utterance = None;
             }
             Event::Detections(d) => self.on_detections(d),
             Event::Model(m) => self.on_model(m),

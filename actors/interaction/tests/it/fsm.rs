@@ -131,6 +131,7 @@ impl Rig {
                 Action::State { name, detail } => {
                     InteractionState { state: (*name).into(), detail: detail.clone(), since_ns: 0 }.validate()
                 }
+                Action::HeardRight(id) => HeardRight { utterance_id: *id }.validate(),
             };
             assert!(ok.is_ok(), "unpublishable action {a:?}: {ok:?}");
         }
@@ -1198,7 +1199,7 @@ fn undo_or_no_right_after_a_lesson_rolls_it_back() {
 
 #[test]
 fn a_no_right_after_a_lesson_heard_over_loud_noise_is_asked_about_first() {
-    let no = |intent: Intent, snr_db: f32| Event::Heard { intent, source: UtteranceSource::Speech { confidence: 1.0, margin: Some(8.0), snr_db: Some(snr_db) } };
+    let no = |intent: Intent, snr_db: f32| Event::Heard { utterance: None, intent, source: UtteranceSource::Speech { confidence: 1.0, margin: Some(8.0), snr_db: Some(snr_db) } };
     // A sure "that's wrong" in a quiet room: taken back at once, as typed words are (a spoken
     // bare "no" is always asked about: `an_unsure_no_right_after_a_lesson_...`).
     let mut r = just_learned_the_multimeter();
@@ -1222,7 +1223,7 @@ fn a_no_right_after_a_lesson_heard_over_loud_noise_is_asked_about_first() {
 
 #[test]
 fn an_unsure_no_right_after_a_lesson_is_asked_about_and_otherwise_not_understood() {
-    let unsure = |intent: Intent| Event::Heard { intent, source: UtteranceSource::Speech { confidence: 0.6, margin: Some(1.5), snr_db: Some(30.0) } };
+    let unsure = |intent: Intent| Event::Heard { utterance: None, intent, source: UtteranceSource::Speech { confidence: 0.6, margin: Some(1.5), snr_db: Some(30.0) } };
     for words in [Intent::Wrong, Intent::No] {
         let mut r = just_learned_the_multimeter();
         let out = r.send(unsure(words.clone()));
@@ -1306,15 +1307,15 @@ fn a_request_while_asking_whether_to_forget_keeps_the_class_and_is_served() {
 
 /// Under every threshold of the default `ConfirmPolicy`, the yes's 0.4 among them.
 fn unsure(i: Intent) -> Event {
-    Event::Heard { intent: i, source: UtteranceSource::Speech { confidence: 0.35, margin: Some(5.0), snr_db: None } }
+    Event::Heard { utterance: None, intent: i, source: UtteranceSource::Speech { confidence: 0.35, margin: Some(5.0), snr_db: None } }
 }
 
 fn close_call(i: Intent) -> Event {
-    Event::Heard { intent: i, source: UtteranceSource::Speech { confidence: 0.95, margin: Some(0.2), snr_db: None } }
+    Event::Heard { utterance: None, intent: i, source: UtteranceSource::Speech { confidence: 0.95, margin: Some(0.2), snr_db: None } }
 }
 
 fn sure(i: Intent) -> Event {
-    Event::Heard { intent: i, source: UtteranceSource::Speech { confidence: 0.99, margin: Some(8.0), snr_db: None } }
+    Event::Heard { utterance: None, intent: i, source: UtteranceSource::Speech { confidence: 0.99, margin: Some(8.0), snr_db: None } }
 }
 
 #[test]
@@ -1474,7 +1475,7 @@ fn unsure_words_that_cannot_be_confirmed_are_not_understood_but_stop_always_stop
     assert_eq!(r.d.counters().unsure_dropped, 1);
     // A yes or no answering a question needs less (`answer_min_confidence`): a "no" heard at
     // 0.8 is taken there, and not understood when nothing was asked.
-    let fair = |i: Intent| Event::Heard { intent: i, source: UtteranceSource::Speech { confidence: 0.8, margin: Some(4.5), snr_db: None } };
+    let fair = |i: Intent| Event::Heard { utterance: None, intent: i, source: UtteranceSource::Speech { confidence: 0.8, margin: Some(4.5), snr_db: None } };
     assert_eq!(says(&r.send(fair(Intent::No))), ["Sorry, I misheard. Please say it again."]);
     r.finish_speaking();
     // (The second miss in a row: with what the person can say.)
@@ -1485,7 +1486,7 @@ fn unsure_words_that_cannot_be_confirmed_are_not_understood_but_stop_always_stop
     assert_eq!(says(&r.send(sure(Intent::Yes))), ["I will bring you the mouse."]);
     // A yes needs less again (`yes_min_confidence` 0.4, against the other answers' 0.6): a
     // bare yes at 0.5 is taken, a no at 0.5 is not.
-    let weak = |i: Intent| Event::Heard { intent: i, source: UtteranceSource::Speech { confidence: 0.5, margin: Some(2.0), snr_db: None } };
+    let weak = |i: Intent| Event::Heard { utterance: None, intent: i, source: UtteranceSource::Speech { confidence: 0.5, margin: Some(2.0), snr_db: None } };
     let mut r = Rig::fig1();
     r.send(unsure(Intent::Bring { label: "mouse".into() }));
     r.finish_asking();
@@ -1510,7 +1511,7 @@ fn unsure_words_that_cannot_be_confirmed_are_not_understood_but_stop_always_stop
     }
     // Typed words are never confirmed; unsure ones while busy are refused as sure ones are.
     let mut r = Rig::fig1();
-    let typed = Event::Heard { intent: Intent::Bring { label: "cell phone".into() }, source: UtteranceSource::Typed };
+    let typed = Event::Heard { utterance: None, intent: Intent::Bring { label: "cell phone".into() }, source: UtteranceSource::Typed };
     assert_eq!(says(&r.send(typed)), ["I will bring you the cell phone."]);
     let out = r.send(unsure(Intent::Bring { label: "mouse".into() }));
     assert!(says(&out)[0].starts_with("I am busy"), "{out:?}");
@@ -1518,7 +1519,7 @@ fn unsure_words_that_cannot_be_confirmed_are_not_understood_but_stop_always_stop
 
 #[test]
 fn words_not_understood_over_loud_noise_are_answered_with_why_and_what_to_do() {
-    let heard = |intent: Intent, confidence: f32, snr_db: Option<f32>| Event::Heard { intent, source: UtteranceSource::Speech { confidence, margin: None, snr_db } };
+    let heard = |intent: Intent, confidence: f32, snr_db: Option<f32>| Event::Heard { utterance: None, intent, source: UtteranceSource::Speech { confidence, margin: None, snr_db } };
     let noisy = "I didn't understand: it is too noisy here. Please come closer or speak up, and say it again.";
     let mut r = Rig::fig1();
     assert_eq!(says(&r.send(heard(Intent::NotUnderstood { text: String::new() }, 0.0, Some(4.0)))), [noisy]);
@@ -1552,21 +1553,21 @@ fn words_not_understood_over_loud_noise_are_answered_with_why_and_what_to_do() {
     r.send(unsure(Intent::Bring { label: "mouse".into() }));
     r.finish_asking();
     // A sure answer is acted on however loud the room.
-    assert_eq!(says(&r.send(Event::Heard { intent: Intent::Yes, source: UtteranceSource::Speech { confidence: 0.99, margin: Some(8.0), snr_db: Some(3.0) } })), ["I will bring you the mouse."]);
+    assert_eq!(says(&r.send(Event::Heard { utterance: None, intent: Intent::Yes, source: UtteranceSource::Speech { confidence: 0.99, margin: Some(8.0), snr_db: Some(3.0) } })), ["I will bring you the mouse."]);
     // Off when configured so.
     // A lesson over loud noise is asked about however sure (fetches were heard as sure lessons).
-    let lesson = |snr_db: f32| Event::Heard { intent: Intent::ThisIs { label: "multimeter".into() }, source: UtteranceSource::Speech { confidence: 1.0, margin: Some(11.0), snr_db: Some(snr_db) } };
+    let lesson = |snr_db: f32| Event::Heard { utterance: None, intent: Intent::ThisIs { label: "multimeter".into() }, source: UtteranceSource::Speech { confidence: 1.0, margin: Some(11.0), snr_db: Some(snr_db) } };
     let mut r = Rig::fig1();
     assert_eq!(says(&r.send(lesson(9.0))), ["Did you say this is a multimeter?"]);
     let mut r = Rig::fig1();
     assert_eq!(points(&r.send(lesson(25.0))).len(), 1, "in a quiet room it asks the gesture tracker at once");
     // So is a fetch, and an undo; neither when configured so.
     let loud = |snr_db: f32| UtteranceSource::Speech { confidence: 1.0, margin: Some(11.0), snr_db: Some(snr_db) };
-    let fetch = |snr_db: f32| Event::Heard { intent: Intent::Bring { label: "mouse".into() }, source: loud(snr_db) };
+    let fetch = |snr_db: f32| Event::Heard { utterance: None, intent: Intent::Bring { label: "mouse".into() }, source: loud(snr_db) };
     let mut r = Rig::fig1();
     assert_eq!(says(&r.send(fetch(9.0))), ["Did you say the mouse?"]);
     r.finish_asking();
-    assert_eq!(says(&r.send(Event::Heard { intent: Intent::Yes, source: UtteranceSource::Speech { confidence: 0.9, margin: Some(5.0), snr_db: Some(9.0) } })), ["I will bring you the mouse."]);
+    assert_eq!(says(&r.send(Event::Heard { utterance: None, intent: Intent::Yes, source: UtteranceSource::Speech { confidence: 0.9, margin: Some(5.0), snr_db: Some(9.0) } })), ["I will bring you the mouse."]);
     let mut r = Rig::fig1();
     assert_eq!(says(&r.send(fetch(25.0))), ["I will bring you the mouse."]);
     let on = ConfirmPolicy::default();
@@ -1580,6 +1581,44 @@ fn words_not_understood_over_loud_noise_are_answered_with_why_and_what_to_do() {
     assert!(!cfg.confirm.too_noisy(&UtteranceSource::Speech { confidence: 0.0, margin: None, snr_db: Some(-5.0) }));
     assert!(ConfirmPolicy::default().too_noisy(&UtteranceSource::Speech { confidence: 0.0, margin: None, snr_db: Some(-5.0) }));
     assert!(!ConfirmPolicy::default().too_noisy(&UtteranceSource::Speech { confidence: 0.0, margin: None, snr_db: None }));
+}
+
+/// The utterances an action list says were heard right.
+fn heard_right(a: &[Action]) -> Vec<u64> {
+    a.iter().filter_map(|a| if let Action::HeardRight(id) = a { Some(*id) } else { None }).collect()
+}
+
+#[test]
+fn utterances_acted_on_as_heard_are_told_to_the_speech_actor() {
+    let speech = |intent: Intent, confidence: f32, utterance: u64| Event::Heard { utterance: Some(utterance), intent, source: UtteranceSource::Speech { confidence, margin: Some(6.0), snr_db: Some(30.0) } };
+    let mouse = Intent::Bring { label: "mouse".into() };
+    // Sure: at once.
+    let mut r = Rig::fig1();
+    assert_eq!(heard_right(&r.send(speech(mouse.clone(), 0.99, 7))), [7]);
+    assert_eq!(r.d.counters().heard_right, 1);
+    // Unsure: asked, and right with the yes (both utterances).
+    let mut r = Rig::fig1();
+    assert!(heard_right(&r.send(speech(mouse.clone(), 0.6, 8))).is_empty());
+    r.finish_asking();
+    assert_eq!(heard_right(&r.send(speech(Intent::Yes, 0.9, 9))), [9, 8]);
+    // Denied, or corrected: the words asked about were not right.
+    let mut r = Rig::fig1();
+    r.send(speech(mouse.clone(), 0.6, 10));
+    r.finish_asking();
+    assert_eq!(heard_right(&r.send(speech(Intent::No, 0.9, 11))), [11], "the no itself was heard right");
+    let mut r = Rig::fig1();
+    r.send(speech(mouse.clone(), 0.6, 12));
+    r.finish_asking();
+    assert_eq!(heard_right(&r.send(speech(Intent::Instead { label: "cup".into() }, 0.99, 13))), [13]);
+    // Not understood, an answer with no question, typed words and words without an id: none.
+    let mut r = Rig::fig1();
+    assert!(heard_right(&r.send(speech(Intent::NotUnderstood { text: String::new() }, 0.99, 14))).is_empty());
+    r.finish_speaking();
+    assert!(heard_right(&r.send(speech(Intent::Yes, 0.99, 15))).is_empty(), "a yes to nothing is more likely a command misheard");
+    assert!(heard_right(&r.send(Event::Heard { utterance: Some(16), intent: mouse.clone(), source: UtteranceSource::Typed })).is_empty());
+    let mut r = Rig::fig1();
+    assert!(heard_right(&r.send(Event::Heard { utterance: None, intent: mouse, source: UtteranceSource::Speech { confidence: 0.99, margin: Some(6.0), snr_db: None } })).is_empty());
+    assert_eq!(r.d.counters().heard_right, 0);
 }
 
 // ---- asking "What is this?" ------------------------------------------------------------------
@@ -1702,7 +1741,7 @@ fn a_yes_asks_for_the_name_and_a_known_name_corrects_the_weak_label() {
     assert_eq!(says(&r.send(intent(Intent::Yes))), ["What is it called?"]);
     finish_question(&mut r);
     // An unsure name is asked about, still pointing; a no asks for the name again.
-    let unsure = |label: &str| Event::Heard { intent: Intent::Name { label: label.into() }, source: UtteranceSource::Speech { confidence: 0.6, margin: Some(1.0), snr_db: None } };
+    let unsure = |label: &str| Event::Heard { utterance: None, intent: Intent::Name { label: label.into() }, source: UtteranceSource::Speech { confidence: 0.6, margin: Some(1.0), snr_db: None } };
     let out = r.send(unsure("mouse"));
     assert_eq!(says(&out), ["Did you say this is a mouse?"]);
     assert!(arms(&out).is_empty(), "the arm keeps pointing: {out:?}");
@@ -1731,10 +1770,10 @@ fn a_yes_asks_for_the_name_and_a_known_name_corrects_the_weak_label() {
     frames(&mut r, 5_000, &table);
     finish_question(&mut r);
     for i in [Intent::Undo, Intent::Bring { label: "mouse".into() }] {
-        let out = r.send(Event::Heard { intent: i, source: UtteranceSource::Speech { confidence: 0.54, margin: Some(0.8), snr_db: None } });
+        let out = r.send(Event::Heard { utterance: None, intent: i, source: UtteranceSource::Speech { confidence: 0.54, margin: Some(0.8), snr_db: None } });
         assert_eq!(says(&out), ["I didn't understand. Please say it again."]);
         assert_eq!(r.name(), "Asking");
     }
-    let out = r.send(Event::Heard { intent: Intent::Bring { label: "cell phone".into() }, source: UtteranceSource::Speech { confidence: 0.99, margin: Some(9.0), snr_db: None } });
+    let out = r.send(Event::Heard { utterance: None, intent: Intent::Bring { label: "cell phone".into() }, source: UtteranceSource::Speech { confidence: 0.99, margin: Some(9.0), snr_db: None } });
     assert_eq!(says(&out), ["I will bring you the cell phone."]);
 }

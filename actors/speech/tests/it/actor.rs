@@ -143,3 +143,65 @@ async fn garbage_and_bad_messages_are_dropped_and_counted() {
     let stats = ractor::call!(actor, SpeechMsg::Stats).expect("stats");
     assert_eq!(stats.injected, 1);
 }
+
+/// Utterances the dialogue heard right are kept and, every `every`, the model is adapted to
+/// them in the background and swapped in; the commands are still heard; a restarted actor loads
+/// the adapted model; a `HeardRight` for an utterance not held is counted and changes nothing.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn utterances_heard_right_adapt_the_model_and_a_restart_loads_it() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let robot = RobotId::new("speech-self-adapt").expect("robot");
+    let port = config::free_tcp_port().expect("port");
+    let bus = Bus::open(config::loopback_peer(Some(port), &[]).expect("config"), robot.clone()).await.expect("bus");
+    let mock = MockPeer::connect_loopback(port, robot.clone()).await.expect("mock");
+    let store = dir.path().join("speech");
+    let self_adapt = hri_speech::self_adapt::SelfAdaptConfig { enabled: true, dir: store.clone(), every: 3, map_after: 3, ..Default::default() };
+    let cfg = SpeechConfig { labels: vec!["cup".into(), "cell phone".into()], self_adapt, ..SpeechConfig::default() };
+    let (actor, handle) = Actor::spawn(None, SpeechActor, SpeechArgs { bus: bus.clone(), cfg: cfg.clone() }).await.expect("spawn speech");
+    let mut intents = mock.expect(&keys::intent(&robot)).await.expect("expect");
+    let voice = &voices()[0];
+    let say = |text: &str| {
+        let mut c = chunks(1, &render(voice, text));
+        if let Some(last) = c.last_mut() {
+            last.end_of_utterance = true;
+        }
+        c
+    };
+    mock.publish(&keys::heard_right(&robot), &HeardRight { utterance_id: 12345 }).await.expect("unknown");
+    for (text, want) in [("bring me the cup", bring("cup")), ("yes", Intent::Yes), ("bring me the cell phone", bring("cell phone"))] {
+        for c in say(text) {
+            mock.publish(&keys::audio(&robot), &c).await.expect("chunk");
+        }
+        let i = intents.next(WAIT).await.expect("intent").body;
+        assert_eq!(i.intent, want, "{i:?}");
+        mock.publish(&keys::heard_right(&robot), &HeardRight { utterance_id: i.utterance_id }).await.expect("heard right");
+    }
+    let mut stats = ractor::call!(actor, SpeechMsg::Stats).expect("stats");
+    for _ in 0..600 {
+        if stats.adaptations + stats.adapt_failures > 0 {
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(200)).await;
+        stats = ractor::call!(actor, SpeechMsg::Stats).expect("stats");
+    }
+    assert_eq!((stats.heard_right, stats.heard_right_unknown, stats.kept, stats.adaptations, stats.adapted_loaded), (4, 1, 3, 1, 1), "{stats:?}");
+    let kept = std::fs::read_to_string(store.join("transcripts.tsv")).expect("transcripts");
+    assert_eq!(kept.lines().map(|l| l.split('\t').nth(1).unwrap_or_default()).collect::<Vec<_>>(), ["bring me the cup", "yes", "bring me the cell phone"]);
+    let current = std::fs::read_to_string(store.join("current")).expect("current");
+    assert!(current.starts_with("hmm model-"), "{current:?}");
+    // The adapted model hears the commands.
+    for c in say("bring me the cup") {
+        mock.publish(&keys::audio(&robot), &c).await.expect("chunk");
+    }
+    assert_eq!(intents.next(WAIT).await.expect("intent").body.intent, bring("cup"));
+    // A restart loads it.
+    actor.stop(None);
+    handle.await.expect("stopped");
+    let (again, _) = Actor::spawn(None, SpeechActor, SpeechArgs { bus, cfg }).await.expect("respawn speech");
+    let stats = ractor::call!(again, SpeechMsg::Stats).expect("stats");
+    assert_eq!((stats.adapted_loaded, stats.adapted_refused, stats.store_skipped), (1, 0, 0), "{stats:?}");
+    for c in say("bring me the cell phone") {
+        mock.publish(&keys::audio(&robot), &c).await.expect("chunk");
+    }
+    assert_eq!(intents.next(WAIT).await.expect("intent").body.intent, bring("cell phone"));
+}

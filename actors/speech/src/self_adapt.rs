@@ -1,0 +1,238 @@
+//! Adapting to the people and room the robot hears, from the dialogue itself: utterances it
+//! acted on as heard (`HeardRight`) are kept with the words heard, `<dir>/<id>.wav` and
+//! `<dir>/transcripts.tsv` (the form `hri adapt --transcripts` reads), and every so many the
+//! model is adapted again from the shipped one over all of them ([`Recognizer::adapt`]), into
+//! `<dir>/model-<n>`, named by `<dir>/current` once complete, so a restart loads the last one.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::adapt::{file_err, AdaptConfig, AdaptReport};
+use crate::audio::{read_wav, Pcm};
+use crate::recognizer::{Recognizer, RecognizerConfig};
+use crate::SpeechError;
+
+/// Settings of adapting from the dialogue (`[speech.self_adapt]`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SelfAdaptConfig {
+    /// Off by default: it needs sphinxtrain and a folder that outlives the actor.
+    pub enabled: bool,
+    /// Where the utterances and the adapted models are kept.
+    pub dir: PathBuf,
+    /// Adapt again after this many new utterances (the first time too).
+    pub every: usize,
+    /// MAP re-estimate the means only once this many utterances are kept; before, the global
+    /// transform alone (a few sentences move the means of the phones they say and no others:
+    /// with ten sentences and no "no" among them, "no" was heard as "yes" at 5 dB).
+    pub map_after: usize,
+    /// Utterances kept at most; the oldest go first.
+    pub keep: usize,
+    /// Utterances held in memory until the dialogue says whether they were heard right.
+    pub recent: usize,
+    /// sphinxtrain's folder (`map` is set from `map_after`).
+    pub adapt: AdaptConfig,
+}
+
+impl Default for SelfAdaptConfig {
+    fn default() -> Self {
+        Self { enabled: false, dir: PathBuf::from("data/speech"), every: 20, map_after: 100, keep: 1000, recent: 16, adapt: AdaptConfig::default() }
+    }
+}
+
+impl SelfAdaptConfig {
+    pub fn validate(&self) -> Result<(), SpeechError> {
+        if self.enabled && (self.every == 0 || self.keep == 0 || self.recent == 0) {
+            return Err(SpeechError::Init("speech.self_adapt: every, keep and recent must be at least 1".into()));
+        }
+        Ok(())
+    }
+}
+
+/// The utterances kept for adaptation and the adapted model in use.
+#[derive(Debug)]
+pub struct HeardStore {
+    dir: PathBuf,
+    keep: usize,
+    /// (WAV name without `.wav`, words), oldest first.
+    entries: Vec<(String, String)>,
+    /// Kept since the last adaptation began.
+    pub since_adapt: usize,
+}
+
+const TRANSCRIPTS: &str = "transcripts.tsv";
+const CURRENT: &str = "current";
+
+/// Writes `bytes` to `path` through a temporary file renamed into place.
+fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), SpeechError> {
+    let tmp = path.with_extension("tmp");
+    std::fs::write(&tmp, bytes).map_err(file_err(&tmp))?;
+    std::fs::rename(&tmp, path).map_err(file_err(path))
+}
+
+impl HeardStore {
+    /// Opens (or creates) the store in `dir`. Lines of `transcripts.tsv` that are malformed or
+    /// whose WAV is missing are left out and counted (the second value); nothing is deleted.
+    pub fn open(dir: &Path, keep: usize) -> Result<(Self, usize), SpeechError> {
+        std::fs::create_dir_all(dir).map_err(file_err(dir))?;
+        let path = dir.join(TRANSCRIPTS);
+        let text = match std::fs::read_to_string(&path) {
+            Ok(t) => t,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => String::new(),
+            Err(e) => return Err(SpeechError::File { path, source: e }),
+        };
+        let (mut entries, mut skipped) = (Vec::new(), 0);
+        for line in text.lines().filter(|l| !l.trim().is_empty()) {
+            match line.split_once('\t') {
+                Some((id, words)) if !id.contains(['/', '\\', '.']) && !words.trim().is_empty() && dir.join(format!("{id}.wav")).is_file() => {
+                    entries.push((id.to_owned(), words.trim().to_owned()));
+                }
+                _ => skipped += 1,
+            }
+        }
+        Ok((Self { dir: dir.to_owned(), keep: keep.max(1), entries, since_adapt: 0 }, skipped))
+    }
+
+    pub fn len(&self) -> usize {
+        self.entries.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.entries.is_empty()
+    }
+
+    /// Keeps utterance `id` (its audio, then its line), dropping the oldest beyond `keep`.
+    pub fn add(&mut self, id: u64, pcm: &Pcm, words: &str) -> Result<(), SpeechError> {
+        let name = format!("u{id}");
+        let words = words.split_whitespace().collect::<Vec<_>>().join(" ");
+        write_atomic(&self.dir.join(format!("{name}.wav")), &pcm.to_wav())?;
+        self.entries.retain(|(n, _)| *n != name);
+        self.entries.push((name, words));
+        let drop = self.entries.len().saturating_sub(self.keep);
+        let dropped: Vec<_> = self.entries.drain(..drop).collect();
+        self.write_transcripts()?;
+        for (n, _) in dropped {
+            // Already out of the transcripts: a WAV left behind is only disk.
+            let _ = std::fs::remove_file(self.dir.join(format!("{n}.wav")));
+        }
+        self.since_adapt += 1;
+        Ok(())
+    }
+
+    fn write_transcripts(&self) -> Result<(), SpeechError> {
+        let text: String = self.entries.iter().map(|(n, w)| format!("{n}\t{w}\n")).collect();
+        write_atomic(&self.dir.join(TRANSCRIPTS), text.as_bytes())
+    }
+
+    /// The kept utterances' WAV paths and words, for an adaptation off the actor's thread.
+    pub fn snapshot(&self) -> Vec<(PathBuf, String)> {
+        self.entries.iter().map(|(n, w)| (self.dir.join(format!("{n}.wav")), w.clone())).collect()
+    }
+
+    pub fn dir(&self) -> &Path {
+        &self.dir
+    }
+
+    /// `base` with the adapted model named by `current` loaded, if there is one.
+    pub fn current(&self, base: &RecognizerConfig) -> Result<Option<RecognizerConfig>, SpeechError> {
+        let path = self.dir.join(CURRENT);
+        let text = match std::fs::read_to_string(&path) {
+            Ok(t) => t,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+            Err(e) => return Err(SpeechError::File { path, source: e }),
+        };
+        let mut cfg = base.clone();
+        match text.trim().split_once(' ') {
+            Some(("hmm", m)) => cfg.decoder.hmm = self.dir.join(m),
+            Some(("mllr", m)) => {
+                cfg.decoder.options.insert("-mllr".into(), self.dir.join(m).display().to_string());
+            }
+            _ => return Err(SpeechError::Init(format!("{}: want \"hmm <folder>\" or \"mllr <file>\", got {:?}", path.display(), text.trim()))),
+        }
+        Ok(Some(cfg))
+    }
+}
+
+/// One adaptation over `utterances` (WAV, words) from the shipped model `base`, with the grammar
+/// of `labels`, into `dir/model-<generation>`; then `dir/current` names it and older models are
+/// removed. Returns the recogniser with it loaded. Unreadable WAVs are left out.
+pub fn adapt_in(
+    dir: &Path,
+    generation: u64,
+    base: &RecognizerConfig,
+    labels: &[String],
+    utterances: &[(PathBuf, String)],
+    cfg: &AdaptConfig,
+) -> Result<(Recognizer, AdaptReport), SpeechError> {
+    let heard: Vec<(Pcm, String)> = utterances.iter().filter_map(|(p, w)| read_wav(p).ok().map(|pcm| (pcm, w.clone()))).collect();
+    let mut rec = Recognizer::new(base, labels)?;
+    let name = format!("model-{generation}");
+    let work = dir.join(&name);
+    if work.exists() {
+        std::fs::remove_dir_all(&work).map_err(file_err(&work))?;
+    }
+    let report = rec.adapt(&heard, &work, cfg)?;
+    let adapted = Recognizer::new(&report.recognizer_config(base), labels)?;
+    let line = match &report.model {
+        Some(m) => format!("hmm {name}/{}\n", m.strip_prefix(&work).unwrap_or(m).display()),
+        None => format!("mllr {name}/{}\n", report.transform.strip_prefix(&work).unwrap_or(&report.transform).display()),
+    };
+    write_atomic(&dir.join(CURRENT), line.as_bytes())?;
+    if let Ok(entries) = std::fs::read_dir(dir) {
+        for e in entries.flatten() {
+            let n = e.file_name().to_string_lossy().into_owned();
+            if n.starts_with("model-") && n != name {
+                let _ = std::fs::remove_dir_all(e.path());
+            }
+        }
+    }
+    Ok((adapted, report))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn pcm(n: usize) -> Pcm {
+        Pcm { sample_rate: 16_000, samples: (0..n).map(|i| (i % 100) as i16).collect() }
+    }
+
+    #[test]
+    fn kept_utterances_survive_a_reopen_and_the_oldest_go_first() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let (mut s, skipped) = HeardStore::open(dir.path(), 2).expect("open");
+        assert_eq!((s.len(), skipped), (0, 0));
+        s.add(1, &pcm(10), "bring me  the cup").expect("add");
+        s.add(2, &pcm(20), "yes").expect("add");
+        s.add(3, &pcm(30), "no").expect("add");
+        assert_eq!(s.since_adapt, 3);
+        let snap = s.snapshot();
+        assert_eq!(snap.iter().map(|(_, w)| w.as_str()).collect::<Vec<_>>(), ["yes", "no"]);
+        assert!(!dir.path().join("u1.wav").exists(), "the oldest WAV goes with its line");
+        assert_eq!(read_wav(&snap[1].0).expect("wav").samples, pcm(30).samples);
+        // The file is the form `hri adapt --transcripts` reads.
+        let read = crate::cli::read_transcripts(&dir.path().join(TRANSCRIPTS)).expect("transcripts");
+        assert_eq!(read.len(), 2);
+        let (again, skipped) = HeardStore::open(dir.path(), 2).expect("reopen");
+        assert_eq!((again.len(), skipped, again.since_adapt), (2, 0, 0));
+    }
+
+    #[test]
+    fn a_damaged_store_loses_only_its_bad_lines_and_a_bad_current_is_an_error() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let (mut s, _) = HeardStore::open(dir.path(), 10).expect("open");
+        s.add(5, &pcm(10), "undo").expect("add");
+        let t = dir.path().join(TRANSCRIPTS);
+        let text = std::fs::read_to_string(&t).expect("read");
+        std::fs::write(&t, format!("{text}garbage line\nu9\tno wav for this\n../x\tescape\n")).expect("write");
+        let (s, skipped) = HeardStore::open(dir.path(), 10).expect("reopen");
+        assert_eq!((s.len(), skipped), (1, 3));
+        let base = RecognizerConfig::default();
+        assert_eq!(s.current(&base).expect("none yet"), None);
+        std::fs::write(dir.path().join(CURRENT), "hmm model-3/adapted\n").expect("write");
+        assert_eq!(s.current(&base).expect("current").map(|c| c.decoder.hmm), Some(dir.path().join("model-3/adapted")));
+        std::fs::write(dir.path().join(CURRENT), "\u{0}junk").expect("write");
+        assert!(matches!(s.current(&base), Err(SpeechError::Init(_))));
+    }
+}
