@@ -795,6 +795,13 @@ fn enrollment(args: &SpeechArgs, voice: &str, labels: &[String]) -> Result<Vec<V
     Ok(out)
 }
 
+/// What `rec` makes of `pcm` (`text` said), and how it was heard.
+fn recognise(rec: &mut Recognizer, pcm: &Pcm, text: &str) -> Result<(Recognition, UtteranceSource)> {
+    let r = rec.recognize(pcm).with_context(|| format!("recognising {text:?}"))?;
+    let (_, confidence, margin) = r.scores();
+    Ok((r, UtteranceSource::Speech { confidence, margin, snr_db: snr_db(&pcm.samples, pcm.sample_rate) }))
+}
+
 /// What `--self-adapt` gave `hri adapt` for one voice.
 #[derive(Debug, Clone, Serialize)]
 struct SelfEnrollment {
@@ -839,18 +846,14 @@ fn dialogue_enrollment(args: &SpeechArgs, policy: &ConfirmPolicy, voice: &str, l
             let clean = synthesize(&cfg, voice, &text, &mut spoken)?;
             for &snr in &args.snr_db {
                 let pcm = with_noise(&clean, snr, &mut rng);
-                let r = rec.recognize(&pcm).with_context(|| format!("recognising {text:?}"))?;
-                let (heard, confidence, margin) = r.scores();
-                let heard = heard.to_owned();
-                let source = UtteranceSource::Speech { confidence, margin, snr_db: snr_db(&pcm.samples, pcm.sample_rate) };
+                let (r, source) = recognise(rec, &pcm, &text)?;
+                let heard = r.scores().0.to_owned();
                 let got = r.intent();
                 out.offered += 1;
                 let ex = exchange(policy, &text, &meant, snr, (got.clone(), source), args.tries, args.speak_up_db, args.help_after_misses, |t, snr, again| {
                     let clean = if again { synthesize(&cfg_again, voice, t, &mut spoken_again)? } else { synthesize(&cfg, voice, t, &mut spoken)? };
-                    let pcm = with_noise(&clean, snr, &mut rng);
-                    let r = rec.recognize(&pcm).with_context(|| format!("recognising {t:?}"))?;
-                    let (_, confidence, margin) = r.scores();
-                    Ok((r.intent(), UtteranceSource::Speech { confidence, margin, snr_db: snr_db(&pcm.samples, pcm.sample_rate) }))
+                    let (r, source) = recognise(rec, &with_noise(&clean, snr, &mut rng), t)?;
+                    Ok((r.intent(), source))
                 })?;
                 if acted_as_heard(&ex, answers_a_question(&meant)) && !heard.is_empty() {
                     out.accepted += 1;
@@ -946,14 +949,17 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
                         _ => adapted_recs.get_mut(level).unwrap_or(&mut rec),
                     };
                     let pcm = with_noise(&clean, snr, &mut rng);
-                    let r = rec.recognize(&pcm).with_context(|| format!("recognising {text:?}"))?;
+                    let (r, source) = recognise(rec, &pcm, text)?;
                     if args.write_audio {
-                        let wav = hri_tts::Audio { sample_rate: pcm.sample_rate, samples: pcm.samples.clone() }.to_wav();
+                        let wav = pcm.to_wav();
                         let path = audio_dir.join(format!("{:05}.wav", rows.len()));
                         std::fs::write(&path, wav).with_context(|| format!("writing {}", path.display()))?;
                         transcripts.push_str(&format!("{:05}\t{voice}\t{rate}\t{snr}\t{text}\n", rows.len()));
                     }
-                    let snr_est = snr_db(&pcm.samples, pcm.sample_rate);
+                    let snr_est = match source {
+                        UtteranceSource::Speech { snr_db, .. } => snr_db,
+                        UtteranceSource::Typed | UtteranceSource::Simulated => None,
+                    };
                     let (heard, confidence, margin) = r.scores();
                     let heard = heard.to_owned();
                     let (frames, word_frames) = match &r {
@@ -969,15 +975,12 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
                         "wrong"
                     };
                     let asked = answers_a_question(expected);
-                    let source = UtteranceSource::Speech { confidence, margin, snr_db: snr_est };
                     let outcome = outcome(&policy, &got, expected, &source, asked);
                     let first = (got.clone(), source);
                     let ex = exchange(&policy, text, expected, snr, first, args.tries, args.speak_up_db, args.help_after_misses, |t, snr, again| {
                         let clean = if again { synthesize(&cfg_again, voice, t, &mut spoken_again)? } else { synthesize(&cfg, voice, t, &mut spoken)? };
-                        let pcm = with_noise(&clean, snr, &mut rng_more);
-                        let r = rec.recognize(&pcm).with_context(|| format!("recognising {t:?}"))?;
-                        let (_, confidence, margin) = r.scores();
-                        Ok((r.intent(), UtteranceSource::Speech { confidence, margin, snr_db: snr_db(&pcm.samples, pcm.sample_rate) }))
+                        let (r, source) = recognise(rec, &with_noise(&clean, snr, &mut rng_more), t)?;
+                        Ok((r.intent(), source))
                     })?;
                     exchanges.push((rows.len(), ex));
                     rows.push(Row { sentence: i, voice: voice.clone(), rate, snr_db: snr, text: text.clone(), expected: name(expected), heard, intent: name(&got), confidence, margin, snr_est, frames, word_frames, verdict, outcome, got, meant: expected.clone(), asked });

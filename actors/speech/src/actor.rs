@@ -261,7 +261,9 @@ impl SpeechState {
         info!(parent: &span, "adapting the acoustic model to what the dialogue heard right");
         tokio::task::spawn_blocking(move || {
             let _g = span.enter();
+            let started = std::time::Instant::now();
             let result = adapt_in(&dir, generation, &base, &labels, &utterances, &acfg);
+            info!(elapsed_s = started.elapsed().as_secs_f64(), ok = result.is_ok(), "adaptation ended");
             let _ = me.cast(SpeechMsg::Adapted(Box::new(result)));
         });
     }
