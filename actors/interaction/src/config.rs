@@ -508,8 +508,9 @@ impl ConfirmPolicy {
 
     /// Sure intents are acted on; unsure commands and "help" are confirmed first (forgetting
     /// always is), and so is a lesson, a fetch or an undo over loud noise with
-    /// `confirm_noisy_lessons` / `confirm_noisy_requests`; "stop" always acts; any other unsure intent (an answer) is not understood. `asked`: the robot
-    /// has asked a question, so a yes, no or wrong is judged as an answer.
+    /// `confirm_noisy_lessons` / `confirm_noisy_requests`; "stop" always acts; any other unsure
+    /// intent (an answer) is not understood. `asked`: the robot has asked a question, so a yes,
+    /// no or wrong is judged as an answer.
     pub fn judge(&self, source: &UtteranceSource, intent: &Intent, asked: bool) -> Heard {
         let noisy_rule = match intent {
             Intent::ThisIs { .. } => self.confirm_noisy_lessons,
