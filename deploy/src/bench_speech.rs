@@ -13,7 +13,7 @@ use std::time::Instant;
 use anyhow::{bail, Context, Result};
 use hri_interaction::config::{ConfirmPolicy, Heard};
 use hri_protocol::{Intent, UtteranceSource};
-use hri_speech::adapt::{AdaptConfig, AdaptReport};
+use hri_speech::adapt::{transcript_words, AdaptConfig, AdaptReport};
 use hri_speech::audio::Pcm;
 use hri_speech::denoise::DenoiseMethod;
 use hri_speech::recognizer::{snr_db, Recognition, Recognizer, RecognizerConfig};
@@ -826,11 +826,6 @@ fn acted_as_heard(ex: &Exchange, asked: bool) -> bool {
     }
 }
 
-/// The words of `text` as the recogniser writes them, to compare heard and said.
-fn words_of(text: &str) -> String {
-    text.split_whitespace().map(|w| w.trim_matches(|c: char| !c.is_alphanumeric() && c != '\'').to_lowercase()).collect::<Vec<_>>().join(" ")
-}
-
 /// `--self-adapt`: other sentences than the test's and `--adapt`'s (their own seed), said in
 /// every room at every rate to `rec` through their whole exchanges; each first saying acted on
 /// as heard is kept with the words heard.
@@ -857,7 +852,7 @@ fn dialogue_enrollment(args: &SpeechArgs, policy: &ConfirmPolicy, voice: &str, l
                 })?;
                 if acted_as_heard(&ex, answers_a_question(&meant)) && !heard.is_empty() {
                     out.accepted += 1;
-                    out.misheard_words += usize::from(words_of(&heard) != words_of(&text));
+                    out.misheard_words += usize::from(transcript_words(&heard) != transcript_words(&text));
                     out.wrong_intent += usize::from(ex.ending != Ending::Right);
                     out.utterances.push((pcm, heard));
                 }
@@ -1402,7 +1397,6 @@ mod tests {
         assert!(!heard_right(&[("", knife.clone(), 0.5), ("no, the cup", Intent::Instead { label: "cup".into() }, 0.95)]), "corrected");
         assert!(!heard_right(&[("", nu.clone(), 0.0), ("bring me the cup", cup.clone(), 0.95)]), "only the second saying was heard");
         assert!(!acted_as_heard(&run_exchange(&cup, &[("", cup.clone(), 0.5), ("yes", nu, 0.0)], 1).0, false), "never acted on");
-        assert_eq!(words_of("Bring me the Rubik's cube,"), "bring me the rubik's cube");
     }
 
     #[test]
