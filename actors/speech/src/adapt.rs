@@ -189,6 +189,13 @@ pub(crate) fn file_err(path: &Path) -> impl FnOnce(std::io::Error) -> SpeechErro
     move |source| SpeechError::File { path: path.to_owned(), source }
 }
 
+/// Writes `bytes` to `path` through a temporary file beside it, renamed into place.
+pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), SpeechError> {
+    let tmp = path.with_extension("tmp");
+    std::fs::write(&tmp, bytes).map_err(file_err(&tmp))?;
+    std::fs::rename(&tmp, path).map_err(file_err(path))
+}
+
 /// Runs one tool, its output to `log`; an error names the tool and ends with the log's tail.
 fn run_tool(cmd: &mut Command, what: &str, log: &Path) -> Result<String, SpeechError> {
     let out = cmd.output().map_err(|e| SpeechError::Adapt(format!("{what}: {e} (apt-get install sphinxtrain sphinxbase-utils pocketsphinx)")))?;

@@ -88,14 +88,12 @@ pub fn read_transcripts(path: &std::path::Path) -> Result<Vec<(Pcm, String)>, Sp
 /// Writes `script` as `dir/transcripts.tsv` (`NN<tab>sentence`, the form [`read_transcripts`]
 /// reads) and says how to record it.
 fn write_script(script: &[String], dir: &std::path::Path) -> Result<(), SpeechError> {
-    use crate::adapt::file_err;
+    use crate::adapt::{file_err, write_atomic};
     std::fs::create_dir_all(dir).map_err(file_err(dir))?;
     let width = script.len().to_string().len().max(2);
     let text: String = script.iter().enumerate().map(|(i, s)| format!("{:0width$}\t{s}\n", i + 1)).collect();
     let path = dir.join("transcripts.tsv");
-    let tmp = dir.join("transcripts.tsv.tmp");
-    std::fs::write(&tmp, text).map_err(file_err(&tmp))?;
-    std::fs::rename(&tmp, &path).map_err(file_err(&path))?;
+    write_atomic(&path, text.as_bytes())?;
     eprintln!(
         "{} sentences in {}: record each where the robot works, as {}/NN.wav (e.g. `arecord -f S16_LE -r 16000 -c 1 {}/{:0width$}.wav`, Ctrl-C after the sentence), then: hri adapt --transcripts {}",
         script.len(),

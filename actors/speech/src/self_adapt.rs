@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::adapt::{file_err, AdaptConfig, AdaptReport};
+use crate::adapt::{file_err, write_atomic, AdaptConfig, AdaptReport};
 use crate::audio::{read_wav, Pcm};
 use crate::recognizer::{Recognizer, RecognizerConfig};
 use crate::SpeechError;
@@ -63,13 +63,6 @@ pub struct HeardStore {
 
 const TRANSCRIPTS: &str = "transcripts.tsv";
 const CURRENT: &str = "current";
-
-/// Writes `bytes` to `path` through a temporary file renamed into place.
-fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), SpeechError> {
-    let tmp = path.with_extension("tmp");
-    std::fs::write(&tmp, bytes).map_err(file_err(&tmp))?;
-    std::fs::rename(&tmp, path).map_err(file_err(path))
-}
 
 impl HeardStore {
     /// Opens (or creates) the store in `dir`. Lines of `transcripts.tsv` that are malformed or
