@@ -305,7 +305,7 @@ fn effect(intent: &Intent, asked: bool) -> Intent {
 /// say ...?", "What is this?"), where a heard yes or no is judged as an answer; the commands,
 /// "that's wrong" after a lesson among them, are said to the robot waiting idle.
 fn answers_a_question(meant: &Intent) -> bool {
-    matches!(meant, Intent::Yes | Intent::No | Intent::DontKnow | Intent::Name { .. } | Intent::Instead { .. })
+    hri_interaction::config::is_answer(meant)
 }
 
 /// What the robot does with one recognition, as the dialogue judges it (`ConfirmPolicy::judge`).

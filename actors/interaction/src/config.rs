@@ -530,6 +530,13 @@ impl ConfirmPolicy {
     }
 }
 
+/// Intents that answer a question the robot asked ("Did you say ...?", "What is this?") and
+/// mean nothing to it otherwise; "that's wrong" is not among them: said to the idle robot it
+/// takes back the last lesson.
+pub fn is_answer(intent: &Intent) -> bool {
+    matches!(intent, Intent::Yes | Intent::No | Intent::DontKnow | Intent::Instead { .. } | Intent::Name { .. })
+}
+
 /// Intents the robot can confirm before acting: the commands that move the arm or change what
 /// it knows, and the questions it answers.
 pub fn confirmable(intent: &Intent) -> bool {

@@ -75,8 +75,7 @@ impl Dialogue {
             Heard::Sure => {
                 // Words the robot takes as they were heard; an answer with no question waiting
                 // is more likely a command misheard.
-                let answer = matches!(intent, Intent::Yes | Intent::No | Intent::DontKnow | Intent::Instead { .. } | Intent::Name { .. });
-                if !matches!(intent, Intent::NotUnderstood { .. }) && (asked || !answer) {
+                if !matches!(intent, Intent::NotUnderstood { .. }) && (asked || !is_answer(&intent)) {
                     self.heard_right(self.utterance);
                 }
                 self.on_intent(intent)

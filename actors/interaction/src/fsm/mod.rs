@@ -19,7 +19,7 @@ pub use ask::Curiosity;
 pub use hri_protocol::{ClassesReply, ClassesRequest};
 use nalgebra::Point3;
 
-use crate::config::{render, with_article, InteractionConfig};
+use crate::config::{is_answer, render, with_article, InteractionConfig};
 
 mod arm;
 mod ask;

@@ -51,10 +51,7 @@ impl Dialogue {
             other => other,
         };
         // A request acted on (not an answer, not words not understood) ends a run of misses.
-        if !matches!(
-            intent,
-            Intent::NotUnderstood { .. } | Intent::Yes | Intent::No | Intent::Wrong | Intent::Instead { .. } | Intent::Name { .. } | Intent::DontKnow
-        ) {
+        if !(is_answer(&intent) || matches!(intent, Intent::NotUnderstood { .. } | Intent::Wrong)) {
             self.misses = 0;
         }
         match intent {
