@@ -151,7 +151,15 @@ pub struct SpeechArgs {
     /// accepted utterances, the transform alone before (`self_adapt.map_after`).
     #[arg(long, default_value_t = hri_speech::self_adapt::SelfAdaptConfig::default().map_after)]
     pub map_after: usize,
+    /// With `--self-adapt`: after a wrong act the person says "that's wrong" in the same room,
+    /// through its exchange; taken back, the utterance is not adapted to (the dialogue's
+    /// `HeardWrong`). false: every utterance acted on as heard is kept.
+    #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
+    pub take_back: bool,
 }
+
+/// What the person says to take back a wrong act (`--take-back`).
+const TAKE_BACK: &str = "that's wrong";
 
 /// Templates of the command grammar; `{l}` is a label.
 const TEMPLATES: &[&str] = &[
@@ -731,6 +739,33 @@ fn synthesize(cfg: &hri_tts::VoiceConfig, voice: &str, text: &str, cache: &mut H
     Ok(pcm)
 }
 
+/// The simulated person: one voice at one rate, saying a sentence again `repeat_rate` as fast;
+/// each saying synthesised once.
+struct Speaker<'v> {
+    voice: &'v str,
+    first: (hri_tts::VoiceConfig, HashMap<String, Pcm>),
+    again: (hri_tts::VoiceConfig, HashMap<String, Pcm>),
+}
+
+impl<'v> Speaker<'v> {
+    fn new(voice: &'v str, rate: f32, repeat_rate: f32) -> Result<Self> {
+        Ok(Self { voice, first: (voice_config(voice, rate)?, HashMap::new()), again: (voice_config(voice, rate * repeat_rate)?, HashMap::new()) })
+    }
+
+    /// `text` said (`again`: said before in this exchange, more slowly), without noise.
+    fn say(&mut self, text: &str, again: bool) -> Result<Pcm> {
+        let (cfg, cache) = if again { &mut self.again } else { &mut self.first };
+        synthesize(cfg, self.voice, text, cache)
+    }
+
+    /// What `rec` hears of `text` said in a room at `snr` dB: [`exchange`]'s `hear`.
+    fn heard(&mut self, rec: &mut Recognizer, rng: &mut ChaCha8Rng, text: &str, snr: f64, again: bool) -> Result<(Intent, UtteranceSource)> {
+        let clean = self.say(text, again)?;
+        let (r, source) = recognise(rec, &with_noise(&clean, snr, rng), text)?;
+        Ok((r.intent(), source))
+    }
+}
+
 fn voice_config(voice: &str, rate: f32) -> Result<hri_tts::VoiceConfig> {
     let mut v = hri_tts::VoiceConfig { fallback: false, rate, sample_rate: 16_000, ..Default::default() };
     match voice.split_once(':') {
@@ -808,7 +843,9 @@ struct SelfEnrollment {
     /// First sayings heard, and those the robot acted on as heard.
     offered: usize,
     accepted: usize,
-    /// Of the accepted, heard with other words than were said, and acted on as another intent
+    /// Of the accepted, acted on wrong and taken back by the person (`--take-back`): dropped.
+    taken_back: usize,
+    /// Of the rest (kept), heard with other words than were said, and acted on as another intent
     /// than was meant (their wrong words went into the adaptation).
     misheard_words: usize,
     wrong_intent: usize,
@@ -832,30 +869,37 @@ fn acted_as_heard(ex: &Exchange, asked: bool) -> bool {
 fn dialogue_enrollment(args: &SpeechArgs, policy: &ConfirmPolicy, voice: &str, labels: &[String], rec: &mut Recognizer) -> Result<SelfEnrollment> {
     let seed = args.seed ^ 0x05E1_FADA;
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut out = SelfEnrollment { offered: 0, accepted: 0, misheard_words: 0, wrong_intent: 0, report: None, utterances: Vec::new() };
+    let mut out = SelfEnrollment { offered: 0, accepted: 0, taken_back: 0, misheard_words: 0, wrong_intent: 0, report: None, utterances: Vec::new() };
     for &rate in &args.rates {
-        let cfg = voice_config(voice, rate)?;
-        let cfg_again = voice_config(voice, rate * args.repeat_rate)?;
-        let (mut spoken, mut spoken_again): (HashMap<String, Pcm>, HashMap<String, Pcm>) = Default::default();
+        let mut person = Speaker::new(voice, rate, args.repeat_rate)?;
         for (text, meant) in sentences(args.self_adapt, labels, seed) {
-            let clean = synthesize(&cfg, voice, &text, &mut spoken)?;
+            let clean = person.say(&text, false)?;
             for &snr in &args.snr_db {
                 let pcm = with_noise(&clean, snr, &mut rng);
                 let (r, source) = recognise(rec, &pcm, &text)?;
                 let heard = r.scores().0.to_owned();
                 let got = r.intent();
                 out.offered += 1;
-                let ex = exchange(policy, &text, &meant, snr, (got.clone(), source), args.tries, args.speak_up_db, args.help_after_misses, |t, snr, again| {
-                    let clean = if again { synthesize(&cfg_again, voice, t, &mut spoken_again)? } else { synthesize(&cfg, voice, t, &mut spoken)? };
-                    let (r, source) = recognise(rec, &with_noise(&clean, snr, &mut rng), t)?;
-                    Ok((r.intent(), source))
-                })?;
-                if acted_as_heard(&ex, answers_a_question(&meant)) && !heard.is_empty() {
-                    out.accepted += 1;
-                    out.misheard_words += usize::from(transcript_words(&heard) != transcript_words(&text));
-                    out.wrong_intent += usize::from(ex.ending != Ending::Right);
-                    out.utterances.push((pcm, heard));
+                let mut hear = |t: &str, snr, again| person.heard(rec, &mut rng, t, snr, again);
+                let ex = exchange(policy, &text, &meant, snr, (got.clone(), source), args.tries, args.speak_up_db, args.help_after_misses, &mut hear)?;
+                if !acted_as_heard(&ex, answers_a_question(&meant)) || heard.is_empty() {
+                    continue;
                 }
+                out.accepted += 1;
+                let wrong = ex.ending != Ending::Right;
+                // The person takes a wrong act back ("that's wrong"); the dialogue then tells the
+                // speech actor (`HeardWrong`), which drops the utterance.
+                if wrong && args.take_back {
+                    let first = hear(TAKE_BACK, snr, false)?;
+                    let back = exchange(policy, TAKE_BACK, &Intent::Wrong, snr, first, args.tries, args.speak_up_db, args.help_after_misses, &mut hear)?;
+                    if back.ending == Ending::Right {
+                        out.taken_back += 1;
+                        continue;
+                    }
+                }
+                out.misheard_words += usize::from(transcript_words(&heard) != transcript_words(&text));
+                out.wrong_intent += usize::from(wrong);
+                out.utterances.push((pcm, heard));
             }
         }
     }
@@ -931,12 +975,10 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
             self_adapted.insert(voice.clone(), got);
         }
         for &rate in &args.rates {
-            let cfg = voice_config(voice, rate)?;
             bar.set_message(format!("{voice} at {rate}"));
-            let cfg_again = voice_config(voice, rate * args.repeat_rate)?;
-            let (mut spoken, mut spoken_again): (HashMap<String, Pcm>, HashMap<String, Pcm>) = Default::default();
+            let mut person = Speaker::new(voice, rate, args.repeat_rate)?;
             for (i, (text, expected)) in said.iter().enumerate() {
-                let clean = synthesize(&cfg, voice, text, &mut spoken)?;
+                let clean = person.say(text, false)?;
                 for (level, &snr) in args.snr_db.iter().enumerate() {
                     // One model per room (--adapt) or one for every room (--self-adapt).
                     let rec = match adapted_recs.len() {
@@ -973,9 +1015,7 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
                     let outcome = outcome(&policy, &got, expected, &source, asked);
                     let first = (got.clone(), source);
                     let ex = exchange(&policy, text, expected, snr, first, args.tries, args.speak_up_db, args.help_after_misses, |t, snr, again| {
-                        let clean = if again { synthesize(&cfg_again, voice, t, &mut spoken_again)? } else { synthesize(&cfg, voice, t, &mut spoken)? };
-                        let (r, source) = recognise(rec, &with_noise(&clean, snr, &mut rng_more), t)?;
-                        Ok((r.intent(), source))
+                        person.heard(rec, &mut rng_more, t, snr, again)
                     })?;
                     exchanges.push((rows.len(), ex));
                     rows.push(Row { sentence: i, voice: voice.clone(), rate, snr_db: snr, text: text.clone(), expected: name(expected), heard, intent: name(&got), confidence, margin, snr_est, frames, word_frames, verdict, outcome, got, meant: expected.clone(), asked });
@@ -1218,10 +1258,10 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
         }
     }
     if !summary.self_adapted.is_empty() {
-        md.push_str(&format!("\nAdapted to each voice from the dialogue first (`--self-adapt {}`: as many other sentences at each rate in every room through their exchanges, the first sayings acted on as heard, with the words heard; one model per voice, the transform, then the means MAP re-estimated from {} accepted):\n\n| voice | first sayings | acted on as heard | heard with other words | a wrong intent | aligned | audio s | MAP |\n|---|---|---|---|---|---|---|---|\n", args.self_adapt, if args.adapt_map { args.map_after.to_string() } else { "no number of".into() }));
+        md.push_str(&format!("\nAdapted to each voice from the dialogue first (`--self-adapt {}`: as many other sentences at each rate in every room through their exchanges, the first sayings acted on as heard, with the words heard; one model per voice, the transform, then the means MAP re-estimated from {} accepted):\n\n| voice | first sayings | acted on as heard | taken back | kept, heard with other words | kept, a wrong intent | aligned | audio s | MAP |\n|---|---|---|---|---|---|---|---|---|\n", args.self_adapt, if args.adapt_map { args.map_after.to_string() } else { "no number of".into() }));
         for (voice, e) in &summary.self_adapted {
             let r = e.report.as_ref();
-            md.push_str(&format!("| {voice} | {} | {} | {} | {} | {} | {:.0} | {} |\n", e.offered, e.accepted, e.misheard_words, e.wrong_intent, r.map_or(0, |r| r.aligned), r.map_or(0.0, |r| r.audio_s), if r.is_some_and(|r| r.model.is_some()) { "yes" } else { "no" }));
+            md.push_str(&format!("| {voice} | {} | {} | {} | {} | {} | {} | {:.0} | {} |\n", e.offered, e.accepted, e.taken_back, e.misheard_words, e.wrong_intent, r.map_or(0, |r| r.aligned), r.map_or(0.0, |r| r.audio_s), if r.is_some_and(|r| r.model.is_some()) { "yes" } else { "no" }));
         }
     }
     write_atomic(&args.out.join("summary.md"), md.as_bytes())?;
@@ -1396,6 +1436,7 @@ mod tests {
         assert!(heard_right(&[("", knife.clone(), 0.95)]), "a sure wrong one: the robot cannot tell");
         assert!(!heard_right(&[("", knife.clone(), 0.5), ("no, the cup", Intent::Instead { label: "cup".into() }, 0.95)]), "corrected");
         assert!(!heard_right(&[("", nu.clone(), 0.0), ("bring me the cup", cup.clone(), 0.95)]), "only the second saying was heard");
+        assert_eq!(hri_speech::intent::parse(TAKE_BACK), Intent::Wrong, "the take-back is a \"that's wrong\"");
         assert!(!acted_as_heard(&run_exchange(&cup, &[("", cup.clone(), 0.5), ("yes", nu, 0.0)], 1).0, false), "never acted on");
     }
 

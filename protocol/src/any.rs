@@ -58,6 +58,7 @@ kinds! {
     ModelUpdate => ModelUpdate,
     InteractionState => InteractionState,
     HeardRight => HeardRight,
+    HeardWrong => HeardWrong,
     ActorStatus => ActorStatus,
 }
 

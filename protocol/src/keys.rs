@@ -215,6 +215,7 @@ pub const KEYS: &[KeySpec] = &[
     row("learner", "model", MessageKind::ModelUpdate, GpuHost, "new classification heads"),
     row("interaction", "state", MessageKind::InteractionState, RobotPc, "dialogue state"),
     row("interaction", "heard_right", MessageKind::HeardRight, RobotPc, "utterances the dialogue acted on as heard, for the speech actor to adapt to"),
+    row("interaction", "heard_wrong", MessageKind::HeardWrong, RobotPc, "utterances acted on as heard that the person took back, for the speech actor to drop"),
 ];
 
 /// The topic of every actor's bus health, `hri/<robot>/<actor>/status`.
@@ -359,6 +360,11 @@ pub fn interaction_state(robot: &RobotId) -> Topic<InteractionState> {
 /// Utterances the dialogue acted on as heard: `hri/<robot>/interaction/heard_right`.
 pub fn heard_right(robot: &RobotId) -> Topic<HeardRight> {
     Topic::of(robot, spec("interaction", "heard_right"))
+}
+
+/// Utterances acted on as heard that the person took back: `hri/<robot>/interaction/heard_wrong`.
+pub fn heard_wrong(robot: &RobotId) -> Topic<HeardWrong> {
+    Topic::of(robot, spec("interaction", "heard_wrong"))
 }
 
 /// Bus health of one actor: `hri/<robot>/<actor>/status`.

@@ -1149,6 +1149,21 @@ impl Validate for HeardRight {
     }
 }
 
+/// An utterance acted on as heard that the person then took back ("that's wrong", "undo",
+/// "stop" while it was carried out): the speech actor drops it from what it adapts to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct HeardWrong {
+    /// `IntentMsg::utterance_id` of the utterance.
+    pub utterance_id: u64,
+}
+message!(HeardWrong, "HeardWrong", SizeClass::Control);
+
+impl Validate for HeardWrong {
+    fn validate(&self) -> Result<(), ValidationError> {
+        Ok(())
+    }
+}
+
 /// Counters of one key as seen by one subscriber.
 #[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct KeyCounters {

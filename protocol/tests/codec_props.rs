@@ -348,6 +348,7 @@ fn every_published_key_maps_to_its_type() {
         (keys::model_update(&r).key().to_owned(), MessageKind::ModelUpdate),
         (keys::interaction_state(&r).key().to_owned(), MessageKind::InteractionState),
         (keys::heard_right(&r).key().to_owned(), MessageKind::HeardRight),
+        (keys::heard_wrong(&r).key().to_owned(), MessageKind::HeardWrong),
         (keys::actor_status(&r, &a).key().to_owned(), MessageKind::ActorStatus),
     ];
     for (key, kind) in cases {

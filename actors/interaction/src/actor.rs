@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 use hri_bus::supervisor::ChildSpec;
 use hri_bus::{Bus, Node, Publisher, StatusTask, Subscription};
 use hri_protocol::envelope::now_ns;
-use hri_protocol::{keys, CollectRequest, HeardRight, IntentMsg, InteractionState, Say};
+use hri_protocol::{keys, CollectRequest, HeardRight, HeardWrong, IntentMsg, InteractionState, Say};
 use ractor::{Actor, ActorProcessingErr, ActorRef};
 use tracing::{debug, info, info_span, warn, Instrument, Span};
 
@@ -50,6 +50,7 @@ pub struct InteractionActorState {
     collect: Publisher<CollectRequest>,
     state: Publisher<InteractionState>,
     heard_right: Publisher<HeardRight>,
+    heard_wrong: Publisher<HeardWrong>,
     span: (u64, Span),
     /// What the person said in the current exchange.
     words: ExchangeWords,
@@ -93,6 +94,7 @@ impl Actor for InteractionActor {
         let collect = node.publisher(&keys::collect(&r)).await?;
         let state_pub = node.publisher(&keys::interaction_state(&r)).await?;
         let heard_right = node.publisher(&keys::heard_right(&r)).await?;
+        let heard_wrong = node.publisher(&keys::heard_wrong(&r)).await?;
         let alive = node.alive().await?;
         let status = node.spawn_status(Duration::from_millis(cfg.status_period_ms)).await?;
         let ticker = myself.send_interval(Duration::from_millis(cfg.tick_ms), || ev(Event::Tick));
@@ -108,6 +110,7 @@ impl Actor for InteractionActor {
             collect,
             state: state_pub,
             heard_right,
+            heard_wrong,
             span: (0, info_span!("interaction", request = 0u64)),
             words: ExchangeWords::default(),
             _subs: subs,
@@ -193,6 +196,12 @@ async fn execute(myself: &ActorRef<InteractionMsg>, st: &mut InteractionActorSta
                 debug!(utterance_id, "heard right");
                 if let Err(e) = st.heard_right.publish(&HeardRight { utterance_id }).await {
                     warn!(error = %e, "HeardRight not published");
+                }
+            }
+            Action::HeardWrong(utterance_id) => {
+                debug!(utterance_id, "heard wrong");
+                if let Err(e) = st.heard_wrong.publish(&HeardWrong { utterance_id }).await {
+                    warn!(error = %e, "HeardWrong not published");
                 }
             }
             Action::Point(req) => {

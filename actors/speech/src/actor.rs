@@ -83,6 +83,10 @@ pub struct SpeechStats {
     /// kept for adaptation; writes to the store that failed.
     pub heard_right: u64,
     pub heard_right_unknown: u64,
+    /// `HeardWrong`s received; of them, utterances dropped from the store or from those awaiting
+    /// a `HeardRight` (a misheard command the person took back is not adapted to).
+    pub heard_wrong: u64,
+    pub dropped_wrong: u64,
     pub kept: u64,
     pub store_errors: u64,
     /// Lines of the store left out when it was opened (malformed, or their WAV missing).
@@ -109,6 +113,8 @@ pub enum SpeechMsg {
     Labels(RpcReplyPort<Vec<String>>),
     /// The dialogue acted on this utterance as heard.
     HeardRight(u64),
+    /// The person took back what the dialogue did on this utterance.
+    HeardWrong(u64),
     /// A background adaptation ended.
     Adapted(Box<Result<(Recognizer, AdaptReport), SpeechError>>),
 }
@@ -268,6 +274,28 @@ impl SpeechState {
         });
     }
 
+    /// Drops utterance `id` from the store (or from those awaiting a `HeardRight`, should it come
+    /// late): the next adaptation leaves it out.
+    fn heard_wrong(&mut self, id: u64) {
+        let Some(store) = self.store.as_mut() else { return };
+        self.stats.heard_wrong += 1;
+        if let Some(k) = self.recent.iter().position(|(i, ..)| *i == id) {
+            self.recent.remove(k);
+            self.stats.dropped_wrong += 1;
+        }
+        match store.remove(id) {
+            Ok(true) => {
+                self.stats.dropped_wrong += 1;
+                info!(id, "utterance taken back by the person: no longer adapted to");
+            }
+            Ok(false) => {}
+            Err(e) => {
+                self.stats.store_errors += 1;
+                warn!(id, error = %e, "taken-back utterance not dropped from the store");
+            }
+        }
+    }
+
     /// Swaps in an adapted recogniser, with the grammar's labels as they are now.
     async fn adapted(&mut self, result: Result<(Recognizer, AdaptReport), SpeechError>) {
         self.adapting = false;
@@ -407,6 +435,7 @@ impl Actor for SpeechActor {
         ];
         if store.is_some() {
             subs.push(node.subscribe(&keys::heard_right(&robot), myself.clone(), |env| SpeechMsg::HeardRight(env.body.utterance_id)).await?);
+            subs.push(node.subscribe(&keys::heard_wrong(&robot), myself.clone(), |env| SpeechMsg::HeardWrong(env.body.utterance_id)).await?);
         }
         if cfg.bus_audio {
             subs.push(node.subscribe(&keys::audio(&robot), myself.clone(), |env| SpeechMsg::Chunk(env.body)).await?);
@@ -481,6 +510,7 @@ impl Actor for SpeechActor {
                 }
             }
             SpeechMsg::HeardRight(id) => state.heard_right(&myself, id),
+            SpeechMsg::HeardWrong(id) => state.heard_wrong(id),
             SpeechMsg::Adapted(result) => state.adapted(*result).await,
             SpeechMsg::Stats(reply) => {
                 let _ = reply.send(state.stats);

@@ -113,6 +113,21 @@ impl HeardStore {
         Ok(())
     }
 
+    /// Drops utterance `id` (its line, then its audio); `false` when it is not kept.
+    pub fn remove(&mut self, id: u64) -> Result<bool, SpeechError> {
+        let name = format!("u{id}");
+        let before = self.entries.len();
+        self.entries.retain(|(n, _)| *n != name);
+        if self.entries.len() == before {
+            return Ok(false);
+        }
+        self.write_transcripts()?;
+        // Already out of the transcripts: a WAV left behind is only disk.
+        let _ = std::fs::remove_file(self.dir.join(format!("{name}.wav")));
+        self.since_adapt = self.since_adapt.saturating_sub(1);
+        Ok(true)
+    }
+
     fn write_transcripts(&self) -> Result<(), SpeechError> {
         let text: String = self.entries.iter().map(|(n, w)| format!("{n}\t{w}\n")).collect();
         write_atomic(&self.dir.join(TRANSCRIPTS), text.as_bytes())
@@ -207,8 +222,14 @@ mod tests {
         // The file is the form `hri adapt --transcripts` reads.
         let read = crate::cli::read_transcripts(&dir.path().join(TRANSCRIPTS)).expect("transcripts");
         assert_eq!(read.len(), 2);
-        let (again, skipped) = HeardStore::open(dir.path(), 2).expect("reopen");
+        let (mut again, skipped) = HeardStore::open(dir.path(), 2).expect("reopen");
         assert_eq!((again.len(), skipped, again.since_adapt), (2, 0, 0));
+        // One taken back goes with its WAV, for good; one not kept changes nothing.
+        assert!(again.remove(2).expect("remove"));
+        assert!(!again.remove(2).expect("again") && !again.remove(77).expect("unknown"));
+        assert!(!dir.path().join("u2.wav").exists());
+        let (after, _) = HeardStore::open(dir.path(), 2).expect("reopen");
+        assert_eq!(after.snapshot().iter().map(|(_, w)| w.as_str()).collect::<Vec<_>>(), ["no"]);
     }
 
     #[test]

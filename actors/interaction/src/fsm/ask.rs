@@ -127,6 +127,7 @@ impl Dialogue {
 impl Dialogue {
     /// The object asked about is named `label`: taught (or corrected, or confirmed) as a lesson.
     pub(super) fn teach_answer(&mut self, label: String, object: Object) {
+        self.request_utterance = self.acted_on.take();
         self.request += 1;
         self.counters.requests += 1;
         self.counters.answers_named += 1;

@@ -37,7 +37,10 @@ impl Dialogue {
 
     pub(super) fn undo(&mut self) {
         match self.undoable().cloned() {
-            Some(l) => self.change_classes(ClassChange::Undo { label: l.label, to: l.before }),
+            Some(l) => {
+                self.heard_wrong(l.utterance);
+                self.change_classes(ClassChange::Undo { label: l.label, to: l.before })
+            }
             None => {
                 let t = self.sentences().nothing_to_undo.clone();
                 self.speak(&t, &[]);

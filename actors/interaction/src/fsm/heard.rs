@@ -186,7 +186,18 @@ impl Dialogue {
     fn heard_right(&mut self, utterance: Option<u64>) {
         if let Some(id) = utterance {
             self.counters.heard_right += 1;
+            self.acted_on = Some(id);
             self.out.push(Action::HeardRight(id));
+        }
+    }
+
+    /// The person took back what the robot did on the request's utterance: it was likely
+    /// misheard, so the speech actor should not adapt to it (a right one lost costs one sample,
+    /// a wrong one kept trains the confusion).
+    pub(super) fn heard_wrong(&mut self, utterance: Option<u64>) {
+        if let Some(id) = utterance {
+            self.counters.heard_wrong += 1;
+            self.out.push(Action::HeardWrong(id));
         }
     }
 

@@ -93,6 +93,8 @@ pub enum Action {
     State { name: &'static str, detail: String },
     /// Publish `HeardRight` on `keys::heard_right`: the utterance was acted on as heard.
     HeardRight(u64),
+    /// Publish `HeardWrong` on `keys::heard_wrong`: an utterance acted on as heard was taken back.
+    HeardWrong(u64),
 }
 
 /// A detected object as the dialogue refers to it.
@@ -166,6 +168,8 @@ pub struct LastLesson {
     pub after: u64,
     /// When "I learned X" was said (ms).
     pub at: u64,
+    /// The speech utterance that asked for it, if it was acted on as heard.
+    pub utterance: Option<u64>,
 }
 
 /// The dialogue's state; every waiting state has the deadline (ms) of its wait.
@@ -466,8 +470,10 @@ pub struct Counters {
     pub unsure_dropped: u64,
     /// Times the robot added what the person can say after `help_after_misses` misses in a row.
     pub help_offered: u64,
-    /// Speech utterances acted on as heard, sent to the speech actor to adapt to.
+    /// Speech utterances acted on as heard, sent to the speech actor to adapt to; of them, those
+    /// the person then took back ("that's wrong", "undo", "stop" while it was carried out).
     pub heard_right: u64,
+    pub heard_wrong: u64,
     /// "What is this?" asked about objects the robot could not name; answers that named the
     /// object; answers "I don't know", "no", or none.
     pub questions_asked: u64,
@@ -512,6 +518,11 @@ pub struct Dialogue {
     misses: u32,
     /// The speech utterance being handled, while it is.
     utterance: Option<u64>,
+    /// The last utterance acted on as heard while the current one is handled (the command a yes
+    /// confirmed, else the command itself), for the request it starts.
+    acted_on: Option<u64>,
+    /// The utterance that asked for the request being served or last served, acted on as heard.
+    request_utterance: Option<u64>,
     published: Option<(&'static str, String)>,
     request: u64,
     counters: Counters,
@@ -543,6 +554,8 @@ impl Dialogue {
             last_heard: 0,
             heard_noisy: false,
             utterance: None,
+            acted_on: None,
+            request_utterance: None,
             misses: 0,
             published: None,
             request: 0,
@@ -596,6 +609,7 @@ impl Dialogue {
                 self.utterance = utterance.filter(|_| matches!(source, hri_protocol::UtteranceSource::Speech { .. }));
                 self.on_heard(intent, source);
                 self.utterance = None;
+                self.acted_on = None;
             }
             Event::Detections(d) => self.on_detections(d),
             Event::Model(m) => self.on_model(m),

@@ -57,6 +57,10 @@ impl Dialogue {
         match intent {
             Intent::Stop => {
                 self.counters.stops += 1;
+                if !idle_like {
+                    let u = self.request_utterance.take();
+                    self.heard_wrong(u);
+                }
                 self.arm(ArmCommand::Stop);
                 let text = render(&s.stopped, &[]);
                 let say = self.say_text(text.clone(), true);
@@ -129,6 +133,9 @@ impl Dialogue {
                 }
             }
             Intent::Wrong | Intent::No => {
+                // Said to what the robot is doing or just did (a fetch of the wrong object).
+                let u = self.request_utterance.take();
+                self.heard_wrong(u);
                 if idle_like || matches!(self.state, State::WaitingForPerception { .. }) {
                     self.speak(&s.sorry_correct, &[]);
                 } else if interruptible {
@@ -162,6 +169,7 @@ impl Dialogue {
     }
 
     pub(super) fn start_request(&mut self, request: Intent) {
+        self.request_utterance = self.acted_on.take();
         self.request += 1;
         self.counters.requests += 1;
         // "undo" is about the lesson just learned, not one before another request.

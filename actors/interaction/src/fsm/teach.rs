@@ -262,8 +262,11 @@ impl Dialogue {
         let State::Learning { teach, helix, announcing, request, since_version, done_version, model_version, .. } = &self.state else { return };
         let (label, helix_running, cut) = (teach.label.clone(), helix.is_some(), announcing.is_some());
         let after = model_version.or(*done_version).unwrap_or(self.model_version);
-        self.last_lesson = (*since_version < after).then(|| LastLesson { label: label.clone(), before: *since_version, after, at: self.now });
+        self.last_lesson = (*since_version < after).then(|| LastLesson { label: label.clone(), before: *since_version, after, at: self.now, utterance: None });
         let resumed = request.is_some_and(|r| self.resumed.remove(&r).is_some());
+        if let Some(l) = self.last_lesson.as_mut().filter(|_| !resumed) {
+            l.utterance = self.request_utterance.take();
+        }
         self.taught.retain(|(l, _)| *l != label);
         self.taught.push((label.clone(), teach.target));
         self.known.insert(label.clone());

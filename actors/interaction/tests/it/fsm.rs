@@ -86,6 +86,8 @@ struct Rig {
     log: Vec<Action>,
     /// Arm request of each motion id an accepted reply named (as the arm fills in events).
     requests: std::collections::HashMap<u64, u64>,
+    /// When set, typed intents are sent as sure speech with this utterance id, then the next.
+    spoken_from: Option<u64>,
 }
 
 impl Rig {
@@ -107,7 +109,7 @@ impl Rig {
     fn with(cfg: InteractionConfig) -> Self {
         let mut d = Dialogue::new(cfg.clone(), 1);
         let log = d.start();
-        Self { d, now: 0, cfg, log, requests: Default::default() }
+        Self { d, now: 0, cfg, log, requests: Default::default(), spoken_from: None }
     }
 
     /// Sends one event 10 ms after the last; every action it returns must be publishable.
@@ -118,6 +120,11 @@ impl Rig {
                 self.requests.insert(*motion_id, *request_id);
             }
             Event::Arm(ev) if ev.request_id == 0 => ev.request_id = self.requests.get(&ev.motion_id).copied().unwrap_or(0),
+            Event::Intent(i) if self.spoken_from.is_some() => {
+                let utterance = self.spoken_from;
+                self.spoken_from = utterance.map(|u| u + 1);
+                e = Event::Heard { utterance, intent: i.clone(), source: UtteranceSource::Speech { confidence: 0.99, margin: Some(8.0), snr_db: None } };
+            }
             _ => {}
         }
         let out = self.d.handle(self.now, e);
@@ -132,6 +139,7 @@ impl Rig {
                     InteractionState { state: (*name).into(), detail: detail.clone(), since_ns: 0 }.validate()
                 }
                 Action::HeardRight(id) => HeardRight { utterance_id: *id }.validate(),
+                Action::HeardWrong(id) => HeardWrong { utterance_id: *id }.validate(),
             };
             assert!(ok.is_ok(), "unpublishable action {a:?}: {ok:?}");
         }
@@ -536,7 +544,11 @@ fn nothing_seen_is_said() {
 
 /// Drives a fresh Fig. 1 rig into one waiting state.
 fn into(which: &str) -> Rig {
-    let mut r = Rig::fig1();
+    into_from(Rig::fig1(), which)
+}
+
+/// `r` (a fig1 rig) brought into the state of [`into`].
+fn into_from(mut r: Rig, which: &str) -> Rig {
     match which {
         "arm reply (showing)" => {
             r.send(intent(Intent::WhatDoYouSee));
@@ -1170,7 +1182,11 @@ fn a_refused_or_unanswered_forget_is_spoken() {
 
 /// Teaches the multimeter to "I learned multimeter." (model 1 before, 2 after) and lets it be spoken.
 fn just_learned_the_multimeter() -> Rig {
-    let mut r = into("model update");
+    just_learned_the_multimeter_from(Rig::fig1())
+}
+
+fn just_learned_the_multimeter_from(r: Rig) -> Rig {
+    let mut r = into_from(r, "model update");
     r.send(model(2, &["cell phone", "mouse", "cup", "multimeter"]));
     let out = r.send(seen_v(2, vec![det("multimeter", 100.0, Some(METER))]));
     assert_eq!(says(&out), ["I learned multimeter."]);
@@ -1619,6 +1635,62 @@ fn utterances_acted_on_as_heard_are_told_to_the_speech_actor() {
     let mut r = Rig::fig1();
     assert!(heard_right(&r.send(Event::Heard { utterance: None, intent: mouse, source: UtteranceSource::Speech { confidence: 0.99, margin: Some(6.0), snr_db: None } })).is_empty());
     assert_eq!(r.d.counters().heard_right, 0);
+}
+
+/// The utterances an action list says were taken back.
+fn heard_wrong(a: &[Action]) -> Vec<u64> {
+    a.iter().filter_map(|a| if let Action::HeardWrong(id) = a { Some(*id) } else { None }).collect()
+}
+
+/// A fig1 rig whose typed intents come as sure speech, utterances 100, 101, ...
+fn spoken_rig() -> Rig {
+    let mut r = Rig::fig1();
+    r.spoken_from = Some(100);
+    r
+}
+
+#[test]
+fn what_the_person_takes_back_is_told_to_the_speech_actor() {
+    // A lesson asked for by a sure "this is a multimeter" (100), taken back by "that's wrong",
+    // "no" or "undo" (101): the lesson's utterance was likely misheard.
+    for words in [Intent::Wrong, Intent::Undo] {
+        let mut r = just_learned_the_multimeter_from(spoken_rig());
+        assert_eq!(heard_right(&r.log), [100], "{words:?}: the lesson's words acted on as heard");
+        let out = r.send(intent(words.clone()));
+        assert_eq!(classes(&out).len(), 1, "{words:?}");
+        assert_eq!(heard_wrong(&out), [100], "{words:?}");
+        assert_eq!(r.d.counters().heard_wrong, 1);
+    }
+    // A typed lesson has no utterance to take back.
+    let mut r = just_learned_the_multimeter();
+    let out = r.send(intent(Intent::Undo));
+    assert_eq!((classes(&out).len(), heard_wrong(&out).len()), (1, 0));
+    // Past the undo window there is no lesson to take back, and nothing is told.
+    let mut r = just_learned_the_multimeter_from(spoken_rig());
+    r.wait(r.cfg.timeouts.undo_window_ms + r.cfg.tick_ms);
+    assert!(heard_wrong(&r.send(intent(Intent::Undo))).is_empty(), "too late to take back");
+    // A fetch heard sure (100), stopped while under way, or "no" said to it: taken back.
+    for words in [Intent::Stop, Intent::No] {
+        let mut r = spoken_rig();
+        let q = only_arm(&r.send(bring("cell phone")));
+        r.send(accepted(q.request_id, 3));
+        let out = r.send(intent(words.clone()));
+        assert_eq!(heard_wrong(&out), [100], "{words:?} to the fetch of utterance 100");
+        // Once: a second stop has nothing more to take back.
+        assert!(heard_wrong(&r.send(intent(Intent::Stop))).is_empty(), "{words:?}");
+    }
+    // An unsure fetch confirmed by a yes: the fetch's utterance (100), not the yes (101).
+    let mut r = Rig::fig1();
+    let unsure = Event::Heard { utterance: Some(100), intent: Intent::Bring { label: "cell phone".into() }, source: UtteranceSource::Speech { confidence: 0.6, margin: Some(6.0), snr_db: Some(30.0) } };
+    r.send(unsure);
+    r.finish_asking();
+    r.spoken_from = Some(101);
+    let q = only_arm(&r.send(intent(Intent::Yes)));
+    r.send(accepted(q.request_id, 3));
+    assert_eq!(heard_wrong(&r.send(intent(Intent::Stop))), [100]);
+    // "stop" to the idle robot takes nothing back.
+    let mut r = spoken_rig();
+    assert!(heard_wrong(&r.send(intent(Intent::Stop))).is_empty());
 }
 
 // ---- asking "What is this?" ------------------------------------------------------------------

@@ -203,5 +203,30 @@ async fn utterances_heard_right_adapt_the_model_and_a_restart_loads_it() {
     for c in say("bring me the cell phone") {
         mock.publish(&keys::audio(&robot), &c).await.expect("chunk");
     }
-    assert_eq!(intents.next(WAIT).await.expect("intent").body.intent, bring("cell phone"));
+    let i = intents.next(WAIT).await.expect("intent").body;
+    assert_eq!(i.intent, bring("cell phone"));
+    // Kept, then taken back by the person: dropped from the store; an unknown id changes nothing.
+    let stats_when = |done: fn(&hri_speech::SpeechStats) -> bool| {
+        let again = again.clone();
+        async move {
+            let mut stats = ractor::call!(again, SpeechMsg::Stats).expect("stats");
+            for _ in 0..100 {
+                if done(&stats) {
+                    break;
+                }
+                tokio::time::sleep(Duration::from_millis(50)).await;
+                stats = ractor::call!(again, SpeechMsg::Stats).expect("stats");
+            }
+            stats
+        }
+    };
+    mock.publish(&keys::heard_right(&robot), &HeardRight { utterance_id: i.utterance_id }).await.expect("heard right");
+    assert_eq!(stats_when(|s| s.kept >= 1).await.kept, 1);
+    mock.publish(&keys::heard_wrong(&robot), &HeardWrong { utterance_id: 999_999 }).await.expect("unknown");
+    mock.publish(&keys::heard_wrong(&robot), &HeardWrong { utterance_id: i.utterance_id }).await.expect("heard wrong");
+    let stats = stats_when(|s| s.heard_wrong >= 2).await;
+    assert_eq!((stats.kept, stats.heard_wrong, stats.dropped_wrong), (1, 2, 1), "{stats:?}");
+    let kept = std::fs::read_to_string(store.join("transcripts.tsv")).expect("transcripts");
+    assert_eq!(kept.lines().count(), 3, "back to the three kept before: {kept}");
+    assert!(!store.join(format!("u{}.wav", i.utterance_id)).exists());
 }
