@@ -16,7 +16,7 @@ use hri_protocol::{Intent, UtteranceSource};
 use hri_speech::adapt::{transcript_words, AdaptConfig, AdaptReport};
 use hri_speech::audio::Pcm;
 use hri_speech::denoise::DenoiseMethod;
-use hri_speech::recognizer::{snr_db, Recognition, Recognizer, RecognizerConfig};
+use hri_speech::recognizer::{margin_scale, snr_db, Recognition, Recognizer, RecognizerConfig};
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -156,6 +156,11 @@ pub struct SpeechArgs {
     /// `HeardWrong`). false: every utterance acted on as heard is kept.
     #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
     pub take_back: bool,
+    /// With `--self-adapt`: scale the adapted model's margins back to the shipped model's on the
+    /// utterances it was adapted to (`hri_speech::recognizer::margin_scale`), as the speech
+    /// actor's `self_adapt` does. false: margins as decoded.
+    #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
+    pub margin_calibration: bool,
 }
 
 /// What the person says to take back a wrong act (`--take-back`).
@@ -845,6 +850,8 @@ struct SelfEnrollment {
     accepted: usize,
     /// Of the accepted, acted on wrong and taken back by the person (`--take-back`): dropped.
     taken_back: usize,
+    /// The adapted model's margin scale (`--margin-calibration`).
+    margin_scale: Option<f32>,
     /// Of the rest (kept), heard with other words than were said, and acted on as another intent
     /// than was meant (their wrong words went into the adaptation).
     misheard_words: usize,
@@ -869,7 +876,7 @@ fn acted_as_heard(ex: &Exchange, asked: bool) -> bool {
 fn dialogue_enrollment(args: &SpeechArgs, policy: &ConfirmPolicy, voice: &str, labels: &[String], rec: &mut Recognizer) -> Result<SelfEnrollment> {
     let seed = args.seed ^ 0x05E1_FADA;
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut out = SelfEnrollment { offered: 0, accepted: 0, taken_back: 0, misheard_words: 0, wrong_intent: 0, report: None, utterances: Vec::new() };
+    let mut out = SelfEnrollment { offered: 0, accepted: 0, taken_back: 0, margin_scale: None, misheard_words: 0, wrong_intent: 0, report: None, utterances: Vec::new() };
     for &rate in &args.rates {
         let mut person = Speaker::new(voice, rate, args.repeat_rate)?;
         for (text, meant) in sentences(args.self_adapt, labels, seed) {
@@ -969,8 +976,15 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
             let work = args.out.join("self-adapt").join(voice.replace([':', '/'], "_"));
             let acfg = AdaptConfig { map: args.adapt_map && got.utterances.len() >= args.map_after, ..AdaptConfig::default() };
             let report = rec.adapt(&got.utterances, &work, &acfg).with_context(|| format!("adapting to {voice} from the dialogue"))?;
+            let mut adapted = Recognizer::new(&report.recognizer_config(&rcfg), &labels).with_context(|| format!("loading the self-adapted model of {voice}"))?;
+            if args.margin_calibration {
+                got.margin_scale = margin_scale(&mut rec, &mut adapted, &got.utterances)?;
+                if let Some(scale) = got.margin_scale {
+                    adapted.set_margin_scale(scale);
+                }
+            }
             got.utterances.clear();
-            adapted_recs.push(Recognizer::new(&report.recognizer_config(&rcfg), &labels).with_context(|| format!("loading the self-adapted model of {voice}"))?);
+            adapted_recs.push(adapted);
             got.report = Some(report);
             self_adapted.insert(voice.clone(), got);
         }
@@ -1258,10 +1272,10 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
         }
     }
     if !summary.self_adapted.is_empty() {
-        md.push_str(&format!("\nAdapted to each voice from the dialogue first (`--self-adapt {}`: as many other sentences at each rate in every room through their exchanges, the first sayings acted on as heard, with the words heard; one model per voice, the transform, then the means MAP re-estimated from {} accepted):\n\n| voice | first sayings | acted on as heard | taken back | kept, heard with other words | kept, a wrong intent | aligned | audio s | MAP |\n|---|---|---|---|---|---|---|---|---|\n", args.self_adapt, if args.adapt_map { args.map_after.to_string() } else { "no number of".into() }));
+        md.push_str(&format!("\nAdapted to each voice from the dialogue first (`--self-adapt {}`: as many other sentences at each rate in every room through their exchanges, the first sayings acted on as heard, with the words heard; one model per voice, the transform, then the means MAP re-estimated from {} accepted):\n\n| voice | first sayings | acted on as heard | taken back | kept, heard with other words | kept, a wrong intent | aligned | audio s | MAP | margin scale |\n|---|---|---|---|---|---|---|---|---|---|\n", args.self_adapt, if args.adapt_map { args.map_after.to_string() } else { "no number of".into() }));
         for (voice, e) in &summary.self_adapted {
             let r = e.report.as_ref();
-            md.push_str(&format!("| {voice} | {} | {} | {} | {} | {} | {} | {:.0} | {} |\n", e.offered, e.accepted, e.taken_back, e.misheard_words, e.wrong_intent, r.map_or(0, |r| r.aligned), r.map_or(0.0, |r| r.audio_s), if r.is_some_and(|r| r.model.is_some()) { "yes" } else { "no" }));
+            md.push_str(&format!("| {voice} | {} | {} | {} | {} | {} | {} | {:.0} | {} | {} |\n", e.offered, e.accepted, e.taken_back, e.misheard_words, e.wrong_intent, r.map_or(0, |r| r.aligned), r.map_or(0.0, |r| r.audio_s), if r.is_some_and(|r| r.model.is_some()) { "yes" } else { "no" }, e.margin_scale.map_or("-".into(), |m| format!("{m:.2}"))));
         }
     }
     write_atomic(&args.out.join("summary.md"), md.as_bytes())?;

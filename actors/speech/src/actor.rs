@@ -317,10 +317,11 @@ impl SpeechState {
         .await;
         match relabelled {
             Ok(Ok(rec)) => {
+                let margin_scale = rec.margin_scale();
                 *self.recognizer.lock().unwrap_or_else(|p| p.into_inner()) = rec;
                 self.stats.adaptations += 1;
                 self.stats.adapted_loaded += 1;
-                info!(utterances = report.utterances, aligned = report.aligned, audio_s = report.audio_s, map = report.model.is_some(), "adapted acoustic model in use");
+                info!(utterances = report.utterances, aligned = report.aligned, audio_s = report.audio_s, map = report.model.is_some(), margin_scale, "adapted acoustic model in use");
             }
             Ok(Err(e)) => {
                 self.stats.adapt_failures += 1;

@@ -40,6 +40,9 @@ pub struct RecognizerConfig {
     pub voiced_above_floor_db: f32,
     /// Steady background noise taken out of each utterance before it is decoded.
     pub denoise: DenoiseConfig,
+    /// Factor on the margins reported, so that thresholds chosen on the shipped model keep their
+    /// meaning on an adapted one, whose margins run larger ([`margin_scale`]); 1: as decoded.
+    pub margin_scale: f32,
 }
 
 impl Default for RecognizerConfig {
@@ -54,6 +57,7 @@ impl Default for RecognizerConfig {
             min_coverage: 0.35,
             voiced_above_floor_db: 6.0,
             denoise: DenoiseConfig::default(),
+            margin_scale: 1.0,
         }
     }
 }
@@ -123,6 +127,9 @@ impl Recognizer {
     /// Loads the model and builds the grammar for `labels`.
     pub fn new(cfg: &RecognizerConfig, labels: &[String]) -> Result<Self, SpeechError> {
         cfg.denoise.validate().map_err(SpeechError::Init)?;
+        if !(cfg.margin_scale.is_finite() && cfg.margin_scale > 0.0) {
+            return Err(SpeechError::Init(format!("margin_scale {} is not a number > 0", cfg.margin_scale)));
+        }
         if !cfg.voiced_above_floor_db.is_finite() {
             return Err(SpeechError::Init(format!("voiced_above_floor_db {} is not a number of dB", cfg.voiced_above_floor_db)));
         }
@@ -142,6 +149,17 @@ impl Recognizer {
         let mut r = Self { decoder, cfg: cfg.clone(), labels: Vec::new(), added: BTreeMap::new(), grammar: String::new() };
         r.set_labels(labels)?;
         Ok(r)
+    }
+
+    /// Sets the factor on the margins reported (`RecognizerConfig::margin_scale`).
+    pub fn set_margin_scale(&mut self, scale: f32) {
+        if scale.is_finite() && scale > 0.0 {
+            self.cfg.margin_scale = scale;
+        }
+    }
+
+    pub fn margin_scale(&self) -> f32 {
+        self.cfg.margin_scale
     }
 
     /// The labels in the grammar now.
@@ -240,7 +258,7 @@ impl Recognizer {
         }
         let intent = parse(&h.text);
         let margin = match runner_up_jsgf(&self.labels, &intent).filter(|_| self.cfg.runner_up) {
-            Some(g) => self.decoder.best_path(&g, &pcm.samples)?.map(|(_, score)| margin(h.score, score, h.frames)),
+            Some(g) => self.decoder.best_path(&g, &pcm.samples)?.map(|(_, score)| margin(h.score, score, h.frames) * self.cfg.margin_scale),
             None => None,
         };
         let word_frames = h.words.iter().map(|w| u32::try_from(w.end_frame - w.start_frame + 1).unwrap_or(0)).sum();
@@ -252,6 +270,38 @@ impl Recognizer {
 /// beam search found a better path than the full one did (an unsure recognition).
 pub fn margin(best: i32, runner_up: i32, frames: u32) -> f32 {
     ((f64::from(best) - f64::from(runner_up)) / f64::from(frames.max(1))) as f32
+}
+
+/// The margin scale that brings `adapted`'s margins back to `base`'s on the same `heard`
+/// utterances (at most [`MARGIN_SAMPLE`], evenly spaced): `base`'s scale times the ratio of the
+/// medians, within [1/4, 4]. An adapted model scores the words it learned further above the
+/// other sentences, right or wrong (median 6 to 9-11 after self-adaptation, `hri bench speech`),
+/// so unscaled the commands' `min_margin` lets more wrong ones through as sure. `None` with
+/// fewer than 8 margins from either model, or a median not above 0.
+pub fn margin_scale(base: &mut Recognizer, adapted: &mut Recognizer, heard: &[(Pcm, String)]) -> Result<Option<f32>, SpeechError> {
+    let step = heard.len().div_ceil(MARGIN_SAMPLE).max(1);
+    let (mut from_base, mut from_adapted) = (Vec::new(), Vec::new());
+    for (pcm, _) in heard.iter().step_by(step) {
+        from_base.extend(base.recognize(pcm)?.scores().2);
+        from_adapted.extend(adapted.recognize(pcm)?.scores().2);
+    }
+    if from_base.len() < 8 || from_adapted.len() < 8 {
+        return Ok(None);
+    }
+    let (b, a) = (median(&mut from_base), median(&mut from_adapted));
+    if !(b > 0.0 && a > 0.0) {
+        return Ok(None);
+    }
+    // Both margins came scaled by each model's own factor.
+    Ok(Some((adapted.cfg.margin_scale * b / a).clamp(0.25, 4.0)))
+}
+
+/// Utterances [`margin_scale`] decodes with each model (two decodes each, in the background).
+pub const MARGIN_SAMPLE: usize = 48;
+
+fn median(v: &mut [f32]) -> f32 {
+    v.sort_by(f32::total_cmp);
+    v[v.len() / 2]
 }
 
 /// Which 10 ms frames carry speech energy: above -55 dBFS, within 30 dB of the loudest frame,

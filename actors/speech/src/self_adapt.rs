@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::adapt::{file_err, write_atomic, AdaptConfig, AdaptReport};
 use crate::audio::{read_wav, Pcm};
-use crate::recognizer::{Recognizer, RecognizerConfig};
+use crate::recognizer::{margin_scale, Recognizer, RecognizerConfig};
 use crate::SpeechError;
 
 /// Settings of adapting from the dialogue (`[speech.self_adapt]`).
@@ -151,12 +151,20 @@ impl HeardStore {
             Err(e) => return Err(SpeechError::File { path, source: e }),
         };
         let mut cfg = base.clone();
-        match text.trim().split_once(' ') {
+        let bad = || SpeechError::Init(format!("{}: want \"hmm <folder>\" or \"mllr <file>\", then \"margin_scale <factor>\", got {:?}", path.display(), text.trim()));
+        let mut lines = text.lines().map(str::trim).filter(|l| !l.is_empty());
+        match lines.next().and_then(|l| l.split_once(' ')) {
             Some(("hmm", m)) => cfg.decoder.hmm = self.dir.join(m),
             Some(("mllr", m)) => {
                 cfg.decoder.options.insert("-mllr".into(), self.dir.join(m).display().to_string());
             }
-            _ => return Err(SpeechError::Init(format!("{}: want \"hmm <folder>\" or \"mllr <file>\", got {:?}", path.display(), text.trim()))),
+            _ => return Err(bad()),
+        }
+        for l in lines {
+            match l.split_once(' ').map(|(k, v)| (k, v.trim().parse::<f32>())) {
+                Some(("margin_scale", Ok(f))) if f.is_finite() && f > 0.0 => cfg.margin_scale = f,
+                _ => return Err(bad()),
+            }
         }
         Ok(Some(cfg))
     }
@@ -164,7 +172,8 @@ impl HeardStore {
 
 /// One adaptation over `utterances` (WAV, words) from the shipped model `base`, with the grammar
 /// of `labels`, into `dir/model-<generation>`; then `dir/current` names it and older models are
-/// removed. Returns the recogniser with it loaded. Unreadable WAVs are left out.
+/// removed. Returns the recogniser with it loaded, its margins scaled to the shipped model's
+/// ([`margin_scale`], written in `current` too). Unreadable WAVs are left out.
 pub fn adapt_in(
     dir: &Path,
     generation: u64,
@@ -181,11 +190,15 @@ pub fn adapt_in(
         std::fs::remove_dir_all(&work).map_err(file_err(&work))?;
     }
     let report = rec.adapt(&heard, &work, cfg)?;
-    let adapted = Recognizer::new(&report.recognizer_config(base), labels)?;
-    let line = match &report.model {
+    let mut adapted = Recognizer::new(&report.recognizer_config(base), labels)?;
+    if let Some(scale) = margin_scale(&mut rec, &mut adapted, &heard)? {
+        adapted.set_margin_scale(scale);
+    }
+    let mut line = match &report.model {
         Some(m) => format!("hmm {name}/{}\n", m.strip_prefix(&work).unwrap_or(m).display()),
         None => format!("mllr {name}/{}\n", report.transform.strip_prefix(&work).unwrap_or(&report.transform).display()),
     };
+    line.push_str(&format!("margin_scale {}\n", adapted.margin_scale()));
     write_atomic(&dir.join(CURRENT), line.as_bytes())?;
     if let Ok(entries) = std::fs::read_dir(dir) {
         for e in entries.flatten() {
@@ -245,7 +258,14 @@ mod tests {
         let base = RecognizerConfig::default();
         assert_eq!(s.current(&base).expect("none yet"), None);
         std::fs::write(dir.path().join(CURRENT), "hmm model-3/adapted\n").expect("write");
-        assert_eq!(s.current(&base).expect("current").map(|c| c.decoder.hmm), Some(dir.path().join("model-3/adapted")));
+        assert_eq!(s.current(&base).expect("current").map(|c| (c.decoder.hmm, c.margin_scale)), Some((dir.path().join("model-3/adapted"), 1.0)));
+        std::fs::write(dir.path().join(CURRENT), "mllr model-4/mllr_matrix\nmargin_scale 0.62\n").expect("write");
+        let c = s.current(&base).expect("current").expect("some");
+        assert_eq!((c.decoder.options.get("-mllr").cloned(), c.margin_scale), (Some(dir.path().join("model-4/mllr_matrix").display().to_string()), 0.62));
+        for bad in ["hmm m\nmargin_scale -1\n", "hmm m\nmargin_scale NaN\n", "hmm m\nbeam 3\n"] {
+            std::fs::write(dir.path().join(CURRENT), bad).expect("write");
+            assert!(matches!(s.current(&base), Err(SpeechError::Init(_))), "{bad:?}");
+        }
         std::fs::write(dir.path().join(CURRENT), "\u{0}junk").expect("write");
         assert!(matches!(s.current(&base), Err(SpeechError::Init(_))));
     }

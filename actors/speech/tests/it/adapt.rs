@@ -44,6 +44,25 @@ fn a_transform_from_one_voice_loads_and_its_commands_are_still_heard() {
     let mut map = Recognizer::new(&map_cfg, &labels()).expect("the decoder loads the adapted model");
     let right = said.iter().filter(|(p, _, want)| map.recognize(p).expect("decode").intent() == *want).count();
     assert!(right + 1 >= said.len(), "{right} of {} heard right with the adapted model", said.len());
+    // The margin scale brings the adapted model's median margin on these utterances back to the
+    // shipped model's (the transform's: MAP on the very utterances it is measured on runs into the
+    // bound, 1/4); a model already scaled gets the factor that undoes its own.
+    let medians = |r: &mut Recognizer| {
+        let mut m: Vec<f32> = utterances.iter().filter_map(|(p, _)| r.recognize(p).expect("decode").scores().2).collect();
+        m.sort_by(f32::total_cmp);
+        m[m.len() / 2]
+    };
+    let scale = hri_speech::recognizer::margin_scale(&mut rec, &mut adapted, &utterances).expect("decodes").expect("enough margins");
+    assert!(scale > 0.25 && scale < 1.0, "the adapted model's margins run larger: {scale}");
+    adapted.set_margin_scale(scale);
+    let (b, a) = (medians(&mut rec), medians(&mut adapted));
+    assert!((a - b).abs() <= 0.05 * b, "scaled median {a} against the shipped model's {b} (scale {scale})");
+    adapted.set_margin_scale(2.0 * scale);
+    let again = hri_speech::recognizer::margin_scale(&mut rec, &mut adapted, &utterances).expect("decodes").expect("enough margins");
+    assert!((again - scale).abs() <= 1e-3 * scale, "{again} against {scale}");
+    let map_scale = hri_speech::recognizer::margin_scale(&mut rec, &mut map, &utterances).expect("decodes").expect("enough margins");
+    assert!((0.25..1.0).contains(&map_scale), "{map_scale}");
+    assert_eq!(hri_speech::recognizer::margin_scale(&mut rec, &mut adapted, &utterances[..3]).expect("decodes"), None, "too few to tell");
     // A file that is not a transform is refused when the decoder starts.
     let junk = work.path().join("junk_matrix");
     std::fs::write(&junk, "not a transform").expect("write");
