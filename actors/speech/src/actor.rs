@@ -361,7 +361,7 @@ fn open_store(cfg: &SpeechConfig, stats: &mut SpeechStats) -> (Option<HeardStore
     if !sa.enabled {
         return (None, None);
     }
-    let store = match HeardStore::open(&sa.dir, sa.keep) {
+    let store = match HeardStore::open(&sa.dir, sa.keep, sa.per_sentence) {
         Ok((s, skipped)) => {
             stats.store_skipped = skipped as u64;
             if skipped > 0 {

@@ -29,6 +29,10 @@ pub struct SelfAdaptConfig {
     pub map_after: usize,
     /// Utterances kept at most; the oldest go first.
     pub keep: usize,
+    /// Utterances of the same words kept at most; the oldest of them go first, so the commands
+    /// a person says most ("yes", "bring me the cup") do not make up the whole store and pull
+    /// the model toward their phones alone (not measured: the bench's sentences rarely repeat).
+    pub per_sentence: usize,
     /// Utterances held in memory until the dialogue says whether they were heard right.
     pub recent: usize,
     /// sphinxtrain's folder (`map` is set from `map_after`).
@@ -37,14 +41,14 @@ pub struct SelfAdaptConfig {
 
 impl Default for SelfAdaptConfig {
     fn default() -> Self {
-        Self { enabled: false, dir: PathBuf::from("data/speech"), every: 20, map_after: 100, keep: 1000, recent: 16, adapt: AdaptConfig::default() }
+        Self { enabled: false, dir: PathBuf::from("data/speech"), every: 20, map_after: 100, keep: 1000, per_sentence: 20, recent: 16, adapt: AdaptConfig::default() }
     }
 }
 
 impl SelfAdaptConfig {
     pub fn validate(&self) -> Result<(), SpeechError> {
-        if self.enabled && (self.every == 0 || self.keep == 0 || self.recent == 0) {
-            return Err(SpeechError::Init("speech.self_adapt: every, keep and recent must be at least 1".into()));
+        if self.enabled && (self.every == 0 || self.keep == 0 || self.per_sentence == 0 || self.recent == 0) {
+            return Err(SpeechError::Init("speech.self_adapt: every, keep, per_sentence and recent must be at least 1".into()));
         }
         Ok(())
     }
@@ -55,6 +59,7 @@ impl SelfAdaptConfig {
 pub struct HeardStore {
     dir: PathBuf,
     keep: usize,
+    per_sentence: usize,
     /// (WAV name without `.wav`, words), oldest first.
     entries: Vec<(String, String)>,
     /// Kept since the last adaptation began.
@@ -65,9 +70,10 @@ const TRANSCRIPTS: &str = "transcripts.tsv";
 const CURRENT: &str = "current";
 
 impl HeardStore {
-    /// Opens (or creates) the store in `dir`. Lines of `transcripts.tsv` that are malformed or
-    /// whose WAV is missing are left out and counted (the second value); nothing is deleted.
-    pub fn open(dir: &Path, keep: usize) -> Result<(Self, usize), SpeechError> {
+    /// Opens (or creates) the store in `dir`, to hold `keep` utterances, `per_sentence` of the
+    /// same words. Lines of `transcripts.tsv` that are malformed or whose WAV is missing are
+    /// left out and counted (the second value); nothing is deleted.
+    pub fn open(dir: &Path, keep: usize, per_sentence: usize) -> Result<(Self, usize), SpeechError> {
         std::fs::create_dir_all(dir).map_err(file_err(dir))?;
         let path = dir.join(TRANSCRIPTS);
         let text = match std::fs::read_to_string(&path) {
@@ -84,7 +90,7 @@ impl HeardStore {
                 _ => skipped += 1,
             }
         }
-        Ok((Self { dir: dir.to_owned(), keep: keep.max(1), entries, since_adapt: 0 }, skipped))
+        Ok((Self { dir: dir.to_owned(), keep: keep.max(1), per_sentence: per_sentence.max(1), entries, since_adapt: 0 }, skipped))
     }
 
     pub fn len(&self) -> usize {
@@ -95,15 +101,22 @@ impl HeardStore {
         self.entries.is_empty()
     }
 
-    /// Keeps utterance `id` (its audio, then its line), dropping the oldest beyond `keep`.
+    /// Keeps utterance `id` (its audio, then its line), dropping the oldest of the same words
+    /// beyond `per_sentence` and the oldest beyond `keep`.
     pub fn add(&mut self, id: u64, pcm: &Pcm, words: &str) -> Result<(), SpeechError> {
         let name = format!("u{id}");
         let words = words.split_whitespace().collect::<Vec<_>>().join(" ");
         write_atomic(&self.dir.join(format!("{name}.wav")), &pcm.to_wav())?;
         self.entries.retain(|(n, _)| *n != name);
+        let mut dropped = Vec::new();
+        if self.entries.iter().filter(|(_, w)| *w == words).count() >= self.per_sentence {
+            if let Some(k) = self.entries.iter().position(|(_, w)| *w == words) {
+                dropped.push(self.entries.remove(k));
+            }
+        }
         self.entries.push((name, words));
         let drop = self.entries.len().saturating_sub(self.keep);
-        let dropped: Vec<_> = self.entries.drain(..drop).collect();
+        dropped.extend(self.entries.drain(..drop));
         self.write_transcripts()?;
         for (n, _) in dropped {
             // Already out of the transcripts: a WAV left behind is only disk.
@@ -222,7 +235,7 @@ mod tests {
     #[test]
     fn kept_utterances_survive_a_reopen_and_the_oldest_go_first() {
         let dir = tempfile::tempdir().expect("tempdir");
-        let (mut s, skipped) = HeardStore::open(dir.path(), 2).expect("open");
+        let (mut s, skipped) = HeardStore::open(dir.path(), 2, 5).expect("open");
         assert_eq!((s.len(), skipped), (0, 0));
         s.add(1, &pcm(10), "bring me  the cup").expect("add");
         s.add(2, &pcm(20), "yes").expect("add");
@@ -235,25 +248,38 @@ mod tests {
         // The file is the form `hri adapt --transcripts` reads.
         let read = crate::cli::read_transcripts(&dir.path().join(TRANSCRIPTS)).expect("transcripts");
         assert_eq!(read.len(), 2);
-        let (mut again, skipped) = HeardStore::open(dir.path(), 2).expect("reopen");
+        let (mut again, skipped) = HeardStore::open(dir.path(), 2, 5).expect("reopen");
         assert_eq!((again.len(), skipped, again.since_adapt), (2, 0, 0));
         // One taken back goes with its WAV, for good; one not kept changes nothing.
         assert!(again.remove(2).expect("remove"));
         assert!(!again.remove(2).expect("again") && !again.remove(77).expect("unknown"));
         assert!(!dir.path().join("u2.wav").exists());
-        let (after, _) = HeardStore::open(dir.path(), 2).expect("reopen");
+        let (after, _) = HeardStore::open(dir.path(), 2, 5).expect("reopen");
         assert_eq!(after.snapshot().iter().map(|(_, w)| w.as_str()).collect::<Vec<_>>(), ["no"]);
+    }
+
+    #[test]
+    fn one_sentence_said_often_keeps_only_its_latest_sayings() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let (mut s, _) = HeardStore::open(dir.path(), 10, 2).expect("open");
+        s.add(1, &pcm(10), "yes").expect("add");
+        s.add(2, &pcm(10), "bring me the cup").expect("add");
+        s.add(3, &pcm(10), "yes").expect("add");
+        s.add(4, &pcm(10), " yes ").expect("add");
+        let words: Vec<String> = s.snapshot().into_iter().map(|(p, w)| format!("{}:{w}", p.file_stem().map(|f| f.to_string_lossy().into_owned()).unwrap_or_default())).collect();
+        assert_eq!(words, ["u2:bring me the cup", "u3:yes", "u4:yes"]);
+        assert!(!dir.path().join("u1.wav").exists(), "the oldest yes went with its WAV");
     }
 
     #[test]
     fn a_damaged_store_loses_only_its_bad_lines_and_a_bad_current_is_an_error() {
         let dir = tempfile::tempdir().expect("tempdir");
-        let (mut s, _) = HeardStore::open(dir.path(), 10).expect("open");
+        let (mut s, _) = HeardStore::open(dir.path(), 10, 5).expect("open");
         s.add(5, &pcm(10), "undo").expect("add");
         let t = dir.path().join(TRANSCRIPTS);
         let text = std::fs::read_to_string(&t).expect("read");
         std::fs::write(&t, format!("{text}garbage line\nu9\tno wav for this\n../x\tescape\n")).expect("write");
-        let (s, skipped) = HeardStore::open(dir.path(), 10).expect("reopen");
+        let (s, skipped) = HeardStore::open(dir.path(), 10, 5).expect("reopen");
         assert_eq!((s.len(), skipped), (1, 3));
         let base = RecognizerConfig::default();
         assert_eq!(s.current(&base).expect("none yet"), None);
