@@ -850,8 +850,9 @@ struct SelfEnrollment {
     accepted: usize,
     /// Of the accepted, acted on wrong and taken back by the person (`--take-back`): dropped.
     taken_back: usize,
-    /// The adapted model's margin scale (`--margin-calibration`).
+    /// The adapted model's margin scale (`--margin-calibration`), and the seconds it took.
     margin_scale: Option<f32>,
+    margin_scale_s: f64,
     /// Of the rest (kept), heard with other words than were said, and acted on as another intent
     /// than was meant (their wrong words went into the adaptation).
     misheard_words: usize,
@@ -876,7 +877,7 @@ fn acted_as_heard(ex: &Exchange, asked: bool) -> bool {
 fn dialogue_enrollment(args: &SpeechArgs, policy: &ConfirmPolicy, voice: &str, labels: &[String], rec: &mut Recognizer) -> Result<SelfEnrollment> {
     let seed = args.seed ^ 0x05E1_FADA;
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut out = SelfEnrollment { offered: 0, accepted: 0, taken_back: 0, margin_scale: None, misheard_words: 0, wrong_intent: 0, report: None, utterances: Vec::new() };
+    let mut out = SelfEnrollment { offered: 0, accepted: 0, taken_back: 0, margin_scale: None, margin_scale_s: 0.0, misheard_words: 0, wrong_intent: 0, report: None, utterances: Vec::new() };
     for &rate in &args.rates {
         let mut person = Speaker::new(voice, rate, args.repeat_rate)?;
         for (text, meant) in sentences(args.self_adapt, labels, seed) {
@@ -978,7 +979,9 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
             let report = rec.adapt(&got.utterances, &work, &acfg).with_context(|| format!("adapting to {voice} from the dialogue"))?;
             let mut adapted = Recognizer::new(&report.recognizer_config(&rcfg), &labels).with_context(|| format!("loading the self-adapted model of {voice}"))?;
             if args.margin_calibration {
+                let started = Instant::now();
                 got.margin_scale = margin_scale(&mut rec, &mut adapted, &got.utterances)?;
+                got.margin_scale_s = started.elapsed().as_secs_f64();
                 if let Some(scale) = got.margin_scale {
                     adapted.set_margin_scale(scale);
                 }
