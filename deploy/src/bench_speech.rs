@@ -287,7 +287,7 @@ impl Row {
 /// `not understood` (by the recogniser, or too unsure to ask). Right and wrong compare what the
 /// dialogue does ([`effect`]). `asked`: the sentence answers a question ([`answers_a_question`]).
 fn outcome(policy: &ConfirmPolicy, got: &Intent, meant: &Intent, source: &UtteranceSource, asked: bool) -> &'static str {
-    match reply(policy, got, source, asked) {
+    match reply_to_sentence(policy, got, source, meant, asked) {
         Reply::Acts(i) if same_act(&i, meant, asked) => "correct",
         Reply::Acts(_) => "wrong",
         Reply::Asks(i) if same_act(&i, meant, asked) => "confirmed",
@@ -330,6 +330,16 @@ enum Reply {
     Asks(Intent),
     /// "I didn't understand. Please say it again."; `noisy`: "... it is too noisy here".
     NotUnderstood { noisy: bool },
+}
+
+/// [`reply`] to a saying of a sentence meaning `meant`. Answering "What is this?" (a bare name,
+/// "I don't know"), a yes or no heard is no answer to it: the robot asks for the name again
+/// (`Dialogue::ask_answer`), and the person says it again.
+fn reply_to_sentence(policy: &ConfirmPolicy, got: &Intent, source: &UtteranceSource, meant: &Intent, asked: bool) -> Reply {
+    match reply(policy, got, source, asked) {
+        Reply::Acts(Intent::Yes | Intent::No) if matches!(meant, Intent::Name { .. } | Intent::DontKnow) => Reply::NotUnderstood { noisy: false },
+        r => r,
+    }
 }
 
 fn reply(policy: &ConfirmPolicy, got: &Intent, source: &UtteranceSource, asked: bool) -> Reply {
@@ -527,7 +537,7 @@ fn exchange(
             None => hear(text, snr, true)?,
         };
         ex.tries += 1;
-        let r = reply(policy, &got, &source, asked);
+        let r = reply_to_sentence(policy, &got, &source, meant, asked);
         louder(&mut ex, &r, &mut snr);
         ex.turns.push(Turn { said: text.to_owned(), answer: false, got, source, reply: r.clone() });
         let (acted, missed) = match r {
@@ -1334,6 +1344,10 @@ mod tests {
         assert_eq!(outcome(&d, &Intent::No, &Intent::Wrong, &s(0.99, Some(6.0)), true), "wrong", "but a no answering a question is a no");
         assert_eq!(outcome(&d, &Intent::Name { label: "cup".into() }, &cup, &s(0.99, Some(6.0)), false), "not understood", "a bare name answers nothing");
         assert_eq!(outcome(&d, &Intent::Yes, &cup, &s(0.99, Some(6.0)), false), "not understood", "nothing to say yes to");
+        let bowl = Intent::Name { label: "bowl".into() };
+        for yes_no in [Intent::Yes, Intent::No] {
+            assert_eq!(outcome(&d, &yes_no, &bowl, &s(0.99, Some(6.0)), true), "not understood", "{yes_no:?} answers no \"What is this?\": asked again");
+        }
         let forget = |l: &str| Intent::Forget { label: l.into() };
         assert_eq!(outcome(&d, &forget("pliers"), &forget("fork"), &s(0.99, Some(6.0)), false), "caught", "a forget is always asked about");
         assert_eq!(outcome(&d, &forget("fork"), &forget("fork"), &s(0.99, Some(6.0)), false), "confirmed");

@@ -224,9 +224,9 @@ pub struct Sentences {
     pub heard_timeout: String,
     /// Asked, while pointing, about an object the robot cannot name (`AskPolicy`).
     pub ask_what: String,
-    /// "Yes" to `ask_what`: the name is asked for again.
+    /// "Yes" or "no" to `ask_what`: the name is asked for again.
     pub ask_name_please: String,
-    /// "I don't know" (or "no") to `ask_what`.
+    /// "I don't know" (or "that's wrong") to `ask_what`.
     pub ask_skip: String,
     /// No answer to `ask_what`.
     pub ask_no_answer: String,
@@ -310,7 +310,7 @@ impl Default for Sentences {
             heard_no: s("Sorry, I misheard. Please say it again."),
             heard_timeout: s("I did not hear an answer, so I did nothing. Please ask me again."),
             ask_what: s("What is this?"),
-            ask_name_please: s("What is it called?"),
+            ask_name_please: s("What is it called? Say I don't know to skip it."),
             ask_skip: s("All right, I will not ask about it again."),
             ask_no_answer: s("I did not hear an answer. I will not ask about it again."),
             ask_misheard: s("I could not understand the name. I will not ask about it again."),

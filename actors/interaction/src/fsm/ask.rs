@@ -111,14 +111,16 @@ impl Dialogue {
     }
 
     /// The person's answer to "What is this?": a name teaches (or corrects, or confirms) the
-    /// object pointed at; "I don't know" or "no" leaves it; "yes" asks for the name.
+    /// object pointed at; "I don't know" or "that's wrong" leaves it; "yes" or "no", no answer
+    /// to a "what" question, asks for the name (a name at 5 dB was heard as a sure "no": "a
+    /// bowl", `hri bench speech`, and the object would never have been asked about again).
     pub(super) fn ask_answer(&mut self, answer: Intent) {
         let State::Asking { object, .. } = &self.state else { return };
         let object = object.clone();
         let s = self.sentences().clone();
         match answer {
             Intent::Name { label } | Intent::ThisIs { label } => self.teach_answer(label, object),
-            Intent::Yes => self.ask_object(object, &s.ask_name_please),
+            Intent::Yes | Intent::No => self.ask_object(object, &s.ask_name_please),
             _ => self.leave_unnamed(&s.ask_skip),
         }
     }

@@ -1810,7 +1810,13 @@ fn a_yes_asks_for_the_name_and_a_known_name_corrects_the_weak_label() {
     let table = [weak("cell phone", 0.3, PHONE)];
     frames(&mut r, 5_000, &table);
     finish_question(&mut r);
-    assert_eq!(says(&r.send(intent(Intent::Yes))), ["What is it called?"]);
+    assert_eq!(says(&r.send(intent(Intent::Yes))), ["What is it called? Say I don't know to skip it."]);
+    finish_question(&mut r);
+    // A no is no answer to "what" either: asked again, still pointing.
+    let out = r.send(intent(Intent::No));
+    assert_eq!(says(&out), ["What is it called? Say I don't know to skip it."]);
+    assert!(arms(&out).is_empty(), "{out:?}");
+    assert_eq!((r.name(), r.d.counters().answers_unknown), ("Asking", 0));
     finish_question(&mut r);
     // An unsure name is asked about, still pointing; a no asks for the name again.
     let unsure = |label: &str| Event::Heard { utterance: None, intent: Intent::Name { label: label.into() }, source: UtteranceSource::Speech { confidence: 0.6, margin: Some(1.0), snr_db: None } };
