@@ -360,15 +360,15 @@ fn reply(policy: &ConfirmPolicy, got: &Intent, source: &UtteranceSource, asked: 
         return Reply::Asks(Intent::Stop);
     }
     let verdict = policy.judge(source, got, asked);
-    // A "no" or "that's wrong" to the idle robot means the lesson just learned (the set's
-    // take-backs): a bare "no", or either heard unsure or sure over loud noise, the dialogue
+    // A "no", "that's wrong" or "no, the X" to the idle robot means the lesson just learned (the
+    // set's take-backs): a bare "no", or any heard unsure or sure over loud noise, the dialogue
     // asks before taking it back.
     let take_back_heard = match verdict {
         Heard::Sure => policy.too_noisy(source) || *got == Intent::No,
         Heard::NotSure => true,
         Heard::Confirm => false,
     };
-    if !asked && matches!(got, Intent::No | Intent::Wrong) && take_back_heard {
+    if !asked && matches!(got, Intent::No | Intent::Wrong | Intent::Instead { .. }) && take_back_heard {
         return Reply::Asks(got.clone());
     }
     match verdict {

@@ -57,16 +57,17 @@ impl Dialogue {
             self.arm(ArmCommand::Stop);
             return self.ask_heard(intent);
         }
-        // A bare "no" or "that's wrong" right after a lesson takes it back. A spoken bare "no" is
-        // asked about first ("help" is heard as a sure "no", `hri bench speech`), and so is
-        // either over loud noise or heard unsure (short words often are: it went unanswered).
+        // A bare "no", "that's wrong" or "no, the X" right after a lesson takes it back. A spoken
+        // bare "no" is asked about first ("help" is heard as a sure "no", `hri bench speech`), and
+        // so is any of them over loud noise or heard unsure (short words often are: it went
+        // unanswered; "bring me the pliers" at 5 dB was heard as a sure "no, the toothbrush").
         let spoken_no = intent == Intent::No && matches!(source, UtteranceSource::Speech { .. });
         let take_back_heard = match verdict {
             Heard::Sure => self.heard_noisy || spoken_no,
             Heard::NotSure => true,
             Heard::Confirm => false,
         };
-        if take_back_heard && matches!(intent, Intent::No | Intent::Wrong) && self.state.idle_like() {
+        if take_back_heard && matches!(intent, Intent::No | Intent::Wrong | Intent::Instead { .. }) && self.state.idle_like() {
             if let Some(label) = self.undoable().map(|l| l.label.clone()) {
                 return self.ask_take_back(label);
             }

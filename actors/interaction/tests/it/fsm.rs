@@ -1232,6 +1232,12 @@ fn a_no_right_after_a_lesson_heard_over_loud_noise_is_asked_about_first() {
             assert_eq!(says(&out), ["Sorry, I misheard. Please say it again."]);
         }
     }
+    // So is a "no, the X" over loud noise (a fetch was heard as one at 5 dB).
+    let mut r = just_learned_the_multimeter();
+    let out = r.send(no(Intent::Instead { label: "cup".into() }, 8.0));
+    assert_eq!((says(&out), classes(&out).len()), (vec!["Shall I take back what I just learned about the multimeter?".to_owned()], 0));
+    let mut r = just_learned_the_multimeter();
+    assert_eq!(classes(&r.send(no(Intent::Instead { label: "cup".into() }, 30.0))).len(), 1, "in a quiet room at once");
     // With nothing to take back, a noisy no is what it was.
     let mut r = Rig::fig1();
     assert_eq!(says(&r.send(no(Intent::No, 8.0))), ["Sorry. Point at the object and tell me what it is."]);
