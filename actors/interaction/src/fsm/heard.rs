@@ -11,6 +11,17 @@ impl Dialogue {
     /// An intent with how it was heard: sure ones are acted on, unsure commands confirmed,
     /// other unsure words not understood.
     pub(super) fn on_heard(&mut self, intent: Intent, source: UtteranceSource) {
+        // The person says again what the robot asked about and was told "no": the no was
+        // misheard (a yes at 5 dB was heard as "nope"), so it is not adapted to.
+        if let Some((question, no, at)) = self.last_denied.take() {
+            let again = match (&question, &intent) {
+                (Intent::ThisIs { label: a }, Intent::Name { label: b }) => a == b,
+                (q, i) => q == i,
+            };
+            if again && self.now <= at + self.cfg.timeouts.confirm_ms {
+                self.heard_wrong(no);
+            }
+        }
         let asked = self.state.asks();
         let verdict = self.cfg.confirm.judge(&source, &intent, asked);
         self.heard_noisy = self.cfg.confirm.too_noisy(&source);
@@ -160,6 +171,7 @@ impl Dialogue {
             }
             _ => {
                 self.counters.heard_denied += 1;
+                self.last_denied = Some((intent, self.utterance, self.now));
                 let t = self.miss_line(&self.sentences().heard_no.clone());
                 self.speak(&t, &[]);
             }
@@ -175,8 +187,9 @@ impl Dialogue {
                 self.counters.heard_corrected += 1;
                 self.teach_answer(label, object)
             }
-            _ => {
+            (heard, _) => {
                 self.counters.heard_denied += 1;
+                self.last_denied = Some((heard, self.utterance, self.now));
                 let t = self.sentences().heard_no.clone();
                 self.ask_object(object, &t);
             }

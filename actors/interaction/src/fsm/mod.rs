@@ -523,6 +523,8 @@ pub struct Dialogue {
     acted_on: Option<u64>,
     /// The utterance that asked for the request being served or last served, acted on as heard.
     request_utterance: Option<u64>,
+    /// The last "Did you say ...?" answered no: what it asked about, the no's utterance, when.
+    last_denied: Option<(Intent, Option<u64>, u64)>,
     published: Option<(&'static str, String)>,
     request: u64,
     counters: Counters,
@@ -556,6 +558,7 @@ impl Dialogue {
             utterance: None,
             acted_on: None,
             request_utterance: None,
+            last_denied: None,
             misses: 0,
             published: None,
             request: 0,

@@ -1697,6 +1697,18 @@ fn what_the_person_takes_back_is_told_to_the_speech_actor() {
     // "stop" to the idle robot takes nothing back.
     let mut r = spoken_rig();
     assert!(heard_wrong(&r.send(intent(Intent::Stop))).is_empty());
+    // "Did you say the cell phone?" "no" (101), then the person says the fetch again (102): the
+    // no was misheard. Another command after the no tells nothing.
+    for (again, wrong) in [(Intent::Bring { label: "cell phone".into() }, vec![101]), (Intent::WhatDoYouSee, vec![])] {
+        let mut r = Rig::fig1();
+        let unsure = Event::Heard { utterance: Some(100), intent: Intent::Bring { label: "cell phone".into() }, source: UtteranceSource::Speech { confidence: 0.6, margin: Some(6.0), snr_db: Some(30.0) } };
+        r.send(unsure);
+        r.finish_asking();
+        r.spoken_from = Some(101);
+        assert_eq!(says(&r.send(intent(Intent::No))), ["Sorry, I misheard. Please say it again."]);
+        r.finish_speaking();
+        assert_eq!(heard_wrong(&r.send(intent(again.clone()))), wrong, "{again:?}");
+    }
 }
 
 // ---- asking "What is this?" ------------------------------------------------------------------
