@@ -16,7 +16,8 @@ use hri_protocol::{Intent, UtteranceSource};
 use hri_speech::adapt::{transcript_words, AdaptConfig, AdaptReport};
 use hri_speech::audio::Pcm;
 use hri_speech::denoise::DenoiseMethod;
-use hri_speech::recognizer::{margin_scale, snr_db, Recognition, Recognizer, RecognizerConfig};
+use hri_speech::recognizer::{snr_db, Recognition, Recognizer, RecognizerConfig};
+use hri_speech::self_adapt::adapt_and_load;
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -986,19 +987,11 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
             bar.set_message(format!("adapting to {voice} from the dialogue"));
             let work = args.out.join("self-adapt").join(voice.replace([':', '/'], "_"));
             let acfg = AdaptConfig { map: args.adapt_map && got.utterances.len() >= args.map_after, ..AdaptConfig::default() };
-            let report = rec.adapt(&got.utterances, &work, &acfg).with_context(|| format!("adapting to {voice} from the dialogue"))?;
-            let mut adapted = Recognizer::new(&report.recognizer_config(&rcfg), &labels).with_context(|| format!("loading the self-adapted model of {voice}"))?;
-            if args.margin_calibration {
-                let started = Instant::now();
-                got.margin_scale = margin_scale(&mut rec, &mut adapted, &got.utterances)?;
-                got.margin_scale_s = started.elapsed().as_secs_f64();
-                if let Some(scale) = got.margin_scale {
-                    adapted.set_margin_scale(scale);
-                }
-            }
+            let adapted = adapt_and_load(&mut rec, &rcfg, &got.utterances, &work, &acfg, args.margin_calibration).with_context(|| format!("adapting to {voice} from the dialogue"))?;
+            (got.margin_scale, got.margin_scale_s) = (adapted.margin_scale, adapted.margin_scale_s);
             got.utterances.clear();
-            adapted_recs.push(adapted);
-            got.report = Some(report);
+            adapted_recs.push(adapted.recognizer);
+            got.report = Some(adapted.report);
             self_adapted.insert(voice.clone(), got);
         }
         for &rate in &args.rates {

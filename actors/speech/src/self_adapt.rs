@@ -67,6 +67,10 @@ pub struct HeardStore {
 }
 
 const TRANSCRIPTS: &str = "transcripts.tsv";
+
+fn wav_in(dir: &Path, name: &str) -> PathBuf {
+    dir.join(format!("{name}.wav"))
+}
 const CURRENT: &str = "current";
 
 impl HeardStore {
@@ -84,7 +88,7 @@ impl HeardStore {
         let (mut entries, mut skipped) = (Vec::new(), 0);
         for line in text.lines().filter(|l| !l.trim().is_empty()) {
             match line.split_once('\t') {
-                Some((id, words)) if !id.contains(['/', '\\', '.']) && !words.trim().is_empty() && dir.join(format!("{id}.wav")).is_file() => {
+                Some((id, words)) if !id.contains(['/', '\\', '.']) && !words.trim().is_empty() && wav_in(dir, id).is_file() => {
                     entries.push((id.to_owned(), words.trim().to_owned()));
                 }
                 _ => skipped += 1,
@@ -106,7 +110,7 @@ impl HeardStore {
     pub fn add(&mut self, id: u64, pcm: &Pcm, words: &str) -> Result<(), SpeechError> {
         let name = format!("u{id}");
         let words = words.split_whitespace().collect::<Vec<_>>().join(" ");
-        write_atomic(&self.dir.join(format!("{name}.wav")), &pcm.to_wav())?;
+        write_atomic(&self.wav(&name), &pcm.to_wav())?;
         self.entries.retain(|(n, _)| *n != name);
         let mut dropped = Vec::new();
         if self.entries.iter().filter(|(_, w)| *w == words).count() >= self.per_sentence {
@@ -120,7 +124,7 @@ impl HeardStore {
         self.write_transcripts()?;
         for (n, _) in dropped {
             // Already out of the transcripts: a WAV left behind is only disk.
-            let _ = std::fs::remove_file(self.dir.join(format!("{n}.wav")));
+            let _ = std::fs::remove_file(self.wav(&n));
         }
         self.since_adapt += 1;
         Ok(())
@@ -135,10 +139,14 @@ impl HeardStore {
             return Ok(false);
         }
         self.write_transcripts()?;
-        // Already out of the transcripts: a WAV left behind is only disk.
-        let _ = std::fs::remove_file(self.dir.join(format!("{name}.wav")));
+        let _ = std::fs::remove_file(self.wav(&name));
         self.since_adapt = self.since_adapt.saturating_sub(1);
         Ok(true)
+    }
+
+    /// The audio of the utterance named `name` (a line's first field).
+    fn wav(&self, name: &str) -> PathBuf {
+        wav_in(&self.dir, name)
     }
 
     fn write_transcripts(&self) -> Result<(), SpeechError> {
@@ -148,7 +156,7 @@ impl HeardStore {
 
     /// The kept utterances' WAV paths and words, for an adaptation off the actor's thread.
     pub fn snapshot(&self) -> Vec<(PathBuf, String)> {
-        self.entries.iter().map(|(n, w)| (self.dir.join(format!("{n}.wav")), w.clone())).collect()
+        self.entries.iter().map(|(n, w)| (self.wav(n), w.clone())).collect()
     }
 
     pub fn dir(&self) -> &Path {
@@ -183,6 +191,32 @@ impl HeardStore {
     }
 }
 
+/// An adapted recogniser, what its adaptation was estimated on, and its margin scale (`None`:
+/// not calibrated, or too few margins to tell) with the seconds the scale took.
+pub struct Adapted {
+    pub recognizer: Recognizer,
+    pub report: AdaptReport,
+    pub margin_scale: Option<f32>,
+    pub margin_scale_s: f64,
+}
+
+/// `rec` (the model of `base`, with its grammar) adapted to `heard` into `work` and loaded with
+/// the same labels; with `calibrate`, its margins scaled back to `rec`'s ([`margin_scale`]).
+/// What the speech actor's `self_adapt` does, and `hri bench speech --self-adapt` measures.
+pub fn adapt_and_load(rec: &mut Recognizer, base: &RecognizerConfig, heard: &[(Pcm, String)], work: &Path, cfg: &AdaptConfig, calibrate: bool) -> Result<Adapted, SpeechError> {
+    let report = rec.adapt(heard, work, cfg)?;
+    let labels = rec.labels().to_vec();
+    let mut recognizer = Recognizer::new(&report.recognizer_config(base), &labels)?;
+    let (mut scale, started) = (None, std::time::Instant::now());
+    if calibrate {
+        scale = margin_scale(rec, &mut recognizer, heard)?;
+        if let Some(s) = scale {
+            recognizer.set_margin_scale(s);
+        }
+    }
+    Ok(Adapted { recognizer, report, margin_scale: scale, margin_scale_s: if calibrate { started.elapsed().as_secs_f64() } else { 0.0 } })
+}
+
 /// One adaptation over `utterances` (WAV, words) from the shipped model `base`, with the grammar
 /// of `labels`, into `dir/model-<generation>`; then `dir/current` names it and older models are
 /// removed. Returns the recogniser with it loaded, its margins scaled to the shipped model's
@@ -202,11 +236,7 @@ pub fn adapt_in(
     if work.exists() {
         std::fs::remove_dir_all(&work).map_err(file_err(&work))?;
     }
-    let report = rec.adapt(&heard, &work, cfg)?;
-    let mut adapted = Recognizer::new(&report.recognizer_config(base), labels)?;
-    if let Some(scale) = margin_scale(&mut rec, &mut adapted, &heard)? {
-        adapted.set_margin_scale(scale);
-    }
+    let Adapted { recognizer: adapted, report, .. } = adapt_and_load(&mut rec, base, &heard, &work, cfg, true)?;
     let mut line = match &report.model {
         Some(m) => format!("hmm {name}/{}\n", m.strip_prefix(&work).unwrap_or(m).display()),
         None => format!("mllr {name}/{}\n", report.transform.strip_prefix(&work).unwrap_or(&report.transform).display()),
