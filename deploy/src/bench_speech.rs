@@ -157,9 +157,9 @@ pub struct SpeechArgs {
     /// `HeardWrong`). false: every utterance acted on as heard is kept.
     #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
     pub take_back: bool,
-    /// With `--self-adapt`: scale the adapted model's margins back to the shipped model's on the
-    /// utterances it was adapted to (`hri_speech::recognizer::margin_scale`), as the speech
-    /// actor's `self_adapt` does. false: margins as decoded.
+    /// With `--adapt` or `--self-adapt`: scale the adapted model's margins back to the shipped
+    /// model's on the utterances it was adapted to (`hri_speech::recognizer::margin_scale`), as
+    /// `hri adapt` and the speech actor's `self_adapt` do. false: margins as decoded.
     #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
     pub margin_calibration: bool,
 }
@@ -679,6 +679,14 @@ impl Counts {
     }
 }
 
+/// With `--adapt`: one voice's adaptation in one room and its margin scale (`--margin-calibration`).
+#[derive(Debug, Serialize)]
+struct RoomAdapted {
+    #[serde(flatten)]
+    report: AdaptReport,
+    margin_scale: Option<f32>,
+}
+
 /// The SNR estimates and noisy answers of one added-noise level.
 #[derive(Debug, Clone, Default, Serialize)]
 struct NoiseTally {
@@ -724,7 +732,7 @@ struct Summary {
     sweep: Vec<Sweep>,
     /// With `--adapt`: each voice's and noise level's transform and what it was estimated on.
     adapt_sentences: usize,
-    adapted: BTreeMap<String, AdaptReport>,
+    adapted: BTreeMap<String, RoomAdapted>,
     /// With `--self-adapt`: per voice, what the dialogue accepted and the model made of it.
     self_adapt_sentences: usize,
     self_adapted: BTreeMap<String, SelfEnrollment>,
@@ -976,9 +984,9 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
                 bar.set_message(format!("adapting to {key}"));
                 let work = args.out.join("adapt").join(format!("{}-{snr}", voice.replace([':', '/'], "_")));
                 let acfg = AdaptConfig { map: args.adapt_map, ..AdaptConfig::default() };
-                let report = rec.adapt(&enrolled, &work, &acfg).with_context(|| format!("adapting to {key}"))?;
-                adapted_recs.push(Recognizer::new(&report.recognizer_config(&rcfg), &labels).with_context(|| format!("loading the adapted model of {key}"))?);
-                adapted.insert(key, report);
+                let a = adapt_and_load(&mut rec, &rcfg, &enrolled, &work, &acfg, args.margin_calibration).with_context(|| format!("adapting to {key}"))?;
+                adapted_recs.push(a.recognizer);
+                adapted.insert(key, RoomAdapted { report: a.report, margin_scale: a.margin_scale });
             }
         }
         if args.self_adapt > 0 {
@@ -1272,9 +1280,9 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
         ));
     }
     if !summary.adapted.is_empty() {
-        md.push_str(&format!("\nAdapted to each voice first (`--adapt {}`: as many other sentences at each rate, one MLLR transform per voice and noise level, {}):\n\n| voice and noise | utterances | aligned | audio s | transform |\n|---|---|---|---|---|\n", args.adapt, if args.adapt_map { "then the means MAP re-estimated" } else { "the transform alone" }));
-        for (voice, r) in &summary.adapted {
-            md.push_str(&format!("| {voice} | {} | {} | {:.0} | {} |\n", r.utterances, r.aligned, r.audio_s, r.transform.display()));
+        md.push_str(&format!("\nAdapted to each voice first (`--adapt {}`: as many other sentences at each rate, one MLLR transform per voice and noise level, {}):\n\n| voice and noise | utterances | aligned | audio s | transform | margin scale |\n|---|---|---|---|---|---|\n", args.adapt, if args.adapt_map { "then the means MAP re-estimated" } else { "the transform alone" }));
+        for (voice, RoomAdapted { report: r, margin_scale }) in &summary.adapted {
+            md.push_str(&format!("| {voice} | {} | {} | {:.0} | {} | {} |\n", r.utterances, r.aligned, r.audio_s, r.transform.display(), margin_scale.map_or("-".into(), |m| format!("{m:.2}"))));
         }
     }
     if !summary.self_adapted.is_empty() {

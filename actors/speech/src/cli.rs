@@ -59,6 +59,11 @@ pub struct AdaptArgs {
     /// the transform alone.
     #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
     pub map: bool,
+    /// Scale the adapted model's margins back to the shipped model's on these utterances
+    /// ([`crate::recognizer::margin_scale`]; printed as `margin_scale` to set beside the model),
+    /// so the confirmation thresholds mean what they meant; false: not computed.
+    #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
+    pub margin_calibration: bool,
 }
 
 /// Commands of the speech crate, for the `hri` binary.
@@ -66,7 +71,7 @@ pub struct AdaptArgs {
 pub enum SpeechCommand {
     /// Recognise a WAV file; prints {"text", "intent", "confidence", "margin", "snr_db", "audio_s", "decode_s"}.
     Listen(ListenArgs),
-    /// Adapt the acoustic model to a voice and room; prints {"transform", "model", "utterances", "aligned", "audio_s"}.
+    /// Adapt the acoustic model to a voice and room; prints {"transform", "model", "utterances", "aligned", "audio_s", "margin_scale"}.
     Adapt(AdaptArgs),
 }
 
@@ -148,13 +153,26 @@ fn adapt(a: AdaptArgs) -> Result<(), SpeechError> {
         (None, None) => return Err(SpeechError::Adapt("give --transcripts FILE, or --script N to write the sentences to record".into())),
     };
     let utterances = read_transcripts(transcripts)?;
-    let mut rec = Recognizer::new(&RecognizerConfig::default(), &labels)?;
-    let report = rec.adapt(&utterances, &a.work, &AdaptConfig { map: a.map, ..AdaptConfig::default() })?;
-    let use_it = match &report.model {
+    let base = RecognizerConfig::default();
+    let mut rec = Recognizer::new(&base, &labels)?;
+    let cfg = AdaptConfig { map: a.map, ..AdaptConfig::default() };
+    eprintln!("adapting to {} utterances{}", utterances.len(), if a.margin_calibration { ", then calibrating the margins on up to 48 of them" } else { "" });
+    let adapted = crate::self_adapt::adapt_and_load(&mut rec, &base, &utterances, &a.work, &cfg, a.margin_calibration)?;
+    let report = &adapted.report;
+    let mut use_it = match &report.model {
         Some(model) => format!("[actors.speech.recognizer.decoder] hmm = {:?}", model.display().to_string()),
         None => format!("[actors.speech.recognizer.decoder.options] \"-mllr\" = {:?}", report.transform.display().to_string()),
     };
+    match adapted.margin_scale {
+        Some(s) => use_it.push_str(&format!(" and [actors.speech.recognizer] margin_scale = {s}")),
+        None if a.margin_calibration => eprintln!("too few margins to calibrate (8 recognised utterances needed): margin_scale stays 1, so the adapted model may act on a command it should ask about"),
+        None => {}
+    }
     eprintln!("{} of {} utterances aligned; to use it: {use_it}", report.aligned, report.utterances);
-    println!("{}", serde_json::to_string(&report).unwrap_or_default());
+    let mut line = serde_json::to_value(report).unwrap_or_default();
+    if let Some(m) = line.as_object_mut() {
+        m.insert("margin_scale".into(), serde_json::json!(adapted.margin_scale));
+    }
+    println!("{line}");
     Ok(())
 }
