@@ -131,7 +131,8 @@ pub fn run(cmd: BenchCmd) -> Result<()> {
     }
 }
 
-fn median(mut v: Vec<f64>) -> Option<f64> {
+/// The median, the mean of the middle two for an even count; `None` for none.
+pub(crate) fn median(mut v: Vec<f64>) -> Option<f64> {
     if v.is_empty() {
         return None;
     }

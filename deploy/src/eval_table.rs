@@ -320,11 +320,6 @@ struct Summary {
     wall_s: f64,
 }
 
-fn median(mut v: Vec<f64>) -> Option<f64> {
-    v.sort_by(f64::total_cmp);
-    (!v.is_empty()).then(|| v[v.len() / 2])
-}
-
 pub fn run(args: &TableEvalArgs) -> Result<()> {
     if args.n == 0 || args.k == 0 || args.k > MAX_K {
         bail!("--n must be at least 1 and --k between 1 and {MAX_K}");
@@ -425,7 +420,7 @@ pub fn run(args: &TableEvalArgs) -> Result<()> {
                 untaught_boxes_per_table: ratio(pooled.on_untaught, at.len()),
                 taught_top1: ratio(pooled.taught_top1, pooled.taught),
                 lessons_failed: at.iter().filter(|r| !r.error.is_empty()).count(),
-                teach_ms_median: median(at.iter().filter(|r| r.step > 0).map(|r| r.teach_ms).collect()),
+                teach_ms_median: crate::bench::median(at.iter().filter(|r| r.step > 0).map(|r| r.teach_ms).collect()),
             }
         })
         .collect();

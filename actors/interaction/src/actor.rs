@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 use hri_bus::supervisor::ChildSpec;
 use hri_bus::{Bus, Node, Publisher, StatusTask, Subscription};
 use hri_protocol::envelope::now_ns;
-use hri_protocol::{keys, CollectRequest, HeardRight, HeardWrong, IntentMsg, InteractionState, Say};
+use hri_protocol::{keys, CollectRequest, HeardRight, HeardWrong, IntentMsg, InteractionState, Message, Say};
 use ractor::{Actor, ActorProcessingErr, ActorRef};
 use tracing::{debug, info, info_span, warn, Instrument, Span};
 
@@ -157,6 +157,13 @@ impl Actor for InteractionActor {
     }
 }
 
+/// Publishes `body`; a bus failure is logged, not fatal: the dialogue goes on.
+async fn publish_or_warn<M: Message>(publisher: &Publisher<M>, body: &M) {
+    if let Err(e) = publisher.publish(body).await {
+        warn!(error = %e, message = M::NAME, "not published");
+    }
+}
+
 /// Carries out the machine's actions: publishes, or starts a query task.
 async fn execute(myself: &ActorRef<InteractionMsg>, st: &mut InteractionActorState, actions: Vec<Action>) {
     let r = st.node.robot().clone();
@@ -164,23 +171,17 @@ async fn execute(myself: &ActorRef<InteractionMsg>, st: &mut InteractionActorSta
         match action {
             Action::Say(say) => {
                 info!(id = say.id, text = %say.text, "say");
-                if let Err(e) = st.say.publish(&say).await {
-                    warn!(error = %e, "Say not published");
-                }
+                publish_or_warn(&st.say, &say).await;
             }
             Action::Collect(mut c) => {
                 c.words = st.words.text();
                 info!(line = %transcript::collect_line(&c), words = %c.words, "collect");
-                if let Err(e) = st.collect.publish(&c).await {
-                    warn!(error = %e, "CollectRequest not published");
-                }
+                publish_or_warn(&st.collect, &c).await;
             }
             Action::State { name, detail } => {
                 info!(state = name, detail = %detail, "state");
                 let body = InteractionState { state: name.to_owned(), detail, since_ns: now_ns() };
-                if let Err(e) = st.state.publish(&body).await {
-                    warn!(error = %e, "InteractionState not published");
-                }
+                publish_or_warn(&st.state, &body).await;
             }
             Action::Arm(req) => {
                 info!(request_id = req.request_id, command = ?req.command, "arm");
@@ -194,15 +195,11 @@ async fn execute(myself: &ActorRef<InteractionMsg>, st: &mut InteractionActorSta
             }
             Action::HeardRight(utterance_id) => {
                 debug!(utterance_id, "heard right");
-                if let Err(e) = st.heard_right.publish(&HeardRight { utterance_id }).await {
-                    warn!(error = %e, "HeardRight not published");
-                }
+                publish_or_warn(&st.heard_right, &HeardRight { utterance_id }).await;
             }
             Action::HeardWrong(utterance_id) => {
                 debug!(utterance_id, "heard wrong");
-                if let Err(e) = st.heard_wrong.publish(&HeardWrong { utterance_id }).await {
-                    warn!(error = %e, "HeardWrong not published");
-                }
+                publish_or_warn(&st.heard_wrong, &HeardWrong { utterance_id }).await;
             }
             Action::Point(req) => {
                 debug!(id = req.id, "pointing query");
