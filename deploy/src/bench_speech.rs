@@ -7,7 +7,7 @@
 
 use std::collections::{BTreeMap, HashMap};
 use std::io::Write;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
@@ -17,7 +17,7 @@ use hri_speech::adapt::{transcript_words, AdaptConfig, AdaptReport};
 use hri_speech::audio::Pcm;
 use hri_speech::denoise::DenoiseMethod;
 use hri_speech::recognizer::{snr_db, Recognition, Recognizer, RecognizerConfig};
-use hri_speech::self_adapt::adapt_and_load;
+use hri_speech::self_adapt::{adapt_and_load, Adapted};
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -152,6 +152,11 @@ pub struct SpeechArgs {
     /// accepted utterances, the transform alone before (`self_adapt.map_after`).
     #[arg(long, default_value_t = hri_speech::self_adapt::SelfAdaptConfig::default().map_after)]
     pub map_after: usize,
+    /// With `--self-adapt`: adapt again after every this many kept during the enrollment, and
+    /// hear what follows with that model, as the speech actor does (`self_adapt.every`); 0: once,
+    /// after the enrollment (the robot kept hearing with the shipped model until then).
+    #[arg(long, default_value_t = hri_speech::self_adapt::SelfAdaptConfig::default().every)]
+    pub self_adapt_every: usize,
     /// With `--self-adapt`: after a wrong act the person says "that's wrong" in the same room,
     /// through its exchange; taken back, the utterance is not adapted to (the dialogue's
     /// `HeardWrong`). false: every utterance acted on as heard is kept.
@@ -872,6 +877,8 @@ struct SelfEnrollment {
     /// The adapted model's margin scale (`--margin-calibration`), and the seconds it took.
     margin_scale: Option<f32>,
     margin_scale_s: f64,
+    /// Adaptations during the enrollment (`--self-adapt-every`), whose models heard what followed.
+    interim_adaptations: usize,
     /// Of the rest (kept), heard with other words than were said, and acted on as another intent
     /// than was meant (their wrong words went into the adaptation).
     misheard_words: usize,
@@ -890,18 +897,35 @@ fn acted_as_heard(ex: &Exchange, asked: bool) -> bool {
     }
 }
 
+/// The adaptation `--self-adapt` makes of `heard` from the shipped model `rec` (as the speech
+/// actor's `self_adapt` does), into `work`.
+fn self_adaptation(args: &SpeechArgs, rec: &mut Recognizer, rcfg: &RecognizerConfig, heard: &[(Pcm, String)], work: &Path) -> Result<Adapted> {
+    let acfg = AdaptConfig { map: args.adapt_map && heard.len() >= args.map_after, ..AdaptConfig::default() };
+    adapt_and_load(rec, rcfg, heard, work, &acfg, args.margin_calibration).with_context(|| format!("adapting to {} utterances in {}", heard.len(), work.display()))
+}
+
 /// `--self-adapt`: other sentences than the test's and `--adapt`'s (their own seed), said in
-/// every room at every rate to `rec` through their whole exchanges; each first saying acted on
-/// as heard is kept with the words heard.
-fn dialogue_enrollment(args: &SpeechArgs, policy: &ConfirmPolicy, voice: &str, labels: &[String], rec: &mut Recognizer) -> Result<SelfEnrollment> {
+/// every room at every rate through their whole exchanges, heard by the shipped model `rec`
+/// and, after each `--self-adapt-every` kept, by the model adapted to those kept so far (in
+/// `work/live-<n>`); each first saying acted on as heard is kept with the words heard.
+fn dialogue_enrollment(args: &SpeechArgs, policy: &ConfirmPolicy, voice: &str, labels: &[String], rec: &mut Recognizer, rcfg: &RecognizerConfig, work: &Path) -> Result<SelfEnrollment> {
     let seed = args.seed ^ 0x05E1_FADA;
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut out = SelfEnrollment { offered: 0, accepted: 0, taken_back: 0, margin_scale: None, margin_scale_s: 0.0, misheard_words: 0, wrong_intent: 0, report: None, utterances: Vec::new() };
+    let mut out = SelfEnrollment { offered: 0, accepted: 0, taken_back: 0, margin_scale: None, margin_scale_s: 0.0, interim_adaptations: 0, misheard_words: 0, wrong_intent: 0, report: None, utterances: Vec::new() };
+    let mut live: Option<Recognizer> = None;
+    let mut since = 0;
     for &rate in &args.rates {
         let mut person = Speaker::new(voice, rate, args.repeat_rate)?;
         for (text, meant) in sentences(args.self_adapt, labels, seed) {
             let clean = person.say(&text, false)?;
             for &snr in &args.snr_db {
+                if args.self_adapt_every > 0 && since >= args.self_adapt_every {
+                    since = 0;
+                    out.interim_adaptations += 1;
+                    let dir = work.join(format!("live-{}", out.interim_adaptations));
+                    live = Some(self_adaptation(args, rec, rcfg, &out.utterances, &dir)?.recognizer);
+                }
+                let rec = live.as_mut().unwrap_or(&mut *rec);
                 let pcm = with_noise(&clean, snr, &mut rng);
                 let (r, source) = recognise(rec, &pcm, &text)?;
                 let heard = r.scores().0.to_owned();
@@ -927,6 +951,7 @@ fn dialogue_enrollment(args: &SpeechArgs, policy: &ConfirmPolicy, voice: &str, l
                 out.misheard_words += usize::from(transcript_words(&heard) != transcript_words(&text));
                 out.wrong_intent += usize::from(wrong);
                 out.utterances.push((pcm, heard));
+                since += 1;
             }
         }
     }
@@ -991,11 +1016,10 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
         }
         if args.self_adapt > 0 {
             bar.set_message(format!("{voice}: the dialogue's own enrollment"));
-            let mut got = dialogue_enrollment(args, &policy, voice, &labels, &mut rec)?;
-            bar.set_message(format!("adapting to {voice} from the dialogue"));
             let work = args.out.join("self-adapt").join(voice.replace([':', '/'], "_"));
-            let acfg = AdaptConfig { map: args.adapt_map && got.utterances.len() >= args.map_after, ..AdaptConfig::default() };
-            let adapted = adapt_and_load(&mut rec, &rcfg, &got.utterances, &work, &acfg, args.margin_calibration).with_context(|| format!("adapting to {voice} from the dialogue"))?;
+            let mut got = dialogue_enrollment(args, &policy, voice, &labels, &mut rec, &rcfg, &work)?;
+            bar.set_message(format!("adapting to {voice} from the dialogue"));
+            let adapted = self_adaptation(args, &mut rec, &rcfg, &got.utterances, &work.join("final"))?;
             (got.margin_scale, got.margin_scale_s) = (adapted.margin_scale, adapted.margin_scale_s);
             got.utterances.clear();
             adapted_recs.push(adapted.recognizer);
@@ -1286,10 +1310,10 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
         }
     }
     if !summary.self_adapted.is_empty() {
-        md.push_str(&format!("\nAdapted to each voice from the dialogue first (`--self-adapt {}`: as many other sentences at each rate in every room through their exchanges, the first sayings acted on as heard, with the words heard; one model per voice, the transform, then the means MAP re-estimated from {} accepted):\n\n| voice | first sayings | acted on as heard | taken back | kept, heard with other words | kept, a wrong intent | aligned | audio s | MAP | margin scale |\n|---|---|---|---|---|---|---|---|---|---|\n", args.self_adapt, if args.adapt_map { args.map_after.to_string() } else { "no number of".into() }));
+        md.push_str(&format!("\nAdapted to each voice from the dialogue first (`--self-adapt {}`: as many other sentences at each rate in every room through their exchanges, the first sayings acted on as heard, with the words heard, heard by a model adapted again after every {} kept (0: by the shipped one throughout); then one model per voice, the transform, and the means MAP re-estimated from {} accepted):\n\n| voice | first sayings | acted on as heard | taken back | kept, heard with other words | kept, a wrong intent | adapted during it | aligned | audio s | MAP | margin scale |\n|---|---|---|---|---|---|---|---|---|---|---|\n", args.self_adapt, args.self_adapt_every, if args.adapt_map { args.map_after.to_string() } else { "no number of".into() }));
         for (voice, e) in &summary.self_adapted {
             let r = e.report.as_ref();
-            md.push_str(&format!("| {voice} | {} | {} | {} | {} | {} | {} | {:.0} | {} | {} |\n", e.offered, e.accepted, e.taken_back, e.misheard_words, e.wrong_intent, r.map_or(0, |r| r.aligned), r.map_or(0.0, |r| r.audio_s), if r.is_some_and(|r| r.model.is_some()) { "yes" } else { "no" }, e.margin_scale.map_or("-".into(), |m| format!("{m:.2}"))));
+            md.push_str(&format!("| {voice} | {} | {} | {} | {} | {} | {} | {} | {:.0} | {} | {} |\n", e.offered, e.accepted, e.taken_back, e.misheard_words, e.wrong_intent, e.interim_adaptations, r.map_or(0, |r| r.aligned), r.map_or(0.0, |r| r.audio_s), if r.is_some_and(|r| r.model.is_some()) { "yes" } else { "no" }, e.margin_scale.map_or("-".into(), |m| format!("{m:.2}"))));
         }
     }
     write_atomic(&args.out.join("summary.md"), md.as_bytes())?;
