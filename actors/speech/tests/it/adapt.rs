@@ -103,7 +103,7 @@ fn a_transcripts_file_names_its_wavs_and_bad_lines_are_refused() {
 #[test]
 fn a_script_to_record_is_written_in_the_transcripts_form() {
     let work = tempfile::tempdir().expect("tempdir");
-    let args = hri_speech::cli::AdaptArgs { transcripts: None, script: Some(40), labels: labels(), work: work.path().to_owned(), map: true };
+    let args = hri_speech::cli::AdaptArgs { transcripts: None, script: Some(40), labels: labels(), work: work.path().to_owned(), map: true, margin_calibration: true };
     hri_speech::cli::run(hri_speech::cli::SpeechCommand::Adapt(args)).expect("writes the script");
     let tsv = work.path().join("enroll").join("transcripts.tsv");
     let text = std::fs::read_to_string(&tsv).expect("the script");
