@@ -907,7 +907,8 @@ fn self_adaptation(args: &SpeechArgs, rec: &mut Recognizer, rcfg: &RecognizerCon
 /// `--self-adapt`: other sentences than the test's and `--adapt`'s (their own seed), said in
 /// every room at every rate through their whole exchanges, heard by the shipped model `rec`
 /// and, after each `--self-adapt-every` kept, by the model adapted to those kept so far (in
-/// `work/live-<n>`); each first saying acted on as heard is kept with the words heard.
+/// `work/live-<n>`, the last one left); each first saying acted on as heard is kept with the
+/// words heard.
 fn dialogue_enrollment(args: &SpeechArgs, policy: &ConfirmPolicy, voice: &str, labels: &[String], rec: &mut Recognizer, rcfg: &RecognizerConfig, work: &Path) -> Result<SelfEnrollment> {
     let seed = args.seed ^ 0x05E1_FADA;
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -924,6 +925,13 @@ fn dialogue_enrollment(args: &SpeechArgs, policy: &ConfirmPolicy, voice: &str, l
                     out.interim_adaptations += 1;
                     let dir = work.join(format!("live-{}", out.interim_adaptations));
                     live = Some(self_adaptation(args, rec, rcfg, &out.utterances, &dir)?.recognizer);
+                    // The model it replaced is dropped: its folder (about 25 MB) goes too.
+                    if out.interim_adaptations > 1 {
+                        let old = work.join(format!("live-{}", out.interim_adaptations - 1));
+                        if let Err(e) = std::fs::remove_dir_all(&old) {
+                            eprintln!("could not remove {}: {e}", old.display());
+                        }
+                    }
                 }
                 let rec = live.as_mut().unwrap_or(&mut *rec);
                 let pcm = with_noise(&clean, snr, &mut rng);
