@@ -692,6 +692,11 @@ struct RoomAdapted {
     margin_scale: Option<f32>,
 }
 
+/// A margin scale as the summary's tables show it ("-": not calibrated).
+fn scale_cell(scale: Option<f32>) -> String {
+    scale.map_or("-".into(), |m| format!("{m:.2}"))
+}
+
 /// The SNR estimates and noisy answers of one added-noise level.
 #[derive(Debug, Clone, Default, Serialize)]
 struct NoiseTally {
@@ -923,11 +928,11 @@ fn dialogue_enrollment(args: &SpeechArgs, policy: &ConfirmPolicy, voice: &str, l
                 if args.self_adapt_every > 0 && since >= args.self_adapt_every {
                     since = 0;
                     out.interim_adaptations += 1;
-                    let dir = work.join(format!("live-{}", out.interim_adaptations));
-                    live = Some(self_adaptation(args, rec, rcfg, &out.utterances, &dir)?.recognizer);
+                    let live_dir = |n: usize| work.join(format!("live-{n}"));
+                    live = Some(self_adaptation(args, rec, rcfg, &out.utterances, &live_dir(out.interim_adaptations))?.recognizer);
                     // The model it replaced is dropped: its folder (about 25 MB) goes too.
                     if out.interim_adaptations > 1 {
-                        let old = work.join(format!("live-{}", out.interim_adaptations - 1));
+                        let old = live_dir(out.interim_adaptations - 1);
                         if let Err(e) = std::fs::remove_dir_all(&old) {
                             eprintln!("could not remove {}: {e}", old.display());
                         }
@@ -1314,14 +1319,14 @@ pub fn run(args: &SpeechArgs) -> Result<()> {
     if !summary.adapted.is_empty() {
         md.push_str(&format!("\nAdapted to each voice first (`--adapt {}`: as many other sentences at each rate, one MLLR transform per voice and noise level, {}):\n\n| voice and noise | utterances | aligned | audio s | transform | margin scale |\n|---|---|---|---|---|---|\n", args.adapt, if args.adapt_map { "then the means MAP re-estimated" } else { "the transform alone" }));
         for (voice, RoomAdapted { report: r, margin_scale }) in &summary.adapted {
-            md.push_str(&format!("| {voice} | {} | {} | {:.0} | {} | {} |\n", r.utterances, r.aligned, r.audio_s, r.transform.display(), margin_scale.map_or("-".into(), |m| format!("{m:.2}"))));
+            md.push_str(&format!("| {voice} | {} | {} | {:.0} | {} | {} |\n", r.utterances, r.aligned, r.audio_s, r.transform.display(), scale_cell(*margin_scale)));
         }
     }
     if !summary.self_adapted.is_empty() {
         md.push_str(&format!("\nAdapted to each voice from the dialogue first (`--self-adapt {}`: as many other sentences at each rate in every room through their exchanges, the first sayings acted on as heard, with the words heard, heard by a model adapted again after every {} kept (0: by the shipped one throughout); then one model per voice, the transform, and the means MAP re-estimated from {} accepted):\n\n| voice | first sayings | acted on as heard | taken back | kept, heard with other words | kept, a wrong intent | adapted during it | aligned | audio s | MAP | margin scale |\n|---|---|---|---|---|---|---|---|---|---|---|\n", args.self_adapt, args.self_adapt_every, if args.adapt_map { args.map_after.to_string() } else { "no number of".into() }));
         for (voice, e) in &summary.self_adapted {
             let r = e.report.as_ref();
-            md.push_str(&format!("| {voice} | {} | {} | {} | {} | {} | {} | {} | {:.0} | {} | {} |\n", e.offered, e.accepted, e.taken_back, e.misheard_words, e.wrong_intent, e.interim_adaptations, r.map_or(0, |r| r.aligned), r.map_or(0.0, |r| r.audio_s), if r.is_some_and(|r| r.model.is_some()) { "yes" } else { "no" }, e.margin_scale.map_or("-".into(), |m| format!("{m:.2}"))));
+            md.push_str(&format!("| {voice} | {} | {} | {} | {} | {} | {} | {} | {:.0} | {} | {} |\n", e.offered, e.accepted, e.taken_back, e.misheard_words, e.wrong_intent, e.interim_adaptations, r.map_or(0, |r| r.aligned), r.map_or(0.0, |r| r.audio_s), if r.is_some_and(|r| r.model.is_some()) { "yes" } else { "no" }, scale_cell(e.margin_scale)));
         }
     }
     write_atomic(&args.out.join("summary.md"), md.as_bytes())?;

@@ -67,11 +67,12 @@ pub struct HeardStore {
 }
 
 const TRANSCRIPTS: &str = "transcripts.tsv";
+const CURRENT: &str = "current";
 
+/// The audio of the utterance named `name` (a transcripts line's first field) in `dir`.
 fn wav_in(dir: &Path, name: &str) -> PathBuf {
     dir.join(format!("{name}.wav"))
 }
-const CURRENT: &str = "current";
 
 impl HeardStore {
     /// Opens (or creates) the store in `dir`, to hold `keep` utterances, `per_sentence` of the
